@@ -1,0 +1,26 @@
+# The two commands of the README. Both create .venv (Python 3.11) and install the project into it.
+PY ?= python3.11
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: all test install bench clean-results
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[test,bench]'
+	touch $(STAMP)
+
+install: $(STAMP)
+
+## make all: install, then rebuild every figure and table of the paper (snakemake -j2 all)
+all: $(STAMP)
+	PATH=$(abspath $(BIN)):$$PATH $(BIN)/snakemake -j2 all
+
+## make test: install, then run the default test suite (slow tests excluded)
+test: $(STAMP)
+	PATH=$(abspath $(BIN)):$$PATH $(BIN)/python -m pytest
+
+bench: $(STAMP)
+	for b in bench/bench_*.py; do PATH=$(abspath $(BIN)):$$PATH $(BIN)/python $$b || exit 1; done
