@@ -8,15 +8,15 @@ body:                     # Table 2, LPP row
   pitch_inertia_kgm2: 263160.0
 front_axle:
   unsprung_mass_kg: 8578.0
-  suspension_stiffness_npm: 2.6e6
-  suspension_damping_nspm: 40.0e3
-  tyre_stiffness_npm: 2.7e6
+  suspension_stiffness_npm: 2.6e+6
+  suspension_damping_nspm: 40.0e+3
+  tyre_stiffness_npm: 2.7e+6
   tyre_damping_nspm: 0.0          # "tyre damping is taken as negligible"
 rear_axle:
   unsprung_mass_kg: 8578.0
-  suspension_stiffness_npm: 3.0e6
+  suspension_stiffness_npm: 3.0e+6
   suspension_damping_nspm: 46152.0
-  tyre_stiffness_npm: 5.4e6
+  tyre_stiffness_npm: 5.4e+6
   tyre_damping_nspm: 0.0
 geometry:                 # Section 4; distances from the c.o.g., positive towards the front
   front_axle_m: 3.7       # a_f
@@ -36,6 +36,6 @@ driver:                   # Table 3 (ISO 5982 via Stein and Mucka); m0 = seat + 
 quarter_car:              # Table 2, QC row
   sprung_mass_kg: 32895.0
   unsprung_mass_kg: 8578.0
-  suspension_stiffness_npm: 2.6e6
-  suspension_damping_nspm: 40.0e3
-  tyre_stiffness_npm: 2.7e6
+  suspension_stiffness_npm: 2.6e+6
+  suspension_damping_nspm: 40.0e+3
+  tyre_stiffness_npm: 2.7e+6

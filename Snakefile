@@ -1,0 +1,26 @@
+# roadpipe: the paper's experiment (Ngwangwa et al. 2010) end to end.
+# `snakemake -j2 all` rebuilds every figure and table from config/config.yaml.
+from snakemake.utils import min_version, validate
+
+min_version("9.0")
+
+
+configfile: "config/config.yaml"
+
+
+validate(config, "workflow/schemas/config.schema.yaml")
+
+
+include: "workflow/rules/common.smk"
+include: "workflow/rules/roads.smk"
+include: "workflow/rules/vehicle.smk"
+include: "workflow/rules/train.smk"
+include: "workflow/rules/reconstruct.smk"
+include: "workflow/rules/assess.smk"
+include: "workflow/rules/figures.smk"
+
+
+rule all:
+    default_target: True
+    input:
+        all_outputs(),

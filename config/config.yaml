@@ -1,0 +1,178 @@
+# roadpipe workflow configuration: the paper's experimental grid (Ngwangwa et al. 2010).
+# Every key is explained in config/README.md; the schema is workflow/schemas/config.schema.yaml.
+# Defaults reproduce the paper where it gives a number; where it does not, the choice is ours
+# and README says so.
+
+results_dir: results
+
+road:
+  length_m: 512.0            # paper: 512 m
+  dx_m: 0.25                 # paper: 4 samples per metre
+  psd:
+    n0_cpm: 0.1              # ISO 8608 datum [cycles/m]; the paper's Eq. 7 writes 1/(2 pi)
+    waviness: 2.0            # w (n <= n0)
+    waviness_high: null      # null = one slope (ISO 8608); 1.5 = the paper's two-slope Eq. 7
+    band_cpm: [0.01, 2.0]    # synthesised wave-number band [cycles/m] (100 m .. 0.5 m)
+
+speeds_kmh: [20, 30, 50, 80]
+
+# One entry per ISO class: the training roads at the class's lower and upper bound PSD.
+# Editing one class here reruns that class's roads, responses and networks only (plus the
+# reconstructions that use every class network).
+classes:
+  A: {train_seed: 1001}
+  B: {train_seed: 1002}
+  C: {train_seed: 1003}
+  D: {train_seed: 1004}
+  E: {train_seed: 1005}
+  F: {train_seed: 1006}
+  G: {train_seed: 1007}
+  H: {train_seed: 1008}
+train_bounds: [lower, upper]
+
+simulation:
+  internal_rate_hz: 2000.0   # exact (matrix-exponential) discretisation rate, >= 1 kHz
+  antialias: true            # low-pass before sampling at the road spacing, as a data logger
+  extraneous_forces: false   # engine/driveline and tyre non-uniformity forces (paper: f_ed, f_w)
+  force_seed: 0
+
+networks:
+  narx:                      # the paper's network: trained open loop, used open or closed loop
+    channels: [accel_sprung_mps2]
+    input_delays: 15
+    feedback_delays: 15
+    hidden: 20
+  lookahead:                 # beyond the paper: no output feedback, past and future inputs
+    channels: [accel_sprung_mps2]
+    window_m: [-15.0, 30.0]
+    tap_stride: 6
+    hidden: 20
+
+training:
+  epochs: 150                # trainbr's default is 1000; capped for the 15-minute budget
+  mu: 0.005
+  mu_dec: 0.1
+  mu_inc: 10.0
+  mu_max: 1.0e+10
+  min_grad: 1.0e-7
+  seed: 7
+  threads: 1
+
+# Table 4: input channels and delays (paper trains these on one data set; ours: class C).
+table4:
+  train_class: C
+  epochs: 100
+  combos:
+    zs_d8:        {channels: [accel_sprung_mps2], delays: 8}
+    zs_d15:       {channels: [accel_sprung_mps2], delays: 15}
+    zuf_d15:      {channels: [accel_front_axle_mps2], delays: 15}
+    zs_zuf_d15:   {channels: [accel_sprung_mps2, accel_front_axle_mps2], delays: 15}
+    zs_zuf_z1_d8: {channels: [accel_sprung_mps2, accel_front_axle_mps2, accel_torso_mps2], delays: 8}
+    zs_zuf_z1_d15: {channels: [accel_sprung_mps2, accel_front_axle_mps2, accel_torso_mps2], delays: 15}
+
+# Held-out test sets (fresh seeds). Each scenario is one simulation job and one
+# reconstruction job per network family.
+scenarios:
+  classes:                   # Section 5.1, Figs 6-7
+    iso_classes: [A, C, D, F]
+    bound: mean
+    speeds_kmh: [50]
+    repetitions: 10
+    seed: 5100
+  pothole:                   # Section 5.2, Fig 8
+    iso_class: A
+    bound: mean
+    speeds_kmh: [20, 30, 50, 80]
+    repetitions: 1
+    seed: 5200
+    pothole: {start_m: 50.0, width_m: 2.0, amplitude_m: -0.012}
+  damage:                    # Section 5.3, Figs 9-13
+    iso_class: A
+    bound: mean
+    speeds_kmh: [20, 30, 50, 80]
+    repetitions: 1
+    seed: 5300
+  noise:                     # Section 5.5, Figs 14-15
+    iso_class: A
+    bound: mean
+    speeds_kmh: [20, 30, 50, 80]
+    repetitions: 10
+    seed: 5500
+    pothole: {start_m: 50.0, width_m: 2.0, amplitude_m: -0.012}
+    noise_band_hz: [1.0, 25.0]
+    noise_to_signal: [0.0, 0.1, 0.2, 0.3, 0.4, 0.5]
+  payload:                   # Section 5.6, Figs 16-17
+    iso_class: E
+    bound: lower
+    speeds_kmh: [20]
+    repetitions: 1
+    seed: 5600
+    payload_fraction: [0.0, 0.1, 0.2, 0.3, 0.4, 0.5]
+
+# Damage scenarios Dam #1..#4 (the paper gives no numbers): sinusoidal deterioration added
+# over road sections; each later scenario has longer sections and longer/deeper defects.
+damage_scenarios:
+  dam1: [{start_m: 100.0, length_m: 10.0, wavelength_m: 0.5, amplitude_m: 0.002}]
+  dam2: [{start_m: 100.0, length_m: 20.0, wavelength_m: 1.0, amplitude_m: 0.003},
+         {start_m: 300.0, length_m: 10.0, wavelength_m: 0.5, amplitude_m: 0.002}]
+  dam3: [{start_m: 100.0, length_m: 30.0, wavelength_m: 2.0, amplitude_m: 0.004},
+         {start_m: 300.0, length_m: 20.0, wavelength_m: 1.0, amplitude_m: 0.003}]
+  dam4: [{start_m: 100.0, length_m: 40.0, wavelength_m: 2.5, amplitude_m: 0.006},
+         {start_m: 250.0, length_m: 30.0, wavelength_m: 1.5, amplitude_m: 0.004},
+         {start_m: 400.0, length_m: 30.0, wavelength_m: 4.0, amplitude_m: 0.005}]
+
+assessment:
+  observable_band_m: [1.0, 50.0]   # wavelengths kept for the band-limited R and error
+  iri_segment_m: 20.0
+  classify_band_cpm: [0.05, 1.0]   # band of the Gd(n0) fit (w fixed)
+  welch_nperseg: 256
+  # Class selection without the true profile: "psd_consistency" picks the class network
+  # whose reconstruction's ISO class agrees with the class it was trained for, best fit
+  # first (see roadpipe.select).  The paper's choice (minimum error against the true profile)
+  # is also reported, labelled "oracle".
+  selection: psd_consistency
+
+figures:
+  dpi: 150
+  style: {font_size: 9, line_width: 1.0, width_in: 7.0}
+  per_figure: {}             # e.g. fig06: {width_in: 9.0}; editing one reruns only that figure
+
+vehicle:
+  name: haul_truck_lpp_8dof
+  gravity_mps2: 9.81
+  body:                     # Table 2, LPP row
+    sprung_mass_kg: 65790.0
+    pitch_inertia_kgm2: 263160.0
+  front_axle:
+    unsprung_mass_kg: 8578.0
+    suspension_stiffness_npm: 2.6e+6
+    suspension_damping_nspm: 40.0e+3
+    tyre_stiffness_npm: 2.7e+6
+    tyre_damping_nspm: 0.0          # "tyre damping is taken as negligible"
+  rear_axle:
+    unsprung_mass_kg: 8578.0
+    suspension_stiffness_npm: 3.0e+6
+    suspension_damping_nspm: 46152.0
+    tyre_stiffness_npm: 5.4e+6
+    tyre_damping_nspm: 0.0
+  geometry:                 # Section 4; distances from the c.o.g., positive towards the front
+    front_axle_m: 3.7       # a_f
+    rear_axle_m: 1.8        # a_r (behind)
+    seat_m: 0.2             # d_r (ahead)
+    engine_m: 2.5           # d_ed (ahead)
+  seat_cushion_table:       # Table 1 (Wei and Griffin): static pre-load -> c0, k0
+    preload_n: [300, 400, 500, 600, 700, 800]
+    damping_nspm: [260, 270, 276, 280, 285, 293]
+    stiffness_npm: [42300, 44121, 50210, 59300, 68000, 73000]
+  driver:                   # Table 3 (ISO 5982 via Stein and Mucka); m0 = seat + lower torso
+    standing_mass_kg: 70.0
+    seated_fraction: 0.75   # share of the standing mass that acts through the seat
+    masses_kg: [2.0, 6.0, 2.0, 42.5]     # m0, m1, m2, m3 (sum 52.5 = 0.75 x 70)
+    damping_nspm: [null, 387.0, 234.0, 1390.0]   # c0 from the seat table; c1, c2, c3
+    stiffness_npm: [null, 9999.0, 34400.0, 36200.0]
+  quarter_car:              # Table 2, QC row
+    sprung_mass_kg: 32895.0
+    unsprung_mass_kg: 8578.0
+    suspension_stiffness_npm: 2.6e+6
+    suspension_damping_nspm: 40.0e+3
+    tyre_stiffness_npm: 2.7e+6

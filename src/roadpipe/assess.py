@@ -1,0 +1,312 @@
+"""Road assessment: Welch PSD, ISO 8608 class, IRI (ASTM E1926), R and error.
+
+Ngwangwa et al. (2010), Sections 3.2 and 5 (Welch PSD with a Hamming window and 256-point
+segments, ISO 8608 classes, IRI); ASTM E1926-08 (IRI from longitudinal profile).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg
+import scipy.signal
+
+from .road import ISO_CLASSES, ISO_N0_CPM, gd_n0
+
+__all__ = [
+    "DEFAULT_FIT_BAND_CPM",
+    "GOLDEN_CAR",
+    "welch_psd",
+    "fit_gd_n0",
+    "iso_class_of",
+    "classify_profile",
+    "golden_car_transition",
+    "iri",
+    "pearson_r",
+    "error_percent",
+    "bandpass",
+]
+
+#: Default band of the Gd(n0) fit [cycles/m]: wavelengths 1..20 m (see fit_gd_n0).
+DEFAULT_FIT_BAND_CPM = (0.05, 1.0)
+
+#: ASTM E1926 Golden Car, per unit sprung mass: c = cs/ms [1/s], k1 = kt/ms, k2 = ks/ms
+#: [1/s^2], mu = mu/ms [-].
+GOLDEN_CAR = {"c": 6.0, "k1": 653.0, "k2": 63.3, "mu": 0.15}
+
+
+def welch_psd(elevation_m, dx_m: float, nperseg: int = 256, window: str = "hamming"):
+    """One-sided displacement PSD of a profile by Welch's method (paper Section 5).
+
+    Parameters
+    ----------
+    elevation_m : array_like
+        Profile z(x) [m], evenly spaced.
+    dx_m : float
+        Sample spacing [m]; the sampling rate is 1/dx [samples/m].
+    nperseg : int, default 256
+        Segment length [samples] (the paper: 256), capped at the profile length;
+        50 % overlap, mean removed per segment (scipy defaults).
+    window : str, default "hamming"
+        Window (the paper: Hamming).
+
+    Returns
+    -------
+    n_cpm : numpy.ndarray
+        Spatial frequencies [cycles/m], n = 0 dropped.
+    gd_m3 : numpy.ndarray
+        Gd(n) [m^3] (m^2 per cycle/m).
+    """
+    z = np.asarray(elevation_m, dtype=float)
+    if not dx_m > 0:
+        raise ValueError(f"dx_m must be > 0, got {dx_m!r}")
+    if z.ndim != 1 or z.size < 8:
+        raise ValueError("elevation_m must be 1-D with at least 8 samples")
+    n, p = scipy.signal.welch(z, fs=1.0 / dx_m, window=window, nperseg=min(nperseg, z.size),
+                              scaling="density", return_onesided=True)
+    return n[1:], p[1:]
+
+
+def fit_gd_n0(n_cpm, gd_m3, band_cpm=DEFAULT_FIT_BAND_CPM, n0_cpm: float = ISO_N0_CPM,
+              waviness: float = 2.0) -> float:
+    """Fit Gd(n0) to a measured PSD with the slope w fixed (ISO 8608 classification).
+
+    Least squares in log space: log Gd(n0) = mean over the band of
+    log(Gd(n) (n/n0)^w), i.e. the geometric mean of the PSD referred to n0.
+
+    Parameters
+    ----------
+    n_cpm, gd_m3 : array_like
+        PSD as from :func:`welch_psd` [cycles/m], [m^3].
+    band_cpm : (float, float), default (0.05, 1.0)
+        Fit band [cycles/m], wavelengths 1..20 m. roadpipe's choice for 512 m profiles at
+        4 samples/m with 256-point Welch segments: the lowest Welch line is 1/64 cycles/m
+        and the Hamming window's leakage and smoothing bias the first few lines of a steep
+        n^-2 spectrum, so the band starts at 3.2 lines; it stops at 1 cycle/m, half the
+        Nyquist frequency, clear of anti-alias and low-pass roll-off; and it lies inside
+        the waveband a vehicle observes (about 1..50 m), so it applies to reconstructed
+        profiles too.
+    n0_cpm : float, default 0.1
+        Reference spatial frequency [cycles/m].
+    waviness : float, default 2.0
+        Fixed slope w [-].
+
+    Returns
+    -------
+    float
+        Gd(n0) [m^3].
+    """
+    n = np.asarray(n_cpm, dtype=float)
+    g = np.asarray(gd_m3, dtype=float)
+    lo, hi = map(float, band_cpm)
+    if not (0 < lo < hi):
+        raise ValueError(f"invalid band {band_cpm!r}: need 0 < n_min < n_max [cycles/m]")
+    sel = (n >= lo) & (n <= hi) & (g > 0)
+    if not sel.any():
+        raise ValueError(f"no positive PSD line inside the fit band {band_cpm!r} cycles/m")
+    return float(np.exp(np.mean(np.log(g[sel] * (n[sel] / n0_cpm) ** waviness))))
+
+
+def iso_class_of(gd_n0_m3: float) -> str:
+    """ISO 8608 class whose [lower, upper) range holds Gd(n0).
+
+    Parameters
+    ----------
+    gd_n0_m3 : float
+        Gd(n0 = 0.1 cycles/m) [m^3].
+
+    Returns
+    -------
+    str
+        Class letter. Values below A's lower limit (8e-6 m^3) are "A" and values at or above
+        H's upper limit are "H": the standard leaves those ends open.
+    """
+    g = float(gd_n0_m3)
+    if not (np.isfinite(g) and g > 0):
+        raise ValueError(f"gd_n0_m3 must be finite and > 0, got {gd_n0_m3!r}")
+    lowers = np.array([gd_n0(c, "lower") for c in ISO_CLASSES[1:]])  # B..H lower limits
+    return ISO_CLASSES[int(np.searchsorted(lowers, g, side="right"))]
+
+
+def classify_profile(elevation_m, dx_m: float, band_cpm=DEFAULT_FIT_BAND_CPM,
+                     nperseg: int = 256, window: str = "hamming",
+                     n0_cpm: float = ISO_N0_CPM, waviness: float = 2.0) -> dict:
+    """ISO 8608 class of a profile: Welch PSD, fixed-slope fit of Gd(n0), class lookup.
+
+    Returns
+    -------
+    dict
+        ``{"iso_class": str, "gd_n0_m3": float}`` (Gd(n0) [m^3]).
+    """
+    n, g = welch_psd(elevation_m, dx_m, nperseg=nperseg, window=window)
+    gd = fit_gd_n0(n, g, band_cpm=band_cpm, n0_cpm=n0_cpm, waviness=waviness)
+    return {"iso_class": iso_class_of(gd), "gd_n0_m3": gd}
+
+
+def golden_car_transition(dx_m: float, speed_kmh: float = 80.0):
+    """Exact state-transition matrices of the Golden Car for one step dx/v (ASTM E1926).
+
+    States z = [zs', zs'', zu', zu''] driven by the profile slope; continuous system
+    A, B as in ASTM E1926, discretised exactly: ST = expm(A dt), PR = A^-1 (ST - I) B,
+    dt = dx / v.
+
+    Returns
+    -------
+    ST : numpy.ndarray, shape (4, 4)
+    PR : numpy.ndarray, shape (4,)
+    """
+    c, k1, k2, mu = (GOLDEN_CAR[key] for key in ("c", "k1", "k2", "mu"))
+    a = np.array([[0.0, 1.0, 0.0, 0.0],
+                  [-k2, -c, k2, c],
+                  [0.0, 0.0, 0.0, 1.0],
+                  [k2 / mu, c / mu, -(k1 + k2) / mu, -c / mu]])
+    b = np.array([0.0, 0.0, 0.0, k1 / mu])
+    st = scipy.linalg.expm(a * dx_m / (speed_kmh / 3.6))
+    pr = np.linalg.solve(a, (st - np.eye(4)) @ b)
+    return st, pr
+
+
+def _rectified_slope(z: np.ndarray, dx_m: float, speed_kmh: float) -> np.ndarray:
+    """ASTM E1926 rectified slope |z1 - z3| [m/m] for every profile step (continuous run)."""
+    base = max(1, int(round(0.25 / dx_m)))  # 250 mm moving average only when dx < 0.25 m
+    n11 = int(round(11.0 / dx_m))
+    if z.size <= max(n11, base) + 1:
+        raise ValueError(
+            f"profile of {z.size} samples at dx = {dx_m:g} m is shorter than the 11 m "
+            "IRI initialisation length"
+        )
+    # moving average of slope over the base length == elevation difference across it
+    slope = (z[base:] - z[:-base]) / (base * dx_m)
+    st, pr = golden_car_transition(dx_m, speed_kmh)
+    # initial state from the slope over the first 11 m: z1 = z3 = (y(11 m) - y(0)) / 11
+    s0 = (z[n11] - z[0]) / 11.0
+    x0 = np.array([s0, 0.0, s0, 0.0])
+    # modal form: ST = V diag(lam) V^-1, q_i = lam_i q_(i-1) + g u_i, out = c V q
+    lam, v = np.linalg.eig(st)
+    vinv = np.linalg.inv(v)
+    g = vinv @ pr
+    q0 = vinv @ x0
+    cv = np.array([1.0, 0.0, -1.0, 0.0]) @ v
+    rel = np.zeros(slope.size, dtype=complex)
+    for j in range(4):  # recursion x_i = ST x_(i-1) + PR u_i, x_0 = initial state
+        q, _ = scipy.signal.lfilter([g[j]], [1.0, -lam[j]], slope.astype(complex),
+                                    zi=[lam[j] * q0[j]])
+        rel += cv[j] * q
+    return np.abs(rel.real)
+
+
+def iri(elevation_m, dx_m: float, segment_m: float | None = None, speed_kmh: float = 80.0):
+    """International Roughness Index, ASTM E1926 (Golden Car quarter-car).
+
+    The profile's slope, averaged over 250 mm when dx < 0.25 m (no smoothing otherwise),
+    drives the Golden Car (c = 6.0 1/s, k1 = 653, k2 = 63.3 1/s^2, mu = 0.15) at 80 km/h
+    through its exact state-transition matrices; the state starts from the slope over the
+    first 11 m (z1 = z3 = (y(11 m) - y(0)) / 11, z2 = z4 = 0). IRI is the mean rectified
+    slope |z1 - z3| [m/m] x 1000 -> [m/km]. The recursion runs in modal form with
+    ``scipy.signal.lfilter`` (20 000 samples in about a millisecond).
+
+    Parameters
+    ----------
+    elevation_m : array_like
+        Profile elevation [m], evenly spaced, at least 11 m long.
+    dx_m : float
+        Sample spacing [m].
+    segment_m : float, optional
+        Also report IRI per consecutive segment of this length [m] (rounded to whole
+        samples). The run is continuous over the whole profile (the state carries over
+        between segments; one 11 m initialisation at the start); rectified-slope sample i,
+        the step from profile sample i to i + base, belongs to segment i // (segment_m/dx).
+        The last segment is shorter by the base length (and by any remainder). This
+        reproduces the ERPUG/EN 13036-5 reference 20 m values within 0.004 m/km.
+    speed_kmh : float, default 80.0
+        Simulation speed [km/h]; the IRI is defined at 80 km/h only.
+
+    Returns
+    -------
+    float or dict
+        IRI [m/km] when ``segment_m`` is None; otherwise
+        ``{"iri_m_per_km": float, "segments_iri_m_per_km": ndarray,
+        "segment_end_m": ndarray}`` with segment ends measured from the profile start with
+        each sample standing for dx of road (ERPUG's first sample sits at x = dx), capped at
+        N dx.
+    """
+    z = np.asarray(elevation_m, dtype=float)
+    if not (np.isfinite(dx_m) and dx_m > 0):
+        raise ValueError(f"dx_m must be > 0, got {dx_m!r}")
+    if not speed_kmh > 0:
+        raise ValueError(f"speed_kmh must be > 0, got {speed_kmh!r}")
+    if z.ndim != 1:
+        raise ValueError("elevation_m must be 1-D")
+    rs = _rectified_slope(z, dx_m, speed_kmh)
+    whole = 1000.0 * float(rs.mean())
+    if segment_m is None:
+        return whole
+    n_seg = int(round(segment_m / dx_m))
+    if n_seg < 1:
+        raise ValueError(f"segment_m = {segment_m!r} is shorter than one sample")
+    idx = np.arange(rs.size) // n_seg
+    counts = np.bincount(idx)
+    seg = 1000.0 * np.bincount(idx, weights=rs) / counts
+    ends = np.minimum((np.arange(seg.size) + 1) * n_seg, z.size) * dx_m
+    return {"iri_m_per_km": whole, "segments_iri_m_per_km": seg, "segment_end_m": ends}
+
+
+def _pair(estimate, truth):
+    e = np.asarray(estimate, dtype=float)
+    t = np.asarray(truth, dtype=float)
+    if e.shape != t.shape or e.size == 0:
+        raise ValueError(f"estimate and truth must have the same non-empty shape, "
+                         f"got {e.shape} and {t.shape}")
+    return e.ravel(), t.ravel()
+
+
+def pearson_r(estimate, truth) -> float:
+    """Pearson's correlation coefficient R [-] (MATLAB ``postreg``'s R)."""
+    e, t = _pair(estimate, truth)
+    return float(np.corrcoef(e, t)[0, 1])
+
+
+def error_percent(estimate, truth) -> float:
+    """Normalised mean-square error [%]: 100 mean((est - true)^2) / mean(true^2).
+
+    roadpipe's normalisation, used everywhere; it stands in for the paper's "error %",
+    which comes from MATLAB ``mse`` without a stated normalisation.
+    """
+    e, t = _pair(estimate, truth)
+    den = np.mean(t**2)
+    if den == 0:
+        raise ValueError("truth is identically zero: error_percent undefined")
+    return float(100.0 * np.mean((e - t) ** 2) / den)
+
+
+def bandpass(elevation_m, dx_m: float, wavelength_band_m=(1.0, 50.0), order: int = 4):
+    """Zero-phase Butterworth band-pass of a profile in the spatial domain.
+
+    Used to report R and error on the waveband a vehicle observes (DESIGN: observability).
+
+    Parameters
+    ----------
+    elevation_m : array_like
+        Profile [m], evenly spaced (last axis).
+    dx_m : float
+        Sample spacing [m].
+    wavelength_band_m : (float, float), default (1.0, 50.0)
+        Shortest and longest kept wavelength [m] (-3 dB per pass; -6 dB after filtfilt).
+    order : int, default 4
+        Butterworth order (applied forwards and backwards: effective 2x).
+
+    Returns
+    -------
+    numpy.ndarray
+        Band-passed profile [m].
+    """
+    z = np.asarray(elevation_m, dtype=float)
+    lam_min, lam_max = map(float, wavelength_band_m)
+    fs = 1.0 / dx_m
+    if not (0 < lam_min < lam_max):
+        raise ValueError(f"invalid wavelength band {wavelength_band_m!r}: need 0 < min < max [m]")
+    if 1.0 / lam_min >= fs / 2:
+        raise ValueError(f"shortest wavelength {lam_min:g} m is at or below the Nyquist "
+                         f"wavelength {2 * dx_m:g} m")
+    sos = scipy.signal.butter(order, [1.0 / lam_max, 1.0 / lam_min], btype="bandpass",
+                              fs=fs, output="sos")
+    return scipy.signal.sosfiltfilt(sos, z, axis=-1)

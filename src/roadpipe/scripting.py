@@ -1,0 +1,96 @@
+"""Glue for the workflow scripts: run a script's ``main`` under Snakemake or standalone.
+
+Each script in ``workflow/scripts/`` defines ``main(inputs, outputs, params, threads)`` and ends
+with ``run(main, globals())``. Under Snakemake (``script:`` directive) the arguments come from
+the injected ``snakemake`` object, stderr/stdout go to the rule's log, matplotlib uses Agg and
+torch uses ``threads`` threads. Standalone, for debugging::
+
+    python workflow/scripts/simulate_training.py --params params.json \
+        --input road=results/roads/train/C.nc --output response=/tmp/C.nc
+
+where ``params.json`` holds the rule's params (``snakemake --printshellcmds`` shows them, and
+every output netCDF stores them in its ``parameters_json`` attribute). Nothing here imports
+Snakemake.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import sys
+import time
+from types import SimpleNamespace
+
+
+class _Named(SimpleNamespace):
+    """Named file lists like snakemake.input: attributes, plus ``[i]`` and iteration."""
+
+    def __init__(self, items: dict):
+        super().__init__(**items)
+        self._items = list(items.values())
+
+    def __getitem__(self, i):
+        return self._items[i]
+
+    def __iter__(self):
+        return iter(self._items)
+
+    def __len__(self):
+        return len(self._items)
+
+
+def _set_threads(threads: int) -> None:
+    os.environ.setdefault("OMP_NUM_THREADS", str(threads))
+    if "torch" in sys.modules or threads:
+        try:
+            import torch
+
+            torch.set_num_threads(max(1, int(threads)))
+        except ImportError:  # pragma: no cover - torch is a dependency
+            pass
+
+
+def _params_namespace(params) -> SimpleNamespace:
+    if isinstance(params, dict):
+        return SimpleNamespace(**params)
+    return params
+
+
+def run(main, namespace: dict) -> None:
+    """Call ``main(inputs, outputs, params, threads)`` from Snakemake or the command line."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    smk = namespace.get("snakemake")
+    if smk is not None:
+        threads = int(getattr(smk, "threads", 1) or 1)
+        _set_threads(threads)
+        log = smk.log[0] if len(smk.log) else os.devnull
+        os.makedirs(os.path.dirname(log) or ".", exist_ok=True)
+        with open(log, "w") as fh, contextlib.redirect_stderr(fh), contextlib.redirect_stdout(fh):
+            start = time.perf_counter()
+            main(smk.input, smk.output, smk.params, threads)
+            print(f"done in {time.perf_counter() - start:.2f} s", file=fh)
+        return
+    parser = argparse.ArgumentParser(description=(main.__doc__ or "").strip().splitlines()[0:1] and main.__doc__)
+    parser.add_argument("--params", required=True, help="JSON file with the rule's params")
+    parser.add_argument("--input", action="append", default=[], metavar="NAME=PATH")
+    parser.add_argument("--output", action="append", default=[], metavar="NAME=PATH")
+    parser.add_argument("--threads", type=int, default=1)
+    args = parser.parse_args()
+
+    def pairs(items):
+        out = {}
+        for item in items:
+            name, _, path = item.partition("=")
+            if not path:
+                parser.error(f"expected NAME=PATH, got {item!r}")
+            out[name] = path
+        return _Named(out)
+
+    with open(args.params) as fh:
+        params = json.load(fh)
+    _set_threads(args.threads)
+    main(pairs(args.input), pairs(args.output), _params_namespace(params), args.threads)

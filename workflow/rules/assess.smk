@@ -1,0 +1,19 @@
+# Assessment: R, error, IRI and ISO class of every reconstruction; class selection.
+
+
+rule assess:
+    """Metrics per case and protocol, with the honest and the oracle class selection."""
+    input:
+        roads=res("roads", "test", "{scenario}.nc"),
+        reconstructions=expand(res("reconstructions", "{{scenario}}", "{family}.nc"), family=FAMILIES),
+    output:
+        res("assessments", "{scenario}.nc"),
+    params:
+        assessment=plain(config["assessment"]),
+        code=code("assess", "select", "experiment"),
+    log:
+        log_("assess_{scenario}"),
+    benchmark:
+        bench_("assess_{scenario}")
+    script:
+        "../scripts/assess.py"

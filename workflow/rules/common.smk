@@ -1,0 +1,52 @@
+# Helpers shared by the rule files: paths, config subtrees for params, code hashes, targets.
+import hashlib
+import json
+from pathlib import Path
+
+RESULTS = config["results_dir"]
+SRC = Path(workflow.basedir) / "src" / "roadpipe"
+CLASSES = sorted(config["classes"])
+FAMILIES = ["narx", "lookahead"]
+SCENARIOS = sorted(config["scenarios"])
+COMBOS = sorted(config["table4"]["combos"])
+
+
+def res(*parts):
+    """A path under the results directory."""
+    return str(Path(RESULTS, *parts))
+
+
+def plain(obj):
+    """A config subtree as plain, key-sorted dicts/lists (stable params for rerun checks)."""
+    return json.loads(json.dumps(obj, sort_keys=True))
+
+
+def code(*modules):
+    """Hash of the roadpipe modules a rule's script uses.
+
+    Snakemake does not track modules a script imports; passing this as a param makes a
+    change in that source code rerun the rule (params are a rerun trigger).
+    """
+    digest = hashlib.sha256()
+    for name in sorted(set(modules) | {"io", "scripting", "__init__"}):
+        digest.update(name.encode())
+        digest.update((SRC / f"{name}.py").read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def log_(name):
+    return res("logs", f"{name}.log")
+
+
+def bench_(name):
+    return res("benchmarks", f"{name}.tsv")
+
+
+FIGURES = [f"fig{n:02d}" for n in range(3, 18)]
+TABLES = ["table1", "table2", "table3", "table4"]
+
+
+def all_outputs():
+    figs = expand(res("figures", "{fig}.{ext}"), fig=FIGURES, ext=["png", "pdf"])
+    tabs = expand(res("tables", "{table}.{ext}"), table=TABLES, ext=["csv", "md"])
+    return figs + tabs + [res("REPORT.md")]

@@ -1,0 +1,55 @@
+# Vehicle: the truck's responses on the training and test roads, and its step response.
+
+
+rule training_responses:
+    """The truck driven over the class's training roads at every grid speed."""
+    input:
+        road=res("roads", "train", "{cls}.nc"),
+    output:
+        res("responses", "train", "{cls}.nc"),
+    params:
+        speeds_kmh=config["speeds_kmh"],
+        vehicle=plain(config["vehicle"]),
+        simulation=plain(config["simulation"]),
+        code=code("vehicle", "experiment"),
+    log:
+        log_("training_responses_{cls}"),
+    benchmark:
+        bench_("training_responses_{cls}")
+    script:
+        "../scripts/simulate_training.py"
+
+
+rule test_responses:
+    """The truck's responses on one scenario's test roads (speeds, payloads, sensor noise)."""
+    input:
+        road=res("roads", "test", "{scenario}.nc"),
+    output:
+        res("responses", "test", "{scenario}.nc"),
+    params:
+        spec=lambda w: plain(config["scenarios"][w.scenario]),
+        vehicle=plain(config["vehicle"]),
+        simulation=plain(config["simulation"]),
+        code=code("vehicle", "experiment"),
+    log:
+        log_("test_responses_{scenario}"),
+    benchmark:
+        bench_("test_responses_{scenario}")
+    script:
+        "../scripts/simulate_test.py"
+
+
+rule step_response:
+    """Quarter-car and pitch-plane responses to a step in the road (Fig. 5)."""
+    output:
+        res("responses", "step_response.nc"),
+    params:
+        vehicle=plain(config["vehicle"]),
+        speed_kmh=min(config["speeds_kmh"]),
+        code=code("vehicle"),
+    log:
+        log_("step_response"),
+    benchmark:
+        bench_("step_response")
+    script:
+        "../scripts/step_response.py"

@@ -1,0 +1,189 @@
+$schema: "https://json-schema.org/draft/2020-12/schema"
+description: roadpipe workflow configuration (see config/README.md for every key)
+type: object
+additionalProperties: false
+definitions:
+  iso_class: {type: string, enum: [A, B, C, D, E, F, G, H]}
+  bound: {type: string, enum: [lower, mean, upper]}
+  positive: {type: number, exclusiveMinimum: 0}
+  speeds: {type: array, minItems: 1, items: {type: number, exclusiveMinimum: 0, maximum: 200}}
+  channel: {type: string, enum: [accel_sprung_mps2, accel_front_axle_mps2, accel_rear_axle_mps2, accel_torso_mps2, accel_seat_mps2, accel_pitch_radps2]}
+  channels: {type: array, minItems: 1, uniqueItems: true, items: {$ref: "#/definitions/channel"}}
+  pothole:
+    type: object
+    additionalProperties: false
+    required: [start_m, width_m, amplitude_m]
+    properties:
+      start_m: {type: number, minimum: 0}
+      width_m: {$ref: "#/definitions/positive"}
+      amplitude_m: {type: number}
+  section:
+    type: object
+    additionalProperties: false
+    required: [start_m, length_m, wavelength_m, amplitude_m]
+    properties:
+      start_m: {type: number, minimum: 0}
+      length_m: {$ref: "#/definitions/positive"}
+      wavelength_m: {$ref: "#/definitions/positive"}
+      amplitude_m: {type: number}
+  scenario:
+    type: object
+    additionalProperties: false
+    required: [bound, speeds_kmh, repetitions, seed]
+    oneOf:
+      - {required: [iso_class]}
+      - {required: [iso_classes]}
+    properties:
+      iso_class: {$ref: "#/definitions/iso_class"}
+      iso_classes: {type: array, minItems: 1, items: {$ref: "#/definitions/iso_class"}}
+      bound: {$ref: "#/definitions/bound"}
+      speeds_kmh: {$ref: "#/definitions/speeds"}
+      repetitions: {type: integer, minimum: 1}
+      seed: {type: integer, minimum: 0}
+      pothole: {$ref: "#/definitions/pothole"}
+      noise_band_hz: {type: array, minItems: 2, maxItems: 2, items: {$ref: "#/definitions/positive"}}
+      noise_to_signal: {type: array, minItems: 1, items: {type: number, minimum: 0, maximum: 5}}
+      payload_fraction: {type: array, minItems: 1, items: {type: number, minimum: 0, maximum: 2}}
+  network_narx:
+    type: object
+    additionalProperties: false
+    required: [channels, input_delays, feedback_delays, hidden]
+    properties:
+      channels: {$ref: "#/definitions/channels"}
+      input_delays: {type: integer, minimum: 1, maximum: 200}
+      feedback_delays: {type: integer, minimum: 1, maximum: 200}
+      hidden: {type: integer, minimum: 1, maximum: 500}
+  network_lookahead:
+    type: object
+    additionalProperties: false
+    required: [channels, window_m, tap_stride, hidden]
+    properties:
+      channels: {$ref: "#/definitions/channels"}
+      window_m: {type: array, minItems: 2, maxItems: 2, items: {type: number}}
+      tap_stride: {type: integer, minimum: 1}
+      hidden: {type: integer, minimum: 1, maximum: 500}
+required: [results_dir, road, speeds_kmh, classes, train_bounds, simulation, networks, training, table4, scenarios, damage_scenarios, assessment, figures, vehicle]
+properties:
+  results_dir: {type: string, minLength: 1}
+  road:
+    type: object
+    additionalProperties: false
+    required: [length_m, dx_m, psd]
+    properties:
+      length_m: {type: number, minimum: 16}
+      dx_m: {$ref: "#/definitions/positive"}
+      psd:
+        type: object
+        additionalProperties: false
+        required: [n0_cpm, waviness, waviness_high, band_cpm]
+        properties:
+          n0_cpm: {$ref: "#/definitions/positive"}
+          waviness: {$ref: "#/definitions/positive"}
+          waviness_high: {type: [number, "null"], exclusiveMinimum: 0}
+          band_cpm: {type: array, minItems: 2, maxItems: 2, items: {$ref: "#/definitions/positive"}}
+  speeds_kmh: {$ref: "#/definitions/speeds"}
+  classes:
+    type: object
+    minProperties: 1
+    propertyNames: {$ref: "#/definitions/iso_class"}
+    additionalProperties:
+      type: object
+      additionalProperties: false
+      required: [train_seed]
+      properties:
+        train_seed: {type: integer, minimum: 0}
+  train_bounds: {type: array, minItems: 1, uniqueItems: true, items: {$ref: "#/definitions/bound"}}
+  simulation:
+    type: object
+    additionalProperties: false
+    required: [internal_rate_hz, antialias, extraneous_forces, force_seed]
+    properties:
+      internal_rate_hz: {type: number, minimum: 1000}
+      antialias: {type: boolean}
+      extraneous_forces: {type: boolean}
+      force_seed: {type: integer, minimum: 0}
+  networks:
+    type: object
+    additionalProperties: false
+    required: [narx, lookahead]
+    properties:
+      narx: {$ref: "#/definitions/network_narx"}
+      lookahead: {$ref: "#/definitions/network_lookahead"}
+  training:
+    type: object
+    additionalProperties: false
+    required: [epochs, mu, mu_dec, mu_inc, mu_max, min_grad, seed, threads]
+    properties:
+      epochs: {type: integer, minimum: 1}
+      mu: {$ref: "#/definitions/positive"}
+      mu_dec: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
+      mu_inc: {type: number, exclusiveMinimum: 1}
+      mu_max: {$ref: "#/definitions/positive"}
+      min_grad: {type: number, minimum: 0}
+      seed: {type: integer, minimum: 0}
+      threads: {type: integer, minimum: 1}
+  table4:
+    type: object
+    additionalProperties: false
+    required: [train_class, epochs, combos]
+    properties:
+      train_class: {$ref: "#/definitions/iso_class"}
+      epochs: {type: integer, minimum: 1}
+      combos:
+        type: object
+        minProperties: 1
+        additionalProperties:
+          type: object
+          additionalProperties: false
+          required: [channels, delays]
+          properties:
+            channels: {$ref: "#/definitions/channels"}
+            delays: {type: integer, minimum: 1, maximum: 200}
+  scenarios:
+    type: object
+    additionalProperties: false
+    properties:
+      classes: {$ref: "#/definitions/scenario"}
+      pothole: {$ref: "#/definitions/scenario"}
+      damage: {$ref: "#/definitions/scenario"}
+      noise: {$ref: "#/definitions/scenario"}
+      payload: {$ref: "#/definitions/scenario"}
+    required: [classes, pothole, damage, noise, payload]
+  damage_scenarios:
+    type: object
+    minProperties: 1
+    additionalProperties: {type: array, minItems: 1, items: {$ref: "#/definitions/section"}}
+  assessment:
+    type: object
+    additionalProperties: false
+    required: [observable_band_m, iri_segment_m, classify_band_cpm, welch_nperseg, selection]
+    properties:
+      observable_band_m: {type: array, minItems: 2, maxItems: 2, items: {$ref: "#/definitions/positive"}}
+      iri_segment_m: {$ref: "#/definitions/positive"}
+      classify_band_cpm: {type: array, minItems: 2, maxItems: 2, items: {$ref: "#/definitions/positive"}}
+      welch_nperseg: {type: integer, minimum: 16}
+      selection: {type: string, enum: [psd_consistency]}
+  figures:
+    type: object
+    additionalProperties: false
+    required: [dpi, style, per_figure]
+    properties:
+      dpi: {type: integer, minimum: 50, maximum: 1200}
+      style:
+        type: object
+        additionalProperties: false
+        properties:
+          font_size: {$ref: "#/definitions/positive"}
+          line_width: {$ref: "#/definitions/positive"}
+          width_in: {$ref: "#/definitions/positive"}
+      per_figure:
+        type: object
+        propertyNames: {pattern: "^fig[0-9]{2}$"}
+        additionalProperties:
+          type: object
+          additionalProperties: false
+          properties:
+            font_size: {$ref: "#/definitions/positive"}
+            line_width: {$ref: "#/definitions/positive"}
+            width_in: {$ref: "#/definitions/positive"}
+  vehicle: {type: object}
