@@ -1,0 +1,179 @@
+"""The ``roadpipe`` command.
+
+Subcommands::
+
+    roadpipe road --iso-class C [--bound mean] --length-m 512 --dx-m 0.25 --seed 3 --out road.csv
+    roadpipe simulate road.csv --speed-kmh 50 --out responses.csv
+    roadpipe iri profile.csv [--segment-m 20] [--json]
+    roadpipe classify profile.csv [--json]
+    roadpipe vehicle [--json]
+    roadpipe reconstruct accel.csv --speed-kmh 50 --out OUTDIR
+
+Every error in the input ends the command with one line on stderr naming the problem and
+exit status 2; no output file is written unless the command succeeds (files are written to
+temporaries and renamed into place at the end).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from roadpipe import __version__
+
+
+class CommandError(Exception):
+    """An error to report as one line and exit status 2."""
+
+
+def _positive(name):
+    def parse(text):
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not (math.isfinite(value) and value > 0):
+            raise argparse.ArgumentTypeError(f"{name} must be > 0, got {text}")
+        return value
+
+    return parse
+
+
+def _print_json(obj) -> None:
+    from roadpipe.io import _jsonable
+
+    print(json.dumps(_jsonable(obj), indent=2))
+
+
+# ----------------------------------------------------------------------------- road
+def cmd_road(args) -> int:
+    from roadpipe import io, road
+
+    gd = road.gd_n0(args.iso_class, args.bound)
+    band = tuple(args.band_cpm) if args.band_cpm else road.DEFAULT_BAND_CPM
+    x, z = road.synthesize_profile(args.length_m, args.dx_m, gd, args.seed, band_cpm=band)
+    if args.pothole_at_m is not None:
+        z = z + road.pothole(x, start_m=args.pothole_at_m)
+    params = {
+        "iso_class": args.iso_class.upper(),
+        "bound": args.bound,
+        "length_m": args.length_m,
+        "dx_m": args.dx_m,
+        "band_cpm": list(band),
+        "pothole_at_m": args.pothole_at_m,
+    }
+    attrs = io.provenance_attrs("road_profile", params, seed=args.seed, gd_n0_m3=gd)
+    io.write_profile(io.profile_dataset(x, z, attrs), _output_path(args.out))
+    return 0
+
+
+def _output_path(out: str) -> Path:
+    path = Path(out)
+    if path.suffix not in (".nc", ".csv"):
+        raise CommandError(f"{out}: output must end in .nc or .csv")
+    return path
+
+
+# ----------------------------------------------------------------------------- iri / classify
+def cmd_iri(args) -> int:
+    from roadpipe import assess, io
+
+    ds = io.read_profile(args.profile)
+    dx = io.uniform_spacing(ds["distance_m"].values)
+    z = ds["elevation_m"].values
+    if z.size * dx < 11.0 + 2 * dx:
+        raise CommandError(f"{args.profile}: {z.size * dx:g} m is too short for IRI (needs > 11 m)")
+    result = assess.iri(z, dx, segment_m=args.segment_m)
+    out = {
+        "iri_m_per_km": result["iri_m_per_km"],
+        "segments_iri_m_per_km": list(result["segments_iri_m_per_km"]),
+        "segment_end_m": list(result["segment_end_m"]),
+        "segment_m": args.segment_m,
+    }
+    if args.json:
+        _print_json(out)
+    else:
+        print(f"IRI {out['iri_m_per_km']:.3f} m/km over {z.size * dx:g} m")
+        for end, value in zip(out["segment_end_m"], out["segments_iri_m_per_km"]):
+            print(f"  to {end:8.2f} m: {value:.3f} m/km")
+    return 0
+
+
+def cmd_classify(args) -> int:
+    from roadpipe import assess, io
+
+    ds = io.read_profile(args.profile)
+    dx = io.uniform_spacing(ds["distance_m"].values)
+    result = assess.classify_profile(ds["elevation_m"].values, dx)
+    if args.json:
+        _print_json(result)
+    else:
+        print(f"ISO 8608 class {result['iso_class']} (Gd(n0) = {result['gd_n0_m3']:.3g} m^3)")
+    return 0
+
+
+# ----------------------------------------------------------------------------- parser
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line (no usage dump) and exit status 2."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="roadpipe",
+        description="Road-condition assessment from vehicle accelerations (Ngwangwa et al. 2010).",
+    )
+    parser.add_argument("--version", action="version", version=f"roadpipe {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    p = sub.add_parser("road", help="synthesise an ISO 8608 road profile")
+    p.add_argument("--iso-class", required=True, help="ISO 8608 class A..H")
+    p.add_argument("--bound", choices=["lower", "mean", "upper"], default="mean")
+    p.add_argument("--length-m", type=_positive("--length-m"), default=512.0)
+    p.add_argument("--dx-m", type=_positive("--dx-m"), default=0.25)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--band-cpm", type=_positive("--band-cpm"), nargs=2, metavar=("N_MIN", "N_MAX"))
+    p.add_argument("--pothole-at-m", type=float, help="add the paper's pothole (Eq. 12) here")
+    p.add_argument("--out", required=True, help="output file, .nc or .csv")
+    p.set_defaults(func=cmd_road)
+
+    p = sub.add_parser("iri", help="International Roughness Index of a profile (ASTM E1926)")
+    p.add_argument("profile", help="profile .csv (distance_m,elevation_m) or .nc")
+    p.add_argument("--segment-m", type=_positive("--segment-m"), default=20.0)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_iri)
+
+    p = sub.add_parser("classify", help="ISO 8608 class of a profile from its PSD")
+    p.add_argument("profile", help="profile .csv (distance_m,elevation_m) or .nc")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_classify)
+
+    for register in _EXTRA_COMMANDS:
+        register(sub)
+    return parser
+
+
+#: Functions adding further subcommands (simulate, vehicle, reconstruct) to the parser.
+_EXTRA_COMMANDS: list = []
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (CommandError, ValueError, OSError) as exc:
+        message = str(exc).strip().splitlines()[0] if str(exc).strip() else exc.__class__.__name__
+        print(f"roadpipe {args.command}: error: {message}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
