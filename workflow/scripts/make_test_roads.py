@@ -1,0 +1,11 @@
+"""Held-out test roads of one scenario (rule test_roads)."""
+from roadpipe import experiment, io
+from roadpipe.scripting import run
+
+
+def main(inputs, outputs, params, threads):
+    ds = experiment.scenario_roads(params.scenario, params.spec, params.road, params.damage)
+    io.write_netcdf(ds, outputs[0])
+
+
+run(main, globals())
