@@ -112,14 +112,16 @@ scenarios:
 # Damage scenarios Dam #1..#4 (the paper gives no numbers): sinusoidal deterioration added
 # over road sections; each later scenario has longer sections and longer/deeper defects.
 damage_scenarios:
-  dam1: [{start_m: 100.0, length_m: 10.0, wavelength_m: 0.5, amplitude_m: 0.002}]
+  dam1: [{start_m: 100.0, length_m: 10.0, wavelength_m: 1.0, amplitude_m: 0.002}]
   dam2: [{start_m: 100.0, length_m: 20.0, wavelength_m: 1.0, amplitude_m: 0.003},
-         {start_m: 300.0, length_m: 10.0, wavelength_m: 0.5, amplitude_m: 0.002}]
+         {start_m: 300.0, length_m: 10.0, wavelength_m: 2.0, amplitude_m: 0.003}]
   dam3: [{start_m: 100.0, length_m: 30.0, wavelength_m: 2.0, amplitude_m: 0.004},
-         {start_m: 300.0, length_m: 20.0, wavelength_m: 1.0, amplitude_m: 0.003}]
-  dam4: [{start_m: 100.0, length_m: 40.0, wavelength_m: 2.5, amplitude_m: 0.006},
-         {start_m: 250.0, length_m: 30.0, wavelength_m: 1.5, amplitude_m: 0.004},
-         {start_m: 400.0, length_m: 30.0, wavelength_m: 4.0, amplitude_m: 0.005}]
+         {start_m: 250.0, length_m: 20.0, wavelength_m: 1.0, amplitude_m: 0.003},
+         {start_m: 400.0, length_m: 12.0, wavelength_m: 3.0, amplitude_m: 0.004}]
+  dam4: [{start_m: 80.0, length_m: 40.0, wavelength_m: 4.0, amplitude_m: 0.006},
+         {start_m: 200.0, length_m: 30.0, wavelength_m: 2.0, amplitude_m: 0.005},
+         {start_m: 320.0, length_m: 18.0, wavelength_m: 3.0, amplitude_m: 0.005},
+         {start_m: 420.0, length_m: 12.0, wavelength_m: 1.0, amplitude_m: 0.004}]
 
 assessment:
   observable_band_m: [1.0, 50.0]   # wavelengths kept for the band-limited R and error
