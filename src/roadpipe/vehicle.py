@@ -1,0 +1,981 @@
+"""Vehicle models of Ngwangwa et al. (2010): the 2-DOF quarter car (QC) and the 8-DOF
+linear pitch-plane (LPP) haul truck with seat and seated driver, and their simulation.
+
+Conventions
+-----------
+* SI units. Vertical displacements are positive **upwards** and measured from static
+  equilibrium, except in :func:`static_deflection`, which measures from the unloaded springs.
+* Pitch ``theta`` [rad] follows the paper's kinematics (Eqs. 2-5): a point at distance ``d``
+  ahead of the centre of gravity moves by ``zs - d * theta``, so positive pitch lowers the nose.
+* DOF order (Eq. 1, A9): :data:`DOFS` ``= ("zs", "theta", "zuf", "zur", "z0", "z1", "z2", "z3")``.
+* The matrices M, C, K (Eq. 1, A9-A10) are not typed in: they are assembled from a list of
+  spring/damper :class:`Element` s, each joining two points whose displacements are linear
+  combinations of the DOFs (and, for the tyres, of the road inputs),
+  ``K = sum k (b_a - b_b)^T (b_a - b_b)``. ``tests/test_vehicle.py`` checks the result against
+  the Appendix A10 expressions written out by hand.
+
+Modes and the paper's reported frequencies
+------------------------------------------
+The paper (Section 4) reports bounce 0.95 Hz, axle hop 4.1 Hz and pitch 1.4 Hz from unit-step
+responses (Fig. 5). From the paper's own parameters (Tables 1-3) this module finds:
+
+* QC (Table 2, QC row): bounce 0.979 Hz, axle hop 4.09 Hz (damping ratios 2 % and 11 %,
+  so damped and undamped frequencies differ by < 1 %). These are the paper's 0.95 and 4.1 Hz:
+  the "0.95 Hz / 4.1 Hz" sentence describes the QC model of Fig. 5(a).
+* LPP (8 DOF): bounce 1.07 Hz, pitch 1.44 Hz, front axle hop 4.25 Hz, rear axle hop 5.06 Hz,
+  then the seat/driver modes. The pitch value matches the paper's 1.4 Hz; the LPP bounce is
+  about 12 % above the QC's because the LPP body of 65 790 kg rides on stiffer rear springs
+  and tyres (ksr = 3.0e6, ktr = 5.4e6 N/m) than the QC's two front-axle-like corners. No
+  parameter has been tuned to reproduce the paper's numbers.
+"""
+from __future__ import annotations
+
+import dataclasses
+import functools
+import importlib.resources
+import math
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+import scipy.linalg
+import scipy.signal
+import yaml
+
+__all__ = [
+    "DOFS", "DOF_LONG_NAMES", "QC_DOFS", "CHANNEL_NAMES", "ROAD_CHANNEL_NAMES",
+    "FORCE_CHANNEL_NAMES", "DEFAULT_FORCE_LEVELS", "Element", "LinearVehicle", "StateSpace",
+    "load_parameters", "validate_parameters", "seat_cushion", "gross_vehicle_mass",
+    "assemble_lpp", "assemble_quarter_car", "state_space", "modes", "static_deflection",
+    "element_extension", "simulate", "step_response", "accel_key", "disp_key",
+]
+
+#: DOF order of the 8-DOF LPP model (Eq. 1, A9).
+DOFS = ("zs", "theta", "zuf", "zur", "z0", "z1", "z2", "z3")
+#: DOF order of the quarter car.
+QC_DOFS = ("zs", "zu")
+
+DOF_LONG_NAMES = {
+    "zs": "sprung mass bounce [m]",
+    "theta": "sprung mass pitch [rad], positive nose down",
+    "zuf": "front axle (unsprung mass) displacement [m]",
+    "zur": "rear axle (unsprung mass) displacement [m]",
+    "z0": "seat and driver's lower torso, mass m0 [m]",
+    "z1": "seated driver, mass m1 (ISO 5982) [m]",
+    "z2": "seated driver, mass m2 (ISO 5982) [m]",
+    "z3": "seated driver, mass m3 (ISO 5982) [m]",
+    "zu": "quarter-car unsprung mass (axle) displacement [m]",
+}
+
+#: DOF name -> channel stem used in simulation outputs, e.g. ``accel_sprung_mps2`` for zs.
+#: The ISO 5982 driver masses have no direct anatomical meaning (paper, Section 3.1); the
+#: labels torso/head/upper_body for m1/m2/m3 are nominal names only.
+CHANNEL_NAMES = {
+    "zs": "sprung",
+    "theta": "pitch",
+    "zuf": "front_axle",
+    "zur": "rear_axle",
+    "z0": "seat",
+    "z1": "torso",
+    "z2": "head",
+    "z3": "upper_body",
+    "zu": "unsprung",
+}
+#: road input name -> output key
+ROAD_CHANNEL_NAMES = {"zrf": "road_front_m", "zrr": "road_rear_m", "zr": "road_m"}
+#: force input name -> output key
+FORCE_CHANNEL_NAMES = {"f_ed": "force_engine_n", "f_wf": "force_tyre_front_n",
+                       "f_wr": "force_tyre_rear_n", "f_w": "force_tyre_n"}
+
+_MODE_LABELS = {
+    "zs": "bounce", "theta": "pitch", "zuf": "front axle hop", "zur": "rear axle hop",
+    "z0": "seat", "z1": "driver m1", "z2": "driver m2", "z3": "driver m3", "zu": "axle hop",
+}
+
+
+def accel_key(dof):
+    """Output key of the acceleration of `dof`, e.g. ``accel_sprung_mps2`` [m/s^2 or rad/s^2]."""
+    unit = "radps2" if dof == "theta" else "mps2"
+    return f"accel_{CHANNEL_NAMES[dof]}_{unit}"
+
+
+def disp_key(dof):
+    """Output key of the displacement of `dof`, e.g. ``disp_sprung_m`` [m or rad]."""
+    unit = "rad" if dof == "theta" else "m"
+    return f"disp_{CHANNEL_NAMES[dof]}_{unit}"
+
+
+# --------------------------------------------------------------------------------------
+# parameters
+# --------------------------------------------------------------------------------------
+
+_POSITIVE = [
+    ("gravity_mps2",),
+    ("body", "sprung_mass_kg"), ("body", "pitch_inertia_kgm2"),
+    ("front_axle", "unsprung_mass_kg"), ("front_axle", "suspension_stiffness_npm"),
+    ("front_axle", "tyre_stiffness_npm"),
+    ("rear_axle", "unsprung_mass_kg"), ("rear_axle", "suspension_stiffness_npm"),
+    ("rear_axle", "tyre_stiffness_npm"),
+    ("geometry", "front_axle_m"), ("geometry", "rear_axle_m"),
+    ("driver", "standing_mass_kg"), ("driver", "seated_fraction"),
+    ("quarter_car", "sprung_mass_kg"), ("quarter_car", "unsprung_mass_kg"),
+    ("quarter_car", "suspension_stiffness_npm"), ("quarter_car", "tyre_stiffness_npm"),
+]
+_NONNEGATIVE = [
+    ("front_axle", "suspension_damping_nspm"), ("front_axle", "tyre_damping_nspm"),
+    ("rear_axle", "suspension_damping_nspm"), ("rear_axle", "tyre_damping_nspm"),
+    ("quarter_car", "suspension_damping_nspm"),
+]
+_FINITE = [("geometry", "seat_m"), ("geometry", "engine_m")]
+
+
+def _get(params, path):
+    node = params
+    for i, key in enumerate(path):
+        if not isinstance(node, dict) or key not in node:
+            raise ValueError(f"vehicle parameters: missing key {'.'.join(path[:i + 1])!r}")
+        node = node[key]
+    return node
+
+
+def _number(params, path):
+    value = _get(params, path)
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"vehicle parameters: {'.'.join(path)!r} is not a number: {value!r}")
+    if not math.isfinite(value):
+        raise ValueError(f"vehicle parameters: {'.'.join(path)!r} is not finite: {value!r}")
+    return value
+
+
+def validate_parameters(params):
+    """Check a vehicle parameter dict (layout of ``data/haul_truck.yaml``).
+
+    Raises
+    ------
+    ValueError
+        Naming the offending key (dotted path) when a key is missing, a mass, inertia,
+        stiffness or distance is not positive, a damping is negative, or the tables are
+        inconsistent.
+    """
+    if not isinstance(params, dict):
+        raise ValueError("vehicle parameters must be a mapping")
+    for path in _POSITIVE:
+        if _number(params, path) <= 0:
+            raise ValueError(f"vehicle parameters: {'.'.join(path)!r} must be > 0")
+    for path in _NONNEGATIVE:
+        if _number(params, path) < 0:
+            raise ValueError(f"vehicle parameters: {'.'.join(path)!r} must be >= 0")
+    for path in _FINITE:
+        _number(params, path)
+    if _number(params, ("driver", "seated_fraction")) > 1:
+        raise ValueError("vehicle parameters: 'driver.seated_fraction' must be <= 1")
+    table = _get(params, ("seat_cushion_table",))
+    cols = {}
+    for key in ("preload_n", "damping_nspm", "stiffness_npm"):
+        col = np.asarray(_get(table, (key,)), dtype=float)
+        if col.ndim != 1 or col.size < 2 or not np.all(np.isfinite(col)):
+            raise ValueError(f"vehicle parameters: 'seat_cushion_table.{key}' must be a list "
+                             "of >= 2 finite numbers")
+        cols[key] = col
+    if len({c.size for c in cols.values()}) != 1:
+        raise ValueError("vehicle parameters: 'seat_cushion_table' columns differ in length")
+    if np.any(np.diff(cols["preload_n"]) <= 0):
+        raise ValueError("vehicle parameters: 'seat_cushion_table.preload_n' must increase")
+    if np.any(cols["stiffness_npm"] <= 0):
+        raise ValueError("vehicle parameters: 'seat_cushion_table.stiffness_npm' must be > 0")
+    if np.any(cols["damping_nspm"] < 0):
+        raise ValueError("vehicle parameters: 'seat_cushion_table.damping_nspm' must be >= 0")
+    for key, check in (("masses_kg", "positive"), ("stiffness_npm", "positive"),
+                       ("damping_nspm", "nonnegative")):
+        col = _get(params, ("driver", key))
+        if not isinstance(col, (list, tuple)) or len(col) != 4:
+            raise ValueError(f"vehicle parameters: 'driver.{key}' must have 4 entries (m0..m3)")
+        start = 0 if key == "masses_kg" else 1       # k0, c0 come from the seat table
+        for i in range(start, 4):
+            try:
+                v = float(col[i])
+            except (TypeError, ValueError):
+                raise ValueError(f"vehicle parameters: 'driver.{key}[{i}]' is not a number")
+            if not math.isfinite(v) or (v <= 0 if check == "positive" else v < 0):
+                raise ValueError(f"vehicle parameters: 'driver.{key}[{i}]' must be "
+                                 f"{'> 0' if check == 'positive' else '>= 0'}")
+    return params
+
+
+def load_parameters(path=None):
+    """Load and validate vehicle parameters from YAML.
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        YAML file; default the packaged ``roadpipe/data/haul_truck.yaml`` (Tables 1-3).
+
+    Returns
+    -------
+    dict
+    """
+    if path is None:
+        text = (importlib.resources.files("roadpipe") / "data" / "haul_truck.yaml").read_text()
+    else:
+        text = Path(path).read_text()
+    return validate_parameters(yaml.safe_load(text))
+
+
+def seat_cushion(params):
+    """Seat cushion stiffness and damping at the driver's static pre-load (Table 1).
+
+    The pre-load is the seated share of the driver's weight,
+    ``seated_fraction * standing_mass * g`` (0.75 x 70 kg x 9.81 = 515 N by default, equal to
+    the weight of m0..m3 = 52.5 kg, Table 3); k0 and c0 are linearly interpolated in the
+    Wei and Griffin table (Table 1). Pre-loads outside the table raise ``ValueError``.
+
+    Returns
+    -------
+    k0 : float
+        Cushion stiffness [N/m] (51 574 N/m by default).
+    c0 : float
+        Cushion damping [N s/m] (276.6 N s/m by default).
+    """
+    g = float(params["gravity_mps2"])
+    drv = params["driver"]
+    preload = float(drv["seated_fraction"]) * float(drv["standing_mass_kg"]) * g
+    tab = params["seat_cushion_table"]
+    p = np.asarray(tab["preload_n"], float)
+    if not p[0] <= preload <= p[-1]:
+        raise ValueError(f"seat pre-load {preload:.1f} N outside seat_cushion_table "
+                         f"[{p[0]}, {p[-1]}] N")
+    k0 = float(np.interp(preload, p, np.asarray(tab["stiffness_npm"], float)))
+    c0 = float(np.interp(preload, p, np.asarray(tab["damping_nspm"], float)))
+    return k0, c0
+
+
+def gross_vehicle_mass(params):
+    """Unladen gross mass of the LPP model [kg]: body + both axles + the driver's seated
+    masses m0..m3 (65 790 + 2 x 8 578 + 52.5 = 82 998.5 kg by default).
+
+    This is the reference for ``payload_fraction`` in :func:`assemble_lpp`.
+    """
+    return (float(params["body"]["sprung_mass_kg"])
+            + float(params["front_axle"]["unsprung_mass_kg"])
+            + float(params["rear_axle"]["unsprung_mass_kg"])
+            + float(sum(float(m) for m in params["driver"]["masses_kg"])))
+
+
+# --------------------------------------------------------------------------------------
+# assembly
+# --------------------------------------------------------------------------------------
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Element:
+    """A linear spring-damper between end ``a`` and end ``b``.
+
+    Extension ``delta = b_dof @ z + b_road @ u_road`` with ``b_dof = b_a - b_b`` (rows over the
+    DOFs) and ``b_road = e_a - e_b`` (over the road inputs). Force on end a: ``-k delta - c
+    d(delta)/dt``.
+    """
+    name: str
+    k: float          # [N/m]
+    c: float          # [N s/m]
+    b_dof: np.ndarray
+    b_road: np.ndarray
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class LinearVehicle:
+    """Linear vehicle model ``M z'' + C z' + K z = K_road u + C_road u' + F_force f`` (Eq. 1).
+
+    Attributes
+    ----------
+    name : str
+    dofs : tuple of str
+        DOF names in matrix order.
+    M, C, K : ndarray, shape (n, n)
+        Mass [kg, kg m^2], damping [N s/m ...] and stiffness [N/m ...] matrices (A9-A10).
+    K_road, C_road : ndarray, shape (n, n_road)
+        Generalised force per unit road displacement [N/m] and velocity [N s/m] (A11, F3-F4).
+    F_force : ndarray, shape (n, n_force)
+        Generalised force per unit extraneous force (A11: F1 = f_ed, F2 = -d_ed f_ed,
+        F3 += f_wf, F4 += f_wr).
+    road_inputs : tuple of str
+        ``("zrf", "zrr")`` (LPP) or ``("zr",)`` (QC).
+    road_offsets_m : tuple of float
+        Distance of each wheel behind the front axle [m] (0 and the wheelbase).
+    force_inputs : tuple of str
+    elements : tuple of Element
+    wheelbase_m : float
+    geometry : dict
+        a_f, a_r, d_r, d_ed [m].
+    payload_kg : float
+    gross_mass_kg : float
+        Unladen total mass used for the payload fraction [kg].
+    """
+    name: str
+    dofs: tuple
+    M: np.ndarray
+    C: np.ndarray
+    K: np.ndarray
+    K_road: np.ndarray
+    C_road: np.ndarray
+    F_force: np.ndarray
+    road_inputs: tuple
+    road_offsets_m: tuple
+    force_inputs: tuple
+    elements: tuple
+    wheelbase_m: float
+    geometry: dict
+    payload_kg: float = 0.0
+    gross_mass_kg: float = float("nan")
+
+    @property
+    def n_dof(self):
+        return len(self.dofs)
+
+
+def _assemble(elements, n_dof, n_road):
+    """Sum the element contributions: K = sum k d^T d, K_road = -sum k d^T e (same for C)."""
+    K = np.zeros((n_dof, n_dof))
+    C = np.zeros((n_dof, n_dof))
+    K_road = np.zeros((n_dof, n_road))
+    C_road = np.zeros((n_dof, n_road))
+    for el in elements:
+        d, e = el.b_dof, el.b_road
+        K += el.k * np.outer(d, d)
+        C += el.c * np.outer(d, d)
+        K_road -= el.k * np.outer(d, e)
+        C_road -= el.c * np.outer(d, e)
+    return K, C, K_road, C_road
+
+
+def assemble_lpp(params=None, payload_fraction=0.0):
+    """Assemble the 8-DOF linear pitch-plane truck with seat and seated driver (Eq. 1-5, A1-A11).
+
+    Parameters
+    ----------
+    params : dict, optional
+        Vehicle parameters (default :func:`load_parameters`).
+    payload_fraction : float
+        Payload as a fraction of the unladen gross mass (:func:`gross_vehicle_mass`: body +
+        axles + seated driver), added to the sprung mass at its centre of gravity (the paper's
+        Section 5.6 range is 0-0.5). The pitch inertia is scaled at constant radius of gyration,
+        ``Is (Ms + dM) / Ms``: a payload spread over the body like the body's own mass. Axle
+        and driver masses and the seat cushion pre-load are unchanged.
+
+    Returns
+    -------
+    LinearVehicle
+    """
+    if params is None:
+        params = load_parameters()
+    validate_parameters(params)
+    payload_fraction = float(payload_fraction)
+    if not math.isfinite(payload_fraction) or payload_fraction < 0:
+        raise ValueError(f"payload_fraction must be finite and >= 0, got {payload_fraction}")
+    body, fa, ra, geo, drv = (params[k] for k in
+                              ("body", "front_axle", "rear_axle", "geometry", "driver"))
+    a_f, a_r = float(geo["front_axle_m"]), float(geo["rear_axle_m"])
+    d_r, d_ed = float(geo["seat_m"]), float(geo["engine_m"])
+    gvm = gross_vehicle_mass(params)
+    dM = payload_fraction * gvm
+    Ms = float(body["sprung_mass_kg"])
+    Is = float(body["pitch_inertia_kgm2"]) * (Ms + dM) / Ms
+    Ms += dM
+    m = [float(x) for x in drv["masses_kg"]]
+    k0, c0 = seat_cushion(params)
+    k = [k0] + [float(x) for x in drv["stiffness_npm"][1:]]
+    c = [c0] + [float(x) for x in drv["damping_nspm"][1:]]
+
+    n = len(DOFS)
+    I = np.eye(n)
+    zs, th, zuf, zur, z0, z1, z2, z3 = I               # unit rows: DOF selectors
+    r_f, r_r = np.eye(2)                               # road inputs zrf, zrr
+    nil_r = np.zeros(2)
+    body_front = zs - a_f * th                         # Eq. 2
+    body_rear = zs + a_r * th                          # Eq. 3
+    engine = zs - d_ed * th                            # Eq. 4
+    seat = zs - d_r * th                               # Eq. 5
+    elements = (
+        Element("front_suspension", float(fa["suspension_stiffness_npm"]),
+                float(fa["suspension_damping_nspm"]), body_front - zuf, nil_r),
+        Element("rear_suspension", float(ra["suspension_stiffness_npm"]),
+                float(ra["suspension_damping_nspm"]), body_rear - zur, nil_r),
+        Element("front_tyre", float(fa["tyre_stiffness_npm"]),
+                float(fa["tyre_damping_nspm"]), zuf, -r_f),
+        Element("rear_tyre", float(ra["tyre_stiffness_npm"]),
+                float(ra["tyre_damping_nspm"]), zur, -r_r),
+        Element("seat_cushion", k[0], c[0], z0 - seat, nil_r),       # A5: m0 on the cushion
+        Element("driver_k1", k[1], c[1], z1 - z0, nil_r),            # A5-A6
+        Element("driver_k2", k[2], c[2], z2 - z1, nil_r),            # A6-A7
+        Element("driver_k3", k[3], c[3], z3 - z0, nil_r),            # A5, A8
+    )
+    K, C, K_road, C_road = _assemble(elements, n, 2)
+    M = np.diag([Ms, Is, float(fa["unsprung_mass_kg"]), float(ra["unsprung_mass_kg"])] + m)
+    F_force = np.column_stack([engine, zuf, zur])      # A11: f_ed at d_ed, f_wf, f_wr
+    return LinearVehicle(
+        name=str(params.get("name", "lpp_8dof")), dofs=DOFS, M=M, C=C, K=K,
+        K_road=K_road, C_road=C_road, F_force=F_force,
+        road_inputs=("zrf", "zrr"), road_offsets_m=(0.0, a_f + a_r),
+        force_inputs=("f_ed", "f_wf", "f_wr"), elements=elements, wheelbase_m=a_f + a_r,
+        geometry={"a_f": a_f, "a_r": a_r, "d_r": d_r, "d_ed": d_ed},
+        payload_kg=dM, gross_mass_kg=gvm)
+
+
+def assemble_quarter_car(params=None):
+    """Assemble the 2-DOF quarter car of Table 2 (QC row), DOFs ``("zs", "zu")``.
+
+    Inputs: road ``zr`` under the tyre and a tyre force ``f_w`` on the axle.
+
+    Returns
+    -------
+    LinearVehicle
+    """
+    if params is None:
+        params = load_parameters()
+    validate_parameters(params)
+    qc = params["quarter_car"]
+    zs, zu = np.eye(2)
+    r = np.ones(1)
+    elements = (
+        Element("suspension", float(qc["suspension_stiffness_npm"]),
+                float(qc["suspension_damping_nspm"]), zs - zu, np.zeros(1)),
+        Element("tyre", float(qc["tyre_stiffness_npm"]),
+                float(qc.get("tyre_damping_nspm", 0.0)), zu, -r),
+    )
+    K, C, K_road, C_road = _assemble(elements, 2, 1)
+    ms, mu = float(qc["sprung_mass_kg"]), float(qc["unsprung_mass_kg"])
+    return LinearVehicle(
+        name="quarter_car_2dof", dofs=QC_DOFS, M=np.diag([ms, mu]), C=C, K=K,
+        K_road=K_road, C_road=C_road, F_force=zu[:, None].copy(), road_inputs=("zr",),
+        road_offsets_m=(0.0,), force_inputs=("f_w",), elements=elements, wheelbase_m=0.0,
+        geometry={}, payload_kg=0.0, gross_mass_kg=ms + mu)
+
+
+# --------------------------------------------------------------------------------------
+# state space and modes
+# --------------------------------------------------------------------------------------
+
+class StateSpace(NamedTuple):
+    """``x' = A x + B u``, ``y = C x + D u + Dv u_road'`` (Eq. 6).
+
+    States ``x = [z, v]`` with ``v = z' - M^-1 C_road u_road``; with no tyre damping (the
+    paper's case, ct = 0) ``v = z'`` and A, B are exactly Eq. 6. Inputs
+    ``u = [road inputs..., forces...]`` [m, N]. Outputs ``y = [z, z'']`` [m or rad,
+    m/s^2 or rad/s^2]; ``Dv`` [1/s] (zero when ct = 0) multiplies the road velocity.
+    """
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    Dv: np.ndarray
+    states: tuple
+    inputs: tuple
+    outputs: tuple
+
+
+def state_space(vehicle):
+    """State-space form of Eq. 1 (Eq. 6); see :class:`StateSpace`."""
+    n = vehicle.n_dof
+    Minv = np.diag(1.0 / np.diag(vehicle.M)) if np.allclose(
+        vehicle.M, np.diag(np.diag(vehicle.M))) else np.linalg.inv(vehicle.M)
+    G = Minv @ vehicle.C_road                          # z' = v + G u_road
+    Bv = np.hstack([Minv @ (vehicle.K_road - vehicle.C @ G), Minv @ vehicle.F_force])
+    nr = vehicle.K_road.shape[1]
+    Bz = np.hstack([G, np.zeros_like(vehicle.F_force)])
+    A = np.block([[np.zeros((n, n)), np.eye(n)],
+                  [-Minv @ vehicle.K, -Minv @ vehicle.C]])
+    B = np.vstack([Bz, Bv])
+    Cout = np.vstack([np.hstack([np.eye(n), np.zeros((n, n))]), A[n:]])
+    Dout = np.vstack([np.zeros((n, B.shape[1])), Bv])
+    Dv = np.vstack([np.zeros((n, nr)), G])
+    states = tuple(vehicle.dofs) + tuple(f"v_{d}" for d in vehicle.dofs)
+    inputs = tuple(vehicle.road_inputs) + tuple(vehicle.force_inputs)
+    outputs = tuple(vehicle.dofs) + tuple(f"{d}_ddot" for d in vehicle.dofs)
+    return StateSpace(A, B, Cout, Dout, Dv, states, inputs, outputs)
+
+
+def _labels(vehicle, shapes):
+    """Label mode shapes (columns, displacement part) by the DOF with most kinetic energy."""
+    mdiag = np.diag(vehicle.M)
+    energy = mdiag[:, None] * np.abs(shapes) ** 2
+    energy = energy / energy.sum(axis=0)
+    dom = [vehicle.dofs[i] for i in np.argmax(energy, axis=0)]
+    labels, seen = [], {}
+    for d in dom:
+        seen[d] = seen.get(d, 0) + 1
+        lab = _MODE_LABELS.get(d, d)
+        labels.append(lab if seen[d] == 1 else f"{lab} ({seen[d]})")
+    return labels, dom, energy.T
+
+
+def modes(vehicle):
+    """Natural frequencies, damping ratios and labels of the vehicle's modes.
+
+    Damped modes come from the eigenvalues ``lambda`` of A (Eq. 6): natural frequency
+    ``|lambda| / 2 pi`` and damping ratio ``-Re(lambda) / |lambda|`` (one per complex pair;
+    an overdamped real pair would appear as two entries with ratio 1). Undamped modes come
+    from ``eig(K, M)``. Each mode is labelled by the DOF holding most of its kinetic energy
+    ``m_i |phi_i|^2`` (bounce, pitch, front/rear axle hop, seat, driver m1..m3).
+
+    Returns
+    -------
+    dict
+        ``label``, ``dominant_dof``, ``natural_hz`` [Hz], ``damped_hz`` [Hz],
+        ``damping_ratio`` [-], ``energy_fraction`` (mode, dof), all sorted by natural
+        frequency; and ``undamped`` = dict with ``label``, ``dominant_dof``,
+        ``frequency_hz``, ``energy_fraction`` from ``eig(K, M)``.
+    """
+    n = vehicle.n_dof
+    ss = state_space(vehicle)
+    lam, vec = np.linalg.eig(ss.A)
+    keep = lam.imag >= -1e-9 * np.abs(lam)
+    lam, vec = lam[keep], vec[:, keep]
+    order = np.argsort(np.abs(lam))
+    lam, vec = lam[order], vec[:, order]
+    labels, dom, energy = _labels(vehicle, vec[:n])
+    overdamped = np.abs(lam.imag) <= 1e-9 * np.abs(lam)
+    labels = [f"overdamped {lab}" if od else lab for lab, od in zip(labels, overdamped)]
+    w2, phi = scipy.linalg.eigh(vehicle.K, vehicle.M)
+    ulabels, udom, uenergy = _labels(vehicle, phi)
+    return {
+        "label": labels,
+        "dominant_dof": dom,
+        "natural_hz": np.abs(lam) / (2 * np.pi),
+        "damped_hz": np.abs(lam.imag) / (2 * np.pi),
+        "damping_ratio": -lam.real / np.abs(lam),
+        "energy_fraction": energy,
+        "undamped": {"label": ulabels, "dominant_dof": udom,
+                     "frequency_hz": np.sqrt(w2) / (2 * np.pi), "energy_fraction": uenergy},
+    }
+
+
+def static_deflection(vehicle, g=9.81):
+    """Static displacement under gravity, ``K z = -g m`` [m, rad].
+
+    Every mass carries its own weight on its own DOF (the pitch DOF carries none: the body's
+    weight acts at its centre of gravity). Measured from the unloaded springs, upwards
+    positive, so the values are negative (sinking).
+
+    Returns
+    -------
+    ndarray, shape (n_dof,)
+    """
+    load = -g * np.diag(vehicle.M).copy()
+    for i, d in enumerate(vehicle.dofs):
+        if d == "theta":
+            load[i] = 0.0
+    return np.linalg.solve(vehicle.K, load)
+
+
+def element_extension(vehicle, name, z, u_road=None):
+    """Extension [m] of element `name` (e.g. ``"front_suspension"``) for DOF displacements `z`
+    (shape (n_dof,) or (n_dof, N)) and road inputs `u_road` (shape (n_road,) or (n_road, N))."""
+    el = {e.name: e for e in vehicle.elements}[name]
+    z = np.asarray(z, float)
+    out = el.b_dof @ z
+    if u_road is not None:
+        out = out + el.b_road @ np.asarray(u_road, float)
+    return out
+
+
+# --------------------------------------------------------------------------------------
+# discretisation and the modal recursion
+# --------------------------------------------------------------------------------------
+
+class _Discrete(NamedTuple):
+    lam: np.ndarray       # kept discrete eigenvalues (one per conjugate pair), shape (p,)
+    H0: np.ndarray        # modal input matrices, shape (p, nu): y[k+1] = lam y + H0 u[k] + H1 u[k+1]
+    H1: np.ndarray
+    Cy: np.ndarray        # outputs from modal coordinates (weights 2 for pairs), shape (ny, p)
+    D: np.ndarray
+    Dv: np.ndarray
+
+
+@functools.lru_cache(maxsize=32)
+def _discretise(vehicle, h, hold):
+    """Exact discretisation at step `h` [s] with first- ('foh') or zero-order ('zoh') hold,
+    diagonalised: ``x = Re(V_keep w y)``. Cached per (vehicle object, h, hold)."""
+    ss = state_space(vehicle)
+    A, B = ss.A, ss.B
+    ns, nu = B.shape
+    # augmented-matrix exponential (e.g. Franklin, Powell & Workman, Digital Control, 6.3)
+    big = np.zeros((ns + 2 * nu, ns + 2 * nu))
+    big[:ns, :ns] = A * h
+    big[:ns, ns:ns + nu] = B * h
+    big[ns:ns + nu, ns + nu:] = np.eye(nu)
+    E = scipy.linalg.expm(big)
+    Phi, G1, G2 = E[:ns, :ns], E[:ns, ns:ns + nu], E[:ns, ns + nu:]
+    if hold == "foh":            # u linear on [t_k, t_k+1]
+        B0, B1 = G1 - G2, G2
+    elif hold == "zoh":          # u held at u[k]
+        B0, B1 = G1, np.zeros_like(G1)
+    else:
+        raise ValueError(f"hold must be 'foh' or 'zoh', got {hold!r}")
+    lam_c, V = np.linalg.eig(A)
+    if np.linalg.cond(V) > 1e10:
+        raise ValueError("state matrix is (nearly) defective; modal simulation not possible")
+    Vinv = np.linalg.inv(V)
+    lam = np.exp(lam_c * h)
+    # sanity: V diag(lam) V^-1 reproduces expm(A h)
+    if not np.allclose((V * lam) @ Vinv, Phi, atol=1e-9, rtol=1e-7):
+        raise RuntimeError("modal decomposition does not reproduce expm(A h)")
+    tol = 1e-9 * np.abs(lam_c)
+    pos = lam_c.imag > tol                        # one of each conjugate pair
+    real = np.abs(lam_c.imag) <= tol              # real eigenvalues
+    keep = pos | real
+    weight = np.where(pos, 2.0, 1.0)[keep]
+    Vk = V[:, keep] * weight
+    Cy = ss.C @ Vk
+    return _Discrete(lam[keep], Vinv[keep] @ B0, Vinv[keep] @ B1, Cy, ss.D, ss.Dv)
+
+
+def _run_modal(disc, u, m, cols=None):
+    """Outputs at every m-th sample of the exact recursion driven by `u` (nu, nblk*m + 1),
+    zero initial state; `cols` selects the input columns of `u` (default all).
+
+    Block form: ``y[(n+1)m] = lam^m y[nm] + sum_j lam^(m-1-j) w[nm+j]`` with
+    ``w[k] = H0 u[k] + H1 u[k+1]``. The block sums for all modes are one real matrix product
+    over windows of m + 1 input samples; the output-rate recursion is one lfilter per mode.
+    """
+    cols = slice(None) if cols is None else list(cols)
+    H0, H1, D = disc.H0[:, cols], disc.H1[:, cols], disc.D[:, cols]
+    nu, n_int = u.shape
+    nblk = (n_int - 1) // m
+    lam = disc.lam
+    p = lam.size
+    powers = lam[:, None] ** np.arange(m - 1, -1, -1)[None, :]          # (p, m)
+    Q = np.zeros((m + 1, 4 * p))                                         # window kernels
+    Q[:m, 0 * p:1 * p] = powers.real.T                                   # u[k] terms
+    Q[:m, 1 * p:2 * p] = powers.imag.T
+    Q[1:, 2 * p:3 * p] = powers.real.T                                   # u[k+1] terms
+    Q[1:, 3 * p:4 * p] = powers.imag.T
+    win = np.lib.stride_tricks.sliding_window_view(u, m + 1, axis=1)[:, ::m][:, :nblk]
+    T = win.reshape(nu * nblk, m + 1) @ Q                                # copies the windows
+    T = T.reshape(nu, nblk, 4 * p)
+    T0 = T[..., :p] + 1j * T[..., p:2 * p]                               # (nu, nblk, p)
+    T1 = T[..., 2 * p:3 * p] + 1j * T[..., 3 * p:]
+    s = np.einsum("ic,cni->in", H0, T0) + np.einsum("ic,cni->in", H1, T1)
+    lam_m = lam ** m
+    Y = np.zeros((p, nblk + 1), dtype=complex)
+    for i in range(p):
+        Y[i, 1:] = scipy.signal.lfilter([1.0], [1.0, -lam_m[i]], s[i])
+    return (disc.Cy @ Y).real + D @ u[:, : nblk * m + 1 : m]
+
+
+# --------------------------------------------------------------------------------------
+# extraneous forces
+# --------------------------------------------------------------------------------------
+
+#: Default extraneous force levels (``force_levels`` of :func:`simulate`). Assumptions:
+#:
+#: * ``engine_rms_fraction``: rms of f_ed as a fraction of the sprung weight Ms g
+#:   (0.005 -> about 3.2 kN for the unladen truck), band-limited Gaussian noise in
+#:   ``engine_band_hz`` = 12-35 Hz, the first engine orders of a large diesel between idle
+#:   (~700 rpm) and rated speed (~2000 rpm). 4th-order Butterworth band-pass, scaled to the
+#:   exact rms.
+#: * tyre non-uniformity (radial force variation): harmonics 1, 2, 3 of the wheel rotation
+#:   frequency ``v / (2 pi R)`` with amplitudes ``tyre_harmonic_fractions`` of the static
+#:   wheel (tyre) load and uniformly random phases, plus band-limited noise (rms
+#:   ``tyre_noise_fraction`` of the load, low-passed at ``tyre_noise_cutoff_hz``).
+#:   ``tyre_rolling_radius_m`` = 1.0 m: haul-truck tyres of the 24.00R35 - 27.00R49 sizes
+#:   are 2.2-2.7 m in diameter (a radius of 0.8 m would be a 21.00R25-class loader tyre);
+#:   at 20 km/h the first order is then 0.88 Hz, close to the bounce mode.
+DEFAULT_FORCE_LEVELS = {
+    "engine_rms_fraction": 0.005,
+    "engine_band_hz": (12.0, 35.0),
+    "tyre_rolling_radius_m": 1.0,
+    "tyre_harmonic_fractions": (0.01, 0.005, 0.0025),
+    "tyre_noise_fraction": 0.002,
+    "tyre_noise_cutoff_hz": 50.0,
+}
+
+
+def _band_noise(rng, n, fs, band, rms):
+    x = rng.standard_normal(n)
+    lo, hi = band
+    hi = min(hi, 0.45 * fs)
+    if lo is None or lo <= 0:
+        sos = scipy.signal.butter(4, hi, btype="lowpass", fs=fs, output="sos")
+    else:
+        sos = scipy.signal.butter(4, [lo, hi], btype="bandpass", fs=fs, output="sos")
+    x = scipy.signal.sosfilt(sos, x)
+    std = x.std()
+    return x * (rms / std) if std > 0 else x
+
+
+def _extraneous_forces(vehicle, t, speed_mps, fs, levels, rng, g):
+    """Forces (n_force, N) [N] at times `t` [s]; see :data:`DEFAULT_FORCE_LEVELS`."""
+    lev = dict(DEFAULT_FORCE_LEVELS)
+    if levels:
+        unknown = set(levels) - set(lev)
+        if unknown:
+            raise ValueError(f"unknown force_levels keys: {sorted(unknown)}")
+        lev.update(levels)
+    z_static = static_deflection(vehicle, g)
+    out = np.zeros((len(vehicle.force_inputs), t.size))
+    f_rot = speed_mps / (2 * np.pi * float(lev["tyre_rolling_radius_m"]))
+    for j, name in enumerate(vehicle.force_inputs):
+        if name == "f_ed":
+            weight = vehicle.M[0, 0] * g
+            out[j] = _band_noise(rng, t.size, fs, tuple(lev["engine_band_hz"]),
+                                 float(lev["engine_rms_fraction"]) * weight)
+        else:
+            tyre = "front_tyre" if name == "f_wf" else ("rear_tyre" if name == "f_wr"
+                                                        else "tyre")
+            el = {e.name: e for e in vehicle.elements}[tyre]
+            load = -el.k * float(el.b_dof @ z_static)       # compression force [N]
+            f = np.zeros(t.size)
+            for order, frac in enumerate(lev["tyre_harmonic_fractions"], start=1):
+                phase = rng.uniform(0, 2 * np.pi)
+                f += float(frac) * load * np.sin(2 * np.pi * order * f_rot * t + phase)
+            f += _band_noise(rng, t.size, fs, (None, float(lev["tyre_noise_cutoff_hz"])),
+                             float(lev["tyre_noise_fraction"]) * load)
+            out[j] = f
+    return out, lev
+
+
+# --------------------------------------------------------------------------------------
+# simulation
+# --------------------------------------------------------------------------------------
+
+ANTIALIAS_ORDER = 8
+ANTIALIAS_CUTOFF_FRACTION = 0.4     # of the output sampling rate (0.8 of Nyquist)
+
+
+def _check_profile(distance_m, elevation_m):
+    x = np.asarray(distance_m, dtype=float)
+    zr = np.asarray(elevation_m, dtype=float)
+    if x.ndim != 1 or zr.ndim != 1 or x.size != zr.size:
+        raise ValueError("distance_m and elevation_m must be 1-D arrays of equal length")
+    if x.size < 2:
+        raise ValueError("the road profile needs at least 2 samples")
+    if not np.all(np.isfinite(x)):
+        raise ValueError("distance_m contains NaN or inf")
+    if not np.all(np.isfinite(zr)):
+        raise ValueError("elevation_m contains NaN or inf")
+    dxs = np.diff(x)
+    if np.any(dxs <= 0):
+        raise ValueError("distance_m must be strictly increasing (monotonic)")
+    dx = (x[-1] - x[0]) / (x.size - 1)
+    if np.max(np.abs(dxs - dx)) > 1e-6 * dx:
+        raise ValueError("distance_m must be uniformly spaced (output rate = speed / spacing)")
+    return x, zr, dx
+
+
+def _upsample_linear(y, m):
+    """Linear interpolation of `y` at m points per interval (m (len(y) - 1) + 1 points)."""
+    frac = np.arange(m) / m
+    out = np.empty((y.size - 1) * m + 1)
+    out[:-1] = (y[:-1, None] + np.diff(y)[:, None] * frac[None, :]).ravel()
+    out[-1] = y[-1]
+    return out
+
+
+@functools.lru_cache(maxsize=64)
+def _antialias_sos(fs_int, fs_out):
+    fc = ANTIALIAS_CUTOFF_FRACTION * fs_out
+    return scipy.signal.butter(ANTIALIAS_ORDER, fc, fs=fs_int, output="sos"), fc
+
+
+def simulate(distance_m, elevation_m, speed_kmh, vehicle, *, internal_rate_hz=None,
+             antialias=True, extraneous_forces=False, force_levels=None, seed=None,
+             hold="foh"):
+    """Drive `vehicle` over a road profile at constant speed and log its response like a
+    data logger: exact fine-step simulation, anti-alias low-pass, sampling at the road spacing.
+
+    Parameters
+    ----------
+    distance_m : array_like, shape (N,)
+        Uniformly spaced, strictly increasing distances of the profile [m]; the outputs are
+        sampled when the front axle is at these distances, rate ``speed / dx`` [Hz]
+        (22.2 Hz at 20 km/h and dx = 0.25 m).
+    elevation_m : array_like, shape (N,)
+        Road elevation [m]. Between samples the road is linear (first-order hold). The rear
+        wheel meets the profile one wheelbase later (input at ``x - wheelbase``); before the
+        start the road is at its first value: the vehicle starts at rest, in static
+        equilibrium, on a flat lead-in at ``elevation_m[0]``.
+    speed_kmh : float
+        Constant speed [km/h], > 0.
+    vehicle : LinearVehicle
+    internal_rate_hz : float, optional
+        Requested internal integration rate [Hz], >= 1000 (default 2000). Rounded up to an
+        integer multiple ``m`` of the output rate; the rate used is in ``attrs``.
+    antialias : bool or {"causal", "zero_phase"}
+        True or ``"causal"`` (default): 8th-order Butterworth low-pass at 0.4 x the output rate,
+        causal like a logger's analogue filter; it delays the band by about
+        ``5.13 / (2 pi fc)`` at low frequency (0.092 s, two samples, at 20 km/h / 0.25 m),
+        reported in ``attrs["antialias_group_delay_s"]``. ``"zero_phase"``: the same filter
+        forwards and backwards (no delay, squared magnitude, end effects). False: plain
+        sampling (aliased). The filter is applied at the internal rate to the inputs, which
+        for a linear time-invariant system is identical to filtering every output.
+    extraneous_forces : bool
+        Add engine/driveline force f_ed and tyre non-uniformity forces f_wf, f_wr (A11); see
+        :data:`DEFAULT_FORCE_LEVELS`. Default off (deterministic, zero forcing).
+    force_levels : dict, optional
+        Overrides of :data:`DEFAULT_FORCE_LEVELS`.
+    seed : int, optional
+        Seed of the ``numpy.random.Generator`` for the forces.
+    hold : {"foh", "zoh"}
+        Input hold of the exact discretisation ``expm`` of the augmented matrix: ``"foh"``
+        (default) is exact for the piecewise-linear road when its knots fall on the internal
+        grid (always for the front wheel; for the rear wheel when the wheelbase is a multiple
+        of dx/m, e.g. 5.5 m at dx = 0.25 m); ``"zoh"`` is first-order accurate.
+
+    Returns
+    -------
+    dict
+        ``time_s`` [s], ``distance_m`` [m] (front axle position), ``road_front_m``,
+        ``road_rear_m`` [m] (true, unfiltered road under each wheel; QC: ``road_m``), for each
+        DOF ``disp_<name>_m`` and ``accel_<name>_mps2`` (pitch: ``_rad`` / ``_radps2``; names
+        from :data:`CHANNEL_NAMES`, e.g. ``accel_sprung_mps2``, ``accel_front_axle_mps2``,
+        ``accel_torso_mps2``), the forces ``force_engine_n``, ``force_tyre_front_n``,
+        ``force_tyre_rear_n`` [N] (zeros when off), and ``attrs`` (dict: rates [Hz], filter,
+        hold, ``units``, ``long_names``...). Displacements are absolute (static equilibrium on
+        the road at zero elevation is 0); accelerations come from the output equation
+        ``y = C x + D u``, not from differencing. Channels go through the anti-alias filter;
+        the road and force channels do not.
+    """
+    if not isinstance(vehicle, LinearVehicle):
+        raise ValueError("vehicle must be a LinearVehicle (assemble_lpp / assemble_quarter_car)")
+    try:
+        speed_kmh = float(speed_kmh)
+    except (TypeError, ValueError):
+        raise ValueError(f"speed_kmh must be a number, got {speed_kmh!r}")
+    if not math.isfinite(speed_kmh) or speed_kmh <= 0:
+        raise ValueError(f"speed_kmh must be finite and > 0, got {speed_kmh}")
+    x, zr, dx = _check_profile(distance_m, elevation_m)
+    if antialias is True:
+        antialias = "causal"
+    elif antialias is False or antialias is None:
+        antialias = "none"
+    if antialias not in ("causal", "zero_phase", "none"):
+        raise ValueError(f"antialias must be True, False, 'causal' or 'zero_phase', "
+                         f"got {antialias!r}")
+    v = speed_kmh / 3.6
+    fs_out = v / dx
+    req = 2000.0 if internal_rate_hz is None else float(internal_rate_hz)
+    if not math.isfinite(req) or req < 1000.0:
+        raise ValueError(f"internal_rate_hz must be >= 1000 Hz, got {internal_rate_hz}")
+    m = max(1, int(math.ceil(req / fs_out - 1e-9)))
+    fs_int = m * fs_out
+    h = 1.0 / fs_int
+    g = 9.81
+    n_out = x.size
+    n_int = (n_out - 1) * m + 1
+    u0 = zr[0]
+    nr = len(vehicle.road_inputs)
+    # road under each wheel on the internal grid, as deviation from zr[0] (start equilibrium)
+    u_road = np.empty((nr, n_int))
+    u_road[0] = _upsample_linear(zr - u0, m)           # front: knots on the grid
+    for j in range(1, nr):
+        shift = vehicle.road_offsets_m[j] * m / dx     # wheel offset in internal steps
+        if abs(shift - round(shift)) < 1e-9:           # on the grid: a plain delay
+            q = int(round(shift))
+            u_road[j, :q] = 0.0
+            u_road[j, q:] = u_road[0, :n_int - q]
+        else:
+            pos = x[0] + (dx / m) * np.arange(n_int) - vehicle.road_offsets_m[j]
+            u_road[j] = np.interp(pos, x, zr) - u0     # left of the start: zr[0]
+    nf = len(vehicle.force_inputs)
+    if extraneous_forces:
+        t = np.arange(n_int) * h
+        rng = np.random.default_rng(seed)
+        forces, lev = _extraneous_forces(vehicle, t, v, fs_int, force_levels, rng, g)
+        u = np.vstack([u_road, forces])
+        cols = None
+    else:                                              # zero forces: skip their columns
+        forces, lev = None, None
+        u = u_road
+        cols = range(nr)
+    fc, gd = None, None
+    if antialias != "none":
+        sos, fc = _antialias_sos(fs_int, fs_out)
+        if antialias == "causal":
+            u_f = scipy.signal.sosfilt(sos, u, axis=1)
+        else:
+            u_f = scipy.signal.sosfiltfilt(sos, u, axis=1)
+        gd = 1.0 / math.sin(math.pi / (2 * ANTIALIAS_ORDER)) / (2 * math.pi * fc)
+    else:
+        u_f = u
+    disc = _discretise(vehicle, h, hold)
+    y = _run_modal(disc, u_f, m, cols)
+    nd = vehicle.n_dof
+    if np.any(disc.Dv):
+        # road velocity feedthrough (tyre damping only): slope of the filtered input
+        du = np.gradient(u_f[:nr], h, axis=1)[:, ::m]
+        y = y + disc.Dv @ du
+    # back to absolute displacements: static equilibrium on the road at u0 is z = K^-1 K_road u0
+    z_eq = np.linalg.solve(vehicle.K, vehicle.K_road @ np.full(nr, u0))
+    y[:nd] += z_eq[:, None]
+
+    out = {"time_s": (x - x[0]) / v, "distance_m": x.copy()}
+    units, long_names = {"time_s": "s", "distance_m": "m"}, {
+        "time_s": "time since start", "distance_m": "front axle position along the road"}
+    for j, name in enumerate(vehicle.road_inputs):
+        key = ROAD_CHANNEL_NAMES[name]
+        out[key] = u_road[j, ::m] + u0
+        units[key], long_names[key] = "m", f"road elevation under wheel {name}"
+    for i, d in enumerate(vehicle.dofs):
+        kd, ka = disp_key(d), accel_key(d)
+        out[kd], out[ka] = y[i], y[nd + i]
+        units[kd] = "rad" if d == "theta" else "m"
+        units[ka] = "rad/s^2" if d == "theta" else "m/s^2"
+        long_names[kd] = "displacement: " + DOF_LONG_NAMES[d]
+        long_names[ka] = "acceleration: " + DOF_LONG_NAMES[d]
+    for j, name in enumerate(vehicle.force_inputs):
+        key = FORCE_CHANNEL_NAMES[name]
+        out[key] = forces[j, ::m] if forces is not None else np.zeros(n_out)
+        units[key], long_names[key] = "N", f"extraneous force {name}"
+    out["attrs"] = {
+        "vehicle": vehicle.name, "dofs": tuple(vehicle.dofs), "speed_kmh": speed_kmh,
+        "speed_mps": v, "road_spacing_m": dx, "output_rate_hz": fs_out,
+        "internal_rate_hz": fs_int, "decimation": m, "hold": hold,
+        "antialias": antialias, "antialias_order": ANTIALIAS_ORDER if fc else 0,
+        "antialias_cutoff_hz": fc, "antialias_group_delay_s": gd,
+        "wheelbase_m": vehicle.wheelbase_m, "payload_kg": vehicle.payload_kg,
+        "extraneous_forces": bool(extraneous_forces), "force_levels": lev, "seed": seed,
+        "units": units, "long_names": long_names,
+    }
+    return out
+
+
+def step_response(vehicle, step_m=0.1, speed_kmh=20.0, duration_s=10.0, rate_hz=1000.0):
+    """Response to a road step met by the front wheel at t = 0 and by the rear wheel one
+    wheelbase later (Fig. 5). Vehicle at rest in equilibrium before the step.
+
+    Zero-order hold at `rate_hz` is exact for the step; the rear step time
+    ``wheelbase / speed`` is rounded up to the grid (``attrs["rear_delay_s"]``).
+
+    Returns
+    -------
+    dict
+        ``time_s`` [s]; ``disp_<name>_m`` (pitch ``_rad``) for every DOF; road inputs
+        ``road_front_m``, ``road_rear_m`` (QC: ``road_m``) [m]; suspension deflections
+        (extension positive, body point minus axle) ``deflection_front_suspension_m``,
+        ``deflection_rear_suspension_m`` (QC: ``deflection_suspension_m``) [m]; ``attrs``.
+    """
+    speed = float(speed_kmh) / 3.6
+    if not math.isfinite(speed) or speed <= 0:
+        raise ValueError(f"speed_kmh must be finite and > 0, got {speed_kmh}")
+    h = 1.0 / float(rate_hz)
+    n = int(round(duration_s / h)) + 1
+    t = np.arange(n) * h
+    delays = [int(math.ceil(off / speed / h - 1e-9)) for off in vehicle.road_offsets_m]
+    u_road = np.zeros((len(delays), n))
+    for j, d in enumerate(delays):
+        u_road[j, d:] = step_m
+    u = np.vstack([u_road, np.zeros((len(vehicle.force_inputs), n))])
+    disc = _discretise(vehicle, h, "zoh")
+    y = _run_modal(disc, u, 1)
+    nd = vehicle.n_dof
+    out = {"time_s": t}
+    for i, d in enumerate(vehicle.dofs):
+        out[disp_key(d)] = y[i]
+    for j, name in enumerate(vehicle.road_inputs):
+        out[ROAD_CHANNEL_NAMES[name]] = u_road[j]
+    for el in vehicle.elements:
+        if el.name.endswith("suspension"):
+            out[f"deflection_{el.name}_m"] = el.b_dof @ y[:nd]
+    out["attrs"] = {"step_m": step_m, "speed_kmh": float(speed_kmh), "rate_hz": float(rate_hz),
+                    "rear_delay_s": delays[-1] * h, "hold": "zoh"}
+    return out
