@@ -117,6 +117,74 @@ def cmd_classify(args) -> int:
     return 0
 
 
+# ----------------------------------------------------------------------------- simulate / vehicle
+def _vehicle_params(path):
+    from roadpipe import vehicle
+
+    try:
+        return vehicle.load_parameters(path)
+    except FileNotFoundError:
+        raise CommandError(f"{path}: no such vehicle parameter file") from None
+
+
+def cmd_simulate(args) -> int:
+    from roadpipe import experiment, io, vehicle
+
+    out = _output_path(args.out)
+    ds_road = io.read_profile(args.road)
+    params = _vehicle_params(args.vehicle)
+    roads = ds_road[["elevation_m"]].expand_dims(road_case=[0])
+    sim_cfg = {
+        "internal_rate_hz": args.internal_rate_hz,
+        "antialias": not args.no_antialias,
+        "extraneous_forces": args.extraneous_forces,
+        "force_seed": args.seed,
+    }
+    ds = experiment.drive(
+        roads, "road_case", [args.speed_kmh], params, sim_cfg,
+        payload_fractions=[args.payload_fraction], noise_to_signal=[args.noise_to_signal],
+        noise_seed=args.seed,
+    ).isel(record=0, drop=True)
+    ds = ds.drop_vars([v for v in ("case", "speed_kmh", "payload_fraction", "noise_to_signal") if v in ds])
+    ds.attrs.update(speed_kmh=args.speed_kmh, payload_fraction=args.payload_fraction,
+                    noise_to_signal=args.noise_to_signal, source_road=str(args.road))
+    time = ds["distance_m"].values / (args.speed_kmh / 3.6)
+    time = time - time[0]
+    if out.suffix == ".nc":
+        ds["time_s"] = ("distance_m", time, {"units": "s", "long_name": "time since the start"})
+        io.write_netcdf(ds, out)
+    else:
+        columns = {"distance_m": ds["distance_m"].values, "time_s": time}
+        columns.update({k: ds[k].values for k in ds.data_vars})
+        io.write_csv_columns(out, columns)
+    return 0
+
+
+def cmd_vehicle(args) -> int:
+    from roadpipe import vehicle
+
+    params = _vehicle_params(args.vehicle)
+    truck = vehicle.assemble_lpp(params, payload_fraction=args.payload_fraction)
+    m = vehicle.modes(truck)
+    result = {
+        "vehicle": truck.name,
+        "payload_fraction": args.payload_fraction,
+        "modes_hz": [float(f) for f in m["natural_hz"]],
+        "damped_hz": [float(f) for f in m["damped_hz"]],
+        "damping_ratio": [float(f) for f in m["damping_ratio"]],
+        "labels": list(m["label"]),
+        "undamped_modes_hz": [float(f) for f in m["undamped"]["frequency_hz"]],
+        "wheelbase_m": truck.wheelbase_m,
+    }
+    if args.json:
+        _print_json(result)
+    else:
+        print(f"{truck.name}: {truck.n_dof} DOF, wheelbase {truck.wheelbase_m:g} m")
+        for label, f, zeta in zip(result["labels"], result["modes_hz"], result["damping_ratio"]):
+            print(f"  {label:<18s} {f:8.3f} Hz  damping ratio {zeta:.3f}")
+    return 0
+
+
 # ----------------------------------------------------------------------------- parser
 class _Parser(argparse.ArgumentParser):
     """argparse, but a usage error is one line (no usage dump) and exit status 2."""
@@ -154,6 +222,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("profile", help="profile .csv (distance_m,elevation_m) or .nc")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_classify)
+
+    p = sub.add_parser("simulate", help="drive the paper's truck over a profile; log its accelerations")
+    p.add_argument("road", help="profile .csv (distance_m,elevation_m) or .nc")
+    p.add_argument("--speed-kmh", type=_positive("--speed-kmh"), required=True)
+    p.add_argument("--out", required=True, help="output file, .csv or .nc")
+    p.add_argument("--vehicle", help="vehicle parameter YAML (default: the paper's haul truck)")
+    p.add_argument("--payload-fraction", type=float, default=0.0, help="payload / unladen GVW")
+    p.add_argument("--extraneous-forces", action="store_true",
+                   help="add engine/driveline and tyre non-uniformity forces (seeded)")
+    p.add_argument("--noise-to-signal", type=float, default=0.0,
+                   help="band-limited (1-25 Hz) sensor noise, rms relative to each channel")
+    p.add_argument("--seed", type=int, default=0, help="seed of forces and noise")
+    p.add_argument("--internal-rate-hz", type=float, default=2000.0)
+    p.add_argument("--no-antialias", action="store_true", help="sample without the low-pass")
+    p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("vehicle", help="natural frequencies of the truck model")
+    p.add_argument("--vehicle", help="vehicle parameter YAML (default: the paper's haul truck)")
+    p.add_argument("--payload-fraction", type=float, default=0.0)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_vehicle)
 
     for register in _EXTRA_COMMANDS:
         register(sub)

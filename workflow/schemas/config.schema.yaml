@@ -7,7 +7,7 @@ definitions:
   bound: {type: string, enum: [lower, mean, upper]}
   positive: {type: number, exclusiveMinimum: 0}
   speeds: {type: array, minItems: 1, items: {type: number, exclusiveMinimum: 0, maximum: 200}}
-  channel: {type: string, enum: [accel_sprung_mps2, accel_front_axle_mps2, accel_rear_axle_mps2, accel_torso_mps2, accel_seat_mps2, accel_pitch_radps2]}
+  channel: {type: string, enum: [accel_sprung_mps2, accel_pitch_radps2, accel_front_axle_mps2, accel_rear_axle_mps2, accel_seat_mps2, accel_torso_mps2, accel_head_mps2, accel_upper_body_mps2]}
   channels: {type: array, minItems: 1, uniqueItems: true, items: {$ref: "#/definitions/channel"}}
   pothole:
     type: object

@@ -1,0 +1,10 @@
+"""Quarter-car and pitch-plane step responses and modes, for Fig. 5 (rule step_response)."""
+from roadpipe import experiment, io
+from roadpipe.scripting import run
+
+
+def main(inputs, outputs, params, threads):
+    io.write_netcdf(experiment.step_responses(params.vehicle, params.speed_kmh), outputs[0])
+
+
+run(main, globals())
