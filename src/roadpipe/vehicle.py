@@ -650,16 +650,25 @@ def _run_modal(disc, u, m, cols=None):
     Q[1:, 2 * p:3 * p] = powers.real.T                                   # u[k+1] terms
     Q[1:, 3 * p:4 * p] = powers.imag.T
     win = np.lib.stride_tricks.sliding_window_view(u, m + 1, axis=1)[:, ::m][:, :nblk]
-    T = win.reshape(nu * nblk, m + 1) @ Q                                # copies the windows
+    W = win.reshape(nu * nblk, m + 1)                                    # copies the windows
+    T = np.empty((W.shape[0], 4 * p))
+    # row chunks keep each product below the BLAS threading threshold: a multithreaded
+    # GEMM of this small size is several times slower on a busy machine
+    for r0 in range(0, W.shape[0], 1024):
+        np.matmul(W[r0:r0 + 1024], Q, out=T[r0:r0 + 1024])
     T = T.reshape(nu, nblk, 4 * p)
     T0 = T[..., :p] + 1j * T[..., p:2 * p]                               # (nu, nblk, p)
     T1 = T[..., 2 * p:3 * p] + 1j * T[..., 3 * p:]
-    s = np.einsum("ic,cni->in", H0, T0) + np.einsum("ic,cni->in", H1, T1)
+    s = (H0.T[:, None, :] * T0).sum(axis=0).T + (H1.T[:, None, :] * T1).sum(axis=0).T
     lam_m = lam ** m
     Y = np.zeros((p, nblk + 1), dtype=complex)
     for i in range(p):
         Y[i, 1:] = scipy.signal.lfilter([1.0], [1.0, -lam_m[i]], s[i])
-    return (disc.Cy @ Y).real + D @ u[:, : nblk * m + 1 : m]
+    # Re(Cy Y) with real products (a complex GEMM of this size is slow when multithreaded)
+    Cy = disc.Cy
+    return (np.ascontiguousarray(Cy.real) @ np.ascontiguousarray(Y.real)
+            - np.ascontiguousarray(Cy.imag) @ np.ascontiguousarray(Y.imag)
+            + D @ u[:, : nblk * m + 1 : m])
 
 
 # --------------------------------------------------------------------------------------
