@@ -1,0 +1,895 @@
+"""Figure functions for the paper's Figs 3-17: dataset(s) in, :class:`matplotlib.figure.Figure` out.
+
+Ngwangwa et al. (2010), Sections 3-5 and the figure captions. No file I/O here except
+:func:`save`, and no pyplot global state: every figure is a fresh
+:class:`~matplotlib.figure.Figure` with constrained layout.
+
+Conventions
+-----------
+- PSD panels are log-log Gd(n) [m^3] against n [cycles/m] over the ISO 8608 class bands
+  (:func:`iso_chart`);
+- every panel that shows the ``open_loop`` protocol carries :data:`OPEN_LOOP_NOTE`, because
+  that protocol fed the *true* profile back into the network (DESIGN: the trap);
+- the network selection shown is :func:`selection_for` the protocol ("oracle" for
+  ``open_loop``, the paper's choice; "psd_consistency", the honest one, for all others)
+  and is stated in the panel title or legend;
+- protocols are whatever the dataset's ``protocol`` coordinate holds, in its order.
+
+Assessment datasets (``results/assessments/<scenario>.nc``) have dimensions ``record``,
+``protocol``, ``selection``, ``distance_m``, ``n_cpm`` and record coordinates ``case``,
+``speed_kmh``, ``payload_fraction``, ``noise_to_signal``, ``iso_class``, ``repetition``,
+``defect``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from typing import Iterator, Mapping
+
+import matplotlib
+import numpy as np
+import scipy.signal
+from matplotlib.figure import Figure
+from matplotlib.patches import FancyArrowPatch, FancyBboxPatch
+
+from .io import atomic_path
+from .road import ISO_CLASSES, ISO_N0_CPM, class_bounds_table, displacement_psd
+
+__all__ = [
+    "OPEN_LOOP_NOTE",
+    "selection_for",
+    "apply_style",
+    "save",
+    "iso_chart",
+    "fig03_iso_chart",
+    "fig04_protocols",
+    "fig05_step_responses",
+    "fig06_profiles",
+    "fig07_class_psds",
+    "fig08_pothole",
+    "fig09_damage_profiles",
+    "fig10_damage_psds",
+    "fig11_damage_metrics",
+    "fig12_speed_metrics",
+    "fig13_damage_true_psds",
+    "fig14_noise_error",
+    "fig15_noise_psds",
+    "fig16_payload_profiles",
+    "fig17_payload_psds",
+]
+
+#: Shown on every panel that contains an ``open_loop`` result.
+OPEN_LOOP_NOTE = "open_loop: true profile fed back (paper's protocol)"
+
+GD_LABEL = "Displacement PSD Gd(n) [m$^3$]"
+N_LABEL = "Spatial frequency n [cycles/m]"
+DIST_LABEL = "Distance [m]"
+ELEV_LABEL = "Elevation [m]"
+
+_PROTOCOL_STYLE = {
+    "open_loop": {"color": "tab:red", "linestyle": ":"},
+    "closed_loop": {"color": "tab:blue", "linestyle": "-."},
+    "lookahead": {"color": "tab:green", "linestyle": "--"},
+}
+_EXTRA_COLORS = ["tab:purple", "tab:orange", "tab:brown", "tab:pink", "tab:olive", "tab:cyan"]
+_TRUE_STYLE = {"color": "black", "linestyle": "-", "linewidth": 0.8}
+
+
+# --------------------------------------------------------------------------- helpers
+def selection_for(protocol: str) -> str:
+    """The network selection shown for ``protocol``.
+
+    ``"oracle"`` (the network of the true road's class, as the paper chose it) for
+    ``open_loop``; ``"psd_consistency"`` (chosen from the accelerations alone) for every
+    other protocol.
+    """
+    return "oracle" if str(protocol) == "open_loop" else "psd_consistency"
+
+
+def _protocol_style(protocol: str, i: int = 0) -> dict:
+    style = _PROTOCOL_STYLE.get(str(protocol))
+    if style is None:
+        style = {"color": _EXTRA_COLORS[i % len(_EXTRA_COLORS)], "linestyle": (0, (5, 1, 1, 1))}
+    return dict(style)
+
+
+def _protocols(ds) -> list[str]:
+    return [str(p) for p in ds["protocol"].values]
+
+
+def _plabel(protocol: str) -> str:
+    return f"{protocol} ({selection_for(protocol)})"
+
+
+def _note_open_loop(ax) -> None:
+    """Add :data:`OPEN_LOOP_NOTE` inside ``ax`` (bottom left, boxed)."""
+    ax.text(0.01, 0.02, OPEN_LOOP_NOTE, transform=ax.transAxes, fontsize="x-small",
+            color="tab:red", ha="left", va="bottom", zorder=10,
+            bbox={"facecolor": "white", "edgecolor": "tab:red", "alpha": 0.85, "pad": 1.5,
+                  "linewidth": 0.5})
+
+
+def _est(ds, var: str, protocol: str, record: int):
+    """Value(s) of an estimate variable for ``protocol`` at its :func:`selection_for`."""
+    return ds[var].sel(protocol=protocol, selection=selection_for(protocol)).isel(record=record).values
+
+
+def _records(ds, **conditions) -> np.ndarray:
+    """Indices of records whose coordinates equal ``conditions`` (floats compared with isclose)."""
+    mask = np.ones(ds.sizes["record"], dtype=bool)
+    for name, value in conditions.items():
+        vals = ds[name].values
+        if isinstance(value, str):
+            mask &= vals.astype(str) == value
+        else:
+            mask &= np.isclose(vals.astype(float), float(value))
+    return np.flatnonzero(mask)
+
+
+def _first(ds, **conditions) -> int | None:
+    idx = _records(ds, **conditions)
+    return int(idx[0]) if idx.size else None
+
+
+def _uniq(ds, name: str) -> list:
+    vals = ds[name].values
+    if vals.dtype.kind in "USO":
+        seen = []
+        for v in vals.astype(str):
+            if v not in seen:
+                seen.append(v)
+        return seen
+    return sorted(np.unique(vals.astype(float)).tolist())
+
+
+def _first_repetition(ds) -> float:
+    return float(np.min(ds["repetition"].values)) if "repetition" in ds.coords or "repetition" in ds else 0.0
+
+
+def _figure(width_in: float, nrows: int, ncols: int, height_per_row: float = 1.9,
+            sharex=False, sharey=False, squeeze=False):
+    fig = Figure(figsize=(width_in, max(2.2, height_per_row * nrows + 0.4)), layout="constrained")
+    axes = fig.subplots(nrows, ncols, squeeze=squeeze, sharex=sharex, sharey=sharey)
+    return fig, axes
+
+
+def _profile_axes(ax) -> None:
+    ax.set_xlabel(DIST_LABEL)
+    ax.set_ylabel(ELEV_LABEL)
+    ax.grid(True, linewidth=0.3, alpha=0.5)
+
+
+def _zoom(ds, lo_hi):
+    x = ds["distance_m"].values
+    if lo_hi is None:
+        return slice(None), x
+    sel = (x >= lo_hi[0]) & (x <= lo_hi[1])
+    return sel, x[sel]
+
+
+def _iso_context(ds) -> dict:
+    """ISO chart parameters (n0, waviness) stored in an assessment's attributes, if any."""
+    out = {}
+    for key in ("n0_cpm", "waviness", "waviness_high"):
+        if key in ds.attrs:
+            try:
+                out[key] = float(ds.attrs[key])
+            except (TypeError, ValueError):
+                pass
+    return out
+
+
+def _psd_axes(ax, ds, **kwargs) -> None:
+    n = ds["n_cpm"].values
+    iso_chart(ax, n_range=(float(n.min()), float(n.max())), **{**_iso_context(ds), **kwargs})
+
+
+@contextlib.contextmanager
+def apply_style(style: Mapping | None = None) -> Iterator[dict]:
+    """Matplotlib rcParams for the paper's figures, as a context.
+
+    Parameters
+    ----------
+    style : mapping, optional
+        ``font_size`` [pt], ``line_width`` [pt] (other keys, e.g. ``width_in`` and ``dpi``,
+        are ignored here and used by the caller).
+
+    Yields
+    ------
+    dict
+        The style with defaults filled in (``font_size`` 9, ``line_width`` 1.0,
+        ``width_in`` 7.0, ``dpi`` 150).
+    """
+    full = {"font_size": 9, "line_width": 1.0, "width_in": 7.0, "dpi": 150, **dict(style or {})}
+    rc = {
+        "font.size": float(full["font_size"]),
+        "lines.linewidth": float(full["line_width"]),
+        "axes.titlesize": "medium",
+        "legend.fontsize": "x-small",
+        "legend.framealpha": 0.85,
+        "pdf.fonttype": 42,
+    }
+    with matplotlib.rc_context(rc):
+        yield full
+
+
+def save(fig: Figure, png_path, pdf_path, dpi: float = 150) -> None:
+    """Write ``fig`` as PNG and PDF, each atomically (nothing is left behind on error).
+
+    Both are rendered to temporary files first; the targets are replaced only once both
+    renderings succeeded.
+    """
+    with atomic_path(png_path) as png_tmp, atomic_path(pdf_path) as pdf_tmp:
+        fig.savefig(png_tmp, format="png", dpi=dpi)
+        fig.savefig(pdf_tmp, format="pdf")
+
+
+def iso_chart(ax, n0_cpm: float = ISO_N0_CPM, waviness: float = 2.0, n_range=(0.01, 10.0),
+              waviness_high: float | None = None, label_letters: bool = True) -> None:
+    """Draw the ISO 8608 classes A..H on a log-log Gd(n) [m^3] vs n [cycles/m] axis (Eq. 7).
+
+    Class limits are dashed, geometric means thin solid, alternate bands lightly shaded,
+    letters at the right-hand end of each band.
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+    n0_cpm : float, default 0.1
+        Datum n0 [cycles/m] at which the class values Gd(n0) apply.
+    waviness : float, default 2.0
+        Slope w (w1 below n0) [-].
+    n_range : (float, float)
+        Spatial frequencies drawn [cycles/m].
+    waviness_high : float, optional
+        Slope above n0 (the paper's n2 = 1.5); default one slope.
+    label_letters : bool, default True
+    """
+    lo, hi = float(n_range[0]), float(n_range[1])
+    n = np.geomspace(lo, hi, 64)
+    bounds = class_bounds_table()
+    kw = {"n0_cpm": n0_cpm, "waviness": waviness, "waviness_high": waviness_high}
+    x_letter = lo * (hi / lo) ** 0.93
+    for i, c in enumerate(ISO_CLASSES):
+        g_lo, g_mean, g_hi = bounds[c]
+        psd_lo = displacement_psd(n, g_lo, **kw)
+        psd_hi = displacement_psd(n, g_hi, **kw)
+        if i % 2 == 0:
+            ax.fill_between(n, psd_lo, psd_hi, color="0.85", alpha=0.45, linewidth=0, zorder=0)
+        ax.plot(n, psd_lo, color="0.45", linestyle="--", linewidth=0.6, zorder=1)
+        ax.plot(n, displacement_psd(n, g_mean, **kw), color="0.7", linestyle="-", linewidth=0.4,
+                zorder=1)
+        if label_letters:
+            y = float(displacement_psd(np.array([x_letter]), g_mean, **kw)[0])
+            ax.text(x_letter, y, c, fontsize="small", color="0.3", ha="center", va="center",
+                    zorder=2)
+    ax.plot(n, displacement_psd(n, bounds[ISO_CLASSES[-1]][2], **kw), color="0.45",
+            linestyle="--", linewidth=0.6, zorder=1)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlim(lo, hi)
+    ymin = float(displacement_psd(np.array([hi]), bounds["A"][0], **kw)[0])
+    ymax = float(displacement_psd(np.array([lo]), bounds[ISO_CLASSES[-1]][2], **kw)[0])
+    ax.set_ylim(ymin / 2.0, ymax * 2.0)
+    ax.set_xlabel(N_LABEL)
+    ax.set_ylabel(GD_LABEL)
+
+
+# --------------------------------------------------------------------------- Figs 3-5
+def fig03_iso_chart(psd: Mapping | None = None, *, width_in: float = 7.0) -> Figure:
+    """Fig. 3: ISO 8608 classification chart by Eq. (7), with a top axis n/n0.
+
+    Parameters
+    ----------
+    psd : mapping, optional
+        The config's ``road.psd``: ``n0_cpm`` [cycles/m], ``waviness``, ``waviness_high``
+        (None = one slope), ``band_cpm`` (the synthesised band, marked by dotted verticals).
+    """
+    psd = dict(psd or {})
+    n0 = float(psd.get("n0_cpm") or ISO_N0_CPM)
+    w = float(psd.get("waviness") or 2.0)
+    wh = psd.get("waviness_high")
+    band = psd.get("band_cpm")
+    lo, hi = 0.01 * n0, 10.0 * n0          # the paper: k/k0 from 0.01 to 10
+    if band is not None:
+        lo, hi = min(lo, float(band[0])), max(hi, float(band[1]))
+    fig = Figure(figsize=(width_in, 0.75 * width_in), layout="constrained")
+    ax = fig.subplots()
+    iso_chart(ax, n0_cpm=n0, waviness=w, n_range=(lo, hi),
+              waviness_high=None if wh is None else float(wh))
+    ax.axvline(n0, color="k", linewidth=0.6, linestyle="-.")
+    ax.text(n0, ax.get_ylim()[0] * 3, f" n0 = {n0:g} cycles/m", fontsize="x-small", rotation=90,
+            va="bottom", ha="right")
+    if band is not None:
+        for b in band:
+            ax.axvline(float(b), color="tab:blue", linewidth=0.6, linestyle=":")
+    slope = f"w = {w:g}" if wh is None else f"w1 = {w:g} (n <= n0), w2 = {float(wh):g} (n > n0)"
+    handles = [
+        matplotlib.lines.Line2D([], [], color="0.45", linestyle="--", label="class limits"),
+        matplotlib.lines.Line2D([], [], color="0.7", linestyle="-", label="class geometric means"),
+        matplotlib.lines.Line2D([], [], color="k", linestyle="-.", label="datum n0"),
+    ]
+    if band is not None:
+        handles.append(matplotlib.lines.Line2D([], [], color="tab:blue", linestyle=":",
+                                               label="synthesised band"))
+    ax.legend(handles=handles, loc="lower left", title=f"Gd(n) = Gd(n0)(n/n0)^-w, {slope}",
+              title_fontsize="x-small")
+    top = ax.secondary_xaxis("top", functions=(lambda x: x / n0, lambda r: r * n0))
+    top.set_xlabel("Wave-number ratio n/n0 [-]")
+    ax.grid(True, which="major", linewidth=0.3, alpha=0.5)
+    return fig
+
+
+def _box(ax, x, y, text, w=0.16, h=0.16, color="#e8eef7"):
+    ax.add_patch(FancyBboxPatch((x - w / 2, y - h / 2), w, h, boxstyle="round,pad=0.01",
+                                facecolor=color, edgecolor="0.2", linewidth=0.8))
+    ax.text(x, y, text, ha="center", va="center", fontsize="x-small")
+
+
+def _arrow(ax, xy0, xy1, text=None, color="0.2", rad=0.0, text_xy=None):
+    ax.add_patch(FancyArrowPatch(xy0, xy1, arrowstyle="-|>", mutation_scale=8, color=color,
+                                 linewidth=0.8, connectionstyle=f"arc3,rad={rad}"))
+    if text:
+        tx, ty = text_xy or ((xy0[0] + xy1[0]) / 2, (xy0[1] + xy1[1]) / 2 + 0.05)
+        ax.text(tx, ty, text, ha="center", va="bottom", fontsize="xx-small", color=color)
+
+
+def fig04_protocols(narx: Mapping | None = None, lookahead: Mapping | None = None, *,
+                    width_in: float = 7.0) -> Figure:
+    """Fig. 4: the three network protocols as block diagrams.
+
+    ``open_loop`` is the paper's series-parallel NARX (true profile z_r(t-1..t-d) in the
+    feedback taps), ``closed_loop`` the same network fed its own estimates, ``lookahead``
+    roadpipe's feed-forward network with taps over past and future accelerations.
+
+    Parameters
+    ----------
+    narx : mapping, optional
+        ``channels``, ``input_delays``, ``feedback_delays``, ``hidden``.
+    lookahead : mapping, optional
+        ``channels``, ``window_m`` [m] (past, future), ``tap_stride`` [samples], ``hidden``.
+    """
+    narx = dict(narx or {})
+    la = dict(lookahead or {})
+    du = narx.get("input_delays", 15)
+    dy = narx.get("feedback_delays", 15)
+    hid = narx.get("hidden", 20)
+    chans = ", ".join(narx.get("channels", ["accel_sprung_mps2"]))
+    win = la.get("window_m", [-15.0, 30.0])
+    stride = la.get("tap_stride", 1)
+    la_chans = ", ".join(la.get("channels", ["accel_sprung_mps2"]))
+    la_hid = la.get("hidden", 20)
+
+    fig = Figure(figsize=(width_in, 0.9 * width_in), layout="constrained")
+    axes = fig.subplots(3, 1)
+    titles = ["(a) open_loop — the paper's series-parallel NARX",
+              "(b) closed_loop — the same network, own estimates fed back",
+              "(c) lookahead — beyond the paper: no feedback, past and future inputs"]
+    for ax, title in zip(axes, titles):
+        ax.set_xlim(0, 1)
+        ax.set_ylim(0, 1)
+        ax.set_axis_off()
+        ax.set_title(title, loc="left", fontsize="small")
+
+    for k, ax in enumerate(axes[:2]):
+        _box(ax, 0.08, 0.7, f"accelerations\n{chans}", w=0.15)
+        _box(ax, 0.3, 0.7, f"input taps\nu(t-1..t-{du})", w=0.15)
+        _box(ax, 0.55, 0.55, f"hidden layer\n{hid} tanh\n+ linear output", w=0.17, h=0.3,
+             color="#f3e9d2")
+        _box(ax, 0.82, 0.55, "estimate\n$\\hat z_r(t)$", w=0.14)
+        _box(ax, 0.3, 0.3, f"feedback taps\n(t-1..t-{dy})", w=0.15)
+        _arrow(ax, (0.155, 0.7), (0.225, 0.7))
+        _arrow(ax, (0.375, 0.7), (0.465, 0.6))
+        _arrow(ax, (0.375, 0.3), (0.465, 0.5))
+        _arrow(ax, (0.635, 0.55), (0.75, 0.55))
+        if k == 0:
+            _box(ax, 0.08, 0.3, "TRUE profile\n$z_r(t)$", w=0.15, color="#f7d9d9")
+            _arrow(ax, (0.155, 0.3), (0.225, 0.3), color="tab:red")
+            ax.text(0.08, 0.08, "true profile (paper's protocol; not available on measured data)",
+                    fontsize="x-small", color="tab:red", ha="left", va="center")
+            ax.text(0.99, 0.95, OPEN_LOOP_NOTE, transform=ax.transAxes, fontsize="x-small",
+                    color="tab:red", ha="right", va="top")
+        else:
+            _arrow(ax, (0.82, 0.47), (0.375, 0.28), color="tab:blue", rad=-0.25)
+            ax.text(0.62, 0.1, "own estimates $\\hat z_r(t-1..t-d)$ fed back (MATLAB closeloop)",
+                    fontsize="x-small", color="tab:blue", ha="center", va="center")
+
+    ax = axes[2]
+    _box(ax, 0.08, 0.55, f"accelerations\n{la_chans}", w=0.15)
+    _box(ax, 0.32, 0.55, f"taps over window\n{win[0]:g} m .. +{win[1]:g} m\nstride {stride}",
+         w=0.2, h=0.3)
+    _box(ax, 0.58, 0.55, f"hidden layer\n{la_hid} tanh\n+ linear output", w=0.17, h=0.3,
+         color="#f3e9d2")
+    _box(ax, 0.84, 0.55, "estimate\n$\\hat z_r(x)$", w=0.14)
+    _arrow(ax, (0.155, 0.55), (0.22, 0.55))
+    _arrow(ax, (0.42, 0.55), (0.495, 0.55))
+    _arrow(ax, (0.665, 0.55), (0.77, 0.55))
+    ax.text(0.32, 0.18, "past (behind) and future (ahead) accelerations; no output feedback",
+            fontsize="x-small", ha="center", va="center", color="tab:green")
+    return fig
+
+
+def _welch(x, fs):
+    x = np.asarray(x, float)
+    f, p = scipy.signal.welch(x, fs=fs, nperseg=min(x.size, 4096), detrend="constant")
+    return f[1:], p[1:]
+
+
+def fig05_step_responses(ds, *, width_in: float = 7.0) -> Figure:
+    """Fig. 5: responses to a unit road step and their PSDs.
+
+    (a) QC displacements (sprung solid, unsprung dotted), (b) LPP sprung mass (solid),
+    front (dotted) and rear (dashed) suspension deflections, (c)/(d) their Welch PSDs with the
+    LPP's natural frequencies marked.
+
+    Uses ``time_s``, ``qc_disp_sprung_m``, ``qc_disp_unsprung_m``, ``lpp_disp_sprung_m``,
+    ``lpp_deflection_front_suspension_m``, ``lpp_deflection_rear_suspension_m`` and, when
+    present, ``mode_natural_hz`` on ``mode``.
+    """
+    t = ds["time_s"].values
+    fs = 1.0 / float(np.median(np.diff(t)))
+    step = ds.attrs.get("step_m")
+    fig, axes = _figure(width_in, 2, 2, height_per_row=2.4)
+    (a, b), (c, d) = axes
+    qc = [("qc_disp_sprung_m", "sprung mass", "-"), ("qc_disp_unsprung_m", "unsprung mass", ":")]
+    lpp = [("lpp_disp_sprung_m", "sprung mass", "-"),
+           ("lpp_deflection_front_suspension_m", "front suspension deflection", ":"),
+           ("lpp_deflection_rear_suspension_m", "rear suspension deflection", "--")]
+    for ax_t, ax_f, series, name in ((a, c, qc, "QC"), (b, d, lpp, "LPP")):
+        for var, label, ls in series:
+            if var not in ds:
+                continue
+            x = ds[var].values
+            ax_t.plot(t, x, linestyle=ls, color="k", label=label)
+            f, p = _welch(x, fs)
+            ax_f.loglog(f, p, linestyle=ls, color="k", label=label)
+        ax_t.set_xlabel("Time [s]")
+        ax_t.set_ylabel("Displacement [m]")
+        ax_f.set_xlabel("Frequency [Hz]")
+        ax_f.set_ylabel("PSD [m$^2$/Hz]")
+        ax_f.set_xlim(0.1, min(50.0, fs / 2))
+        for ax in (ax_t, ax_f):
+            ax.legend(loc="best")
+            ax.grid(True, linewidth=0.3, alpha=0.5)
+    if "mode_natural_hz" in ds:
+        labels = ds["mode"].values.astype(str) if "mode" in ds.coords else [""] * ds.sizes["mode"]
+        for fn, lab in zip(ds["mode_natural_hz"].values, labels):
+            if 0.1 < fn < min(50.0, fs / 2):
+                d.axvline(fn, color="0.6", linewidth=0.5, linestyle="-.")
+                d.text(fn, 0.98, f" {lab} {fn:.2f} Hz", rotation=90, va="top", ha="right",
+                       fontsize="xx-small", color="0.4", transform=d.get_xaxis_transform())
+    step_txt = f" ({float(step):g} m step)" if step is not None else ""
+    a.set_title(f"(a) QC displacements{step_txt}")
+    b.set_title(f"(b) LPP responses{step_txt}")
+    c.set_title("(c) QC PSDs")
+    d.set_title("(d) LPP PSDs")
+    return fig
+
+
+# --------------------------------------------------------------------------- Figs 6-8
+def _metric_text(ds, protocol, r) -> str:
+    sel = selection_for(protocol)
+    parts = []
+    for v, fmt in (("r_raw", "R {:.3f}"), ("error_raw_pct", "err {:.1f} %"),
+                   ("r_band", "band R {:.3f}"), ("error_band_pct", "err {:.1f} %")):
+        if v in ds:
+            parts.append(fmt.format(float(ds[v].sel(protocol=protocol, selection=sel)
+                                          .isel(record=r))))
+    return ", ".join(parts)
+
+
+def fig06_profiles(ds, *, classes=("A", "C", "D", "F"), width_in: float = 7.0) -> Figure:
+    """Fig. 6: true (solid) vs reconstructed (dotted) profiles, classes A, C, D, F.
+
+    Repetition 0 of each class; rows = classes, columns = protocols; R and error [%] (raw and
+    on the observable band) and the chosen network in each title.
+    """
+    protocols = _protocols(ds)
+    present = [c for c in classes if _records(ds, iso_class=c).size] or _uniq(ds, "iso_class")
+    rep0 = _first_repetition(ds)
+    x = ds["distance_m"].values
+    fig, axes = _figure(width_in, len(present), len(protocols), height_per_row=1.7)
+    for i, cls in enumerate(present):
+        r = _first(ds, iso_class=cls, repetition=rep0)
+        if r is None:
+            r = _first(ds, iso_class=cls)
+        for j, p in enumerate(protocols):
+            ax = axes[i, j]
+            ax.plot(x, ds["elevation_true_m"].isel(record=r).values, label="true", **_TRUE_STYLE)
+            style = _protocol_style(p, j)
+            style["linestyle"] = ":"
+            ax.plot(x, _est(ds, "elevation_est_m", p, r), label=_plabel(p), **style)
+            net = str(_est(ds, "network", p, r)) if "network" in ds else "?"
+            ax.set_title(f"class {cls} — {_plabel(p)}, net {net}\n{_metric_text(ds, p, r)}",
+                         fontsize="x-small")
+            _profile_axes(ax)
+            if i == 0:
+                ax.legend(loc="upper right")
+            if p == "open_loop":
+                _note_open_loop(ax)
+    return fig
+
+
+def _psd_lines(ax, ds, r, protocol, color, label_prefix, true=True, est=True):
+    n = ds["n_cpm"].values
+    if true:
+        iri_t = float(ds["iri_true_m_per_km"].isel(record=r))
+        ax.loglog(n, ds["psd_true_m3"].isel(record=r).values, color=color, linestyle=":",
+                  label=f"{label_prefix} true: IRI {iri_t:.2f} m/km, class {_str(ds, 'class_true', r)}")
+    if est:
+        iri_e = float(_est(ds, "iri_est_m_per_km", protocol, r))
+        cls = str(_est(ds, "class_est", protocol, r)) if "class_est" in ds else "?"
+        ax.loglog(n, _est(ds, "psd_est_m3", protocol, r), color=color, linestyle="-",
+                  label=f"{label_prefix} est.: IRI {iri_e:.2f} m/km, class {cls}")
+
+
+def _str(ds, var, r):
+    return str(ds[var].isel(record=r).values) if var in ds else "?"
+
+
+def fig07_class_psds(ds, *, classes=("A", "C", "D", "F"), width_in: float = 7.0) -> Figure:
+    """Fig. 7: ISO PSD classification of the Fig. 6 roads, one panel per protocol.
+
+    True PSDs dotted, reconstructed solid, IRI [m/km] and class of both in the legend.
+    """
+    protocols = _protocols(ds)
+    present = [c for c in classes if _records(ds, iso_class=c).size] or _uniq(ds, "iso_class")
+    rep0 = _first_repetition(ds)
+    ncols = min(len(protocols), 3)
+    nrows = int(np.ceil(len(protocols) / ncols))
+    fig, axes = _figure(width_in, nrows, ncols, height_per_row=3.4)
+    colors = matplotlib.colormaps["viridis"](np.linspace(0.0, 0.85, len(present)))
+    for k, p in enumerate(protocols):
+        ax = axes.flat[k]
+        _psd_axes(ax, ds)
+        for cls, color in zip(present, colors):
+            r = _first(ds, iso_class=cls, repetition=rep0)
+            _psd_lines(ax, ds, r, p, color, cls)
+        ax.set_title(_plabel(p), fontsize="small")
+        ax.legend(loc="upper right", fontsize="xx-small")
+        if p == "open_loop":
+            _note_open_loop(ax)
+    for ax in axes.flat[len(protocols):]:
+        ax.set_axis_off()
+    return fig
+
+
+def fig08_pothole(ds, *, zoom_m=(40.0, 62.0), pothole_m=(50.0, 52.0), width_in: float = 7.0) -> Figure:
+    """Fig. 8: the pothole reconstructed at each speed (rows) by each protocol (columns).
+
+    Profiles zoomed to ``zoom_m`` [m]; the true pothole span ``pothole_m`` [m] shaded;
+    true solid, reconstructed dash-dot; ``pothole_error_m`` in the title when present.
+    """
+    protocols = _protocols(ds)
+    speeds = _uniq(ds, "speed_kmh")
+    sel, x = _zoom(ds, zoom_m)
+    fig, axes = _figure(width_in, len(speeds), len(protocols), height_per_row=1.6)
+    letters = "abcdefghijklmnop"
+    for i, v in enumerate(speeds):
+        r = _first(ds, speed_kmh=v)
+        for j, p in enumerate(protocols):
+            ax = axes[i, j]
+            ax.axvspan(*pothole_m, color="tab:orange", alpha=0.2, linewidth=0,
+                       label=f"true pothole {pothole_m[0]:g}-{pothole_m[1]:g} m")
+            ax.plot(x, ds["elevation_true_m"].isel(record=r).values[sel], label="true",
+                    **_TRUE_STYLE)
+            style = _protocol_style(p, j)
+            style["linestyle"] = "-."
+            ax.plot(x, _est(ds, "elevation_est_m", p, r)[sel], label=_plabel(p), **style)
+            extra = ""
+            if "pothole_error_m" in ds:
+                pe = float(_est(ds, "pothole_error_m", p, r))
+                if np.isfinite(pe):
+                    extra = f", pothole located {pe:+.2f} m"
+            ax.set_title(f"({letters[i]}) {v:g} km/h — {_plabel(p)}{extra}", fontsize="x-small")
+            _profile_axes(ax)
+            if zoom_m:
+                ax.set_xlim(*zoom_m)
+            if i == 0:
+                ax.legend(loc="upper right", fontsize="xx-small")
+            if p == "open_loop":
+                _note_open_loop(ax)
+    return fig
+
+
+# --------------------------------------------------------------------------- Figs 9-13 (damage)
+def fig09_damage_profiles(ds, *, stages=("dam1", "dam3", "dam4"), zoom_m=(70.0, 150.0),
+                          width_in: float = 7.0) -> Figure:
+    """Fig. 9: reconstructions for three damage stages (columns) at each speed (rows).
+
+    True profile dashed black, one line per protocol, zoomed on ``zoom_m`` [m].
+    """
+    protocols = _protocols(ds)
+    speeds = _uniq(ds, "speed_kmh")
+    stages = [s for s in stages if _records(ds, defect=s).size]
+    sel, x = _zoom(ds, zoom_m)
+    fig, axes = _figure(width_in, len(speeds), len(stages), height_per_row=1.6)
+    for i, v in enumerate(speeds):
+        for j, s in enumerate(stages):
+            ax = axes[i, j]
+            r = _first(ds, speed_kmh=v, defect=s)
+            if r is None:
+                ax.set_axis_off()
+                continue
+            ax.plot(x, ds["elevation_true_m"].isel(record=r).values[sel], color="k",
+                    linestyle="--", linewidth=0.8, label="true")
+            for k, p in enumerate(protocols):
+                style = _protocol_style(p, k)
+                style["linestyle"] = ":"
+                ax.plot(x, _est(ds, "elevation_est_m", p, r)[sel], label=_plabel(p), **style)
+            ax.set_title(f"{s} at {v:g} km/h", fontsize="x-small")
+            _profile_axes(ax)
+            if i == 0 and j == 0:
+                ax.legend(loc="upper right", fontsize="xx-small")
+            if "open_loop" in protocols:
+                _note_open_loop(ax)
+    return fig
+
+
+def fig10_damage_psds(ds, *, width_in: float = 7.0) -> Figure:
+    """Fig. 10: ISO PSDs of the reconstructions for growing defects; rows = protocols,
+    columns = speeds, one line per damage scenario, IRI [m/km] (est. and true) in the legend."""
+    protocols = _protocols(ds)
+    speeds = _uniq(ds, "speed_kmh")
+    defects = [d for d in _uniq(ds, "defect")]
+    colors = matplotlib.colormaps["plasma"](np.linspace(0.0, 0.8, len(defects)))
+    fig, axes = _figure(width_in, len(protocols), len(speeds), height_per_row=2.3)
+    n = ds["n_cpm"].values
+    for i, p in enumerate(protocols):
+        for j, v in enumerate(speeds):
+            ax = axes[i, j]
+            _psd_axes(ax, ds, label_letters=True)
+            for d, color in zip(defects, colors):
+                r = _first(ds, speed_kmh=v, defect=d)
+                if r is None:
+                    continue
+                iri_e = float(_est(ds, "iri_est_m_per_km", p, r))
+                iri_t = float(ds["iri_true_m_per_km"].isel(record=r))
+                ax.loglog(n, _est(ds, "psd_est_m3", p, r), color=color,
+                          label=f"{d}: IRI {iri_e:.2f} (true {iri_t:.2f}) m/km")
+            ax.set_title(f"{v:g} km/h — {_plabel(p)}", fontsize="x-small")
+            ax.legend(loc="upper right", fontsize="xx-small")
+            if p == "open_loop":
+                _note_open_loop(ax)
+    return fig
+
+
+def _metric_vs(ds, protocol, var, group, fixed=None):
+    """Mean of ``var`` (at the protocol's selection) over records grouped by coordinate ``group``."""
+    vals = ds[var].sel(protocol=protocol, selection=selection_for(protocol)).values.astype(float)
+    keys = _uniq(ds, group)
+    out = []
+    base = np.ones(ds.sizes["record"], dtype=bool)
+    if fixed:
+        base[:] = False
+        base[_records(ds, **fixed)] = True
+    for key in keys:
+        m = np.zeros_like(base)
+        m[_records(ds, **{group: key})] = True
+        m &= base
+        out.append(float(np.nanmean(vals[m])) if m.any() else np.nan)
+    return keys, np.asarray(out)
+
+
+_METRICS = {
+    "raw": (("r_raw", "Correlation R (raw) [-]"), ("error_raw_pct", "Error (raw) [%]")),
+    "band": (("r_band", "Correlation R (observable band) [-]"),
+             ("error_band_pct", "Error (observable band) [%]")),
+}
+
+
+def fig11_damage_metrics(ds, *, measure: str = "raw", width_in: float = 7.0) -> Figure:
+    """Fig. 11: R (top) and error [%] (bottom) against damage scenario, per protocol (columns).
+
+    One line per speed, dash-dotted black the mean over speeds. ``measure`` "raw" or "band"
+    (on the observable waveband).
+    """
+    protocols = _protocols(ds)
+    speeds = _uniq(ds, "speed_kmh")
+    defects = [d for d in _uniq(ds, "defect") if d.startswith("dam")] or _uniq(ds, "defect")
+    fig, axes = _figure(width_in, 2, len(protocols), height_per_row=2.3)
+    xs = np.arange(len(defects))
+    markers = "osd^v<>"
+    for j, p in enumerate(protocols):
+        for row, (var, ylabel) in enumerate(_METRICS[measure]):
+            ax = axes[row, j]
+            vals = ds[var].sel(protocol=p, selection=selection_for(p)).values.astype(float)
+            grid = np.full((len(speeds), len(defects)), np.nan)
+            for a, v in enumerate(speeds):
+                for b, d in enumerate(defects):
+                    idx = _records(ds, speed_kmh=v, defect=d)
+                    if idx.size:
+                        grid[a, b] = np.nanmean(vals[idx])
+                ax.plot(xs, grid[a], marker=markers[a % len(markers)], markersize=3,
+                        label=f"{v:g} km/h")
+            ax.plot(xs, np.nanmean(grid, axis=0), color="k", linestyle="-.", label="mean over speeds")
+            ax.set_xticks(xs, defects)
+            ax.set_xlabel("Damage scenario")
+            ax.set_ylabel(ylabel)
+            ax.set_title(_plabel(p), fontsize="x-small")
+            ax.grid(True, linewidth=0.3, alpha=0.5)
+            if j == 0:
+                ax.legend(loc="best", fontsize="xx-small")
+            if p == "open_loop":
+                _note_open_loop(ax)
+    return fig
+
+
+def fig12_speed_metrics(ds, *, width_in: float = 7.0) -> Figure:
+    """Fig. 12: R and error [%] averaged over damage scenarios against speed, one line per
+    protocol; raw solid, on the observable band dashed."""
+    protocols = _protocols(ds)
+    fig, axes = _figure(width_in, 1, 2, height_per_row=2.8)
+    for k, p in enumerate(protocols):
+        color = _protocol_style(p, k)["color"]
+        for col in range(2):
+            ax = axes[0, col]
+            for measure, ls in (("raw", "-"), ("band", "--")):
+                var = _METRICS[measure][col][0]
+                if var not in ds:
+                    continue
+                speeds, mean = _metric_vs(ds, p, var, "speed_kmh")
+                ax.plot(speeds, mean, color=color, linestyle=ls, marker="o", markersize=3,
+                        label=f"{_plabel(p)}, {measure}")
+    for col, ylabel in enumerate(("Correlation R [-]", "Error [%]")):
+        ax = axes[0, col]
+        ax.set_xlabel("Speed [km/h]")
+        ax.set_ylabel(ylabel)
+        ax.grid(True, linewidth=0.3, alpha=0.5)
+        ax.set_title("mean over damage scenarios", fontsize="x-small")
+        ax.legend(loc="best", fontsize="xx-small")
+        if "open_loop" in protocols:
+            _note_open_loop(ax)
+    return fig
+
+
+def fig13_damage_true_psds(ds, *, width_in: float = 7.0) -> Figure:
+    """Fig. 13: displacement PSDs of the true damaged roads on the ISO chart, IRI [m/km]."""
+    defects = _uniq(ds, "defect")
+    colors = matplotlib.colormaps["plasma"](np.linspace(0.0, 0.8, len(defects)))
+    fig = Figure(figsize=(width_in, 0.65 * width_in), layout="constrained")
+    ax = fig.subplots()
+    _psd_axes(ax, ds)
+    n = ds["n_cpm"].values
+    for d, color in zip(defects, colors):
+        r = _first(ds, defect=d)
+        iri_t = float(ds["iri_true_m_per_km"].isel(record=r))
+        ax.loglog(n, ds["psd_true_m3"].isel(record=r).values, color=color,
+                  label=f"{d}: IRI {iri_t:.2f} m/km, class {_str(ds, 'class_true', r)}")
+    ax.set_title("True damaged roads", fontsize="small")
+    ax.legend(loc="upper right")
+    return fig
+
+
+# --------------------------------------------------------------------------- Figs 14-17
+def fig14_noise_error(ds, *, measure: str = "raw", width_in: float = 7.0) -> Figure:
+    """Fig. 14: error [%] against noise-to-signal ratio, mean over repetitions, one line per
+    speed, one panel per protocol."""
+    protocols = _protocols(ds)
+    speeds = _uniq(ds, "speed_kmh")
+    var, ylabel = _METRICS[measure][1]
+    fig, axes = _figure(width_in, 1, len(protocols), height_per_row=2.8)
+    for j, p in enumerate(protocols):
+        ax = axes[0, j]
+        for a, v in enumerate(speeds):
+            nsr, mean = _metric_vs(ds, p, var, "noise_to_signal", fixed={"speed_kmh": v})
+            ax.plot(nsr, mean, marker="o", markersize=3, label=f"{v:g} km/h")
+        ax.set_xlabel("Noise-to-signal ratio [-]")
+        ax.set_ylabel(ylabel)
+        ax.set_title(f"{_plabel(p)}\nmean over repetitions", fontsize="x-small")
+        ax.grid(True, linewidth=0.3, alpha=0.5)
+        ax.legend(loc="upper left", fontsize="xx-small")
+        if p == "open_loop":
+            _note_open_loop(ax)
+    return fig
+
+
+def fig15_noise_psds(ds, *, noise_to_signal: float = 0.2, width_in: float = 7.0) -> Figure:
+    """Fig. 15: ISO PSD classification at noise-to-signal ``noise_to_signal`` (nearest
+    available), one panel per speed, repetition 0; true dotted, each protocol solid,
+    IRI [m/km] in the legend."""
+    protocols = _protocols(ds)
+    speeds = _uniq(ds, "speed_kmh")
+    levels = np.asarray(_uniq(ds, "noise_to_signal"))
+    nsr = float(levels[np.argmin(np.abs(levels - noise_to_signal))])
+    rep0 = _first_repetition(ds)
+    ncols = 2 if len(speeds) > 1 else 1
+    nrows = int(np.ceil(len(speeds) / ncols))
+    fig, axes = _figure(width_in, nrows, ncols, height_per_row=3.0)
+    n = ds["n_cpm"].values
+    for k, v in enumerate(speeds):
+        ax = axes.flat[k]
+        _psd_axes(ax, ds)
+        r = _first(ds, speed_kmh=v, noise_to_signal=nsr, repetition=rep0)
+        if r is None:
+            r = _first(ds, speed_kmh=v, noise_to_signal=nsr)
+        ax.loglog(n, ds["psd_true_m3"].isel(record=r).values, color="k", linestyle=":",
+                  label=f"true: IRI {float(ds['iri_true_m_per_km'].isel(record=r)):.2f} m/km")
+        for j, p in enumerate(protocols):
+            color = _protocol_style(p, j)["color"]
+            ax.loglog(n, _est(ds, "psd_est_m3", p, r), color=color, linestyle="-",
+                      label=f"{_plabel(p)}: IRI {float(_est(ds, 'iri_est_m_per_km', p, r)):.2f} m/km")
+        ax.set_title(f"{v:g} km/h, noise-to-signal {nsr:g}", fontsize="x-small")
+        ax.legend(loc="upper right", fontsize="xx-small")
+        if "open_loop" in protocols:
+            _note_open_loop(ax)
+    for ax in axes.flat[len(speeds):]:
+        ax.set_axis_off()
+    return fig
+
+
+def fig16_payload_profiles(ds, *, zoom_m=None, width_in: float = 7.0) -> Figure:
+    """Fig. 16: reconstructions for each payload fraction of GVM (panels a-f), the protocols
+    as line styles, true profile solid black."""
+    protocols = _protocols(ds)
+    payloads = _uniq(ds, "payload_fraction")
+    sel, x = _zoom(ds, zoom_m)
+    ncols = 2 if len(payloads) > 1 else 1
+    nrows = int(np.ceil(len(payloads) / ncols))
+    fig, axes = _figure(width_in, nrows, ncols, height_per_row=1.8)
+    letters = "abcdefghijklmnop"
+    for k, w in enumerate(payloads):
+        ax = axes.flat[k]
+        r = _first(ds, payload_fraction=w)
+        ax.plot(x, ds["elevation_true_m"].isel(record=r).values[sel], label="true", **_TRUE_STYLE)
+        for j, p in enumerate(protocols):
+            ax.plot(x, _est(ds, "elevation_est_m", p, r)[sel], label=_plabel(p),
+                    **_protocol_style(p, j))
+        load = "no added payload" if w == 0 else f"{w:g} GVM"
+        ax.set_title(f"({letters[k]}) {load}", fontsize="x-small")
+        _profile_axes(ax)
+        if k == 0:
+            ax.legend(loc="upper right", fontsize="xx-small")
+        if "open_loop" in protocols:
+            _note_open_loop(ax)
+    for ax in axes.flat[len(payloads):]:
+        ax.set_axis_off()
+    return fig
+
+
+def fig17_payload_psds(ds, *, width_in: float = 7.0) -> Figure:
+    """Fig. 17: ISO PSDs of the Fig. 16 reconstructions, one panel per protocol, one line per
+    payload, the true road dotted, IRI [m/km] in the legend."""
+    protocols = _protocols(ds)
+    payloads = _uniq(ds, "payload_fraction")
+    colors = matplotlib.colormaps["viridis"](np.linspace(0.0, 0.85, len(payloads)))
+    ncols = min(len(protocols), 3)
+    nrows = int(np.ceil(len(protocols) / ncols))
+    fig, axes = _figure(width_in, nrows, ncols, height_per_row=3.4)
+    n = ds["n_cpm"].values
+    for k, p in enumerate(protocols):
+        ax = axes.flat[k]
+        _psd_axes(ax, ds)
+        r0 = _first(ds, payload_fraction=payloads[0])
+        ax.loglog(n, ds["psd_true_m3"].isel(record=r0).values, color="k", linestyle=":",
+                  label=f"true: IRI {float(ds['iri_true_m_per_km'].isel(record=r0)):.2f} m/km")
+        for w, color in zip(payloads, colors):
+            r = _first(ds, payload_fraction=w)
+            ax.loglog(n, _est(ds, "psd_est_m3", p, r), color=color,
+                      label=f"{w:g} GVM: IRI {float(_est(ds, 'iri_est_m_per_km', p, r)):.2f} m/km")
+        ax.set_title(_plabel(p), fontsize="small")
+        ax.legend(loc="upper right", fontsize="xx-small")
+        if p == "open_loop":
+            _note_open_loop(ax)
+    for ax in axes.flat[len(protocols):]:
+        ax.set_axis_off()
+    return fig
+
+
+#: Figure name -> function, for the workflow's ``figure`` rule.
+FIGURES = {
+    "fig03": fig03_iso_chart,
+    "fig04": fig04_protocols,
+    "fig05": fig05_step_responses,
+    "fig06": fig06_profiles,
+    "fig07": fig07_class_psds,
+    "fig08": fig08_pothole,
+    "fig09": fig09_damage_profiles,
+    "fig10": fig10_damage_psds,
+    "fig11": fig11_damage_metrics,
+    "fig12": fig12_speed_metrics,
+    "fig13": fig13_damage_true_psds,
+    "fig14": fig14_noise_error,
+    "fig15": fig15_noise_psds,
+    "fig16": fig16_payload_profiles,
+    "fig17": fig17_payload_psds,
+}
