@@ -16,6 +16,9 @@ road:
 
 speeds_kmh: [20, 30, 50, 80]
 
+# The classes that get a network (one per class, the paper's structure), and per class the
+# seed of its training roads at the class's lower and upper bound PSD.
+train_classes: [A, B, C, D, E, F, G, H]
 # One entry per ISO class: the training roads at the class's lower and upper bound PSD.
 # Editing one class here reruns that class's roads, responses and networks only (plus the
 # reconstructions that use every class network).
@@ -62,6 +65,7 @@ training:
 table4:
   train_class: C
   epochs: 100
+  rows: [zs_d8, zs_d15, zuf_d15, zs_zuf_d15, zs_zuf_z1_d8, zs_zuf_z1_d15]
   combos:
     zs_d8:        {channels: [accel_sprung_mps2], delays: 8}
     zs_d15:       {channels: [accel_sprung_mps2], delays: 15}

@@ -13,6 +13,8 @@ Dimensions used throughout:
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import scipy.signal
 import xarray as xr
@@ -268,4 +270,295 @@ def step_responses(vehicle_cfg: dict, speed_kmh: float, step_m: float = 0.1,
     ds["mode"].attrs.update(units="1", long_name="mode label (dominant DOF)")
     ds["undamped_mode"].attrs.update(units="1", long_name="undamped mode label (dominant DOF)")
     ds["time_s"].attrs.update(units="s", long_name="time since the front wheel met the step")
+    return annotate(ds)
+
+
+# ----------------------------------------------------------------------------- networks
+#: The protocols each network family is run under (``open_loop`` is the paper's: it feeds
+#: the TRUE profile back and is for reproducing the paper only).
+FAMILY_PROTOCOLS = {"narx": ("open_loop", "closed_loop"), "lookahead": ("lookahead",)}
+
+
+def network_from_config(family: str, network_cfg: dict, dx_m: float, metadata: dict | None = None):
+    """An untrained network of ``family`` (``narx`` or ``lookahead``) from its config block."""
+    from roadpipe import narx
+
+    if family == "narx":
+        return narx.narx_network(
+            network_cfg["channels"],
+            input_delays=int(network_cfg["input_delays"]),
+            feedback_delays=int(network_cfg["feedback_delays"]),
+            n_hidden=int(network_cfg["hidden"]),
+            dx_m=dx_m,
+            metadata=metadata,
+        )
+    if family == "lookahead":
+        past_m, future_m = network_cfg["window_m"]
+        return narx.lookahead_network(
+            network_cfg["channels"],
+            n_past=narx.samples_from_m(-float(past_m), dx_m),
+            n_future=narx.samples_from_m(float(future_m), dx_m),
+            stride=int(network_cfg["tap_stride"]),
+            n_hidden=int(network_cfg["hidden"]),
+            dx_m=dx_m,
+            metadata=metadata,
+        )
+    raise ValueError(f"unknown network family {family!r}: expected 'narx' or 'lookahead'")
+
+
+def _channels(responses: xr.Dataset, channels, record: int) -> np.ndarray:
+    missing = [c for c in channels if c not in responses]
+    if missing:
+        raise ValueError(f"responses lack channel(s) {', '.join(missing)}")
+    return np.column_stack([responses[c].isel(record=record).values for c in channels])
+
+
+def train_network(family: str, roads: xr.Dataset, responses: xr.Dataset, network_cfg: dict,
+                  training_cfg: dict):
+    """Train one class network on all of the class's drives (bounds x speeds).
+
+    Each drive is one record (no delay line spans two drives); the target is the road under
+    the front wheel at the logged samples. Returns ``(model, record)``: the trained
+    :class:`roadpipe.narx.TappedDelayNetwork` (metadata: class, speeds, vehicle and training
+    config) and the trainbr training record with Table 4's summary in its attributes.
+    """
+    from roadpipe import io as _io
+    from roadpipe import narx
+
+    dx = _io.uniform_spacing(responses["distance_m"].values)
+    n = responses.sizes["record"]
+    inputs = [_channels(responses, network_cfg["channels"], r) for r in range(n)]
+    targets = [responses["road_front_m"].isel(record=r).values for r in range(n)]
+    meta = {
+        "family": family,
+        "iso_class": roads.attrs.get("iso_class"),
+        "speeds_kmh": sorted(set(float(s) for s in responses["speed_kmh"].values)),
+        "bounds": [str(b) for b in roads["bound"].values],
+        "network": network_cfg,
+        "training": training_cfg,
+        "responses_parameters": _io.parameters_of(responses),
+        "roads_parameters": _io.parameters_of(roads),
+    }
+    model = network_from_config(family, network_cfg, dx, meta)
+    options = {k: training_cfg[k] for k in ("epochs", "mu", "mu_dec", "mu_inc", "mu_max", "min_grad")}
+    model, result = narx.fit(model, inputs, targets, seed=int(training_cfg["seed"]), **options)
+    rec = result.record
+    rec.attrs.update(
+        family=family,
+        iso_class=str(meta["iso_class"]),
+        channels=json.dumps(list(network_cfg["channels"])),
+        delays=int(network_cfg.get("input_delays", 0)),
+        gamma=float(rec.attrs["gamma_final"]),
+        r_train=float(rec.attrs["pearson_r_train"]),
+        ssw_percent=float(100.0 * rec.attrs["ssw"] / max(rec.attrs["ssw"] + rec.attrs["sse"], 1e-300)),
+        epochs=int(rec.sizes["epoch"] - 1),
+        kind="training_record",
+        roadpipe_version=model.metadata.get("roadpipe_version", ""),
+    )
+    return model, rec
+
+
+def _true_profiles(roads: xr.Dataset, responses: xr.Dataset) -> np.ndarray:
+    """True profile under the front wheel of every record, shape (record, distance)."""
+    return responses["road_front_m"].values
+
+
+def reconstruct(family: str, responses: xr.Dataset, models: dict) -> xr.Dataset:
+    """Every class network of ``family`` applied to every drive of a scenario.
+
+    ``open_loop`` (narx family) is given the TRUE profile in its feedback taps: the
+    paper's protocol, for reproducing the paper only; ``closed_loop`` and ``lookahead``
+    see the accelerations alone.
+
+    Returns
+    -------
+    xarray.Dataset
+        ``elevation_est_m(protocol, network, record, distance_m)``; the record coordinates
+        of ``responses``; NaN where a network's window is incomplete.
+    """
+    protocols = FAMILY_PROTOCOLS[family]
+    classes = sorted(models)
+    truth = _true_profiles(None, responses)
+    n_rec = responses.sizes["record"]
+    est = np.full((len(protocols), len(classes), n_rec, responses.sizes["distance_m"]), np.nan)
+    for j, cls in enumerate(classes):
+        model = models[cls]
+        for r in range(n_rec):
+            u = _channels(responses, model.channels, r)
+            for i, protocol in enumerate(protocols):
+                true = truth[r] if protocol == "open_loop" else None
+                est[i, j, r] = model.predict(u, protocol, true)
+    coords = {k: v for k, v in responses.coords.items() if "record" in v.dims or k == "distance_m"}
+    ds = xr.Dataset(
+        {"elevation_est_m": (("protocol", "network", "record", "distance_m"), est,
+                             {"units": "m", "long_name": "reconstructed road profile"})},
+        coords={**coords, "protocol": list(protocols), "network": classes},
+        attrs=provenance_attrs(
+            "reconstructions",
+            {"models": {c: models[c].metadata for c in classes}},
+            family=family,
+            open_loop_note="open_loop used the true profile in the feedback taps (paper's protocol)",
+        ),
+    )
+    ds["protocol"].attrs.update(units="1", long_name="reconstruction protocol")
+    ds["network"].attrs.update(units="1", long_name="ISO class the network was trained on")
+    return annotate(ds)
+
+
+# ----------------------------------------------------------------------------- assessment
+def _finite_span(z: np.ndarray) -> slice:
+    """The contiguous span of finite samples (a network's window leaves NaN at the ends)."""
+    ok = np.flatnonzero(np.isfinite(z))
+    if ok.size == 0:
+        return slice(0, 0)
+    return slice(int(ok[0]), int(ok[-1]) + 1)
+
+
+def locate_pothole(est: np.ndarray, distance_m: np.ndarray, start_m: float, width_m: float,
+                   amplitude_m: float, search_m: float = 10.0) -> float:
+    """Error [m] of the pothole's position in a reconstruction (Section 5.2).
+
+    The located pothole is the extreme (minimum for a depression, ``amplitude_m < 0``) of the
+    reconstruction minus its 20 m running mean, within ``search_m`` of the true centre
+    ``start_m + width_m / 2``; the error is located minus true centre. NaN if the estimate
+    is not finite there.
+    """
+    centre = start_m + width_m / 2
+    dx = float(distance_m[1] - distance_m[0])
+    near = np.flatnonzero(np.abs(distance_m - centre) <= search_m)
+    if near.size == 0 or not np.all(np.isfinite(est[near])):
+        return float("nan")
+    win = max(3, int(round(20.0 / dx)) | 1)
+    filled = np.where(np.isfinite(est), est, np.nanmean(est))
+    detrended = filled - np.convolve(filled, np.ones(win) / win, mode="same")
+    pick = np.argmin if amplitude_m < 0 else np.argmax
+    return float(distance_m[near[pick(detrended[near])]] - centre)
+
+
+def profile_metrics(est: np.ndarray, true: np.ndarray, dx_m: float, assessment_cfg: dict) -> dict:
+    """R and error (raw and in the observable band), IRI, ISO class and PSD of one estimate.
+
+    Metrics use the finite span of ``est`` only (the same span of the truth). The band-passed
+    comparison filters both profiles over that span with the same zero-phase filter.
+    """
+    from roadpipe import assess
+
+    span = _finite_span(est)
+    e, t = est[span], true[span]
+    out = {"r_raw": np.nan, "error_raw_pct": np.nan, "r_band": np.nan, "error_band_pct": np.nan,
+           "iri_est_m_per_km": np.nan, "gd_n0_est_m3": np.nan, "class_est": "",
+           "psd_est_m3": None}
+    if e.size < max(64, assessment_cfg["welch_nperseg"]):
+        return out
+    band = tuple(assessment_cfg["observable_band_m"])
+    eb, tb = assess.bandpass(e, dx_m, band), assess.bandpass(t, dx_m, band)
+    cls = assess.classify_profile(e, dx_m, band_cpm=tuple(assessment_cfg["classify_band_cpm"]),
+                                  nperseg=assessment_cfg["welch_nperseg"])
+    _, psd = assess.welch_psd(e, dx_m, nperseg=assessment_cfg["welch_nperseg"])
+    out.update(
+        r_raw=assess.pearson_r(e, t), error_raw_pct=assess.error_percent(e, t),
+        r_band=assess.pearson_r(eb, tb), error_band_pct=assess.error_percent(eb, tb),
+        iri_est_m_per_km=assess.iri(e, dx_m), gd_n0_est_m3=cls["gd_n0_m3"],
+        class_est=cls["iso_class"], psd_est_m3=psd,
+    )
+    return out
+
+
+def assess_scenario(roads: xr.Dataset, responses: xr.Dataset, reconstructions: list[xr.Dataset],
+                    assessment_cfg: dict, pothole: dict | None = None) -> xr.Dataset:
+    """Metrics of every drive under every protocol, with two ways of choosing the class network.
+
+    ``psd_consistency`` uses the accelerations only (:mod:`roadpipe.select`); ``oracle`` is
+    the paper's choice (minimum error against the TRUE profile) and is labelled as such.
+    ``open_loop`` rows used the true profile in the network's feedback taps (the paper's
+    protocol).
+    """
+    from roadpipe import assess, select
+
+    dx = float(roads["distance_m"].values[1] - roads["distance_m"].values[0])
+    x = roads["distance_m"].values
+    truth = responses["road_front_m"].values
+    n_rec = truth.shape[0]
+    protocols = [p for rc in reconstructions for p in rc["protocol"].values.tolist()]
+    selections = list(select.SELECTIONS)
+    nperseg = assessment_cfg["welch_nperseg"]
+    n_cpm, _ = assess.welch_psd(truth[0], dx, nperseg=nperseg)
+    shape = (len(protocols), len(selections), n_rec)
+    scalar = {k: np.full(shape, np.nan) for k in
+              ("r_raw", "error_raw_pct", "r_band", "error_band_pct", "iri_est_m_per_km",
+               "gd_n0_est_m3", "pothole_error_m")}
+    class_est = np.full(shape, "", dtype=object)
+    network = np.full(shape, "", dtype=object)
+    confidence = np.full((len(protocols), n_rec), np.nan)
+    est_sel = np.full(shape + (x.size,), np.nan)
+    psd_est = np.full(shape + (n_cpm.size,), np.nan)
+    band_cpm = tuple(assessment_cfg["classify_band_cpm"])
+    p_index = 0
+    for rc in reconstructions:
+        for protocol in rc["protocol"].values.tolist():
+            block = rc["elevation_est_m"].sel(protocol=protocol)
+            classes = block["network"].values.tolist()
+            for r in range(n_rec):
+                estimates = {c: block.sel(network=c).isel(record=r).values for c in classes}
+                honest, conf, _ = select.select_psd_consistency(estimates, dx, band_cpm, nperseg)
+                confidence[p_index, r] = conf
+                chosen = {"psd_consistency": honest, "oracle": select.select_oracle(estimates, truth[r])}
+                for s, sel in enumerate(selections):
+                    est = estimates[chosen[sel]]
+                    m = profile_metrics(est, truth[r], dx, assessment_cfg)
+                    network[p_index, s, r] = chosen[sel]
+                    class_est[p_index, s, r] = m.pop("class_est")
+                    psd = m.pop("psd_est_m3")
+                    if psd is not None:
+                        psd_est[p_index, s, r] = psd
+                    for k, v in m.items():
+                        scalar[k][p_index, s, r] = v
+                    est_sel[p_index, s, r] = est
+                    if pothole is not None:
+                        scalar["pothole_error_m"][p_index, s, r] = locate_pothole(
+                            est, x, pothole["start_m"], pothole["width_m"], pothole["amplitude_m"])
+            p_index += 1
+    case = responses["case"].values
+    true_cls = [assess.classify_profile(t, dx, band_cpm=band_cpm, nperseg=nperseg) for t in truth]
+    dims3 = ("protocol", "selection", "record")
+    units = {"r_raw": ("1", "Pearson R, raw profile"), "r_band": ("1", "Pearson R, observable band"),
+             "error_raw_pct": ("%", "100 mse / mean(true^2), raw profile"),
+             "error_band_pct": ("%", "100 mse / mean(true^2), observable band"),
+             "iri_est_m_per_km": ("m/km", "IRI of the reconstructed profile"),
+             "gd_n0_est_m3": ("m^3", "fitted Gd(n0) of the reconstructed profile"),
+             "pothole_error_m": ("m", "located minus true pothole centre")}
+    data = {k: (dims3, v, {"units": units[k][0], "long_name": units[k][1]}) for k, v in scalar.items()}
+    data.update(
+        network=(dims3, network.astype(str), {"units": "1", "long_name": "class of the chosen network"}),
+        class_est=(dims3, class_est.astype(str), {"units": "1", "long_name": "ISO class of the reconstruction"}),
+        confidence=(("protocol", "record"), confidence, {"units": "1", "long_name": "psd_consistency selection confidence"}),
+        elevation_est_m=(dims3 + ("distance_m",), est_sel, {"units": "m", "long_name": "reconstruction by the chosen network"}),
+        psd_est_m3=(dims3 + ("n_cpm",), psd_est, {"units": "m^3", "long_name": "Welch PSD of the reconstruction"}),
+        elevation_true_m=(("record", "distance_m"), truth, {"units": "m", "long_name": "true road profile"}),
+        psd_true_m3=(("record", "n_cpm"), np.array([assess.welch_psd(t, dx, nperseg=nperseg)[1] for t in truth]),
+                     {"units": "m^3", "long_name": "Welch PSD of the true profile"}),
+        iri_true_m_per_km=(("record",), np.array([assess.iri(t, dx) for t in truth]),
+                           {"units": "m/km", "long_name": "IRI of the true profile"}),
+        gd_n0_true_m3=(("record",), np.array([c["gd_n0_m3"] for c in true_cls]),
+                       {"units": "m^3", "long_name": "fitted Gd(n0) of the true profile"}),
+        class_true=(("record",), np.array([c["iso_class"] for c in true_cls]),
+                    {"units": "1", "long_name": "ISO class of the true profile (fitted)"}),
+    )
+    coords = {k: v for k, v in responses.coords.items() if "record" in v.dims or k == "distance_m"}
+    for name in ("iso_class", "repetition", "defect"):
+        coords[name] = ("record", roads[name].values[case], dict(roads[name].attrs))
+    ds = xr.Dataset(
+        data,
+        coords={**coords, "protocol": protocols, "selection": selections, "n_cpm": n_cpm},
+        attrs=provenance_attrs(
+            "assessment",
+            {"assessment": assessment_cfg, "pothole": pothole or {}},
+            scenario=roads.attrs.get("scenario", ""),
+            observable_band_m=list(assessment_cfg["observable_band_m"]),
+            open_loop_note="open_loop used the true profile in the feedback taps (paper's protocol)",
+            oracle_note="selection 'oracle' chose the network by its error against the true profile (paper's choice)",
+        ),
+    )
+    ds["protocol"].attrs.update(units="1", long_name="reconstruction protocol")
+    ds["selection"].attrs.update(units="1", long_name="how the class network was chosen")
     return annotate(ds)

@@ -5,11 +5,13 @@ rule assess:
     """Metrics per case and protocol, with the honest and the oracle class selection."""
     input:
         roads=res("roads", "test", "{scenario}.nc"),
+        responses=res("responses", "test", "{scenario}.nc"),
         reconstructions=expand(res("reconstructions", "{{scenario}}", "{family}.nc"), family=FAMILIES),
     output:
         res("assessments", "{scenario}.nc"),
     params:
         assessment=plain(config["assessment"]),
+        pothole=lambda w: plain(config["scenarios"][w.scenario].get("pothole", {})),
         code=code("assess", "select", "experiment"),
     log:
         log_("assess_{scenario}"),

@@ -5,10 +5,20 @@ from pathlib import Path
 
 RESULTS = config["results_dir"]
 SRC = Path(workflow.basedir) / "src" / "roadpipe"
-CLASSES = sorted(config["classes"])
+CLASSES = list(config["train_classes"])
+COMBOS = list(config["table4"]["rows"])
 FAMILIES = ["narx", "lookahead"]
 SCENARIOS = sorted(config["scenarios"])
-COMBOS = sorted(config["table4"]["combos"])
+
+
+for _cls in CLASSES:
+    if _cls not in config["classes"]:
+        raise ValueError(f"config: train_classes lists {_cls!r}, which has no entry under classes")
+for _row in COMBOS:
+    if _row not in config["table4"]["combos"]:
+        raise ValueError(f"config: table4.rows lists {_row!r}, which has no entry under table4.combos")
+if config["table4"]["train_class"] not in CLASSES:
+    raise ValueError("config: table4.train_class must be one of train_classes")
 
 
 def res(*parts):

@@ -104,6 +104,7 @@ rule report_md:
     input:
         assessments=expand(res("assessments", "{scenario}.nc"), scenario=SCENARIOS),
         table4=res("tables", "table4.csv"),
+        table4_md=res("tables", "table4.md"),
         modes=res("responses", "step_response.nc"),
     output:
         res("REPORT.md"),

@@ -41,6 +41,7 @@ rule train_table4:
         record=res("models", "table4", "{combo}_record.nc"),
     params:
         family="narx",
+        combo="{combo}",
         iso_class=config["table4"]["train_class"],
         network=lambda w: plain(
             {

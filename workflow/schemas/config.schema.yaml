@@ -62,7 +62,7 @@ definitions:
       window_m: {type: array, minItems: 2, maxItems: 2, items: {type: number}}
       tap_stride: {type: integer, minimum: 1}
       hidden: {type: integer, minimum: 1, maximum: 500}
-required: [results_dir, road, speeds_kmh, classes, train_bounds, simulation, networks, training, table4, scenarios, damage_scenarios, assessment, figures, vehicle]
+required: [results_dir, road, speeds_kmh, train_classes, classes, train_bounds, simulation, networks, training, table4, scenarios, damage_scenarios, assessment, figures, vehicle]
 properties:
   results_dir: {type: string, minLength: 1}
   road:
@@ -82,6 +82,7 @@ properties:
           waviness_high: {type: [number, "null"], exclusiveMinimum: 0}
           band_cpm: {type: array, minItems: 2, maxItems: 2, items: {$ref: "#/definitions/positive"}}
   speeds_kmh: {$ref: "#/definitions/speeds"}
+  train_classes: {type: array, minItems: 1, uniqueItems: true, items: {$ref: "#/definitions/iso_class"}}
   classes:
     type: object
     minProperties: 1
@@ -125,9 +126,10 @@ properties:
   table4:
     type: object
     additionalProperties: false
-    required: [train_class, epochs, combos]
+    required: [train_class, epochs, rows, combos]
     properties:
       train_class: {$ref: "#/definitions/iso_class"}
+      rows: {type: array, minItems: 1, uniqueItems: true, items: {type: string}}
       epochs: {type: integer, minimum: 1}
       combos:
         type: object

@@ -1,0 +1,30 @@
+# Small configuration for CI and the workflow tests: the whole DAG end to end in a few
+# minutes. Used as `snakemake --configfile config/ci.yaml`; it is merged over
+# config/config.yaml, so only what differs is here (lists replace, dicts merge).
+results_dir: results-ci
+road:
+  length_m: 128.0
+speeds_kmh: [20, 50]
+train_classes: [A, C]
+networks:
+  narx: {input_delays: 4, feedback_delays: 4, hidden: 4}
+  lookahead: {window_m: [-3.0, 6.0], tap_stride: 4, hidden: 4}
+training:
+  epochs: 4
+table4:
+  train_class: C
+  epochs: 3
+  rows: [zs_d8, zuf_d15]
+scenarios:
+  classes: {iso_classes: [A, C], speeds_kmh: [50], repetitions: 2}
+  pothole: {speeds_kmh: [20, 50]}
+  damage: {speeds_kmh: [20]}
+  noise: {speeds_kmh: [50], repetitions: 2, noise_to_signal: [0.0, 0.2]}
+  payload: {iso_class: C, payload_fraction: [0.0, 0.3]}
+damage_scenarios:
+  dam1: [{start_m: 40.0, length_m: 10.0, wavelength_m: 1.0, amplitude_m: 0.002}]
+  dam2: [{start_m: 40.0, length_m: 20.0, wavelength_m: 2.0, amplitude_m: 0.003}]
+  dam3: [{start_m: 40.0, length_m: 30.0, wavelength_m: 2.0, amplitude_m: 0.004}]
+  dam4: [{start_m: 30.0, length_m: 40.0, wavelength_m: 4.0, amplitude_m: 0.006}]
+figures:
+  dpi: 60

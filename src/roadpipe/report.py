@@ -1,0 +1,227 @@
+"""results/REPORT.md: the paper's reported numbers beside ours, under each protocol.
+
+Every number of ours is computed here from the assessment datasets; the paper's numbers are
+the ones quoted in its text (``../shared/paper/TABLES.md``, "Headline results") and are
+marked as such. Each comparison ends with a sentence generated from the numbers, so the
+sentence cannot drift from the table above it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import xarray as xr
+
+#: The paper's headline numbers (Ngwangwa et al. 2010, Section 5), as quoted in its text.
+PAPER = {
+    "modes_hz": {"bounce": 0.95, "pitch": 1.4, "front axle hop": 4.1},
+    "classes": {"r_pct": 98.1, "error_pct": 10.0, "error_max_pct": 11.0,
+                "iri_m_per_km": {"A": 2.5, "C": 10.0, "D": 19.9, "F": 79.8}},
+    "pothole": "located between 50 and 52 m at all speeds (0.2 m shift)",
+    "damage": {"r_pct_min": 96.0, "error_pct_max": 20.0, "iri_dam3": 2.36, "iri_dam4": 2.41},
+    "noise": "error grows with the noise-to-signal ratio 0-0.5; keep it below 0.2",
+    "payload": {"error_pct": 20.0, "r_pct_min": 94.0, "iri_m_per_km": 22.66},
+}
+
+PROTOCOL_NOTE = {
+    "open_loop": "open_loop (paper's protocol: TRUE profile in the feedback taps; oracle selection)",
+    "closed_loop": "closed_loop (own estimates fed back; selection from accelerations only)",
+    "lookahead": "lookahead (past and future accelerations; selection from accelerations only)",
+}
+
+
+def selection_for(protocol: str) -> str:
+    """The class selection reported for a protocol: the paper's oracle for ``open_loop``."""
+    return "oracle" if protocol == "open_loop" else "psd_consistency"
+
+
+def _fmt(v, digits=1):
+    if v is None or (isinstance(v, float) and not np.isfinite(v)):
+        return "–"
+    return f"{v:.{digits}f}"
+
+
+def _md_table(header, rows):
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+def protocol_summary(ds: xr.Dataset, mask=None) -> dict:
+    """Mean R [%], error [%] (raw and band), IRI error, class hit rate, per protocol.
+
+    Uses :func:`selection_for` per protocol; ``mask`` selects records (boolean array).
+    """
+    out = {}
+    mask = np.ones(ds.sizes["record"], bool) if mask is None else np.asarray(mask)
+    for p in ds["protocol"].values.tolist():
+        sub = ds.sel(protocol=p, selection=selection_for(p)).isel(record=np.flatnonzero(mask))
+        iri_err = np.abs(sub["iri_est_m_per_km"].values - sub["iri_true_m_per_km"].values)
+        hit = (sub["class_est"].values == sub["class_true"].values)
+        out[p] = {
+            "r_raw_pct": 100 * float(np.nanmean(sub["r_raw"].values)),
+            "r_band_pct": 100 * float(np.nanmean(sub["r_band"].values)),
+            "error_raw_pct": float(np.nanmean(sub["error_raw_pct"].values)),
+            "error_band_pct": float(np.nanmean(sub["error_band_pct"].values)),
+            "iri_true": float(np.nanmean(sub["iri_true_m_per_km"].values)),
+            "iri_est": float(np.nanmean(sub["iri_est_m_per_km"].values)),
+            "iri_abs_err": float(np.nanmean(iri_err)),
+            "class_hit_pct": 100 * float(np.mean(hit)),
+            "selection": selection_for(p),
+            "n": int(mask.sum()),
+        }
+    return out
+
+
+def _summary_table(summary: dict) -> str:
+    rows = []
+    for p, s in summary.items():
+        rows.append([PROTOCOL_NOTE.get(p, p), _fmt(s["r_raw_pct"]), _fmt(s["r_band_pct"]),
+                     _fmt(s["error_raw_pct"]), _fmt(s["error_band_pct"]), _fmt(s["iri_true"], 2),
+                     _fmt(s["iri_est"], 2), _fmt(s["class_hit_pct"], 0), s["n"]])
+    return _md_table(["protocol", "R raw %", "R band %", "error raw %", "error band %",
+                      "IRI true", "IRI est", "class hit %", "drives"], rows)
+
+
+def _sentence_r(summary, paper_r, paper_err):
+    parts = []
+    for p, s in summary.items():
+        parts.append(f"`{p}` reaches R = {_fmt(s['r_raw_pct'])} % and error {_fmt(s['error_raw_pct'])} %")
+    ol = summary.get("open_loop")
+    honest = [s for p, s in summary.items() if p != "open_loop"]
+    text = f"The paper reports R = {paper_r} % and error ≈ {paper_err} %; " + "; ".join(parts) + "."
+    if ol is not None and honest:
+        best = max(honest, key=lambda s: s["r_raw_pct"])
+        text += (f" Only `open_loop`, which is fed the true profile, comes near the paper; "
+                 f"without it the best protocol reaches R = {_fmt(best['r_raw_pct'])} % "
+                 f"({_fmt(best['r_band_pct'])} % in the observable band)."
+                 if ol["r_raw_pct"] - best["r_raw_pct"] > 5 else
+                 " The honest protocols come within 5 points of `open_loop`.")
+    return text
+
+
+def selection_accuracy(ds: xr.Dataset) -> dict:
+    """Share of drives [%] where each selection picked the network of the road's true class."""
+    out = {}
+    for p in ds["protocol"].values.tolist():
+        for s in ds["selection"].values.tolist():
+            chosen = ds["network"].sel(protocol=p, selection=s).values
+            out[(p, s)] = 100 * float(np.mean(chosen == ds["iso_class"].values))
+    return out
+
+
+def build_report(assessments: dict, table4_md: str, modes: xr.Dataset) -> str:
+    """The Markdown text of REPORT.md."""
+    lines = [
+        "# roadpipe — the paper's numbers beside ours",
+        "",
+        "Generated by the workflow (`rule report_md`) from `results/assessments/*.nc`; every number",
+        "of ours below was computed by that run. The paper's numbers are those quoted in its text.",
+        "",
+        "Protocols: **`open_loop`** is the paper's: the TRUE road profile is fed into the network's",
+        "feedback taps, so it is one-step-ahead prediction of a known signal and is not available",
+        "on measured data; it is reported with the paper's *oracle* class selection (network with",
+        "the least error against the true profile). **`closed_loop`** and **`lookahead`** use the",
+        "accelerations only, with the class network chosen by `psd_consistency` (roadpipe.select).",
+        "Error % = 100·mean((ẑ − z)²)/mean(z²); R is Pearson's. *Band* = both profiles band-passed",
+        "to the observable waveband.",
+        "",
+        "## Vehicle modes (Fig. 5)",
+        "",
+    ]
+    nat = dict(zip(modes["mode"].values.tolist(), modes["mode_natural_hz"].values.tolist()))
+    rows = [[name, f"{paper:.2f}", _fmt(nat.get(name), 2)] for name, paper in PAPER["modes_hz"].items()]
+    lines += [_md_table(["mode", "paper [Hz]", "ours [Hz]"], rows), ""]
+    diffs = [f"{name} {abs(nat.get(name, np.nan) - paper) / paper * 100:.0f} %"
+             for name, paper in PAPER["modes_hz"].items() if name in nat]
+    lines += [f"Ours come from the eigenvalues of the 8-DOF model built from Tables 1–3; they differ "
+              f"from the paper's by {', '.join(diffs)} (see `roadpipe.vehicle.modes`: the paper's "
+              f"values were read off step responses, not computed from its tables).", ""]
+
+    lines += ["## Table 4 — NARX efficiency for inputs and delays", "", table4_md.strip(), ""]
+
+    if "classes" in assessments:
+        ds = assessments["classes"]
+        lines += ["## Section 5.1, Figs 6–7 — roads of different classes", ""]
+        summary = protocol_summary(ds)
+        lines += [_summary_table(summary), ""]
+        rows = []
+        for cls in sorted(set(ds["iso_class"].values.tolist())):
+            m = ds["iso_class"].values == cls
+            s = protocol_summary(ds, m)
+            row = [cls, _fmt(PAPER["classes"]["iri_m_per_km"].get(cls), 1),
+                   _fmt(float(np.mean(ds["iri_true_m_per_km"].values[m])), 2)]
+            row += [_fmt(s[p]["iri_est"], 2) for p in s]
+            rows.append(row)
+        lines += [_md_table(["class", "paper IRI", "true IRI"] + [f"IRI {p}" for p in summary], rows), ""]
+        acc = selection_accuracy(ds)
+        lines += ["Class-network selection accuracy (chosen network's class = road's class): " +
+                  ", ".join(f"`{p}`/{s} {v:.0f} %" for (p, s), v in acc.items()) + ".", ""]
+        lines += [_sentence_r(summary, PAPER["classes"]["r_pct"], PAPER["classes"]["error_pct"]), ""]
+
+    if "pothole" in assessments:
+        ds = assessments["pothole"]
+        lines += ["## Section 5.2, Fig 8 — the pothole at 50–52 m", "",
+                  f"Paper: {PAPER['pothole']}.", ""]
+        rows = []
+        for r in range(ds.sizes["record"]):
+            row = [_fmt(float(ds["speed_kmh"].values[r]), 0)]
+            for p in ds["protocol"].values.tolist():
+                v = float(ds["pothole_error_m"].sel(protocol=p, selection=selection_for(p)).values[r])
+                row.append(_fmt(v, 2))
+            rows.append(row)
+        lines += [_md_table(["speed km/h"] + [f"{p} location error [m]" for p in ds["protocol"].values.tolist()], rows), ""]
+        errs = {p: np.nanmax(np.abs(ds["pothole_error_m"].sel(protocol=p, selection=selection_for(p)).values))
+                for p in ds["protocol"].values.tolist()}
+        lines += ["Largest location error per protocol: " +
+                  ", ".join(f"`{p}` {_fmt(v, 2)} m" for p, v in errs.items()) +
+                  "; the paper's 0.2 m shift is met where the error is ≤ 1 m (the pothole is 2 m wide).", ""]
+
+    if "damage" in assessments:
+        ds = assessments["damage"]
+        lines += ["## Section 5.3, Figs 9–13 — growing damage on a class A road", ""]
+        summary = protocol_summary(ds)
+        lines += [_summary_table(summary), ""]
+        rows = []
+        for dam in sorted(set(ds["defect"].values.tolist())):
+            m = ds["defect"].values == dam
+            s = protocol_summary(ds, m)
+            rows.append([dam, _fmt(float(np.mean(ds["iri_true_m_per_km"].values[m])), 2)] +
+                        [_fmt(s[p]["iri_est"], 2) for p in s])
+        lines += [_md_table(["scenario", "true IRI"] + [f"IRI {p}" for p in summary], rows), ""]
+        lines += [f"The paper reports R > {PAPER['damage']['r_pct_min']:.0f} %, error < "
+                  f"{PAPER['damage']['error_pct_max']:.0f} % and IRI {PAPER['damage']['iri_dam3']} / "
+                  f"{PAPER['damage']['iri_dam4']} m/km for Dam #3/#4; our damage scenarios are our own "
+                  f"definition (config `damage_scenarios`), so only their trend is comparable. " +
+                  _sentence_r(summary, PAPER["damage"]["r_pct_min"], PAPER["damage"]["error_pct_max"]), ""]
+
+    if "noise" in assessments:
+        ds = assessments["noise"]
+        lines += ["## Section 5.5, Figs 14–15 — sensor noise (networks trained without noise)", "",
+                  f"Paper: {PAPER['noise']}.", ""]
+        rows = []
+        for nsr in sorted(set(ds["noise_to_signal"].values.tolist())):
+            m = ds["noise_to_signal"].values == nsr
+            s = protocol_summary(ds, m)
+            rows.append([_fmt(nsr, 1)] + [_fmt(s[p]["error_raw_pct"]) for p in s] + [_fmt(s[p]["r_band_pct"]) for p in s])
+        protos = ds["protocol"].values.tolist()
+        lines += [_md_table(["noise/signal"] + [f"error % {p}" for p in protos] + [f"R band % {p}" for p in protos], rows), ""]
+        first, last = rows[0], rows[-1]
+        trend = ", ".join(f"`{p}` {first[1 + i]} → {last[1 + i]} %" for i, p in enumerate(protos))
+        lines += [f"Error from the lowest to the highest noise level: {trend}.", ""]
+
+    if "payload" in assessments:
+        ds = assessments["payload"]
+        lines += ["## Section 5.6, Figs 16–17 — payload on a lower-bound class E road at 20 km/h", ""]
+        rows = []
+        for pay in sorted(set(ds["payload_fraction"].values.tolist())):
+            m = ds["payload_fraction"].values == pay
+            s = protocol_summary(ds, m)
+            rows.append([_fmt(pay, 1), _fmt(float(np.mean(ds["iri_true_m_per_km"].values[m])), 2)] +
+                        [f"{_fmt(s[p]['r_raw_pct'])} / {_fmt(s[p]['error_raw_pct'])} / {_fmt(s[p]['iri_est'], 2)}" for p in s])
+        protos = ds["protocol"].values.tolist()
+        lines += [_md_table(["payload / GVW", "true IRI"] + [f"{p}: R % / error % / IRI" for p in protos], rows), ""]
+        summary = protocol_summary(ds)
+        lines += [f"The paper reports error ≈ {PAPER['payload']['error_pct']:.0f} % at R > "
+                  f"{PAPER['payload']['r_pct_min']:.0f} % and IRI {PAPER['payload']['iri_m_per_km']} m/km. " +
+                  _sentence_r(summary, PAPER["payload"]["r_pct_min"], PAPER["payload"]["error_pct"]), ""]
+    return "\n".join(lines) + "\n"

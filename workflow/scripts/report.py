@@ -1,0 +1,20 @@
+"""results/REPORT.md from the assessments, Table 4 and the vehicle modes (rule report_md)."""
+from pathlib import Path
+
+from roadpipe import io, report
+from roadpipe.scripting import run
+
+
+def main(inputs, outputs, params, threads):
+    assessments = {}
+    for path in inputs.assessments:
+        ds = io.read_netcdf(path, kind="assessment")
+        assessments[ds.attrs["scenario"]] = ds
+    table4_md = Path(inputs.table4).with_suffix(".md").read_text()
+    modes = io.read_netcdf(inputs.modes, kind="step_response")
+    text = report.build_report(assessments, table4_md, modes)
+    with io.atomic_path(outputs[0]) as tmp:
+        tmp.write_text(text)
+
+
+run(main, globals())

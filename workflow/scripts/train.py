@@ -1,0 +1,19 @@
+"""Train one network on a class's drives (rules train_network and train_table4)."""
+from roadpipe import experiment, io, narx
+from roadpipe.scripting import run
+
+
+def main(inputs, outputs, params, threads):
+    roads = io.read_netcdf(inputs.roads, kind="training_roads")
+    responses = io.read_netcdf(inputs.responses, kind="vehicle_responses")
+    model, record = experiment.train_network(params.family, roads, responses, params.network, params.training)
+    record.attrs["combo"] = getattr(params, "combo", "")
+    print(f"{params.family} {params.iso_class}: {model.n_weights} weights, stop {record.attrs['stop_reason']}, "
+          f"gamma {record.attrs['gamma']:.1f}, R_train {record.attrs['r_train']:.4f}, "
+          f"{record.attrs['duration_s']:.1f} s")
+    with io.atomic_path(outputs.model) as tmp:
+        narx.save_model(model, tmp)
+    io.write_netcdf(record, outputs.record)
+
+
+run(main, globals())
