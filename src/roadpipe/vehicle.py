@@ -24,9 +24,21 @@ responses (Fig. 5). From the paper's own parameters (Tables 1-3) this module fin
   the "0.95 Hz / 4.1 Hz" sentence describes the QC model of Fig. 5(a).
 * LPP (8 DOF): bounce 1.07 Hz, pitch 1.44 Hz, front axle hop 4.25 Hz, rear axle hop 5.06 Hz,
   then the seat/driver modes. The pitch value matches the paper's 1.4 Hz; the LPP bounce is
-  about 12 % above the QC's because the LPP body of 65 790 kg rides on stiffer rear springs
+  about 10 % above the QC's because the LPP body of 65 790 kg rides on stiffer rear springs
   and tyres (ksr = 3.0e6, ktr = 5.4e6 N/m) than the QC's two front-axle-like corners. No
   parameter has been tuned to reproduce the paper's numbers.
+* Seat and driver (LPP, damped natural frequency / damping ratio): m3 3.70 Hz / 0.23,
+  m1 5.51 Hz / 0.65, m2 24.0 Hz / 0.56; the light m0 (2 kg on k0 + k1 + k3) is overdamped
+  (two real eigenvalues, 6.7 Hz and 161 Hz equivalent rates). Undamped eig(K, M): 3.45,
+  5.43, 24.3, 35.4 Hz.
+* Payload 0.5 x GVW (41 499 kg on the body): bounce 0.845 Hz, pitch 1.17 Hz.
+
+Simulation in brief: exact discretisation ``expm`` of the augmented matrix (first-order
+hold, exact for the piecewise-linear road), diagonalised once, evaluated in blocks of m
+internal steps per output sample (one matrix product) plus an output-rate recursion per
+mode (``scipy.signal.lfilter``); anti-alias Butterworth low-pass at the internal rate, then
+sampling. 512 m at 20 km/h, 2 kHz internal (184 320 steps of the 16-state system): about
+11 ms warm, 20 ms cold on one core (``bench/bench_vehicle.py``).
 """
 from __future__ import annotations
 
