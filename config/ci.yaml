@@ -8,7 +8,7 @@ speeds_kmh: [20, 50]
 train_classes: [A, C]
 networks:
   narx: {input_delays: 4, feedback_delays: 4, hidden: 4}
-  lookahead: {window_m: [-3.0, 6.0], tap_stride: 4, hidden: 4}
+  lookahead: {taps_m: [[-3.0, 6.0, 1.0]], hidden: 4}
 training:
   epochs: 4
 table4:

@@ -45,10 +45,10 @@ networks:
     input_delays: 15
     feedback_delays: 15
     hidden: 20
-  lookahead:                 # beyond the paper: no output feedback, past and future inputs
-    channels: [accel_sprung_mps2]
-    window_m: [-15.0, 30.0]
-    tap_stride: 6
+  lookahead:                 # beyond the paper: no output feedback, past and future inputs;
+    channels: [accel_sprung_mps2]   # one network per class and grid speed
+    # taps [from_m, to_m, step_m]: dense around the axles (0 and +5.5 m), sparse further out
+    taps_m: [[-15.0, -2.0, 2.0], [-2.0, 10.0, 0.5], [10.0, 30.0, 2.0]]
     hidden: 20
 
 training:

@@ -279,6 +279,22 @@ def step_responses(vehicle_cfg: dict, speed_kmh: float, step_m: float = 0.1,
 FAMILY_PROTOCOLS = {"narx": ("open_loop", "closed_loop"), "lookahead": ("lookahead",)}
 
 
+def lookahead_offsets(taps_m, dx_m: float) -> list[int]:
+    """Tap offsets [samples] of a look-ahead network from ``[[from_m, to_m, step_m], ...]``.
+
+    Positive offsets are ahead of the reconstructed point (future samples). Each block
+    contributes ``from_m, from_m + step_m, ...`` up to ``to_m`` inclusive; duplicates merge
+    and 0 is always included.
+    """
+    offs = {0}
+    for start, stop, step in taps_m:
+        if step <= 0 or stop < start:
+            raise ValueError(f"taps_m block {[start, stop, step]}: need step > 0 and to >= from")
+        k = np.arange(round(start / dx_m), round(stop / dx_m) + 1, max(1, round(step / dx_m)))
+        offs.update(int(v) for v in k)
+    return sorted(offs)
+
+
 def network_from_config(family: str, network_cfg: dict, dx_m: float, metadata: dict | None = None):
     """An untrained network of ``family`` (``narx`` or ``lookahead``) from its config block."""
     from roadpipe import narx
@@ -293,15 +309,11 @@ def network_from_config(family: str, network_cfg: dict, dx_m: float, metadata: d
             metadata=metadata,
         )
     if family == "lookahead":
-        past_m, future_m = network_cfg["window_m"]
-        return narx.lookahead_network(
-            network_cfg["channels"],
-            n_past=narx.samples_from_m(-float(past_m), dx_m),
-            n_future=narx.samples_from_m(float(future_m), dx_m),
-            stride=int(network_cfg["tap_stride"]),
-            n_hidden=int(network_cfg["hidden"]),
-            dx_m=dx_m,
-            metadata=metadata,
+        offsets = lookahead_offsets(network_cfg["taps_m"], dx_m)
+        return narx.TappedDelayNetwork(
+            "lookahead", tuple(network_cfg["channels"]), tuple(-k for k in offsets), (),
+            n_hidden=int(network_cfg["hidden"]), dx_m=dx_m,
+            metadata=dict(metadata or {}, taps_m=network_cfg["taps_m"]),
         )
     raise ValueError(f"unknown network family {family!r}: expected 'narx' or 'lookahead'")
 
@@ -314,25 +326,31 @@ def _channels(responses: xr.Dataset, channels, record: int) -> np.ndarray:
 
 
 def train_network(family: str, roads: xr.Dataset, responses: xr.Dataset, network_cfg: dict,
-                  training_cfg: dict):
-    """Train one class network on all of the class's drives (bounds x speeds).
+                  training_cfg: dict, speeds_kmh=None):
+    """Train one class network on the class's drives (bounds x speeds).
 
     Each drive is one record (no delay line spans two drives); the target is the road under
-    the front wheel at the logged samples. Returns ``(model, record)``: the trained
-    :class:`roadpipe.narx.TappedDelayNetwork` (metadata: class, speeds, vehicle and training
-    config) and the trainbr training record with Table 4's summary in its attributes.
+    the front wheel at the logged samples. ``speeds_kmh`` restricts the drives to those
+    speeds (the per-speed families); None uses every speed (the paper's NARX).
+    Returns ``(model, record)``: the trained :class:`roadpipe.narx.TappedDelayNetwork`
+    (metadata: class, speeds, vehicle and training config) and the trainbr training record
+    with Table 4's summary in its attributes.
     """
     from roadpipe import io as _io
     from roadpipe import narx
 
     dx = _io.uniform_spacing(responses["distance_m"].values)
-    n = responses.sizes["record"]
-    inputs = [_channels(responses, network_cfg["channels"], r) for r in range(n)]
-    targets = [responses["road_front_m"].isel(record=r).values for r in range(n)]
+    speeds = responses["speed_kmh"].values
+    records = [r for r in range(responses.sizes["record"])
+               if speeds_kmh is None or any(abs(speeds[r] - s) < 1e-9 for s in speeds_kmh)]
+    if not records:
+        raise ValueError(f"no training drive at speed(s) {speeds_kmh} km/h")
+    inputs = [_channels(responses, network_cfg["channels"], r) for r in records]
+    targets = [responses["road_front_m"].isel(record=r).values for r in records]
     meta = {
         "family": family,
         "iso_class": roads.attrs.get("iso_class"),
-        "speeds_kmh": sorted(set(float(s) for s in responses["speed_kmh"].values)),
+        "speeds_kmh": sorted(set(float(speeds[r]) for r in records)),
         "bounds": [str(b) for b in roads["bound"].values],
         "network": network_cfg,
         "training": training_cfg,
@@ -358,17 +376,63 @@ def train_network(family: str, roads: xr.Dataset, responses: xr.Dataset, network
     return model, rec
 
 
-def _true_profiles(roads: xr.Dataset, responses: xr.Dataset) -> np.ndarray:
-    """True profile under the front wheel of every record, shape (record, distance)."""
-    return responses["road_front_m"].values
+def speed_weights(speed_kmh: float, grid_kmh) -> list[tuple[float, float]]:
+    """Weights of the grid speeds bracketing ``speed_kmh``: ``[(grid speed, weight), ...]``.
+
+    A drive at a grid speed uses that speed's model alone; between two grid speeds the two
+    reconstructions are blended linearly in speed. Outside the grid: ``ValueError``.
+    """
+    grid = sorted(float(g) for g in grid_kmh)
+    v = float(speed_kmh)
+    for g in grid:
+        if abs(g - v) < 1e-9:
+            return [(g, 1.0)]
+    if v < grid[0] or v > grid[-1]:
+        raise ValueError(f"speed {v:g} km/h is outside the trained range {grid[0]:g}-{grid[-1]:g} km/h")
+    hi = next(g for g in grid if g > v)
+    lo = max(g for g in grid if g < v)
+    w = (v - lo) / (hi - lo)
+    return [(lo, 1.0 - w), (hi, w)]
+
+
+def predict_record(models, inputs_of, speed_kmh: float, protocol: str, true_profile=None,
+                   extrapolate: bool = False) -> np.ndarray:
+    """One class's reconstruction of one drive.
+
+    Parameters
+    ----------
+    models : model or dict
+        One model for all speeds (NARX), or ``{grid speed: model}`` (per-speed families).
+    inputs_of : callable
+        ``inputs_of(model) -> ndarray (T, n_channels)``: the drive's channels that model uses.
+    protocol : str
+        ``open_loop`` needs ``true_profile`` (the paper's protocol), the others refuse it.
+    extrapolate : bool
+        Per-speed families outside their speed grid: use the nearest grid speed instead of
+        raising ``ValueError``.
+    """
+    if not isinstance(models, dict):
+        return models.predict(inputs_of(models), protocol, true_profile)
+    try:
+        weights = speed_weights(speed_kmh, models)
+    except ValueError:
+        if not extrapolate:
+            raise
+        nearest = min(models, key=lambda g: abs(float(g) - float(speed_kmh)))
+        weights = [(nearest, 1.0)]
+    out = 0.0
+    for grid_speed, w in weights:
+        model = models[grid_speed]
+        out = out + w * model.predict(inputs_of(model), protocol, true_profile)
+    return out
 
 
 def reconstruct(family: str, responses: xr.Dataset, models: dict) -> xr.Dataset:
     """Every class network of ``family`` applied to every drive of a scenario.
 
-    ``open_loop`` (narx family) is given the TRUE profile in its feedback taps: the
-    paper's protocol, for reproducing the paper only; ``closed_loop`` and ``lookahead``
-    see the accelerations alone.
+    ``models`` maps class -> model (NARX) or class -> {grid speed: model}. ``open_loop``
+    (narx family) is given the TRUE profile in its feedback taps: the paper's protocol, for
+    reproducing the paper only; ``closed_loop`` and ``lookahead`` see the accelerations alone.
 
     Returns
     -------
@@ -378,16 +442,23 @@ def reconstruct(family: str, responses: xr.Dataset, models: dict) -> xr.Dataset:
     """
     protocols = FAMILY_PROTOCOLS[family]
     classes = sorted(models)
-    truth = _true_profiles(None, responses)
+    truth = responses["road_front_m"].values
+    speeds = responses["speed_kmh"].values
     n_rec = responses.sizes["record"]
     est = np.full((len(protocols), len(classes), n_rec, responses.sizes["distance_m"]), np.nan)
     for j, cls in enumerate(classes):
-        model = models[cls]
         for r in range(n_rec):
-            u = _channels(responses, model.channels, r)
+            def inputs_of(model, r=r):
+                return _channels(responses, model.channels, r)
+
             for i, protocol in enumerate(protocols):
                 true = truth[r] if protocol == "open_loop" else None
-                est[i, j, r] = model.predict(u, protocol, true)
+                est[i, j, r] = predict_record(models[cls], inputs_of, speeds[r], protocol, true)
+    metadata = {}
+    for cls in classes:
+        entry = models[cls]
+        metadata[cls] = ({f"{g:g}": m.metadata for g, m in entry.items()} if isinstance(entry, dict)
+                         else entry.metadata)
     coords = {k: v for k, v in responses.coords.items() if "record" in v.dims or k == "distance_m"}
     ds = xr.Dataset(
         {"elevation_est_m": (("protocol", "network", "record", "distance_m"), est,
@@ -395,7 +466,7 @@ def reconstruct(family: str, responses: xr.Dataset, models: dict) -> xr.Dataset:
         coords={**coords, "protocol": list(protocols), "network": classes},
         attrs=provenance_attrs(
             "reconstructions",
-            {"models": {c: models[c].metadata for c in classes}},
+            {"models": metadata},
             family=family,
             open_loop_note="open_loop used the true profile in the feedback taps (paper's protocol)",
         ),
@@ -403,6 +474,25 @@ def reconstruct(family: str, responses: xr.Dataset, models: dict) -> xr.Dataset:
     ds["protocol"].attrs.update(units="1", long_name="reconstruction protocol")
     ds["network"].attrs.update(units="1", long_name="ISO class the network was trained on")
     return annotate(ds)
+
+
+def load_models(paths) -> dict:
+    """Model files -> ``{class: model}`` or ``{class: {grid speed: model}}`` by file name
+    (``C.npz``; ``C_20kmh.npz``)."""
+    from pathlib import Path
+
+    from roadpipe import narx
+
+    out: dict = {}
+    for p in paths:
+        stem = Path(p).stem
+        model = narx.load_model(p)
+        if "_" in stem:
+            cls, speed = stem.split("_", 1)
+            out.setdefault(cls, {})[float(speed.removesuffix("kmh"))] = model
+        else:
+            out[stem] = model
+    return out
 
 
 # ----------------------------------------------------------------------------- assessment

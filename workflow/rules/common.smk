@@ -4,10 +4,19 @@ import json
 from pathlib import Path
 
 RESULTS = config["results_dir"]
+
+
+wildcard_constraints:
+    cls="[A-H]",
+    scenario="[a-z_]+",
+
 SRC = Path(workflow.basedir) / "src" / "roadpipe"
 CLASSES = list(config["train_classes"])
 COMBOS = list(config["table4"]["rows"])
 FAMILIES = ["narx", "lookahead"]
+#: Families with one model per class and grid speed (reconstruction blends the two speeds
+#: bracketing a drive's speed); "narx" has one model per class for all speeds (the paper's).
+PER_SPEED_FAMILIES = ["lookahead"]
 SCENARIOS = sorted(config["scenarios"])
 
 
@@ -42,6 +51,18 @@ def code(*modules):
         digest.update(name.encode())
         digest.update((SRC / f"{name}.py").read_bytes())
     return digest.hexdigest()[:16]
+
+
+def speed_tag(speed):
+    """File-name form of a grid speed: 20 -> "20", 22.5 -> "22.5"."""
+    return f"{float(speed):g}"
+
+
+def model_files(family):
+    """Every model file of a family: per class, and per grid speed where the family has that."""
+    if family in PER_SPEED_FAMILIES:
+        return [res("models", family, f"{c}_{speed_tag(s)}kmh.npz") for c in CLASSES for s in config["speeds_kmh"]]
+    return [res("models", family, f"{c}.npz") for c in CLASSES]
 
 
 def log_(name):

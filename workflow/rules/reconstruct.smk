@@ -5,11 +5,11 @@ rule reconstruct:
     """Profiles reconstructed by each class network, under each protocol of the family."""
     input:
         responses=res("responses", "test", "{scenario}.nc"),
-        models=expand(res("models", "{{family}}", "{cls}.npz"), cls=CLASSES),
+        models=lambda w: model_files(w.family),
     output:
         res("reconstructions", "{scenario}", "{family}.nc"),
     wildcard_constraints:
-        family="narx|lookahead",
+        family="|".join(FAMILIES),
     params:
         family="{family}",
         code=code("narx", "experiment"),

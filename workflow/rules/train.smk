@@ -8,26 +8,51 @@ def _training_inputs(cls):
     }
 
 
-rule train_network:
-    """One class network (family `narx`: trained open loop, the paper's; `lookahead`: ours)."""
+rule train_narx:
+    """One class's NARX network (the paper's): trained on the class's drives at every speed."""
     input:
         unpack(lambda w: _training_inputs(w.cls)),
     output:
-        model=res("models", "{family}", "{cls}.npz"),
-        record=res("models", "{family}", "{cls}_record.nc"),
-    wildcard_constraints:
-        family="narx|lookahead",
+        model=res("models", "narx", "{cls}.npz"),
+        record=res("models", "narx", "{cls}_record.nc"),
     params:
-        family="{family}",
+        family="narx",
         iso_class="{cls}",
-        network=lambda w: plain(config["networks"][w.family]),
+        speeds_kmh=None,
+        network=plain(config["networks"]["narx"]),
         training=plain(config["training"]),
         code=code("narx", "trainbr", "experiment"),
     threads: config["training"]["threads"]
     log:
-        log_("train_{family}_{cls}"),
+        log_("train_narx_{cls}"),
     benchmark:
-        bench_("train_{family}_{cls}")
+        bench_("train_narx_{cls}")
+    script:
+        "../scripts/train.py"
+
+
+rule train_per_speed:
+    """One class's look-ahead network (or linear inverse) for one speed of the grid."""
+    input:
+        unpack(lambda w: _training_inputs(w.cls)),
+    output:
+        model=res("models", "{family}", "{cls}_{speed}kmh.npz"),
+        record=res("models", "{family}", "{cls}_{speed}kmh_record.nc"),
+    wildcard_constraints:
+        family="|".join(PER_SPEED_FAMILIES),
+        speed="[0-9.]+",
+    params:
+        family="{family}",
+        iso_class="{cls}",
+        speeds_kmh=lambda w: [float(w.speed)],
+        network=lambda w: plain(config["networks"][w.family]),
+        training=plain(config["training"]),
+        code=code("narx", "trainbr", "linear", "experiment"),
+    threads: config["training"]["threads"]
+    log:
+        log_("train_{family}_{cls}_{speed}kmh"),
+    benchmark:
+        bench_("train_{family}_{cls}_{speed}kmh")
     script:
         "../scripts/train.py"
 
@@ -42,6 +67,7 @@ rule train_table4:
     params:
         family="narx",
         combo="{combo}",
+        speeds_kmh=None,
         iso_class=config["table4"]["train_class"],
         network=lambda w: plain(
             {

@@ -56,11 +56,13 @@ definitions:
   network_lookahead:
     type: object
     additionalProperties: false
-    required: [channels, window_m, tap_stride, hidden]
+    required: [channels, taps_m, hidden]
     properties:
       channels: {$ref: "#/definitions/channels"}
-      window_m: {type: array, minItems: 2, maxItems: 2, items: {type: number}}
-      tap_stride: {type: integer, minimum: 1}
+      taps_m:
+        type: array
+        minItems: 1
+        items: {type: array, minItems: 3, maxItems: 3, items: {type: number}}
       hidden: {type: integer, minimum: 1, maximum: 500}
 required: [results_dir, road, speeds_kmh, train_classes, classes, train_bounds, simulation, networks, training, table4, scenarios, damage_scenarios, assessment, figures, vehicle]
 properties:

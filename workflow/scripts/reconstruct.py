@@ -1,13 +1,11 @@
 """Every class network of a family on one scenario's drives (rule reconstruct)."""
-from pathlib import Path
-
-from roadpipe import experiment, io, narx
+from roadpipe import experiment, io
 from roadpipe.scripting import run
 
 
 def main(inputs, outputs, params, threads):
     responses = io.read_netcdf(inputs.responses, kind="vehicle_responses")
-    models = {Path(p).stem: narx.load_model(p) for p in inputs.models}
+    models = experiment.load_models(inputs.models)
     ds = experiment.reconstruct(params.family, responses, models)
     io.write_netcdf(ds, outputs[0])
 

@@ -6,7 +6,8 @@ from roadpipe.scripting import run
 def main(inputs, outputs, params, threads):
     roads = io.read_netcdf(inputs.roads, kind="training_roads")
     responses = io.read_netcdf(inputs.responses, kind="vehicle_responses")
-    model, record = experiment.train_network(params.family, roads, responses, params.network, params.training)
+    model, record = experiment.train_network(params.family, roads, responses, params.network,
+                                             params.training, params.speeds_kmh)
     record.attrs["combo"] = getattr(params, "combo", "")
     print(f"{params.family} {params.iso_class}: {model.n_weights} weights, stop {record.attrs['stop_reason']}, "
           f"gamma {record.attrs['gamma']:.1f}, R_train {record.attrs['r_train']:.4f}, "
