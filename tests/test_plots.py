@@ -138,6 +138,10 @@ def step_ds():
     )
 
 
+def _notes(ax):
+    return [" ".join(t.get_text().split()) for t in ax.texts]
+
+
 def _texts(ax):
     out = [t.get_text() for t in ax.texts] + [ax.get_title(), ax.get_title("left")]
     leg = ax.get_legend()
@@ -163,10 +167,12 @@ def _check_figure(fig, n_psd_min=0):
             n_psd += 1
             assert ax.get_xscale() == "log" and ax.get_yscale() == "log"
             assert "[m$^3$]" in ax.get_ylabel() and "[cycles/m]" in ax.get_xlabel()
-            letters = {t.get_text() for t in ax.texts}
-            assert set(ISO_CLASSES) <= letters, "ISO class bands not labelled"
+            letters = {t.get_text() for t in ax.texts} & set(ISO_CLASSES)
+            assert len(letters) >= 2, "ISO class bands not labelled"
+            dashed = [ln for ln in ax.lines if ln.get_linestyle() == "--"]
+            assert len(dashed) >= len(ISO_CLASSES) + 1, "ISO class limits not drawn"
         if _shows_open_loop(ax):
-            assert plots.OPEN_LOOP_NOTE in [t.get_text() for t in ax.texts]
+            assert plots.OPEN_LOOP_NOTE in _notes(ax)
     assert n_psd >= n_psd_min
     return axes
 
@@ -190,7 +196,7 @@ def test_assessment_figures(name, fakes):
     if name != "fig13":
         for p in PROTOCOLS:
             assert f"{p} ({plots.selection_for(p)})" in text
-        assert plots.OPEN_LOOP_NOTE in " ".join(t.get_text() for ax in axes for t in ax.texts)
+        assert plots.OPEN_LOOP_NOTE in " ".join(n for ax in axes for n in _notes(ax))
 
 
 def test_extra_protocol_is_plotted():
@@ -204,6 +210,7 @@ def test_fig03_iso_chart():
     fig = plots.fig03_iso_chart({"n0_cpm": 0.1, "waviness": 2.0, "waviness_high": None,
                                  "band_cpm": [0.01, 2.0]})
     (ax,) = _check_figure(fig, 1)
+    assert set(ISO_CLASSES) <= {t.get_text() for t in ax.texts}
     assert ax.get_xlim()[0] <= 0.001 and ax.get_xlim()[1] >= 2.0
     tops = [a for a in fig.axes if hasattr(a, "_functions")] + [
         c for a in fig.axes for c in a.child_axes]

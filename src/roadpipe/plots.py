@@ -27,6 +27,8 @@ import contextlib
 from typing import Iterator, Mapping
 
 import matplotlib
+import matplotlib.lines
+import matplotlib.ticker
 import numpy as np
 import scipy.signal
 from matplotlib.figure import Figure
@@ -101,11 +103,13 @@ def _plabel(protocol: str) -> str:
     return f"{protocol} ({selection_for(protocol)})"
 
 
-def _note_open_loop(ax) -> None:
-    """Add :data:`OPEN_LOOP_NOTE` inside ``ax`` (bottom left, boxed)."""
-    ax.text(0.01, 0.02, OPEN_LOOP_NOTE, transform=ax.transAxes, fontsize="x-small",
-            color="tab:red", ha="left", va="bottom", zorder=10,
-            bbox={"facecolor": "white", "edgecolor": "tab:red", "alpha": 0.85, "pad": 1.5,
+def _note_open_loop(ax, loc: str = "lower left") -> None:
+    """Add :data:`OPEN_LOOP_NOTE` inside ``ax`` (boxed, at ``loc``: "lower left" or "upper right")."""
+    x, ha = (0.01, "left") if "left" in loc else (0.99, "right")
+    y, va = (0.02, "bottom") if "lower" in loc else (0.98, "top")
+    ax.text(x, y, OPEN_LOOP_NOTE.replace(" (", "\n("), transform=ax.transAxes, fontsize="xx-small",
+            color="tab:red", ha=ha, va=va, zorder=10, in_layout=False,
+            bbox={"facecolor": "white", "edgecolor": "tab:red", "alpha": 0.8, "pad": 1.0,
                   "linewidth": 0.5})
 
 
@@ -179,9 +183,10 @@ def _iso_context(ds) -> dict:
     return out
 
 
-def _psd_axes(ax, ds, **kwargs) -> None:
+def _psd_axes(ax, ds, ylim=None, **kwargs) -> None:
     n = ds["n_cpm"].values
-    iso_chart(ax, n_range=(float(n.min()), float(n.max())), **{**_iso_context(ds), **kwargs})
+    iso_chart(ax, n_range=(float(n.min()), float(n.max())), ylim=ylim or _psd_ylim(ds),
+              **{**_iso_context(ds), **kwargs})
 
 
 @contextlib.contextmanager
@@ -204,7 +209,10 @@ def apply_style(style: Mapping | None = None) -> Iterator[dict]:
     rc = {
         "font.size": float(full["font_size"]),
         "lines.linewidth": float(full["line_width"]),
-        "axes.titlesize": "medium",
+        "axes.titlesize": "small",
+        "axes.labelsize": "small",
+        "xtick.labelsize": "small",
+        "ytick.labelsize": "small",
         "legend.fontsize": "x-small",
         "legend.framealpha": 0.85,
         "pdf.fonttype": 42,
@@ -219,17 +227,27 @@ def save(fig: Figure, png_path, pdf_path, dpi: float = 150) -> None:
     Both are rendered to temporary files first; the targets are replaced only once both
     renderings succeeded.
     """
+    engine = fig.get_layout_engine()
     with atomic_path(png_path) as png_tmp, atomic_path(pdf_path) as pdf_tmp:
         fig.savefig(png_tmp, format="png", dpi=dpi)
-        fig.savefig(pdf_tmp, format="pdf")
+        # the layout is in figure-relative units: reuse it for the PDF instead of solving again
+        if engine is not None:
+            fig.set_layout_engine(None)
+        try:
+            fig.savefig(pdf_tmp, format="pdf")
+        finally:
+            if engine is not None:
+                fig.set_layout_engine(engine)
 
 
 def iso_chart(ax, n0_cpm: float = ISO_N0_CPM, waviness: float = 2.0, n_range=(0.01, 10.0),
-              waviness_high: float | None = None, label_letters: bool = True) -> None:
+              waviness_high: float | None = None, label_letters: bool = True,
+              compact: bool = False, ylim=None) -> None:
     """Draw the ISO 8608 classes A..H on a log-log Gd(n) [m^3] vs n [cycles/m] axis (Eq. 7).
 
     Class limits are dashed, geometric means thin solid, alternate bands lightly shaded,
-    letters at the right-hand end of each band.
+    each class letter on its band at the right-hand edge (or where the band leaves the
+    bottom of the axes).
 
     Parameters
     ----------
@@ -243,12 +261,16 @@ def iso_chart(ax, n0_cpm: float = ISO_N0_CPM, waviness: float = 2.0, n_range=(0.
     waviness_high : float, optional
         Slope above n0 (the paper's n2 = 1.5); default one slope.
     label_letters : bool, default True
+    compact : bool, default False
+        Short axis labels (``n [cycles/m]``, ``Gd(n) [m^3]``) for multi-panel figures.
+    ylim : (float, float), optional
+        Gd limits [m^3]; default the whole chart (A lower at the highest n to H upper at the
+        lowest).
     """
     lo, hi = float(n_range[0]), float(n_range[1])
     n = np.geomspace(lo, hi, 64)
     bounds = class_bounds_table()
     kw = {"n0_cpm": n0_cpm, "waviness": waviness, "waviness_high": waviness_high}
-    x_letter = lo * (hi / lo) ** 0.93
     for i, c in enumerate(ISO_CLASSES):
         g_lo, g_mean, g_hi = bounds[c]
         psd_lo = displacement_psd(n, g_lo, **kw)
@@ -258,20 +280,49 @@ def iso_chart(ax, n0_cpm: float = ISO_N0_CPM, waviness: float = 2.0, n_range=(0.
         ax.plot(n, psd_lo, color="0.45", linestyle="--", linewidth=0.6, zorder=1)
         ax.plot(n, displacement_psd(n, g_mean, **kw), color="0.7", linestyle="-", linewidth=0.4,
                 zorder=1)
-        if label_letters:
-            y = float(displacement_psd(np.array([x_letter]), g_mean, **kw)[0])
-            ax.text(x_letter, y, c, fontsize="small", color="0.3", ha="center", va="center",
-                    zorder=2)
     ax.plot(n, displacement_psd(n, bounds[ISO_CLASSES[-1]][2], **kw), color="0.45",
             linestyle="--", linewidth=0.6, zorder=1)
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlim(lo, hi)
-    ymin = float(displacement_psd(np.array([hi]), bounds["A"][0], **kw)[0])
-    ymax = float(displacement_psd(np.array([lo]), bounds[ISO_CLASSES[-1]][2], **kw)[0])
-    ax.set_ylim(ymin / 2.0, ymax * 2.0)
-    ax.set_xlabel(N_LABEL)
-    ax.set_ylabel(GD_LABEL)
+    if ylim is None:
+        ymin = float(displacement_psd(np.array([hi]), bounds["A"][0], **kw)[0]) / 2.0
+        ymax = float(displacement_psd(np.array([lo]), bounds[ISO_CLASSES[-1]][2], **kw)[0]) * 2.0
+    else:
+        ymin, ymax = map(float, ylim)
+    ax.set_ylim(ymin, ymax)
+    if label_letters:
+        ng = np.geomspace(lo, hi, 256)
+        x_edge = lo * (hi / lo) ** 0.95
+        for c in ISO_CLASSES:
+            mean = displacement_psd(ng, bounds[c][1], **kw)
+            y_edge = float(displacement_psd(np.array([x_edge]), bounds[c][1], **kw)[0])
+            if y_edge > ymax / 1.5:
+                continue                      # the class lies above the axes
+            if y_edge >= ymin * 1.5:
+                x, y = x_edge, y_edge         # on the right-hand edge
+            else:                             # where it leaves the bottom of the axes
+                k = int(np.argmax(mean < ymin * 2.0))
+                x, y = ng[k], mean[k]
+                if not (lo < x < hi and y < ymax):
+                    continue
+            ax.text(x, y, c, fontsize="small", color="0.25", ha="center", va="center",
+                    zorder=5, in_layout=False)
+    # a decade every other major tick and no minor ticks on the many-decade Gd axis: readable,
+    # and it keeps the layout and rendering of many-panel figures fast
+    ax.yaxis.set_major_locator(matplotlib.ticker.LogLocator(numticks=7))
+    ax.yaxis.set_minor_locator(matplotlib.ticker.NullLocator())
+    ax.set_xlabel("n [cycles/m]" if compact else N_LABEL)
+    ax.set_ylabel("Gd(n) [m$^3$]" if compact else GD_LABEL)
+
+
+def _psd_ylim(ds, variables=("psd_true_m3", "psd_est_m3"), margin: float = 30.0):
+    """Gd limits [m^3] around the dataset's PSDs (all records and protocols), ``margin`` either side."""
+    vals = np.concatenate([np.ravel(ds[v].values) for v in variables if v in ds])
+    vals = vals[np.isfinite(vals) & (vals > 0)]
+    if vals.size == 0:
+        return None
+    return float(vals.min()) / margin, float(vals.max()) * margin
 
 
 # --------------------------------------------------------------------------- Figs 3-5
@@ -467,14 +518,17 @@ def fig05_step_responses(ds, *, width_in: float = 7.0) -> Figure:
 
 # --------------------------------------------------------------------------- Figs 6-8
 def _metric_text(ds, protocol, r) -> str:
+    """"raw R 0.981, err 10.2 % | band R 0.95, err 12.0 %" for one record."""
     sel = selection_for(protocol)
+
+    def val(v):
+        return float(ds[v].sel(protocol=protocol, selection=sel).isel(record=r))
+
     parts = []
-    for v, fmt in (("r_raw", "R {:.3f}"), ("error_raw_pct", "err {:.1f} %"),
-                   ("r_band", "band R {:.3f}"), ("error_band_pct", "err {:.1f} %")):
-        if v in ds:
-            parts.append(fmt.format(float(ds[v].sel(protocol=protocol, selection=sel)
-                                          .isel(record=r))))
-    return ", ".join(parts)
+    for kind in ("raw", "band"):
+        if f"r_{kind}" in ds and f"error_{kind}_pct" in ds:
+            parts.append(f"{kind} R {val(f'r_{kind}'):.3f}, err {val(f'error_{kind}_pct'):.1f} %")
+    return " | ".join(parts)
 
 
 def fig06_profiles(ds, *, classes=("A", "C", "D", "F"), width_in: float = 7.0) -> Figure:
@@ -499,8 +553,8 @@ def fig06_profiles(ds, *, classes=("A", "C", "D", "F"), width_in: float = 7.0) -
             style["linestyle"] = ":"
             ax.plot(x, _est(ds, "elevation_est_m", p, r), label=_plabel(p), **style)
             net = str(_est(ds, "network", p, r)) if "network" in ds else "?"
-            ax.set_title(f"class {cls} — {_plabel(p)}, net {net}\n{_metric_text(ds, p, r)}",
-                         fontsize="x-small")
+            ax.set_title(f"class {cls}: {_plabel(p)}, network {net}\n"
+                         + _metric_text(ds, p, r).replace(" | ", "\n"), fontsize="xx-small")
             _profile_axes(ax)
             if i == 0:
                 ax.legend(loc="upper right")
@@ -540,14 +594,14 @@ def fig07_class_psds(ds, *, classes=("A", "C", "D", "F"), width_in: float = 7.0)
     colors = matplotlib.colormaps["viridis"](np.linspace(0.0, 0.85, len(present)))
     for k, p in enumerate(protocols):
         ax = axes.flat[k]
-        _psd_axes(ax, ds)
+        _psd_axes(ax, ds, compact=len(protocols) > 2)
         for cls, color in zip(present, colors):
             r = _first(ds, iso_class=cls, repetition=rep0)
             _psd_lines(ax, ds, r, p, color, cls)
         ax.set_title(_plabel(p), fontsize="small")
-        ax.legend(loc="upper right", fontsize="xx-small")
+        ax.legend(loc="lower left", fontsize="xx-small")
         if p == "open_loop":
-            _note_open_loop(ax)
+            _note_open_loop(ax, "upper right")
     for ax in axes.flat[len(protocols):]:
         ax.set_axis_off()
     return fig
@@ -637,7 +691,7 @@ def fig10_damage_psds(ds, *, width_in: float = 7.0) -> Figure:
     for i, p in enumerate(protocols):
         for j, v in enumerate(speeds):
             ax = axes[i, j]
-            _psd_axes(ax, ds, label_letters=True)
+            _psd_axes(ax, ds, compact=True)
             for d, color in zip(defects, colors):
                 r = _first(ds, speed_kmh=v, defect=d)
                 if r is None:
@@ -645,11 +699,12 @@ def fig10_damage_psds(ds, *, width_in: float = 7.0) -> Figure:
                 iri_e = float(_est(ds, "iri_est_m_per_km", p, r))
                 iri_t = float(ds["iri_true_m_per_km"].isel(record=r))
                 ax.loglog(n, _est(ds, "psd_est_m3", p, r), color=color,
-                          label=f"{d}: IRI {iri_e:.2f} (true {iri_t:.2f}) m/km")
-            ax.set_title(f"{v:g} km/h — {_plabel(p)}", fontsize="x-small")
-            ax.legend(loc="upper right", fontsize="xx-small")
+                          label=f"{d}: {iri_e:.2f} ({iri_t:.2f})")
+            ax.set_title(f"{_plabel(p)}\n{v:g} km/h", fontsize="xx-small")
+            ax.legend(loc="lower left", fontsize="xx-small", title="IRI est. (true) [m/km]",
+                      title_fontsize="xx-small")
             if p == "open_loop":
-                _note_open_loop(ax)
+                _note_open_loop(ax, "upper right")
     return fig
 
 
@@ -756,7 +811,7 @@ def fig13_damage_true_psds(ds, *, width_in: float = 7.0) -> Figure:
         ax.loglog(n, ds["psd_true_m3"].isel(record=r).values, color=color,
                   label=f"{d}: IRI {iri_t:.2f} m/km, class {_str(ds, 'class_true', r)}")
     ax.set_title("True damaged roads", fontsize="small")
-    ax.legend(loc="upper right")
+    ax.legend(loc="lower left")
     return fig
 
 
@@ -809,9 +864,9 @@ def fig15_noise_psds(ds, *, noise_to_signal: float = 0.2, width_in: float = 7.0)
             ax.loglog(n, _est(ds, "psd_est_m3", p, r), color=color, linestyle="-",
                       label=f"{_plabel(p)}: IRI {float(_est(ds, 'iri_est_m_per_km', p, r)):.2f} m/km")
         ax.set_title(f"{v:g} km/h, noise-to-signal {nsr:g}", fontsize="x-small")
-        ax.legend(loc="upper right", fontsize="xx-small")
+        ax.legend(loc="lower left", fontsize="xx-small")
         if "open_loop" in protocols:
-            _note_open_loop(ax)
+            _note_open_loop(ax, "upper right")
     for ax in axes.flat[len(speeds):]:
         ax.set_axis_off()
     return fig
@@ -858,7 +913,7 @@ def fig17_payload_psds(ds, *, width_in: float = 7.0) -> Figure:
     n = ds["n_cpm"].values
     for k, p in enumerate(protocols):
         ax = axes.flat[k]
-        _psd_axes(ax, ds)
+        _psd_axes(ax, ds, compact=len(protocols) > 2)
         r0 = _first(ds, payload_fraction=payloads[0])
         ax.loglog(n, ds["psd_true_m3"].isel(record=r0).values, color="k", linestyle=":",
                   label=f"true: IRI {float(ds['iri_true_m_per_km'].isel(record=r0)):.2f} m/km")
@@ -867,9 +922,9 @@ def fig17_payload_psds(ds, *, width_in: float = 7.0) -> Figure:
             ax.loglog(n, _est(ds, "psd_est_m3", p, r), color=color,
                       label=f"{w:g} GVM: IRI {float(_est(ds, 'iri_est_m_per_km', p, r)):.2f} m/km")
         ax.set_title(_plabel(p), fontsize="small")
-        ax.legend(loc="upper right", fontsize="xx-small")
+        ax.legend(loc="lower left", fontsize="xx-small")
         if p == "open_loop":
-            _note_open_loop(ax)
+            _note_open_loop(ax, "upper right")
     for ax in axes.flat[len(protocols):]:
         ax.set_axis_off()
     return fig
