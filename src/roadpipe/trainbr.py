@@ -56,7 +56,7 @@ b2 (1)]``, so ``N_w = n_hidden * n_in + 2 n_hidden + 1``.
 
 Training record (``xarray.Dataset``, dim ``epoch``; row ``k`` is the state after ``k``
 epochs, row 0 the initial state): F, E_D, E_W, alpha, beta, gamma, mu, time_s,
-grad_norm, with attrs stop_reason, n_weights, n_samples, gamma_final, sse, ssw,
+grad_norm, n_trials (Cholesky solves tried in the epoch), with attrs stop_reason, n_weights, n_samples, gamma_final, sse, ssw,
 sse_percent, duration_s.
 
 Table 4 of the paper: its "SSE" and "SSW" columns read like MATLAB trainbr's printed
@@ -305,6 +305,7 @@ _VAR_ATTRS = {
     "mu": ("1", "Levenberg-Marquardt damping mu"),
     "time_s": ("s", "cumulative wall-clock training time"),
     "grad_norm": ("1", "Euclidean norm of the gradient of F"),
+    "n_trials": ("1", "number of mu values (Cholesky solves) tried in the epoch"),
 }
 
 
@@ -384,7 +385,9 @@ def _trainbr(problem, w0, epochs, mu, mu_dec, mu_inc, mu_max, min_grad, stall_wi
 
     def row(grad):
         return dict(F=F, E_D=E_D, E_W=E_W, alpha=alpha, beta=beta, gamma=gamma, mu=mu,
-                    time_s=time.perf_counter() - t_start, grad_norm=grad)
+                    time_s=time.perf_counter() - t_start, grad_norm=grad, n_trials=trials)
+
+    trials = 0
 
     pending = row(math.nan)  # grad_norm filled at the start of the next epoch
     for epoch in range(1, epochs + 1):
@@ -410,7 +413,9 @@ def _trainbr(problem, w0, epochs, mu, mu_dec, mu_inc, mu_max, min_grad, stall_wi
         diag = A.diagonal()
         diag0 = diag.clone()
         accepted = False
+        trials = 0
         while mu <= mu_max:
+            trials += 1
             diag.copy_(diag0 + (mu + alpha))
             L, info = torch.linalg.cholesky_ex(A)
             if int(info) == 0:
