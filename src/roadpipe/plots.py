@@ -74,7 +74,7 @@ _PROTOCOL_STYLE = {
     "lookahead": {"color": "tab:green", "linestyle": "--"},
 }
 _EXTRA_COLORS = ["tab:purple", "tab:orange", "tab:brown", "tab:pink", "tab:olive", "tab:cyan"]
-_TRUE_STYLE = {"color": "black", "linestyle": "-", "linewidth": 0.8}
+_TRUE_STYLE = {"color": "black", "linestyle": "-", "linewidth": 0.7, "zorder": 3}
 
 
 # --------------------------------------------------------------------------- helpers
@@ -461,7 +461,7 @@ def fig04_protocols(narx: Mapping | None = None, lookahead: Mapping | None = Non
 
 def _welch(x, fs):
     x = np.asarray(x, float)
-    f, p = scipy.signal.welch(x, fs=fs, nperseg=min(x.size, 4096), detrend="constant")
+    f, p = scipy.signal.periodogram(x, fs=fs, window="hann", detrend="constant")
     return f[1:], p[1:]
 
 
@@ -469,8 +469,8 @@ def fig05_step_responses(ds, *, width_in: float = 7.0) -> Figure:
     """Fig. 5: responses to a unit road step and their PSDs.
 
     (a) QC displacements (sprung solid, unsprung dotted), (b) LPP sprung mass (solid),
-    front (dotted) and rear (dashed) suspension deflections, (c)/(d) their Welch PSDs with the
-    LPP's natural frequencies marked.
+    front (dotted) and rear (dashed) suspension deflections, (c)/(d) their PSDs (Hann-window
+    periodogram of the whole record, mean removed) with the LPP's natural frequencies marked.
 
     Uses ``time_s``, ``qc_disp_sprung_m``, ``qc_disp_unsprung_m``, ``lpp_disp_sprung_m``,
     ``lpp_deflection_front_suspension_m``, ``lpp_deflection_rear_suspension_m`` and, when
@@ -497,16 +497,19 @@ def fig05_step_responses(ds, *, width_in: float = 7.0) -> Figure:
         ax_t.set_ylabel("Displacement [m]")
         ax_f.set_xlabel("Frequency [Hz]")
         ax_f.set_ylabel("PSD [m$^2$/Hz]")
-        ax_f.set_xlim(0.1, min(50.0, fs / 2))
+        ax_f.set_xlim(0.1, min(30.0, fs / 2))
+        peak = max((ln.get_ydata().max() for ln in ax_f.lines), default=1.0)
+        ax_f.set_ylim(peak * 1e-12, peak * 10.0)
         for ax in (ax_t, ax_f):
             ax.legend(loc="best")
             ax.grid(True, linewidth=0.3, alpha=0.5)
     if "mode_natural_hz" in ds:
         labels = ds["mode"].values.astype(str) if "mode" in ds.coords else [""] * ds.sizes["mode"]
-        for fn, lab in zip(ds["mode_natural_hz"].values, labels):
-            if 0.1 < fn < min(50.0, fs / 2):
+        for k, (fn, lab) in enumerate(zip(ds["mode_natural_hz"].values, labels)):
+            if 0.1 < fn < min(30.0, fs / 2) and "overdamped" not in lab:
                 d.axvline(fn, color="0.6", linewidth=0.5, linestyle="-.")
-                d.text(fn, 0.98, f" {lab} {fn:.2f} Hz", rotation=90, va="top", ha="right",
+                d.text(fn, 0.98 if k % 2 == 0 else 0.55, f"{lab} {fn:.2f} Hz ", rotation=90,
+                       va="top", ha="right",
                        fontsize="xx-small", color="0.4", transform=d.get_xaxis_transform())
     step_txt = f" ({float(step):g} m step)" if step is not None else ""
     a.set_title(f"(a) QC displacements{step_txt}")
@@ -553,7 +556,7 @@ def fig06_profiles(ds, *, classes=("A", "C", "D", "F"), width_in: float = 7.0) -
             style["linestyle"] = ":"
             ax.plot(x, _est(ds, "elevation_est_m", p, r), label=_plabel(p), **style)
             net = str(_est(ds, "network", p, r)) if "network" in ds else "?"
-            ax.set_title(f"class {cls}: {_plabel(p)}, network {net}\n"
+            ax.set_title(f"{cls}: {_plabel(p)}, net {net}\n"
                          + _metric_text(ds, p, r).replace(" | ", "\n"), fontsize="xx-small")
             _profile_axes(ax)
             if i == 0:
@@ -633,8 +636,8 @@ def fig08_pothole(ds, *, zoom_m=(40.0, 62.0), pothole_m=(50.0, 52.0), width_in: 
             if "pothole_error_m" in ds:
                 pe = float(_est(ds, "pothole_error_m", p, r))
                 if np.isfinite(pe):
-                    extra = f", pothole located {pe:+.2f} m"
-            ax.set_title(f"({letters[i]}) {v:g} km/h — {_plabel(p)}{extra}", fontsize="x-small")
+                    extra = f"\npothole_error_m {pe:+.2f} m"
+            ax.set_title(f"({letters[i]}) {v:g} km/h, {_plabel(p)}{extra}", fontsize="xx-small")
             _profile_axes(ax)
             if zoom_m:
                 ax.set_xlim(*zoom_m)
