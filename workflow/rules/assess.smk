@@ -17,5 +17,7 @@ rule assess:
         log_("assess_{scenario}"),
     benchmark:
         bench_("assess_{scenario}")
+    conda:
+        "../envs/roadpipe.yaml"
     script:
         "../scripts/assess.py"

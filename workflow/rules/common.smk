@@ -1,14 +1,9 @@
-# Helpers shared by the rule files: paths, config subtrees for params, code hashes, targets.
+# Helpers shared by the rule files (paths, config subtrees for params, code hashes, targets)
 import hashlib
 import json
 from pathlib import Path
 
 RESULTS = config["results_dir"]
-
-
-wildcard_constraints:
-    cls="[A-H]",
-    scenario="[a-z_]+",
 
 SRC = Path(workflow.basedir) / "src" / "roadpipe"
 CLASSES = list(config["train_classes"])
@@ -81,3 +76,56 @@ def all_outputs():
     figs = expand(res("figures", "{fig}.{ext}"), fig=FIGURES, ext=["png", "pdf"])
     tabs = expand(res("tables", "{table}.{ext}"), table=TABLES, ext=["csv", "md"])
     return figs + tabs + [res("REPORT.md")]
+
+
+# ----------------------------------------------------------------------------- training
+def _training_inputs(cls):
+    return {
+        "roads": res("roads", "train", f"{cls}.nc"),
+        "responses": res("responses", "train", f"{cls}.nc"),
+    }
+
+
+# ----------------------------------------------------------------------------- figures and tables
+def _assessment(scenario):
+    return [res("assessments", f"{scenario}.nc")]
+
+
+FIGURE_INPUTS = {
+    "fig03": [],
+    "fig04": [],
+    "fig05": [res("responses", "step_response.nc")],
+    "fig06": _assessment("classes"),
+    "fig07": _assessment("classes"),
+    "fig08": _assessment("pothole"),
+    "fig09": _assessment("damage"),
+    "fig10": _assessment("damage"),
+    "fig11": _assessment("damage"),
+    "fig12": _assessment("damage"),
+    "fig13": _assessment("damage"),
+    "fig14": _assessment("noise"),
+    "fig15": _assessment("noise"),
+    "fig16": _assessment("payload"),
+    "fig17": _assessment("payload"),
+}
+
+# The config a figure draws on besides its input files.
+FIGURE_CONTEXT = {
+    "fig03": lambda: {"psd": config["road"]["psd"]},
+    "fig04": lambda: {"narx": config["networks"]["narx"], "lookahead": config["networks"]["lookahead"]},
+}
+
+
+def _figure_style(fig):
+    style = dict(config["figures"]["style"])
+    style.update(config["figures"]["per_figure"].get(fig, {}))
+    style["dpi"] = config["figures"]["dpi"]
+    return plain(style)
+
+
+TABLE_INPUTS = {
+    "table1": [],
+    "table2": [],
+    "table3": [],
+    "table4": expand(res("models", "table4", "{combo}_record.nc"), combo=COMBOS),
+}

@@ -1,42 +1,6 @@
 # Figures, tables and the report: the paper's Figs 3-17 and Tables 1-4 from the assessments.
 
 
-def _assessment(scenario):
-    return [res("assessments", f"{scenario}.nc")]
-
-
-FIGURE_INPUTS = {
-    "fig03": [],
-    "fig04": [],
-    "fig05": [res("responses", "step_response.nc")],
-    "fig06": _assessment("classes"),
-    "fig07": _assessment("classes"),
-    "fig08": _assessment("pothole"),
-    "fig09": _assessment("damage"),
-    "fig10": _assessment("damage"),
-    "fig11": _assessment("damage"),
-    "fig12": _assessment("damage"),
-    "fig13": _assessment("damage"),
-    "fig14": _assessment("noise"),
-    "fig15": _assessment("noise"),
-    "fig16": _assessment("payload"),
-    "fig17": _assessment("payload"),
-}
-
-# The config a figure draws on besides its input files.
-FIGURE_CONTEXT = {
-    "fig03": lambda: {"psd": config["road"]["psd"]},
-    "fig04": lambda: {"narx": config["networks"]["narx"], "lookahead": config["networks"]["lookahead"]},
-}
-
-
-def _figure_style(fig):
-    style = dict(config["figures"]["style"])
-    style.update(config["figures"]["per_figure"].get(fig, {}))
-    style["dpi"] = config["figures"]["dpi"]
-    return plain(style)
-
-
 rule figure:
     """One of the paper's figures, PNG and PDF."""
     input:
@@ -60,16 +24,10 @@ rule figure:
         log_("figure_{fig}"),
     benchmark:
         bench_("figure_{fig}")
+    conda:
+        "../envs/roadpipe.yaml"
     script:
         "../scripts/figure.py"
-
-
-TABLE_INPUTS = {
-    "table1": [],
-    "table2": [],
-    "table3": [],
-    "table4": expand(res("models", "table4", "{combo}_record.nc"), combo=COMBOS),
-}
 
 
 rule table:
@@ -89,12 +47,14 @@ rule table:
     params:
         table="{table}",
         vehicle=plain(config["vehicle"]),
-        combos=plain(config["table4"]["combos"]),
+        combos=plain({row: config["table4"]["combos"][row] for row in COMBOS}),
         code=code("tables", "vehicle"),
     log:
         log_("table_{table}"),
     benchmark:
         bench_("table_{table}")
+    conda:
+        "../envs/roadpipe.yaml"
     script:
         "../scripts/table.py"
 
@@ -115,5 +75,7 @@ rule report_md:
         log_("report"),
     benchmark:
         bench_("report")
+    conda:
+        "../envs/roadpipe.yaml"
     script:
         "../scripts/report.py"

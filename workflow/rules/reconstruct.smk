@@ -18,5 +18,7 @@ rule reconstruct:
         log_("reconstruct_{scenario}_{family}"),
     benchmark:
         bench_("reconstruct_{scenario}_{family}")
+    conda:
+        "../envs/roadpipe.yaml"
     script:
         "../scripts/reconstruct.py"

@@ -15,6 +15,8 @@ rule training_roads:
         log_("training_roads_{cls}"),
     benchmark:
         bench_("training_roads_{cls}")
+    conda:
+        "../envs/roadpipe.yaml"
     script:
         "../scripts/make_training_roads.py"
 
@@ -33,5 +35,7 @@ rule test_roads:
         log_("test_roads_{scenario}"),
     benchmark:
         bench_("test_roads_{scenario}")
+    conda:
+        "../envs/roadpipe.yaml"
     script:
         "../scripts/make_test_roads.py"

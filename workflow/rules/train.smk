@@ -1,13 +1,6 @@
 # Training: one network per ISO class and family, and the Table 4 input/delay study.
 
 
-def _training_inputs(cls):
-    return {
-        "roads": res("roads", "train", f"{cls}.nc"),
-        "responses": res("responses", "train", f"{cls}.nc"),
-    }
-
-
 rule train_narx:
     """One class's NARX network (the paper's): trained on the class's drives at every speed."""
     input:
@@ -27,6 +20,8 @@ rule train_narx:
         log_("train_narx_{cls}"),
     benchmark:
         bench_("train_narx_{cls}")
+    conda:
+        "../envs/roadpipe.yaml"
     script:
         "../scripts/train.py"
 
@@ -47,12 +42,14 @@ rule train_per_speed:
         speeds_kmh=lambda w: [float(w.speed)],
         network=lambda w: plain(config["networks"][w.family]),
         training=plain(config["training"]),
-        code=code("narx", "trainbr", "linear", "experiment"),
+        code=code("narx", "trainbr", "experiment"),
     threads: config["training"]["threads"]
     log:
         log_("train_{family}_{cls}_{speed}kmh"),
     benchmark:
         bench_("train_{family}_{cls}_{speed}kmh")
+    conda:
+        "../envs/roadpipe.yaml"
     script:
         "../scripts/train.py"
 
@@ -84,5 +81,7 @@ rule train_table4:
         log_("train_table4_{combo}"),
     benchmark:
         bench_("train_table4_{combo}")
+    conda:
+        "../envs/roadpipe.yaml"
     script:
         "../scripts/train.py"

@@ -16,6 +16,8 @@ rule training_responses:
         log_("training_responses_{cls}"),
     benchmark:
         bench_("training_responses_{cls}")
+    conda:
+        "../envs/roadpipe.yaml"
     script:
         "../scripts/simulate_training.py"
 
@@ -35,6 +37,8 @@ rule test_responses:
         log_("test_responses_{scenario}"),
     benchmark:
         bench_("test_responses_{scenario}")
+    conda:
+        "../envs/roadpipe.yaml"
     script:
         "../scripts/simulate_test.py"
 
@@ -51,5 +55,7 @@ rule step_response:
         log_("step_response"),
     benchmark:
         bench_("step_response")
+    conda:
+        "../envs/roadpipe.yaml"
     script:
         "../scripts/step_response.py"
