@@ -1,0 +1,124 @@
+"""The Snakemake workflow on the small CI config: end to end, then what an edit reruns.
+
+Runs the whole DAG once (a few minutes on 2 cores) into a temporary results directory, then
+checks through Snakemake's Python API (dry runs) that a complete run plans nothing, that
+editing one class's setting plans only that class's chain, and that editing one figure's
+style plans only that figure.
+"""
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.workflow
+SNAKEMAKE = [sys.executable, "-m", "snakemake"]
+
+
+def _planned(configfiles):
+    """(rule, wildcards) of every job a dry run would execute."""
+    from snakemake.api import SnakemakeApi
+    from snakemake.settings.types import (ConfigSettings, DAGSettings, OutputSettings, Quietness,
+                                          ResourceSettings, StorageSettings)
+
+    with SnakemakeApi(OutputSettings(quiet={Quietness.ALL})) as api:
+        wf = api.workflow(
+            resource_settings=ResourceSettings(cores=2),
+            config_settings=ConfigSettings(configfiles=[Path(c) for c in configfiles]),
+            storage_settings=StorageSettings(),
+            snakefile=ROOT / "Snakefile",
+            workdir=ROOT,
+        )
+        wf.dag(DAGSettings()).execute_workflow(executor="dryrun")
+        dag = wf._workflow.dag
+        return {(j.rule.name, tuple(sorted(dict(j.wildcards).items())))
+                for j in dag.needrun_jobs(exclude_finished=False)}
+
+
+def _config(tmp, name, extra):
+    path = tmp / name
+    path.write_text(yaml.safe_dump(extra))
+    return path
+
+
+@pytest.fixture(scope="module")
+def ci_run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("wf")
+    results = tmp / "results"
+    override = _config(tmp, "results.yaml", {"results_dir": str(results)})
+    cmd = SNAKEMAKE + ["-j2", "--configfile", str(ROOT / "config/ci.yaml"), str(override),
+                       "--show-failed-logs", "--"]
+    proc = subprocess.run(cmd + ["all"], cwd=ROOT, capture_output=True, text=True, timeout=1500)
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    yield tmp, results, [ROOT / "config/ci.yaml", override]
+    shutil.rmtree(tmp, ignore_errors=True)
+
+
+def test_every_figure_table_and_report_is_produced(ci_run):
+    _, results, _ = ci_run
+    for n in range(3, 18):
+        for ext in ("png", "pdf"):
+            path = results / "figures" / f"fig{n:02d}.{ext}"
+            assert path.is_file() and path.stat().st_size > 1000, path
+    for n in range(1, 5):
+        for ext in ("csv", "md"):
+            assert (results / "tables" / f"table{n}.{ext}").is_file()
+    report = (results / "REPORT.md").read_text()
+    assert "open_loop" in report and "paper" in report
+
+
+def test_netcdf_outputs_carry_units_and_parameters(ci_run):
+    from roadpipe import io
+
+    _, results, _ = ci_run
+    files = sorted(results.rglob("*.nc"))
+    assert len(files) > 20
+    for path in files:
+        ds = io.read_netcdf(path)
+        io.check_annotated(ds)
+        assert "roadpipe_version" in ds.attrs and "kind" in ds.attrs, path
+
+
+def test_nothing_planned_after_a_complete_run(ci_run):
+    _, _, configs = ci_run
+    assert _planned(configs) == set()
+
+
+def test_editing_one_class_plans_only_that_class_chain(ci_run):
+    tmp, _, configs = ci_run
+    edit = _config(tmp, "edit_class.yaml", {"classes": {"A": {"train_seed": 4242}}})
+    planned = _planned(configs + [edit])
+    rules = {rule for rule, _ in planned}
+    assert ("training_roads", (("cls", "A"),)) in planned
+    assert ("train_network", (("cls", "A"), ("family", "narx"))) in planned
+    assert ("train_network", (("cls", "A"), ("family", "lookahead"))) in planned
+    # nothing of class C, no test roads/responses, no vehicle-only figures or tables
+    assert not any(dict(w).get("cls") == "C" for _, w in planned)
+    assert not rules & {"test_roads", "test_responses", "step_response", "table", "train_table4"}
+    figs = {dict(w)["fig"] for r, w in planned if r == "figure"}
+    assert "fig03" not in figs and "fig05" not in figs and "fig06" in figs
+
+
+def test_editing_one_figure_style_plans_only_that_figure(ci_run):
+    tmp, _, configs = ci_run
+    edit = _config(tmp, "edit_fig.yaml", {"figures": {"per_figure": {"fig08": {"width_in": 9.0}}}})
+    assert _planned(configs + [edit]) == {("figure", (("fig", "fig08"),)), ("all", ())}
+
+
+def test_a_wrong_config_key_fails_at_parse_time_naming_it(tmp_path):
+    bad = _config(tmp_path, "bad.yaml", {"road": {"lenght_m": 100.0}})
+    proc = subprocess.run(SNAKEMAKE + ["-n", "--configfile", str(ROOT / "config/ci.yaml"), str(bad)],
+                          cwd=ROOT, capture_output=True, text=True)
+    assert proc.returncode != 0
+    assert "lenght_m" in proc.stdout + proc.stderr
+
+
+def test_a_wrong_config_value_fails_naming_it(tmp_path):
+    bad = _config(tmp_path, "bad.yaml", {"speeds_kmh": [20, -5]})
+    proc = subprocess.run(SNAKEMAKE + ["-n", "--configfile", str(ROOT / "config/ci.yaml"), str(bad)],
+                          cwd=ROOT, capture_output=True, text=True)
+    assert proc.returncode != 0
+    assert "speeds_kmh" in proc.stdout + proc.stderr
