@@ -446,7 +446,7 @@ def fit(model: TappedDelayNetwork, inputs: Sequence, targets: Sequence, *,
     inputs : list of array_like, each (T_i, n_channels)
         Input records [channel units]; a single 2-D array is taken as one record.
     targets : list of array_like, each (T_i,)
-        Profile records [m].
+        Profile records [m].  Rows whose taps or target contain NaN are dropped.
     seed : int or numpy.random.Generator
         Nguyen–Widrow initialisation seed.
     **trainbr_options
@@ -476,6 +476,8 @@ def fit(model: TappedDelayNetwork, inputs: Sequence, targets: Sequence, *,
     us = [m.scale_inputs(u) for u in ins]
     zs = [m.scale_output(z) for z in tgs]
     X, t, _, _ = delay_design(us, zs, m.input_delays, m.feedback_delays)
+    keep = np.isfinite(t) & np.isfinite(X).all(axis=1)  # NaN samples: rows dropped (as MATLAB)
+    X, t = X[keep], t[keep]
     if X.shape[0] == 0:
         raise ValueError("no record is long enough for the tap window")
     problem = MLPProblem(X, t, m.n_hidden)
