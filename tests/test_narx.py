@@ -231,7 +231,8 @@ def test_save_load_round_trip(arx_fit, tmp_path):
     assert m2.channels == model.channels and m2.input_delays == model.input_delays
     assert m2.feedback_delays == model.feedback_delays and m2.dx_m == model.dx_m
     assert m2.metadata["vehicle"] == {"name": "haul_truck", "speed_kmh": 20}
-    assert m2.metadata["training"]["stop_reason"] == model.metadata["training"]["stop_reason"]
+    assert (m2.metadata["trainbr_summary"]["stop_reason"]
+            == model.metadata["trainbr_summary"]["stop_reason"])
     u = np.random.default_rng(0).standard_normal((300, 1))
     np.testing.assert_array_equal(m2.predict(u, "closed_loop"), model.predict(u, "closed_loop"))
     with np.load(p, allow_pickle=False) as f:  # loadable without pickle

@@ -455,7 +455,8 @@ def fit(model: TappedDelayNetwork, inputs: Sequence, targets: Sequence, *,
     Returns
     -------
     model : TappedDelayNetwork
-        A new trained model (scaling, weights, ``metadata["training"]`` summary).
+        A new trained model (scaling, weights, and the training record's attrs under
+        ``metadata["trainbr_summary"]``; other metadata keys are kept as given).
     result : TrainBRResult
         Weights, training record (xarray), stop reason.  ``record.attrs`` also hold
         ``pearson_r_train`` (open-loop fit on the training rows) and
@@ -493,7 +494,7 @@ def fit(model: TappedDelayNetwork, inputs: Sequence, targets: Sequence, *,
     summary = {k: (v.item() if hasattr(v, "item") else v) for k, v in rec.attrs.items()}
     summary.update(trainbr_options={k: v for k, v in trainbr_options.items() if not callable(v)},
                    seed=seed if isinstance(seed, int) else None)
-    m.metadata["training"] = summary
+    m.metadata["trainbr_summary"] = summary  # leaves a caller's metadata["training"] alone
     return m, res
 
 
