@@ -49,10 +49,10 @@ networks:
     channels: [accel_sprung_mps2]   # one network per class and grid speed
     # taps [from_m, to_m, step_m]: dense around the axles (0 and +5.5 m), sparse further out
     taps_m: [[-15.0, -2.0, 2.0], [-2.0, 10.0, 0.5], [10.0, 30.0, 2.0]]
-    hidden: 20
+    hidden: 4                # small on purpose: 10-20 neurons overfit (see config/README.md)
 
 training:
-  epochs: 150                # trainbr's default is 1000; capped for the 15-minute budget
+  epochs: 120                # trainbr's default is 1000; capped for the 15-minute budget
   mu: 0.005
   mu_dec: 0.1
   mu_inc: 10.0
@@ -64,7 +64,7 @@ training:
 # Table 4: input channels and delays (paper trains these on one data set; ours: class C).
 table4:
   train_class: C
-  epochs: 100
+  epochs: 60
   rows: [zs_d8, zs_d15, zuf_d15, zs_zuf_d15, zs_zuf_z1_d8, zs_zuf_z1_d15]
   combos:
     zs_d8:        {channels: [accel_sprung_mps2], delays: 8}
