@@ -253,6 +253,15 @@ def build_parser() -> argparse.ArgumentParser:
 _EXTRA_COMMANDS: list = []
 
 
+def _register_reconstruct(sub):
+    from roadpipe.reconstruct import add_subcommand  # stdlib + numpy only at import time
+
+    add_subcommand(sub)
+
+
+_EXTRA_COMMANDS.append(_register_reconstruct)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)

@@ -1,0 +1,1011 @@
+"""``roadpipe reconstruct``: a user's own acceleration record in; road profile, ISO class, IRI out.
+
+The command uses the networks the workflow trained (``results/models``) and never sees a true
+profile, so the paper's ``open_loop`` protocol (true profile in the feedback taps, DESIGN: the
+trap) is refused. Steps, each a pure function here:
+
+1. :func:`load_model_set` — the model set of one family, validated against its
+   ``MANIFEST.json`` (:func:`write_manifest`): format and version, SHA-256 of every file.
+2. :func:`read_record` — the acceleration record (CSV or netCDF), its position in distance
+   (``distance_m``, or ``time_s`` mapped through the speed) and the drive's speed.
+3. :func:`resample` — onto the models' spacing dx (causal anti-alias low-pass first when
+   downsampling, the same 8th-order Butterworth at 0.4 x the output rate as the simulated
+   data logger the networks were trained on; linear interpolation otherwise).
+4. :func:`check_units` — zero-mean dynamic accelerations in m/s^2 within the amplitude range
+   the models were trained on (rule in its docstring).
+5. :func:`reconstruct_all` + :func:`roadpipe.select.select_psd_consistency` — every class
+   network reconstructs the record; the class network is chosen from the accelerations alone.
+6. :func:`assess_profile` — ISO 8608 class (Welch PSD, fixed-slope fit of Gd(n0)), IRI (ASTM
+   E1926) per record and per segment, and :func:`detect_depressions`.
+7. :func:`write_outputs` — ``profile.csv``, ``profile.nc``, ``summary.json``, ``profile.png``,
+   ``psd.png``, all or nothing (:func:`roadpipe.io.atomic_outputs`).
+
+Methods and protocols: :data:`ROUTES` maps ``(--method, --protocol)`` to a model family
+(a folder of ``results/models``) and :data:`FAMILY_LOADERS` names each family's loader.
+Adding the ridge FIR of ``roadpipe.linear`` is the one line
+``("linear", "lookahead"): "linear"`` in :data:`ROUTES`.
+
+Import cost: this module imports only the standard library and numpy at import time (it is
+imported by :mod:`roadpipe.cli` to register the subcommand); everything else is imported
+inside the functions.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import json
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+#: File name of the manifest in a models directory.
+MANIFEST_NAME = "MANIFEST.json"
+#: Version of the manifest layout written by :func:`write_manifest`. A model set is compatible
+#: when its manifest has this format AND was written by the same major.minor roadpipe version.
+MANIFEST_FORMAT = 1
+#: Family folders :func:`write_manifest` scans, and the loader of each (``module:function``;
+#: ``roadpipe.linear`` may not exist yet — its folder is then refused with a message).
+FAMILY_LOADERS = {
+    "narx": "roadpipe.narx:load_model",
+    "lookahead": "roadpipe.narx:load_model",
+    "linear": "roadpipe.linear:load_any",
+}
+#: (method, protocol) -> model family. ``open_loop`` is never here: it needs the true profile.
+ROUTES = {
+    ("network", "lookahead"): "lookahead",
+    ("network", "closed_loop"): "narx",
+}
+#: Assessment settings stored in the manifest (the workflow's ``assessment`` config keys) and
+#: their defaults (``classify_band_cpm`` 0.05-1.0 cycles/m, Welch segments of 256 samples).
+ASSESSMENT_DEFAULTS = {"classify_band_cpm": [0.05, 1.0], "welch_nperseg": 256}
+#: Relative speed variation above which a variable-speed record gets a warning.
+SPEED_VARIATION_WARN = 0.10
+#: Amplitude tolerance of the unit check (see :func:`check_units`).
+SCALE_TOLERANCE = 2.0
+#: Defect detector (see :func:`detect_depressions`).
+DEFECT_HIGHPASS_M = 5.0
+DEFECT_K = 4.0
+DEFECT_MAX_WIDTH_M = 3.0
+OUTPUT_FILES = ("profile.csv", "profile.nc", "summary.json", "profile.png", "psd.png")
+
+
+def _input_error(message: str):
+    from roadpipe.io import InputError
+
+    return InputError(message)
+
+
+def _sha256_file(path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _major_minor(version: str) -> tuple[str, ...]:
+    return tuple(str(version).split(".")[:2])
+
+
+def _loader(family: str):
+    module, func = FAMILY_LOADERS[family].split(":")
+    try:
+        return getattr(importlib.import_module(module), func)
+    except ImportError:
+        raise _input_error(f"models of family {family!r} need {module}, which this roadpipe "
+                           "does not have") from None
+
+
+def _window(model) -> tuple[int, int]:
+    """(past, future) samples a model's tap window needs around each reconstructed sample."""
+    delays = list(getattr(model, "input_delays", (0,))) or [0]
+    fb = list(getattr(model, "feedback_delays", ()) or ())
+    past = max(max(delays), max(fb) if fb else 0, 0)
+    future = max(0, -min(delays))
+    return int(past), int(future)
+
+
+def _parse_stem(stem: str) -> tuple[str, float | None]:
+    """``C`` -> ("C", None); ``C_20kmh`` -> ("C", 20.0) (the workflow's file names)."""
+    if "_" not in stem:
+        return stem, None
+    cls, speed = stem.split("_", 1)
+    if not speed.endswith("kmh"):
+        raise ValueError(f"model file name {stem!r}: expected CLASS.npz or CLASS_<speed>kmh.npz")
+    return cls, float(speed.removesuffix("kmh"))
+
+
+# ----------------------------------------------------------------------------- manifest
+def write_manifest(models_dir, assessment_cfg: dict | None = None) -> Path:
+    """Write ``MANIFEST.json`` describing every model file under ``models_dir``.
+
+    Scans the family folders of :data:`FAMILY_LOADERS` (``narx/{cls}.npz``,
+    ``lookahead/{cls}_{speed}kmh.npz``, ``linear/{cls}_{speed}kmh.npz``; training records
+    ``*_record.nc`` and other folders such as ``table4/`` are ignored), loads each model to
+    read its channels, spacing, tap window and training input range, and records the file's
+    SHA-256.
+
+    Manifest layout (``manifest_format`` 1)::
+
+        {"manifest_format": 1, "roadpipe_version": "0.1.0", "model_format_version": 1,
+         "dx_m": 0.25,
+         "assessment": {"classify_band_cpm": [0.05, 1.0], "welch_nperseg": 256, ...},
+         "families": {"lookahead": {
+             "per_speed": true, "classes": ["A", ...], "speeds_kmh": [20.0, ...],
+             "channels": ["accel_sprung_mps2"], "protocols": ["lookahead"],
+             "files": {"lookahead/A_20kmh.npz": {
+                 "sha256": "...", "bytes": 12345, "iso_class": "A", "speed_kmh": 20.0,
+                 "channels": [...], "window_samples": [past, future],
+                 "input_min": [...], "input_max": [...],
+                 "trained_on": {"iso_class": "A", "bounds": [...], "speeds_kmh": [...],
+                                "road_length_m": 512.0}}}}}}
+
+    Parameters
+    ----------
+    models_dir : path-like
+        The workflow's ``results/models``.
+    assessment_cfg : dict, optional
+        The workflow's ``assessment`` config; ``classify_band_cpm`` and ``welch_nperseg``
+        (and any other keys given) are stored; missing ones take :data:`ASSESSMENT_DEFAULTS`.
+
+    Returns
+    -------
+    pathlib.Path
+        The manifest written (atomically).
+    """
+    from roadpipe import __version__, io, narx
+
+    models_dir = Path(models_dir)
+    if not models_dir.is_dir():
+        raise io.InputError(f"{models_dir}: no such models directory")
+    assessment = {**ASSESSMENT_DEFAULTS, **dict(assessment_cfg or {})}
+    families, dxs = {}, set()
+    for family in FAMILY_LOADERS:
+        folder = models_dir / family
+        files = sorted(p for p in folder.glob("*.npz")) if folder.is_dir() else []
+        if not files:
+            continue
+        load = _loader(family)
+        entries, classes, speeds, channels, protocols = {}, set(), set(), [], set()
+        per_speed = None
+        for path in files:
+            cls, speed = _parse_stem(path.stem)
+            if per_speed is None:
+                per_speed = speed is not None
+            elif per_speed != (speed is not None):
+                raise ValueError(f"{folder}: mixes per-class and per-speed model files")
+            model = load(path)
+            dxs.add(round(float(model.dx_m), 12))
+            meta = dict(getattr(model, "metadata", {}) or {})
+            roads = meta.get("roads_parameters", {}).get("road", {})
+            lo = np.asarray(model.input_min, dtype=float).tolist()
+            hi = np.asarray(model.input_max, dtype=float).tolist()
+            entries[f"{family}/{path.name}"] = {
+                "sha256": _sha256_file(path),
+                "bytes": path.stat().st_size,
+                "iso_class": cls,
+                "speed_kmh": speed,
+                "channels": list(model.channels),
+                "window_samples": list(_window(model)),
+                "input_min": lo,
+                "input_max": hi,
+                "trained_on": {
+                    "iso_class": meta.get("iso_class", cls),
+                    "bounds": meta.get("bounds"),
+                    "speeds_kmh": meta.get("speeds_kmh", [speed] if speed is not None else None),
+                    "road_length_m": roads.get("length_m"),
+                },
+            }
+            classes.add(cls)
+            if speed is not None:
+                speeds.add(speed)
+            for s in meta.get("speeds_kmh") or []:
+                if speed is None:
+                    speeds.add(float(s))
+            channels += [c for c in model.channels if c not in channels]
+            protocols.update(getattr(model, "protocols", ()) or ())
+        families[family] = {
+            "per_speed": bool(per_speed),
+            "classes": sorted(classes),
+            "speeds_kmh": sorted(speeds),
+            "channels": channels,
+            "protocols": sorted(protocols),
+            "files": entries,
+        }
+    if not families:
+        raise io.InputError(f"{models_dir}: no model files in any of "
+                            f"{', '.join(f'{f}/' for f in FAMILY_LOADERS)}")
+    if len(dxs) != 1:
+        raise ValueError(f"{models_dir}: models disagree on the sample spacing: {sorted(dxs)} m")
+    manifest = {
+        "manifest_format": MANIFEST_FORMAT,
+        "roadpipe_version": __version__,
+        "model_format_version": narx.FORMAT_VERSION,
+        "dx_m": dxs.pop(),
+        "assessment": assessment,
+        "families": families,
+    }
+    return io.write_json(models_dir / MANIFEST_NAME, manifest)
+
+
+@dataclass
+class ModelSet:
+    """One family's validated models.
+
+    Attributes
+    ----------
+    family : str
+    models : dict
+        ``{class: model}`` (narx) or ``{class: {grid speed [km/h]: model}}`` (per-speed).
+    manifest : dict
+        The whole manifest.
+    models_dir : pathlib.Path
+    """
+
+    family: str
+    models: dict
+    manifest: dict
+    models_dir: Path
+    manifest_sha256: str = ""
+
+    @property
+    def info(self) -> dict:
+        return self.manifest["families"][self.family]
+
+    @property
+    def dx_m(self) -> float:
+        return float(self.manifest["dx_m"])
+
+    @property
+    def classes(self) -> list[str]:
+        return list(self.info["classes"])
+
+    @property
+    def speeds_kmh(self) -> list[float]:
+        return [float(s) for s in self.info["speeds_kmh"]]
+
+    @property
+    def per_speed(self) -> bool:
+        return bool(self.info["per_speed"])
+
+    @property
+    def channels(self) -> list[str]:
+        return list(self.info["channels"])
+
+    @property
+    def assessment(self) -> dict:
+        return {**ASSESSMENT_DEFAULTS, **self.manifest.get("assessment", {})}
+
+    @property
+    def window_samples(self) -> tuple[int, int]:
+        w = [e["window_samples"] for e in self.info["files"].values()]
+        return max(p for p, _ in w), max(f for _, f in w)
+
+    def entries(self, speeds=None) -> list[dict]:
+        """Manifest entries of the models at the given grid speeds (all when None)."""
+        out = []
+        for entry in self.info["files"].values():
+            if speeds is None or entry["speed_kmh"] is None or entry["speed_kmh"] in speeds:
+                out.append(entry)
+        return out
+
+
+def load_model_set(models_dir, family: str) -> ModelSet:
+    """Load and validate the models of ``family`` listed in ``models_dir/MANIFEST.json``.
+
+    Raises
+    ------
+    roadpipe.io.InputError
+        One line naming the problem: the directory or its manifest is missing ("run `make
+        all` first"); the manifest is unreadable, of another manifest format or from another
+        major.minor roadpipe version (the rule for compatibility); the family is not in it;
+        a listed file is missing, or its SHA-256 differs from the manifest (tampered or
+        replaced); a file fails :func:`roadpipe.narx.load_model`'s own checks.
+    """
+    from roadpipe import __version__
+    from roadpipe.io import InputError
+
+    models_dir = Path(models_dir)
+    hint = "run `make all` first, or pass --models DIR"
+    if not models_dir.is_dir():
+        raise InputError(f"{models_dir}: models directory not found; {hint}")
+    path = models_dir / MANIFEST_NAME
+    if not path.is_file():
+        raise InputError(f"{models_dir}: no {MANIFEST_NAME} (not a complete model set); {hint}")
+    try:
+        manifest = json.loads(path.read_text())
+        fmt, version = manifest["manifest_format"], manifest["roadpipe_version"]
+        families = manifest["families"]
+        float(manifest["dx_m"])
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError, UnicodeDecodeError):
+        raise InputError(f"{path}: not a valid roadpipe model manifest; {hint}") from None
+    if fmt != MANIFEST_FORMAT or _major_minor(version) != _major_minor(__version__):
+        raise InputError(
+            f"{models_dir}: model set written by roadpipe {version} (manifest format {fmt}); "
+            f"this is roadpipe {__version__} (format {MANIFEST_FORMAT}), which needs the same "
+            "major.minor version: retrain with `make all`")
+    if family not in families:
+        raise InputError(f"{models_dir}: no {family} models in {MANIFEST_NAME} "
+                         f"(it lists {', '.join(sorted(families)) or 'none'}); {hint}")
+    load = _loader(family)
+    models: dict = {}
+    for rel, entry in families[family]["files"].items():
+        file = models_dir / rel
+        if not file.is_file():
+            raise InputError(f"{file}: listed in {MANIFEST_NAME} but missing; {hint}")
+        if _sha256_file(file) != entry["sha256"]:
+            raise InputError(f"{file}: SHA-256 differs from {MANIFEST_NAME} (file altered or "
+                             f"replaced since the manifest was written); {hint}")
+        try:
+            model = load(file)
+        except ValueError as exc:
+            raise InputError(str(exc).splitlines()[0]) from None
+        if entry["speed_kmh"] is None:
+            models[entry["iso_class"]] = model
+        else:
+            models.setdefault(entry["iso_class"], {})[float(entry["speed_kmh"])] = model
+    return ModelSet(family, models, manifest, models_dir, _sha256_file(path))
+
+
+# ----------------------------------------------------------------------------- input record
+@dataclass
+class Record:
+    """An acceleration record in the distance domain.
+
+    Attributes
+    ----------
+    distance_m : ndarray
+        Front-axle position [m], strictly increasing (not necessarily uniform).
+    channels : dict of str to ndarray
+        Accelerations [m/s^2] at ``distance_m``.
+    speed_kmh : float
+        The drive's (mean) speed [km/h].
+    source : dict
+        Input file, its SHA-256, position column, where the speed came from.
+    warnings : list of str
+    """
+
+    distance_m: np.ndarray
+    channels: dict
+    speed_kmh: float
+    source: dict
+    warnings: list = field(default_factory=list)
+
+
+def _csv_header(path: Path) -> list[str]:
+    for line in path.read_text(errors="replace").splitlines():
+        if line.strip() and not line.lstrip().startswith("#"):
+            return [h.strip() for h in line.split(",")]
+    return []
+
+
+def _suggest(missing: str, found) -> str:
+    import difflib
+
+    close = difflib.get_close_matches(missing, list(found), n=1, cutoff=0.6)
+    return f" (is {close[0]!r} meant to be {missing}?)" if close else ""
+
+
+def _read_columns(path: Path, channels, extra=("speed_kmh",)) -> tuple[dict, str]:
+    """Numeric columns of a CSV or netCDF record, validated; and the position column used."""
+    from roadpipe import io
+
+    if not path.is_file():
+        raise io.InputError(f"{path}: no such file")
+    if path.suffix == ".nc":
+        ds = io.read_netcdf(path)
+        found = [str(v) for v in ds.variables]
+        raw = {k: np.asarray(ds[k].values, dtype=float) for k in found
+               if ds[k].ndim == 1 and np.issubdtype(ds[k].dtype, np.number)}
+    else:
+        if path.stat().st_size == 0 or not _csv_header(path):
+            raise io.InputError(f"{path}: empty file")
+        found = _csv_header(path)
+        raw = None
+    position = "distance_m" if "distance_m" in found else "time_s" if "time_s" in found else None
+    if position is None:
+        raise io.InputError(f"{path}: no position column: need distance_m, or time_s with "
+                            f"--speed-kmh or a speed_kmh column; found {', '.join(found) or 'none'}")
+    for c in channels:
+        if c not in found:
+            raise io.InputError(f"{path}: missing column {c} (needed by the models){_suggest(c, found)}; "
+                                f"found {', '.join(found)}")
+    wanted = [position] + list(channels)
+    optional = [c for c in ("time_s", *extra) if c not in wanted and c in found]
+    if raw is None:
+        cols = io.read_csv_columns(path, wanted, optional, position=position)
+    else:
+        cols = {c: raw[c] for c in wanted + optional if c in raw}
+        missing = [c for c in wanted if c not in cols]
+        if missing:
+            raise io.InputError(f"{path}: variable(s) {', '.join(missing)} are not 1-D numeric")
+        for c, v in cols.items():
+            bad = ~np.isfinite(v)
+            if bad.any():
+                raise io.InputError(f"{path}: {c} has {int(bad.sum())} NaN/inf value(s), "
+                                    f"first at index {int(np.argmax(bad))}")
+        if (np.diff(cols[position]) <= 0).any():
+            raise io.InputError(f"{path}: {position} does not increase strictly (index "
+                                f"{int(np.argmax(np.diff(cols[position]) <= 0)) + 1})")
+    if cols[position].size < 2:
+        raise io.InputError(f"{path}: only {cols[position].size} sample(s)")
+    return cols, position
+
+
+def read_record(path, channels, speed_kmh: float | None = None) -> Record:
+    """Read an acceleration record and put it in the distance domain.
+
+    Position: ``distance_m`` when present; else ``time_s`` mapped to distance by the speed,
+    ``x = v t`` for a constant ``speed_kmh`` or ``x(t) = integral of v dt`` (trapezoidal)
+    for a ``speed_kmh`` column. The drive's speed is ``speed_kmh`` if given, else the mean of
+    the column (total distance over total time), else ``distance / time`` when both
+    ``distance_m`` and ``time_s`` are present. A speed that varies by more than 10 % around
+    its mean gets a warning (the models assume a constant speed).
+
+    Parameters
+    ----------
+    path : path-like
+        CSV with a header (``#`` lines ignored) or netCDF (``.nc``).
+    channels : sequence of str
+        Acceleration columns the models need [m/s^2].
+    speed_kmh : float, optional
+        Constant speed [km/h] (``--speed-kmh``); overrides a ``speed_kmh`` column.
+
+    Raises
+    ------
+    roadpipe.io.InputError
+        Missing/empty file, missing columns, non-numeric or NaN/inf values, non-increasing
+        position, missing or non-positive speed. NaN/inf gaps are not bridged: the tap
+        windows of the networks would read invented data.
+    """
+    from roadpipe.io import InputError
+
+    path = Path(path)
+    cols, position = _read_columns(path, channels)
+    warnings, source = [], {"input_file": str(path), "input_sha256": _sha256_file(path),
+                            "position_column": position}
+    v_col = cols.get("speed_kmh")
+    if v_col is not None and (v_col <= 0).any():
+        raise InputError(f"{path}: speed_kmh must be > 0 (first bad value at sample "
+                         f"{int(np.argmax(v_col <= 0))})")
+    if speed_kmh is not None and v_col is not None:
+        if abs(float(np.mean(v_col)) - speed_kmh) > 0.05 * speed_kmh:
+            warnings.append(f"--speed-kmh {speed_kmh:g} used; the speed_kmh column "
+                            f"(mean {np.mean(v_col):.3g} km/h) was ignored")
+        v_col = None
+    if position == "distance_m":
+        x = cols["distance_m"]
+        if speed_kmh is not None:
+            speed, source["speed_from"] = float(speed_kmh), "--speed-kmh"
+        elif v_col is not None:
+            speed = float(1.0 / np.mean(1.0 / v_col))  # distance-sampled: harmonic mean
+            source["speed_from"] = "speed_kmh column (mean)"
+        elif "time_s" in cols:
+            t = cols["time_s"]
+            if (np.diff(t) <= 0).any():
+                raise InputError(f"{path}: column time_s does not increase strictly")
+            speed = 3.6 * (x[-1] - x[0]) / (t[-1] - t[0])
+            v_col = 3.6 * np.diff(x) / np.diff(t)
+            source["speed_from"] = "distance_m / time_s"
+        else:
+            raise InputError(f"{path}: no speed: pass --speed-kmh or add a speed_kmh column")
+    else:
+        t = cols["time_s"]
+        if speed_kmh is not None:
+            x = (t - t[0]) * speed_kmh / 3.6
+            speed, source["speed_from"] = float(speed_kmh), "--speed-kmh"
+        elif v_col is not None:
+            v = v_col / 3.6
+            x = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(t))])
+            speed = 3.6 * x[-1] / (t[-1] - t[0])
+            source["speed_from"] = "speed_kmh column (time mean)"
+        else:
+            raise InputError(f"{path}: time_s needs a speed: pass --speed-kmh or add a "
+                             "speed_kmh column")
+        source["distance_from"] = "time_s x speed"
+    if not (math.isfinite(speed) and speed > 0):
+        raise InputError(f"{path}: speed {speed:g} km/h is not > 0")
+    if v_col is not None:
+        spread = float(np.max(np.abs(v_col - speed)) / speed)
+        if spread > SPEED_VARIATION_WARN:
+            warnings.append(f"speed varies by up to {100 * spread:.0f} % around its mean "
+                            f"{speed:.3g} km/h; the models assume a constant speed and were "
+                            "applied at the mean")
+    source["speed_kmh"] = speed
+    return Record(np.asarray(x, dtype=float), {c: cols[c] for c in channels}, speed, source, warnings)
+
+
+def resample(distance_m, channels: dict, dx_m: float) -> tuple[np.ndarray, dict, str | None]:
+    """Put a record on the models' uniform spacing ``dx_m``.
+
+    A record already uniform at ``dx_m`` (relative tolerance 1e-4) is returned as it is.
+    Otherwise the grid is ``x0, x0 + dx, ...`` up to the last sample. When the record is
+    finer than ``dx_m`` it is first interpolated to a uniform grid at its median spacing and
+    low-passed by the data logger's causal 8th-order Butterworth at 0.4 x the output rate
+    (0.4 / dx cycles/m, as :func:`roadpipe.vehicle.simulate` filters the training data), then
+    interpolated (``numpy.interp``); a coarser record is interpolated only (the content
+    between its Nyquist and the models' is missing).
+
+    Returns
+    -------
+    (distance_m, channels, note)
+        ``note`` says what was done (None when nothing was).
+    """
+    import scipy.signal
+
+    from roadpipe import vehicle
+
+    x = np.asarray(distance_m, dtype=float)
+    steps = np.diff(x)
+    h = float(np.median(steps))
+    uniform = np.max(np.abs(steps - h)) <= 1e-4 * h
+    if uniform and abs(h - dx_m) <= 1e-4 * dx_m:
+        return x, dict(channels), None
+    grid = x[0] + dx_m * np.arange(int(math.floor((x[-1] - x[0]) / dx_m + 1e-9)) + 1)
+    out = {}
+    if h < dx_m * (1 - 1e-4):
+        fine = x[0] + h * np.arange(int(math.floor((x[-1] - x[0]) / h + 1e-9)) + 1)
+        fc = vehicle.ANTIALIAS_CUTOFF_FRACTION / dx_m  # [cycles/m]
+        sos = scipy.signal.butter(vehicle.ANTIALIAS_ORDER, fc, fs=1.0 / h, output="sos")
+        for k, a in channels.items():
+            a_f = np.interp(fine, x, a)
+            a_f = a_f[0] + scipy.signal.sosfilt(sos, a_f - a_f[0])
+            out[k] = np.interp(grid, fine, a_f)
+        note = (f"resampled from {'non-uniform ' if not uniform else ''}{h:.4g} m (median) to "
+                f"the models' {dx_m:g} m: causal 8th-order Butterworth low-pass at "
+                f"{fc:.3g} cycles/m (the training logger's), then linear interpolation")
+    else:
+        for k, a in channels.items():
+            out[k] = np.interp(grid, x, a)
+        note = (f"resampled from {'non-uniform ' if not uniform else ''}{h:.4g} m (median) to "
+                f"the models' {dx_m:g} m by linear interpolation (upsampling: wavelengths "
+                f"shorter than {2 * h:.3g} m are missing from the record)")
+    return grid, out, note
+
+
+# ----------------------------------------------------------------------------- checks
+def _models_at(model_set: ModelSet, speed_kmh: float, extrapolate: bool):
+    """Grid speeds (with blend weights) used at ``speed_kmh``; warnings; raises outside range."""
+    from roadpipe import experiment
+    from roadpipe.io import InputError
+
+    grid = model_set.speeds_kmh
+    if not grid:
+        return None, []
+    lo, hi = min(grid), max(grid)
+    if lo - 1e-9 <= speed_kmh <= hi + 1e-9:
+        if model_set.per_speed:
+            return experiment.speed_weights(speed_kmh, grid), []
+        return None, []
+    if not extrapolate:
+        raise InputError(f"speed {speed_kmh:.3g} km/h is outside the range the {model_set.family} "
+                         f"models were trained for ({lo:g}-{hi:g} km/h); pass "
+                         "--allow-extrapolation to use the nearest trained speed")
+    nearest = min(grid, key=lambda g: abs(g - speed_kmh))
+    warn = (f"speed {speed_kmh:.3g} km/h is outside the trained range {lo:g}-{hi:g} km/h: "
+            + (f"used the {nearest:g} km/h models (--allow-extrapolation)" if model_set.per_speed
+               else "extrapolating (--allow-extrapolation)"))
+    return ([(nearest, 1.0)] if model_set.per_speed else None), [warn]
+
+
+def check_units(channels: dict, model_set: ModelSet, speeds=None, allow: bool = False) -> list[str]:
+    """Reject accelerations whose offset or scale suggests the wrong unit.
+
+    Rule, per channel ``a`` the models use (their training range ``input_min``/``input_max``
+    is in the manifest):
+
+    1. **Static offset** — dynamic accelerations of a drive are zero-mean (the networks were
+       trained on such); ``|mean(a)| > 3 std(a)`` and ``|mean(a)| > 0.05`` is an error. The
+       message says "gravity included" when the mean is 7.8-11.8 (9.81 m/s^2) and "in g with
+       gravity" when it is 0.8-1.2.
+    2. **Scale** — the peak ``p = max|a - mean(a)|`` is compared with the training ranges of
+       the models used at this speed (all classes): ``r_lo`` the smallest half-range
+       ``(input_max - input_min) / 2`` (smoothest class, its upper-bound road dominating),
+       ``r_hi`` the largest. The smoothest drive trained on is the lower-bound road of that
+       class, about ``r_lo / 2`` (a factor 4 in PSD is 2 in amplitude). With the tolerance
+       ``SCALE_TOLERANCE = 2``: ``p < r_lo / 4`` is "too small — in g?" (a record in g is
+       9.81 x smaller), ``p > 2 r_hi`` is "too large — in mm/s^2, cm/s^2 or milli-g?".
+       With ``allow`` (``--allow-extrapolation``) the scale rule warns instead.
+
+    What it cannot catch: a record in g with gravity removed, of a road rough enough that
+    ``p`` lands inside the trained range (for an A-H model set, roads rougher than about
+    class B look like a smoother road in m/s^2). Scale alone cannot tell these apart.
+
+    Returns
+    -------
+    list of str
+        Warnings (also: the record's peak beyond the whole training range).
+    """
+    from roadpipe.io import InputError
+
+    warnings = []
+    entries = model_set.entries(speeds)
+    for c, a in channels.items():
+        lo_hi = [(e["input_min"][e["channels"].index(c)], e["input_max"][e["channels"].index(c)])
+                 for e in entries if c in e["channels"]]
+        if not lo_hi:
+            continue
+        a = np.asarray(a, dtype=float)
+        mean, std = float(np.mean(a)), float(np.std(a))
+        if abs(mean) > 3 * std and abs(mean) > 0.05:
+            if 7.8 <= abs(mean) <= 11.8:
+                why = "gravity (9.81 m/s^2) is included: subtract the static mean"
+            elif 0.8 <= abs(mean) <= 1.2:
+                why = "looks like g with gravity included: convert to m/s^2 (x 9.81) and remove gravity"
+            else:
+                why = "the networks expect dynamic (zero-mean) accelerations in m/s^2"
+            raise InputError(f"{c}: mean {mean:.3g} is {abs(mean) / max(std, 1e-300):.0f} x its "
+                             f"standard deviation; {why}")
+        half = [(hi - lo) / 2 for lo, hi in lo_hi]
+        r_lo, r_hi = min(half), max(half)
+        peak = float(np.max(np.abs(a - mean)))
+        message = None
+        if peak < r_lo / (2 * SCALE_TOLERANCE):
+            message = (f"{c}: peak {peak:.3g} m/s^2 is {r_lo / max(peak, 1e-300):.1f} x below the "
+                       f"smallest training range ({r_lo:.3g} m/s^2): in g? (x 9.81 for m/s^2)")
+        elif peak > SCALE_TOLERANCE * r_hi:
+            message = (f"{c}: peak {peak:.3g} m/s^2 is {peak / r_hi:.1f} x above the largest "
+                       f"training range ({r_hi:.3g} m/s^2): in mm/s^2, cm/s^2 or milli-g?")
+        if message and not allow:
+            raise InputError(message + "; if the unit is right, pass --allow-extrapolation")
+        if message:
+            warnings.append(message + " (--allow-extrapolation: reconstructed anyway)")
+        elif peak > r_hi:
+            warnings.append(f"{c}: peak {peak:.3g} m/s^2 exceeds every training range "
+                            f"(largest {r_hi:.3g} m/s^2): the networks extrapolate")
+    return warnings
+
+
+# ----------------------------------------------------------------------------- reconstruction
+def reconstruct_all(model_set: ModelSet, channels: dict, speed_kmh: float, protocol: str,
+                    weights=None, progress=None) -> dict:
+    """Every class network's reconstruction of the record ``{class: elevation [m]}``.
+
+    Per-speed families blend the grid speeds of ``weights`` (``[(speed, weight), ...]``, see
+    :func:`roadpipe.experiment.speed_weights`); NaN where a network's window is incomplete.
+    """
+    out = {}
+    for i, cls in enumerate(model_set.classes):
+        if progress:
+            progress(f"reconstructing with the class {cls} network ({i + 1}/{len(model_set.classes)})")
+        entry = model_set.models[cls]
+        pairs = weights if isinstance(entry, dict) else [(None, 1.0)]
+        z = 0.0
+        for speed, w in pairs:
+            model = entry[speed] if isinstance(entry, dict) else entry
+            u = np.column_stack([channels[c] for c in model.channels])
+            z = z + w * model.predict(u, protocol)
+        out[cls] = np.asarray(z, dtype=float)
+    return out
+
+
+def _finite_span(z) -> slice:
+    ok = np.flatnonzero(np.isfinite(z))
+    return slice(int(ok[0]), int(ok[-1]) + 1) if ok.size else slice(0, 0)
+
+
+def detect_depressions(distance_m, elevation_m, dx_m: float, k: float = DEFECT_K,
+                       highpass_m: float = DEFECT_HIGHPASS_M,
+                       max_width_m: float = DEFECT_MAX_WIDTH_M) -> list[dict]:
+    """Local depressions (potholes) in a profile.
+
+    The profile is high-passed (zero-phase 4th-order Butterworth, wavelengths shorter than
+    ``highpass_m`` = 5 m kept: the roughness a pothole sits in is mostly longer). Its robust
+    rms ``s = 1.4826 MAD`` (so that the defects themselves do not inflate it) sets the
+    threshold: every local minimum deeper than ``k s`` (k = 4) whose width at half its depth
+    is at most ``max_width_m`` (3 m) is a depression. Minima closer than ``max_width_m`` keep
+    the deepest.
+
+    Returns
+    -------
+    list of dict
+        ``{"position_m", "depth_m", "width_m", "score"}`` (depth in the high-passed profile,
+        score = depth / s), deepest first.
+    """
+    import scipy.signal
+
+    x = np.asarray(distance_m, dtype=float)
+    z = np.asarray(elevation_m, dtype=float)
+    if z.size < 16:
+        return []
+    sos = scipy.signal.butter(4, 1.0 / highpass_m, btype="highpass", fs=1.0 / dx_m, output="sos")
+    r = scipy.signal.sosfiltfilt(sos, z - z.mean())
+    s = 1.4826 * float(np.median(np.abs(r - np.median(r))))
+    if not s > 0:
+        return []
+    sep = max(1, int(round(max_width_m / dx_m)))
+    idx, _ = scipy.signal.find_peaks(-r, height=k * s, distance=sep)
+    found = []
+    for i in idx:
+        depth = -r[i]
+        lo = i
+        while lo > 0 and r[lo] < -depth / 2:
+            lo -= 1
+        hi = i
+        while hi < r.size - 1 and r[hi] < -depth / 2:
+            hi += 1
+        width = (hi - lo) * dx_m
+        if width <= max_width_m:
+            found.append({"position_m": float(x[i]), "depth_m": float(depth),
+                          "width_m": float(width), "score": float(depth / s)})
+    return sorted(found, key=lambda d: -d["score"])
+
+
+def assess_profile(distance_m, elevation_m, dx_m: float, segment_m: float, assessment: dict) -> dict:
+    """ISO 8608 class, Gd(n0), PSD, IRI (whole and per segment) and depressions of a profile."""
+    from roadpipe import assess
+
+    band = tuple(assessment["classify_band_cpm"])
+    nperseg = int(assessment["welch_nperseg"])
+    cls = assess.classify_profile(elevation_m, dx_m, band_cpm=band, nperseg=nperseg)
+    n, g = assess.welch_psd(elevation_m, dx_m, nperseg=nperseg)
+    iri = assess.iri(elevation_m, dx_m, segment_m=segment_m)
+    return {
+        "iso_class": cls["iso_class"], "gd_n0_m3": cls["gd_n0_m3"],
+        "iri_m_per_km": iri["iri_m_per_km"],
+        "segments_iri_m_per_km": [float(v) for v in iri["segments_iri_m_per_km"]],
+        "segment_end_m": [float(distance_m[0] + e) for e in iri["segment_end_m"]],
+        "n_cpm": n, "psd_m3": g, "band_cpm": band,
+        "defects": detect_depressions(distance_m, elevation_m, dx_m),
+    }
+
+
+# ----------------------------------------------------------------------------- figures
+def profile_figure(x, z, result: dict, title: str):
+    """The reconstructed profile with detected depressions marked, and IRI per segment."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(8.0, 4.6), layout="constrained")
+    ax, ax2 = fig.subplots(2, 1, sharex=True, height_ratios=[2, 1])
+    ax.plot(x, 1000 * z, color="tab:green", linewidth=0.8, label="reconstructed profile")
+    for i, d in enumerate(result["defects"]):
+        zi = 1000 * float(np.interp(d["position_m"], x, z))
+        ax.plot(d["position_m"], zi, "v", color="tab:red", markersize=7,
+                label="detected depression" if i == 0 else None)
+        ax.annotate(f"{d['position_m']:.1f} m", (d["position_m"], zi), textcoords="offset points",
+                    xytext=(0, -14), ha="center", fontsize="x-small", color="tab:red")
+    ax.set_ylabel("Elevation [mm]")
+    ax.set_title(title, fontsize="small")
+    ax.legend(fontsize="x-small", loc="upper right")
+    ends = np.asarray(result["segment_end_m"])
+    starts = np.concatenate([[x[0]], ends[:-1]])
+    ax2.bar(starts, result["segments_iri_m_per_km"], width=ends - starts, align="edge",
+            color="0.7", edgecolor="0.3", linewidth=0.5)
+    ax2.axhline(result["iri_m_per_km"], color="tab:blue", linewidth=0.8,
+                label=f"whole record {result['iri_m_per_km']:.2f} m/km")
+    ax2.set_ylabel("IRI [m/km]")
+    ax2.set_xlabel("Distance [m]")
+    ax2.legend(fontsize="x-small", loc="upper right")
+    return fig
+
+
+def psd_figure(result: dict, title: str):
+    """Welch PSD of the reconstruction on the ISO 8608 chart, with the fitted Gd(n0) line."""
+    from matplotlib.figure import Figure
+
+    from roadpipe.plots import iso_chart
+    from roadpipe.road import ISO_N0_CPM, displacement_psd
+
+    fig = Figure(figsize=(6.0, 4.6), layout="constrained")
+    ax = fig.subplots()
+    n, g = result["n_cpm"], result["psd_m3"]
+    ok = g > 0
+    ylim = (float(g[ok].min()) / 30, float(g[ok].max()) * 30) if ok.any() else None
+    iso_chart(ax, n_range=(0.01, 10.0), ylim=ylim)
+    ax.plot(n[ok], g[ok], color="tab:green", linewidth=1.0, label="reconstruction (Welch)")
+    lo, hi = result["band_cpm"]
+    nb = np.geomspace(lo, hi, 32)
+    ax.plot(nb, displacement_psd(nb, result["gd_n0_m3"]), color="tab:red", linewidth=1.6,
+            label=f"fit Gd(n0) = {result['gd_n0_m3']:.3g} m$^3$ (class {result['iso_class']})")
+    ax.axvline(ISO_N0_CPM, color="0.5", linewidth=0.5, linestyle=":")
+    ax.set_title(title, fontsize="small")
+    ax.legend(fontsize="x-small", loc="lower left")
+    return fig
+
+
+# ----------------------------------------------------------------------------- command
+def run(input_path, out_dir, *, speed_kmh=None, models_dir="results/models", method="network",
+        protocol="lookahead", segment_m: float = 20.0, allow_extrapolation: bool = False,
+        progress=None) -> dict:
+    """The whole command: returns the summary dict; writes the five files of OUTDIR or none."""
+    from roadpipe import io, select
+
+    say = progress or (lambda msg: None)
+    if protocol == "open_loop":
+        raise io.InputError("protocol open_loop is refused: it feeds the TRUE road profile back "
+                            "into the network (the paper's protocol, for reproducing the paper "
+                            "only); a measured record has none. Use lookahead or closed_loop")
+    if (method, protocol) not in ROUTES:
+        raise io.InputError(f"no {method} models run the {protocol} protocol; choose from "
+                            + ", ".join(f"--method {m} --protocol {p}" for m, p in ROUTES))
+    if not (math.isfinite(segment_m) and segment_m > 0):
+        raise io.InputError(f"--segment-m must be > 0, got {segment_m}")
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise io.InputError(f"{out_dir}: exists and is not a directory")
+    input_path = Path(input_path)
+    if not input_path.is_file():
+        raise io.InputError(f"{input_path}: no such file")
+    family = ROUTES[(method, protocol)]
+    say(f"loading the {family} models from {models_dir}")
+    ms = load_model_set(models_dir, family)
+    say(f"reading {input_path}")
+    rec = read_record(input_path, ms.channels, speed_kmh)
+    warnings = list(rec.warnings)
+    weights, w = _models_at(ms, rec.speed_kmh, allow_extrapolation)
+    warnings += w
+    x, chans, note = resample(rec.distance_m, rec.channels, ms.dx_m)
+    if note:
+        warnings.append(note)
+    dx = ms.dx_m
+    past, future = ms.window_samples
+    nperseg = int(ms.assessment["welch_nperseg"])
+    need = past + future + max(nperseg, int(math.ceil(11.0 / dx)) + 2)
+    if x.size < need:
+        raise io.InputError(
+            f"{input_path}: record is {(x.size - 1) * dx:g} m at {dx:g} m spacing; the {family} "
+            f"networks need {(past + future) * dx:g} m of tap window (back {past * dx:g} m, ahead "
+            f"{future * dx:g} m) plus {(need - past - future) * dx:g} m to assess: at least "
+            f"{(need - 1) * dx:g} m")
+    grid_speeds = [s for s, _ in weights] if weights else None
+    warnings += check_units(chans, ms, grid_speeds, allow_extrapolation)
+    estimates = reconstruct_all(ms, chans, rec.speed_kmh, protocol, weights, say)
+    band = tuple(ms.assessment["classify_band_cpm"])
+    chosen, confidence, distances = select.select_psd_consistency(estimates, dx, band, nperseg)
+    z_full = estimates[chosen]
+    span = _finite_span(z_full)
+    xs, zs = x[span], z_full[span]
+    say(f"chose the class {chosen} network (confidence {confidence:.2f}); assessing")
+    result = assess_profile(xs, zs, dx, segment_m, ms.assessment)
+    entries = [e for e in ms.entries(grid_speeds) if e["iso_class"] == chosen]
+    rel = {e_rel: e for e_rel, e in ms.info["files"].items()}
+    files = sorted(k for k, e in rel.items() if e in entries)
+    summary = {
+        "iso_class": result["iso_class"],
+        "gd_n0_m3": result["gd_n0_m3"],
+        "iri_m_per_km": result["iri_m_per_km"],
+        "segments_iri_m_per_km": result["segments_iri_m_per_km"],
+        "segment_end_m": result["segment_end_m"],
+        "segment_m": float(segment_m),
+        "protocol": protocol,
+        "method": method,
+        "model": {
+            "family": family,
+            "class": chosen,
+            "speeds_kmh": [{"speed_kmh": s, "weight": wt} for s, wt in (weights or [])],
+            "files": files,
+            "trained_on": [e["trained_on"] for e in entries],
+            "models_dir": str(ms.models_dir),
+            "manifest_sha256": ms.manifest_sha256,
+            "roadpipe_version": ms.manifest["roadpipe_version"],
+        },
+        "selection": {"method": "psd_consistency", "class": chosen, "confidence": confidence,
+                      "distances": {c: float(d) for c, d in distances.items()}},
+        "speed_kmh": rec.speed_kmh,
+        "samples": int(zs.size),
+        "dx_m": dx,
+        "reconstructed_span_m": [float(xs[0]), float(xs[-1])],
+        "channels": ms.channels,
+        "resampling": note,
+        "defects": result["defects"],
+        "defect_detector": {"highpass_m": DEFECT_HIGHPASS_M, "k_robust_rms": DEFECT_K,
+                            "max_width_m": DEFECT_MAX_WIDTH_M},
+        "assessment": ms.assessment,
+        "source": rec.source,
+        "warnings": warnings,
+    }
+    say(f"writing {out_dir}/")
+    write_outputs(out_dir, xs, zs, result, summary)
+    return summary
+
+
+def write_outputs(out_dir, x, z, result: dict, summary: dict) -> list[Path]:
+    """Write the five files of OUTDIR via :func:`roadpipe.io.atomic_outputs`: all or none."""
+    from roadpipe import io
+
+    out_dir = Path(out_dir)
+    src = summary["source"]
+    attrs = io.provenance_attrs(
+        "reconstructed_profile",
+        {"summary": {k: v for k, v in summary.items() if k not in ("segments_iri_m_per_km",
+                                                                  "segment_end_m")}},
+        input_file=src["input_file"], input_sha256=src["input_sha256"],
+        model_set=summary["model"]["models_dir"], manifest_sha256=summary["model"]["manifest_sha256"],
+        model_family=summary["model"]["family"], protocol=summary["protocol"],
+        chosen_class=summary["model"]["class"], speed_kmh=summary["speed_kmh"],
+        resampling=summary["resampling"] or "none", iso_class=summary["iso_class"],
+        gd_n0_m3=summary["gd_n0_m3"], iri_m_per_km=summary["iri_m_per_km"],
+    )
+    ds = io.profile_dataset(x, z, attrs)
+    ds["elevation_m"].attrs.update(long_name="reconstructed road profile elevation",
+                                   protocol=summary["protocol"])
+    title = (f"{summary['protocol']} | class {summary['model']['class']} network | "
+             f"{summary['speed_kmh']:.3g} km/h | ISO {summary['iso_class']}, "
+             f"IRI {summary['iri_m_per_km']:.2f} m/km")
+    figs = (profile_figure(x, z, result, title), psd_figure(result, title))
+    paths = [out_dir / name for name in OUTPUT_FILES]
+    with io.atomic_outputs(paths) as tmp:
+        io.write_csv_columns(tmp[0], {"distance_m": x, "elevation_m": z})
+        io.write_netcdf(ds, tmp[1])
+        io.write_json(tmp[2], summary)
+        figs[0].savefig(tmp[3], format="png", dpi=120)
+        figs[1].savefig(tmp[4], format="png", dpi=120)
+    return paths
+
+
+def _cmd(args) -> int:
+    progress = None if args.quiet else (lambda msg: print(f"roadpipe reconstruct: {msg}",
+                                                          file=sys.stderr, flush=True))
+    summary = run(args.input, args.out, speed_kmh=args.speed_kmh, models_dir=args.models,
+                  method=args.method, protocol=args.protocol, segment_m=args.segment_m,
+                  allow_extrapolation=args.allow_extrapolation, progress=progress)
+    if not args.quiet:
+        for w in summary["warnings"]:
+            print(f"roadpipe reconstruct: warning: {w}", file=sys.stderr)
+        print(f"ISO 8608 class {summary['iso_class']} (Gd(n0) = {summary['gd_n0_m3']:.3g} m^3), "
+              f"IRI {summary['iri_m_per_km']:.2f} m/km over {summary['samples']} samples; "
+              f"{summary['protocol']}, class {summary['model']['class']} network "
+              f"(confidence {summary['selection']['confidence']:.2f}); "
+              f"{len(summary['defects'])} depression(s) -> {args.out}")
+    return 0
+
+
+def _speed(text):
+    try:
+        value = float(text)
+    except ValueError:
+        import argparse
+
+        raise argparse.ArgumentTypeError(f"--speed-kmh must be a number, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        import argparse
+
+        raise argparse.ArgumentTypeError(f"--speed-kmh must be > 0, got {text}")
+    return value
+
+
+def add_subcommand(sub) -> None:
+    """Register ``roadpipe reconstruct`` on the CLI's subparsers (``cli._EXTRA_COMMANDS``)."""
+    p = sub.add_parser(
+        "reconstruct",
+        help="road profile, ISO 8608 class and IRI from an acceleration record",
+        description="Reconstruct the road profile from a vehicle's accelerations with the "
+                    "workflow's trained models; write profile.csv, profile.nc, summary.json, "
+                    "profile.png and psd.png to OUTDIR (all or nothing).")
+    p.add_argument("input", help="CSV with a header (or .nc): distance_m or time_s, and the "
+                                 "acceleration columns as `roadpipe simulate` writes them [m/s^2]")
+    p.add_argument("--speed-kmh", type=_speed,
+                   help="constant speed [km/h]; default: a speed_kmh column, or distance_m/time_s")
+    p.add_argument("--models", default="results/models",
+                   help="models directory with MANIFEST.json (default: results/models, relative "
+                        "to the current directory)")
+    p.add_argument("--method", choices=sorted({m for m, _ in ROUTES}), default="network",
+                   help="model kind (default: network)")
+    p.add_argument("--protocol", choices=sorted({p_ for _, p_ in ROUTES} | {"open_loop"}),
+                   default="lookahead",
+                   help="lookahead (default) or closed_loop; open_loop is refused (needs the "
+                        "true profile)")
+    p.add_argument("--segment-m", type=_positive_m, default=20.0,
+                   help="IRI segment length [m] (default 20)")
+    p.add_argument("--allow-extrapolation", action="store_true",
+                   help="outside the trained speed range use the nearest trained speed, and "
+                        "accept amplitudes outside the trained range, with a warning")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.add_argument("--out", required=True, help="output directory")
+    p.set_defaults(func=_cmd)
+
+
+def _positive_m(text):
+    import argparse
+
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--segment-m must be a number, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"--segment-m must be > 0, got {text}")
+    return value
