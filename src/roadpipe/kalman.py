@@ -254,7 +254,8 @@ def discrete_model(veh, channels, speed_kmh: float, dx_m: float, *, antialias=Tr
     return DiscreteRoadModel(F, G, H, var_e, P0, i0, D, nv, nf)
 
 
-def kalman_smooth(F, Q, H, R, x0, P0, y, rows=None, return_var=False, freeze_tol=1e-12):
+def kalman_smooth(F, Q, H, R, x0, P0, y, rows=None, return_var=False, freeze_tol=1e-12,
+                  P_steady=None):
     """Kalman filter forward and modified Bryson-Frazier (RTS) smoother backward.
 
     ``s[k+1] = F s[k] + w[k]`` (cov Q), ``y[k] = H s[k] + v[k]`` (cov R diagonal or full),
@@ -270,6 +271,11 @@ def kalman_smooth(F, Q, H, R, x0, P0, y, rows=None, return_var=False, freeze_tol
         covariance recursion).
     freeze_tol : float
         Relative change of the gain below which it is frozen (steady state); 0 disables.
+    P_steady : ndarray, optional
+        Steady-state predicted covariance (``scipy.linalg.solve_discrete_are``): the
+        steady-state filter is used from the first sample (``P0`` then only matters through
+        it being replaced), every step a matrix-vector product. Ignored when ``y`` has
+        missing samples or ``return_var`` is set.
 
     Returns
     -------
@@ -297,7 +303,22 @@ def kalman_smooth(F, Q, H, R, x0, P0, y, rows=None, return_var=False, freeze_tol
     Ps = [] if return_var else None
     frozen, Kprev = False, None
     FT = F.T
-    for k in range(N):
+    if P_steady is not None and not any_missing and not return_var:
+        P = np.asarray(P_steady, float)
+        PHt = P @ H.T
+        Si = np.linalg.inv(H @ PHt + R)
+        K = PHt @ Si
+        KK[:], SI[:], PR[:] = K, Si, P[rows]
+        A = F - F @ K @ H                  # x_p[k+1] = A x_p[k] + F K y[k]
+        FKy = y @ (F @ K).T
+        for k in range(N):
+            XP[k] = xp
+            xp = A @ xp + FKy[k]
+        NU[:] = y - XP @ H.T
+        N0 = N                            # nothing left to filter
+    else:
+        N0 = 0
+    for k in range(N0, N):
         XP[k] = xp
         PR[k] = P[rows]
         if return_var:
@@ -336,22 +357,35 @@ def kalman_smooth(F, Q, H, R, x0, P0, y, rows=None, return_var=False, freeze_tol
                 frozen = True
             Kprev = K
     # backward: lam_tilde_k = -H^T S^-1 nu_k + (I - K H)^T lam_hat_k, lam_hat_{k-1} = F^T lam~
-    mean = np.empty((N, nrow))
+    LT = np.empty((N, ns))
     var = np.empty((N, nrow)) if return_var else None
     lam_hat = np.zeros(ns)
     Lam_hat = np.zeros((ns, ns)) if return_var else None
     I = np.eye(ns)
+    if N0 == N:                                        # steady state: constant matrices
+        HtSi = H.T @ SI[0]
+        C = -NU @ HtSi.T                               # (N, ns)
+        LtT = (I - KK[0] @ H).T
+        B = FT                                         # lam_hat = F^T lt
+        M = LtT @ B
+        lt = C[N - 1].copy()
+        LT[N - 1] = lt
+        for k in range(N - 2, -1, -1):
+            lt = C[k] + M @ lt
+            LT[k] = lt
+        mean = XP[:, rows] - LT @ PR[0].T
+        return mean
     for k in range(N - 1, -1, -1):
         HtSi = H.T @ SI[k]
         lt = -HtSi @ NU[k] + lam_hat - H.T @ (KK[k].T @ lam_hat)
-        mean[k] = XP[k][rows] - PR[k] @ lt
+        LT[k] = lt
         lam_hat = FT @ lt
         if return_var:
             L = I - KK[k] @ H
             Lt = HtSi @ H + L.T @ Lam_hat @ L
-            Pk = Ps[k]
-            var[k] = np.diag(Pk)[rows] - np.einsum("ij,jk,ik->i", PR[k], Lt, PR[k])
+            var[k] = np.diag(Ps[k])[rows] - np.einsum("ij,jk,ik->i", PR[k], Lt, PR[k])
             Lam_hat = FT @ Lt @ F
+    mean = XP[:, rows] - np.einsum("kij,kj->ki", PR, LT)
     return (mean, var) if return_var else mean
 
 
@@ -381,6 +415,13 @@ class KalmanSmoother:
         Road-model corner and ISO datum [cycles/m].
     antialias : bool
         Model the logger's anti-alias filter.
+    steady_state : bool
+        Use the steady-state gain (``scipy.linalg.solve_discrete_are``, cached per speed,
+        spacing and noise ratio) from the first sample: matrix-vector products only. The
+        exact time-varying filter (``False``; also used with missing samples or
+        ``return_std``) differs only over the first few hundred samples, where the
+        stationary prior is replaced by the steady-state covariance (band-passed R
+        changes by < 1e-3, ``tests/test_kalman.py``).
 
     Attributes
     ----------
@@ -395,7 +436,8 @@ class KalmanSmoother:
     def __init__(self, vehicle_params: dict | None = None, payload_fraction: float = 0.0,
                  channels=("accel_sprung_mps2",), gd_n0_m3: float | None = None,
                  noise_to_signal: float = 0.01, measurement_var_m2ps4=None,
-                 corner_cpm: float = 0.01, n0_cpm: float = 0.1, antialias: bool = True):
+                 corner_cpm: float = 0.01, n0_cpm: float = 0.1, antialias: bool = True,
+                 steady_state: bool = True):
         params = vehicle_params if vehicle_params is not None else _vehicle.load_parameters()
         self.vehicle = _vehicle.assemble_lpp(params, payload_fraction=payload_fraction)
         self.channels = tuple(str(c) for c in channels)
@@ -420,13 +462,15 @@ class KalmanSmoother:
         self.measurement_var_m2ps4 = measurement_var_m2ps4
         self.corner_cpm, self.n0_cpm = float(corner_cpm), float(n0_cpm)
         self.antialias = bool(antialias)
+        self.steady_state = bool(steady_state)
         self._models: dict = {}
+        self._dare: dict = {}
         self.metadata = {
             "kind": "kalman", "channels": list(self.channels),
             "vehicle": self.vehicle.name, "assumed_payload_fraction": self.payload_fraction,
             "gd_n0_m3": self.gd_n0_m3 if self.gd_n0_m3 is not None else "moment_matched",
             "noise_to_signal": nsr, "corner_cpm": self.corner_cpm, "n0_cpm": self.n0_cpm,
-            "antialias": self.antialias,
+            "antialias": self.antialias, "steady_state": self.steady_state,
             "note": "model-based: uses the vehicle's parameters (the paper avoids them)",
         }
         self.last_info: dict = {}
@@ -506,8 +550,16 @@ class KalmanSmoother:
         Q = scale * mdl.q * np.outer(mdl.G, mdl.G)
         P0 = scale * mdl.P0
         y = u - np.nanmean(u, axis=0)
+        P_ss = None
+        if self.steady_state and not return_std and np.all(np.isfinite(u)):
+            r_unit = Rd / scale
+            key = (round(speed_kmh, 9), round(dx_m, 12), tuple(np.round(np.log(r_unit), 9)))
+            if key not in self._dare:
+                self._dare[key] = scipy.linalg.solve_discrete_are(
+                    mdl.F.T, mdl.H.T, mdl.q * np.outer(mdl.G, mdl.G), np.diag(r_unit))
+            P_ss = scale * self._dare[key]
         res = kalman_smooth(mdl.F, Q, mdl.H, np.diag(Rd), np.zeros(mdl.F.shape[0]), P0, y,
-                            rows=[mdl.road_index], return_var=return_std)
+                            rows=[mdl.road_index], return_var=return_std, P_steady=P_ss)
         self.last_info = {"gd_n0_m3": scale * GD_REF_M3, "measurement_var_m2ps4": Rd.tolist(),
                           "n_states": int(mdl.F.shape[0]), "delay_samples": mdl.delay_samples}
         if return_std:

@@ -1,0 +1,220 @@
+"""Tests of roadpipe.kalman: the smoother against the batch Gaussian posterior, the road model
+against ISO 8608, the augmented discrete model against vehicle.simulate, recovery of a known
+road from noise-free accelerations of the assumed model, and the cost of a wrong payload."""
+
+import math
+
+import numpy as np
+import pytest
+import scipy.linalg
+import scipy.signal
+
+from roadpipe import assess, kalman, road, vehicle
+from roadpipe.kalman import KalmanSmoother, discrete_model, kalman_smooth, road_process
+
+DX = 0.25
+BAND = (1.0, 50.0)
+
+
+def _r_band(est, true):
+    return assess.pearson_r(assess.bandpass(est, DX, BAND), assess.bandpass(true, DX, BAND))
+
+
+@pytest.fixture(scope="module")
+def params():
+    return vehicle.load_parameters()
+
+
+@pytest.fixture(scope="module")
+def class_c_road():
+    return road.synthesize_profile(512.0, DX, road.gd_n0("C"), 3)
+
+
+@pytest.fixture(scope="module")
+def drives(params, class_c_road):
+    """Noise-free logger records (causal anti-alias, as simulate does it) of the nominal
+    truck and of the truck carrying +0.3 GVW, at 20 and 50 km/h."""
+    x, z = class_c_road
+    out = {}
+    for pay in (0.0, 0.3):
+        truck = vehicle.assemble_lpp(params, payload_fraction=pay)
+        for speed in (20.0, 50.0):
+            out[pay, speed] = vehicle.simulate(x, z, speed, truck)
+    return out
+
+
+# ---------------------------------------------------------------- the estimator itself
+def _batch_posterior(F, Q, H, R, x0, P0, y):
+    """Posterior mean and variance of every state by conditioning the joint Gaussian of
+    (s_0..s_N-1, y) on the finite entries of y (NaN = not observed)."""
+    ns, N, m = F.shape[0], y.shape[0], H.shape[0]
+    Tm = np.zeros((ns * N, ns * N))        # s = Tm [s0; w_0; ...; w_N-2]
+    for k in range(N):
+        Tm[k * ns:(k + 1) * ns, :ns] = np.linalg.matrix_power(F, k)
+        for j in range(k):
+            Tm[k * ns:(k + 1) * ns, ns * (j + 1):ns * (j + 2)] = np.linalg.matrix_power(F, k - 1 - j)
+    Sz = scipy.linalg.block_diag(P0, *([Q] * (N - 1)))
+    ms = Tm @ np.concatenate([x0, np.zeros(ns * (N - 1))])
+    Ps = Tm @ Sz @ Tm.T
+    obs = np.isfinite(y.reshape(-1))
+    Hb = np.kron(np.eye(N), H)[obs]
+    Sy = Hb @ Ps @ Hb.T + np.kron(np.eye(N), R)[np.ix_(obs, obs)]
+    G = np.linalg.solve(Sy, Hb @ Ps).T
+    mean = ms + G @ (y.reshape(-1)[obs] - Hb @ ms)
+    cov = Ps - G @ Hb @ Ps
+    return mean.reshape(N, ns), np.diag(cov).reshape(N, ns)
+
+
+@pytest.mark.parametrize("m", [1, 2])
+def test_smoother_equals_batch_gaussian_posterior(m):
+    rng = np.random.default_rng(0)
+    ns, N = 4, 25
+    F = 0.9 * np.linalg.qr(rng.standard_normal((ns, ns)))[0]
+    g = rng.standard_normal(ns)
+    Q = np.outer(g, g) + 1e-3 * np.eye(ns)
+    H = rng.standard_normal((m, ns))
+    R = np.diag(rng.uniform(0.1, 0.5, m))
+    x0 = rng.standard_normal(ns)
+    P0 = np.eye(ns) * 2.0
+    y = rng.standard_normal((N, m))
+    ref_mean, ref_var = _batch_posterior(F, Q, H, R, x0, P0, y)
+    mean, var = kalman_smooth(F, Q, H, R, x0, P0, y, return_var=True)
+    np.testing.assert_allclose(mean, ref_mean, atol=1e-9)
+    np.testing.assert_allclose(var, ref_var, atol=1e-9)
+    np.testing.assert_allclose(kalman_smooth(F, Q, H, R, x0, P0, y, rows=[2]), ref_mean[:, [2]],
+                               atol=1e-9)
+    # steady-state path == exact smoother whose prior is the Riccati fixed point
+    Pss = scipy.linalg.solve_discrete_are(F.T, H.T, Q, R)
+    ss_mean, _ = _batch_posterior(F, Q, H, R, x0, Pss, y)
+    np.testing.assert_allclose(kalman_smooth(F, Q, H, R, x0, Pss, y, P_steady=Pss), ss_mean,
+                               atol=1e-8)
+    # missing samples: the batch posterior conditioned on the observed entries only
+    y_miss = y.copy()
+    y_miss[[3, 10], 0] = np.nan
+    ref_mean, ref_var = _batch_posterior(F, Q, H, R, x0, P0, y_miss)
+    mean, var = kalman_smooth(F, Q, H, R, x0, P0, y_miss, return_var=True)
+    np.testing.assert_allclose(mean, ref_mean, atol=1e-9)
+    np.testing.assert_allclose(var, ref_var, atol=1e-9)
+
+
+# ---------------------------------------------------------------- the road model
+def test_road_process_is_iso8608_level():
+    """q_x = 2 pi^2 n0^2 Gd(n0); stationary variance q_x / (2 a); the sampled AR(1) has the
+    ISO 8608 PSD Gd(n0) (n / n0)^-2 well above the corner (Welch, 20 % tolerance: the
+    estimator's scatter with ~60 averaged segments and the (n^2 + nc^2) corner term)."""
+    gd = road.gd_n0("C")
+    phi, var_e, q_x = road_process(gd, DX, corner_cpm=0.01)
+    assert q_x == pytest.approx(2 * math.pi**2 * 0.01 * gd)
+    a = 2 * math.pi * 0.01
+    assert var_e / (1 - phi**2) == pytest.approx(q_x / (2 * a), rel=1e-12)
+    rng = np.random.default_rng(5)
+    n = 2**17
+    e = rng.standard_normal(n) * math.sqrt(var_e)
+    r = scipy.signal.lfilter([1.0], [1.0, -phi], e)
+    n_cpm, psd = assess.welch_psd(r, DX, nperseg=4096)
+    sel = (n_cpm > 0.05) & (n_cpm < 1.0)
+    ratio = psd[sel] / road.displacement_psd(n_cpm[sel], gd)
+    assert np.median(ratio) == pytest.approx(1.0, abs=0.2)
+
+
+def test_augmented_model_reproduces_simulate(params, class_c_road, drives):
+    """Driven by the true road through its noise input, the discrete model's measurement
+    equals vehicle.simulate's logged sprung-mass acceleration (digital anti-alias at 2 kHz
+    vs the analogue Butterworth of the model: measured relative rms difference ~1e-4)."""
+    x, z = class_c_road
+    truck = vehicle.assemble_lpp(params)
+    for speed in (20.0, 50.0):
+        mdl = discrete_model(truck, ["accel_sprung_mps2", "accel_front_axle_mps2"], speed, DX)
+        assert mdl.delay_samples == pytest.approx(22.0)
+        phi = mdl.F[mdl.road_index, mdl.road_index]
+        r = z - z[0]                                  # simulate: flat lead-in at z[0]
+        s = np.zeros(mdl.F.shape[0])
+        s[mdl.road_index] = r[0]
+        y = np.empty((r.size, 2))
+        for k in range(r.size):
+            y[k] = mdl.H @ s
+            if k + 1 < r.size:
+                s = mdl.F @ s + mdl.G * (r[k + 1] - phi * r[k])
+        sim = drives[0.0, speed]
+        for j, ch in enumerate(("accel_sprung_mps2", "accel_front_axle_mps2")):
+            rel = np.std(y[:, j] - sim[ch]) / np.std(sim[ch])
+            assert rel < 2e-3, (speed, ch, rel)
+
+
+# ---------------------------------------------------------------- reconstruction
+@pytest.mark.parametrize("speed", [20.0, 50.0])
+def test_recovers_known_road_from_noise_free_accelerations(params, drives, speed):
+    """Same model as assumed, noise free, sprung-mass acceleration only: band-passed (1-50 m)
+    R measured 0.9989 (20 km/h) and 0.9967 (50 km/h) with the default noise_to_signal 0.01;
+    what is left is the R floor that the assumed 1 % sensor noise imposes on the shortest
+    waves, not model error (the model reproduces simulate to ~1e-4, test above)."""
+    sim = drives[0.0, speed]
+    ks = KalmanSmoother(params)
+    est = ks.predict(sim["accel_sprung_mps2"], speed, DX)
+    assert est.shape == sim["road_front_m"].shape and np.all(np.isfinite(est))
+    assert _r_band(est, sim["road_front_m"]) > 0.99
+    assert ks.last_info["gd_n0_m3"] == pytest.approx(road.gd_n0("C"), rel=0.3)
+    # two channels: better still (measured 0.9999)
+    ks2 = KalmanSmoother(params, channels=("accel_sprung_mps2", "accel_front_axle_mps2"))
+    u = np.column_stack([sim["accel_sprung_mps2"], sim["accel_front_axle_mps2"]])
+    assert _r_band(ks2.predict(u, speed, DX), sim["road_front_m"]) > 0.999
+
+
+def test_wrong_payload_costs_accuracy(params, drives):
+    """The truck carries +0.3 GVW, the smoother assumes the nominal truck: band-passed R
+    falls from 0.999 to 0.85 (20 km/h) and from 0.997 to 0.70 (50 km/h), measured."""
+    for speed in (20.0, 50.0):
+        ks = KalmanSmoother(params)
+        nominal = _r_band(ks.predict(drives[0.0, speed]["accel_sprung_mps2"], speed, DX),
+                          drives[0.0, speed]["road_front_m"])
+        wrong = _r_band(ks.predict(drives[0.3, speed]["accel_sprung_mps2"], speed, DX),
+                        drives[0.3, speed]["road_front_m"])
+        assert wrong < nominal - 0.1 and wrong < 0.9, (speed, nominal, wrong)
+        # the same smoother told the payload recovers
+        ks_right = KalmanSmoother(params, payload_fraction=0.3)
+        right = _r_band(ks_right.predict(drives[0.3, speed]["accel_sprung_mps2"], speed, DX),
+                        drives[0.3, speed]["road_front_m"])
+        assert right > 0.99
+
+
+def test_steady_state_matches_time_varying_and_missing_samples(params, drives):
+    sim = drives[0.0, 20.0]
+    u, true = sim["accel_sprung_mps2"], sim["road_front_m"]
+    fast = KalmanSmoother(params).predict(u, 20.0, DX)
+    exact = KalmanSmoother(params, steady_state=False).predict(u, 20.0, DX)
+    assert abs(_r_band(fast, true) - _r_band(exact, true)) < 1e-3
+    mid = slice(600, 1500)
+    np.testing.assert_allclose(fast[mid], exact[mid], atol=1e-4)
+    # NaN = missing sample: still an estimate everywhere, close to the full-data one
+    gap = u.copy()
+    gap[1000:1004] = np.nan
+    est, std = KalmanSmoother(params).predict(gap, 20.0, DX, return_std=True)
+    assert np.all(np.isfinite(est)) and np.all(std > 0)
+    assert _r_band(est, true) > 0.99
+    assert std[1002] > std[500]
+
+
+def test_bad_inputs(params):
+    ks = KalmanSmoother(params)
+    u = np.zeros((100, 1)) + np.random.default_rng(0).standard_normal((100, 1))
+    assert ks.kind == "kalman" and ks.channels == ("accel_sprung_mps2",)
+    assert "parameters" in ks.metadata["note"]
+    with pytest.raises(ValueError):
+        ks.predict(np.zeros((100, 2)), 20.0, DX)          # wrong channel count
+    for speed in (0.0, -5.0, float("nan")):
+        with pytest.raises(ValueError):
+            ks.predict(u, speed, DX)
+    with pytest.raises(ValueError):
+        ks.predict(u, 20.0, 0.0)
+    with pytest.raises(ValueError):
+        ks.predict(np.full((100, 1), np.inf), 20.0, DX)
+    with pytest.raises(ValueError):
+        ks.predict(np.full((100, 1), np.nan), 20.0, DX)
+    with pytest.raises(ValueError, match="true profile"):
+        ks.predict(u, 20.0, DX, true_output=np.zeros(100))
+    with pytest.raises(ValueError):
+        ks.predict(u, 20.0, DX, protocol="open_loop")
+    with pytest.raises(ValueError):
+        KalmanSmoother(params, channels=("accel_nonexistent_mps2",))
+    with pytest.raises(ValueError):
+        KalmanSmoother(params, noise_to_signal=0.0)
