@@ -117,28 +117,30 @@ def test_road_process_is_iso8608_level():
     assert np.median(ratio) == pytest.approx(1.0, abs=0.2)
 
 
-def test_augmented_model_reproduces_simulate(params, class_c_road, drives):
-    """Driven by the true road through its noise input, the discrete model's measurement
-    equals vehicle.simulate's logged sprung-mass acceleration (digital anti-alias at 2 kHz
-    vs the analogue Butterworth of the model: measured relative rms difference ~1e-4)."""
-    x, z = class_c_road
+@pytest.mark.parametrize("dx, speed", [(0.25, 20.0), (0.25, 50.0), (0.3, 20.0)])
+def test_augmented_model_reproduces_simulate(params, dx, speed):
+    """Driven by the true road through its noise input, the discrete model's measurements
+    equal vehicle.simulate's logged accelerations (digital anti-alias at 2 kHz vs the
+    model's analogue Butterworth). Measured relative rms difference 0.5-3.5e-4; dx = 0.3 m
+    (wheelbase 18.33 samples, rear knot inside the interval) as exact as dx = 0.25 m."""
+    x, z = road.synthesize_profile(512.0, dx, road.gd_n0("C"), 3)
     truck = vehicle.assemble_lpp(params)
-    for speed in (20.0, 50.0):
-        mdl = discrete_model(truck, ["accel_sprung_mps2", "accel_front_axle_mps2"], speed, DX)
-        assert mdl.delay_samples == pytest.approx(22.0)
-        phi = mdl.F[mdl.road_index, mdl.road_index]
-        r = z - z[0]                                  # simulate: flat lead-in at z[0]
-        s = np.zeros(mdl.F.shape[0])
-        s[mdl.road_index] = r[0]
-        y = np.empty((r.size, 2))
-        for k in range(r.size):
-            y[k] = mdl.H @ s
-            if k + 1 < r.size:
-                s = mdl.F @ s + mdl.G * (r[k + 1] - phi * r[k])
-        sim = drives[0.0, speed]
-        for j, ch in enumerate(("accel_sprung_mps2", "accel_front_axle_mps2")):
-            rel = np.std(y[:, j] - sim[ch]) / np.std(sim[ch])
-            assert rel < 2e-3, (speed, ch, rel)
+    channels = ("accel_sprung_mps2", "accel_front_axle_mps2")
+    mdl = discrete_model(truck, channels, speed, dx)
+    assert mdl.delay_samples == pytest.approx(5.5 / dx)
+    phi = mdl.F[mdl.road_index, mdl.road_index]
+    r = z - z[0]                                  # simulate: flat lead-in at z[0]
+    s = np.zeros(mdl.F.shape[0])
+    s[mdl.road_index] = r[0]
+    y = np.empty((r.size, 2))
+    for k in range(r.size):
+        y[k] = mdl.H @ s
+        if k + 1 < r.size:
+            s = mdl.F @ s + mdl.G * (r[k + 1] - phi * r[k])
+    sim = vehicle.simulate(x, z, speed, truck)
+    for j, ch in enumerate(channels):
+        rel = np.std(y[:, j] - sim[ch]) / np.std(sim[ch])
+        assert rel < 1e-3, (ch, rel)
 
 
 # ---------------------------------------------------------------- reconstruction

@@ -31,11 +31,13 @@ Augmented discrete state (sampling interval ``T = dx / v``)
 ``s[k] = [x_v (16: z, v of Eq. 6), x_f (8 per channel: anti-alias filter), r[k], r[k-1], ...,
 r[k-D]]``. The rear wheel meets the front wheel's road one wheelbase later: with
 ``wheelbase / dx = D0 + alpha``, the rear input is ``(1 - alpha) r[k - D0] + alpha r[k - D0 - 1]``
-(exact when dx divides the wheelbase, 22 samples for 5.5 m at 0.25 m; linear interpolation
-between two taps otherwise). The vehicle and filter (continuous ``A, B`` of
-:func:`roadpipe.vehicle.state_space` plus the filter) are discretised exactly with a
-first-order hold on both road inputs (``scipy.linalg.expm`` of the augmented matrix), so the
-only process noise is ``e[k]``, which enters ``r[k+1]`` and, through the hold, ``x[k+1]``.
+(22 samples for 5.5 m at 0.25 m; linear interpolation between two taps otherwise). The
+vehicle and filter (continuous ``A, B`` of :func:`roadpipe.vehicle.state_space` plus the
+filter) are discretised exactly with a first-order hold on both road inputs
+(``scipy.linalg.expm`` of the augmented matrix); when dx does not divide the wheelbase the
+rear road's knot inside the interval (at ``alpha T``) is honoured by two exact sub-steps, so
+the model stays exact for the piecewise-linear road. The only process noise is ``e[k]``,
+which enters ``r[k+1]`` and, through the hold, ``x[k+1]``.
 
 Anti-alias filter: :func:`roadpipe.vehicle.simulate` low-passes the inputs at the internal
 rate with a digital 8th-order Butterworth at 0.4 x the output rate. For a linear time-invariant
@@ -199,15 +201,17 @@ def discrete_model(veh, channels, speed_kmh: float, dx_m: float, *, antialias=Tr
         Ac[sl, :nv] = Bf @ Cacc[j:j + 1]
         Bc[sl] = Bf @ Dacc[j:j + 1]
         Bd[sl] = Bf @ Dv[j:j + 1]
-    # first-order hold: u(t) = u_k + (t/T) (u_k+1 - u_k); states [xi, u, du]
-    big = np.zeros((nx + 2 * nr, nx + 2 * nr))
-    big[:nx, :nx] = Ac * T
-    big[:nx, nx:nx + nr] = Bc * T
-    big[:nx, nx + nr:] = Bd                      # u' = du / T, times T
-    big[nx:nx + nr, nx + nr:] = np.eye(nr)
-    E = scipy.linalg.expm(big)
-    Phi, E12, E13 = E[:nx, :nx], E[:nx, nx:nx + nr], E[:nx, nx + nr:]
-    Gam0, Gam1 = E12 - E13, E13
+    def foh(h):
+        """Exact discretisation over h with u linear on it: xi+ = Phi xi + G0 u0 + G1 u1."""
+        big = np.zeros((nx + 2 * nr, nx + 2 * nr))      # states [xi, u, du]
+        big[:nx, :nx] = Ac * h
+        big[:nx, nx:nx + nr] = Bc * h
+        big[:nx, nx + nr:] = Bd                         # u' = du / h, times h
+        big[nx:nx + nr, nx + nr:] = np.eye(nr)
+        E = scipy.linalg.expm(big)
+        E13 = E[:nx, nx + nr:]
+        return E[:nx, :nx], E[:nx, nx:nx + nr] - E13, E13
+
     # delay register of the front road
     D = veh.wheelbase_m / dx_m if nr > 1 else 0.0
     D0 = int(math.floor(D + 1e-9))
@@ -228,14 +232,33 @@ def discrete_model(veh, channels, speed_kmh: float, dx_m: float, *, antialias=Tr
         if alpha > 0:
             L0[1, i0 + D0 + 1] += alpha
             L1[1, i0 + D0] += alpha
+    # u_k+1 = L1 s[k] + e1 e[k] (the new front sample carries the noise)
+    e1 = np.zeros(nr)
+    e1[0] = 1.0
     F = np.zeros((ns, ns))
-    F[:nx, :nx] = Phi
-    F[:nx] += Gam0 @ L0 + Gam1 @ L1
+    G = np.zeros(ns)
+    if alpha == 0:
+        Phi, Gam0, Gam1 = foh(T)
+        F[:nx, :nx] = Phi
+        F[:nx] += Gam0 @ L0 + Gam1 @ L1
+        G[:nx] = Gam1 @ e1
+    else:
+        # the rear road is linear between ITS knots, which it passes at t_k + alpha T
+        # (rear position (k - D0 - alpha) dx + v t): two exact sub-steps, alpha T and
+        # (1 - alpha) T, with the mid-interval inputs u_m = Lm s[k] + em e[k]
+        Lm = np.zeros((nr, ns))
+        Lm[0, i0] = 1.0 - alpha + alpha * phi
+        Lm[1, i0 + D0] = 1.0
+        em = np.zeros(nr)
+        em[0] = alpha
+        Pa, Ga0, Ga1 = foh(alpha * T)
+        Pb, Gb0, Gb1 = foh((1.0 - alpha) * T)
+        F[:nx, :nx] = Pb @ Pa
+        F[:nx] += Pb @ Ga0 @ L0 + (Pb @ Ga1 + Gb0) @ Lm + Gb1 @ L1
+        G[:nx] = (Pb @ Ga1 + Gb0) @ em + Gb1 @ e1
     F[i0, i0] = phi
     for i in range(1, nreg):
         F[i0 + i, i0 + i - 1] = 1.0
-    G = np.zeros(ns)
-    G[:nx] = Gam1[:, 0]
     G[i0] = 1.0
     H = np.zeros((nch, ns))
     if antialias:
