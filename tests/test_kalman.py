@@ -9,7 +9,7 @@ import pytest
 import scipy.linalg
 import scipy.signal
 
-from roadpipe import assess, kalman, road, vehicle
+from roadpipe import assess, road, vehicle
 from roadpipe.kalman import KalmanSmoother, discrete_model, kalman_smooth, road_process
 
 DX = 0.25
