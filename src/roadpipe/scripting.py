@@ -21,6 +21,7 @@ import json
 import os
 import sys
 import time
+import traceback
 from types import SimpleNamespace
 
 
@@ -58,6 +59,18 @@ def _params_namespace(params) -> SimpleNamespace:
     return params
 
 
+#: Environment variable naming rules (comma-separated) whose jobs fail on purpose; used by the
+#: tests to check that a failing job surfaces (and that a rerun resumes) on any executor.
+FAIL_RULE_ENV = "ROADPIPE_FAIL_RULE"
+
+
+def _injected_failure(rule) -> None:
+    names = {n.strip() for n in os.environ.get(FAIL_RULE_ENV, "").split(",") if n.strip()}
+    if rule is not None and rule in names:
+        raise RuntimeError(f"{FAIL_RULE_ENV}={os.environ[FAIL_RULE_ENV]}: "
+                           f"injected failure of rule {rule!r}")
+
+
 def run(main, namespace: dict) -> None:
     """Call ``main(inputs, outputs, params, threads)`` from Snakemake or the command line."""
     import matplotlib
@@ -71,7 +84,12 @@ def run(main, namespace: dict) -> None:
         os.makedirs(os.path.dirname(log) or ".", exist_ok=True)
         with open(log, "w") as fh, contextlib.redirect_stderr(fh), contextlib.redirect_stdout(fh):
             start = time.perf_counter()
-            main(smk.input, smk.output, smk.params, threads)
+            try:
+                _injected_failure(getattr(smk, "rule", None))
+                main(smk.input, smk.output, smk.params, threads)
+            except BaseException:
+                traceback.print_exc(file=fh)  # in the rule's log: --show-failed-logs shows it
+                raise
             print(f"done in {time.perf_counter() - start:.2f} s", file=fh)
         return
     parser = argparse.ArgumentParser(description=(main.__doc__ or "").strip().splitlines()[0:1] and main.__doc__)

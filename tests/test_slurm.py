@@ -1,0 +1,390 @@
+"""The workflow on a real one-node Slurm cluster, through Snakemake's Slurm executor.
+
+Starts Slurm (slurmctld, slurmd, slurmdbd + MariaDB for sacct, munged) with the shared tool
+``../shared/tools/slurm-single-node.sh`` (needs root and apt-get; about a minute), then runs
+the CI config (config/ci.yaml) through ``--workflow-profile config/profiles/slurm`` into a
+temporary results directory, while the same config runs locally into another one:
+
+1. Slurm run with ``ROADPIPE_FAIL_RULE=report_md`` (``--keep-going``): it must fail, and its
+   output must show the failed job's log (``show-failed-logs`` in the profile) with the
+   injected error; every other job completes.
+2. Slurm rerun without it: only ``report_md`` runs again; no other output is rewritten.
+3. Every executed job ran as a Slurm job: one Slurm log per job (``--slurm-logdir``), and
+   ``sacct`` has each of those job IDs, COMPLETED (report_md's failed attempts: FAILED).
+4. The outputs equal the local run's: the same set of files, netCDF and npz numerically
+   (rtol 1e-9), tables and REPORT.md as text, except measured durations and version stamps.
+
+The daemons the tool started are stopped by PID at the end. Without root or apt-get, or when
+the tool fails, the test is skipped with the reason. Every snakemake call is wrapped in
+``timeout -s KILL`` (a stuck Slurm status query ignores SIGTERM).
+"""
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+pytestmark = [pytest.mark.slurm, pytest.mark.timeout(1500)]
+
+PROFILE = ROOT / "config" / "profiles" / "slurm"
+CI_CONFIG = ROOT / "config" / "ci.yaml"
+TOOL_CANDIDATES = [
+    Path(os.environ["ROADPIPE_SLURM_TOOL"]) if os.environ.get("ROADPIPE_SLURM_TOOL") else None,
+    ROOT.parent / "shared" / "tools" / "slurm-single-node.sh",
+]
+#: What the test cluster calls its account and partition (the tool's ACCOUNT default, its
+#: partition); passed the way the README tells users to pass theirs.
+ACCOUNT, PARTITION = "x", "debug"
+FAIL_RULE = "report_md"
+SNAKEMAKE_TIMEOUT_S = 900  # each snakemake call; the whole test normally takes 4-5 min
+#: Slurm's own files the cluster start writes; they do not belong to roadpipe.
+DAEMONS = ("slurmd", "slurmctld", "slurmdbd", "mariadbd", "munged")
+
+
+def _env(**extra):
+    env = dict(os.environ)
+    env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"
+    env.pop("ROADPIPE_FAIL_RULE", None)
+    env.update(extra)
+    return env
+
+
+def _tool() -> Path | None:
+    for path in TOOL_CANDIDATES:
+        if path is not None and path.is_file():
+            return path
+    return None
+
+
+def _skip_reason() -> str | None:
+    if not hasattr(os, "geteuid") or os.geteuid() != 0:
+        uid = os.geteuid() if hasattr(os, "geteuid") else "?"
+        return f"Slurm test needs root (the cluster tool installs packages and starts daemons); uid is {uid}"
+    if shutil.which("apt-get") is None:
+        return "Slurm test needs apt-get (the cluster tool installs slurm-wlm with apt); none on PATH"
+    if _tool() is None:
+        return "Slurm test needs the cluster tool; not found at " + ", ".join(
+            str(p) for p in TOOL_CANDIDATES if p is not None)
+    return None
+
+
+def _parse_pids(output: str) -> dict[str, int]:
+    """{daemon: pid} from the tool's 'PIDs: munged=1 slurmctld=2 ...' lines."""
+    pids = {}
+    for line in output.splitlines():
+        if line.startswith("PIDs:"):
+            for name, pid in re.findall(r"(\w+)=(\d+)", line):
+                pids[name] = int(pid)
+    return pids
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    try:  # a zombie is dead for our purposes
+        return Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def _stop(pids: dict[str, int]) -> list[str]:
+    """Stop the daemons by PID (slurmd first, munged last); returns the ones that needed KILL."""
+    killed = []
+    for name in DAEMONS:
+        pid = pids.get(name)
+        if pid is None or not _alive(pid):
+            continue
+        os.kill(pid, signal.SIGTERM)
+        deadline = time.monotonic() + 20
+        while _alive(pid) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        if _alive(pid):
+            os.kill(pid, signal.SIGKILL)
+            killed.append(name)
+    return killed
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    """A one-node Slurm cluster started by the shared tool; its daemons stopped by PID after."""
+    reason = _skip_reason()
+    if reason:
+        pytest.skip(reason)
+    if subprocess.run(["scontrol", "ping"], capture_output=True, text=True).returncode == 0 \
+            if shutil.which("scontrol") else False:
+        pytest.skip("a Slurm controller is already running on this machine (scontrol ping "
+                    "answers); the test starts its own cluster and stops it, so stop that one first")
+    base = Path(tempfile.mkdtemp(prefix="roadpipe-slurm-", dir="/tmp"))
+    base.chmod(0o755)  # the slurm and mysql users need to reach their directories in it
+    start = time.monotonic()
+    try:
+        proc = subprocess.run(["bash", str(_tool())], env=_env(BASE=str(base), WITH_DBD="1"),
+                              capture_output=True, text=True, timeout=600)
+        output = proc.stdout + proc.stderr
+    except subprocess.TimeoutExpired as exc:
+        proc, output = None, f"timed out after {exc.timeout} s: {exc.stdout or ''}{exc.stderr or ''}"
+    pids = _parse_pids(output)
+    if proc is None or proc.returncode != 0 or "slurm ready" not in output:
+        _stop(pids)
+        tail = "\n".join(output.strip().splitlines()[-15:])
+        pytest.skip(f"the Slurm cluster tool failed (exit {getattr(proc, 'returncode', None)}):\n{tail}")
+    missing = set(DAEMONS) - set(pids)
+    assert not missing, f"the tool printed no PID for {sorted(missing)}:\n{output[-2000:]}"
+    info = {"pids": pids, "base": base, "start_s": time.monotonic() - start}
+    try:
+        yield info
+    finally:
+        killed = _stop(pids)
+        still = [n for n, p in pids.items() if _alive(p)]
+        shutil.rmtree(base, ignore_errors=True)
+        assert not still, f"daemons still running after SIGKILL: {still}"
+        if killed:
+            print(f"needed SIGKILL: {killed}")
+
+
+def _snakemake(args, results: Path, tmp: Path, env=None, timeout=SNAKEMAKE_TIMEOUT_S):
+    override = tmp / f"results-{results.name}.yaml"
+    override.write_text(yaml.safe_dump({"results_dir": str(results)}))
+    cmd = ["timeout", "-s", "KILL", str(timeout), sys.executable, "-m", "snakemake",
+           "--configfile", str(CI_CONFIG), str(override), *args, "--", "all"]
+    start = time.monotonic()
+    proc = subprocess.run(cmd, cwd=ROOT, env=env or _env(), capture_output=True, text=True)
+    proc.wall_s = time.monotonic() - start
+    if proc.returncode == -signal.SIGKILL or proc.returncode == 128 + signal.SIGKILL:
+        pytest.fail(f"snakemake killed after {timeout} s: {' '.join(cmd)}\n{proc.stderr[-3000:]}")
+    return proc
+
+
+def _slurm_args(logdir: Path):
+    return ["--workflow-profile", str(PROFILE),
+            "--default-resources", f"slurm_account={ACCOUNT}", f"slurm_partition={PARTITION}",
+            "mem_mb=1000", "runtime=10",
+            "--slurm-init-seconds-before-status-checks", "1",
+            "--slurm-logdir", str(logdir), "--slurm-keep-successful-logs"]
+
+
+def _executed(stderr: str) -> list[str]:
+    """Rule names of the jobs a run started (Snakemake prints 'rule NAME:' per job)."""
+    return re.findall(r"^(?:local)?rule (\w+):$", stderr, re.M)
+
+
+def _slurm_jobs(logdir: Path) -> dict[str, tuple[str, str]]:
+    """{slurm job id: (rule, wildcards)} from the plugin's logs rule_<name>/<wildcards>/<id>.log."""
+    jobs = {}
+    for log in logdir.rglob("*.log"):
+        rel = log.relative_to(logdir).parts
+        assert rel[0].startswith("rule_"), log
+        jobs[log.stem] = (rel[0][len("rule_"):], "/".join(rel[1:-1]))
+    return jobs
+
+
+@pytest.fixture(scope="module")
+def runs(cluster, tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("slurm")
+    local_res, slurm_res = tmp / "local", tmp / "slurm"
+    logs1, logs2 = tmp / "slurm-logs-1", tmp / "slurm-logs-2"
+
+    # The local reference run goes on beside the Slurm runs (the node has the same 2 cores;
+    # both are slower than alone, the wall times alone are measured in the note).
+    local = {}
+
+    def local_run():
+        local["proc"] = _snakemake(["-j2"], local_res, tmp)
+
+    thread = threading.Thread(target=local_run)
+    thread.start()
+    try:
+        failed = _snakemake(_slurm_args(logs1) + ["--keep-going"], slurm_res, tmp,
+                            env=_env(ROADPIPE_FAIL_RULE=FAIL_RULE))
+        mtimes = {p: p.stat().st_mtime_ns for p in slurm_res.rglob("*")
+                  if p.is_file() and "logs" not in p.parts and "benchmarks" not in p.parts}
+        resumed = _snakemake(_slurm_args(logs2), slurm_res, tmp)
+    finally:
+        thread.join()
+    assert local["proc"].returncode == 0, "local run failed:\n" + local["proc"].stderr[-4000:]
+    assert resumed.returncode == 0, "Slurm rerun failed:\n" + resumed.stderr[-4000:]
+    print(f"\ncluster start {cluster['start_s']:.0f} s; local run {local['proc'].wall_s:.0f} s; "
+          f"Slurm run (failing) {failed.wall_s:.0f} s, rerun {resumed.wall_s:.0f} s "
+          f"(concurrent with the local run)")
+    return {"local": local_res, "slurm": slurm_res, "failed": failed, "resumed": resumed,
+            "mtimes": mtimes, "logs": (logs1, logs2), "local_proc": local["proc"]}
+
+
+def test_a_failing_job_fails_the_run_and_shows_its_log(runs):
+    failed = runs["failed"]
+    out = failed.stdout + failed.stderr
+    assert failed.returncode != 0, "the run with a failing job succeeded"
+    assert f"Error in rule {FAIL_RULE}" in out, out[-3000:]
+    # show-failed-logs prints the rule's log, where roadpipe writes the traceback
+    assert f"injected failure of rule '{FAIL_RULE}'" in out, out[-3000:]
+    assert re.search(r"Logfile .*report\.log:", out), out[-3000:]
+    assert not (runs["slurm"] / "REPORT.md").exists()
+
+
+def test_the_rerun_resumes_without_redoing_finished_jobs(runs):
+    resumed = runs["resumed"].stderr
+    assert sorted(_executed(resumed)) == ["all", FAIL_RULE], _executed(resumed)
+    changed = [str(p) for p, t in runs["mtimes"].items() if p.stat().st_mtime_ns != t]
+    assert not changed, f"rerun rewrote finished outputs: {changed[:5]}"
+
+
+def test_every_job_ran_as_a_slurm_job(runs):
+    logs1, logs2 = runs["logs"]
+    jobs1, jobs2 = _slurm_jobs(logs1), _slurm_jobs(logs2)
+    n_local = len(list((runs["local"] / "benchmarks").glob("*.tsv")))  # one per rule job
+    distinct = set(jobs1.values()) | set(jobs2.values())
+    assert len(distinct) == n_local, (len(distinct), n_local)
+    assert {r for r, _ in jobs2.values()} == {FAIL_RULE}
+    ids = sorted(set(jobs1) | set(jobs2), key=int)
+    proc = subprocess.run(["sacct", "-X", "-n", "-P", "--format=JobID,JobName,State",
+                           "-j", ",".join(ids)], capture_output=True, text=True, check=True)
+    state = {}
+    for line in proc.stdout.splitlines():
+        jid, _name, st = line.split("|")
+        state[jid] = st.split()[0]
+    assert set(state) == set(ids), f"sacct lacks jobs {sorted(set(ids) - set(state))}"
+    for jid in ids:
+        rule = (jobs1.get(jid) or jobs2[jid])[0]
+        expected = "FAILED" if rule == FAIL_RULE and jid in jobs1 else "COMPLETED"
+        assert state[jid] == expected, (jid, rule, state[jid])
+    # the local run executed exactly the same rule jobs
+    local_rules = sorted(r for r in _executed(runs["local_proc"].stderr) if r != "all")
+    slurm_rules = sorted(r for r, _ in distinct)
+    assert local_rules == slurm_rules
+
+
+# What legitimately differs between two runs of the same config: measured durations (the
+# training records' per-epoch clock `time_s` and `duration_s`, Table 4's "duration [s]").
+_VOLATILE = {"duration_s"}
+_VOLATILE_RECORD_VARS = {"time_s"}
+
+
+def _same_values(x, y, where):
+    x, y = np.asarray(x), np.asarray(y)
+    assert x.shape == y.shape, where
+    if np.issubdtype(x.dtype, np.number):
+        assert np.allclose(x, y, rtol=1e-9, atol=0, equal_nan=True), where
+    else:
+        assert (x == y).all(), where
+
+
+def _compare_netcdf(a: Path, b: Path):
+    import xarray as xr
+
+    with xr.open_dataset(a, engine="h5netcdf") as da, xr.open_dataset(b, engine="h5netcdf") as db:
+        assert set(da.variables) == set(db.variables), a
+        skip = _VOLATILE_RECORD_VARS if da.attrs.get("kind") == "training_record" else set()
+        for name in set(da.variables) - skip:
+            _same_values(da[name].values, db[name].values, (a, name))
+        assert set(da.attrs) == set(db.attrs), a
+        for key in set(da.attrs) - _VOLATILE:
+            if key == "parameters_json":
+                assert _drop_volatile(da.attrs[key]) == _drop_volatile(db.attrs[key]), (a, key)
+            else:
+                _same_values(da.attrs[key], db.attrs[key], (a, key))
+
+
+def _drop_volatile(obj):
+    """A JSON text (or its parsed value) without the keys in _VOLATILE, at any depth."""
+    import json
+
+    return _drop_keys(json.loads(obj) if isinstance(obj, str) else obj)
+
+
+def _drop_keys(obj):
+    if isinstance(obj, dict):
+        return {k: _drop_keys(v) for k, v in obj.items() if k not in _VOLATILE}
+    if isinstance(obj, list):
+        return [_drop_keys(v) for v in obj]
+    return obj
+
+
+def _compare_npz(a: Path, b: Path):
+    with np.load(a, allow_pickle=False) as x, np.load(b, allow_pickle=False) as y:
+        assert set(x.files) == set(y.files), a
+        for k in x.files:
+            if k == "header":  # JSON metadata: the training summary holds its duration
+                assert _drop_volatile(str(x[k])) == _drop_volatile(str(y[k])), (a, k)
+            else:
+                _same_values(x[k], y[k], (a, k))
+
+
+def _csv_rows(path: Path):
+    import csv
+
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    keep = [i for i, h in enumerate(rows[0]) if not h.startswith("duration")]
+    return [[r[i] for i in keep] for r in rows]
+
+
+def _compare_csv(a: Path, b: Path):
+    ra, rb = _csv_rows(a), _csv_rows(b)
+    assert len(ra) == len(rb) and ra[0] == rb[0], a
+    for row_a, row_b in zip(ra[1:], rb[1:]):
+        for x, y in zip(row_a, row_b, strict=True):
+            try:
+                fx, fy = float(x), float(y)
+            except ValueError:
+                assert x == y, (a, x, y)
+            else:
+                assert np.isclose(fx, fy, rtol=1e-9, atol=0, equal_nan=True), (a, x, y)
+
+
+def _markdown_without_durations(path: Path) -> list[str]:
+    """The text, with the cells of Markdown table columns headed 'duration ...' masked."""
+    lines, out, masked = path.read_text().splitlines(), [], set()
+    for i, line in enumerate(lines):
+        if line.startswith("|"):
+            cells = line.split("|")
+            nxt = lines[i + 1] if i + 1 < len(lines) else ""
+            if re.match(r"^\|[-:| ]+\|$", nxt):  # a header row
+                masked = {j for j, c in enumerate(cells) if c.strip().startswith("duration")}
+            elif not re.match(r"^\|[-:| ]+\|$", line):
+                cells = ["<duration>" if j in masked else c for j, c in enumerate(cells)]
+            line = "|".join(cells)
+        else:
+            masked = set()
+        out.append(line)
+    return out
+
+
+def test_outputs_equal_a_local_run(runs):
+    local, slurm = runs["local"], runs["slurm"]
+    files_l = {p.relative_to(local) for p in local.rglob("*") if p.is_file()}
+    files_s = {p.relative_to(slurm) for p in slurm.rglob("*") if p.is_file()}
+    assert files_l == files_s, (sorted(files_l ^ files_s))[:10]
+    compared = {"nc": 0, "npz": 0, "text": 0}
+    for rel in sorted(files_l):
+        if rel.parts[0] in ("logs", "benchmarks"):
+            continue
+        a, b = local / rel, slurm / rel
+        if rel.suffix == ".nc":
+            _compare_netcdf(a, b)
+            compared["nc"] += 1
+        elif rel.suffix == ".npz":
+            _compare_npz(a, b)
+            compared["npz"] += 1
+        elif rel.suffix == ".csv":
+            _compare_csv(a, b)
+            compared["text"] += 1
+        elif rel.suffix == ".md":
+            assert _markdown_without_durations(a) == _markdown_without_durations(b), rel
+            compared["text"] += 1
+        else:  # figures: PNG/PDF bytes may differ (embedded dates), they must exist and be non-trivial
+            assert b.stat().st_size > 1000, rel
+    assert compared["nc"] > 20 and compared["npz"] > 5 and compared["text"] >= 9, compared
