@@ -51,6 +51,17 @@ networks:
     taps_m: [[-15.0, -2.0, 2.0], [-2.0, 10.0, 0.5], [10.0, 30.0, 2.0]]
     hidden: 4                # small on purpose: 10-20 neurons overfit (see config/README.md)
 
+# Baselines beside the networks (issue 6): a learned linear inverse and a model-based smoother.
+baselines:
+  linear:                    # non-causal FIR by ridge regression, one per class and grid speed
+    channels: [accel_sprung_mps2]
+    taps_m: [[-15.0, -2.0, 2.0], [-2.0, 10.0, 0.5], [10.0, 30.0, 2.0]]   # as lookahead
+    ridge: gcv               # generalised cross-validation; or a number (relative ridge)
+  kalman:                    # Kalman filter + RTS smoother on the 8-DOF model + road model
+    channels: [accel_sprung_mps2]
+    noise_to_signal: 0.01    # assumed sensor noise (rms relative to each channel)
+    corner_cpm: 0.01         # road model: integrated OU corner [cycles/m]
+
 training:
   epochs: 120                # trainbr's default is 1000; capped for the 15-minute budget
   mu: 0.005

@@ -276,7 +276,12 @@ def step_responses(vehicle_cfg: dict, speed_kmh: float, step_m: float = 0.1,
 # ----------------------------------------------------------------------------- networks
 #: The protocols each network family is run under (``open_loop`` is the paper's: it feeds
 #: the TRUE profile back and is for reproducing the paper only).
-FAMILY_PROTOCOLS = {"narx": ("open_loop", "closed_loop"), "lookahead": ("lookahead",)}
+FAMILY_PROTOCOLS = {
+    "narx": ("open_loop", "closed_loop"),
+    "lookahead": ("lookahead",),
+    "linear": ("linear",),
+    "kalman": ("kalman", "kalman_true_vehicle"),
+}
 
 
 def lookahead_offsets(taps_m, dx_m: float) -> list[int]:
@@ -357,6 +362,15 @@ def train_network(family: str, roads: xr.Dataset, responses: xr.Dataset, network
         "responses_parameters": _io.parameters_of(responses),
         "roads_parameters": _io.parameters_of(roads),
     }
+    if family == "linear":
+        from roadpipe import linear
+
+        offsets = lookahead_offsets(network_cfg["taps_m"], dx)
+        model, rec = linear.fit_linear(network_cfg["channels"], offsets, inputs, targets, dx,
+                                       ridge=network_cfg["ridge"], metadata=meta)
+        rec.attrs.update(family=family, iso_class=str(meta["iso_class"]),
+                         channels=json.dumps(list(network_cfg["channels"])), kind="training_record")
+        return model, rec
     model = network_from_config(family, network_cfg, dx, meta)
     options = {k: training_cfg[k] for k in ("epochs", "mu", "mu_dec", "mu_inc", "mu_max", "min_grad")}
     model, result = narx.fit(model, inputs, targets, seed=int(training_cfg["seed"]), **options)
@@ -476,17 +490,69 @@ def reconstruct(family: str, responses: xr.Dataset, models: dict) -> xr.Dataset:
     return annotate(ds)
 
 
+def reconstruct_kalman(responses: xr.Dataset, vehicle_cfg: dict, kalman_cfg: dict) -> xr.Dataset:
+    """The model-based baseline: Kalman filter + RTS smoother on the 8-DOF truck.
+
+    ``kalman`` assumes the nominal (unladen) truck, as a user who characterised the vehicle
+    once would; ``kalman_true_vehicle`` is told each drive's true payload (it knows the
+    vehicle exactly: for comparison only). Neither sees the road. Same layout as
+    :func:`reconstruct` with a single ``network`` entry ``"vehicle_model"``.
+    """
+    from roadpipe import io as _io
+    from roadpipe.kalman import KalmanSmoother
+
+    dx = _io.uniform_spacing(responses["distance_m"].values)
+    protocols = FAMILY_PROTOCOLS["kalman"]
+    n_rec = responses.sizes["record"]
+    est = np.full((len(protocols), 1, n_rec, responses.sizes["distance_m"]), np.nan)
+    options = {k: v for k, v in kalman_cfg.items() if k != "channels"}
+    smoothers: dict = {}
+    for r in range(n_rec):
+        payload = float(responses["payload_fraction"].values[r])
+        for i, protocol in enumerate(protocols):
+            assumed = 0.0 if protocol == "kalman" else payload
+            if assumed not in smoothers:
+                smoothers[assumed] = KalmanSmoother(vehicle_cfg, payload_fraction=assumed,
+                                                    channels=tuple(kalman_cfg["channels"]), **options)
+            smoother = smoothers[assumed]
+            u = _channels(responses, smoother.channels, r)
+            est[i, 0, r] = smoother.predict(u, float(responses["speed_kmh"].values[r]), dx)
+    coords = {k: v for k, v in responses.coords.items() if "record" in v.dims or k == "distance_m"}
+    ds = xr.Dataset(
+        {"elevation_est_m": (("protocol", "network", "record", "distance_m"), est,
+                             {"units": "m", "long_name": "reconstructed road profile"})},
+        coords={**coords, "protocol": list(protocols), "network": ["vehicle_model"]},
+        attrs=provenance_attrs("reconstructions", {"vehicle": vehicle_cfg, "kalman": kalman_cfg},
+                               family="kalman"),
+    )
+    ds["protocol"].attrs.update(units="1", long_name="reconstruction protocol")
+    ds["network"].attrs.update(units="1", long_name="model used")
+    return annotate(ds)
+
+
+def save_model(model, path) -> None:
+    """Write a trained model (network or linear inverse) in its own loadable-without-code format."""
+    if getattr(model, "kind", None) == "linear":
+        from roadpipe import linear
+
+        linear.save_linear(model, path)
+    else:
+        from roadpipe import narx
+
+        narx.save_model(model, path)
+
+
 def load_models(paths) -> dict:
     """Model files -> ``{class: model}`` or ``{class: {grid speed: model}}`` by file name
     (``C.npz``; ``C_20kmh.npz``)."""
     from pathlib import Path
 
-    from roadpipe import narx
+    from roadpipe import linear
 
     out: dict = {}
     for p in paths:
         stem = Path(p).stem
-        model = narx.load_model(p)
+        model = linear.load_any(p)
         if "_" in stem:
             cls, speed = stem.split("_", 1)
             out.setdefault(cls, {})[float(speed.removesuffix("kmh"))] = model

@@ -42,6 +42,8 @@ def consistency_distances(estimates: dict, dx_m: float, band_cpm, nperseg: int =
         Band of the Gd(n0) fit [cycles/m].
     """
     out = {}
+    if len(estimates) == 1:  # one model (e.g. the Kalman smoother): nothing to choose
+        return {cls: 0.0 for cls in estimates}
     for cls, z in estimates.items():
         z = np.asarray(z, dtype=float)
         z = z[np.isfinite(z)]

@@ -8,10 +8,10 @@ RESULTS = config["results_dir"]
 SRC = Path(workflow.basedir) / "src" / "roadpipe"
 CLASSES = list(config["train_classes"])
 COMBOS = list(config["table4"]["rows"])
-FAMILIES = ["narx", "lookahead"]
+FAMILIES = ["narx", "lookahead", "linear", "kalman"]
 #: Families with one model per class and grid speed (reconstruction blends the two speeds
 #: bracketing a drive's speed); "narx" has one model per class for all speeds (the paper's).
-PER_SPEED_FAMILIES = ["lookahead"]
+PER_SPEED_FAMILIES = ["lookahead", "linear"]
 SCENARIOS = sorted(config["scenarios"])
 
 
@@ -53,8 +53,19 @@ def speed_tag(speed):
     return f"{float(speed):g}"
 
 
+SPEED_TAGS = [speed_tag(s) for s in config["speeds_kmh"]]
+
+
+def method_config(family):
+    """The config block of a reconstruction method (network or baseline)."""
+    return config["networks"].get(family) or config["baselines"][family]
+
+
 def model_files(family):
-    """Every model file of a family: per class, and per grid speed where the family has that."""
+    """Every model file of a family: per class, and per grid speed where the family has that
+    (the model-based `kalman` has none)."""
+    if family == "kalman":
+        return []
     if family in PER_SPEED_FAMILIES:
         return [res("models", family, f"{c}_{speed_tag(s)}kmh.npz") for c in CLASSES for s in config["speeds_kmh"]]
     return [res("models", family, f"{c}.npz") for c in CLASSES]

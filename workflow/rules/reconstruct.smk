@@ -12,7 +12,9 @@ rule reconstruct:
         family="|".join(FAMILIES),
     params:
         family="{family}",
-        code=code("narx", "experiment"),
+        vehicle=lambda w: plain(config["vehicle"]) if w.family == "kalman" else {},
+        method=lambda w: plain(method_config(w.family)) if w.family == "kalman" else {},
+        code=code("narx", "linear", "kalman", "vehicle", "experiment"),
     threads: 1
     log:
         log_("reconstruct_{scenario}_{family}"),

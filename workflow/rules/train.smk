@@ -27,31 +27,31 @@ rule train_narx:
 
 
 rule train_per_speed:
-    """One class's look-ahead network (or linear inverse) for one speed of the grid."""
+    """One class's look-ahead networks (or linear inverses), one per grid speed, in one job."""
     input:
         unpack(lambda w: _training_inputs(w.cls)),
     output:
-        model=res("models", "{family}", "{cls}_{speed}kmh.npz"),
-        record=res("models", "{family}", "{cls}_{speed}kmh_record.nc"),
+        models=expand(res("models", "{{family}}", "{{cls}}_{speed}kmh.npz"), speed=SPEED_TAGS),
+        records=expand(res("models", "{{family}}", "{{cls}}_{speed}kmh_record.nc"), speed=SPEED_TAGS),
     wildcard_constraints:
         family="|".join(PER_SPEED_FAMILIES),
-        speed="[0-9.]+",
+        cls="[A-H]",
     params:
         family="{family}",
         iso_class="{cls}",
-        speeds_kmh=lambda w: [float(w.speed)],
-        network=lambda w: plain(config["networks"][w.family]),
+        speeds_kmh=[float(s) for s in config["speeds_kmh"]],
+        network=lambda w: plain(method_config(w.family)),
         training=plain(config["training"]),
-        code=code("narx", "trainbr", "experiment"),
+        code=code("narx", "trainbr", "linear", "experiment"),
     threads: config["training"]["threads"]
     log:
-        log_("train_{family}_{cls}_{speed}kmh"),
+        log_("train_{family}_{cls}"),
     benchmark:
-        bench_("train_{family}_{cls}_{speed}kmh")
+        bench_("train_{family}_{cls}")
     conda:
         "../envs/roadpipe.yaml"
     script:
-        "../scripts/train.py"
+        "../scripts/train_per_speed.py"
 
 
 rule train_table4:

@@ -64,7 +64,7 @@ definitions:
         minItems: 1
         items: {type: array, minItems: 3, maxItems: 3, items: {type: number}}
       hidden: {type: integer, minimum: 1, maximum: 500}
-required: [results_dir, road, speeds_kmh, train_classes, classes, train_bounds, simulation, networks, training, table4, scenarios, damage_scenarios, assessment, figures, vehicle]
+required: [results_dir, road, speeds_kmh, train_classes, classes, train_bounds, simulation, networks, baselines, training, table4, scenarios, damage_scenarios, assessment, figures, vehicle]
 properties:
   results_dir: {type: string, minLength: 1}
   road:
@@ -112,6 +112,30 @@ properties:
     properties:
       narx: {$ref: "#/definitions/network_narx"}
       lookahead: {$ref: "#/definitions/network_lookahead"}
+  baselines:
+    type: object
+    additionalProperties: false
+    required: [linear, kalman]
+    properties:
+      linear:
+        type: object
+        additionalProperties: false
+        required: [channels, taps_m, ridge]
+        properties:
+          channels: {$ref: "#/definitions/channels"}
+          taps_m:
+            type: array
+            minItems: 1
+            items: {type: array, minItems: 3, maxItems: 3, items: {type: number}}
+          ridge: {oneOf: [{type: string, enum: [gcv]}, {type: number, exclusiveMinimum: 0}]}
+      kalman:
+        type: object
+        additionalProperties: false
+        required: [channels, noise_to_signal, corner_cpm]
+        properties:
+          channels: {$ref: "#/definitions/channels"}
+          noise_to_signal: {type: number, exclusiveMinimum: 0}
+          corner_cpm: {type: number, exclusiveMinimum: 0}
   training:
     type: object
     additionalProperties: false

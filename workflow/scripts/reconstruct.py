@@ -1,12 +1,15 @@
-"""Every class network of a family on one scenario's drives (rule reconstruct)."""
+"""Every class network (or the model-based smoother) of a family on one scenario's drives
+(rule reconstruct)."""
 from roadpipe import experiment, io
 from roadpipe.scripting import run
 
 
 def main(inputs, outputs, params, threads):
     responses = io.read_netcdf(inputs.responses, kind="vehicle_responses")
-    models = experiment.load_models(inputs.models)
-    ds = experiment.reconstruct(params.family, responses, models)
+    if params.family == "kalman":
+        ds = experiment.reconstruct_kalman(responses, params.vehicle, params.method)
+    else:
+        ds = experiment.reconstruct(params.family, responses, experiment.load_models(inputs.models))
     io.write_netcdf(ds, outputs[0])
 
 
