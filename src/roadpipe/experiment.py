@@ -14,6 +14,7 @@ Dimensions used throughout:
 from __future__ import annotations
 
 import json
+import time
 
 import numpy as np
 import scipy.signal
@@ -460,6 +461,7 @@ def reconstruct(family: str, responses: xr.Dataset, models: dict) -> xr.Dataset:
     speeds = responses["speed_kmh"].values
     n_rec = responses.sizes["record"]
     est = np.full((len(protocols), len(classes), n_rec, responses.sizes["distance_m"]), np.nan)
+    seconds = np.zeros(len(protocols))
     for j, cls in enumerate(classes):
         for r in range(n_rec):
             def inputs_of(model, r=r):
@@ -467,7 +469,9 @@ def reconstruct(family: str, responses: xr.Dataset, models: dict) -> xr.Dataset:
 
             for i, protocol in enumerate(protocols):
                 true = truth[r] if protocol == "open_loop" else None
+                t0 = time.perf_counter()
                 est[i, j, r] = predict_record(models[cls], inputs_of, speeds[r], protocol, true)
+                seconds[i] += time.perf_counter() - t0
     metadata = {}
     for cls in classes:
         entry = models[cls]
@@ -481,6 +485,7 @@ def reconstruct(family: str, responses: xr.Dataset, models: dict) -> xr.Dataset:
         attrs=provenance_attrs(
             "reconstructions",
             {"models": metadata},
+            seconds_per_record=json.dumps(dict(zip(protocols, (seconds / max(n_rec, 1)).tolist()))),
             family=family,
             open_loop_note="open_loop used the true profile in the feedback taps (paper's protocol)",
         ),
@@ -507,6 +512,7 @@ def reconstruct_kalman(responses: xr.Dataset, vehicle_cfg: dict, kalman_cfg: dic
     est = np.full((len(protocols), 1, n_rec, responses.sizes["distance_m"]), np.nan)
     options = {k: v for k, v in kalman_cfg.items() if k != "channels"}
     smoothers: dict = {}
+    seconds = np.zeros(len(protocols))
     for r in range(n_rec):
         payload = float(responses["payload_fraction"].values[r])
         for i, protocol in enumerate(protocols):
@@ -516,14 +522,17 @@ def reconstruct_kalman(responses: xr.Dataset, vehicle_cfg: dict, kalman_cfg: dic
                                                     channels=tuple(kalman_cfg["channels"]), **options)
             smoother = smoothers[assumed]
             u = _channels(responses, smoother.channels, r)
+            t0 = time.perf_counter()
             est[i, 0, r] = smoother.predict(u, float(responses["speed_kmh"].values[r]), dx)
+            seconds[i] += time.perf_counter() - t0
     coords = {k: v for k, v in responses.coords.items() if "record" in v.dims or k == "distance_m"}
     ds = xr.Dataset(
         {"elevation_est_m": (("protocol", "network", "record", "distance_m"), est,
                              {"units": "m", "long_name": "reconstructed road profile"})},
         coords={**coords, "protocol": list(protocols), "network": ["vehicle_model"]},
         attrs=provenance_attrs("reconstructions", {"vehicle": vehicle_cfg, "kalman": kalman_cfg},
-                               family="kalman"),
+                               family="kalman",
+                               seconds_per_record=json.dumps(dict(zip(protocols, (seconds / max(n_rec, 1)).tolist())))),
     )
     ds["protocol"].attrs.update(units="1", long_name="reconstruction protocol")
     ds["network"].attrs.update(units="1", long_name="model used")
@@ -650,8 +659,11 @@ def assess_scenario(roads: xr.Dataset, responses: xr.Dataset, reconstructions: l
     psd_est = np.full(shape + (n_cpm.size,), np.nan)
     band_cpm = tuple(assessment_cfg["classify_band_cpm"])
     p_index = 0
+    seconds = np.full(len(protocols), np.nan)
     for rc in reconstructions:
+        per_record = json.loads(rc.attrs.get("seconds_per_record", "{}"))
         for protocol in rc["protocol"].values.tolist():
+            seconds[p_index] = per_record.get(protocol, np.nan)
             block = rc["elevation_est_m"].sel(protocol=protocol)
             classes = block["network"].values.tolist()
             for r in range(n_rec):
@@ -688,6 +700,7 @@ def assess_scenario(roads: xr.Dataset, responses: xr.Dataset, reconstructions: l
         network=(dims3, network.astype(str), {"units": "1", "long_name": "class of the chosen network"}),
         class_est=(dims3, class_est.astype(str), {"units": "1", "long_name": "ISO class of the reconstruction"}),
         confidence=(("protocol", "record"), confidence, {"units": "1", "long_name": "psd_consistency selection confidence"}),
+        seconds_per_record=(("protocol",), seconds, {"units": "s", "long_name": "time to reconstruct one drive with every class network of the method"}),
         elevation_est_m=(dims3 + ("distance_m",), est_sel, {"units": "m", "long_name": "reconstruction by the chosen network"}),
         psd_est_m3=(dims3 + ("n_cpm",), psd_est, {"units": "m^3", "long_name": "Welch PSD of the reconstruction"}),
         elevation_true_m=(("record", "distance_m"), truth, {"units": "m", "long_name": "true road profile"}),

@@ -35,6 +35,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import FancyArrowPatch, FancyBboxPatch
 
 from .io import atomic_path
+from .select import selection_for
 from .road import ISO_CLASSES, ISO_N0_CPM, class_bounds_table, displacement_psd
 
 __all__ = [
@@ -78,16 +79,6 @@ _TRUE_STYLE = {"color": "black", "linestyle": "-", "linewidth": 0.7, "zorder": 3
 
 
 # --------------------------------------------------------------------------- helpers
-def selection_for(protocol: str) -> str:
-    """The network selection shown for ``protocol``.
-
-    ``"oracle"`` (the network of the true road's class, as the paper chose it) for
-    ``open_loop``; ``"psd_consistency"`` (chosen from the accelerations alone) for every
-    other protocol.
-    """
-    return "oracle" if str(protocol) == "open_loop" else "psd_consistency"
-
-
 def _protocol_style(protocol: str, i: int = 0) -> dict:
     style = _PROTOCOL_STYLE.get(str(protocol))
     if style is None:
@@ -930,6 +921,36 @@ def fig17_payload_psds(ds, *, width_in: float = 7.0) -> Figure:
             _note_open_loop(ax, "upper right")
     for ax in axes.flat[len(protocols):]:
         ax.set_axis_off()
+    return fig
+
+
+def comparison_figure(rows, scenario: str = "", width_in: float = 7.0) -> Figure:
+    """All methods side by side on one scenario's held-out drives (issue 6).
+
+    ``rows`` as from :func:`roadpipe.report.comparison_rows`: band-limited R and error,
+    IRI error, ISO class hit rate and pothole location error per protocol.
+    """
+    metrics = [("r_band_pct", "R, observable band [%]"), ("error_band_pct", "Error, observable band [%]"),
+               ("iri_abs_error_m_per_km", "|IRI error| [m/km]"), ("class_hit_pct", "ISO class hit rate [%]"),
+               ("pothole_abs_error_m", "|Pothole location error| [m]"), ("seconds_per_512m", "Time per drive [s]")]
+    fig = Figure(figsize=(width_in, width_in * 0.62), layout="constrained")
+    axes = fig.subplots(2, 3).ravel()
+    names = [r["protocol"] for r in rows]
+    colors = [_protocol_style(p, i)["color"] for i, p in enumerate(names)]
+    for ax, (key, label) in zip(axes, metrics):
+        values = np.array([r[key] for r in rows], dtype=float)
+        ax.bar(range(len(rows)), np.nan_to_num(values, nan=0.0), color=colors)
+        for i, v in enumerate(values):
+            if not np.isfinite(v):
+                ax.text(i, 0, "n/a", ha="center", va="bottom", fontsize="x-small")
+        ax.set_xticks(range(len(rows)), names, rotation=45, ha="right", fontsize="x-small")
+        ax.set_ylabel(label)
+        ax.set_xlabel("Method / protocol")
+        ax.grid(True, axis="y", alpha=0.3)
+    if "open_loop" in names:
+        _note_open_loop(axes[0], "lower left")
+    fig.suptitle(f"Methods compared on the '{scenario}' drives (open_loop: oracle selection; others: psd_consistency)",
+                 fontsize="small")
     return fig
 
 

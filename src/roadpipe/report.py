@@ -11,6 +11,8 @@ from __future__ import annotations
 import numpy as np
 import xarray as xr
 
+from roadpipe.select import selection_for
+
 #: The paper's headline numbers (Ngwangwa et al. 2010, Section 5), as quoted in its text.
 PAPER = {
     "modes_hz": {"bounce": 0.95, "pitch": 1.4, "front axle hop": 4.1},
@@ -26,12 +28,14 @@ PROTOCOL_NOTE = {
     "open_loop": "open_loop (paper's protocol: TRUE profile in the feedback taps; oracle selection)",
     "closed_loop": "closed_loop (own estimates fed back; selection from accelerations only)",
     "lookahead": "lookahead (past and future accelerations; selection from accelerations only)",
+    "linear": "linear (ridge FIR inverse, same window as lookahead)",
+    "kalman": "kalman (8-DOF model + RTS smoother, nominal unladen truck)",
+    "kalman_true_vehicle": "kalman_true_vehicle (smoother told the true payload; comparison only)",
 }
 
-
-def selection_for(protocol: str) -> str:
-    """The class selection reported for a protocol: the paper's oracle for ``open_loop``."""
-    return "oracle" if protocol == "open_loop" else "psd_consistency"
+#: Protocols a user can run on measured data with what roadpipe trains (no true profile,
+#: no knowledge beyond the nominal vehicle).
+HONEST = ("closed_loop", "lookahead", "linear", "kalman")
 
 
 def _fmt(v, digits=1):
@@ -99,6 +103,57 @@ def _sentence_r(summary, paper_r, paper_err):
     return text
 
 
+def comparison_rows(ds: xr.Dataset) -> list[dict]:
+    """One row per protocol: the comparison metrics of issue 6 for one scenario."""
+    summary = protocol_summary(ds)
+    rows = []
+    for p, sm in summary.items():
+        sub = ds.sel(protocol=p, selection=selection_for(p))
+        pothole = np.abs(sub["pothole_error_m"].values)
+        seconds = float(ds["seconds_per_record"].sel(protocol=p)) if "seconds_per_record" in ds else np.nan
+        rows.append({
+            "protocol": p,
+            "selection": sm["selection"],
+            "r_raw_pct": sm["r_raw_pct"], "r_band_pct": sm["r_band_pct"],
+            "error_raw_pct": sm["error_raw_pct"], "error_band_pct": sm["error_band_pct"],
+            "iri_abs_error_m_per_km": sm["iri_abs_err"], "class_hit_pct": sm["class_hit_pct"],
+            "pothole_abs_error_m": float(np.nanmean(pothole)) if np.isfinite(pothole).any() else np.nan,
+            "seconds_per_512m": seconds,
+            "drives": sm["n"],
+        })
+    return rows
+
+
+def comparison_markdown(rows: list[dict]) -> str:
+    header = ["protocol", "R raw %", "R band %", "error band %", "IRI abs err m/km", "class hit %",
+              "pothole abs err m", "s per drive"]
+    body = [[PROTOCOL_NOTE.get(r["protocol"], r["protocol"]), _fmt(r["r_raw_pct"]), _fmt(r["r_band_pct"]),
+             _fmt(r["error_band_pct"]), _fmt(r["iri_abs_error_m_per_km"], 2), _fmt(r["class_hit_pct"], 0),
+             _fmt(r["pothole_abs_error_m"], 2), _fmt(r["seconds_per_512m"], 3)] for r in rows]
+    return _md_table(header, body)
+
+
+def recommendation(all_rows: dict) -> str:
+    """Which honest method to pick, from the comparison rows of every scenario."""
+    def best(rows, key, honest=HONEST, reverse=True):
+        cand = [r for r in rows if r["protocol"] in honest and np.isfinite(r[key])]
+        if not cand:
+            return None
+        return sorted(cand, key=lambda r: r[key], reverse=reverse)[0]
+
+    parts = []
+    for scenario, rows in all_rows.items():
+        b = best(rows, "r_band_pct")
+        i = best(rows, "iri_abs_error_m_per_km", reverse=False)
+        if b is None:
+            continue
+        text = f"{scenario}: best band R `{b['protocol']}` ({_fmt(b['r_band_pct'])} %)"
+        if i is not None:
+            text += f", smallest IRI error `{i['protocol']}` ({_fmt(i['iri_abs_error_m_per_km'], 2)} m/km)"
+        parts.append(text)
+    return "; ".join(parts) + "."
+
+
 def selection_accuracy(ds: xr.Dataset) -> dict:
     """Share of drives [%] where each selection picked the network of the road's true class."""
     out = {}
@@ -137,7 +192,8 @@ def build_report(assessments: dict, table4_md: str, modes: xr.Dataset) -> str:
               f"from the paper's by {', '.join(diffs)} (see `roadpipe.vehicle.modes`: the paper's "
               f"values were read off step responses, not computed from its tables).", ""]
 
-    lines += ["## Table 4 — NARX efficiency for inputs and delays", "", table4_md.strip(), ""]
+    table4_body = "\n".join(ln for ln in table4_md.strip().splitlines() if not ln.startswith("# "))
+    lines += ["## Table 4 — NARX efficiency for inputs and delays", "", table4_body.strip(), ""]
 
     if "classes" in assessments:
         ds = assessments["classes"]
@@ -224,4 +280,14 @@ def build_report(assessments: dict, table4_md: str, modes: xr.Dataset) -> str:
         lines += [f"The paper reports error ≈ {PAPER['payload']['error_pct']:.0f} % at R > "
                   f"{PAPER['payload']['r_pct_min']:.0f} % and IRI {PAPER['payload']['iri_m_per_km']} m/km. " +
                   _sentence_r(summary, PAPER["payload"]["r_pct_min"], PAPER["payload"]["error_pct"]), ""]
+    lines += ["## Which method to use — all methods on the same held-out roads", "",
+              "Each scenario's drives reconstructed by every method (`results/tables/compare_*.md`,",
+              "`results/figures/compare_*.png`). Honest methods use only the accelerations",
+              "(and, for `kalman`, the nominal vehicle parameters).", ""]
+    all_rows = {}
+    for scenario, ds in assessments.items():
+        rows = comparison_rows(ds)
+        all_rows[scenario] = rows
+        lines += [f"### {scenario}", "", comparison_markdown(rows), ""]
+    lines += ["Best honest method per scenario (from the tables above): " + recommendation(all_rows), ""]
     return "\n".join(lines) + "\n"

@@ -26,6 +26,15 @@ from roadpipe.assess import classify_profile, error_percent
 from roadpipe.road import gd_n0
 
 SELECTIONS = ("psd_consistency", "oracle")
+
+
+def selection_for(protocol: str) -> str:
+    """The class selection reported for a protocol.
+
+    ``"oracle"`` (the paper's choice, by the error against the true profile) for the paper's
+    ``open_loop`` protocol; ``"psd_consistency"`` (accelerations only) for every other one.
+    """
+    return "oracle" if str(protocol) == "open_loop" else "psd_consistency"
 _SOFTMAX_SCALE_CLASSES = 0.5
 
 

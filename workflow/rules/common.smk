@@ -86,7 +86,9 @@ TABLES = ["table1", "table2", "table3", "table4"]
 def all_outputs():
     figs = expand(res("figures", "{fig}.{ext}"), fig=FIGURES, ext=["png", "pdf"])
     tabs = expand(res("tables", "{table}.{ext}"), table=TABLES, ext=["csv", "md"])
-    return figs + tabs + [res("REPORT.md")]
+    compare = expand(res("{kind}", "compare_{scenario}.{ext}"), kind=["tables"], scenario=SCENARIOS, ext=["csv", "md"])
+    compare += expand(res("figures", "compare_{scenario}.{ext}"), scenario=SCENARIOS, ext=["png", "pdf"])
+    return figs + tabs + compare + [res("REPORT.md")]
 
 
 # ----------------------------------------------------------------------------- training

@@ -79,3 +79,30 @@ rule report_md:
         "../envs/roadpipe.yaml"
     script:
         "../scripts/report.py"
+
+
+rule compare:
+    """Every method on one scenario's drives: a table and a figure (issue 6)."""
+    input:
+        res("assessments", "{scenario}.nc"),
+    output:
+        csv=res("tables", "compare_{scenario}.csv"),
+        md=res("tables", "compare_{scenario}.md"),
+        png=report(
+            res("figures", "compare_{scenario}.png"),
+            caption="../report/compare.rst",
+            category="Method comparison",
+            labels={"scenario": "{scenario}"},
+        ),
+        pdf=res("figures", "compare_{scenario}.pdf"),
+    params:
+        style=lambda w: _figure_style("compare"),
+        code=code("plots", "report", "select"),
+    log:
+        log_("compare_{scenario}"),
+    benchmark:
+        bench_("compare_{scenario}")
+    conda:
+        "../envs/roadpipe.yaml"
+    script:
+        "../scripts/compare.py"

@@ -7,23 +7,7 @@ inputs: the figure's netCDF datasets (see FIGURE_INPUTS in workflow/rules/figure
 from roadpipe import io, plots
 from roadpipe.scripting import run
 
-FIGURES = {
-    "fig03": plots.fig03_iso_chart,
-    "fig04": plots.fig04_protocols,
-    "fig05": plots.fig05_step_responses,
-    "fig06": plots.fig06_profiles,
-    "fig07": plots.fig07_class_psds,
-    "fig08": plots.fig08_pothole,
-    "fig09": plots.fig09_damage_profiles,
-    "fig10": plots.fig10_damage_psds,
-    "fig11": plots.fig11_damage_metrics,
-    "fig12": plots.fig12_speed_metrics,
-    "fig13": plots.fig13_damage_true_psds,
-    "fig14": plots.fig14_noise_error,
-    "fig15": plots.fig15_noise_psds,
-    "fig16": plots.fig16_payload_profiles,
-    "fig17": plots.fig17_payload_psds,
-}
+FIGURES = plots.FIGURES
 
 
 def _get(params, name, default=None):
