@@ -88,7 +88,7 @@ def all_outputs():
     tabs = expand(res("tables", "{table}.{ext}"), table=TABLES, ext=["csv", "md"])
     compare = expand(res("{kind}", "compare_{scenario}.{ext}"), kind=["tables"], scenario=SCENARIOS, ext=["csv", "md"])
     compare += expand(res("figures", "compare_{scenario}.{ext}"), scenario=SCENARIOS, ext=["png", "pdf"])
-    return figs + tabs + compare + [res("REPORT.md")]
+    return figs + tabs + compare + [res("REPORT.md"), res("models", "MANIFEST.json")]
 
 
 # ----------------------------------------------------------------------------- training

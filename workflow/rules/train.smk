@@ -85,3 +85,23 @@ rule train_table4:
         "../envs/roadpipe.yaml"
     script:
         "../scripts/train.py"
+
+
+rule models_manifest:
+    """results/models/MANIFEST.json: what `roadpipe reconstruct` checks before using the models."""
+    input:
+        [f for family in FAMILIES for f in model_files(family)],
+    output:
+        res("models", "MANIFEST.json"),
+    params:
+        models_dir=res("models"),
+        assessment=plain(config["assessment"]),
+        code=code("reconstruct", "narx", "linear"),
+    log:
+        log_("models_manifest"),
+    benchmark:
+        bench_("models_manifest")
+    conda:
+        "../envs/roadpipe.yaml"
+    script:
+        "../scripts/models_manifest.py"

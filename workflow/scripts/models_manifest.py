@@ -1,0 +1,11 @@
+"""Manifest of the trained models for `roadpipe reconstruct` (rule models_manifest)."""
+from roadpipe import reconstruct
+from roadpipe.scripting import run
+
+
+def main(inputs, outputs, params, threads):
+    path = reconstruct.write_manifest(params.models_dir, params.assessment)
+    print(f"wrote {path} for {len(inputs)} model files")
+
+
+run(main, globals())
