@@ -259,17 +259,21 @@ def step_responses(vehicle_cfg: dict, speed_kmh: float, step_m: float = 0.1,
     data["mode_damped_hz"] = ("mode", m["damped_hz"], {"units": "Hz", "long_name": "damped natural frequency"})
     data["mode_damping_ratio"] = ("mode", m["damping_ratio"], {"units": "1", "long_name": "damping ratio"})
     data["undamped_mode_hz"] = ("undamped_mode", m["undamped"]["frequency_hz"], {"units": "Hz", "long_name": "undamped natural frequency (eig(K, M))"})
+    q = vehicle.modes(models["qc"])
+    data["qc_mode_natural_hz"] = ("qc_mode", q["natural_hz"], {"units": "Hz", "long_name": "quarter-car natural frequency"})
     ds = xr.Dataset(
         data,
         coords={
             "time_s": time,
             "mode": ("mode", list(m["label"])),
             "undamped_mode": ("undamped_mode", list(m["undamped"]["label"])),
+            "qc_mode": ("qc_mode", list(q["label"])),
         },
         attrs=provenance_attrs("step_response", {"vehicle": vehicle_cfg}, speed_kmh=speed_kmh, step_m=step_m),
     )
     ds["mode"].attrs.update(units="1", long_name="mode label (dominant DOF)")
     ds["undamped_mode"].attrs.update(units="1", long_name="undamped mode label (dominant DOF)")
+    ds["qc_mode"].attrs.update(units="1", long_name="quarter-car mode label")
     ds["time_s"].attrs.update(units="s", long_name="time since the front wheel met the step")
     return annotate(ds)
 

@@ -184,13 +184,27 @@ def build_report(assessments: dict, table4_md: str, modes: xr.Dataset) -> str:
         "",
     ]
     nat = dict(zip(modes["mode"].values.tolist(), modes["mode_natural_hz"].values.tolist()))
-    rows = [[name, f"{paper:.2f}", _fmt(nat.get(name), 2)] for name, paper in PAPER["modes_hz"].items()]
-    lines += [_md_table(["mode", "paper [Hz]", "ours [Hz]"], rows), ""]
-    diffs = [f"{name} {abs(nat.get(name, np.nan) - paper) / paper * 100:.0f} %"
-             for name, paper in PAPER["modes_hz"].items() if name in nat]
-    lines += [f"Ours come from the eigenvalues of the 8-DOF model built from Tables 1–3; they differ "
-              f"from the paper's by {', '.join(diffs)} (see `roadpipe.vehicle.modes`: the paper's "
-              f"values were read off step responses, not computed from its tables).", ""]
+    qc = dict(zip(modes["qc_mode"].values.tolist(), modes["qc_mode_natural_hz"].values.tolist())) \
+        if "qc_mode" in modes else {}
+    qc_of = {"bounce": qc.get("bounce"), "front axle hop": qc.get("axle hop")}
+    rows = [[name, f"{paper:.2f}", _fmt(nat.get(name), 2), _fmt(qc_of.get(name), 2)]
+            for name, paper in PAPER["modes_hz"].items()]
+    lines += [_md_table(["mode", "paper [Hz]", "ours, 8-DOF [Hz]", "ours, quarter car [Hz]"], rows), ""]
+    closest, nearest_model = [], {}
+    for name, paper in PAPER["modes_hz"].items():
+        cands = {"8-DOF": nat.get(name), "quarter car": qc_of.get(name)}
+        cands = {k: v for k, v in cands.items() if v is not None}
+        if cands:
+            model = min(cands, key=lambda k: abs(cands[k] - paper))
+            nearest_model[name] = model
+            closest.append(f"{name} {paper:g} Hz is closest to our {model} ({cands[model]:.2f} Hz, "
+                           f"{100 * (cands[model] - paper) / paper:+.0f} %)")
+    verdict = ""
+    if nearest_model.get("bounce") == nearest_model.get("front axle hop") == "quarter car":
+        verdict = (" The paper's bounce and hop figures match its quarter-car model (Fig. 5a) better "
+                   "than the 8-DOF truck.")
+    lines += ["Ours are eigenvalues of the models built from Tables 1–3 (no tuning). " +
+              "; ".join(closest) + "." + verdict, ""]
 
     table4_body = "\n".join(ln for ln in table4_md.strip().splitlines() if not ln.startswith("# "))
     lines += ["## Table 4 — NARX efficiency for inputs and delays", "", table4_body.strip(), ""]
