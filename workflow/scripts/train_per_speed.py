@@ -9,9 +9,9 @@ def main(inputs, outputs, params, threads):
     for speed, model_path, record_path in zip(params.speeds_kmh, outputs.models, outputs.records):
         model, record = experiment.train_network(params.family, roads, responses, params.network,
                                                  params.training, [speed])
-        print(f"{params.family} {params.iso_class} {speed:g} km/h: {model.n_weights} weights, "
-              f"stop {record.attrs['stop_reason']}, gamma {record.attrs['gamma']:.1f}, "
-              f"R_train {record.attrs['r_train']:.4f}, {record.attrs['duration_s']:.1f} s")
+        summary = ", ".join(f"{k} {record.attrs[k]}" for k in ("stop_reason", "gamma", "ridge_lambda", "r_train",
+                                                                "duration_s") if k in record.attrs)
+        print(f"{params.family} {params.iso_class} {speed:g} km/h: {model.n_weights} weights, {summary}")
         with io.atomic_path(model_path) as tmp:
             experiment.save_model(model, tmp)
         io.write_netcdf(record, record_path)
