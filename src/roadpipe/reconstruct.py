@@ -58,6 +58,7 @@ FAMILY_LOADERS = {
 ROUTES = {
     ("network", "lookahead"): "lookahead",
     ("network", "closed_loop"): "narx",
+    ("linear", "linear"): "linear",
 }
 #: Assessment settings stored in the manifest (the workflow's ``assessment`` config keys) and
 #: their defaults (``classify_band_cpm`` 0.05-1.0 cycles/m, Welch segments of 256 samples).
