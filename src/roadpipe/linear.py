@@ -82,6 +82,9 @@ class LinearInverse:
         :func:`roadpipe.narx.delay_design`) [m per channel unit], then the intercept [m].
     metadata : dict
         JSON-serialisable (training summary, config...).
+    input_min, input_max : numpy.ndarray or None, shape (n_channels,)
+        Range of each input channel in the training data [channel units] (used by
+        ``roadpipe reconstruct`` to check a record's scale).
     kind : str
         Always ``"linear"``.
     """
@@ -91,6 +94,8 @@ class LinearInverse:
     dx_m: float = 0.25
     weights: np.ndarray | None = None
     metadata: dict = field(default_factory=dict)
+    input_min: np.ndarray | None = None
+    input_max: np.ndarray | None = None
     output_name: str = "zr_m"
     kind: str = "linear"
 
@@ -302,6 +307,7 @@ def fit_linear(channels, offsets, inputs, targets, dx_m: float, ridge="gcv",
         raise ValueError(f"too few complete training rows ({n}) for {p} taps")
     # per-channel standardisation (same scale for every tap of a channel)
     allu = np.concatenate(ins)
+    model.input_min, model.input_max = np.nanmin(allu, axis=0), np.nanmax(allu, axis=0)
     s_c = np.nanstd(allu, axis=0)
     s_c = np.where(s_c > 0, s_c, 1.0)
     col_scale = np.repeat(s_c, len(delays))
@@ -395,6 +401,8 @@ def save_linear(model: LinearInverse, path) -> Path:
         "format_version": FORMAT_VERSION, "roadpipe_version": __version__, "kind": "linear",
         "n_weights": model.n_weights, "dx_m": model.dx_m, "output_name": model.output_name,
         "weights_sha256": _sha256(model.weights), "metadata": model.metadata,
+        "input_min": None if model.input_min is None else np.asarray(model.input_min, float).tolist(),
+        "input_max": None if model.input_max is None else np.asarray(model.input_max, float).tolist(),
     }
     path = Path(path)
     with open(path, "wb") as f:
@@ -462,6 +470,12 @@ def load_linear(path) -> LinearInverse:
         raise ValueError(f"{path}: weight count mismatch: file has {w.size}, header says "
                          f"{header['n_weights']}, configuration needs {model.n_weights}")
     model.weights = w.copy()
+    for key in ("input_min", "input_max"):
+        if header.get(key) is not None:
+            value = np.asarray(header[key], dtype=float)
+            if value.shape != (len(model.channels),):
+                raise ValueError(f"{path}: {key} must have one value per channel")
+            setattr(model, key, value)
     return model
 
 
