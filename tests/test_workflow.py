@@ -122,3 +122,14 @@ def test_a_wrong_config_value_fails_naming_it(tmp_path):
                           cwd=ROOT, capture_output=True, text=True)
     assert proc.returncode != 0
     assert "speeds_kmh" in proc.stdout + proc.stderr
+
+
+def test_html_report_has_a_caption_per_figure(ci_run):
+    tmp, results, configs = ci_run
+    html = results / "report.html"
+    cmd = SNAKEMAKE + ["--configfile", *map(str, configs), "--report", str(html)]
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    text = html.read_text(errors="replace")
+    assert "ISO 8608 displacement PSD classes" in text  # fig03's caption
+    assert "open_loop used the true profile" in text
