@@ -151,6 +151,8 @@ assessment:
 
 figures:
   dpi: 150
+  # protocols drawn in the paper's figures (all methods are in the compare_* figures)
+  protocols: [open_loop, closed_loop, lookahead]
   style: {font_size: 9, line_width: 1.0, width_in: 7.0}
   per_figure: {}             # e.g. fig06: {width_in: 9.0}; editing one reruns only that figure
 

@@ -17,6 +17,7 @@ rule figure:
         fig="fig[0-9]+",
     params:
         figure="{fig}",
+        protocols=config["figures"]["protocols"],
         style=lambda w: _figure_style(w.fig),
         context=lambda w: plain(FIGURE_CONTEXT.get(w.fig, dict)()),
         code=code("plots", "road", "assess"),

@@ -194,9 +194,14 @@ properties:
   figures:
     type: object
     additionalProperties: false
-    required: [dpi, style, per_figure]
+    required: [dpi, protocols, style, per_figure]
     properties:
       dpi: {type: integer, minimum: 50, maximum: 1200}
+      protocols:
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items: {type: string, enum: [open_loop, closed_loop, lookahead, linear, kalman, kalman_true_vehicle]}
       style:
         type: object
         additionalProperties: false
