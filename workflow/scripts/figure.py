@@ -21,9 +21,10 @@ def main(inputs, outputs, params, threads):
     if name not in FIGURES:
         raise ValueError(f"unknown figure {name!r}: expected one of {', '.join(FIGURES)}")
     datasets = [io.read_netcdf(path) for path in inputs]
-    wanted = _get(params, "protocols") or []
-    datasets = [ds.sel(protocol=[p for p in wanted if p in ds["protocol"].values])
-                if "protocol" in ds.dims else ds for ds in datasets]
+    wanted = _get(params, "protocols")
+    if wanted:
+        datasets = [ds.sel(protocol=[p for p in wanted if p in ds["protocol"].values])
+                    if "protocol" in ds.dims else ds for ds in datasets]
     context = dict(_get(params, "context") or {})
     with plots.apply_style(_get(params, "style") or {}) as style:
         fig = FIGURES[name](*datasets, **context, width_in=float(style["width_in"]))
