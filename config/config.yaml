@@ -47,15 +47,15 @@ networks:
     hidden: 20
   lookahead:                 # beyond the paper: no output feedback, past and future inputs;
     channels: [accel_sprung_mps2]   # one network per class and grid speed
-    # taps [from_m, to_m, step_m]: dense around the axles (0 and +5.5 m), sparse further out
-    taps_m: [[-15.0, -2.0, 2.0], [-2.0, 10.0, 0.5], [10.0, 30.0, 2.0]]
+    # taps [from_m, to_m, step_m]: every sample around the axles (0 and +5.5 m), 1 m further out
+    taps_m: [[-15.0, -5.0, 1.0], [-5.0, 15.0, 0.25], [15.0, 30.0, 1.0]]
     hidden: 4                # small on purpose: 10-20 neurons overfit (see config/README.md)
 
 # Baselines beside the networks (issue 6): a learned linear inverse and a model-based smoother.
 baselines:
   linear:                    # non-causal FIR by ridge regression, one per class and grid speed
     channels: [accel_sprung_mps2]
-    taps_m: [[-15.0, -2.0, 2.0], [-2.0, 10.0, 0.5], [10.0, 30.0, 2.0]]   # as lookahead
+    taps_m: [[-15.0, -5.0, 1.0], [-5.0, 15.0, 0.25], [15.0, 30.0, 1.0]]   # as lookahead
     ridge: gcv               # generalised cross-validation; or a number (relative ridge)
   kalman:                    # Kalman filter + RTS smoother on the 8-DOF model + road model
     channels: [accel_sprung_mps2]
