@@ -25,6 +25,8 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--epochs", type=int, help="override training.epochs")
     parser.add_argument("--test-seed", type=int, default=987654)
+    parser.add_argument("--models", help="use the workflow's trained class C models from this "
+                        "directory (e.g. results/models) instead of training them here")
     args = parser.parse_args()
     torch.set_num_threads(1)
     cfg = yaml.safe_load((ROOT / "config/config.yaml").read_text())
@@ -39,6 +41,17 @@ def main():
     test = experiment.drive(test_roads, "road_case", spec["speeds_kmh"], cfg["vehicle"], cfg["simulation"])
 
     models = {}
+    if args.models:
+        folder = Path(args.models)
+        models["narx"] = experiment.load_models([folder / "narx" / "C.npz"])["C"]
+        models["lookahead"] = experiment.load_models(sorted((folder / "lookahead").glob("C_*kmh.npz")))["C"]
+        print(f"models from {folder}")
+    else:
+        train_here(models, roads, drives, cfg, training)
+    report(models, test, cfg)
+
+
+def train_here(models, roads, drives, cfg, training):
     t0 = time.perf_counter()
     models["narx"], rec = experiment.train_network("narx", roads, drives, cfg["networks"]["narx"], training)
     print(f"narx: {rec.attrs['n_weights']} weights, {rec.attrs['epochs']} epochs ({rec.attrs['stop_reason']}), "
@@ -51,6 +64,8 @@ def main():
     print(f"lookahead: {len(per_speed)} networks of {rec.attrs['n_weights']} weights, {time.perf_counter() - t0:.0f} s")
     models["lookahead"] = per_speed
 
+
+def report(models, test, cfg):
     dx = cfg["road"]["dx_m"]
     band = tuple(cfg["assessment"]["observable_band_m"])
     print(f"\n{'protocol':12s} {'km/h':>5s} {'R raw':>6s} {'err raw%':>9s} {'R band':>7s} {'err band%':>10s} {'IRI true':>9s} {'IRI est':>8s}")
