@@ -43,14 +43,13 @@ class _Named(SimpleNamespace):
 
 
 def _set_threads(threads: int) -> None:
-    os.environ.setdefault("OMP_NUM_THREADS", str(threads))
-    if "torch" in sys.modules or threads:
-        try:
-            import torch
-
-            torch.set_num_threads(max(1, int(threads)))
-        except ImportError:  # pragma: no cover - torch is a dependency
-            pass
+    """Thread count for BLAS/OpenMP (environment, before numpy/torch start their pools) and
+    for torch if a script already imported it; training scripts also call
+    ``torch.set_num_threads`` themselves."""
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, str(max(1, int(threads))))
+    if "torch" in sys.modules:
+        sys.modules["torch"].set_num_threads(max(1, int(threads)))
 
 
 def _params_namespace(params) -> SimpleNamespace:
@@ -73,9 +72,7 @@ def _injected_failure(rule) -> None:
 
 def run(main, namespace: dict) -> None:
     """Call ``main(inputs, outputs, params, threads)`` from Snakemake or the command line."""
-    import matplotlib
-
-    matplotlib.use("Agg")
+    os.environ.setdefault("MPLBACKEND", "Agg")  # no display; set without importing matplotlib
     smk = namespace.get("snakemake")
     if smk is not None:
         threads = int(getattr(smk, "threads", 1) or 1)

@@ -1,9 +1,12 @@
 """Train one network on a class's drives (rules train_network and train_table4)."""
+import torch
+
 from roadpipe import experiment, io, narx
 from roadpipe.scripting import run
 
 
 def main(inputs, outputs, params, threads):
+    torch.set_num_threads(threads)
     roads = io.read_netcdf(inputs.roads, kind="training_roads")
     responses = io.read_netcdf(inputs.responses, kind="vehicle_responses")
     model, record = experiment.train_network(params.family, roads, responses, params.network,

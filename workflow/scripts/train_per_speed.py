@@ -1,9 +1,12 @@
 """One class's per-speed networks: one model per grid speed (rule train_per_speed)."""
+import torch
+
 from roadpipe import experiment, io
 from roadpipe.scripting import run
 
 
 def main(inputs, outputs, params, threads):
+    torch.set_num_threads(threads)
     roads = io.read_netcdf(inputs.roads, kind="training_roads")
     responses = io.read_netcdf(inputs.responses, kind="vehicle_responses")
     for speed, model_path, record_path in zip(params.speeds_kmh, outputs.models, outputs.records):
