@@ -47,6 +47,7 @@ networks:
     hidden: 20
   lookahead:                 # beyond the paper: no output feedback, past and future inputs;
     channels: [accel_sprung_mps2]   # one network per class and grid speed
+    epochs: 100              # overrides training.epochs (small networks, cheap epochs)
     # taps [from_m, to_m, step_m]: every sample around the axles (0 and +5.5 m), 1 m further out
     taps_m: [[-15.0, -5.0, 1.0], [-5.0, 15.0, 0.25], [15.0, 30.0, 1.0]]
     hidden: 4                # small on purpose: 10-20 neurons overfit (see config/README.md)
@@ -63,7 +64,8 @@ baselines:
     corner_cpm: 0.01         # road model: integrated OU corner [cycles/m]
 
 training:
-  epochs: 120                # trainbr's default is 1000; capped for the 15-minute budget
+  epochs: 40                 # trainbr's default is 1000; capped for the 15-minute budget
+                             # (the NARX's E_D is within 10 % of its 120-epoch value by epoch 10)
   mu: 0.005
   mu_dec: 0.1
   mu_inc: 10.0
@@ -75,7 +77,7 @@ training:
 # Table 4: input channels and delays (paper trains these on one data set; ours: class C).
 table4:
   train_class: C
-  epochs: 60
+  epochs: 30
   rows: [zs_d8, zs_d15, zuf_d15, zs_zuf_d15, zs_zuf_z1_d8, zs_zuf_z1_d15]
   combos:
     zs_d8:        {channels: [accel_sprung_mps2], delays: 8}

@@ -378,6 +378,7 @@ def train_network(family: str, roads: xr.Dataset, responses: xr.Dataset, network
         return model, rec
     model = network_from_config(family, network_cfg, dx, meta)
     options = {k: training_cfg[k] for k in ("epochs", "mu", "mu_dec", "mu_inc", "mu_max", "min_grad")}
+    options["epochs"] = int(network_cfg.get("epochs", options["epochs"]))
     model, result = narx.fit(model, inputs, targets, seed=int(training_cfg["seed"]), **options)
     rec = result.record
     rec.attrs.update(

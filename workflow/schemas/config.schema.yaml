@@ -58,6 +58,7 @@ definitions:
     additionalProperties: false
     required: [channels, taps_m, hidden]
     properties:
+      epochs: {type: integer, minimum: 1}
       channels: {$ref: "#/definitions/channels"}
       taps_m:
         type: array

@@ -7,11 +7,12 @@ benchmark file to its rule through the workflow's own DAG (Snakemake's API, so i
 rules as they are, not a naming convention), takes per rule the maximum over all its jobs and
 over all the runs given, and derives
 
-    mem_mb  = max(mem_floor,  round_up_100(max_rss × mem_factor)) × attempt
+    mem_mb  = max(mem_floor,  round_up_100(max_rss × mem_factor + mem_overhead)) × attempt
     runtime = max(runtime_floor, ceil(max_s / 60 × runtime_factor)) × attempt   [minutes]
     threads = the threads the rule's jobs declared in the measured run
 
-(``× attempt``: the profile's ``retries: 1`` resubmits a failed job once with twice the memory
+(``mem_overhead``: the Snakemake process that runs the job inside the Slurm allocation, which
+the benchmark of a local run does not see; ``× attempt``: the profile's ``retries: 1`` resubmits a failed job once with twice the memory
 and time, the two ways a cluster job fails that a retry can fix). It prints the profile's
 ``set-threads``/``set-resources`` section, or with ``--write`` replaces it in the profile
 between the ``# BEGIN resources_from_benchmarks`` and ``# END resources_from_benchmarks`` lines.
@@ -119,10 +120,10 @@ def measure(runs: list[tuple[Path, list[Path]]]) -> dict:
 
 
 def derive(per_rule: dict, mem_factor: float, mem_floor: int, runtime_factor: float,
-           runtime_floor: int) -> dict:
+           runtime_floor: int, mem_overhead: int = 0) -> dict:
     out = {}
     for rule, m in sorted(per_rule.items()):
-        mem = max(mem_floor, int(math.ceil(m["max_rss"] * mem_factor / 100.0)) * 100)
+        mem = max(mem_floor, int(math.ceil((m["max_rss"] * mem_factor + mem_overhead) / 100.0)) * 100)
         runtime = max(runtime_floor, int(math.ceil(m["s"] / 60.0 * runtime_factor)))
         out[rule] = {"mem_mb": mem, "runtime": runtime, "threads": m["threads"]}
     return out
@@ -134,7 +135,7 @@ def render(per_rule: dict, derived: dict, sources: list[str], args, unmeasured=(
         BEGIN,
         f"# Generated {today} by resources_from_benchmarks.py from the benchmark files of:",
         *[f"#   {s}" for s in sources],
-        f"# mem_mb = max({args.mem_floor}, max_rss x {args.mem_factor:g}, rounded up to 100) x attempt;",
+        f"# mem_mb = max({args.mem_floor}, max_rss x {args.mem_factor:g} + {args.mem_overhead}, rounded up to 100) x attempt;",
         f"# runtime [min] = max({args.runtime_floor}, ceil(max s / 60 x {args.runtime_factor:g})) x attempt.",
         "# Per rule: measured max wall time s, max RSS MB, CPU time / wall time, jobs measured.",
         *([f"# Not measured (default-resources apply): {', '.join(unmeasured)}"] if unmeasured else []),
@@ -173,6 +174,8 @@ def main(argv=None) -> int:
                     help="a measured run: its results directory and the config files it used")
     ap.add_argument("--mem-factor", type=float, default=2.0, help="safety factor on max_rss (2)")
     ap.add_argument("--mem-floor", type=int, default=1000, help="minimum mem_mb (1000)")
+    ap.add_argument("--mem-overhead", type=int, default=300,
+                    help="MB added for the Snakemake process inside the Slurm job (300)")
     ap.add_argument("--runtime-factor", type=float, default=3.0,
                     help="safety factor on the wall time (3: shared nodes, slower cores)")
     ap.add_argument("--runtime-floor", type=int, default=10, help="minimum runtime in minutes (10)")
@@ -185,7 +188,8 @@ def main(argv=None) -> int:
                for r, cf in runs]
     per_rule, unmeasured = measure(runs)
     block = render(per_rule, derive(per_rule, args.mem_factor, args.mem_floor,
-                                    args.runtime_factor, args.runtime_floor), sources, args,
+                                    args.runtime_factor, args.runtime_floor, args.mem_overhead),
+                   sources, args,
                    unmeasured)
     if args.write:
         write(args.profile, block)
