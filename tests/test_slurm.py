@@ -3,7 +3,7 @@
 Starts Slurm (slurmctld, slurmd, slurmdbd + MariaDB for sacct, munged) with the shared tool
 ``../shared/tools/slurm-single-node.sh`` (needs root and apt-get; about a minute), then runs
 the CI config (config/ci.yaml) through ``--workflow-profile config/profiles/slurm`` into a
-temporary results directory, while the same config runs locally into another one:
+temporary results directory, after the same config ran locally into another one:
 
 1. Slurm run with ``ROADPIPE_FAIL_RULE=report_md`` (``--keep-going``): it must fail, and its
    output must show the failed job's log (``show-failed-logs`` in the profile) with the
@@ -27,7 +27,6 @@ import signal
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 
@@ -193,34 +192,35 @@ def _slurm_jobs(logdir: Path) -> dict[str, tuple[str, str]]:
 
 
 @pytest.fixture(scope="module")
-def runs(cluster, tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("slurm")
+def workdir():
+    """A private temp dir (not pytest's numbered basetemp, which a concurrent pytest may prune)."""
+    path = Path(tempfile.mkdtemp(prefix="roadpipe-slurm-test-"))
+    yield path
+    shutil.rmtree(path, ignore_errors=True)
+
+
+@pytest.fixture(scope="module")
+def runs(cluster, workdir):
+    tmp = workdir
     local_res, slurm_res = tmp / "local", tmp / "slurm"
     logs1, logs2 = tmp / "slurm-logs-1", tmp / "slurm-logs-2"
 
-    # The local reference run goes on beside the Slurm runs (the node has the same 2 cores;
-    # both are slower than alone, the wall times alone are measured in the note).
-    local = {}
-
-    def local_run():
-        local["proc"] = _snakemake(["-j2"], local_res, tmp)
-
-    thread = threading.Thread(target=local_run)
-    thread.start()
-    try:
-        failed = _snakemake(_slurm_args(logs1) + ["--keep-going"], slurm_res, tmp,
-                            env=_env(ROADPIPE_FAIL_RULE=FAIL_RULE))
-        mtimes = {p: p.stat().st_mtime_ns for p in slurm_res.rglob("*")
-                  if p.is_file() and "logs" not in p.parts and "benchmarks" not in p.parts}
-        resumed = _snakemake(_slurm_args(logs2), slurm_res, tmp)
-    finally:
-        thread.join()
+    # The local reference run first, then the Slurm runs: one after the other, so that their
+    # wall times compare (printed with -s; the note in the README quotes them).
+    local = {"proc": _snakemake(["-j2"], local_res, tmp)}
     assert local["proc"].returncode == 0, "local run failed:\n" + local["proc"].stderr[-4000:]
+    failed = _snakemake(_slurm_args(logs1) + ["--keep-going"], slurm_res, tmp,
+                        env=_env(ROADPIPE_FAIL_RULE=FAIL_RULE))
+    report_after_fail = (slurm_res / "REPORT.md").exists()
+    mtimes = {p: p.stat().st_mtime_ns for p in slurm_res.rglob("*")
+              if p.is_file() and "logs" not in p.parts and "benchmarks" not in p.parts}
+    resumed = _snakemake(_slurm_args(logs2), slurm_res, tmp)
     assert resumed.returncode == 0, "Slurm rerun failed:\n" + resumed.stderr[-4000:]
     print(f"\ncluster start {cluster['start_s']:.0f} s; local run {local['proc'].wall_s:.0f} s; "
           f"Slurm run (failing) {failed.wall_s:.0f} s, rerun {resumed.wall_s:.0f} s "
-          f"(concurrent with the local run)")
+          f"(one after the other)")
     return {"local": local_res, "slurm": slurm_res, "failed": failed, "resumed": resumed,
+            "report_after_fail": report_after_fail,
             "mtimes": mtimes, "logs": (logs1, logs2), "local_proc": local["proc"]}
 
 
@@ -232,7 +232,7 @@ def test_a_failing_job_fails_the_run_and_shows_its_log(runs):
     # show-failed-logs prints the rule's log, where roadpipe writes the traceback
     assert f"injected failure of rule '{FAIL_RULE}'" in out, out[-3000:]
     assert re.search(r"Logfile .*report\.log:", out), out[-3000:]
-    assert not (runs["slurm"] / "REPORT.md").exists()
+    assert not runs["report_after_fail"], "REPORT.md was written although report_md failed"
 
 
 def test_the_rerun_resumes_without_redoing_finished_jobs(runs):
@@ -257,10 +257,23 @@ def test_every_job_ran_as_a_slurm_job(runs):
         jid, _name, st = line.split("|")
         state[jid] = st.split()[0]
     assert set(state) == set(ids), f"sacct lacks jobs {sorted(set(ids) - set(state))}"
+    # The last Slurm job of each rule job COMPLETED (the injected failure: every attempt of it
+    # in the first run FAILED). An earlier FAILED attempt of another job is one the profile's
+    # `retries: 1` resubmitted (e.g. a node lost or a process killed from outside): allowed.
+    attempts: dict[tuple, list[str]] = {}
     for jid in ids:
-        rule = (jobs1.get(jid) or jobs2[jid])[0]
-        expected = "FAILED" if rule == FAIL_RULE and jid in jobs1 else "COMPLETED"
-        assert state[jid] == expected, (jid, rule, state[jid])
+        attempts.setdefault(jobs1.get(jid) or jobs2[jid], []).append(jid)
+    retried = []
+    for job, jids in attempts.items():
+        first_run = [j for j in jids if j in jobs1]
+        if job[0] == FAIL_RULE:
+            assert first_run and all(state[j] == "FAILED" for j in first_run), (job, jids, state)
+        assert state[jids[-1]] == "COMPLETED", (job, [(j, state[j]) for j in jids])
+        assert all(state[j] in ("COMPLETED", "FAILED") for j in jids), (job, jids, state)
+        if job[0] != FAIL_RULE and len(jids) > 1:
+            retried.append((job, [(j, state[j]) for j in jids]))
+    if retried:
+        print(f"jobs resubmitted by retries: {retried}")
     # the local run executed exactly the same rule jobs
     local_rules = sorted(r for r in _executed(runs["local_proc"].stderr) if r != "all")
     slurm_rules = sorted(r for r, _ in distinct)
@@ -268,9 +281,11 @@ def test_every_job_ran_as_a_slurm_job(runs):
 
 
 # What legitimately differs between two runs of the same config: measured durations (the
-# training records' per-epoch clock `time_s` and `duration_s`, Table 4's "duration [s]").
-_VOLATILE = {"duration_s"}
+# training records' per-epoch clock `time_s` and `duration_s`, `seconds_per_record` of the
+# reconstructions, Table 4's "duration [s]", the report's "s per drive").
+_VOLATILE_NAME = re.compile(r"^(duration(_s)?|seconds_per_\w+|elapsed\w*)$")
 _VOLATILE_RECORD_VARS = {"time_s"}
+_VOLATILE_COLUMN = re.compile(r"^(duration|s per |seconds)")
 
 
 def _same_values(x, y, where):
@@ -289,9 +304,10 @@ def _compare_netcdf(a: Path, b: Path):
         assert set(da.variables) == set(db.variables), a
         skip = _VOLATILE_RECORD_VARS if da.attrs.get("kind") == "training_record" else set()
         for name in set(da.variables) - skip:
-            _same_values(da[name].values, db[name].values, (a, name))
+            if not _VOLATILE_NAME.match(str(name)):
+                _same_values(da[name].values, db[name].values, (a, name))
         assert set(da.attrs) == set(db.attrs), a
-        for key in set(da.attrs) - _VOLATILE:
+        for key in (k for k in da.attrs if not _VOLATILE_NAME.match(k)):
             if key == "parameters_json":
                 assert _drop_volatile(da.attrs[key]) == _drop_volatile(db.attrs[key]), (a, key)
             else:
@@ -299,7 +315,7 @@ def _compare_netcdf(a: Path, b: Path):
 
 
 def _drop_volatile(obj):
-    """A JSON text (or its parsed value) without the keys in _VOLATILE, at any depth."""
+    """A JSON text (or its parsed value) without the volatile keys, at any depth."""
     import json
 
     return _drop_keys(json.loads(obj) if isinstance(obj, str) else obj)
@@ -307,7 +323,7 @@ def _drop_volatile(obj):
 
 def _drop_keys(obj):
     if isinstance(obj, dict):
-        return {k: _drop_keys(v) for k, v in obj.items() if k not in _VOLATILE}
+        return {k: _drop_keys(v) for k, v in obj.items() if not _VOLATILE_NAME.match(k)}
     if isinstance(obj, list):
         return [_drop_keys(v) for v in obj]
     return obj
@@ -328,7 +344,7 @@ def _csv_rows(path: Path):
 
     with open(path, newline="") as fh:
         rows = list(csv.reader(fh))
-    keep = [i for i, h in enumerate(rows[0]) if not h.startswith("duration")]
+    keep = [i for i, h in enumerate(rows[0]) if not _VOLATILE_COLUMN.match(h.strip())]
     return [[r[i] for i in keep] for r in rows]
 
 
@@ -346,14 +362,14 @@ def _compare_csv(a: Path, b: Path):
 
 
 def _markdown_without_durations(path: Path) -> list[str]:
-    """The text, with the cells of Markdown table columns headed 'duration ...' masked."""
+    """The text, with the cells of Markdown table columns of measured durations masked."""
     lines, out, masked = path.read_text().splitlines(), [], set()
     for i, line in enumerate(lines):
         if line.startswith("|"):
             cells = line.split("|")
             nxt = lines[i + 1] if i + 1 < len(lines) else ""
             if re.match(r"^\|[-:| ]+\|$", nxt):  # a header row
-                masked = {j for j, c in enumerate(cells) if c.strip().startswith("duration")}
+                masked = {j for j, c in enumerate(cells) if _VOLATILE_COLUMN.match(c.strip())}
             elif not re.match(r"^\|[-:| ]+\|$", line):
                 cells = ["<duration>" if j in masked else c for j, c in enumerate(cells)]
             line = "|".join(cells)
