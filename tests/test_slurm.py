@@ -35,7 +35,7 @@ import pytest
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
-pytestmark = [pytest.mark.slurm, pytest.mark.timeout(1500)]
+pytestmark = [pytest.mark.slurm, pytest.mark.timeout(2400)]
 
 PROFILE = ROOT / "config" / "profiles" / "slurm"
 CI_CONFIG = ROOT / "config" / "ci.yaml"
@@ -47,7 +47,7 @@ TOOL_CANDIDATES = [
 #: partition); passed the way the README tells users to pass theirs.
 ACCOUNT, PARTITION = "x", "debug"
 FAIL_RULE = "report_md"
-SNAKEMAKE_TIMEOUT_S = 900  # each snakemake call; the whole test normally takes 4-5 min
+SNAKEMAKE_TIMEOUT_S = 1200  # per snakemake call (the Slurm run of the CI grid: 11 min on a busy 2-core machine)
 #: Slurm's own files the cluster start writes; they do not belong to roadpipe.
 DAEMONS = ("slurmd", "slurmctld", "slurmdbd", "mariadbd", "munged")
 
