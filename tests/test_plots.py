@@ -323,7 +323,7 @@ def _fake_record(combo, spec, i):
         {"mse": ("epoch", np.linspace(1, 0.1, 5))},
         attrs={"combo": combo, "channels": json.dumps(spec["channels"]),
                "delays": spec["delays"], "n_weights": n_weights, "gamma": 50.4 + i,
-               "sse_percent": 11.0 + i / 10, "ssw_percent": 9.0, "r_train": 0.97,
+               "sse_percent": 11.0 + i / 10, "sse": 40.0 + i, "ssw": 9.0, "r_train": 0.97,
                "duration_s": 12.5, "epochs": 100, "stop_reason": "max epochs"},
     )
 
@@ -339,7 +339,7 @@ def test_table4(tmp_path):
     assert df["correlation [%]"].tolist() == pytest.approx([97.0] * 6)
     assert df.iloc[0]["SSE [%] (paper)"] == 11.68 and df.iloc[5]["duration [s] (paper)"] == 4655
     assert df.iloc[0]["inputs"] == "z̈s" and df.iloc[5]["inputs"] == "z̈s, z̈uf, z̈1"
-    for col in ("delays", "SSE [%]", "SSW [%]", "duration [s]", "epochs", "stop reason"):
+    for col in ("delays", "SSE", "SSE / Σt² [%]", "SSW", "duration [s]", "epochs", "stop reason"):
         assert col in df.columns
     with pytest.raises(ValueError, match="zs_d8"):
         tables.table4(records[:-1], COMBOS)

@@ -91,15 +91,16 @@ def _sentence_r(summary, paper_r, paper_err):
     for p, s in summary.items():
         parts.append(f"`{p}` reaches R = {_fmt(s['r_raw_pct'])} % and error {_fmt(s['error_raw_pct'])} %")
     ol = summary.get("open_loop")
-    honest = [s for p, s in summary.items() if p != "open_loop"]
+    honest = [dict(s, name=p) for p, s in summary.items() if p in HONEST]
     text = f"The paper reports R = {paper_r} % and error ≈ {paper_err} %; " + "; ".join(parts) + "."
     if ol is not None and honest:
         best = max(honest, key=lambda s: s["r_raw_pct"])
         text += (f" Only `open_loop`, which is fed the true profile, comes near the paper; "
-                 f"without it the best protocol reaches R = {_fmt(best['r_raw_pct'])} % "
+                 f"without it the best protocol (`{best['name']}`) reaches R = {_fmt(best['r_raw_pct'])} % "
                  f"({_fmt(best['r_band_pct'])} % in the observable band)."
                  if ol["r_raw_pct"] - best["r_raw_pct"] > 5 else
-                 " The honest protocols come within 5 points of `open_loop`.")
+                 f" The best protocol without the true profile, `{best['name']}`, comes within 5 points "
+                 f"of `open_loop` (R = {_fmt(best['r_raw_pct'])} %).")
     return text
 
 
@@ -158,6 +159,8 @@ def selection_accuracy(ds: xr.Dataset) -> dict:
     """Share of drives [%] where each selection picked the network of the road's true class."""
     out = {}
     for p in ds["protocol"].values.tolist():
+        if not set(ds["network"].sel(protocol=p).values.ravel()) <= set("ABCDEFGH"):
+            continue  # one model for all roads (kalman): nothing was chosen
         for s in ds["selection"].values.tolist():
             chosen = ds["network"].sel(protocol=p, selection=s).values
             out[(p, s)] = 100 * float(np.mean(chosen == ds["iso_class"].values))
@@ -224,7 +227,9 @@ def build_report(assessments: dict, table4_md: str, modes: xr.Dataset) -> str:
             rows.append(row)
         lines += [_md_table(["class", "paper IRI", "true IRI"] + [f"IRI {p}" for p in summary], rows), ""]
         acc = selection_accuracy(ds)
-        lines += ["Class-network selection accuracy (chosen network's class = road's class): " +
+        lines += ["Class-network selection accuracy (chosen network's class = road's class; the "
+                  "oracle picks the least error against the true profile, which need not be the "
+                  "road's own class network): " +
                   ", ".join(f"`{p}`/{s} {v:.0f} %" for (p, s), v in acc.items()) + ".", ""]
         lines += [_sentence_r(summary, PAPER["classes"]["r_pct"], PAPER["classes"]["error_pct"]), ""]
 

@@ -206,9 +206,10 @@ def table4(records: Iterable, combos: Mapping[str, Mapping]) -> pd.DataFrame:
             "delays": delays,
             "ENOP γ/N": enop(a.get("gamma"), a["n_weights"]),
             "ENOP γ/N (paper)": paper.get("enop", _MISSING),
-            "SSE [%]": float(a["sse_percent"]),
+            "SSE": float(a["sse"]),
             "SSE [%] (paper)": paper.get("sse", math.nan),
-            "SSW [%]": float(a["ssw_percent"]),
+            "SSE / Σt² [%]": float(a["sse_percent"]),
+            "SSW": float(a["ssw"]),
             "SSW [%] (paper)": paper.get("ssw", math.nan),
             "correlation [%]": 100.0 * float(a["r_train"]),
             "correlation [%] (paper)": paper.get("corr", math.nan),
@@ -229,7 +230,7 @@ def _cell(value) -> str:
             return _MISSING
         if float(value).is_integer() and abs(value) < 1e15:
             return f"{int(value):d}"
-        return f"{float(value):.6g}"
+        return f"{float(value):.4g}"
     return str(value).replace("|", "\\|")
 
 

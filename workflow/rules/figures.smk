@@ -49,6 +49,7 @@ rule table:
         table="{table}",
         vehicle=plain(config["vehicle"]),
         combos=plain({row: config["table4"]["combos"][row] for row in COMBOS}),
+        rows=COMBOS,
         code=code("tables", "vehicle"),
     log:
         log_("table_{table}"),

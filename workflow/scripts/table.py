@@ -23,7 +23,10 @@ NOTES = {
                "Correlation: Pearson's R on the training data, in %.",
                "'(paper)' columns: Ngwangwa et al. (2010), Table 4, as published; duration is "
                "the authors' MATLAB wall time, not comparable with ours.",
-               "Networks trained open loop (series-parallel, true profile in the feedback taps)."],
+               "Networks trained open loop (series-parallel, true profile in the feedback taps).",
+               "SSE, SSW: trainbr's sums of squared errors (mapminmax-scaled targets) and of squared "
+               "weights at the end of training, the quantities MATLAB prints as SSE and SSW; the paper's "
+               "columns carry a % sign but no stated normalisation. SSE / Σt²: roadpipe's normalised SSE."],
 }
 
 
@@ -44,7 +47,8 @@ def main(inputs, outputs, params, threads):
         df = tables.table3(vehicle_params)
     elif name == "table4":
         records = [io.read_netcdf(path) for path in inputs]
-        df = tables.table4(records, _get(params, "combos"))
+        combos = _get(params, "combos")
+        df = tables.table4(records, {row: combos[row] for row in _get(params, "rows", list(combos))})
     else:
         raise ValueError(f"unknown table {name!r}: expected table1..table4")
     tables.write_table(df, outputs[0], outputs[1], TITLES[name], NOTES[name])
