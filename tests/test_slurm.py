@@ -200,15 +200,14 @@ def workdir():
 
 
 @pytest.fixture(scope="module")
-def runs(cluster, workdir):
+def runs(cluster, workdir, ci_local_run):
     tmp = workdir
-    local_res, slurm_res = tmp / "local", tmp / "slurm"
+    local_res, slurm_res = ci_local_run["results"], tmp / "slurm"
     logs1, logs2 = tmp / "slurm-logs-1", tmp / "slurm-logs-2"
 
-    # The local reference run first, then the Slurm runs: one after the other, so that their
-    # wall times compare (printed with -s; the note in the README quotes them).
-    local = {"proc": _snakemake(["-j2"], local_res, tmp)}
-    assert local["proc"].returncode == 0, "local run failed:\n" + local["proc"].stderr[-4000:]
+    # The local reference run (shared with the workflow tests, tests/conftest.py), then the
+    # Slurm runs, one after the other, so that their wall times compare (printed with -s).
+    local = {"proc": ci_local_run["proc"]}
     failed = _snakemake(_slurm_args(logs1) + ["--keep-going"], slurm_res, tmp,
                         env=_env(ROADPIPE_FAIL_RULE=FAIL_RULE))
     report_after_fail = (slurm_res / "REPORT.md").exists()

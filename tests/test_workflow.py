@@ -5,7 +5,6 @@ checks through Snakemake's Python API (dry runs) that a complete run plans nothi
 editing one class's setting plans only that class's chain, and that editing one figure's
 style plans only that figure.
 """
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -45,16 +44,8 @@ def _config(tmp, name, extra):
 
 
 @pytest.fixture(scope="module")
-def ci_run(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("wf")
-    results = tmp / "results"
-    override = _config(tmp, "results.yaml", {"results_dir": str(results)})
-    cmd = SNAKEMAKE + ["-j2", "--configfile", str(ROOT / "config/ci.yaml"), str(override),
-                       "--show-failed-logs", "--"]
-    proc = subprocess.run(cmd + ["all"], cwd=ROOT, capture_output=True, text=True, timeout=1500)
-    assert proc.returncode == 0, proc.stderr[-4000:]
-    yield tmp, results, [ROOT / "config/ci.yaml", override]
-    shutil.rmtree(tmp, ignore_errors=True)
+def ci_run(ci_local_run):
+    return ci_local_run["tmp"], ci_local_run["results"], list(ci_local_run["configs"])
 
 
 def test_every_figure_table_and_report_is_produced(ci_run):
@@ -126,7 +117,7 @@ def test_a_wrong_config_value_fails_naming_it(tmp_path):
 
 def test_html_report_has_a_caption_per_figure(ci_run):
     tmp, results, configs = ci_run
-    html = results / "report.html"
+    html = tmp / "report.html"
     cmd = SNAKEMAKE + ["--configfile", *map(str, configs), "--report", str(html)]
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]

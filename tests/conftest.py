@@ -1,0 +1,36 @@
+"""Shared fixtures: one local run of the CI workflow config, used by the workflow tests and as
+the reference of the Slurm test (running the small DAG once saves minutes of CI)."""
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+CI_CONFIG = ROOT / "config" / "ci.yaml"
+
+
+@pytest.fixture(scope="session")
+def ci_local_run():
+    """The CI config run locally with ``snakemake -j2 all`` into a private temp dir.
+
+    Returns a dict: ``tmp`` (the temp dir), ``results`` (its results dir), ``configs`` (the
+    config files that reproduce the run), ``proc`` (the finished process, with ``wall_s``).
+    """
+    tmp = Path(tempfile.mkdtemp(prefix="roadpipe-ci-run-"))
+    results = tmp / "results"
+    override = tmp / "results.yaml"
+    override.write_text(yaml.safe_dump({"results_dir": str(results)}))
+    configs = [CI_CONFIG, override]
+    cmd = [sys.executable, "-m", "snakemake", "-j2", "--configfile", *map(str, configs),
+           "--show-failed-logs", "--", "all"]
+    start = time.monotonic()
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=2400)
+    proc.wall_s = time.monotonic() - start
+    assert proc.returncode == 0, "local CI workflow run failed:\n" + proc.stderr[-4000:]
+    yield {"tmp": tmp, "results": results, "configs": configs, "proc": proc}
+    shutil.rmtree(tmp, ignore_errors=True)
