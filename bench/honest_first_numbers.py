@@ -70,6 +70,8 @@ def report(models, test, cfg):
     band = tuple(cfg["assessment"]["observable_band_m"])
     print(f"\n{'protocol':12s} {'km/h':>5s} {'R raw':>6s} {'err raw%':>9s} {'R band':>7s} {'err band%':>10s} {'IRI true':>9s} {'IRI est':>8s}")
     for family, protocols in experiment.FAMILY_PROTOCOLS.items():
+        if family not in models:
+            continue
         rc = experiment.reconstruct(family, test, {"C": models[family]})
         for protocol in protocols:
             for r in range(test.sizes["record"]):
