@@ -27,10 +27,8 @@ default-resources:
 # regenerate (or edit) it when you change that key.
 # BEGIN resources_from_benchmarks
 # Generated 2026-12-13 by resources_from_benchmarks.py from the benchmark files of:
-#   /tmp/rp-head-local (configs: config/config.yaml, config/ci.yaml)
-#   = the CI grid run locally (-j2) at commit 59d159a, on the 2-core CI machine (shared with
-#   other work at the time: wall times are on the high side). No full-grid (results/) run had
-#   benchmark files yet; rerun with `results` once one has.
+#   /work/main/results (configs: config/config.yaml)
+#   /tmp/rp-ci2 (configs: config/config.yaml, config/ci.yaml)
 # mem_mb = max(1000, max_rss x 2 + 300, rounded up to 100) x attempt;
 # runtime [min] = max(10, ceil(max s / 60 x 3)) x attempt.
 # Per rule: measured max wall time s, max RSS MB, CPU time / wall time, jobs measured.
@@ -51,49 +49,49 @@ set-threads:
   training_responses: 1
   training_roads: 1
 set-resources:
-  assess:  # max 13.2 s, 362 MB, cpu/wall 0.74, 5 jobs
+  assess:  # max 125.4 s, 383 MB, cpu/wall 0.81, 10 jobs
     mem_mb: 1100*attempt
     runtime: 10*attempt
-  compare:  # max 14.9 s, 393 MB, cpu/wall 0.60, 5 jobs
-    mem_mb: 1100*attempt
-    runtime: 10*attempt
-  figure:  # max 16.9 s, 397 MB, cpu/wall 0.64, 15 jobs
-    mem_mb: 1100*attempt
-    runtime: 10*attempt
-  models_manifest:  # max 7.2 s, 293 MB, cpu/wall 0.42, 1 jobs
+  compare:  # max 29.6 s, 347 MB, cpu/wall 0.48, 10 jobs
     mem_mb: 1000*attempt
     runtime: 10*attempt
-  reconstruct:  # max 11.1 s, 365 MB, cpu/wall 0.53, 20 jobs
+  figure:  # max 37.2 s, 385 MB, cpu/wall 0.90, 30 jobs
     mem_mb: 1100*attempt
     runtime: 10*attempt
-  report_md:  # max 9.2 s, 359 MB, cpu/wall 0.67, 1 jobs
+  models_manifest:  # max 5.1 s, 293 MB, cpu/wall 0.69, 2 jobs
+    mem_mb: 1000*attempt
+    runtime: 10*attempt
+  reconstruct:  # max 136.4 s, 452 MB, cpu/wall 0.97, 40 jobs
+    mem_mb: 1300*attempt
+    runtime: 10*attempt
+  report_md:  # max 28.4 s, 340 MB, cpu/wall 0.61, 2 jobs
+    mem_mb: 1000*attempt
+    runtime: 10*attempt
+  step_response:  # max 26.9 s, 326 MB, cpu/wall 0.31, 2 jobs
+    mem_mb: 1000*attempt
+    runtime: 10*attempt
+  table:  # max 32.3 s, 357 MB, cpu/wall 0.52, 8 jobs
     mem_mb: 1100*attempt
     runtime: 10*attempt
-  step_response:  # max 10.0 s, 372 MB, cpu/wall 0.47, 1 jobs
+  test_responses:  # max 15.3 s, 363 MB, cpu/wall 0.48, 10 jobs
     mem_mb: 1100*attempt
     runtime: 10*attempt
-  table:  # max 9.9 s, 356 MB, cpu/wall 0.48, 4 jobs
+  test_roads:  # max 14.2 s, 356 MB, cpu/wall 0.90, 10 jobs
     mem_mb: 1100*attempt
     runtime: 10*attempt
-  test_responses:  # max 10.5 s, 363 MB, cpu/wall 0.49, 5 jobs
+  train_narx:  # max 125.8 s, 645 MB, cpu/wall 0.86, 10 jobs
+    mem_mb: 1600*attempt
+    runtime: 10*attempt
+  train_per_speed:  # max 147.4 s, 462 MB, cpu/wall 0.94, 20 jobs
+    mem_mb: 1300*attempt
+    runtime: 10*attempt
+  train_table4:  # max 141.9 s, 778 MB, cpu/wall 0.87, 8 jobs
+    mem_mb: 1900*attempt
+    runtime: 10*attempt
+  training_responses:  # max 12.3 s, 363 MB, cpu/wall 0.89, 10 jobs
     mem_mb: 1100*attempt
     runtime: 10*attempt
-  test_roads:  # max 9.7 s, 356 MB, cpu/wall 0.52, 5 jobs
-    mem_mb: 1100*attempt
-    runtime: 10*attempt
-  train_narx:  # max 10.4 s, 373 MB, cpu/wall 0.45, 2 jobs
-    mem_mb: 1100*attempt
-    runtime: 10*attempt
-  train_per_speed:  # max 10.1 s, 373 MB, cpu/wall 0.47, 4 jobs
-    mem_mb: 1100*attempt
-    runtime: 10*attempt
-  train_table4:  # max 10.5 s, 378 MB, cpu/wall 0.47, 2 jobs
-    mem_mb: 1100*attempt
-    runtime: 10*attempt
-  training_responses:  # max 10.4 s, 364 MB, cpu/wall 0.52, 2 jobs
-    mem_mb: 1100*attempt
-    runtime: 10*attempt
-  training_roads:  # max 9.5 s, 356 MB, cpu/wall 0.52, 2 jobs
-    mem_mb: 1100*attempt
+  training_roads:  # max 31.6 s, 315 MB, cpu/wall 0.63, 10 jobs
+    mem_mb: 1000*attempt
     runtime: 10*attempt
 # END resources_from_benchmarks
