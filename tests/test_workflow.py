@@ -84,8 +84,9 @@ def test_editing_one_class_plans_only_that_class_chain(ci_run):
     planned = _planned(configs + [edit])
     rules = {rule for rule, _ in planned}
     assert ("training_roads", (("cls", "A"),)) in planned
-    assert ("train_network", (("cls", "A"), ("family", "narx"))) in planned
-    assert ("train_network", (("cls", "A"), ("family", "lookahead"))) in planned
+    assert ("train_narx", (("cls", "A"),)) in planned
+    assert ("train_per_speed", (("cls", "A"), ("family", "lookahead"))) in planned
+    assert ("train_per_speed", (("cls", "A"), ("family", "linear"))) in planned
     # nothing of class C, no test roads/responses, no vehicle-only figures or tables
     assert not any(dict(w).get("cls") == "C" for _, w in planned)
     assert not rules & {"test_roads", "test_responses", "step_response", "table", "train_table4"}
