@@ -8,8 +8,9 @@ import pytest
 
 from roadpipe import assess, road
 
-ERPUG_DIR = Path(os.environ.get(
-    "ROADPIPE_ERPUG_DIR", Path(__file__).resolve().parents[2] / "shared" / "data" / "erpug"))
+# The ERPUG / EN 13036-5 IRI validation set, vendored (1.2 MB) so the test runs on any clone;
+# ROADPIPE_ERPUG_DIR points elsewhere if needed.
+ERPUG_DIR = Path(os.environ.get("ROADPIPE_ERPUG_DIR", Path(__file__).resolve().parent / "data" / "erpug"))
 ERPUG_PROFILES = ["low", "medium", "high"]
 # README: an ASTM E1926 implementation "is expected to reproduce the 0.05 m columns to
 # within 0.01 m/km per segment"; the reference is printed to 1e-6 m/km.
