@@ -42,6 +42,7 @@ CI_CONFIG = ROOT / "config" / "ci.yaml"
 TOOL_CANDIDATES = [
     Path(os.environ["ROADPIPE_SLURM_TOOL"]) if os.environ.get("ROADPIPE_SLURM_TOOL") else None,
     ROOT.parent / "shared" / "tools" / "slurm-single-node.sh",
+    Path("/work/shared/tools/slurm-single-node.sh"),  # the workplace's copy, wherever the clone is
 ]
 #: What the test cluster calls its account and partition (the tool's ACCOUNT default, its
 #: partition); passed the way the README tells users to pass theirs.
