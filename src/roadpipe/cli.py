@@ -31,7 +31,9 @@ class CommandError(Exception):
     """An error to report as one line and exit status 2."""
 
 
-def _positive(name):
+def positive_arg(name):
+    """argparse type: a finite number > 0, with ``name`` in the one-line error."""
+
     def parse(text):
         try:
             value = float(text)
@@ -204,17 +206,17 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("road", help="synthesise an ISO 8608 road profile")
     p.add_argument("--iso-class", required=True, help="ISO 8608 class A..H")
     p.add_argument("--bound", choices=["lower", "mean", "upper"], default="mean")
-    p.add_argument("--length-m", type=_positive("--length-m"), default=512.0)
-    p.add_argument("--dx-m", type=_positive("--dx-m"), default=0.25)
+    p.add_argument("--length-m", type=positive_arg("--length-m"), default=512.0)
+    p.add_argument("--dx-m", type=positive_arg("--dx-m"), default=0.25)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--band-cpm", type=_positive("--band-cpm"), nargs=2, metavar=("N_MIN", "N_MAX"))
+    p.add_argument("--band-cpm", type=positive_arg("--band-cpm"), nargs=2, metavar=("N_MIN", "N_MAX"))
     p.add_argument("--pothole-at-m", type=float, help="add the paper's pothole (Eq. 12) here")
     p.add_argument("--out", required=True, help="output file, .nc or .csv")
     p.set_defaults(func=cmd_road)
 
     p = sub.add_parser("iri", help="International Roughness Index of a profile (ASTM E1926)")
     p.add_argument("profile", help="profile .csv (distance_m,elevation_m) or .nc")
-    p.add_argument("--segment-m", type=_positive("--segment-m"), default=20.0)
+    p.add_argument("--segment-m", type=positive_arg("--segment-m"), default=20.0)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_iri)
 
@@ -225,7 +227,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("simulate", help="drive the paper's truck over a profile; log its accelerations")
     p.add_argument("road", help="profile .csv (distance_m,elevation_m) or .nc")
-    p.add_argument("--speed-kmh", type=_positive("--speed-kmh"), required=True)
+    p.add_argument("--speed-kmh", type=positive_arg("--speed-kmh"), required=True)
     p.add_argument("--out", required=True, help="output file, .csv or .nc")
     p.add_argument("--vehicle", help="vehicle parameter YAML (default: the paper's haul truck)")
     p.add_argument("--payload-fraction", type=float, default=0.0, help="payload / unladen GVW")

@@ -955,22 +955,10 @@ def _cmd(args) -> int:
     return 0
 
 
-def _speed(text):
-    try:
-        value = float(text)
-    except ValueError:
-        import argparse
-
-        raise argparse.ArgumentTypeError(f"--speed-kmh must be a number, got {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        import argparse
-
-        raise argparse.ArgumentTypeError(f"--speed-kmh must be > 0, got {text}")
-    return value
-
-
 def add_subcommand(sub) -> None:
     """Register ``roadpipe reconstruct`` on the CLI's subparsers (``cli._EXTRA_COMMANDS``)."""
+    from roadpipe.cli import positive_arg
+
     p = sub.add_parser(
         "reconstruct",
         help="road profile, ISO 8608 class and IRI from an acceleration record",
@@ -979,7 +967,7 @@ def add_subcommand(sub) -> None:
                     "profile.png and psd.png to OUTDIR (all or nothing).")
     p.add_argument("input", help="CSV with a header (or .nc): distance_m or time_s, and the "
                                  "acceleration columns as `roadpipe simulate` writes them [m/s^2]")
-    p.add_argument("--speed-kmh", type=_speed,
+    p.add_argument("--speed-kmh", type=positive_arg("--speed-kmh"),
                    help="constant speed [km/h]; default: a speed_kmh column, or distance_m/time_s")
     p.add_argument("--models", default="results/models",
                    help="models directory with MANIFEST.json (default: results/models, relative "
@@ -990,7 +978,7 @@ def add_subcommand(sub) -> None:
                    default="lookahead",
                    help="lookahead (default) or closed_loop; open_loop is refused (needs the "
                         "true profile)")
-    p.add_argument("--segment-m", type=_positive_m, default=20.0,
+    p.add_argument("--segment-m", type=positive_arg("--segment-m"), default=20.0,
                    help="IRI segment length [m] (default 20)")
     p.add_argument("--allow-extrapolation", action="store_true",
                    help="outside the trained speed range use the nearest trained speed, and "
@@ -998,15 +986,3 @@ def add_subcommand(sub) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p.add_argument("--out", required=True, help="output directory")
     p.set_defaults(func=_cmd)
-
-
-def _positive_m(text):
-    import argparse
-
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--segment-m must be a number, got {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"--segment-m must be > 0, got {text}")
-    return value
