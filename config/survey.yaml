@@ -74,6 +74,15 @@ allow_extrapolation: true
 # on the default example the 60 drives' jobs took 92.9 s with them, 49.9 s without (reading +
 # reconstruction + segments, status.json "seconds" summed; 2 cores beside another workflow).
 drive_figures: false
+# Each drive's normalised.csv (the logger record in roadpipe's units and column names, the
+# file `roadpipe reconstruct` reads; for re-running one drive by hand). Off: the record goes
+# to the reconstruction in memory and its notes (units, gravity, gaps) are in summary.json's
+# source.logger_notes; writing and re-reading this file was ~40 % of a drive's CPU time.
+write_normalised: false
+# Each drive's profile.nc beside profile.csv (the same arrays, with units and provenance
+# attributes). Off: profile.csv and summary.json carry the same, and the h5netcdf write was
+# ~30 % of a drive's CPU time without figures (bench/bench_survey.py).
+drive_netcdf: false
 
 # Road synthesis and simulation, as in config/config.yaml.
 road:

@@ -176,3 +176,19 @@ def test_bandpass_keeps_observable_band():
     np.testing.assert_allclose(assess.bandpass(short_wave, dx)[mid], short_wave[mid], atol=1e-3)
     with pytest.raises(ValueError):
         assess.bandpass(short_wave, dx, wavelength_band_m=(0.4, 50.0))  # below Nyquist 0.5 m
+
+
+def test_classify_profiles_is_classify_profile_row_by_row():
+    """One Welch call over equal-length segments gives each segment's own class and Gd(n0);
+    rows of different roughness stay apart (a class A and a class D segment)."""
+    rng = np.random.default_rng(3)
+    white = rng.normal(size=(4, 401))
+    rows = np.vstack([1e-4 * white[:2], 3e-2 * white[2:]])
+    many = assess.classify_profiles(rows, 0.25, nperseg=256)
+    one = [assess.classify_profile(r, 0.25, nperseg=256) for r in rows]
+    assert [m["iso_class"] for m in many] == [o["iso_class"] for o in one]
+    np.testing.assert_allclose([m["gd_n0_m3"] for m in many], [o["gd_n0_m3"] for o in one],
+                               rtol=1e-12)
+    assert many[0]["iso_class"] != many[3]["iso_class"]
+    with pytest.raises(ValueError, match="2-D"):
+        assess.classify_profiles(rows[0], 0.25)

@@ -277,6 +277,53 @@ def test_to_csv_round_trip(logger_file, tmp_path):
     np.testing.assert_allclose(again.distance_m, rec.distance_m, atol=1e-3)
 
 
+def test_record_from_logger_is_read_record_of_to_csv(logger_file, tmp_path):
+    """The survey's in-memory route (record_from_logger) gives read_record's record of the
+    normalised CSV, up to that file's 9-10 digits; its source carries the reader's notes."""
+    rec = logger.read_logger(logger_file, MAPPING)
+    chans = list(logger.ACCEL_NAMES)
+    via_file = reconstruct.read_record(rec.to_csv(tmp_path / "n.csv"), chans, per_sample_speed=True)
+    direct = reconstruct.record_from_logger(rec, chans, per_sample_speed=True)
+    np.testing.assert_allclose(direct.distance_m, via_file.distance_m, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(direct.sample_speed_kmh, via_file.sample_speed_kmh, rtol=1e-8)
+    for name in chans:
+        np.testing.assert_allclose(direct.channels[name], via_file.channels[name], atol=1e-8)
+    assert direct.speed_kmh == pytest.approx(via_file.speed_kmh, rel=1e-9)
+    assert direct.source["distance_from"] == via_file.source["distance_from"]
+    assert direct.source["input_file"] == str(logger_file)
+    assert direct.source["input_sha256"] == rec.source["sha256"]
+    assert direct.source["logger_notes"] == rec.notes
+    with pytest.raises(InputError, match="no accel_front_axle_mps2 in the logger record"):
+        reconstruct.record_from_logger(
+            logger.read_logger(logger_file, {k: v for k, v in MAPPING.items()
+                                             if k != "accel_front_axle_mps2"}), chans)
+
+
+def test_fast_csv_path_equals_the_row_loop(logger_file, monkeypatch):
+    """The pandas path reads what the row loop reads; a file it does not take clean goes to
+    the row loop, which names the bad line."""
+    fast = logger._read_csv_fast(logger_file, MAPPING)
+    assert fast is not None   # comment line, gaps, quotes-free: the fast path takes it
+    monkeypatch.setattr(logger, "_read_csv_fast", lambda *a: None)
+    slow = logger._read_csv(logger_file, MAPPING)
+    assert fast[1] == slow[1] and fast[4] == slow[4]
+    for name in slow[0]:
+        np.testing.assert_allclose(fast[0][name], slow[0][name], rtol=1e-15, atol=0,
+                                   equal_nan=True)
+    assert fast[3](5) == slow[3](5) == "line 8"   # comment + header: data row 5 on line 8
+    monkeypatch.undo()
+    lines = logger_file.read_text().splitlines()
+    for bad, why in ((lines[10] + ",1", "has 7 fields, the header 6"),
+                     (lines[10].replace(lines[10].split(",")[1], "inf", 1), "is not finite"),
+                     (lines[10].replace(lines[10].split(",")[1], "", 1), "empty cell"),
+                     (lines[10] + " # note", "is not a number")):
+        text = "\n".join(lines[:10] + [bad] + lines[11:]) + "\n"
+        logger_file.write_text(text)
+        assert logger._read_csv_fast(logger_file, MAPPING) is None
+        with pytest.raises(InputError, match=f"line 11, .*{why}|line 11 {why}"):
+            logger.read_logger(logger_file, MAPPING)
+
+
 def test_netcdf3_with_datetime_time(tmp_path):
     """A classic netCDF3 file whose time is a CF datetime: seconds from its first value."""
     import xarray as xr

@@ -142,8 +142,15 @@ def test_one_folder_per_logger_file(tiny):
     drives = sorted(p.name for p in (res / "drives").iterdir() if p.is_dir())
     assert loggers == drives == GOOD + [BAD]
     for d in GOOD:
-        for name in ("profile.csv", "summary.json", "segments.csv", "normalised.csv", "status.json"):
+        for name in ("profile.csv", "summary.json", "segments.csv", "status.json"):
             assert (res / "drives" / d / name).is_file()
+        # write_normalised is off: the record went to the reconstruction in memory, its
+        # reader's notes into summary.json
+        assert not (res / "drives" / d / "normalised.csv").exists()
+        source = json.loads((res / "drives" / d / "summary.json").read_text())["source"]
+        assert source["input_file"].endswith(f"{d}.csv")
+        assert any("gravity" in n for n in source["logger_notes"])
+        assert source["logger"]["accel_units"] == "g"
     header = (res / "example" / "logger" / "drive_000.csv").read_text().splitlines()[0]
     assert header == "t_s,imu_body_az,imu_hub_fl_az,gps_speed,gps_lat,gps_lon"
 

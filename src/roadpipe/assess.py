@@ -11,6 +11,7 @@ import scipy.linalg
 import scipy.signal
 
 from .road import ISO_CLASSES, ISO_N0_CPM, gd_n0
+from .filters import butter_sos
 
 __all__ = [
     "DEFAULT_FIT_BAND_CPM",
@@ -141,6 +142,36 @@ def classify_profile(elevation_m, dx_m: float, band_cpm=DEFAULT_FIT_BAND_CPM,
     n, g = welch_psd(elevation_m, dx_m, nperseg=nperseg, window=window)
     gd = fit_gd_n0(n, g, band_cpm=band_cpm, n0_cpm=n0_cpm, waviness=waviness)
     return {"iso_class": iso_class_of(gd), "gd_n0_m3": gd}
+
+
+def classify_profiles(elevation_m, dx_m: float, band_cpm=DEFAULT_FIT_BAND_CPM,
+                      nperseg: int = 256, window: str = "hamming",
+                      n0_cpm: float = ISO_N0_CPM, waviness: float = 2.0) -> list[dict]:
+    """:func:`classify_profile` of each row of ``elevation_m`` (equal-length profiles, e.g. a
+    survey's 100 m segments), with one Welch call over all rows.
+
+    Parameters
+    ----------
+    elevation_m : array_like, shape (k, m)
+        k profiles [m] of m >= 8 samples each, evenly spaced at ``dx_m`` [m].
+
+    Returns
+    -------
+    list of dict
+        One ``{"iso_class", "gd_n0_m3"}`` per row, as :func:`classify_profile` gives it.
+    """
+    z = np.asarray(elevation_m, dtype=float)
+    if z.ndim != 2 or z.shape[1] < 8:
+        raise ValueError("elevation_m must be 2-D (profiles x samples) with >= 8 samples each")
+    if not dx_m > 0:
+        raise ValueError(f"dx_m must be > 0, got {dx_m!r}")
+    n, p = scipy.signal.welch(z, fs=1.0 / dx_m, window=window, nperseg=min(nperseg, z.shape[1]),
+                              scaling="density", return_onesided=True, axis=-1)
+    out = []
+    for row in p:
+        gd = fit_gd_n0(n[1:], row[1:], band_cpm=band_cpm, n0_cpm=n0_cpm, waviness=waviness)
+        out.append({"iso_class": iso_class_of(gd), "gd_n0_m3": gd})
+    return out
 
 
 def golden_car_transition(dx_m: float, speed_kmh: float = 80.0):
@@ -375,6 +406,5 @@ def bandpass(elevation_m, dx_m: float, wavelength_band_m=(1.0, 50.0), order: int
     if 1.0 / lam_min >= fs / 2:
         raise ValueError(f"shortest wavelength {lam_min:g} m is at or below the Nyquist "
                          f"wavelength {2 * dx_m:g} m")
-    sos = scipy.signal.butter(order, [1.0 / lam_max, 1.0 / lam_min], btype="bandpass",
-                              fs=fs, output="sos")
+    sos = butter_sos(order, (1.0 / lam_max, 1.0 / lam_min), "bandpass", fs=fs)
     return scipy.signal.sosfiltfilt(sos, z, axis=-1)

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from roadpipe.filters import butter_sos
+
 #: Detector settings: high-pass corner [m], threshold [robust rms], widest depression [m].
 HIGHPASS_M = 5.0
 K_ROBUST_RMS = 4.0
@@ -51,7 +53,7 @@ def detect_depressions(distance_m, elevation_m, dx_m: float, k: float = K_ROBUST
         return []
     x, z = x[ok[0]:ok[-1] + 1], z[ok[0]:ok[-1] + 1]
     z = np.where(np.isfinite(z), z, np.nanmean(z))
-    sos = scipy.signal.butter(4, 1.0 / highpass_m, btype="highpass", fs=1.0 / dx_m, output="sos")
+    sos = butter_sos(4, 1.0 / highpass_m, "highpass", fs=1.0 / dx_m)
     r = scipy.signal.sosfiltfilt(sos, z - z.mean())
     s = 1.4826 * float(np.median(np.abs(r - np.median(r))))
     if not s > 0:

@@ -235,8 +235,84 @@ def _check_mapping(mapping) -> dict:
     return {k: v.strip() for k, v in mapping.items()}
 
 
+def _data_line_numbers(text: str) -> np.ndarray:
+    """The file's line numbers (1-based) of the data rows: after the header, skipping blank
+    and ``#`` lines (what :func:`_read_csv` reads)."""
+    rows = [i for i, ln in enumerate(text.splitlines(), start=1)
+            if ln.strip() and not ln.lstrip().startswith("#")]
+    return np.array(rows[1:])
+
+
+def _read_csv_fast(path: Path, mapping: dict):
+    """:func:`_read_csv`'s result through pandas' C parser, or None when the file is not
+    plainly clean (then the row loop reads it and names the bad line).
+
+    Clean: every row has the header's number of fields (the separators counted), every cell
+    a number, "nan" or empty, empty/NaN only in :data:`GAPPY` columns, nothing infinite, no
+    ``#`` except at the start of a comment line. Values: pandas' default ("high" precision)
+    parser, which may round a value one unit in the last place differently from Python's
+    ``float`` (the row loop); deterministic file by file.
+    """
+    import io as _io
+
+    import pandas as pd
+
+    raw = path.read_bytes()
+    if b"#" in raw:   # drop the comment lines; a '#' inside a data line: the row loop
+        kept = [ln for ln in raw.split(b"\n") if not ln.lstrip().startswith(b"#")]
+        raw = b"\n".join(kept)
+        if b"#" in raw:
+            return None
+    start = 0
+    while True:   # the header: the first non-blank line
+        end = raw.find(b"\n", start)
+        line = raw[start:] if end < 0 else raw[start:end]
+        if line.strip() or end < 0:
+            break
+        start = end + 1
+    try:
+        header = [h.strip().strip('"').strip() for h in line.decode().split(",")]
+    except UnicodeDecodeError:
+        return None
+    if not line.strip():
+        return None
+    used = _resolve(path, header, mapping)
+    try:
+        df = pd.read_csv(_io.BytesIO(raw[start:]), sep=",", header=0, names=header, dtype=float,
+                         na_values=["", "nan", "NaN", "NAN", "Nan"], keep_default_na=False,
+                         skip_blank_lines=True, engine="c")
+    except Exception:  # noqa: BLE001 - anything pandas refuses: the row loop says what
+        return None
+    n = len(df)
+    if n < 1 or raw[start:].count(b",") != (len(header) - 1) * (n + 1):
+        return None
+    table = df.to_numpy(dtype=float)
+    values = {}
+    for name, col in used.items():
+        a = np.ascontiguousarray(table[:, header.index(col)])
+        if np.isinf(a).any() or (name not in GAPPY and np.isnan(a).any()):
+            return None
+        values[name] = a
+    text = None
+
+    def where(k):
+        nonlocal text
+        if text is None:
+            text = path.read_text(errors="replace")
+        return f"line {_data_line_numbers(text)[k]}"
+
+    return values, used, {}, where, header
+
+
 def _read_csv(path: Path, mapping: dict):
-    """(values, used mapping, declared units, position labels) of a CSV logger file."""
+    """(values, used mapping, declared units, position labels) of a CSV logger file.
+
+    :func:`_read_csv_fast` first; the row loop below for a file it does not take, which
+    either reads it (blank-looking rows, quoted cells) or refuses the first bad cell by line.
+    """
+    fast = _read_csv_fast(path, mapping)
+    if fast is not None:
+        return fast
     text = path.read_text(errors="replace")
     rows = [(i, ln) for i, ln in enumerate(text.splitlines(), start=1)
             if ln.strip() and not ln.lstrip().startswith("#")]

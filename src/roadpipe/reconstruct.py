@@ -527,18 +527,26 @@ def _read_columns(path: Path, channels, extra=("speed_kmh",), *,
                                     f"{'inf' if c in _GAPPY_COLUMNS else 'NaN/inf'} value(s), "
                                     f"first at index {int(np.argmax(bad))}")
         where = lambda i: f"index {i}"  # noqa: E731
+    return cols, _position_column(path, cols, positions[0], prefer_time, where)
+
+
+def _position_column(path, cols: dict, first: str, prefer_time: bool, where) -> str:
+    """The position column of a record's columns (rule of :func:`_read_columns`), checked to
+    increase strictly; ``first`` is the one present of ``distance_m``, ``time_s`` in that order."""
+    from roadpipe import io
+
     if (prefer_time and "time_s" in cols and "speed_kmh" in cols
             and _increasing(cols["time_s"])):
         position = "time_s"
     else:
-        position = positions[0]
+        position = first
     if cols[position].size < 2:
         raise io.InputError(f"{path}: only {cols[position].size} sample(s)")
     steps = np.diff(cols[position])
     if (steps <= 0).any():
         raise io.InputError(f"{path}: column {position} does not increase strictly "
                             f"({where(int(np.argmax(steps <= 0)) + 1)})")
-    return cols, position
+    return position
 
 
 def _sensor_delay(value) -> float:
@@ -664,14 +672,60 @@ def read_record(path, channels, speed_kmh: float | None = None,
         longer than :data:`MAX_SPEED_GAP_S`, a negative or NaN delay. NaN/inf gaps in the
         accelerations are not bridged: the tap windows would read invented data.
     """
-    from roadpipe import records
-    from roadpipe.io import InputError
-
     path = Path(path)
     delay = _sensor_delay(sensor_delay_s)
     cols, position = _read_columns(path, channels, prefer_time=speed_kmh is None)
-    warnings, source = [], {"input_file": str(path), "input_sha256": _sha256_file(path),
-                            "position_column": position}
+    source = {"input_file": str(path), "input_sha256": _sha256_file(path),
+              "position_column": position}
+    return _record_from_columns(path, cols, channels, source, speed_kmh, delay, per_sample_speed)
+
+
+def record_from_logger(logged, channels, speed_kmh: float | None = None,
+                       sensor_delay_s: float = 0.0, *, per_sample_speed: bool = False) -> Record:
+    """:func:`read_record` of a logger record already read by
+    :func:`roadpipe.logger.read_logger`, without the file round trip.
+
+    The same :class:`Record` as ``read_record`` of the file
+    :meth:`~roadpipe.logger.LoggerRecord.to_csv` writes (that CSV, read back, differs only by
+    its 9-10 significant digits): its columns ``time_s``, ``speed_kmh`` (gaps already
+    bridged), the accelerations and ``distance_m``, taken as time-logged unless ``speed_kmh``
+    is given. ``source`` names the logger file and its SHA-256, and carries the logger
+    reader's notes (``logger_notes``: units, gravity, gaps, rate) and decisions (``logger``).
+
+    Raises
+    ------
+    roadpipe.io.InputError
+        A channel the models need is not in the record; otherwise as :func:`read_record`.
+    """
+    from roadpipe.io import InputError
+
+    path = Path(logged.source.get("file", "<logger record>"))
+    delay = _sensor_delay(sensor_delay_s)
+    missing = [c for c in channels if c not in logged.channels]
+    if missing:
+        raise InputError(f"{path}: no {' or '.join(missing)} in the logger record (needed by the "
+                         f"models); it has {', '.join(logged.channels) or 'no acceleration'} "
+                         "(map the file's column with the logger mapping)")
+    cols = {"time_s": np.asarray(logged.time_s, dtype=float),
+            "speed_kmh": np.asarray(logged.speed_kmh, dtype=float),
+            **{c: np.asarray(logged.channels[c], dtype=float) for c in channels},
+            "distance_m": np.asarray(logged.distance_m, dtype=float)}
+    position = _position_column(path, cols, "distance_m", speed_kmh is None,
+                                lambda i: f"sample {i}")
+    source = {"input_file": str(path), "input_sha256": logged.source.get("sha256"),
+              "position_column": position, "logger_notes": list(logged.notes),
+              "logger": {k: v for k, v in logged.source.items() if k not in ("file", "sha256")}}
+    return _record_from_columns(path, cols, channels, source, speed_kmh, delay, per_sample_speed)
+
+
+def _record_from_columns(path: Path, cols: dict, channels, source: dict, speed_kmh, delay: float,
+                         per_sample_speed: bool) -> Record:
+    """The body of :func:`read_record` once the columns are read: position, speed, delay."""
+    from roadpipe import records
+    from roadpipe.io import InputError
+
+    warnings = []
+    position = source["position_column"]
     t = cols.get("time_s")
     timed = t is not None and bool((np.diff(t) > 0).all())  # a usable time track
     v_col = cols.get("speed_kmh")
@@ -1266,7 +1320,8 @@ def _check_offsets(channels: dict) -> None:
 def run_kalman(input_path, out_dir, *, protocol="kalman_selfcal", speed_kmh=None,
                models_dir="results/models", vehicle=None, segment_m=20.0,
                sensor_delay_s=0.0, samples=DEFAULT_SAMPLES, seed=0, progress=None,
-               profile_format="csv", figures: bool = True) -> dict:
+               profile_format="csv", figures: bool = True, record=None,
+               profile_out: dict | None = None, netcdf: bool = True) -> dict:
     """``roadpipe reconstruct --method kalman``: model-based, no trained models.
 
     1. :func:`read_record` (channels: those of :data:`KALMAN_CHANNELS` in the record) and
@@ -1298,7 +1353,7 @@ def run_kalman(input_path, out_dir, *, protocol="kalman_selfcal", speed_kmh=None
     if samples < 2:
         raise io.InputError(f"--samples must be >= 2, got {samples}")
     input_path = Path(input_path)
-    names = _record_names(input_path)
+    names = _record_names(input_path) if record is None else list(record.channels)
     chans_used = [c for c in KALMAN_CHANNELS if c in names]
     if not chans_used:
         raise io.InputError(f"{input_path}: no acceleration column the Kalman route uses: need "
@@ -1306,7 +1361,9 @@ def run_kalman(input_path, out_dir, *, protocol="kalman_selfcal", speed_kmh=None
     params, payload0, vinfo, warnings = kalman_vehicle(vehicle, models_dir)
     conformal = kalman_iri_calibration_of(models_dir) if protocol == "kalman_selfcal" else None
     say(f"reading {input_path} ({', '.join(chans_used)})")
-    rec = read_record(input_path, chans_used, speed_kmh, sensor_delay_s, per_sample_speed=True)
+    rec = (read_record(input_path, chans_used, speed_kmh, sensor_delay_s, per_sample_speed=True)
+           if record is None else
+           record_from_logger(record, chans_used, speed_kmh, sensor_delay_s, per_sample_speed=True))
     warnings += list(rec.warnings)
     v_rec = np.asarray(rec.sample_speed_kmh, dtype=float)
     slow = v_rec < KALMAN_MIN_SPEED_KMH
@@ -1457,9 +1514,12 @@ def run_kalman(input_path, out_dir, *, protocol="kalman_selfcal", speed_kmh=None
                                   "highpass_m": defects.HIGHPASS_M,
                                   "k_robust_rms": defects.K_ROBUST_RMS,
                                   "max_width_m": defects.MAX_WIDTH_M}
+    if profile_out is not None:
+        profile_out.update(distance_m=x, elevation_m=mean, speed_kmh=v_grid)
     say(f"writing {out_dir}/")
     write_outputs(out_dir, x, mean, result, summary, speed_kmh=v_grid,
-                  profile_format=profile_format, elevation_std=std, figures=figures)
+                  profile_format=profile_format, elevation_std=std, figures=figures,
+                  netcdf=netcdf)
     return summary
 
 
@@ -1517,11 +1577,19 @@ def run(input_path, out_dir, *, speed_kmh=None, models_dir="results/models",
         method=None, protocol=None, segment_m: float = 20.0,
         allow_extrapolation: bool = False, sensor_delay_s: float = 0.0, progress=None,
         profile_format: str = "csv", vehicle=None, selfcal: bool = True,
-        samples: int = DEFAULT_SAMPLES, seed: int = 0, figures: bool = True) -> dict:
+        samples: int = DEFAULT_SAMPLES, seed: int = 0, figures: bool = True,
+        record=None, profile_out: dict | None = None, netcdf: bool = True) -> dict:
     """The whole command: returns the summary dict; writes the five files of OUTDIR or none.
 
+    ``record``: a :class:`roadpipe.logger.LoggerRecord` of ``input_path`` already read
+    (:func:`roadpipe.logger.read_logger`; the survey), taken through
+    :func:`record_from_logger` instead of reading ``input_path`` again. ``profile_out``: a
+    dict that gets the written profile's arrays (``distance_m``, ``elevation_m``,
+    ``speed_kmh``), so a caller need not read profile.csv back.
+
     ``profile_format="erd"`` writes ``profile.erd`` (text ERD, metres) besides the five;
-    ``figures=False`` (``--no-figures``) leaves out profile.png and psd.png.
+    ``figures=False`` (``--no-figures``) leaves out profile.png and psd.png, ``netcdf=False``
+    profile.nc (the survey's per-drive outputs).
 
     The trained models are loaded and checked once per process (:func:`cached_model_set`):
     a batch (:func:`run_many`) or a survey calling this per file reuses them.
@@ -1579,7 +1647,8 @@ def run(input_path, out_dir, *, speed_kmh=None, models_dir="results/models",
         return run_kalman(input_path, out_dir, protocol=protocol, speed_kmh=speed_kmh,
                           models_dir=models_dir, vehicle=vehicle, segment_m=segment_m,
                           sensor_delay_s=sensor_delay_s, samples=samples, seed=seed,
-                          progress=say, profile_format=profile_format, figures=figures)
+                          progress=say, profile_format=profile_format, figures=figures,
+                          record=record, profile_out=profile_out, netcdf=netcdf)
     if vehicle is not None:
         raise io.InputError("--vehicle is for --method kalman only (the trained models "
                             "carry their own vehicle)")
@@ -1595,8 +1664,12 @@ def run(input_path, out_dir, *, speed_kmh=None, models_dir="results/models",
                                 f"model sets: {others})") from None
         raise
     say(f"reading {input_path}")
-    rec = read_record(input_path, ms.channels, speed_kmh, sensor_delay_s,
-                      per_sample_speed=one_model)
+    if record is None:
+        rec = read_record(input_path, ms.channels, speed_kmh, sensor_delay_s,
+                          per_sample_speed=one_model)
+    else:
+        rec = record_from_logger(record, ms.channels, speed_kmh, sensor_delay_s,
+                                 per_sample_speed=one_model)
     warnings = list(rec.warnings)
     if one_model:
         weights = None
@@ -1692,27 +1765,18 @@ def run(input_path, out_dir, *, speed_kmh=None, models_dir="results/models",
     }
     if one_model:
         summary["model"]["speed_range_kmh"] = list(model.info()["speed_range_kmh"])
+    if profile_out is not None:
+        profile_out.update(distance_m=xs, elevation_m=zs, speed_kmh=vs)
     say(f"writing {out_dir}/")
     write_outputs(out_dir, xs, zs, result, summary, speed_kmh=vs, profile_format=profile_format,
-                  figures=figures)
+                  figures=figures, netcdf=netcdf)
     return summary
 
 
-def write_outputs(out_dir, x, z, result: dict, summary: dict, speed_kmh=None,
-                  profile_format: str = "csv", elevation_std=None, figures: bool = True) -> list[Path]:
-    """Write the five files of OUTDIR via :func:`roadpipe.io.atomic_outputs`: all or none
-    (``figures=False``: the three data files without profile.png and psd.png — drawing them is
-    ~3/4 of a survey drive's time, measured by bench/bench_survey.py).
-
-    ``profile.csv`` has ``distance_m`` (the true travelled distance, ``source["stationing"]``)
-    and ``elevation_m``, ``elevation_std_m`` (the posterior standard deviation, Kalman route)
-    when given, and ``speed_kmh`` (the record's speed at each station, before any clipping)
-    when given; ``profile.nc`` the same as variables. The Kalman route's profile.png draws the
-    +-2 sigma band and the per-segment IRI intervals (``summary["segments_iri_interval_m_per_km"]``).
-    """
+def _profile_netcdf(x, z, columns: dict, summary: dict):
+    """profile.nc's dataset: the profile.csv columns with units and the summary as provenance."""
     from roadpipe import io
 
-    out_dir = Path(out_dir)
     src = summary["source"]
     attrs = io.provenance_attrs(
         "reconstructed_profile",
@@ -1728,17 +1792,40 @@ def write_outputs(out_dir, x, z, result: dict, summary: dict, speed_kmh=None,
     ds = io.profile_dataset(x, z, attrs)
     ds["elevation_m"].attrs.update(long_name="reconstructed road profile elevation",
                                    protocol=summary["protocol"])
-    columns = {"distance_m": x, "elevation_m": z}
-    if elevation_std is not None:
-        columns["elevation_std_m"] = np.asarray(elevation_std, dtype=float)
+    if "elevation_std_m" in columns:
         ds["elevation_std_m"] = ("distance_m", columns["elevation_std_m"])
         ds["elevation_std_m"].attrs.update(units="m", long_name="posterior standard deviation "
                                            "of the elevation (Kalman/RTS smoother)")
-    if speed_kmh is not None:
-        columns["speed_kmh"] = np.asarray(speed_kmh, dtype=float)
+    if "speed_kmh" in columns:
         ds["speed_kmh"] = ("distance_m", columns["speed_kmh"])
         ds["speed_kmh"].attrs.update(units="km/h", long_name="speed of the record at each "
                                      "station (resampled with the accelerations)")
+    return ds
+
+
+def write_outputs(out_dir, x, z, result: dict, summary: dict, speed_kmh=None,
+                  profile_format: str = "csv", elevation_std=None, figures: bool = True,
+                  netcdf: bool = True) -> list[Path]:
+    """Write the five files of OUTDIR via :func:`roadpipe.io.atomic_outputs`: all or none
+    (``figures=False``: the three data files without profile.png and psd.png — drawing them is
+    ~3/4 of a survey drive's time, measured by bench/bench_survey.py; ``netcdf=False``: no
+    profile.nc, the h5netcdf write being ~30 % of a survey drive's time without figures).
+
+    ``profile.csv`` has ``distance_m`` (the true travelled distance, ``source["stationing"]``)
+    and ``elevation_m``, ``elevation_std_m`` (the posterior standard deviation, Kalman route)
+    when given, and ``speed_kmh`` (the record's speed at each station, before any clipping)
+    when given; ``profile.nc`` the same as variables. The Kalman route's profile.png draws the
+    +-2 sigma band and the per-segment IRI intervals (``summary["segments_iri_interval_m_per_km"]``).
+    """
+    from roadpipe import io
+
+    out_dir = Path(out_dir)
+    columns = {"distance_m": x, "elevation_m": z}
+    if elevation_std is not None:
+        columns["elevation_std_m"] = np.asarray(elevation_std, dtype=float)
+    if speed_kmh is not None:
+        columns["speed_kmh"] = np.asarray(speed_kmh, dtype=float)
+    ds = _profile_netcdf(x, z, columns, summary) if netcdf else None
     if summary["model"]["family"] == "kalman":
         sp, iv = summary["speed"], summary["iri_interval_m_per_km"]
         which = (f"payload {summary['model']['payload_fraction']:.2f} GVW | "
@@ -1759,21 +1846,23 @@ def write_outputs(out_dir, x, z, result: dict, summary: dict, speed_kmh=None,
     figs = (profile_figure(x, z, result, title, elevation_std,
                            summary.get("segments_iri_interval_m_per_km")),
             psd_figure(result, title)) if figures else ()
-    names = OUTPUT_FILES if figures else OUTPUT_FILES[:3]
-    extra = ["profile.erd"] if profile_format == "erd" else []
-    paths = [out_dir / name for name in (*names, *extra)]
-    with io.atomic_outputs(paths) as tmp:
-        if extra:   # the reconstructed profile for ProVAL & co. (speed_kmh stays in the csv)
+    names = ["profile.csv", *(["profile.nc"] if netcdf else []), "summary.json",
+             *(["profile.png", "psd.png"] if figures else []),
+             *(["profile.erd"] if profile_format == "erd" else [])]
+    with io.atomic_outputs([out_dir / name for name in names]) as tmp:
+        tmp = dict(zip(names, tmp))
+        io.write_csv_columns(tmp["profile.csv"], columns)
+        if netcdf:
+            io.write_netcdf(ds, tmp["profile.nc"])
+        io.write_json(tmp["summary.json"], summary)
+        for fig, name in zip(figs, ("profile.png", "psd.png")):
+            fig.savefig(tmp[name], format="png", dpi=120)
+        if "profile.erd" in tmp:   # the reconstructed profile for ProVAL & co. (speed_kmh stays in the csv)
             from roadpipe import formats
 
-            formats.write_erd(tmp[len(names)], x, [z], labels=["elevation_est"],
+            formats.write_erd(tmp["profile.erd"], x, [z], labels=["elevation_est"],
                               title=f"roadpipe reconstructed profile | {title}")
-        io.write_csv_columns(tmp[0], columns)
-        io.write_netcdf(ds, tmp[1])
-        io.write_json(tmp[2], summary)
-        for fig, path in zip(figs, tmp[3:5]):
-            fig.savefig(path, format="png", dpi=120)
-    return paths
+    return [out_dir / name for name in names]
 
 
 # ----------------------------------------------------------------------------- several files

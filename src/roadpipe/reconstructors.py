@@ -32,6 +32,8 @@ from typing import ClassVar, Mapping, Sequence
 
 import numpy as np
 
+from roadpipe.filters import butter_sos
+
 __all__ = ["DriveRecord", "Reconstructor", "RangeLinear", "RangeNetwork", "REGISTRY", "load", "fit",
            "records_from_responses"]
 
@@ -140,7 +142,7 @@ def payload_proxy_features(record: DriveRecord) -> np.ndarray:
     v = float(np.mean(record.speed_kmh)) / 3.6
     fs = v / record.dx_m
     lo, hi = PROXY_BAND_HZ[0] / (fs / 2), min(PROXY_BAND_HZ[1] / (fs / 2), 0.95)
-    sos = scipy.signal.butter(4, [lo, hi], btype="bandpass", output="sos")
+    sos = butter_sos(4, (lo, hi), "bandpass")
     f = scipy.signal.sosfiltfilt(sos, a - a.mean(axis=0), axis=0)
     q = math.log(float(np.std(f[:, 0])) / max(float(np.std(f[:, 1])), 1e-300))
     return np.array([1.0, q, v, v * v, q * v])

@@ -29,6 +29,8 @@ import math
 
 import numpy as np
 
+from roadpipe.filters import butter_sos
+
 #: Anti-alias modes of :func:`to_distance_grid`.
 ANTIALIAS_MODES = ("zero_phase", "causal")
 #: The fine grid of :func:`to_distance_grid` divides dx into m = max(4, ceil(dx / median
@@ -284,15 +286,16 @@ def to_distance_grid(distance_m, channels: dict, dx_m: float, *, start_m: float 
         fine = x0 + hf * j
         pick = (j % m == 0) & (j >= m * k0) & (j <= m * k1)
         fc = vehicle.ANTIALIAS_CUTOFF_FRACTION / dx  # [cycles/m]
-        sos = scipy.signal.butter(vehicle.ANTIALIAS_ORDER, fc, fs=1.0 / hf, output="sos")
-        for k, a in chans.items():
-            a_f = scipy.interpolate.CubicSpline(x, a)(fine)
-            if antialias == "zero_phase":
-                a_f = scipy.signal.sosfiltfilt(sos, a_f, padlen=min(3 * (2 * len(sos) + 1),
-                                                                    a_f.size - 1))
-            else:  # causal, starting at rest on the first value
-                a_f = a_f[0] + scipy.signal.sosfilt(sos, a_f - a_f[0])
-            out[k] = a_f[pick]
+        sos = butter_sos(vehicle.ANTIALIAS_ORDER, fc, fs=1.0 / hf)
+        names = list(chans)   # all channels in one spline and one filter call (column-wise)
+        a_f = scipy.interpolate.CubicSpline(x, np.column_stack([chans[k] for k in names]),
+                                            axis=0)(fine)
+        if antialias == "zero_phase":
+            a_f = scipy.signal.sosfiltfilt(sos, a_f, axis=0,
+                                           padlen=min(3 * (2 * len(sos) + 1), a_f.shape[0] - 1))
+        else:  # causal, starting at rest on the first value
+            a_f = a_f[0] + scipy.signal.sosfilt(sos, a_f - a_f[0], axis=0)
+        out = {k: np.ascontiguousarray(a_f[pick, i]) for i, k in enumerate(names)}
         how = ("zero-phase (forwards-backwards, no delay, as the training data are sampled)"
                if antialias == "zero_phase" else "causal (delays the record by about 2 samples)")
         note = (f"{said}resampled from {kind}{h:.4g} m (median step) to {dx:g} m: cubic-spline "

@@ -585,11 +585,11 @@ def register_calibrated_vehicle(models_dir, calibration: dict) -> dict:
                                     "factors", "std_error", "offset_m", "relative_rms_residual")})
 
 
-def _segment_rows(name: str, summary: dict, profile_csv: Path, rec, cfg: dict) -> list[dict]:
-    from roadpipe import assess, indices, io
+def _segment_rows(name: str, summary: dict, profile: dict, rec, cfg: dict) -> list[dict]:
+    """Rows of segments.csv; ``profile`` the reconstruction's ``distance_m``/``elevation_m``."""
+    from roadpipe import assess, indices
 
-    cols = io.read_csv_columns(profile_csv, ["distance_m", "elevation_m"])
-    x, z = np.asarray(cols["distance_m"]), np.asarray(cols["elevation_m"])
+    x, z = np.asarray(profile["distance_m"]), np.asarray(profile["elevation_m"])
     ends = np.asarray(summary["segment_end_m"], dtype=float)
     iri = np.asarray(summary["segments_iri_m_per_km"], dtype=float)
     starts = np.concatenate([[float(x[0])], ends[:-1]])
@@ -613,14 +613,23 @@ def _segment_rows(name: str, summary: dict, profile_csv: Path, rec, cfg: dict) -
     sec_of = np.zeros(iri.size, dtype=int)
     for k, sec in enumerate(sections):
         sec_of[int(sec["first"]):int(sec["stop"])] = k
+    segs = []
+    for a, b in zip(starts, ends):
+        seg = z[(x >= a - 1e-9) & (x <= b + 1e-9)]
+        segs.append(seg[np.isfinite(seg)])
+    classes = [{"iso_class": "", "gd_n0_m3": float("nan")}] * len(segs)   # too short to classify
+    for m in {seg.size for seg in segs if seg.size >= 8}:   # equal lengths: one Welch call
+        idx = [k for k, seg in enumerate(segs) if seg.size == m]
+        try:
+            got = assess.classify_profiles(np.stack([segs[k] for k in idx]), dx, band_cpm=band,
+                                           nperseg=min(nper, m))
+        except ValueError:   # no PSD bin in the band at this length: left unclassified
+            continue
+        for k, cls in zip(idx, got):
+            classes[k] = cls
     rows = []
     for k, (a, b, v) in enumerate(zip(starts, ends, iri)):
-        seg = z[(x >= a - 1e-9) & (x <= b + 1e-9)]
-        seg = seg[np.isfinite(seg)]
-        try:
-            cls = assess.classify_profile(seg, dx, band_cpm=band, nperseg=min(nper, seg.size))
-        except Exception:   # too short to classify
-            cls = {"iso_class": "", "gd_n0_m3": float("nan")}
+        cls = classes[k]
         la, lo = where(a)
         lb, lob = where(b)
         rows.append({"drive": name, "segment": k, "start_m": float(a), "end_m": float(b),
@@ -657,31 +666,47 @@ STATUS_FILE = "status.json"
 
 
 def process_drive(logger_path, out_dir, models_dir, cfg: dict) -> dict:
-    """One logger file -> ``out_dir`` (normalised.csv, reconstruct's profile.csv, profile.nc,
-    summary.json, and profile.png/psd.png when ``cfg["drive_figures"]``; segments.csv).
+    """One logger file -> ``out_dir`` (reconstruct's profile.csv and summary.json, profile.nc
+    when ``cfg["drive_netcdf"]``, profile.png/psd.png when ``cfg["drive_figures"]``;
+    segments.csv; normalised.csv when ``cfg["write_normalised"]``).
 
-    A ``segments.csv`` (and, without ``drive_figures``, the two PNGs) left from an earlier run
-    is removed first, so what the folder holds is this run's. Raises :class:`roadpipe.io.InputError` (one line) for a file read_logger or
-    the reconstruction refuses.
+    The logger record goes to the reconstruction in memory
+    (:func:`roadpipe.reconstruct.record_from_logger`; its notes land in summary.json's
+    ``source.logger_notes``): the normalised.csv round trip was ~40 % of a drive's CPU time
+    (bench/bench_survey.py), so it is written only on request — for re-running
+    ``roadpipe reconstruct`` on one drive by hand.
+
+    A ``segments.csv`` (and any of the optional files not asked for) left from an earlier run
+    is removed first, so what
+    the folder holds is this run's. Raises :class:`roadpipe.io.InputError` (one line) for a
+    file read_logger or the reconstruction refuses. The returned summary also has
+    ``segment_rows`` and ``record_duration_s`` (the logger record's time span [s]).
     """
     from roadpipe import logger, reconstruct
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     figures = bool(cfg.get("drive_figures", False))
-    for stale in ("segments.csv",) + (() if figures else ("profile.png", "psd.png")):
-        (out_dir / stale).unlink(missing_ok=True)
+    netcdf = bool(cfg.get("drive_netcdf", False))
+    normalised = bool(cfg.get("write_normalised", False))
+    stale = (("segments.csv",) + (() if figures else ("profile.png", "psd.png"))
+             + (() if netcdf else ("profile.nc",)) + (() if normalised else ("normalised.csv",)))
+    for name in stale:
+        (out_dir / name).unlink(missing_ok=True)
     lg = cfg["logger"]
     rec = logger.read_logger(logger_path, lg["mapping"], accel_units=lg["accel_units"],
                              speed_units=lg["speed_units"], gravity=lg["gravity"])
-    norm = rec.to_csv(out_dir / "normalised.csv")
-    summary = reconstruct.run(norm, out_dir, models_dir=str(models_dir), method=cfg["method"],
-                              segment_m=float(cfg["segment_m"]),
+    if normalised:
+        rec.to_csv(out_dir / "normalised.csv")
+    profile = {}
+    summary = reconstruct.run(logger_path, out_dir, models_dir=str(models_dir),
+                              method=cfg["method"], segment_m=float(cfg["segment_m"]),
                               allow_extrapolation=bool(cfg["allow_extrapolation"]),
-                              figures=figures)
-    rows = _segment_rows(Path(logger_path).stem, summary, out_dir / "profile.csv", rec, cfg)
+                              figures=figures, netcdf=netcdf, record=rec, profile_out=profile)
+    rows = _segment_rows(Path(logger_path).stem, summary, profile, rec, cfg)
     _write_rows(out_dir / "segments.csv", rows)
     summary["segment_rows"] = len(rows)
+    summary["record_duration_s"] = float(rec.time_s[-1] - rec.time_s[0])
     return summary
 
 
@@ -716,19 +741,12 @@ def run_drive(logger_path, out_dir, models_dir, cfg: dict) -> dict:
         status = {"file": str(logger_path), "status": "refused", "reason": reason}
     else:
         span = [float(v) for v in summary["reconstructed_span_m"]]
-        t = _record_duration_s(out_dir / "normalised.csv")
+        t = summary["record_duration_s"]
         status = {"file": str(logger_path), "status": "ok", "reason": "",
                   "km": (span[1] - span[0]) / 1000.0, "seconds": time.perf_counter() - start,
                   "drive_seconds": t, "segments": int(summary["segment_rows"])}
     io.write_json(out_dir / STATUS_FILE, status)
     return status
-
-
-def _record_duration_s(normalised_csv) -> float:
-    from roadpipe import io
-
-    t = io.read_csv_columns(normalised_csv, ["time_s"])["time_s"]
-    return float(t[-1] - t[0])
 
 
 def _read_rows(path) -> list[dict]:

@@ -41,6 +41,8 @@ properties:
   segment_m: {type: number, exclusiveMinimum: 0, default: 100.0}
   allow_extrapolation: {type: boolean, default: true}
   drive_figures: {type: boolean, default: false}
+  write_normalised: {type: boolean, default: false}
+  drive_netcdf: {type: boolean, default: false}
   road:
     type: object
     properties:
