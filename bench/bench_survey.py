@@ -111,9 +111,13 @@ def instrument() -> None:
 
     from roadpipe import logger, reconstruct, survey
 
+    from roadpipe import io, reconstructors
+
     _timed(logger, "read_logger", "read_logger")
     _timed(logger.LoggerRecord, "to_csv", "normalised.csv")
-    from roadpipe import reconstructors
+    _timed(reconstruct, "record_from_logger", "run: record_from_logger")
+    _timed(io, "write_csv_columns", "run: profile.csv")
+    _timed(io, "write_netcdf", "run: profile.nc")
 
     _timed(reconstruct, "run", "reconstruct.run")
     _timed(reconstruct, "load_model_set", "model load")
@@ -199,8 +203,9 @@ def print_pass(name: str, r: dict) -> None:
     print(f"    per file: first {1000 * r['per_file_s'][0]:.0f} ms, median "
           f"{1000 * pf[len(pf) // 2]:.0f} ms, max {1000 * pf[-1]:.0f} ms CPU")
     for label in ("read_logger", "normalised.csv", "reconstruct.run", "model load",
-                  "run: read_record", "run: resample", "run: check_units", "run: model",
-                  "run: assess", "run: write_outputs", "run: figures", "segments.csv"):
+                  "run: read_record", "run: record_from_logger", "run: resample",
+                  "run: check_units", "run: model", "run: assess", "run: write_outputs",
+                  "run: profile.csv", "run: profile.nc", "run: figures", "segments.csv"):
         if label in r["breakdown"]:
             s = r["breakdown"][label]
             print(f"    {label:<20s} {s:7.2f} CPU-s  {100 * s / r['cpu_s']:5.1f} %  "
@@ -212,6 +217,17 @@ def print_pass(name: str, r: dict) -> None:
         print(f"    the same minus the two PNG figures: {r['km'] / (r['cpu_s'] - figs):.2f} km "
               f"per CPU-second; minus all five output files: "
               f"{r['km'] / (r['cpu_s'] - wo):.2f}")
+
+
+def normalised_files(files, out: Path, cfg: dict) -> list[Path]:
+    """The logger files as ``roadpipe reconstruct`` reads them (read_logger -> to_csv)."""
+    from roadpipe import logger
+
+    out.mkdir(parents=True)
+    lg = cfg["logger"]
+    return [logger.read_logger(f, lg["mapping"], accel_units=lg["accel_units"],
+                               speed_units=lg["speed_units"], gravity=lg["gravity"])
+            .to_csv(out / f.name) for f in files]
 
 
 def cli_batch_vs_per_file(normalised, tmp: Path, models: Path, cfg: dict) -> None:
@@ -271,8 +287,7 @@ def main() -> int:
 
         a = survey_pass(files, tmp / "a", models, cfg, checkpoints=(10, len(files)), label="(a) ")
         print_pass(f"(a) {len(files)} files x {length_km:g} km, models loaded once", a)
-        normalised = [tmp / "a" / f"{k:05d}_{p.stem}" / "normalised.csv"
-                      for k, p in enumerate(files, 1)][:args.cli_files]
+        normalised = normalised_files(files[:args.cli_files], tmp / "normalised", cfg)
         nc = survey_pass(files, tmp / "nocache", models, cfg, clear_cache=True, remove=True)
         print_pass(f"    the same, model cache cleared before each file", nc)
         med = [sorted(r["per_file_s"])[len(r["per_file_s"]) // 2] for r in (a, nc)]

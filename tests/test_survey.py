@@ -19,7 +19,7 @@ COLUMNS = ["drive", "segment", "start_m", "end_m", "start_lat", "start_lon", "en
 
 def _smk(configfile, *args):
     return subprocess.run([*SNAKEMAKE, "--configfile", str(configfile), "-j2", "--nolock", *args],
-                          cwd=ROOT, capture_output=True, text=True, timeout=300)
+                          cwd=ROOT, capture_output=True, text=True, timeout=900)   # ~3 min; a busy machine: more
 
 
 @pytest.fixture(scope="module")

@@ -600,14 +600,14 @@ def _segment_rows(name: str, summary: dict, profile: dict, rec, cfg: dict) -> li
     # read_logger). The reconstruction's stations are the record's own distance (speed
     # integrated over time from 0, as read_logger's distance_m); its profile starts later
     # (x[0] > 0: the model's past taps), so the chainage is NOT shifted to the record's start.
-    def where(s):
-        if rec.lat is None:
-            return (None, None)
-        ok = np.isfinite(rec.lat) & np.isfinite(rec.lon)
-        if not ok.any():
-            return (None, None)
-        d0 = rec.distance_m
-        return (float(np.interp(s, d0[ok], rec.lat[ok])), float(np.interp(s, d0[ok], rec.lon[ok])))
+    ok = (np.isfinite(rec.lat) & np.isfinite(rec.lon)) if rec.lat is not None else None
+    if ok is not None and ok.any():
+        def at(s):   # [(lat, lon)] at chainages s
+            return list(zip(np.interp(s, rec.distance_m[ok], rec.lat[ok]).tolist(),
+                            np.interp(s, rec.distance_m[ok], rec.lon[ok]).tolist()))
+        start_ll, end_ll = at(starts), at(ends)
+    else:
+        start_ll = end_ll = [(None, None)] * starts.size
     lengths = ends - starts
     sections = indices.homogeneous_sections(iri, lengths) if iri.size > 1 else []
     sec_of = np.zeros(iri.size, dtype=int)
@@ -630,8 +630,7 @@ def _segment_rows(name: str, summary: dict, profile: dict, rec, cfg: dict) -> li
     rows = []
     for k, (a, b, v) in enumerate(zip(starts, ends, iri)):
         cls = classes[k]
-        la, lo = where(a)
-        lb, lob = where(b)
+        (la, lo), (lb, lob) = start_ll[k], end_ll[k]
         rows.append({"drive": name, "segment": k, "start_m": float(a), "end_m": float(b),
                      "start_lat": la, "start_lon": lo, "end_lat": lb, "end_lon": lob,
                      "iri_m_per_km": float(v), "iso_class": cls["iso_class"],
