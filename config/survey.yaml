@@ -62,7 +62,48 @@ logger:
 
 # Reconstruction of every drive (roadpipe.reconstruct.run) and the table's segment length.
 method: range
+# IRI per segment of segment_m [m] (survey/segments.csv; 20, 100 and 160.9344 = 0.1 mile are
+# the standard lengths). Segment convention (roadpipe.indices, as `roadpipe iri --segment-m`
+# with its index options): laid end to end from each drive's first reconstructed station at
+# exact multiples of segment_m (no drift when it is not a whole number of 0.25 m samples), one
+# continuous Golden-Car run over the drive, the last, shorter segment reported with its own
+# length and flagged (column partial = True), as ProVAL's fixed-interval report does.
+# The IRI is of the ONE wheel track the vehicle's pitch-plane model reconstructs (the track of
+# the instrumented wheel). MRI (the mean of the left and right tracks' IRI) and HRI (the IRI
+# of their average) need two tracks, and a pitch-plane model sees one: they are not offered
+# here (`roadpipe iri --right` computes them from a two-track profile).
 segment_m: 100.0
+# Each drive's profile for ProVAL & co.: csv (profile.csv and profile.nc, always written) or
+# erd (also drives/<drive>/profile.erd: text ERD in metres, one channel elevation_est, as
+# `roadpipe reconstruct --profile-format erd`). The first station is in roadpipe's own XSTART
+# keyword; readers that do not know it (ProVAL) start the profile at 0, so add XSTART to their
+# distances for the survey's chainage.
+profile_format: erd
+# Localized roughness (roadpipe.indices.localized_roughness; rule survey_localized): the
+# continuous IRI of each drive's reconstructed profile over base_m [m], the window sliding one
+# sample (0.25 m), and every run above threshold_m_per_km [m/km], listed per drive
+# (drives/<drive>/localized.csv) and for the survey (survey/localized.csv: chainage, lat/lon,
+# length, peak, area above the threshold; survey/localized.json: counts); runs at most
+# merge_gap_m [m] apart are one exceedance. One track, as the IRI above.
+# Why 10 m/km and 7.62 m (measured on this example's reconstructions, 60 drives, 57.75 km, by
+# bench/survey_localized.py; the reconstructions' continuous IRI has per-class 50th/90th/99th
+# percentiles within 0.5 m/km of the truth's): away from its potholes and patches the 7.62 m
+# continuous IRI stays below 6.24 m/km on the class A roads and 11.12 m/km on class B (99th
+# percentiles 3.86 and 8.15), while each of the 21 drives over a defect (12 over a pothole
+# 2-6 cm deep and 0.5-2 m wide, 9 over a patch; repeats included) peaks at 11.4-30.3 m/km over
+# it. 10 m/km flags all 21 with 3 other exceedances on class B roads and none on class A;
+# 12 m/km misses a 0.65 m pothole on a class C road. On class C and D roads (99th percentiles 16.1 and 32.6
+# m/km) the road's own roughness exceeds 10 m/km in many places: there the 100 m IRI already
+# says the road is rough, and localized.csv lists where it is roughest. A merge gap of one base
+# joins the fragments of one rough spot (two runs less than a base apart cannot be told apart
+# at this base): 1034 exceedances with gap 0, 301 with 7.62 m, the same 21 defects found.
+# Construction-acceptance specifications use much lower thresholds on two-track continuous MRI
+# of NEW pavement (e.g. MnDOT's area of localized roughness: 25 ft continuous MRI >= 125 in/mi
+# = 1.97 m/km); a network of in-service roads would be one exceedance end to end at that level.
+localized:
+  base_m: 7.62               # 25 ft, ProVAL's smoothness assurance base (30 samples = 7.5 m at 0.25 m)
+  threshold_m_per_km: 10.0
+  merge_gap_m: 7.62
 # true: read_logger has already decided the units (gravity level / GPS track), so the scale
 # rule of roadpipe reconstruct only warns (in summary.json); it now judges a range model by
 # its smoothest training drive, so a smooth road passes either way. It also lets speeds outside

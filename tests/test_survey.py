@@ -14,7 +14,7 @@ pytestmark = pytest.mark.workflow
 ROOT = Path(__file__).resolve().parents[1]
 SNAKEMAKE = [sys.executable, "-m", "snakemake", "-s", "workflow/Snakefile.survey"]
 COLUMNS = ["drive", "segment", "start_m", "end_m", "start_lat", "start_lon", "end_lat",
-           "end_lon", "iri_m_per_km", "iso_class", "gd_n0_m3", "section", "method"]
+           "end_lon", "iri_m_per_km", "iso_class", "gd_n0_m3", "section", "method", "partial"]
 
 
 def _smk(configfile, *args):
@@ -32,6 +32,7 @@ def tiny(tmp_path_factory):
     cfg["calibration"].update(length_m=300.0)
     cfg["range_linear"]["speed_basis"]["degree"] = 2   # 20 short drives: a smaller basis
     cfg["range_linear"]["payload_basis"] = False
+    cfg["profile_format"] = "erd"                      # every drive folder: + profile.erd
     path = tmp / "survey.yaml"
     path.write_text(yaml.safe_dump(cfg))
     start = time.perf_counter()
@@ -56,6 +57,10 @@ def test_table_and_geojson(tiny):
     for r in rows:
         assert -90 <= float(r["start_lat"]) <= 90 and -180 <= float(r["end_lon"]) <= 180
         assert float(r["end_m"]) > float(r["start_m"])
+        # roadpipe.indices' convention: only a drive's last segment may be partial
+        last = r is [q for q in rows if q["drive"] == r["drive"]][-1]
+        short = float(r["end_m"]) - float(r["start_m"]) < 100.0 - 1e-6
+        assert r["partial"] == str(short) and (last or not short), r
     # segment ends where the car was: the example's route at the chainage (exact GPS)
     from roadpipe import survey
     cfg = yaml.safe_load(path.read_text())
@@ -223,6 +228,35 @@ def test_figures_accuracy_and_report(tiny):
     assert "Survey" in text and "iri_by_class.png" in text
 
 
+def test_profile_erd_and_localized(tiny):
+    """profile_format: erd (the fixture's): every ok drive folder has profile.erd, which
+    formats.read_erd reads back as profile.csv's stations and elevations. Localized roughness:
+    drive_000 and its repeat drive_003 drive a class A road with an 18.8 m patch (1.9 m
+    corrugation of 6.7 mm) from 238.8 m (the example's draw): each has an exceedance over the
+    patch; survey/localized.csv holds every drive's rows, localized.json counts them."""
+    import numpy as np
+
+    from roadpipe import formats, io, survey
+
+    _, _, res, _ = tiny
+    for d in GOOD:
+        erd = formats.read_erd(res / "drives" / d / "profile.erd")
+        p = io.read_csv_columns(res / "drives" / d / "profile.csv", ["distance_m", "elevation_m"])
+        assert np.array_equal(erd.tracks[0], p["elevation_m"]), d
+        assert np.allclose(erd.distance_m, p["distance_m"], rtol=0, atol=1e-9), d
+    assert not (res / "drives" / BAD / "profile.erd").exists()
+    per = {d: survey._read_rows(res / "drives" / d / "localized.csv") for d in GOOD}
+    rows = survey._read_rows(res / "survey" / "localized.csv")
+    assert rows == [r for d in GOOD for r in per[d]] and tuple(rows[0]) == survey.LOCALIZED_COLUMNS
+    for d in ("drive_000", "drive_003"):
+        on = [r for r in per[d] if float(r["start_m"]) < 257.7 and float(r["end_m"]) > 238.8]
+        assert len(on) == 1 and 238.8 - 8 < float(on[0]["peak_at_m"]) < 257.7 + 8, per[d]
+        print(f"{d}: patch 238.8-257.7 m, exceedance {float(on[0]['start_m']):.1f}-"
+              f"{float(on[0]['end_m']):.1f} m, peak {float(on[0]['peak_m_per_km']):.1f} m/km")
+    s = json.loads((res / "survey" / "localized.json").read_text())
+    assert s["exceedances"] == len(rows) and s["drives_ok"] == len(GOOD)
+
+
 def test_file_turned_bad_is_refused_on_rerun(tiny):
     """A good file broken after a run: its job reruns, records the refusal, removes its stale
     segments; the table drops its segments and the workflow still exits 0."""
@@ -241,6 +275,7 @@ def test_file_turned_bad_is_refused_on_rerun(tiny):
     assert drives["drive_001"]["status"] == "refused" and "line 51" in drives["drive_001"]["reason"]
     assert all(drives[d]["status"] == "ok" for d in ("drive_000", "drive_002", "drive_003"))
     assert not (res / "drives" / "drive_001" / "segments.csv").exists()
+    assert not (res / "drives" / "drive_001" / "localized.csv").exists()
     with open(res / "survey" / "segments.csv", newline="") as fh:
         assert {r["drive"] for r in csv.DictReader(fh)} == {"drive_000", "drive_002", "drive_003"}
 
@@ -281,7 +316,7 @@ def test_own_files(tiny, tmp_path):
 
 def test_own_files_refused_at_start(tiny, tmp_path):
     """An empty glob, or two files with one stem, fail when the DAG is built, with one line;
-    so does vehicle: unknown (not supported yet)."""
+    so do vehicle: unknown (not supported yet) and a value the schema refuses."""
     _, path, _, _ = tiny
     base = yaml.safe_load(path.read_text())
     (tmp_path / "dup").mkdir()
@@ -289,7 +324,8 @@ def test_own_files_refused_at_start(tiny, tmp_path):
         (tmp_path / "dup" / name).write_text("t_s\n")
     for change, says in (({"survey_files": str(tmp_path / "none" / "*.csv")}, "matches no logger file"),
                          ({"survey_files": str(tmp_path / "dup")}, "share the stem 'a'"),
-                         ({"vehicle": "unknown"}, "vehicle: unknown is not supported yet")):
+                         ({"vehicle": "unknown"}, "vehicle: unknown is not supported yet"),
+                         ({"profile_format": "pdf"}, "profile_format: 'pdf' is not one of")):
         cfg = {**base, **change}
         user = tmp_path / "bad.yaml"
         user.write_text(yaml.safe_dump(cfg))

@@ -28,11 +28,14 @@ drawn. The pieces, each reusing the library:
 - :func:`process_drive` -- one logger file as it comes: :func:`roadpipe.logger.read_logger` ->
   :meth:`~roadpipe.logger.LoggerRecord.to_csv` -> :func:`roadpipe.reconstruct.run` (profile.csv,
   summary.json, ...) -> ``segments.csv`` (IRI per segment, its ISO class, lat/lon of its ends,
-  homogeneous section from :func:`roadpipe.indices.homogeneous_sections`);
+  homogeneous section from :func:`roadpipe.indices.homogeneous_sections`) -> :func:`drive_exports`
+  (``profile.erd`` for ProVAL with ``profile_format: erd``; ``localized.csv``, the
+  localized-roughness exceedances of :func:`roadpipe.indices.localized_roughness`);
 - :func:`run_drive` -- :func:`process_drive` with a refused file recorded (``status.json``:
   ``ok`` or ``refused`` with the one-line reason) instead of failing the job;
 - :func:`survey_table` -- every drive's status (``drives.csv``), every segment of the ok drives
   in one CSV, and GeoJSON LineStrings;
+- :func:`localized_table` -- every localized-roughness exceedance of the ok drives in one CSV;
 - :func:`repeatability` -- segments two drives cover alike (ends matched by lat/lon within a
   tolerance): both IRIs, their median |difference| %, correlation, ISO 5725 repeatability limit;
 - :func:`survey_figures` -- IRI along each drive, IRI per ISO class, lat/lon map coloured by
@@ -58,7 +61,8 @@ from roadpipe.logger import STANDARD_GRAVITY
 
 #: Columns of the survey table (one row per segment), in order.
 TABLE_COLUMNS = ("drive", "segment", "start_m", "end_m", "start_lat", "start_lon", "end_lat",
-                 "end_lon", "iri_m_per_km", "iso_class", "gd_n0_m3", "section", "method")
+                 "end_lon", "iri_m_per_km", "iso_class", "gd_n0_m3", "section", "method",
+                 "partial")
 #: Metres per degree of latitude (mean Earth radius, as roadpipe.logger's track length).
 _M_PER_DEG = 6371008.8 * math.pi / 180.0
 
@@ -213,6 +217,24 @@ def example_files(cfg: dict) -> list[dict]:
 #: What a ``survey_files`` directory contributes: its files with these suffixes (a glob takes
 #: every file it matches; :func:`roadpipe.logger.read_logger` tells CSV from netCDF).
 LOGGER_SUFFIXES = (".csv", ".nc", ".nc4", ".netcdf")
+
+
+def schema_error(exc: BaseException) -> str:
+    """The one line for a config the survey schema refuses: ``survey config: <key>: <why>``
+    (``<key>`` dotted, e.g. ``localized.threshold_m_per_km``).
+
+    ``exc``: what :func:`snakemake.utils.validate` raised, a WorkflowError raised while
+    handling jsonschema's ValidationError (found through ``__cause__``/``__context__``);
+    without one, the first line of ``exc``.
+    """
+    err = exc
+    while err is not None and not hasattr(err, "absolute_path"):
+        err = err.__cause__ or err.__context__
+    if err is None:
+        lines = str(exc).strip().splitlines()
+        return "survey config: " + (lines[0] if lines else exc.__class__.__name__)
+    key = ".".join(str(k) for k in err.absolute_path) or "(top level)"
+    return f"survey config: {key}: {err.message}"
 
 
 def user_survey_files(cfg: dict) -> dict[str, str] | None:
@@ -590,24 +612,21 @@ def _segment_rows(name: str, summary: dict, profile_csv: Path, rec, cfg: dict) -
 
     cols = io.read_csv_columns(profile_csv, ["distance_m", "elevation_m"])
     x, z = np.asarray(cols["distance_m"]), np.asarray(cols["elevation_m"])
-    ends = np.asarray(summary["segment_end_m"], dtype=float)
-    iri = np.asarray(summary["segments_iri_m_per_km"], dtype=float)
-    starts = np.concatenate([[float(x[0])], ends[:-1]])
     dx = float(np.median(np.diff(x)))
+    # roadpipe.indices' segment convention, as `roadpipe iri --segment-m` with its index
+    # options: from the first station at exact multiples of segment_m (no drift when it is
+    # not a whole number of samples), one continuous Golden-Car run, the last (shorter)
+    # segment reported and flagged partial. For 100 m at 0.25 m: reconstruct's own segments.
+    table = indices.two_track_indices(z, None, dx, segment_m=float(summary["segment_m"]),
+                                      start_m=float(x[0]))["segments"]
+    starts, ends, iri = table["start_m"], table["end_m"], table["iri_left"]
     band = tuple(cfg["assessment"]["classify_band_cpm"])
     nper = int(cfg["assessment"]["welch_nperseg"])
     # chainage of the reconstruction -> lat/lon (the logger's fixes, interpolated by
     # read_logger). The reconstruction's stations are the record's own distance (speed
     # integrated over time from 0, as read_logger's distance_m); its profile starts later
-    # (x[0] > 0: the model's past taps), so the chainage is NOT shifted to the record's start.
-    def where(s):
-        if rec.lat is None:
-            return (None, None)
-        ok = np.isfinite(rec.lat) & np.isfinite(rec.lon)
-        if not ok.any():
-            return (None, None)
-        d0 = rec.distance_m
-        return (float(np.interp(s, d0[ok], rec.lat[ok])), float(np.interp(s, d0[ok], rec.lon[ok])))
+    # (x[0] > 0: the model's past taps), so the chainage is NOT shifted to the record's start
+    # (_lat_lon_at).
     lengths = ends - starts
     sections = indices.homogeneous_sections(iri, lengths) if iri.size > 1 else []
     sec_of = np.zeros(iri.size, dtype=int)
@@ -621,13 +640,13 @@ def _segment_rows(name: str, summary: dict, profile_csv: Path, rec, cfg: dict) -
             cls = assess.classify_profile(seg, dx, band_cpm=band, nperseg=min(nper, seg.size))
         except Exception:   # too short to classify
             cls = {"iso_class": "", "gd_n0_m3": float("nan")}
-        la, lo = where(a)
-        lb, lob = where(b)
+        la, lo = _lat_lon_at(rec, a)
+        lb, lob = _lat_lon_at(rec, b)
         rows.append({"drive": name, "segment": k, "start_m": float(a), "end_m": float(b),
                      "start_lat": la, "start_lon": lo, "end_lat": lb, "end_lon": lob,
                      "iri_m_per_km": float(v), "iso_class": cls["iso_class"],
                      "gd_n0_m3": float(cls["gd_n0_m3"]), "section": int(sec_of[k]),
-                     "method": summary["model"]["family"]})
+                     "method": summary["model"]["family"], "partial": bool(table["partial"][k])})
     return rows
 
 
@@ -658,7 +677,8 @@ STATUS_FILE = "status.json"
 
 def process_drive(logger_path, out_dir, models_dir, cfg: dict) -> dict:
     """One logger file -> ``out_dir`` (normalised.csv, reconstruct's profile.csv, profile.nc,
-    summary.json, and profile.png/psd.png when ``cfg["drive_figures"]``; segments.csv).
+    summary.json, and profile.png/psd.png when ``cfg["drive_figures"]``; segments.csv;
+    :func:`drive_exports`' profile.erd and localized.csv).
 
     A ``segments.csv`` (and, without ``drive_figures``, the two PNGs) left from an earlier run
     is removed first, so what the folder holds is this run's. Raises :class:`roadpipe.io.InputError` (one line) for a file read_logger or
@@ -682,6 +702,7 @@ def process_drive(logger_path, out_dir, models_dir, cfg: dict) -> dict:
     rows = _segment_rows(Path(logger_path).stem, summary, out_dir / "profile.csv", rec, cfg)
     _write_rows(out_dir / "segments.csv", rows)
     summary["segment_rows"] = len(rows)
+    summary["exports"] = drive_exports(Path(logger_path).stem, out_dir, rec, cfg)
     return summary
 
 
@@ -711,7 +732,8 @@ def run_drive(logger_path, out_dir, models_dir, cfg: dict) -> dict:
     try:
         summary = process_drive(logger_path, out_dir, models_dir, cfg)
     except InputError as exc:
-        (out_dir / "segments.csv").unlink(missing_ok=True)
+        for stale in ("segments.csv", *DRIVE_EXPORTS):
+            (out_dir / stale).unlink(missing_ok=True)
         reason = " ".join(str(exc).split())
         status = {"file": str(logger_path), "status": "refused", "reason": reason}
     else:
@@ -767,6 +789,7 @@ def survey_table(status_files, table_csv, geojson, drives_csv=None) -> dict:
         props = {k: r[k] for k in TABLE_COLUMNS}
         for k in ("segment", "section"):
             props[k] = int(props[k])
+        props["partial"] = props["partial"] == "True"
         for k in ("start_m", "end_m", "iri_m_per_km", "gd_n0_m3", "start_lat", "start_lon",
                   "end_lat", "end_lon"):
             props[k] = float(props[k]) if props[k] != "" else None
@@ -779,6 +802,138 @@ def survey_table(status_files, table_csv, geojson, drives_csv=None) -> dict:
     n_ok = sum(st["status"] == "ok" for st in statuses)
     return {"segments": len(rows), "drives": len(statuses), "ok": n_ok,
             "refused": len(statuses) - n_ok}
+
+
+# ----------------------------------------------------------------------------- ERD, localized
+#: A drive's files beside reconstruct's, written by :func:`drive_exports` (issue 14): the
+#: reconstructed profile in text ERD for ProVAL & co. (config ``profile_format: erd``) and the
+#: localized-roughness exceedances (config ``localized``).
+ERD_FILE = "profile.erd"
+LOCALIZED_FILE = "localized.csv"
+DRIVE_EXPORTS = (ERD_FILE, LOCALIZED_FILE)
+#: Columns of a drive's localized.csv and of survey/localized.csv (one row per exceedance).
+LOCALIZED_COLUMNS = ("drive", "exceedance", "start_m", "end_m", "length_m", "start_lat",
+                     "start_lon", "end_lat", "end_lon", "peak_m_per_km", "peak_at_m", "segment",
+                     "area_m_per_km_m")
+#: The config's ``localized`` block when it is absent (as workflow/schemas/survey.schema.yaml;
+#: config/survey.yaml says why): base 25 ft [m], threshold [m/km], merge gap [m].
+LOCALIZED_DEFAULTS = {"base_m": 7.62, "threshold_m_per_km": 10.0, "merge_gap_m": 7.62}
+
+
+def _lat_lon_at(rec, s_m):
+    """lat/lon [deg] of a logger record at its chainage ``s_m`` [m] (its fixes interpolated
+    on its distance, as read_logger's ``distance_m``); ``(None, None)`` without fixes."""
+    if rec is None or rec.lat is None:
+        return (None, None)
+    ok = np.isfinite(rec.lat) & np.isfinite(rec.lon)
+    if not ok.any():
+        return (None, None)
+    d0 = rec.distance_m[ok]
+    return (float(np.interp(s_m, d0, rec.lat[ok])), float(np.interp(s_m, d0, rec.lon[ok])))
+
+
+def localized_rows(name: str, x_m, z_m, rec, base_m: float, threshold_m_per_km: float,
+                   merge_gap_m: float, segment_m: float) -> list[dict]:
+    """Localized roughness of one drive's reconstructed profile: one row per exceedance.
+
+    :func:`roadpipe.indices.localized_roughness` on the elevation ``z_m`` [m] at the uniform
+    stations ``x_m`` [m] (the survey's chainage): the continuous IRI over ``base_m`` [m]
+    (window centres from the first station), its runs strictly above ``threshold_m_per_km``
+    [m/km], runs at most ``merge_gap_m`` [m] apart merged. Per exceedance
+    (:data:`LOCALIZED_COLUMNS`): ``start_m``/``end_m`` [m] (first centre - dx/2, last + dx/2),
+    ``length_m``, lat/lon of both ends from ``rec``'s GPS fixes (None without), the peak
+    continuous IRI [m/km] and its chainage, the ``segment_m`` segment of segments.csv that
+    holds the peak (segments from the first station at multiples of ``segment_m``), and
+    ``area_m_per_km_m``, the area above the threshold [m/km x m].
+    """
+    from roadpipe import indices, io
+
+    x, z = np.asarray(x_m, dtype=float), np.asarray(z_m, dtype=float)
+    dx = io.uniform_spacing(x)
+    res = indices.localized_roughness(z, dx, float(threshold_m_per_km), base_m=float(base_m),
+                                      start_m=float(x[0]), merge_gap_m=float(merge_gap_m))
+    rows = []
+    for k, e in enumerate(res["left"]["exceedances"]):
+        la, lo = _lat_lon_at(rec, e["start_m"])
+        lb, lob = _lat_lon_at(rec, e["end_m"])
+        rows.append({"drive": name, "exceedance": k, "start_m": e["start_m"],
+                     "end_m": e["end_m"], "length_m": e["length_m"], "start_lat": la,
+                     "start_lon": lo, "end_lat": lb, "end_lon": lob,
+                     "peak_m_per_km": e["peak_m_per_km"], "peak_at_m": e["peak_at_m"],
+                     "segment": int(math.floor((e["peak_at_m"] - x[0]) / float(segment_m)
+                                               * (1 + 1e-12))),
+                     "area_m_per_km_m": e["area"]})
+    return rows
+
+
+def localized_config(cfg: dict) -> dict:
+    """The config's ``localized`` block over :data:`LOCALIZED_DEFAULTS`."""
+    return {**LOCALIZED_DEFAULTS, **(cfg.get("localized") or {})}
+
+
+def drive_exports(name: str, out_dir, rec, cfg: dict) -> dict:
+    """One reconstructed drive in the pavement tools' format and index (issue 14), read from
+    its ``out_dir/profile.csv``: ``profile.erd`` and ``localized.csv`` beside it.
+
+    - ``profile.erd`` when ``cfg["profile_format"]`` is ``"erd"`` (as ``roadpipe reconstruct
+      --profile-format erd``; ``csv``, the default, removes one an earlier run left): text ERD
+      (:func:`roadpipe.formats.write_erd`: metres, one channel ``elevation_est``, the first
+      station in roadpipe's ``XSTART`` keyword) of profile.csv's stations and elevations, as
+      that file holds them, so :func:`roadpipe.formats.read_erd` gives profile.csv's values;
+    - ``localized.csv``: :func:`localized_rows` with :func:`localized_config` and the table's
+      ``segment_m`` (a header alone when nothing exceeds).
+
+    ``rec``: the drive's :class:`roadpipe.logger.LoggerRecord` (its lat/lon). Returns
+    ``{"erd": written or not, "exceedances": rows of localized.csv}``.
+    """
+    from roadpipe import formats, io
+
+    out_dir = Path(out_dir)
+    p = io.read_csv_columns(out_dir / "profile.csv", ["distance_m", "elevation_m"])
+    x, z = np.asarray(p["distance_m"], float), np.asarray(p["elevation_m"], float)
+    erd = str(cfg.get("profile_format", "csv")) == "erd"
+    if erd:
+        formats.write_erd(out_dir / ERD_FILE, x, [z], labels=["elevation_est"],
+                          title=f"roadpipe survey {name} reconstructed profile ({cfg['method']})")
+    else:
+        (out_dir / ERD_FILE).unlink(missing_ok=True)
+    loc = localized_config(cfg)
+    rows = localized_rows(name, x, z, rec, loc["base_m"], loc["threshold_m_per_km"],
+                          loc["merge_gap_m"], float(cfg["segment_m"]))
+    write_table(out_dir / LOCALIZED_FILE, rows, LOCALIZED_COLUMNS)
+    return {"erd": erd, "exceedances": len(rows)}
+
+
+def localized_table(status_files, out_csv, summary_json, localized: dict) -> dict:
+    """Every exceedance of every drive that succeeded (each one's localized.csv beside its
+    ``status.json``) in one table ``out_csv`` (:data:`LOCALIZED_COLUMNS`), and a summary
+    ``summary_json``: the ``localized`` settings, drives ok and with an exceedance, the count
+    of exceedances, their total length [m] and share of the km reconstructed [%], the
+    highest peak (drive, chainage). Returns the summary."""
+    from roadpipe import io
+
+    rows, km, ok, with_any = [], 0.0, 0, 0
+    for f in status_files:
+        st = json.loads(Path(f).read_text())
+        if st["status"] != "ok":
+            continue
+        ok += 1
+        km += float(st["km"])
+        mine = _read_rows(Path(f).with_name(LOCALIZED_FILE))
+        with_any += bool(mine)
+        rows += mine
+    write_table(out_csv, rows, LOCALIZED_COLUMNS)
+    length = float(sum(float(r["length_m"]) for r in rows))
+    top = max(rows, key=lambda r: float(r["peak_m_per_km"]), default=None)
+    summary = {**localized_config({"localized": localized}), "drives_ok": ok,
+               "drives_with_exceedances": with_any, "exceedances": len(rows),
+               "km_reconstructed": km, "length_m": length,
+               "percent_of_length": 100.0 * length / (1000.0 * km) if km > 0 else None,
+               "max_peak_m_per_km": float(top["peak_m_per_km"]) if top else None,
+               "max_peak_drive": top["drive"] if top else None,
+               "max_peak_at_m": float(top["peak_at_m"]) if top else None}
+    io.write_json(summary_json, summary)
+    return summary
 
 
 # ----------------------------------------------------------------------------- repeatability
@@ -929,12 +1084,12 @@ def drive_accuracy(profile_csv, summary_json, truth_csv, cfg: dict) -> tuple[dic
     - ``band_r``: Pearson's R (:func:`roadpipe.assess.pearson_r`) of the two profiles
       band-passed to ``assessment.observable_band_m`` (1-50 m; :func:`roadpipe.assess.bandpass`),
       the waveband a vehicle observes;
-    - per segment: the true IRI on the reconstruction's segments (:func:`roadpipe.assess.iri`
-      with ``segment_m``, as :func:`roadpipe.reconstruct.assess_profile` computed the estimate;
-      the last, shorter segment included as the table reports it) and
+    - per segment: the estimated and the true IRI on the survey table's segments
+      (:func:`roadpipe.indices.two_track_indices` with ``segment_m`` from the first station,
+      as segments.csv; the last, partial segment included as the table reports it) and
       ``iri_error_percent`` = 100 (estimate - true) / true.
     """
-    from roadpipe import assess, io
+    from roadpipe import assess, indices, io
 
     p = io.read_csv_columns(profile_csv, ["distance_m", "elevation_m"])
     t = io.read_csv_columns(truth_csv, ["distance_m", "elevation_m"])
@@ -946,13 +1101,11 @@ def drive_accuracy(profile_csv, summary_json, truth_csv, cfg: dict) -> tuple[dic
     band = tuple(cfg["assessment"]["observable_band_m"])
     r = assess.pearson_r(assess.bandpass(z, dx, band), assess.bandpass(zt, dx, band))
     summary = json.loads(Path(summary_json).read_text())
-    est = np.asarray(summary["segments_iri_m_per_km"], float)
-    ends = np.asarray(summary["segment_end_m"], float)
-    true = assess.iri(zt, dx, segment_m=float(summary["segment_m"]))
-    tru = np.asarray(true["segments_iri_m_per_km"], float)
-    if tru.size != est.size:
-        raise ValueError(f"{summary_json}: {est.size} segments, the truth gives {tru.size}")
-    starts = np.concatenate([[float(x[0])], ends[:-1]])
+    seg_m = float(summary["segment_m"])
+    mine = indices.two_track_indices(z, None, dx, seg_m, start_m=float(x[0]))
+    true = indices.two_track_indices(zt, None, dx, seg_m, start_m=float(x[0]))
+    est, tru = mine["segments"]["iri_left"], true["segments"]["iri_left"]
+    starts, ends = mine["segments"]["start_m"], mine["segments"]["end_m"]
     err = 100.0 * (est - tru) / tru
     cls = assess.classify_profile(zt, dx, band_cpm=tuple(cfg["assessment"]["classify_band_cpm"]),
                                   nperseg=int(cfg["assessment"]["welch_nperseg"]))
@@ -963,7 +1116,7 @@ def drive_accuracy(profile_csv, summary_json, truth_csv, cfg: dict) -> tuple[dic
             for k, (a, b, v, e, q) in enumerate(zip(starts, ends, tru, est, err))]
     row = {"drive": name, "segments": int(est.size), "band_r": float(r),
            "iso_class_true": cls["iso_class"],
-           "iri_true_m_per_km": float(true["iri_m_per_km"]),
+           "iri_true_m_per_km": float(true["iri_left_m_per_km"]),
            "iri_est_m_per_km": float(summary["iri_m_per_km"]),
            "median_abs_iri_error_percent": float(np.median(np.abs(err))),
            "p90_abs_iri_error_percent": float(np.percentile(np.abs(err), 90))}

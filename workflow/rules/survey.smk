@@ -36,10 +36,16 @@ except ValueError as _exc:
 SURVEY_EXAMPLE = _survey.example_files(config)
 SURVEY_FILES = list(SURVEY_USER) if SURVEY_USER else [f["name"] for f in SURVEY_EXAMPLE]
 # the rules' params: the user's file lists are inputs, not parameters (a model does not
-# rerun because the survey's file list changed)
+# rerun because the survey's file list changed); the drive exports' keys (profile_format,
+# localized: roadpipe.survey.drive_exports) reach survey_drive alone, so changing them reruns
+# the drive jobs, not the calibration, training or model
+SURVEY_EXPORT_KEYS = ("profile_format", "localized")
 SURVEY_CFG = json.loads(json.dumps({k: v for k, v in config.items()
-                                    if k not in ("survey_files", "calibration_files")},
+                                    if k not in ("survey_files", "calibration_files",
+                                                 *SURVEY_EXPORT_KEYS)},
                                    sort_keys=True))
+SURVEY_DRIVE_CFG = json.loads(json.dumps(
+    {**SURVEY_CFG, **{k: config[k] for k in SURVEY_EXPORT_KEYS if k in config}}, sort_keys=True))
 SURVEY_FIGURE_NAMES = ("iri_along", "iri_by_class", "map")
 SURVEY_REPORT = "Survey"
 
@@ -68,7 +74,7 @@ def survey_code(script):
 def survey_outputs():
     return [sres("survey", "segments.csv"), sres("survey", "segments.geojson"),
             sres("survey", "drives.csv"), sres("survey", "calibration.json"),
-            sres("survey", "repeatability.csv"),
+            sres("survey", "repeatability.csv"), sres("survey", "localized.csv"),
             *[sres("survey", "figures", f"{name}.png") for name in SURVEY_FIGURE_NAMES],
             # against the simulated truth: the example only (real files have none)
             *([] if SURVEY_USER else [sres("survey", "accuracy.md")])]
@@ -173,7 +179,8 @@ rule survey_logs:
 
 
 rule survey_drive:
-    """One logger file: read_logger -> to_csv -> reconstruct.run -> segments.csv (its own folder).
+    """One logger file: read_logger -> to_csv -> reconstruct.run -> segments.csv, localized.csv
+    and, with profile_format: erd, profile.erd (roadpipe.survey.drive_exports; its own folder).
 
     Declared output: status.json, written whatever the file holds. A file read_logger or the
     reconstruction refuses (one-line InputError) is a result, not a failure: status "refused"
@@ -188,7 +195,7 @@ rule survey_drive:
     output:
         status=sres("drives", "{drive}", "status.json"),
     params:
-        cfg=SURVEY_CFG,
+        cfg=SURVEY_DRIVE_CFG,
         models_dir=sres("models"),
         out_dir=lambda w: sres("drives", w.drive),
         code=survey_code("survey_drive.py"),
@@ -217,6 +224,26 @@ rule survey_table:
         sres("logs", "survey_table.log"),
     script:
         "../scripts/survey_table.py"
+
+
+rule survey_localized:
+    """Every localized-roughness exceedance of the ok drives (each drive's localized.csv:
+    continuous IRI over localized.base_m above localized.threshold_m_per_km, written by
+    survey_drive) in one table, with a summary (count, length, share of the km, highest peak)
+    -- roadpipe.survey.localized_table."""
+    input:
+        expand(sres("drives", "{drive}", "status.json"), drive=SURVEY_FILES),
+    output:
+        csv=report(sres("survey", "localized.csv"), caption="../report/survey_localized.rst",
+                   category=SURVEY_REPORT, subcategory="Tables", labels={"table": "localized"}),
+        summary=sres("survey", "localized.json"),
+    params:
+        localized=_survey.localized_config(config),
+        code=survey_code("survey_localized.py"),
+    log:
+        sres("logs", "survey_localized.log"),
+    script:
+        "../scripts/survey_localized.py"
 
 
 rule survey_repeatability:

@@ -39,6 +39,15 @@ properties:
     required: [mapping]
   method: {type: string, enum: [range], default: range}
   segment_m: {type: number, exclusiveMinimum: 0, default: 100.0}
+  profile_format: {enum: [csv, erd], default: csv}
+  localized:
+    type: object
+    default: {}
+    properties:
+      base_m: {type: number, exclusiveMinimum: 0, default: 7.62}
+      threshold_m_per_km: {type: number, exclusiveMinimum: 0, default: 10.0}
+      merge_gap_m: {type: number, minimum: 0, default: 7.62}
+    additionalProperties: false
   allow_extrapolation: {type: boolean, default: true}
   drive_figures: {type: boolean, default: false}
   road:
