@@ -19,7 +19,8 @@
 # runs in); each file is one drive, named by its stem
 # (two files with one stem, or a glob matching nothing, are refused when the workflow starts).
 # calibration_files: [{logger: <logger file>, profile: <measured profile of the same stretch,
-# CSV distance_m,elevation_m or ERD>}] -- one entry (the known-road fit takes one drive).
+# CSV distance_m,elevation_m or ERD>}] -- one entry (the known-road fit takes one drive); with
+# vehicle: unknown at least 3 (see vehicle below).
 # Either given replaces the simulated example's survey files / calibration stretch; absent or
 # null keeps the example. With survey_files the accuracy outputs (survey/accuracy.*, against
 # the simulated truth) are not made: real files have no truth. The example's blocks below
@@ -32,13 +33,9 @@ results_dir: results/survey
 
 # The vehicle as its data sheet gives it (the NOMINAL vehicle the user believes in): a packaged
 # parameter file (roadpipe.vehicle.load_parameters: haul_truck, passenger_car) or a path to one.
-# "unknown" (no vehicle model: train on the calibration drives alone) is not supported yet and
-# is refused when the workflow starts. The alignment is not what stops it (without a model the
-# record's offset to the profile could be taken as 0): the training set would be the
-# calibration drives alone, and calibration_files takes one drive, driven at one steady speed
-# and payload, so the range model's speed basis (and payload basis) would have nothing to fit
-# and every survey speed but that one would be extrapolated. It needs several calibration
-# drives across the operating range first.
+# "unknown" (no vehicle model): the range model is trained on the calibration drives alone
+# (config/survey_unknown.yaml is that example); it needs at least 3 calibration drives at speeds
+# spanning the survey's and no payload_basis, and is refused when the workflow starts otherwise.
 # It is calibrated on the known road (calibration, below); the range model is trained on drives
 # of the CALIBRATED vehicle. The example's logger files come from another car, example.true_vehicle.
 # The car's wheel hop is at ~11 Hz: below 30 km/h its

@@ -1188,6 +1188,16 @@ def _manifest_vehicle_entry(manifest: dict):
     return None
 
 
+def _trained_without_vehicle(manifest_path) -> bool:
+    """Whether a models manifest says its models had no vehicle model (``"vehicle":
+    {"model": "unknown"}``, :data:`roadpipe.survey.NO_VEHICLE_ENTRY`)."""
+    try:
+        entry = json.loads(Path(manifest_path).read_text()).get("vehicle")
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError, AttributeError):
+        return False
+    return isinstance(entry, dict) and entry.get("model") == "unknown"
+
+
 def kalman_vehicle(vehicle=None, models_dir=None) -> tuple[dict, float, dict, list[str]]:
     """The vehicle the Kalman route starts from: ``(params, payload_fraction, info, warnings)``.
 
@@ -1196,7 +1206,9 @@ def kalman_vehicle(vehicle=None, models_dir=None) -> tuple[dict, float, dict, li
     exists AND ``MANIFEST.json`` lists it under ``"vehicle"`` (its ``sha256``, when listed, must
     match; its ``payload_fraction``, when listed, is the starting payload); else the packaged
     :data:`DEFAULT_KALMAN_VEHICLE`, stated as the nominal vehicle the user believes in. A
-    calibrated file the manifest does not list is ignored with a warning.
+    calibrated file the manifest does not list is ignored with a warning. A models directory
+    whose manifest says it was trained without a vehicle model (``vehicle: unknown`` survey) is
+    an InputError without ``--vehicle``: the packaged default would be a guess.
     """
     from roadpipe import vehicle as vmod
     from roadpipe.io import InputError
@@ -1213,6 +1225,11 @@ def kalman_vehicle(vehicle=None, models_dir=None) -> tuple[dict, float, dict, li
         models_dir = Path(models_dir)
         file = models_dir / CALIBRATED_VEHICLE
         manifest_path = models_dir / MANIFEST_NAME
+        if not file.is_file() and _trained_without_vehicle(manifest_path):
+            raise InputError(f"{models_dir}: its models were trained without a vehicle model "
+                             "(survey vehicle: unknown); --method kalman needs one: pass "
+                             "--vehicle NAME_OR_YAML (a packaged name such as passenger_car, or "
+                             "a parameter file)")
         if file.is_file():
             entry = None
             if manifest_path.is_file():

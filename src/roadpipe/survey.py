@@ -151,12 +151,18 @@ def true_vehicle(cfg: dict) -> dict:
     is symmetric (the data sheet is the true car off by its tolerance, or the other way round),
     so here it makes the car that really drives, and ``cfg["vehicle"]`` stays what the user
     believes in. The example's logger files and the calibration run are simulated with this
-    car; nothing downstream sees it (no inverse crime).
+    car; nothing downstream sees it (no inverse crime). With ``vehicle: unknown`` (no data
+    sheet) the example's data sheet is ``example.true_vehicle.vehicle`` instead, which only the
+    example's simulation sees.
     """
     from roadpipe import vehicle
 
     tv = cfg["example"]["true_vehicle"]
-    out = vehicle.nominal_parameters(vehicle.load_parameters(cfg["vehicle"]),
+    sheet = tv.get("vehicle", cfg["vehicle"])
+    if sheet == UNKNOWN_VEHICLE:
+        raise ValueError("vehicle: unknown: the example simulates its logger files from "
+                         "example.true_vehicle.vehicle (a parameter file); give one")
+    out = vehicle.nominal_parameters(vehicle.load_parameters(sheet),
                                      uncertainty=float(tv["uncertainty"]), seed=int(tv["seed"]))
     out["name"] = f"{out.get('name', 'vehicle')}_true_example"
     return out
@@ -367,38 +373,62 @@ def example_logger_file(cfg: dict, vehicle_cfg: dict, i: int, path, truth_path=N
     return path
 
 
-def calibration_files(cfg: dict, vehicle_cfg: dict, logger_path, profile_path) -> dict:
+def calibration_runs(cfg: dict) -> list[dict]:
+    """The example's calibration runs over its known stretch, each ``{"speed_kmh": [knots],
+    "payload_fraction", "noise_to_signal"}``: ``calibration.runs`` (the ``vehicle: unknown``
+    example: several runs, their own speeds), or the one run at ``calibration.speed_kmh``.
+    ``speed_kmh`` knots lie evenly spaced from the start to the end of the drive (stretch +
+    run-out), the speed linear between them (one knot: constant); a run's ``payload_fraction``
+    and ``noise_to_signal`` default to ``calibration``'s."""
+    c = cfg["calibration"]
+    runs = c.get("runs") or [{"speed_kmh": [float(c["speed_kmh"])]}]
+    return [{"speed_kmh": [float(v) for v in np.atleast_1d(r["speed_kmh"])],
+             "payload_fraction": float(r.get("payload_fraction", c["payload_fraction"])),
+             "noise_to_signal": float(r.get("noise_to_signal", c["noise_to_signal"]))}
+            for r in runs]
+
+
+def calibration_files(cfg: dict, vehicle_cfg: dict, logger_path, profile_path,
+                      run: int = 0) -> dict:
     """The example's calibration stretch: its measured profile and the true car's logger file.
 
     ``cfg["calibration"]``: a road of ``length_m`` [m] synthesised at Gd(n0) = the geometric
     mean of ``iso_class`` (``seed``; the config's ``road`` PSD, random amplitudes as the survey
-    roads), driven at a constant ``speed_kmh`` (a calibration run is driven steadily) with
-    ``payload_fraction`` and ``noise_to_signal``, along ``route``. ``profile_path``: the
+    roads), driven as run ``run`` of :func:`calibration_runs` (by default one run at a constant
+    ``speed_kmh``: a calibration run is driven steadily) with its payload and noise, along
+    ``route``. ``profile_path``: the
     "profilometer" measurement, ``distance_m, elevation_m`` over ``[0, length_m]`` on the road's
-    ``dx_m`` grid, exact (a profilometer's error is far below the car's; not modelled).
-    ``logger_path``: the logger file (:func:`simulate_logger_columns`, :func:`write_logger_file`,
-    the same writer as the survey's files). ``vehicle_cfg``: the car that drives
-    (:func:`true_vehicle`). Returns the drawn conditions.
+    ``dx_m`` grid, exact (a profilometer's error is far below the car's; not modelled); the same
+    road for every run. ``logger_path``: the logger file (:func:`simulate_logger_columns`,
+    :func:`write_logger_file`, the same writer as the survey's files), its noise and clock from
+    stream ``run + 1`` of the calibration seed (run 0 is the single-run example's file when
+    both are driven alike). ``vehicle_cfg``: the car that drives (:func:`true_vehicle`).
+    Returns the drawn conditions.
     """
     from roadpipe import generalisation, io, road
 
     c = cfg["calibration"]
+    runs = calibration_runs(cfg)
+    r = runs[int(run)]
     length = float(c["length_m"])
     gd0 = road.gd_n0(str(c["iso_class"]), "mean")
     psd = cfg["road"]["psd"]
     seq = np.random.SeedSequence([int(c["seed"]), 17])
-    road_rng, log_rng = (np.random.default_rng(s) for s in seq.spawn(2))
+    rngs = [np.random.default_rng(s) for s in seq.spawn(max(2, len(runs) + 1))]
+    road_rng, log_rng = rngs[0], rngs[int(run) + 1]
     x, z = road.synthesize_profile(
         length + generalisation.RUN_OUT_M, cfg["road"]["dx_m"], gd0, road_rng,
         band_cpm=tuple(psd["band_cpm"]), n0_cpm=psd["n0_cpm"], waviness=psd["waviness"],
         waviness_high=psd["waviness_high"], amplitudes=cfg["drive_conditions"]["amplitudes"])
-    v_x = np.full(x.size, float(c["speed_kmh"]))
-    cols = simulate_logger_columns(cfg, vehicle_cfg, x, z, v_x, float(c["payload_fraction"]),
-                                   float(c["noise_to_signal"]), log_rng, c["route"])
+    knots = r["speed_kmh"]
+    v_x = np.interp(x, np.linspace(x[0], x[-1], len(knots)), knots) if len(knots) > 1 \
+        else np.full(x.size, knots[0])
+    cols = simulate_logger_columns(cfg, vehicle_cfg, x, z, v_x, r["payload_fraction"],
+                                   r["noise_to_signal"], log_rng, c["route"])
     write_logger_file(logger_path, cols)
     keep = x <= length + 1e-9
     io.write_csv_columns(profile_path, {"distance_m": x[keep], "elevation_m": z[keep]})
-    return {"gd_n0_m3": gd0, "length_m": length, "speed_kmh": float(c["speed_kmh"])}
+    return {"gd_n0_m3": gd0, "length_m": length, "run": int(run), **r}
 
 
 def calibrate(cfg: dict, nominal_params: dict, logger_path, profile_path, vehicle_path,
@@ -515,8 +545,23 @@ def read_measured_profile(profile_path) -> dict:
             "elevation_m": np.asarray(ds["elevation_m"].values, float)}
 
 
+def calibration_grid(cfg: dict, logger_path, normalised_path) -> tuple:
+    """A calibration logger file on the ``road.dx_m`` grid, as
+    :func:`calibration_training_drive` puts it there: ``(x, channels, speed_kmh, note,
+    channel names)``."""
+    from roadpipe import reconstruct
+
+    _, rec, channels = read_calibration_record(cfg, logger_path, normalised_path)
+    dx = float(cfg["road"]["dx_m"])
+    speed = (rec.sample_speed_kmh if rec.sample_speed_kmh is not None
+             else np.full(rec.distance_m.size, float(rec.speed_kmh)))
+    x, chans, note = reconstruct.resample(rec.distance_m, {**rec.channels, "speed_kmh": speed}, dx)
+    v = np.maximum(chans.pop("speed_kmh"), 0.1)
+    return x, chans, v, note, channels
+
+
 def calibration_training_drive(cfg: dict, logger_path, profile_path, offset_m: float,
-                               normalised_path):
+                               normalised_path, grid=None):
     """The calibration drive as a TRAINING drive of the range model: ``(DriveRecord, target,
     info)``.
 
@@ -532,16 +577,12 @@ def calibration_training_drive(cfg: dict, logger_path, profile_path, offset_m: f
     vehicle has the calibration run's payload folded into its body (it is used at payload 0).
     A speed at or below 0 on the grid (a stop, the spline's undershoot beside it) is raised to
     0.1 km/h (a DriveRecord needs a speed > 0; the range model's speed basis sees the stop as
-    its slowest speed)."""
-    from roadpipe import io, reconstruct, reconstructors
+    its slowest speed). ``grid``: the record already read (:func:`calibration_grid`), to
+    retarget it at another offset without reading the file again."""
+    from roadpipe import io, reconstructors
 
-    _, rec, channels = read_calibration_record(cfg, logger_path, normalised_path)
+    x, chans, v, note, channels = grid or calibration_grid(cfg, logger_path, normalised_path)
     prof = read_measured_profile(profile_path)
-    dx = float(cfg["road"]["dx_m"])
-    speed = (rec.sample_speed_kmh if rec.sample_speed_kmh is not None
-             else np.full(rec.distance_m.size, float(rec.speed_kmh)))
-    x, chans, note = reconstruct.resample(rec.distance_m, {**rec.channels, "speed_kmh": speed}, dx)
-    v = np.maximum(chans.pop("speed_kmh"), 0.1)
     pos = x + float(offset_m)
     px, pz = prof["distance_m"], prof["elevation_m"]
     keep = (pos >= px[0] - 1e-9) & (pos <= px[-1] + 1e-9)
@@ -584,6 +625,310 @@ def register_calibrated_vehicle(models_dir, calibration: dict) -> dict:
         k: calibration[k] for k in ("nominal_vehicle", "record_sha256", "profile_sha256",
                                     "factors", "std_error", "offset_m", "relative_rms_residual")})
 
+
+
+# ----------------------------------------------------------------------------- vehicle: unknown
+#: The config's ``vehicle`` when there is no vehicle model: the range model is trained on the
+#: calibration drives alone (:func:`fit_calibration_model`).
+UNKNOWN_VEHICLE = "unknown"
+#: The fewest calibration drives ``vehicle: unknown`` accepts. Decision: every drive is also
+#: checked by a model trained on the OTHER drives (leave-one-out, :func:`fit_calibration_model`),
+#: and a model trained on one drive (one speed profile, one payload) is the case the speed basis
+#: cannot fit, so each of those models needs two drives: three in all.
+MIN_UNKNOWN_CALIBRATION_DRIVES = 3
+#: Most leave-one-out alignment rounds of :func:`fit_calibration_model` (each trains one model
+#: per drive).
+ALIGNMENT_ROUNDS = 3
+
+
+def is_unknown_vehicle(cfg: dict) -> bool:
+    return str(cfg["vehicle"]) == UNKNOWN_VEHICLE
+
+
+def calibration_speed_span(cfg: dict) -> tuple[float, float]:
+    """Lowest and highest speed [km/h] of the example's calibration runs
+    (:func:`calibration_runs`; piecewise linear, so the extremes are knots)."""
+    v = [k for r in calibration_runs(cfg) for k in r["speed_kmh"]]
+    return float(min(v)), float(max(v))
+
+
+def example_speed_span(cfg: dict) -> tuple[float, float]:
+    """Lowest and highest speed [km/h] of every example survey file, from the drawn speed
+    profiles (:func:`roadpipe.generalisation.draw_drives`, as :func:`example_logger_file`
+    draws them; 1 m steps over each drive with its run-out). Wider than
+    ``example.speed_range_kmh``: the sinusoid and stop-and-go profiles have their own speeds."""
+    from roadpipe import generalisation
+
+    spec = drive_spec(cfg, "example")
+    spec["drives"] = len(example_files(cfg))
+    length = float(cfg["example"]["length_m"])
+    x = np.arange(0.0, length + generalisation.RUN_OUT_M, 1.0)
+    v = [generalisation.speed_profile(x, d["speed"], d["speed_profile"])
+         for d in generalisation.draw_drives(spec, length)]
+    return float(min(a.min() for a in v)), float(max(a.max() for a in v))
+
+
+def check_calibration_set(cfg: dict) -> None:
+    """Refuse, when the workflow starts (ValueError, one line), a calibration set the vehicle
+    choice cannot use.
+
+    ``vehicle: unknown``: at least :data:`MIN_UNKNOWN_CALIBRATION_DRIVES` calibration drives
+    (``calibration_files`` entries, or the example's ``calibration.runs``); no
+    ``range_linear.payload_basis`` (it is fitted on each training drive's known payload, which
+    only a vehicle model's simulated drives have); and, for the example, every survey file's
+    speed within the calibration runs' span (:func:`example_speed_span`,
+    :func:`calibration_speed_span`). A user's survey files are checked drive by drive when they
+    are reconstructed: a speed outside the calibration drives' range is refused, or clipped with
+    a warning under ``allow_extrapolation`` (:func:`roadpipe.reconstruct.check_speed_range`).
+    A named vehicle: one calibration drive and no ``calibration.runs`` (the known-road fit takes
+    one drive; :func:`user_calibration` checks ``calibration_files``).
+    """
+    runs = cfg["calibration"].get("runs")
+    if not is_unknown_vehicle(cfg):
+        if runs:
+            raise ValueError("survey config: calibration.runs is for vehicle: unknown; with a "
+                             "vehicle parameter file the known-road calibration fits one run "
+                             "(calibration.speed_kmh)")
+        return
+    own = cfg.get("calibration_files")
+    n = len(own) if own is not None else len(calibration_runs(cfg))
+    if n < MIN_UNKNOWN_CALIBRATION_DRIVES:
+        where = "calibration_files has" if own is not None else "the example's calibration.runs gives"
+        raise ValueError(
+            f"survey config: vehicle: unknown trains the range model on the calibration drives "
+            f"alone and needs at least {MIN_UNKNOWN_CALIBRATION_DRIVES} ({where} {n}), over "
+            "measured stretches at speeds spanning the survey's (every survey speed must lie "
+            "within the calibration drives' range); add drives or name a vehicle parameter file")
+    if cfg["range_linear"].get("payload_basis", False):
+        raise ValueError("survey config: vehicle: unknown: range_linear.payload_basis needs every "
+                         "training drive's payload, which only simulated drives of a vehicle "
+                         "model have; set it false")
+    if own is None:
+        lo, hi = calibration_speed_span(cfg)
+        slo, shi = example_speed_span(cfg)
+        if slo < lo - 1e-9 or shi > hi + 1e-9:
+            raise ValueError(f"survey config: vehicle: unknown: the example's survey files drive "
+                             f"at {slo:.3g}-{shi:.3g} km/h, outside the calibration.runs' "
+                             f"{lo:.3g}-{hi:.3g} km/h; widen the runs' speeds")
+
+
+def user_calibration_set(cfg: dict) -> list[dict] | None:
+    """``vehicle: unknown``: the user's calibration drives (config ``calibration_files``, every
+    entry ``{logger, profile}``) or ``None`` (the example's simulated runs); missing files are
+    refused (one line, ValueError). The count is :func:`check_calibration_set`'s."""
+    entries = cfg.get("calibration_files")
+    if entries is None:
+        return None
+    out = [{k: str(e[k]) for k in ("logger", "profile")} for e in entries]
+    for e in out:
+        for k, path in e.items():
+            if not Path(path).is_file():
+                raise ValueError(f"survey config: calibration_files {k} {path!r} is not a file")
+    return out
+
+
+def _uniform_profile(profile_path, dx: float) -> tuple[np.ndarray, np.ndarray]:
+    prof = read_measured_profile(profile_path)
+    px = np.arange(prof["distance_m"][0], prof["distance_m"][-1] + 1e-9, dx)
+    return px, np.interp(px, prof["distance_m"], prof["elevation_m"])
+
+
+def profile_lag_m(estimate, distance_m, profile_x, profile_z, dx: float, band_m,
+                  max_offset_m: float) -> tuple[float, float]:
+    """The shift d [m] within +-``max_offset_m`` that best lines a reconstruction up with a
+    measured profile: ``(d, band R at d)``, the estimate at x matching the profile at x + d.
+
+    Both band-passed to ``band_m`` (the observable waveband); the band R is evaluated every
+    dx/5 over the stations whose shifted positions stay inside the profile for every d, and its
+    peak refined by a parabola through the three best points."""
+    from roadpipe import assess
+
+    z = np.asarray(estimate, float)
+    x = np.asarray(distance_m, float)
+    ok = np.isfinite(z)
+    x, z = x[ok], z[ok]
+    zb = assess.bandpass(z, dx, band_m)
+    pb = assess.bandpass(profile_z, dx, band_m)
+    inside = (x - max_offset_m >= profile_x[0]) & (x + max_offset_m <= profile_x[-1])
+    step = dx / 5.0
+    d = np.arange(-max_offset_m, max_offset_m + step / 2, step)
+    r = np.array([assess.pearson_r(zb[inside], np.interp(x[inside] + di, profile_x, pb))
+                  for di in d])
+    k = int(np.nanargmax(r))
+    best = float(d[k])
+    if 0 < k < d.size - 1:
+        den = r[k - 1] - 2 * r[k] + r[k + 1]
+        if den < 0:
+            best += float(0.5 * step * (r[k - 1] - r[k + 1]) / den)
+    return best, float(r[k])
+
+
+def _held_out_check(model, drive, target, dx: float, cfg: dict) -> dict:
+    """Band R and per-segment IRI error of ``model`` on a drive it was not trained on."""
+    from roadpipe import assess
+
+    z = np.asarray(model.reconstruct(drive), float)
+    ok = np.isfinite(z)
+    z, t = z[ok], np.asarray(target, float)[ok]
+    band = tuple(cfg["assessment"]["observable_band_m"])
+    seg = float(cfg["segment_m"])
+    est = np.asarray(assess.iri(z, dx, segment_m=seg)["segments_iri_m_per_km"], float)
+    tru = np.asarray(assess.iri(t, dx, segment_m=seg)["segments_iri_m_per_km"], float)
+    err = 100.0 * (est - tru) / tru
+    return {"band_r": assess.pearson_r(assess.bandpass(z, dx, band), assess.bandpass(t, dx, band)),
+            "iri_error_percent": [float(e) for e in err],
+            "median_abs_iri_error_percent": float(np.median(np.abs(err))),
+            "p90_abs_iri_error_percent": float(np.percentile(np.abs(err), 90))}
+
+
+def fit_calibration_model(cfg: dict, calibration_set, models_dir, summary_path=None,
+                          workdir=None) -> dict:
+    """``vehicle: unknown``: the range model trained on the calibration drives alone.
+
+    No vehicle model, so no model-based calibration and no simulated drives: each calibration
+    drive (``calibration_set``: ``[{logger, profile}]``) becomes one training drive as
+    :func:`calibration_training_drive` makes one (the record on the ``road.dx_m`` grid, its
+    target the measured profile at the record's stations + the drive's offset), and one
+    :class:`roadpipe.reconstructors.RangeLinear` (config ``range_linear``, without the payload
+    basis) is fitted on all of them -> ``models_dir/range_linear/ALL.npz`` + ``MANIFEST.json``,
+    whose ``vehicle`` entry says there is no vehicle model (:data:`NO_VEHICLE_ENTRY`; ``roadpipe
+    reconstruct --method kalman --models`` then asks for ``--vehicle``). Its trained speed range
+    is the drives' (per sample): a survey drive outside it is refused or clipped
+    (:func:`roadpipe.reconstruct.check_speed_range`).
+
+    Offsets. Without a vehicle model the along-road misregistration of a record and its profile
+    cannot be fitted as :func:`calibrate` fits it; it is fitted from the data instead, leave one
+    out: for each drive a model is trained on the OTHER drives, reconstructs the drive, and the
+    shift that best lines that reconstruction up with the drive's profile
+    (:func:`profile_lag_m`, within +-``calibration.max_offset_m``) moves its offset (by
+    (n - 1) / n of its lag less the mean lag: the held-out model carries the mean
+    misregistration of the drives it was trained on); repeated
+    (at most :data:`ALIGNMENT_ROUNDS` rounds) until no offset moves by more than dx/4, and the
+    offsets of the round with the highest median held-out band R are kept (a lag measured with
+    a poor held-out model is noise; offsets 0 stay unless moving them helps). Only offsets RELATIVE to the
+    other drives are identifiable (a shift common to all is absorbed by the model's taps: the
+    reconstruction is then on the record's own stationing, as every survey record is), so the
+    offsets keep a zero mean; a drive's offset is absolute only as far as its
+    record's stationing is. The same held-out models give the truth-free check the summary
+    reports, per drive and pooled: band R and |IRI error| per ``segment_m`` segment of each
+    drive reconstructed by the model of the others (a model trained on one drive fewer than the
+    one saved, so a slightly pessimistic estimate of the saved model on a new drive of the
+    same kind).
+
+    Raises ValueError (one line) with fewer than :data:`MIN_UNKNOWN_CALIBRATION_DRIVES` drives.
+    Returns the summary (``summary_path``: JSON).
+    """
+    import hashlib
+    import tempfile
+
+    from roadpipe import io, reconstruct, reconstructors
+
+    entries = list(calibration_set)
+    if len(entries) < MIN_UNKNOWN_CALIBRATION_DRIVES:
+        raise ValueError(f"vehicle: unknown needs at least {MIN_UNKNOWN_CALIBRATION_DRIVES} "
+                         f"calibration drives; got {len(entries)}")
+    spec = {**cfg["range_linear"], "payload_basis": False}
+    dx = float(cfg["road"]["dx_m"])
+    band = tuple(cfg["assessment"]["observable_band_m"])
+    max_off = float(cfg["calibration"].get("max_offset_m", 5.0))
+    tmp = None
+    if workdir is None:
+        tmp = tempfile.TemporaryDirectory()
+        workdir = tmp.name
+    profiles = [_uniform_profile(e["profile"], dx) for e in entries]
+    grids = [calibration_grid(cfg, e["logger"], Path(workdir, f"calibration_{k:02d}.csv"))
+             for k, e in enumerate(entries)]
+
+    def training_set(offsets):
+        return [calibration_training_drive(cfg, e["logger"], e["profile"], off, None, grid=g)
+                for e, off, g in zip(entries, offsets, grids)]
+
+    def leave_one_out(drives):
+        out = []
+        for k, (drive, target, _) in enumerate(drives):
+            others = [d for j, d in enumerate(drives) if j != k]
+            model, _ = reconstructors.RangeLinear.fit([d[0] for d in others],
+                                                       [d[1] for d in others], **spec)
+            z = model.reconstruct(drive)
+            lag, _ = profile_lag_m(z, drive.distance_m + offsets[k], *profiles[k], dx, band,
+                                   max_off)
+            out.append({**_held_out_check(model, drive, target, dx, cfg), "lag_m": lag})
+        return out
+
+    offsets = np.zeros(len(entries))
+    rounds, best = [], None
+    for _ in range(ALIGNMENT_ROUNDS):
+        drives = training_set(offsets)
+        checks = leave_one_out(drives)
+        lags = np.array([c["lag_m"] for c in checks])
+        r_med = float(np.median([c["band_r"] for c in checks]))
+        rounds.append({"offsets_m": offsets.tolist(), "held_out_lags_m": lags.tolist(),
+                       "median_band_r": r_med})
+        if best is None or r_med > best[0]:
+            best = (r_med, offsets.copy(), drives, checks)
+        # a held-out model carries the mean misregistration of the drives it was trained on:
+        # lag_k = d_k - mean_{j != k} d_j, so with sum d = 0, d_k = (n - 1) / n (lag_k - mean lag)
+        n = len(entries)
+        step = (n - 1) / n * (lags - lags.mean())
+        if np.max(np.abs(step)) <= dx / 4:
+            break
+        offsets = np.clip(offsets + step, -max_off, max_off)
+    _, offsets, drives, checks = best
+    model, _ = reconstructors.RangeLinear.fit([d[0] for d in drives], [d[1] for d in drives],
+                                               **spec)
+    model.metadata.update(spec=spec, vehicle="unknown (no vehicle model: trained on the "
+                                             "calibration drives alone)",
+                          training_drives={"simulated": 0,
+                                           "calibration": [info for *_, info in drives]})
+    path = Path(models_dir, "range_linear", "ALL.npz")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with io.atomic_path(path) as t:
+        model.save(t)
+    reconstruct.write_manifest(models_dir, cfg["assessment"])
+    mark_no_vehicle(models_dir)
+    if tmp is not None:
+        tmp.cleanup()
+    errs = np.abs([e for c in checks for e in c["iri_error_percent"]])
+    summary = {
+        "vehicle": UNKNOWN_VEHICLE,
+        "method": "range model trained on the calibration drives alone (no vehicle model, no "
+                  "simulated drives); offsets and check leave one out",
+        "drives": [{"logger": e["logger"], "profile": e["profile"],
+                    "logger_sha256": hashlib.sha256(Path(e["logger"]).read_bytes()).hexdigest(),
+                    "profile_sha256": hashlib.sha256(Path(e["profile"]).read_bytes()).hexdigest(),
+                    "offset_m": float(off), "length_m": info["length_m"],
+                    "speed_kmh": info["speed_kmh"],
+                    "held_out": {k: v for k, v in c.items() if k != "iri_error_percent"}}
+                   for e, off, (*_, info), c in zip(entries, offsets, drives, checks)],
+        "trained_speed_range_kmh": list(model.speed_range_kmh),
+        "held_out": {"median_band_r": float(np.median([c["band_r"] for c in checks])),
+                     "min_band_r": float(np.min([c["band_r"] for c in checks])),
+                     "segments": int(errs.size),
+                     "median_abs_iri_error_percent": float(np.median(errs)),
+                     "p90_abs_iri_error_percent": float(np.percentile(errs, 90))},
+        "alignment_rounds": rounds,
+    }
+    if summary_path is not None:
+        io.write_json(summary_path, summary)
+    return summary
+
+
+#: The models manifest's ``vehicle`` entry of a ``vehicle: unknown`` survey (no file: nothing
+#: to start the Kalman route from; :func:`roadpipe.reconstruct.kalman_vehicle` refuses it).
+NO_VEHICLE_ENTRY = {"model": UNKNOWN_VEHICLE,
+                    "note": "trained on calibration drives alone (survey vehicle: unknown): no "
+                            "vehicle model; --method kalman needs --vehicle"}
+
+
+def mark_no_vehicle(models_dir) -> dict:
+    """Set ``<models_dir>/MANIFEST.json``'s ``vehicle`` to :data:`NO_VEHICLE_ENTRY` (after
+    :func:`roadpipe.reconstruct.write_manifest`, which rewrites the manifest)."""
+    from roadpipe import io, selfcal
+
+    manifest = selfcal.read_manifest(models_dir)
+    manifest["vehicle"] = dict(NO_VEHICLE_ENTRY)
+    io.write_json(Path(models_dir, "MANIFEST.json"), manifest)
+    return manifest
 
 def _segment_rows(name: str, summary: dict, profile_csv: Path, rec, cfg: dict) -> list[dict]:
     from roadpipe import assess, indices, io

@@ -18,19 +18,23 @@ if config["example"]["seed"] == config["training"]["seed"]:
     raise ValueError("survey config: example.seed must differ from training.seed")
 if config["calibration"]["seed"] in (config["example"]["seed"], config["training"]["seed"]):
     raise ValueError("survey config: calibration.seed must differ from example.seed and training.seed")
-if config["vehicle"] == "unknown":
-    raise ValueError("survey config: vehicle: unknown is not supported yet (training the range "
-                     "model on the calibration drives alone); name a vehicle parameter file")
+# vehicle: unknown (no vehicle model): the range model is trained on the calibration drives
+# alone (rule survey_model_unknown); too few of them, or too narrow a speed span, is refused here
+_survey.check_calibration_set(config)
+SURVEY_UNKNOWN = _survey.is_unknown_vehicle(config)
 # The user's own files (config survey_files / calibration_files; roadpipe.survey): None = the
 # simulated example. A drive is named by its file's stem.
 SURVEY_USER = _survey.user_survey_files(config)
-SURVEY_USER_CAL = _survey.user_calibration(config)
+SURVEY_USER_CAL = None if SURVEY_UNKNOWN else _survey.user_calibration(config)
 try:
     # the NOMINAL (data-sheet) vehicle the user believes in: calibration starts from it
-    SURVEY_VEHICLE = json.loads(json.dumps(load_parameters(config["vehicle"]), sort_keys=True))
+    SURVEY_VEHICLE = None if SURVEY_UNKNOWN else json.loads(json.dumps(
+        load_parameters(config["vehicle"]), sort_keys=True))
     # the example's TRUE car (example.true_vehicle): drives the logger files and the
-    # calibration run; only the example's simulation rules see it
-    SURVEY_TRUE_VEHICLE = json.loads(json.dumps(_survey.true_vehicle(config), sort_keys=True))
+    # calibration run; only the example's simulation rules see it (vehicle: unknown with the
+    # user's survey and calibration files simulates nothing and needs no example data sheet)
+    SURVEY_TRUE_VEHICLE = None if (SURVEY_UNKNOWN and SURVEY_USER and config.get(
+        "calibration_files")) else json.loads(json.dumps(_survey.true_vehicle(config), sort_keys=True))
 except ValueError as _exc:
     raise ValueError(f"survey config: {_exc}") from None
 SURVEY_EXAMPLE = _survey.example_files(config)
@@ -149,6 +153,54 @@ rule survey_model:
         sres("logs", "survey_model.log"),
     script:
         "../scripts/survey_model.py"
+
+
+# vehicle: unknown: no calibration of a vehicle, no simulated training drives; these rules
+# make the models directory and survey/calibration.json instead of survey_calibrate ->
+# survey_training -> survey_model (ruleorder: they write the same files).
+if SURVEY_UNKNOWN:
+    # the calibration drives: the user's (calibration_files) or the example's runs
+    SURVEY_CAL_SET = _survey.user_calibration_set(config) or [
+        {"logger": sres("example", "calibration_runs", f"run_{k:02d}.csv"),
+         "profile": sres("example", "calibration_runs", "profile.csv")}
+        for k in range(len(_survey.calibration_runs(config)))]
+
+    ruleorder: survey_model_unknown > survey_model
+    ruleorder: survey_model_unknown > survey_calibrate
+
+    rule survey_calibration_runs:
+        """The example's calibration runs (config calibration.runs): the known stretch's
+        profile and one logger file of the TRUE car per run (roadpipe.survey.calibration_files)."""
+        output:
+            runs=[e["logger"] for e in SURVEY_CAL_SET],
+            profile=sres("example", "calibration_runs", "profile.csv"),
+        params:
+            cfg=SURVEY_CFG,
+            vehicle=SURVEY_TRUE_VEHICLE,
+            code=survey_code("survey_calibration_runs.py"),
+        log:
+            sres("logs", "survey_calibration_runs.log"),
+        script:
+            "../scripts/survey_calibration_runs.py"
+
+    rule survey_model_unknown:
+        """RangeLinear trained on the calibration drives alone, offsets and a held-out check
+        leave one out (roadpipe.survey.fit_calibration_model) -> models/range_linear/ALL.npz +
+        MANIFEST.json ("vehicle": {"model": "unknown"}: no vehicle) + survey/calibration.json."""
+        input:
+            loggers=[e["logger"] for e in SURVEY_CAL_SET],
+            profiles=[e["profile"] for e in SURVEY_CAL_SET],
+        output:
+            model=sres("models", "range_linear", "ALL.npz"),
+            manifest=sres("models", "MANIFEST.json"),
+            summary=sres("survey", "calibration.json"),
+        params:
+            cfg=SURVEY_CFG,
+            code=survey_code("survey_model_unknown.py"),
+        log:
+            sres("logs", "survey_model_unknown.log"),
+        script:
+            "../scripts/survey_model_unknown.py"
 
 
 rule survey_logs:
@@ -271,7 +323,8 @@ if not SURVEY_USER:
         input:
             statuses=expand(sres("drives", "{drive}", "status.json"), drive=SURVEY_FILES),
             truths=expand(sres("example", "truth", "{drive}.csv"), drive=SURVEY_FILES),
-            vehicle=sres("models", "vehicle", "calibrated.yaml"),
+            # the calibrated vehicle against the true car; vehicle: unknown has none
+            vehicle=[] if SURVEY_UNKNOWN else sres("models", "vehicle", "calibrated.yaml"),
         output:
             csv=report(sres("survey", "accuracy.csv"), caption="../report/survey_accuracy.rst",
                        category=SURVEY_REPORT, subcategory="Tables", labels={"table": "accuracy"}),

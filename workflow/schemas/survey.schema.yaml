@@ -92,6 +92,8 @@ properties:
       true_vehicle:
         type: object
         properties:
+          # the data sheet the true car is drawn from; default: vehicle (required when unknown)
+          vehicle: {type: string}
           uncertainty: {type: number, minimum: 0, exclusiveMaximum: 0.5}
           seed: {type: integer}
         required: [uncertainty, seed]
@@ -109,6 +111,21 @@ properties:
       allow_bounds: {type: boolean, default: false}
       factors: {type: array, items: {type: string}, minItems: 1}
       route: {$ref: "#/definitions/route"}
+      # vehicle: unknown only: several runs over the stretch (roadpipe.survey.calibration_runs)
+      runs:
+        type: array
+        minItems: 1
+        items:
+          type: object
+          properties:
+            speed_kmh:
+              type: array
+              items: {type: number, minimum: 30}
+              minItems: 1
+            payload_fraction: {type: number, minimum: 0, maximum: 1}
+            noise_to_signal: {type: number, minimum: 0}
+          required: [speed_kmh]
+          additionalProperties: false
     required: [length_m, iso_class, seed, speed_kmh, payload_fraction, noise_to_signal, route]
   repeatability:
     type: object

@@ -1,0 +1,13 @@
+"""The example's calibration runs (vehicle: unknown): the known stretch's profile + one logger
+file of the true car per run (rule survey_calibration_runs)."""
+from roadpipe import survey
+from roadpipe.scripting import run
+
+
+def main(inputs, outputs, params, threads):
+    for k, path in enumerate(outputs.runs):
+        drawn = survey.calibration_files(params.cfg, params.vehicle, path, outputs.profile, run=k)
+        print(f"calibration run {k}: {drawn}")
+
+
+run(main, globals())
