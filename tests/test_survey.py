@@ -281,7 +281,7 @@ def test_own_files(tiny, tmp_path):
 
 def test_own_files_refused_at_start(tiny, tmp_path):
     """An empty glob, or two files with one stem, fail when the DAG is built, with one line;
-    so does vehicle: unknown (not supported yet)."""
+    so does vehicle: unknown with the one calibration run (it needs at least 3 drives)."""
     _, path, _, _ = tiny
     base = yaml.safe_load(path.read_text())
     (tmp_path / "dup").mkdir()
@@ -289,7 +289,8 @@ def test_own_files_refused_at_start(tiny, tmp_path):
         (tmp_path / "dup" / name).write_text("t_s\n")
     for change, says in (({"survey_files": str(tmp_path / "none" / "*.csv")}, "matches no logger file"),
                          ({"survey_files": str(tmp_path / "dup")}, "share the stem 'a'"),
-                         ({"vehicle": "unknown"}, "vehicle: unknown is not supported yet")):
+                         ({"vehicle": "unknown"}, "needs at least 3 (the example's "
+                                                  "calibration.runs gives 1)")):
         cfg = {**base, **change}
         user = tmp_path / "bad.yaml"
         user.write_text(yaml.safe_dump(cfg))
