@@ -324,7 +324,8 @@ def test_own_files(tiny, tmp_path):
 
 def test_own_files_refused_at_start(tiny, tmp_path):
     """An empty glob, or two files with one stem, fail when the DAG is built, with one line;
-    so do vehicle: unknown (not supported yet) and a value the schema refuses."""
+    so do vehicle: unknown with the one calibration run (it needs at least 3 drives) and a value
+    the schema refuses."""
     _, path, _, _ = tiny
     base = yaml.safe_load(path.read_text())
     (tmp_path / "dup").mkdir()
@@ -332,7 +333,8 @@ def test_own_files_refused_at_start(tiny, tmp_path):
         (tmp_path / "dup" / name).write_text("t_s\n")
     for change, says in (({"survey_files": str(tmp_path / "none" / "*.csv")}, "matches no logger file"),
                          ({"survey_files": str(tmp_path / "dup")}, "share the stem 'a'"),
-                         ({"vehicle": "unknown"}, "vehicle: unknown is not supported yet"),
+                         ({"vehicle": "unknown"}, "needs at least 3 (the example's "
+                                                  "calibration.runs gives 1)"),
                          ({"profile_format": "pdf"}, "profile_format: 'pdf' is not one of")):
         cfg = {**base, **change}
         user = tmp_path / "bad.yaml"

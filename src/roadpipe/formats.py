@@ -263,9 +263,8 @@ def format_erd(distance_m, tracks, labels=None, title: str = "") -> str:
         f"{'XSTART':<8}{x0!r}",
         "END",
     ]
-    block = np.column_stack(tracks)
-    body = [" ".join(repr(float(v)) for v in row) for row in block]
-    return "\n".join(head + body) + "\n"
+    rows = zip(*(map(repr, t.tolist()) for t in tracks))   # shortest round-trip numbers
+    return "\n".join(head) + "\n" + "".join(" ".join(r) + "\n" for r in rows)
 
 
 def write_erd(path, distance_m, tracks, labels=None, title: str = "") -> Path:

@@ -125,10 +125,10 @@ def check_annotated(ds: xr.Dataset) -> None:
 def _umask() -> int:
     """The process's umask, read without changing it where Linux exposes it."""
     try:
-        with open("/proc/self/status", encoding="ascii") as fh:
-            for line in fh:
-                if line.startswith("Umask:"):
-                    return int(line.split()[1], 8)
+        with open("/proc/self/status", "rb") as fh:
+            status = fh.read()
+        at = status.index(b"Umask:")
+        return int(status[at + 6:status.index(b"\n", at)].strip(), 8)
     except (OSError, ValueError):
         pass
     mask = os.umask(0o022)  # no read-only query elsewhere: set and restore at once
