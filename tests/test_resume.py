@@ -29,12 +29,14 @@ CI_CONFIG = ROOT / "config" / "ci.yaml"
 INCOMPLETE = ROOT / ".snakemake" / "incomplete"
 pytestmark = pytest.mark.workflow
 
-#: Over config/ci.yaml: a NARX that trains for a few seconds (so the kill lands in training),
-#: a small look-ahead network beside it (so two jobs run under -j2).
+#: Over config/ci.yaml: a NARX that trains for several seconds (so the kill lands in the
+#: job, 2 s after it started), a small look-ahead network beside it (so two jobs run under
+#: -j2). 150 epochs: ~5 s of training on an idle 2-core machine, 15 s on a busy one; 600
+#: epochs (60 s busy, for each of the reference and the resumed run) proved nothing more.
 SHRINK = {
-    "training": {"epochs": 600},
+    "training": {"epochs": 150},
     "networks": {"narx": {"input_delays": 10, "feedback_delays": 10, "hidden": 10},
-                 "lookahead": {"epochs": 200, "hidden": 6}},
+                 "lookahead": {"epochs": 50, "hidden": 6}},
 }
 KILL_AFTER_S = 2.0  # after the NARX job's incomplete marker appears
 

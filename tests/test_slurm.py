@@ -2,17 +2,32 @@
 
 Starts Slurm (slurmctld, slurmd, slurmdbd + MariaDB for sacct, munged) with the shared tool
 ``../shared/tools/slurm-single-node.sh`` (needs root and apt-get; about a minute), then runs
-the CI config (config/ci.yaml) through ``--workflow-profile config/profiles/slurm`` into a
-temporary results directory, after the same config ran locally into another one:
+one slice of the CI config's DAG (config/ci.yaml, targets ``SLURM_TARGETS``) through
+``--workflow-profile config/profiles/slurm`` into a temporary results directory. The
+reference is the local run of the whole CI DAG that the workflow tests use
+(tests/conftest.py): same config, same seeds, so the slice's files must equal its files.
 
-1. Slurm run with ``ROADPIPE_FAIL_RULE=report_md`` (``--keep-going``): it must fail, and its
+The slice is every stage of the workflow for one scenario (pothole): training roads and
+responses, every training rule (NARX, per-speed look-ahead and linear, the range model on its
+own drives, the Table 4 study), reconstruction by every family, the assessment, a figure, the
+method comparison, the Table 4 table, the models' MANIFEST.json, kalman_selfcal's IRI
+calibration, the modes figure -- 33 of the DAG's 101 jobs, 18 of its 20 rules. Each runs
+through the same profile lines (set-threads, set-resources) as in the full DAG; the other 68
+jobs are more jobs of the same rules on the other scenarios, plus report_md and
+generalisation_summary, which need every scenario's or the 12 generalisation drives'
+assessments. They would add Slurm time (each Slurm job starts its own Snakemake: the two
+Slurm runs of the whole DAG took ~9.5 of CI's 15 min) but nothing the executor treats
+differently.
+
+1. Slurm run with ``ROADPIPE_FAIL_RULE=compare`` (``--keep-going``): it must fail, and its
    output must show the failed job's log (``show-failed-logs`` in the profile) with the
    injected error; every other job completes.
-2. Slurm rerun without it: only ``report_md`` runs again; no other output is rewritten.
+2. Slurm rerun without it: only ``compare`` runs again; no other output is rewritten.
 3. Every executed job ran as a Slurm job: one Slurm log per job (``--slurm-logdir``), and
-   ``sacct`` has each of those job IDs, COMPLETED (report_md's failed attempts: FAILED).
-4. The outputs equal the local run's: the same set of files, netCDF and npz numerically
-   (rtol 1e-9), tables and REPORT.md as text, except measured durations and version stamps.
+   ``sacct`` has each of those job IDs, COMPLETED (compare's failed attempts: FAILED).
+4. The outputs equal the local run's: every file of the Slurm run is a file of the local run
+   with the same content, netCDF and npz numerically (rtol 1e-9), tables as text, except
+   measured durations and version stamps.
 
 The daemons the tool started are stopped by PID at the end. Without root or apt-get, or when
 the tool fails, the test is skipped with the reason. Every snakemake call is wrapped in
@@ -28,6 +43,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -47,8 +63,18 @@ TOOL_CANDIDATES = [
 #: What the test cluster calls its account and partition (the tool's ACCOUNT default, its
 #: partition); passed the way the README tells users to pass theirs.
 ACCOUNT, PARTITION = "x", "debug"
-FAIL_RULE = "report_md"
-SNAKEMAKE_TIMEOUT_S = 1200  # per snakemake call (the Slurm run of the CI grid: 11 min on a busy 2-core machine)
+#: The slice of the CI DAG run through Slurm (paths under the results directory): one
+#: scenario end to end, and every training rule (see the module docstring).
+SLURM_TARGETS = (
+    "figures/fig08.png",                 # figure <- assess <- reconstruct x 6 families (pothole)
+    "figures/fig05.png",                 # figure <- step_response
+    "tables/compare_pothole.csv",        # compare: FAIL_RULE
+    "tables/table4.md",                  # table <- train_table4 x 2
+    "models/MANIFEST.json",              # models_manifest <- every model file
+    "models/kalman/iri_calibration.json",  # kalman_iri_calibration <- range validation drives
+)
+FAIL_RULE = "compare"
+SNAKEMAKE_TIMEOUT_S = 1200  # per snakemake call (the Slurm run of the whole CI grid took 11 min on a busy 2-core machine)
 #: Slurm's own files the cluster start writes; they do not belong to roadpipe.
 DAEMONS = ("slurmd", "slurmctld", "slurmdbd", "mariadbd", "munged")
 
@@ -160,7 +186,8 @@ def _snakemake(args, results: Path, tmp: Path, env=None, timeout=SNAKEMAKE_TIMEO
     override = tmp / f"results-{results.name}.yaml"
     override.write_text(yaml.safe_dump({"results_dir": str(results)}))
     cmd = ["timeout", "-s", "KILL", str(timeout), sys.executable, "-m", "snakemake",
-           "--configfile", str(CI_CONFIG), str(override), *args, "--", "all"]
+           "--configfile", str(CI_CONFIG), str(override), *args, "--",
+           *(str(results / t) for t in SLURM_TARGETS)]
     start = time.monotonic()
     proc = subprocess.run(cmd, cwd=ROOT, env=env or _env(), capture_output=True, text=True)
     proc.wall_s = time.monotonic() - start
@@ -180,6 +207,16 @@ def _slurm_args(logdir: Path):
 def _executed(stderr: str) -> list[str]:
     """Rule names of the jobs a run started (Snakemake prints 'rule NAME:' per job)."""
     return re.findall(r"^(?:local)?rule (\w+):$", stderr, re.M)
+
+
+def _started_jobs(stderr: str) -> set[tuple[str, str]]:
+    """(rule, wildcards) of every job a run started, once (a retry is printed again, under a
+    new job id, with the same rule and wildcards)."""
+    jobs = set()
+    for rule, body in re.findall(r"^(?:local)?rule (\w+):\n((?:    .*\n)*)", stderr, re.M):
+        wildcards = re.search(r"^    wildcards: (.*)$", body, re.M)
+        jobs.add((rule, wildcards.group(1) if wildcards else ""))
+    return jobs
 
 
 def _slurm_jobs(logdir: Path) -> dict[str, tuple[str, str]]:
@@ -206,21 +243,21 @@ def runs(cluster, workdir, ci_local_run):
     local_res, slurm_res = ci_local_run["results"], tmp / "slurm"
     logs1, logs2 = tmp / "slurm-logs-1", tmp / "slurm-logs-2"
 
-    # The local reference run (shared with the workflow tests, tests/conftest.py), then the
-    # Slurm runs, one after the other, so that their wall times compare (printed with -s).
+    # The local reference run of the whole DAG (shared with the workflow tests,
+    # tests/conftest.py), then the Slurm runs of the slice, one after the other.
     local = {"proc": ci_local_run["proc"]}
     failed = _snakemake(_slurm_args(logs1) + ["--keep-going"], slurm_res, tmp,
                         env=_env(ROADPIPE_FAIL_RULE=FAIL_RULE))
-    report_after_fail = (slurm_res / "REPORT.md").exists()
+    failed_output_written = (slurm_res / "tables" / "compare_pothole.csv").exists()
     mtimes = {p: p.stat().st_mtime_ns for p in slurm_res.rglob("*")
               if p.is_file() and "logs" not in p.parts and "benchmarks" not in p.parts}
     resumed = _snakemake(_slurm_args(logs2), slurm_res, tmp)
     assert resumed.returncode == 0, "Slurm rerun failed:\n" + resumed.stderr[-4000:]
-    print(f"\ncluster start {cluster['start_s']:.0f} s; local run {local['proc'].wall_s:.0f} s; "
-          f"Slurm run (failing) {failed.wall_s:.0f} s, rerun {resumed.wall_s:.0f} s "
-          f"(one after the other)")
+    print(f"\ncluster start {cluster['start_s']:.0f} s; local run (whole DAG) "
+          f"{local['proc'].wall_s:.0f} s; Slurm run of the slice (failing) {failed.wall_s:.0f} s, "
+          f"rerun {resumed.wall_s:.0f} s")
     return {"local": local_res, "slurm": slurm_res, "failed": failed, "resumed": resumed,
-            "report_after_fail": report_after_fail,
+            "failed_output_written": failed_output_written,
             "mtimes": mtimes, "logs": (logs1, logs2), "local_proc": local["proc"]}
 
 
@@ -231,13 +268,13 @@ def test_a_failing_job_fails_the_run_and_shows_its_log(runs):
     assert f"Error in rule {FAIL_RULE}" in out, out[-3000:]
     # show-failed-logs prints the rule's log, where roadpipe writes the traceback
     assert f"injected failure of rule '{FAIL_RULE}'" in out, out[-3000:]
-    assert re.search(r"Logfile .*report\.log:", out), out[-3000:]
-    assert not runs["report_after_fail"], "REPORT.md was written although report_md failed"
+    assert re.search(r"Logfile .*compare_pothole\.log:", out), out[-3000:]
+    assert not runs["failed_output_written"], f"compare_pothole.csv was written although {FAIL_RULE} failed"
 
 
 def test_the_rerun_resumes_without_redoing_finished_jobs(runs):
     resumed = runs["resumed"].stderr
-    assert sorted(_executed(resumed)) == ["all", FAIL_RULE], _executed(resumed)
+    assert _executed(resumed) == [FAIL_RULE], _executed(resumed)
     changed = [str(p) for p, t in runs["mtimes"].items() if p.stat().st_mtime_ns != t]
     assert not changed, f"rerun rewrote finished outputs: {changed[:5]}"
 
@@ -245,9 +282,12 @@ def test_the_rerun_resumes_without_redoing_finished_jobs(runs):
 def test_every_job_ran_as_a_slurm_job(runs):
     logs1, logs2 = runs["logs"]
     jobs1, jobs2 = _slurm_jobs(logs1), _slurm_jobs(logs2)
-    n_local = len(list((runs["local"] / "benchmarks").glob("*.tsv")))  # one per rule job
+    benchmarks = {p.name for p in (runs["slurm"] / "benchmarks").glob("*.tsv")}  # one per rule job
     distinct = set(jobs1.values()) | set(jobs2.values())
-    assert len(distinct) == n_local, (len(distinct), n_local)
+    planned = int(re.search(r"^total\s+(\d+)$", runs["failed"].stderr, re.M).group(1))  # Job stats
+    assert len(distinct) == len(benchmarks) == planned, (len(distinct), len(benchmarks), planned)
+    # the same jobs ran in the local run of the whole DAG
+    assert benchmarks <= {p.name for p in (runs["local"] / "benchmarks").glob("*.tsv")}
     assert {r for r, _ in jobs2.values()} == {FAIL_RULE}
     ids = sorted(set(jobs1) | set(jobs2), key=int)
     proc = subprocess.run(["sacct", "-X", "-n", "-P", "--format=JobID,JobName,State",
@@ -274,10 +314,10 @@ def test_every_job_ran_as_a_slurm_job(runs):
             retried.append((job, [(j, state[j]) for j in jids]))
     if retried:
         print(f"jobs resubmitted by retries: {retried}")
-    # the local run executed exactly the same rule jobs
-    local_rules = sorted(r for r in _executed(runs["local_proc"].stderr) if r != "all")
-    slurm_rules = sorted(r for r, _ in distinct)
-    assert local_rules == slurm_rules
+    # the jobs the failing run started (a retried job counted once) are its Slurm jobs, rule
+    # by rule
+    started = Counter(rule for rule, _ in _started_jobs(runs["failed"].stderr))
+    assert started == Counter(r for r, _ in set(jobs1.values())), (started, jobs1)
 
 
 # What legitimately differs between two runs of the same config: measured durations (the
@@ -404,9 +444,11 @@ def test_outputs_equal_a_local_run(runs):
     local, slurm = runs["local"], runs["slurm"]
     files_l = {p.relative_to(local) for p in local.rglob("*") if p.is_file()}
     files_s = {p.relative_to(slurm) for p in slurm.rglob("*") if p.is_file()}
-    assert files_l == files_s, (sorted(files_l ^ files_s))[:10]
+    assert {Path(t) for t in SLURM_TARGETS} <= files_s, sorted(files_s)[:10]
+    assert files_s <= files_l, sorted(files_s - files_l)[:10]
+    # (that the slice's jobs all ran, each as a Slurm job, is test_every_job_ran_as_a_slurm_job)
     compared = {"nc": 0, "npz": 0, "text": 0}
-    for rel in sorted(files_l):
+    for rel in sorted(files_s):
         if rel.parts[0] in ("logs", "benchmarks"):
             continue
         a, b = local / rel, slurm / rel
@@ -434,7 +476,7 @@ def test_outputs_equal_a_local_run(runs):
             compared["text"] += 1
         else:  # figures: PNG/PDF bytes may differ (embedded dates), they must exist and be non-trivial
             assert b.stat().st_size > 1000, rel
-    assert compared["nc"] > 20 and compared["npz"] > 5 and compared["text"] >= 9, compared
+    assert compared["nc"] > 20 and compared["npz"] > 5 and compared["text"] >= 5, compared
 
 
 # --------------------------------------------------------------------------- the survey
