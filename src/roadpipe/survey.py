@@ -103,6 +103,19 @@ def training_responses(cfg: dict, vehicle_cfg: dict):
     return ds
 
 
+def save_range_model(model, models_dir, assessment: dict) -> Path:
+    """Save a fitted :class:`roadpipe.reconstructors.RangeLinear` as the models directory's one
+    range model (``range_linear/ALL.npz``, atomically) and rewrite its ``MANIFEST.json``."""
+    from roadpipe import io, reconstruct
+
+    path = Path(models_dir, "range_linear", "ALL.npz")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with io.atomic_path(path) as tmp:
+        model.save(tmp)
+    reconstruct.write_manifest(models_dir, assessment)
+    return path
+
+
 def fit_range_model(responses, cfg: dict, models_dir, calibration: dict | None = None,
                     calibration_drives=()) -> Path:
     """RangeLinear on the training responses -> ``models_dir/range_linear/ALL.npz`` + manifest.
@@ -119,7 +132,7 @@ def fit_range_model(responses, cfg: dict, models_dir, calibration: dict | None =
     simulated with is then listed in the manifest (:func:`register_calibrated_vehicle`) AFTER
     :func:`roadpipe.reconstruct.write_manifest`, which rewrites the manifest and would drop it.
     """
-    from roadpipe import io, reconstruct, reconstructors
+    from roadpipe import io, reconstructors
 
     recs = reconstructors.records_from_responses(responses, with_payload=True)
     targets = [responses["road_front_m"].values[r] for r in range(responses.sizes["record"])]
@@ -135,11 +148,7 @@ def fit_range_model(responses, cfg: dict, models_dir, calibration: dict | None =
                           vehicle=vehicle,
                           training_drives={"simulated": n_sim,
                                            "calibration": [info for *_, info in calibration_drives]})
-    path = Path(models_dir, "range_linear", "ALL.npz")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with io.atomic_path(path) as tmp:
-        model.save(tmp)
-    reconstruct.write_manifest(models_dir, cfg["assessment"])
+    path = save_range_model(model, models_dir, cfg["assessment"])
     if calibration is not None:
         register_calibrated_vehicle(models_dir, calibration)
     return path
@@ -843,7 +852,7 @@ def fit_calibration_model(cfg: dict, calibration_set, models_dir, summary_path=N
     import hashlib
     import tempfile
 
-    from roadpipe import io, reconstruct, reconstructors
+    from roadpipe import io, reconstructors
 
     entries = list(calibration_set)
     if len(entries) < MIN_UNKNOWN_CALIBRATION_DRIVES:
@@ -902,11 +911,7 @@ def fit_calibration_model(cfg: dict, calibration_set, models_dir, summary_path=N
                                              "calibration drives alone)",
                           training_drives={"simulated": 0,
                                            "calibration": [info for *_, info in drives]})
-    path = Path(models_dir, "range_linear", "ALL.npz")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with io.atomic_path(path) as t:
-        model.save(t)
-    reconstruct.write_manifest(models_dir, cfg["assessment"])
+    path = save_range_model(model, models_dir, cfg["assessment"])
     mark_no_vehicle(models_dir)
     if tmp is not None:
         tmp.cleanup()
