@@ -11,9 +11,10 @@ What it does, all in a temporary directory (removed at the end unless ``--keep``
    + ``survey.fit_range_model``;
 2. logger files: ``--files`` (default 50) files of the example survey x ``example.length_m``
    (1 km) by ``survey.example_logger_file`` (the car as the config names it);
-3. (a) the 50 files through ``survey.process_drive`` (read_logger -> normalised.csv ->
-   reconstruct.run: the five files -> segments.csv), as the survey workflow runs each drive;
-   CPU time by ``time.process_time()`` around each call, and where it goes;
+3. (a) the 50 files through ``survey.process_drive`` (read_logger -> the record in memory ->
+   reconstruct.run: profile.csv, summary.json -> segments.csv, profile.erd, localized.csv),
+   as the survey workflow runs each drive; CPU time by ``time.process_time()`` around each
+   call, and where it goes;
 4. the same 50 files with the model cache cleared before each file (= a model load per file);
 5. (b) a 1000 km set: 1000 drives x 1 km, the 50 generated files cycled 20 times (generating
    1000 distinct files would only add simulation time, not survey time), each into its own
@@ -25,31 +26,33 @@ What it does, all in a temporary directory (removed at the end unless ``--keep``
 
     OMP_NUM_THREADS=1 .venv/bin/python bench/bench_survey.py [--files 50] [--big 1000]
 
-(about 17 min with the defaults, ~8 of them in (b); ``--big 100`` for a quick look.)
+(about 5 min with the defaults, 2 of them in (b); ``--big 100`` for a quick look.)
 
-Measured 2026-12-15 on this machine (2 cores, one thread used), the command above with the
-defaults; models from 24 training drives (11.6 s, in a child process), 50 logger files
-(21 MB, 2.9 s). A 1 km file reconstructs 0.96 km (the model's tap windows at the ends):
+Measured 2026-12-16 on this machine (2 cores, one thread used, load average ~1), the command
+above with the defaults; models from 24 training drives (18.4 s, in a child process), 50
+logger files (21 MB, 7.7 s). A 1 km file reconstructs 0.96 km (the model's tap windows at the
+ends). This machine ran the same code ~3.5x slower than on 2026-12-15 (resampling 26 against
+7 ms per file), so compare figures of one day only:
 
-- (a) 50 files x 1 km, models loaded once (1 load): 48.1 km in 26.0 CPU-s = **1.85 km per
-  CPU-second**; median 496 ms CPU per file, the first 1433 ms (lazy imports, font cache).
-  Where it goes (per file): the two PNG figures 366 ms (70 %; constrained layout and Agg
-  rendering), the rest of the five output files 22 ms, read_logger 35 ms, writing
-  normalised.csv 32 ms, reconstruct reading it back 29 ms, resampling 7 ms, the model 4 ms,
-  assessment 3.5 ms, segments.csv 7.6 ms. Without the figures 6.3 km/CPU-s, without all
-  five output files 7.3 km/CPU-s.
-- the same 50 with the model cache cleared before each file: median 493 ms per file, the load
-  itself 1.5 ms per file (one RangeLinear .npz + the SHA-256 checks): for the default method
-  the cache saves ~0.3 %, within the noise. What a batch saves is the process start-up: (c).
-- (b) 1000 drives x 1 km (962.5 km): 496.8 CPU-s = **1.94 km per CPU-second**, median 490 ms
-  per file. Peak RSS (ru_maxrss) 71.6 MB after the imports; 240.3 MB after (a); in (b) 241.6
-  MB after 10 files, 241.9 MB after 100, 244.1 MB after 1000; current RSS 236.4 / 236.4 /
-  234.6 MB: memory does not grow with the number of files.
-- (c) ``roadpipe reconstruct`` on 10 normalised 1 km files: one process per file 1.83 CPU-s
-  (1.87 s wall) per file; one batch process 0.56 CPU-s (0.61 s wall) per file.
-- Target >= 20 km per CPU-second: NOT met (1.9, ~10x short). The per-drive figures are 3/4
-  of the time; without any output file the survey path is still ~8 km/CPU-s (the logger
-  parsed, written to normalised.csv and parsed again: ~95 ms of the remaining ~150 ms).
+- (a) 50 files x 1 km, models loaded once: 5.23 km per CPU-second, median 140 ms CPU per file,
+  the first 2348 ms (lazy imports, font cache). Per file: read_logger 36.6 ms, resampling 26.3,
+  the model 16.3, assessment 13.8, profile.csv + summary.json 14.0, segments.csv 9.2, the rest
+  (profile.erd, localized roughness) ~20.
+- the same 50 with the model cache cleared before each file: median 131 ms, the load itself
+  4.1 ms per file.
+- (b) 1000 drives x 1 km (962.5 km): 123.6 CPU-s = **7.79 km per CPU-second**, median 126 ms
+  per file. Peak RSS 117.0 MB after the imports, 200.6 MB after (a); in (b) 200.8 MB after 10
+  files, 200.9 after 100, 200.9 after 1000 (current 191.2 / 193.9 / 193.9 MB): memory does not
+  grow with the number of files.
+- (c) ``roadpipe reconstruct`` on 10 normalised 1 km files: one process per file 6.77 CPU-s
+  (8.08 s wall) per file; one batch process 1.96 CPU-s (2.24 s wall).
+- Against the code before the in-memory drive path (commit 5e5fd21: normalised.csv written and
+  read back, profile.nc, the row-loop CSV parser), in one run on 19 files x 3, alternating:
+  old 446 / 488 ms, new 88 / 139 ms median per file (2.0 / 2.3 against 10.7 / 6.8 km/CPU-s):
+  3.5-5x.
+- Target >= 20 km per CPU-second: NOT met (7.8 on this day's machine). What is left per file is
+  spread out: pandas' CSV parse (~25 ms), the cubic-spline + zero-phase anti-alias resampling
+  (~22), the range model (~12), the assessment (~13), the output files (~13 + ~20).
 """
 import os
 
@@ -131,6 +134,7 @@ def instrument() -> None:
     _timed(reconstruct, "psd_figure", "run: figures")
     _timed(Figure, "savefig", "run: figures")
     _timed(survey, "_segment_rows", "segments.csv")
+    _timed(survey, "drive_exports", "profile.erd + localized")
 
 
 def make_models(cfg: dict, vehicle_cfg: dict, models: Path, drives: int) -> float:
@@ -205,7 +209,8 @@ def print_pass(name: str, r: dict) -> None:
     for label in ("read_logger", "normalised.csv", "reconstruct.run", "model load",
                   "run: read_record", "run: record_from_logger", "run: resample",
                   "run: check_units", "run: model", "run: assess", "run: write_outputs",
-                  "run: profile.csv", "run: profile.nc", "run: figures", "segments.csv"):
+                  "run: profile.csv", "run: profile.nc", "run: figures", "segments.csv",
+                  "profile.erd + localized"):
         if label in r["breakdown"]:
             s = r["breakdown"][label]
             print(f"    {label:<20s} {s:7.2f} CPU-s  {100 * s / r['cpu_s']:5.1f} %  "
