@@ -849,10 +849,10 @@ def fit_calibration_model(cfg: dict, calibration_set, models_dir, summary_path=N
     Raises ValueError (one line) with fewer than :data:`MIN_UNKNOWN_CALIBRATION_DRIVES` drives.
     Returns the summary (``summary_path``: JSON).
     """
-    import hashlib
     import tempfile
 
     from roadpipe import io, reconstructors
+    from roadpipe.reconstruct import _sha256_file
 
     entries = list(calibration_set)
     if len(entries) < MIN_UNKNOWN_CALIBRATION_DRIVES:
@@ -911,7 +911,7 @@ def fit_calibration_model(cfg: dict, calibration_set, models_dir, summary_path=N
                                              "calibration drives alone)",
                           training_drives={"simulated": 0,
                                            "calibration": [info for *_, info in drives]})
-    path = save_range_model(model, models_dir, cfg["assessment"])
+    save_range_model(model, models_dir, cfg["assessment"])
     mark_no_vehicle(models_dir)
     if tmp is not None:
         tmp.cleanup()
@@ -921,8 +921,8 @@ def fit_calibration_model(cfg: dict, calibration_set, models_dir, summary_path=N
         "method": "range model trained on the calibration drives alone (no vehicle model, no "
                   "simulated drives); offsets and check leave one out",
         "drives": [{"logger": e["logger"], "profile": e["profile"],
-                    "logger_sha256": hashlib.sha256(Path(e["logger"]).read_bytes()).hexdigest(),
-                    "profile_sha256": hashlib.sha256(Path(e["profile"]).read_bytes()).hexdigest(),
+                    "logger_sha256": _sha256_file(e["logger"]),
+                    "profile_sha256": _sha256_file(e["profile"]),
                     "offset_m": float(off), "length_m": info["length_m"],
                     "speed_kmh": info["speed_kmh"],
                     "held_out": {k: v for k, v in c.items() if k != "iri_error_percent"}}

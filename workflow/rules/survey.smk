@@ -40,10 +40,11 @@ except ValueError as _exc:
 SURVEY_EXAMPLE = _survey.example_files(config)
 SURVEY_FILES = list(SURVEY_USER) if SURVEY_USER else [f["name"] for f in SURVEY_EXAMPLE]
 # the rules' params: the user's file lists are inputs, not parameters (a model does not
-# rerun because the survey's file list changed); the drive exports' keys (profile_format,
-# localized: roadpipe.survey.drive_exports) reach survey_drive alone, so changing them reruns
-# the drive jobs, not the calibration, training or model
-SURVEY_EXPORT_KEYS = ("profile_format", "localized")
+# rerun because the survey's file list changed); the per-drive output keys (profile_format,
+# localized: roadpipe.survey.drive_exports; write_normalised, drive_netcdf:
+# roadpipe.survey.process_drive) reach survey_drive alone, so changing them reruns the drive
+# jobs, not the calibration, training or model
+SURVEY_EXPORT_KEYS = ("profile_format", "localized", "write_normalised", "drive_netcdf")
 SURVEY_CFG = json.loads(json.dumps({k: v for k, v in config.items()
                                     if k not in ("survey_files", "calibration_files",
                                                  *SURVEY_EXPORT_KEYS)},
@@ -231,8 +232,9 @@ rule survey_logs:
 
 
 rule survey_drive:
-    """One logger file: read_logger -> to_csv -> reconstruct.run -> segments.csv, localized.csv
-    and, with profile_format: erd, profile.erd (roadpipe.survey.drive_exports; its own folder).
+    """One logger file: read_logger -> the record in memory -> reconstruct.run -> segments.csv,
+    localized.csv and, with profile_format: erd, profile.erd (roadpipe.survey.process_drive;
+    its own folder).
 
     Declared output: status.json, written whatever the file holds. A file read_logger or the
     reconstruction refuses (one-line InputError) is a result, not a failure: status "refused"
