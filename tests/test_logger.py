@@ -300,16 +300,16 @@ def test_record_from_logger_is_read_record_of_to_csv(logger_file, tmp_path):
 
 
 def test_fast_csv_path_equals_the_row_loop(logger_file, monkeypatch):
-    """The pandas path reads what the row loop reads; a file it does not take clean goes to
-    the row loop, which names the bad line."""
+    """The Arrow path reads exactly what the row loop reads (both round decimal text to the
+    nearest double); a file it does not take clean goes to the row loop, which names the bad
+    line."""
     fast = logger._read_csv_fast(logger_file, MAPPING)
     assert fast is not None   # comment line, gaps, quotes-free: the fast path takes it
     monkeypatch.setattr(logger, "_read_csv_fast", lambda *a: None)
     slow = logger._read_csv(logger_file, MAPPING)
     assert fast[1] == slow[1] and fast[4] == slow[4]
     for name in slow[0]:
-        np.testing.assert_allclose(fast[0][name], slow[0][name], rtol=1e-15, atol=0,
-                                   equal_nan=True)
+        np.testing.assert_array_equal(fast[0][name], slow[0][name])
     assert fast[3](5) == slow[3](5) == "line 8"   # comment + header: data row 5 on line 8
     monkeypatch.undo()
     lines = logger_file.read_text().splitlines()

@@ -244,18 +244,19 @@ def _data_line_numbers(text: str) -> np.ndarray:
 
 
 def _read_csv_fast(path: Path, mapping: dict):
-    """:func:`_read_csv`'s result through pandas' C parser, or None when the file is not
-    plainly clean (then the row loop reads it and names the bad line).
+    """:func:`_read_csv`'s result through Apache Arrow's CSV reader (``pyarrow.csv``, one
+    thread), or None when the file is not plainly clean (then the row loop reads it and names
+    the bad line).
 
     Clean: every row has the header's number of fields (the separators counted), every cell
-    a number, "nan" or empty, empty/NaN only in :data:`GAPPY` columns, nothing infinite, no
-    ``#`` except at the start of a comment line. Values: pandas' default ("high" precision)
-    parser, which may round a value one unit in the last place differently from Python's
-    ``float`` (the row loop); deterministic file by file.
+    of a used column a number, "nan" or empty, empty/NaN only in :data:`GAPPY` columns,
+    nothing infinite, no ``#`` except at the start of a comment line, no repeated column name.
+    Arrow converts decimal text to the nearest double (as Python's ``float``, which the row
+    loop uses). Arrow, not pandas' C parser: 2.8 against 13 ms CPU for a 10 000-row file
+    (bench/bench_survey.py's files), the largest single share of a survey drive.
     """
-    import io as _io
-
-    import pandas as pd
+    import pyarrow
+    import pyarrow.csv
 
     raw = path.read_bytes()
     if b"#" in raw:   # drop the comment lines; a '#' inside a data line: the row loop
@@ -274,22 +275,30 @@ def _read_csv_fast(path: Path, mapping: dict):
         header = [h.strip().strip('"').strip() for h in line.decode().split(",")]
     except UnicodeDecodeError:
         return None
-    if not line.strip():
+    if not line.strip() or len(set(header)) != len(header):
         return None
     used = _resolve(path, header, mapping)
+    body = raw[start:]
+    names = [f"c{i}" for i in range(len(header))]   # the file's own names may be anything
+    want = {name: names[header.index(col)] for name, col in used.items()}
     try:
-        df = pd.read_csv(_io.BytesIO(raw[start:]), sep=",", header=0, names=header, dtype=float,
-                         na_values=["", "nan", "NaN", "NAN", "Nan"], keep_default_na=False,
-                         skip_blank_lines=True, engine="c")
-    except Exception:  # noqa: BLE001 - anything pandas refuses: the row loop says what
+        table = pyarrow.csv.read_csv(
+            pyarrow.BufferReader(body),
+            read_options=pyarrow.csv.ReadOptions(use_threads=False, skip_rows=1,
+                                                 column_names=names),
+            parse_options=pyarrow.csv.ParseOptions(delimiter=",", quote_char=False),
+            convert_options=pyarrow.csv.ConvertOptions(
+                include_columns=sorted(set(want.values())),
+                column_types={c: pyarrow.float64() for c in set(want.values())},
+                null_values=["", "nan", "NaN", "NAN", "Nan"], strings_can_be_null=False))
+    except (pyarrow.ArrowInvalid, pyarrow.ArrowTypeError):   # the row loop says what
         return None
-    n = len(df)
-    if n < 1 or raw[start:].count(b",") != (len(header) - 1) * (n + 1):
+    n = table.num_rows
+    if n < 1 or body.count(b",") != (len(header) - 1) * (n + 1):
         return None
-    table = df.to_numpy(dtype=float)
     values = {}
-    for name, col in used.items():
-        a = np.ascontiguousarray(table[:, header.index(col)])
+    for name, c in want.items():
+        a = np.ascontiguousarray(table.column(c).to_numpy(), dtype=float)
         if np.isinf(a).any() or (name not in GAPPY and np.isnan(a).any()):
             return None
         values[name] = a
