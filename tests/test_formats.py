@@ -258,9 +258,25 @@ def test_reconstruct_writes_profile_erd_on_request(tmp_path):
     assert sorted(p.name for p in (tmp_path / "b").iterdir()) == sorted(reconstruct.OUTPUT_FILES)
     erd = io.read_profile(tmp_path / "a" / "profile.erd")
     csv = io.read_profile(tmp_path / "a" / "profile.csv")
-    np.testing.assert_allclose(erd["elevation_m"].values, csv["elevation_m"].values,
-                               rtol=0, atol=1e-8)
-    np.testing.assert_array_equal(erd["elevation_m"].values, z)
+    # profile.csv's 9 significant digits: the same values, not the full-precision array
+    np.testing.assert_array_equal(erd["elevation_m"].values, csv["elevation_m"].values)
+    np.testing.assert_allclose(erd["elevation_m"].values, z, rtol=1e-8, atol=0)
     p = cli.build_parser().parse_args(["reconstruct", "a.csv", "--out", "o",
                                        "--profile-format", "erd"])
     assert p.profile_format == "erd"
+
+
+def test_erd_digits_writes_fixed_significant_digits(tmp_path):
+    """digits=9: every elevation as %.9g (profile.csv's text), read back as those values; the
+    default stays shortest round-trip (exact)."""
+    x = np.arange(5) * 0.25
+    z = np.array([1.23456789012345e-3, -0.1, 2.0 / 3.0, 0.0, 1e-7])
+    formats.write_erd(tmp_path / "a.erd", x, [z, -z], digits=9)
+    back = formats.read_erd(tmp_path / "a.erd")
+    expect = np.array([float(f"{v:.9g}") for v in z])
+    assert np.array_equal(back.tracks[0], expect) and np.array_equal(back.tracks[1], -expect)
+    assert not np.array_equal(back.tracks[0], z)
+    formats.write_erd(tmp_path / "b.erd", x, [z])
+    assert np.array_equal(formats.read_erd(tmp_path / "b.erd").tracks[0], z)
+    with pytest.raises(ValueError, match="digits must be 1-17"):
+        formats.format_erd(x, [z], digits=0)

@@ -27,7 +27,9 @@
   with that reason.
 
   The writer puts distances in metres and elevations in metres with Python's shortest
-  round-trip float text, so write -> read -> write reproduces the file byte for byte.
+  round-trip float text, so write -> read -> write reproduces the file byte for byte
+  (``digits=9``, which the reconstruction's profile.erd uses, writes profile.csv's 9
+  significant digits instead).
 
 * **OpenCRG** (ASAM; ``.crg``, a road surface on a curved regular grid along a reference
   line): read with the pyopencrg library (Apache-2.0, pure Python); a longitudinal profile
@@ -240,8 +242,14 @@ def _clean_spacing(distance_m) -> tuple[float, float]:
     return x0, dx
 
 
-def format_erd(distance_m, tracks, labels=None, title: str = "") -> str:
-    """The text of an ERD file (metres) for profiles ``tracks`` on ``distance_m``."""
+def format_erd(distance_m, tracks, labels=None, title: str = "", digits: int | None = None) -> str:
+    """The text of an ERD file (metres) for profiles ``tracks`` on ``distance_m``.
+
+    ``digits``: None writes each elevation as its shortest round-trip number (``repr``:
+    :func:`read_erd` gives the array back exactly); an integer writes ``%.<digits>g``
+    (``digits=9`` is profile.csv's precision, about 3x faster to format, which matters when a
+    survey writes one ERD per drive).
+    """
     tracks = [np.asarray(t, dtype=float) for t in tracks]
     n = len(np.asarray(distance_m))
     if not tracks or any(t.shape != (n,) for t in tracks):
@@ -263,15 +271,25 @@ def format_erd(distance_m, tracks, labels=None, title: str = "") -> str:
         f"{'XSTART':<8}{x0!r}",
         "END",
     ]
-    rows = zip(*(map(repr, t.tolist()) for t in tracks))   # shortest round-trip numbers
-    return "\n".join(head) + "\n" + "".join(" ".join(r) + "\n" for r in rows)
+    if digits is None:   # shortest round-trip numbers
+        body = "\n".join(map(" ".join, zip(*(map(repr, t.tolist()) for t in tracks)))) + "\n"
+    else:
+        digits = int(digits)
+        if not 1 <= digits <= 17:
+            raise ValueError(f"digits must be 1-17 (or None), got {digits}")
+        data = np.column_stack(tracks)
+        row = " ".join([f"%.{digits}g"] * nchan) + "\n"
+        body = "".join((row * part.shape[0]) % tuple(part.ravel().tolist())
+                       for part in (data[k:k + 8192] for k in range(0, n, 8192)))
+    return "\n".join(head) + "\n" + body
 
 
-def write_erd(path, distance_m, tracks, labels=None, title: str = "") -> Path:
+def write_erd(path, distance_m, tracks, labels=None, title: str = "",
+              digits: int | None = None) -> Path:
     """Write :func:`format_erd` to ``path`` atomically."""
     from roadpipe.io import atomic_path
 
-    text = format_erd(distance_m, tracks, labels, title)
+    text = format_erd(distance_m, tracks, labels, title, digits)
     with atomic_path(path) as tmp:
         tmp.write_text(text, encoding="ascii")
     return Path(path)

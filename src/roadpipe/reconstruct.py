@@ -1604,7 +1604,8 @@ def run(input_path, out_dir, *, speed_kmh=None, models_dir="results/models",
     dict that gets the written profile's arrays (``distance_m``, ``elevation_m``,
     ``speed_kmh``), so a caller need not read profile.csv back.
 
-    ``profile_format="erd"`` writes ``profile.erd`` (text ERD, metres) besides the five;
+    ``profile_format="erd"`` writes ``profile.erd`` (text ERD, metres, profile.csv's 9
+    significant digits) besides the five;
     ``figures=False`` (``--no-figures``) leaves out profile.png and psd.png, ``netcdf=False``
     profile.nc (the survey's per-drive outputs).
 
@@ -1878,7 +1879,7 @@ def write_outputs(out_dir, x, z, result: dict, summary: dict, speed_kmh=None,
             from roadpipe import formats
 
             formats.write_erd(tmp["profile.erd"], x, [z], labels=["elevation_est"],
-                              title=f"roadpipe reconstructed profile | {title}")
+                              title=f"roadpipe reconstructed profile | {title}", digits=9)
     return [out_dir / name for name in names]
 
 

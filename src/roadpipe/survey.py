@@ -1255,8 +1255,9 @@ def drive_exports(name: str, out_dir, rec, cfg: dict, profile: dict | None = Non
       --profile-format erd``; ``csv``, the default, removes one an earlier run left): text ERD
       (:func:`roadpipe.formats.write_erd`: metres, one channel ``elevation_est``, the first
       station in roadpipe's ``XSTART`` keyword) of the profile's stations and elevations
-      (shortest round-trip numbers: :func:`roadpipe.formats.read_erd` gives the arrays back
-      exactly, profile.csv's 9 digits to rounding);
+      at profile.csv's 9 significant digits (:func:`roadpipe.formats.read_erd` gives back
+      profile.csv's values exactly; a third of the formatting time of shortest round-trip
+      numbers);
     - ``localized.csv``: :func:`localized_rows` with :func:`localized_config` and the table's
       ``segment_m`` (a header alone when nothing exceeds).
 
@@ -1271,7 +1272,8 @@ def drive_exports(name: str, out_dir, rec, cfg: dict, profile: dict | None = Non
     erd = str(cfg.get("profile_format", "csv")) == "erd"
     if erd:
         formats.write_erd(out_dir / ERD_FILE, x, [z], labels=["elevation_est"],
-                          title=f"roadpipe survey {name} reconstructed profile ({cfg['method']})")
+                          title=f"roadpipe survey {name} reconstructed profile ({cfg['method']})",
+                          digits=9)
     else:
         (out_dir / ERD_FILE).unlink(missing_ok=True)
     loc = localized_config(cfg)
