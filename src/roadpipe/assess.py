@@ -6,6 +6,8 @@ segments, ISO 8608 classes, IRI); ASTM E1926-08 (IRI from longitudinal profile).
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import scipy.linalg
 import scipy.signal
@@ -174,6 +176,19 @@ def classify_profiles(elevation_m, dx_m: float, band_cpm=DEFAULT_FIT_BAND_CPM,
     return out
 
 
+@functools.lru_cache(maxsize=64)
+def _golden_car_transition(dx_m: float, speed_kmh: float):
+    c, k1, k2, mu = (GOLDEN_CAR[key] for key in ("c", "k1", "k2", "mu"))
+    a = np.array([[0.0, 1.0, 0.0, 0.0],
+                  [-k2, -c, k2, c],
+                  [0.0, 0.0, 0.0, 1.0],
+                  [k2 / mu, c / mu, -(k1 + k2) / mu, -c / mu]])
+    b = np.array([0.0, 0.0, 0.0, k1 / mu])
+    st = scipy.linalg.expm(a * dx_m / (speed_kmh / 3.6))
+    pr = np.linalg.solve(a, (st - np.eye(4)) @ b)
+    return st, pr
+
+
 def golden_car_transition(dx_m: float, speed_kmh: float = 80.0):
     """Exact state-transition matrices of the Golden Car for one step dx/v (ASTM E1926).
 
@@ -186,15 +201,8 @@ def golden_car_transition(dx_m: float, speed_kmh: float = 80.0):
     ST : numpy.ndarray, shape (4, 4)
     PR : numpy.ndarray, shape (4,)
     """
-    c, k1, k2, mu = (GOLDEN_CAR[key] for key in ("c", "k1", "k2", "mu"))
-    a = np.array([[0.0, 1.0, 0.0, 0.0],
-                  [-k2, -c, k2, c],
-                  [0.0, 0.0, 0.0, 1.0],
-                  [k2 / mu, c / mu, -(k1 + k2) / mu, -c / mu]])
-    b = np.array([0.0, 0.0, 0.0, k1 / mu])
-    st = scipy.linalg.expm(a * dx_m / (speed_kmh / 3.6))
-    pr = np.linalg.solve(a, (st - np.eye(4)) @ b)
-    return st, pr
+    st, pr = _golden_car_transition(float(dx_m), float(speed_kmh))   # designed once per (dx, v)
+    return st.copy(), pr.copy()
 
 
 #: Relative tolerance of :func:`_samples_half_up`: a length/spacing ratio within this of a
@@ -346,7 +354,23 @@ def rectified_slope(elevation_m, dx_m: float, speed_kmh: float = 80.0) -> np.nda
         raise ValueError(f"speed_kmh must be > 0, got {speed_kmh!r}")
     if z.ndim != 1:
         raise ValueError("elevation_m must be 1-D")
-    return _rectified_slope(z, dx_m, speed_kmh)
+    key = (z.size, float(dx_m), float(speed_kmh), hash(z.tobytes()))
+    hit = _SLOPE_MEMO.get(key)
+    if hit is not None and np.array_equal(hit[0], z):
+        return hit[1].copy()
+    rs = _rectified_slope(z, dx_m, speed_kmh)
+    _SLOPE_MEMO[key] = (z.copy(), rs.copy())
+    while len(_SLOPE_MEMO) > _SLOPE_MEMO_SIZE:
+        _SLOPE_MEMO.pop(next(iter(_SLOPE_MEMO)))
+    return rs
+
+
+#: :func:`rectified_slope` of the last few profiles (content-keyed, checked element by
+#: element on a hit): a survey drive's whole-record IRI, its segment table and its localized
+#: roughness run the Golden Car on the same profile; the memo runs it once. Bounded, so it
+#: holds at most a few profiles' worth of memory.
+_SLOPE_MEMO: dict = {}
+_SLOPE_MEMO_SIZE = 4
 
 
 def _pair(estimate, truth):

@@ -983,11 +983,11 @@ def assess_profile(distance_m, elevation_m, dx_m: float, segment_m: float, asses
 
     band = tuple(assessment["classify_band_cpm"])
     nperseg = int(assessment["welch_nperseg"])
-    cls = assess.classify_profile(elevation_m, dx_m, band_cpm=band, nperseg=nperseg)
-    n, g = assess.welch_psd(elevation_m, dx_m, nperseg=nperseg)
+    n, g = assess.welch_psd(elevation_m, dx_m, nperseg=nperseg)   # classify_profile's, once
+    gd = assess.fit_gd_n0(n, g, band_cpm=band)
     iri = assess.iri(elevation_m, dx_m, segment_m=segment_m)
     return {
-        "iso_class": cls["iso_class"], "gd_n0_m3": cls["gd_n0_m3"],
+        "iso_class": assess.iso_class_of(gd), "gd_n0_m3": gd,
         "iri_m_per_km": iri["iri_m_per_km"],
         "segments_iri_m_per_km": [float(v) for v in iri["segments_iri_m_per_km"]],
         "segment_end_m": [float(distance_m[0] + e) for e in iri["segment_end_m"]],
