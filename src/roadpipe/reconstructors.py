@@ -375,24 +375,40 @@ def apply_gains(z: np.ndarray, dx_m: float, gains, edges=AMPLITUDE_BANDS_CPM) ->
 
 
 def _fir_apply(features: np.ndarray, offsets, weights: np.ndarray) -> np.ndarray:
-    """``b + sum_f sum_k w[f, k] u_f(t + offsets[k])`` by one correlation per feature column
-    (the taps spread on a dense kernel), NaN where the window leaves the record or touches a
-    non-finite sample. Equal to :meth:`roadpipe.linear.LinearInverse.predict` on finite
-    inputs, without building the (T x taps) design matrix (10 km x 848 taps would be 270 MB).
+    """``b + sum_f sum_k w[f, k] u_f(t + offsets[k])``, NaN where the window leaves the record
+    or touches a non-finite sample. Equal to :meth:`roadpipe.linear.LinearInverse.predict` on
+    finite inputs (to rounding), without building the (T x taps) design matrix (10 km x 848
+    taps would be 270 MB).
+
+    The F feature columns are correlated with their taps (spread on a dense kernel of
+    ``max - min + 1`` samples) in the frequency domain, summed there and inverted once
+    (``scipy.fft``): one real FFT per column instead of one direct correlation per column,
+    about 5x fewer operations for the survey model's 16 columns and 181-sample span.
     """
+    import scipy.fft
+
     T, F = features.shape
     off = np.asarray(offsets, dtype=int)
     lo, hi = int(off.min()), int(off.max())
     out = np.full(T, np.nan)
+    span = hi - lo + 1
     n_valid = T - (hi - lo)
     if n_valid <= 0:
         return out
     w = np.asarray(weights[:-1], float).reshape(F, off.size)
-    acc = np.full(n_valid, float(weights[-1]))
-    for f in range(F):
-        kernel = np.zeros(hi - lo + 1)
-        kernel[off - lo] = w[f]
-        acc += np.correlate(features[:, f], kernel, mode="valid")
+    kernel = np.zeros((span, F))
+    kernel[off - lo] = w.T                     # kernel[j, f]: weight of u_f(t + lo + j)
+    u = np.asarray(features, dtype=float)
+    bad = ~np.isfinite(u).all(axis=1)
+    if bad.any():
+        u = np.where(bad[:, None], 0.0, u)
+    nfft = scipy.fft.next_fast_len(T + span - 1, real=True)
+    spec = scipy.fft.rfft(u, nfft, axis=0) * scipy.fft.rfft(kernel[::-1], nfft, axis=0)
+    full = scipy.fft.irfft(spec.sum(axis=1), nfft)   # convolution with the reversed kernel
+    acc = full[span - 1:T] + float(weights[-1])       # = correlation, "valid" part
+    if bad.any():   # a window [t + lo, t + hi] holding a non-finite sample is NaN
+        c = np.concatenate([[0], np.cumsum(bad)])
+        acc[(c[span:] - c[:n_valid]) > 0] = np.nan
     out[-lo:T - hi] = acc
     return out
 
