@@ -13,7 +13,7 @@ import scipy.linalg
 import scipy.signal
 
 from .road import ISO_CLASSES, ISO_N0_CPM, gd_n0
-from .filters import butter_sos
+from .filters import butter_sos, sosfiltfilt
 
 __all__ = [
     "DEFAULT_FIT_BAND_CPM",
@@ -431,4 +431,4 @@ def bandpass(elevation_m, dx_m: float, wavelength_band_m=(1.0, 50.0), order: int
         raise ValueError(f"shortest wavelength {lam_min:g} m is at or below the Nyquist "
                          f"wavelength {2 * dx_m:g} m")
     sos = butter_sos(order, (1.0 / lam_max, 1.0 / lam_min), "bandpass", fs=fs)
-    return scipy.signal.sosfiltfilt(sos, z, axis=-1)
+    return sosfiltfilt(sos, z, axis=-1)

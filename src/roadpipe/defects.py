@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from roadpipe.filters import butter_sos
+from roadpipe.filters import butter_sos, sosfiltfilt
 
 #: Detector settings: high-pass corner [m], threshold [robust rms], widest depression [m].
 HIGHPASS_M = 5.0
@@ -54,7 +54,7 @@ def detect_depressions(distance_m, elevation_m, dx_m: float, k: float = K_ROBUST
     x, z = x[ok[0]:ok[-1] + 1], z[ok[0]:ok[-1] + 1]
     z = np.where(np.isfinite(z), z, np.nanmean(z))
     sos = butter_sos(4, 1.0 / highpass_m, "highpass", fs=1.0 / dx_m)
-    r = scipy.signal.sosfiltfilt(sos, z - z.mean())
+    r = sosfiltfilt(sos, z - z.mean())
     s = 1.4826 * float(np.median(np.abs(r - np.median(r))))
     if not s > 0:
         return []

@@ -32,7 +32,7 @@ from typing import ClassVar, Mapping, Sequence
 
 import numpy as np
 
-from roadpipe.filters import butter_sos
+from roadpipe.filters import butter_sos, sosfiltfilt
 
 __all__ = ["DriveRecord", "Reconstructor", "RangeLinear", "RangeNetwork", "REGISTRY", "load", "fit",
            "records_from_responses"]
@@ -136,14 +136,12 @@ def payload_proxy_features(record: DriveRecord) -> np.ndarray:
     """``[1, q, v, v^2, q v]`` of a drive: q = log(rms body / rms front axle) band-passed to
     :data:`PROXY_BAND_HZ` at the drive's mean speed v [m/s]. A heavier body moves less for the
     same axle motion; the road's roughness cancels in the ratio."""
-    import scipy.signal
-
     a = record.inputs(["accel_sprung_mps2", "accel_front_axle_mps2"])
     v = float(np.mean(record.speed_kmh)) / 3.6
     fs = v / record.dx_m
     lo, hi = PROXY_BAND_HZ[0] / (fs / 2), min(PROXY_BAND_HZ[1] / (fs / 2), 0.95)
     sos = butter_sos(4, (lo, hi), "bandpass")
-    f = scipy.signal.sosfiltfilt(sos, a - a.mean(axis=0), axis=0)
+    f = sosfiltfilt(sos, a - a.mean(axis=0), axis=0)
     q = math.log(float(np.std(f[:, 0])) / max(float(np.std(f[:, 1])), 1e-300))
     return np.array([1.0, q, v, v * v, q * v])
 

@@ -29,7 +29,7 @@ import math
 
 import numpy as np
 
-from roadpipe.filters import butter_sos
+from roadpipe.filters import butter_sos, sosfiltfilt
 
 #: Anti-alias modes of :func:`to_distance_grid`.
 ANTIALIAS_MODES = ("zero_phase", "causal")
@@ -173,7 +173,10 @@ def positions_at(time_s, distance_m, at_s) -> np.ndarray:
 
 
 def _merge_repeats(x: np.ndarray, channels: dict) -> tuple[np.ndarray, dict, int]:
-    """Unique positions; channels averaged over the samples that share one (a stop)."""
+    """Unique positions; channels averaged over the samples that share one (a stop).
+    ``x`` non-decreasing (checked by the caller)."""
+    if x.size < 2 or (x[1:] != x[:-1]).all():   # no repeat: nothing to sort or average
+        return x, channels, 0
     xu, inverse, counts = np.unique(x, return_inverse=True, return_counts=True)
     if xu.size == x.size:
         return x, channels, 0
@@ -291,8 +294,8 @@ def to_distance_grid(distance_m, channels: dict, dx_m: float, *, start_m: float 
         a_f = scipy.interpolate.CubicSpline(x, np.column_stack([chans[k] for k in names]),
                                             axis=0)(fine)
         if antialias == "zero_phase":
-            a_f = scipy.signal.sosfiltfilt(sos, a_f, axis=0,
-                                           padlen=min(3 * (2 * len(sos) + 1), a_f.shape[0] - 1))
+            a_f = sosfiltfilt(sos, a_f, axis=0,
+                              padlen=min(3 * (2 * len(sos) + 1), a_f.shape[0] - 1))
         else:  # causal, starting at rest on the first value
             a_f = a_f[0] + scipy.signal.sosfilt(sos, a_f - a_f[0], axis=0)
         out = {k: np.ascontiguousarray(a_f[pick, i]) for i, k in enumerate(names)}
