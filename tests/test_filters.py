@@ -22,4 +22,4 @@ def test_sosfiltfilt_equals_scipy(shape, axis, padlen, design):
 
 def test_sosfiltfilt_refuses_a_record_shorter_than_the_padding():
     with pytest.raises(ValueError, match="greater than padlen"):
-        filters.sosfiltfilt(filters.butter_sos(8, 0.2), np.zeros(40))
+        filters.sosfiltfilt(filters.butter_sos(8, 0.2), np.zeros(27))
