@@ -24,7 +24,7 @@ import math
 import os
 import tempfile
 from pathlib import Path
-from typing import Iterable, Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 
 import numpy as np
 import xarray as xr
@@ -309,14 +309,15 @@ def write_csv_columns(path: str | os.PathLike, columns: Mapping[str, np.ndarray]
 def write_json(path: str | os.PathLike, obj) -> Path:
     """Write ``obj`` as indented JSON (NaN written as null), atomically."""
 
-    def clean(o):
-        o = _jsonable(o)
-        if isinstance(o, float) and not math.isfinite(o):
-            return None
-        if isinstance(o, dict):
-            return {k: clean(v) for k, v in o.items()}
-        if isinstance(o, list):
+    def clean(o):   # _jsonable and NaN -> None in one pass
+        if isinstance(o, float):
+            return o if math.isfinite(o) else None
+        if isinstance(o, Mapping):
+            return {str(k): clean(v) for k, v in sorted(o.items(), key=lambda kv: str(kv[0]))}
+        if isinstance(o, (list, tuple)):
             return [clean(v) for v in o]
+        if isinstance(o, (np.ndarray, np.generic)):
+            return clean(o.tolist())
         return o
 
     with atomic_path(path) as tmp:

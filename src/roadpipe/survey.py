@@ -977,14 +977,7 @@ def _segment_rows(name: str, summary: dict, profile: dict, rec, cfg: dict) -> li
     # read_logger). The reconstruction's stations are the record's own distance (speed
     # integrated over time from 0, as read_logger's distance_m); its profile starts later
     # (x[0] > 0: the model's past taps), so the chainage is NOT shifted to the record's start.
-    ok = (np.isfinite(rec.lat) & np.isfinite(rec.lon)) if rec.lat is not None else None
-    if ok is not None and ok.any():
-        def at(s):   # [(lat, lon)] at chainages s
-            return list(zip(np.interp(s, rec.distance_m[ok], rec.lat[ok]).tolist(),
-                            np.interp(s, rec.distance_m[ok], rec.lon[ok]).tolist()))
-        start_ll, end_ll = at(starts), at(ends)
-    else:
-        start_ll = end_ll = [(None, None)] * len(starts)
+    start_ll, end_ll = _lat_lon_at(rec, starts), _lat_lon_at(rec, ends)
     lengths = ends - starts
     sections = indices.homogeneous_sections(iri, lengths) if iri.size > 1 else []
     sec_of = np.zeros(iri.size, dtype=int)
@@ -1195,16 +1188,18 @@ LOCALIZED_COLUMNS = ("drive", "exceedance", "start_m", "end_m", "length_m", "sta
 LOCALIZED_DEFAULTS = {"base_m": 7.62, "threshold_m_per_km": 10.0, "merge_gap_m": 7.62}
 
 
-def _lat_lon_at(rec, s_m):
-    """lat/lon [deg] of a logger record at its chainage ``s_m`` [m] (its fixes interpolated
-    on its distance, as read_logger's ``distance_m``); ``(None, None)`` without fixes."""
+def _lat_lon_at(rec, s_m) -> list[tuple]:
+    """lat/lon [deg] of a logger record at each of its chainages ``s_m`` [m] (its fixes
+    interpolated on its distance, as read_logger's ``distance_m``); ``(None, None)`` each
+    without fixes."""
+    s = np.atleast_1d(np.asarray(s_m, dtype=float))
     if rec is None or rec.lat is None:
-        return (None, None)
+        return [(None, None)] * s.size
     ok = np.isfinite(rec.lat) & np.isfinite(rec.lon)
     if not ok.any():
-        return (None, None)
+        return [(None, None)] * s.size
     d0 = rec.distance_m[ok]
-    return (float(np.interp(s_m, d0, rec.lat[ok])), float(np.interp(s_m, d0, rec.lon[ok])))
+    return list(zip(np.interp(s, d0, rec.lat[ok]).tolist(), np.interp(s, d0, rec.lon[ok]).tolist()))
 
 
 def localized_rows(name: str, x_m, z_m, rec, base_m: float, threshold_m_per_km: float,
@@ -1228,9 +1223,10 @@ def localized_rows(name: str, x_m, z_m, rec, base_m: float, threshold_m_per_km: 
     res = indices.localized_roughness(z, dx, float(threshold_m_per_km), base_m=float(base_m),
                                       start_m=float(x[0]), merge_gap_m=float(merge_gap_m))
     rows = []
-    for k, e in enumerate(res["left"]["exceedances"]):
-        la, lo = _lat_lon_at(rec, e["start_m"])
-        lb, lob = _lat_lon_at(rec, e["end_m"])
+    found = res["left"]["exceedances"]
+    ends = _lat_lon_at(rec, [e["start_m"] for e in found] + [e["end_m"] for e in found])
+    for k, e in enumerate(found):
+        (la, lo), (lb, lob) = ends[k], ends[len(found) + k]
         rows.append({"drive": name, "exceedance": k, "start_m": e["start_m"],
                      "end_m": e["end_m"], "length_m": e["length_m"], "start_lat": la,
                      "start_lon": lo, "end_lat": lb, "end_lon": lob,
