@@ -585,17 +585,16 @@ def fill_speed_gaps(path, time_s, speed_kmh) -> tuple[np.ndarray, dict | None]:
     idx = np.flatnonzero(ok)
     if idx.size == 0:
         raise InputError(f"{path}: speed_kmh has no value on any row")
-    gaps = []  # (from_s, to_s, where)
-    if idx[0] > 0:
-        gaps.append((t[0], t[idx[0]], "at the start of the record"))
-    for k in np.flatnonzero(np.diff(idx) > 1):
-        gaps.append((t[idx[k]], t[idx[k + 1]], "between speed values"))
-    if idx[-1] < t.size - 1:
-        gaps.append((t[idx[-1]], t[-1], "at the end of the record"))
-    lengths = np.array([b - a for a, b, _ in gaps])
+    inner = np.flatnonzero(np.diff(idx) > 1)   # gaps in time order: start, between, end
+    head, tail = int(idx[0] > 0), int(idx[-1] < t.size - 1)
+    g_from = np.concatenate([t[:1]] * head + [t[idx[inner]]] + [t[idx[-1:]]] * tail)
+    g_to = np.concatenate([t[idx[:1]]] * head + [t[idx[inner + 1]]] + [t[-1:]] * tail)
+    where = (["at the start of the record"] * head + ["between speed values"] * inner.size
+             + ["at the end of the record"] * tail)
+    lengths = g_to - g_from
     long = np.flatnonzero(lengths > MAX_SPEED_GAP_S * (1 + 1e-9))
     if long.size:
-        a, b, where = gaps[long[0]]
+        a, b, where = g_from[long[0]], g_to[long[0]], where[long[0]]
         more = f" ({long.size} such gaps, the longest {lengths[long].max():.3g} s)" if long.size > 1 else ""
         raise InputError(
             f"{path}: speed_kmh has a gap of {b - a:.3g} s from t = {a:.6g} s to {b:.6g} s "
