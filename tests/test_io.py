@@ -124,3 +124,20 @@ def test_read_profile_refuses_uneven_spacing(tmp_path):
     io.write_csv_columns(tmp_path / "p.csv", {"distance_m": x, "elevation_m": np.zeros_like(x)})
     with pytest.raises(io.InputError, match="not uniformly spaced"):
         io.read_profile(tmp_path / "p.csv")
+
+
+def test_write_csv_columns_is_savetxt_text(tmp_path):
+    """The block-formatted text equals numpy.savetxt's, constant and NaN columns included."""
+    import io as _io
+
+    rng = np.random.default_rng(0)
+    cases = [{"a": rng.normal(size=20000), "v": np.full(20000, 70.7976),
+              "x": np.arange(20000) * 0.25},
+             {"a": np.full(5, np.nan), "b": np.ones(5)}, {"only": np.full(3, 1.5)},
+             {"a": np.array([np.nan, 2.0]), "b": np.array([1e-300, -0.0])}]
+    for cols in cases:
+        io.write_csv_columns(tmp_path / "c.csv", cols)
+        want = _io.StringIO()
+        np.savetxt(want, np.column_stack(list(cols.values())), delimiter=",", fmt="%.9g",
+                   header=",".join(cols), comments="")
+        assert (tmp_path / "c.csv").read_text() == want.getvalue()

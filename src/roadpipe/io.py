@@ -291,18 +291,26 @@ def write_csv_columns(path: str | os.PathLike, columns: Mapping[str, np.ndarray]
     """Write equal-length numeric columns as CSV with a header, atomically.
 
     The text is ``numpy.savetxt``'s (``fmt`` per value, ``,`` between), formatted a block of
-    rows at a time with one %-operation (a third of savetxt's row-by-row time).
+    rows at a time with one %-operation (a third of savetxt's row-by-row time); a column
+    holding one value throughout (a reconstruction's speed at constant speed) is formatted
+    once and written into the row template.
     """
     names = list(columns)
-    data = np.column_stack([np.asarray(columns[n], dtype=float) for n in names])
-    row = ",".join([fmt] * len(names)) + "\n"
+    cols = [np.asarray(columns[n], dtype=float) for n in names]
+    same = [c.size > 0 and bool((c == c[0]).all()) for c in cols]
+    cells = [(fmt % c[0]).replace("%", "%%") if k else fmt for c, k in zip(cols, same)]
+    row = ",".join(cells) + "\n"
+    varying = [c for c, k in zip(cols, same) if not k]
+    data = (np.column_stack(varying) if varying
+            else np.empty((cols[0].size if cols else 0, 0)))
     block = 8192
     with atomic_path(path) as tmp:
         with open(tmp, "w", encoding="utf-8") as fh:
             fh.write(",".join(names) + "\n")
             for start in range(0, data.shape[0], block):
                 part = data[start:start + block]
-                fh.write((row * part.shape[0]) % tuple(part.ravel().tolist()))
+                fh.write((row * part.shape[0]) % tuple(part.ravel().tolist()) if varying
+                         else row * part.shape[0])
     return Path(path)
 
 
