@@ -24,6 +24,7 @@ sample by sample, because s(x) is the speed when the front axle was at x.
 
 from __future__ import annotations
 
+import functools
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
@@ -372,6 +373,19 @@ def apply_gains(z: np.ndarray, dx_m: float, gains, edges=AMPLITUDE_BANDS_CPM) ->
     return out
 
 
+@functools.lru_cache(maxsize=32)
+def _kernel_spectrum(weights: bytes, offsets: tuple, n_features: int, nfft: int) -> np.ndarray:
+    """rfft (length ``nfft``) of each feature's taps reversed on the dense span, shape
+    (nfft // 2 + 1, n_features): one model's, at one record length, computed once."""
+    import scipy.fft
+
+    off = np.asarray(offsets, dtype=int)
+    lo, hi = int(off.min()), int(off.max())
+    kernel = np.zeros((hi - lo + 1, n_features))
+    kernel[off - lo] = np.frombuffer(weights).reshape(n_features, off.size).T   # [j, f]
+    return scipy.fft.rfft(kernel[::-1], nfft, axis=0)
+
+
 def _fir_apply(features: np.ndarray, offsets, weights: np.ndarray) -> np.ndarray:
     """``b + sum_f sum_k w[f, k] u_f(t + offsets[k])``, NaN where the window leaves the record
     or touches a non-finite sample. Equal to :meth:`roadpipe.linear.LinearInverse.predict` on
@@ -393,15 +407,16 @@ def _fir_apply(features: np.ndarray, offsets, weights: np.ndarray) -> np.ndarray
     n_valid = T - (hi - lo)
     if n_valid <= 0:
         return out
-    w = np.asarray(weights[:-1], float).reshape(F, off.size)
-    kernel = np.zeros((span, F))
-    kernel[off - lo] = w.T                     # kernel[j, f]: weight of u_f(t + lo + j)
     u = np.asarray(features, dtype=float)
     bad = ~np.isfinite(u).all(axis=1)
     if bad.any():
         u = np.where(bad[:, None], 0.0, u)
-    nfft = scipy.fft.next_fast_len(T + span - 1, real=True)
-    spec = scipy.fft.rfft(u, nfft, axis=0) * scipy.fft.rfft(kernel[::-1], nfft, axis=0)
+    # FFT length: a multiple of 1024 (then 5-smooth), so records of similar length share the
+    # cached kernel spectrum (a survey's drives all differ in length by a few samples)
+    nfft = scipy.fft.next_fast_len(-(-(T + span - 1) // 1024) * 1024, real=True)
+    w = np.ascontiguousarray(weights[:-1], dtype=float)
+    spec = scipy.fft.rfft(u, nfft, axis=0) * _kernel_spectrum(w.tobytes(), tuple(off.tolist()),
+                                                               F, nfft)
     full = scipy.fft.irfft(spec.sum(axis=1), nfft)   # convolution with the reversed kernel
     acc = full[span - 1:T] + float(weights[-1])       # = correlation, "valid" part
     if bad.any():   # a window [t + lo, t + hi] holding a non-finite sample is NaN
