@@ -62,6 +62,7 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 
 import argparse  # noqa: E402
 import functools  # noqa: E402
+import multiprocessing  # noqa: E402
 import resource  # noqa: E402
 import shutil  # noqa: E402
 import subprocess  # noqa: E402
@@ -162,12 +163,15 @@ def prepare(cfg_path: str, tmp: Path, n_files: int, drives: int) -> None:
     logs.mkdir()
     gen_cfg = yaml.safe_load(yaml.safe_dump(cfg))
     gen_cfg["example"]["files"] = max(n_files, int(cfg["example"]["files"]))
-    files = [survey.example_logger_file(gen_cfg, vehicle_cfg, i, logs / f"drive_{i:03d}.csv")
-             for i in range(n_files)]
+    with multiprocessing.get_context("fork").Pool(2) as pool:   # the machine's two cores
+        files = pool.starmap(survey.example_logger_file,
+                             [(gen_cfg, vehicle_cfg, i, logs / f"drive_{i:04d}.csv")
+                              for i in range(n_files)], chunksize=8)
     size = sum(f.stat().st_size for f in files) / 2**20
-    print(f"logger files: {len(files)} x {float(cfg['example']['length_m']) / 1000:g} km by "
-          f"survey.example_logger_file, {size:.0f} MB, {time.perf_counter() - t0:.1f} s "
-          "(not counted below)", flush=True)
+    print(f"logger files: {len(files)} distinct drives x "
+          f"{float(cfg['example']['length_m']) / 1000:g} km by survey.example_logger_file "
+          f"(each its own road, speed profile, payload, noise), {size:.0f} MB, "
+          f"{time.perf_counter() - t0:.1f} s wall on 2 processes (not counted below)", flush=True)
 
 
 def survey_pass(files, out_root: Path, models: Path, cfg: dict, *, clear_cache=False,
@@ -280,10 +284,11 @@ def main() -> int:
     tmp = Path(tempfile.mkdtemp(prefix="roadpipe-bench-survey-"))
     try:
         subprocess.run([sys.executable, __file__, "--config", args.config, "--files",
-                        str(args.files), "--training-drives", str(args.training_drives),
-                        "--prepare", str(tmp)], check=True)
+                        str(max(args.files, args.big)), "--training-drives",
+                        str(args.training_drives), "--prepare", str(tmp)], check=True)
         models = tmp / "models"
-        files = sorted((tmp / "logger").glob("drive_*.csv"))
+        every = sorted((tmp / "logger").glob("drive_*.csv"))
+        files = every[:args.files]
         import roadpipe.survey  # noqa: F401  (the survey's imports before the first RSS)
         import matplotlib.figure  # noqa: F401
 
@@ -300,10 +305,10 @@ def main() -> int:
               f"{1000 * med[1]:.0f} ms loading the model each time (the load itself "
               f"{1000 * nc['breakdown'].get('model load', 0) / nc['files']:.1f} ms per file)")
 
-        big = [files[k % len(files)] for k in range(args.big)]
+        big = every[:args.big]
         b = survey_pass(big, tmp / "b", models, cfg, remove=True,
                         checkpoints=(10, 100, args.big), label="(b) ")
-        print_pass(f"(b) {args.big} drives x {length_km:g} km (the {len(files)} files cycled)", b)
+        print_pass(f"(b) {args.big} distinct drives x {length_km:g} km", b)
         print(f"peak RSS at the end: {peak_rss_mb():.1f} MB")
         if args.cli_files:
             cli_batch_vs_per_file(normalised, tmp / "c", models, cfg)

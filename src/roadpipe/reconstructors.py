@@ -373,7 +373,7 @@ def apply_gains(z: np.ndarray, dx_m: float, gains, edges=AMPLITUDE_BANDS_CPM) ->
     return out
 
 
-@functools.lru_cache(maxsize=32)
+@functools.lru_cache(maxsize=8)   # 8 x (nfft/2 + 1) x features complex: ~5 MB at 1 km
 def _kernel_spectrum(weights: bytes, offsets: tuple, n_features: int, nfft: int) -> np.ndarray:
     """rfft (length ``nfft``) of each feature's taps reversed on the dense span, shape
     (nfft // 2 + 1, n_features): one model's, at one record length, computed once."""
