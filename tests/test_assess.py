@@ -192,3 +192,15 @@ def test_classify_profiles_is_classify_profile_row_by_row():
     assert many[0]["iso_class"] != many[3]["iso_class"]
     with pytest.raises(ValueError, match="2-D"):
         assess.classify_profiles(rows[0], 0.25)
+
+
+@pytest.mark.parametrize("shape", [(3852,), (3853,), (256,), (300,), (100,), (9, 400), (4, 1000)])
+def test_framed_welch_equals_scipy_welch(shape):
+    """assess._welch (the segments framed, one scipy call) is scipy.signal.welch's estimate."""
+    import scipy.signal
+
+    z = np.cumsum(np.random.default_rng(shape[-1]).normal(size=shape), axis=-1)
+    f1, p1 = scipy.signal.welch(z, fs=4.0, window="hamming", nperseg=min(256, shape[-1]), axis=-1)
+    f2, p2 = assess._welch(z, 4.0, 256, "hamming")
+    assert np.array_equal(f1, f2) and p1.shape == p2.shape
+    np.testing.assert_allclose(p2, p1, rtol=1e-13, atol=0)

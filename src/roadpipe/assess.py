@@ -38,6 +38,25 @@ DEFAULT_FIT_BAND_CPM = (0.05, 1.0)
 GOLDEN_CAR = {"c": 6.0, "k1": 653.0, "k2": 63.3, "mu": 0.15}
 
 
+def _welch(z: np.ndarray, fs: float, nperseg: int, window: str):
+    """``scipy.signal.welch(z, fs, window, nperseg, axis=-1)`` (50 % overlap, mean removed
+    per segment, density scaling), with the segments framed first (a strided view) so that
+    scipy transforms them in one vectorised pass: scipy's Welch (via ``ShortTimeFFT``) loops
+    over the segments in Python, 3x slower on a 1 km profile's 29 segments. The same
+    periodograms, averaged (equal to ~1e-15 relative; tests/test_assess.py)."""
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    n = z.shape[-1]
+    nper = min(int(nperseg), n)
+    step = nper - nper // 2
+    if n <= nper:
+        return scipy.signal.welch(z, fs=fs, window=window, nperseg=nper, axis=-1)
+    count = (n - nper // 2) // step   # scipy's segments: no padding, a short tail dropped
+    frames = sliding_window_view(z, nper, axis=-1)[..., ::step, :][..., :count, :]
+    f, p = scipy.signal.welch(frames, fs=fs, window=window, nperseg=nper, axis=-1)
+    return f, p.mean(axis=-2)
+
+
 def welch_psd(elevation_m, dx_m: float, nperseg: int = 256, window: str = "hamming"):
     """One-sided displacement PSD of a profile by Welch's method (paper Section 5).
 
@@ -65,8 +84,7 @@ def welch_psd(elevation_m, dx_m: float, nperseg: int = 256, window: str = "hammi
         raise ValueError(f"dx_m must be > 0, got {dx_m!r}")
     if z.ndim != 1 or z.size < 8:
         raise ValueError("elevation_m must be 1-D with at least 8 samples")
-    n, p = scipy.signal.welch(z, fs=1.0 / dx_m, window=window, nperseg=min(nperseg, z.size),
-                              scaling="density", return_onesided=True)
+    n, p = _welch(z, 1.0 / dx_m, nperseg, window)
     return n[1:], p[1:]
 
 
@@ -167,8 +185,7 @@ def classify_profiles(elevation_m, dx_m: float, band_cpm=DEFAULT_FIT_BAND_CPM,
         raise ValueError("elevation_m must be 2-D (profiles x samples) with >= 8 samples each")
     if not dx_m > 0:
         raise ValueError(f"dx_m must be > 0, got {dx_m!r}")
-    n, p = scipy.signal.welch(z, fs=1.0 / dx_m, window=window, nperseg=min(nperseg, z.shape[1]),
-                              scaling="density", return_onesided=True, axis=-1)
+    n, p = _welch(z, 1.0 / dx_m, nperseg, window)
     out = []
     for row in p:
         gd = fit_gd_n0(n[1:], row[1:], band_cpm=band_cpm, n0_cpm=n0_cpm, waviness=waviness)
