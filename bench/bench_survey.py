@@ -138,6 +138,23 @@ def instrument() -> None:
     _timed(survey, "drive_exports", "profile.erd + localized")
 
 
+def machine_reference_ms(repeats: int = 7) -> float:
+    """Median CPU time [ms] of a fixed workload (a pure-Python loop, a NumPy sort and FFT):
+    how fast this machine is right now, so figures from different days or machines can be
+    compared as ratios (the machines here vary ~3x from day to day)."""
+    import numpy as np
+
+    x = np.random.default_rng(0).normal(size=1 << 18)
+    times = []
+    for _ in range(repeats):
+        t0 = time.process_time()
+        sum(i * i for i in range(200_000))
+        np.sort(x)
+        np.fft.rfft(x)
+        times.append(time.process_time() - t0)
+    return 1000.0 * sorted(times)[len(times) // 2]
+
+
 def make_models(cfg: dict, vehicle_cfg: dict, models: Path, drives: int) -> float:
     from roadpipe import survey
 
@@ -294,6 +311,8 @@ def main() -> int:
 
         instrument()
         print(f"peak RSS before the survey (imports only): {peak_rss_mb():.1f} MB")
+        ref0 = machine_reference_ms()
+        print(f"machine reference workload: {ref0:.1f} ms CPU (median of 7; lower is faster)")
 
         a = survey_pass(files, tmp / "a", models, cfg, checkpoints=(10, len(files)), label="(a) ")
         print_pass(f"(a) {len(files)} files x {length_km:g} km, models loaded once", a)
@@ -312,6 +331,8 @@ def main() -> int:
         print(f"peak RSS at the end: {peak_rss_mb():.1f} MB")
         if args.cli_files:
             cli_batch_vs_per_file(normalised, tmp / "c", models, cfg)
+        print(f"machine reference workload at the end: {machine_reference_ms():.1f} ms CPU "
+              f"(at the start {ref0:.1f})")
         target = 20.0
         print(f"target >= {target:g} km per CPU-second: (a) {a['km_per_cpu_s']:.2f}, "
               f"(b) {b['km_per_cpu_s']:.2f} -> {'met' if b['km_per_cpu_s'] >= target else 'NOT met'}")
