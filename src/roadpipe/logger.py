@@ -248,7 +248,7 @@ def _read_csv_fast(path: Path, mapping: dict):
     thread), or None when the file is not plainly clean (then the row loop reads it and names
     the bad line).
 
-    Clean: every row has the header's number of fields (the separators counted), every cell
+    Clean: every row has the header's number of fields (Arrow checks), every cell
     of a used column a number, "nan" or empty, empty/NaN only in :data:`GAPPY` columns,
     nothing infinite, no ``#`` except at the start of a comment line, no repeated column name.
     Arrow converts decimal text to the nearest double (as Python's ``float``, which the row
@@ -293,8 +293,7 @@ def _read_csv_fast(path: Path, mapping: dict):
                 null_values=["", "nan", "NaN", "NAN", "Nan"], strings_can_be_null=False))
     except (pyarrow.ArrowInvalid, pyarrow.ArrowTypeError):   # the row loop says what
         return None
-    n = table.num_rows
-    if n < 1 or body.count(b",") != (len(header) - 1) * (n + 1):
+    if table.num_rows < 1:   # Arrow itself refuses a row with another number of fields
         return None
     values = {}
     for name, c in want.items():
