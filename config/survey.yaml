@@ -121,6 +121,10 @@ write_normalised: false
 # attributes). Off: profile.csv and summary.json carry the same, and the h5netcdf write was
 # ~30 % of a drive's CPU time without figures (bench/bench_survey.py).
 drive_netcdf: false
+# Logger files reconstructed by one job (one process: Python, the imports and the model load,
+# ~3 CPU-s, once for all of them; a 1 km file is ~0.05 CPU-s of work). 1: a job per file.
+# A refused file is still its own result (survey/drives.csv); another error fails its batch.
+drives_per_job: 10
 
 # Road synthesis and simulation, as in config/config.yaml.
 road:
@@ -221,7 +225,7 @@ example:
   # column) after the others, so the example shows a refused file: a file read_logger or the
   # reconstruction refuses gets status "refused" with its one-line reason in survey/drives.csv
   # (and once on stderr), no segments; its job still succeeds and the other files complete
-  # (rule survey_drive, roadpipe.survey.run_drive). 0 for none.
+  # (rules survey_drive_<k>, roadpipe.survey.run_drive). 0 for none.
   malformed_files: 1
   files: 50                  # >= 50 files ...
   length_m: 1000.0           # ... of >= 1 km: 50 km of road

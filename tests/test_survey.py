@@ -33,6 +33,7 @@ def tiny(tmp_path_factory):
     cfg["range_linear"]["speed_basis"]["degree"] = 2   # 20 short drives: a smaller basis
     cfg["range_linear"]["payload_basis"] = False
     cfg["profile_format"] = "erd"                      # every drive folder: + profile.erd
+    cfg["drives_per_job"] = 2                          # 5 files: jobs of 2, 2 and 1
     path = tmp / "survey.yaml"
     path.write_text(yaml.safe_dump(cfg))
     start = time.perf_counter()
@@ -158,6 +159,27 @@ def test_one_folder_per_logger_file(tiny):
         assert source["logger"]["accel_units"] == "g"
     header = (res / "example" / "logger" / "drive_000.csv").read_text().splitlines()[0]
     assert header == "t_s,imu_body_az,imu_hub_fl_az,gps_speed,gps_lat,gps_lon"
+
+
+def test_drives_run_in_batches(tiny):
+    """drives_per_job: 2 -> the 5 files in three jobs (survey_drive_0000..0002), in file
+    order, the malformed file's batch among them: each batch's log has a line per file."""
+    _, _, res, proc = tiny
+    from roadpipe import survey
+
+    names = sorted(p.stem for p in (res / "example" / "logger").glob("*.csv"))
+    batches = survey.drive_batches(names, 2)
+    assert list(batches) == ["survey_drive_0000", "survey_drive_0001", "survey_drive_0002"]
+    assert [len(v) for v in batches.values()] == [2, 2, 1]
+    for rule, drives in batches.items():
+        assert f"rule {rule}:" in proc.stdout + proc.stderr
+        log = (res / "logs" / f"{rule}.log").read_text()
+        for d in drives:
+            assert f"{d}.csv" in log, (rule, log)
+    for bad in (0, -1, 2.5, True, "3"):
+        with pytest.raises(ValueError, match="drives_per_job must be an integer >= 1"):
+            survey.drive_batches(names, bad)
+    assert list(survey.drive_batches(names, 1).values()) == [[n] for n in names]
 
 
 def _drives_csv(res):
@@ -335,7 +357,8 @@ def test_own_files_refused_at_start(tiny, tmp_path):
                          ({"survey_files": str(tmp_path / "dup")}, "share the stem 'a'"),
                          ({"vehicle": "unknown"}, "needs at least 3 (the example's "
                                                   "calibration.runs gives 1)"),
-                         ({"profile_format": "pdf"}, "profile_format: 'pdf' is not one of")):
+                         ({"profile_format": "pdf"}, "profile_format: 'pdf' is not one of"),
+                         ({"drives_per_job": 0}, "drives_per_job: 0 is less than the minimum")):
         cfg = {**base, **change}
         user = tmp_path / "bad.yaml"
         user.write_text(yaml.safe_dump(cfg))

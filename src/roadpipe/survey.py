@@ -1081,6 +1081,28 @@ def process_drive(logger_path, out_dir, models_dir, cfg: dict) -> dict:
     return summary
 
 
+#: Logger files per survey job when the config does not say (``drives_per_job``).
+DRIVES_PER_JOB = 10
+
+
+def drive_batches(drives, per_job=DRIVES_PER_JOB) -> dict[str, list[str]]:
+    """The survey's drives in order, in batches of ``per_job``: ``{"survey_drive_<k>": [drive,
+    ...]}``, k = 0, 1, ... (four digits), the last batch shorter.
+
+    Decision (issue 13, "Scale"): a drive's own job spends ~3 CPU-s starting Python and
+    importing numpy/scipy/roadpipe and loading the model for ~0.05 CPU-s of work on a 1 km
+    file (bench/bench_survey.py), so one process reconstructs ``per_job`` files in turn
+    (:func:`run_drive` each: a refused file is still its own result). 10 keeps a batch's job
+    well under a minute and a 2-core machine busy on the 61-file example; ``1`` is one job per
+    file. ``ValueError`` (one line) unless ``per_job`` is an integer >= 1.
+    """
+    if isinstance(per_job, bool) or not isinstance(per_job, (int, np.integer)) or per_job < 1:
+        raise ValueError(f"survey config: drives_per_job must be an integer >= 1, got {per_job!r}")
+    drives = list(drives)
+    return {f"survey_drive_{k:04d}": drives[i:i + int(per_job)]
+            for k, i in enumerate(range(0, len(drives), int(per_job)))}
+
+
 def run_drive(logger_path, out_dir, models_dir, cfg: dict) -> dict:
     """:func:`process_drive` with a refused file recorded instead of raised; writes and returns
     ``out_dir/status.json``.

@@ -42,12 +42,12 @@ SURVEY_FILES = list(SURVEY_USER) if SURVEY_USER else [f["name"] for f in SURVEY_
 # the rules' params: the user's file lists are inputs, not parameters (a model does not
 # rerun because the survey's file list changed); the per-drive output keys (profile_format,
 # localized: roadpipe.survey.drive_exports; write_normalised, drive_netcdf:
-# roadpipe.survey.process_drive) reach survey_drive alone, so changing them reruns the drive
+# roadpipe.survey.process_drive) reach the survey_drive_<k> rules alone, so changing them reruns the drive
 # jobs, not the calibration, training or model
 SURVEY_EXPORT_KEYS = ("profile_format", "localized", "write_normalised", "drive_netcdf")
 SURVEY_CFG = json.loads(json.dumps({k: v for k, v in config.items()
                                     if k not in ("survey_files", "calibration_files",
-                                                 *SURVEY_EXPORT_KEYS)},
+                                                 "drives_per_job", *SURVEY_EXPORT_KEYS)},
                                    sort_keys=True))
 SURVEY_DRIVE_CFG = json.loads(json.dumps(
     {**SURVEY_CFG, **{k: config[k] for k in SURVEY_EXPORT_KEYS if k in config}}, sort_keys=True))
@@ -65,11 +65,18 @@ SURVEY_CAL_INPUT = SURVEY_USER_CAL or {
     "profile": sres("example", "calibration", "profile.csv")}
 
 
-def survey_logger(wildcards):
+def survey_logger(drive):
     """A drive's logger file: the user's (survey_files) or the example's simulated one."""
     if SURVEY_USER:
-        return SURVEY_USER[wildcards.drive]
-    return sres("example", "logger", f"{wildcards.drive}.csv")
+        return SURVEY_USER[drive]
+    return sres("example", "logger", f"{drive}.csv")
+
+
+# The drives in batches of drives_per_job, one job (one process: one start-up, one model
+# load) per batch. Each batch is its own rule, survey_drive_<k> (a job's outputs
+# must share one wildcard pattern, so the batches cannot be instances of one rule). Changing
+# drives_per_job regroups the jobs, reruns nothing else; adding a file reruns its batch.
+SURVEY_BATCHES = _survey.drive_batches(SURVEY_FILES, config.get("drives_per_job", 10))
 
 
 def survey_code(script):
@@ -231,34 +238,40 @@ rule survey_logs:
         "../scripts/survey_logs.py"
 
 
-rule survey_drive:
-    """One logger file: read_logger -> the record in memory -> reconstruct.run -> segments.csv,
-    localized.csv and, with profile_format: erd, profile.erd (roadpipe.survey.process_drive;
-    its own folder).
+for _batch, _drives in SURVEY_BATCHES.items():
 
-    Declared output: status.json, written whatever the file holds. A file read_logger or the
-    reconstruction refuses (one-line InputError) is a result, not a failure: status "refused"
-    with the reason, the line printed once on stderr, no segments.csv, exit 0 — so one bad file
-    neither fails the workflow nor holds up survey_table (roadpipe.survey.run_drive). On success
-    status "ok" with km and seconds, and segments.csv beside it. Any other error fails the job.
-    """
-    input:
-        logger=survey_logger,
-        model=sres("models", "range_linear", "ALL.npz"),
-        manifest=sres("models", "MANIFEST.json"),
-    output:
-        status=sres("drives", "{drive}", "status.json"),
-    params:
-        cfg=SURVEY_DRIVE_CFG,
-        models_dir=sres("models"),
-        out_dir=lambda w: sres("drives", w.drive),
-        code=survey_code("survey_drive.py"),
-    log:
-        sres("logs", "survey_drive_{drive}.log"),
-    group:
-        "survey_drives"
-    script:
-        "../scripts/survey_drive.py"
+    rule:
+        """A batch of logger files, each: read_logger -> the record in memory ->
+        reconstruct.run -> segments.csv, localized.csv and, with profile_format: erd,
+        profile.erd (roadpipe.survey.process_drive; its own folder drives/<drive>/).
+
+        Declared outputs: each drive's status.json, written whatever the file holds. A file
+        read_logger or the reconstruction refuses (one-line InputError) is a result, not a
+        failure: status "refused" with the reason, the line printed once on stderr, no
+        segments.csv — so one bad file neither fails the batch nor holds up survey_table
+        (roadpipe.survey.run_drive). On success status "ok" with km and seconds, and
+        segments.csv beside it. Any other error fails the batch's job.
+        """
+        name:
+            _batch
+        input:
+            logger=[survey_logger(d) for d in _drives],
+            model=sres("models", "range_linear", "ALL.npz"),
+            manifest=sres("models", "MANIFEST.json"),
+        output:
+            status=[sres("drives", d, "status.json") for d in _drives],
+        params:
+            cfg=SURVEY_DRIVE_CFG,
+            models_dir=sres("models"),
+            drives=list(_drives),
+            out_dirs=[sres("drives", d) for d in _drives],
+            code=survey_code("survey_drive.py"),
+        log:
+            sres("logs", f"{_batch}.log"),
+        group:
+            "survey_drives"
+        script:
+            "../scripts/survey_drive.py"
 
 
 rule survey_table:
@@ -283,7 +296,7 @@ rule survey_table:
 rule survey_localized:
     """Every localized-roughness exceedance of the ok drives (each drive's localized.csv:
     continuous IRI over localized.base_m above localized.threshold_m_per_km, written by
-    survey_drive) in one table, with a summary (count, length, share of the km, highest peak)
+    survey_drive_<k>) in one table, with a summary (count, length, share of the km, highest peak)
     -- roadpipe.survey.localized_table."""
     input:
         expand(sres("drives", "{drive}", "status.json"), drive=SURVEY_FILES),

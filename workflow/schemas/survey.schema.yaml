@@ -52,6 +52,7 @@ properties:
   drive_figures: {type: boolean, default: false}
   write_normalised: {type: boolean, default: false}
   drive_netcdf: {type: boolean, default: false}
+  drives_per_job: {type: integer, minimum: 1, default: 10}
   road:
     type: object
     properties:
