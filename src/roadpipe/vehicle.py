@@ -53,8 +53,10 @@ from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
-import scipy.linalg
-import scipy.signal
+# scipy.linalg and scipy.signal load on first use (scipy's lazy submodules): the workflows'
+# Snakefiles import this module for load_parameters at every Snakemake start (each Slurm job
+# starts two), and importing scipy.signal there cost ~1.5 s of each start.
+import scipy
 import yaml
 
 __all__ = [
