@@ -188,3 +188,21 @@ def test_bad_inputs_raise_one_clear_valueerror(call, message):
     with pytest.raises(ValueError, match=message) as exc:
         call()
     assert len(str(exc.value).splitlines()) == 1
+
+
+def test_linear_channels_skip_the_spline_and_filter():
+    """linear=("speed_kmh",): the speed linearly interpolated from the merged positions (no
+    overshoot below 0 at a stop), the accelerations as without it; an unknown name refused."""
+    x = np.concatenate([np.linspace(0.0, 50.0, 1001), np.full(20, 50.0), np.linspace(50.05, 100.0, 1000)])
+    v = np.interp(x, [0.0, 49.9, 50.0, 50.1, 100.0], [40.0, 5.0, 0.0, 5.0, 40.0])
+    v[1001:1021] = 0.0                                   # stopped at 50 m
+    a = np.sin(2 * np.pi * x / 3.0)
+    g0, c0, _ = records.to_distance_grid(x, {"a": a, "speed_kmh": v}, 0.25)
+    g1, c1, note = records.to_distance_grid(x, {"a": a, "speed_kmh": v}, 0.25, linear=("speed_kmh",))
+    assert np.array_equal(g0, g1) and list(c1) == ["a", "speed_kmh"]
+    assert np.array_equal(c1["a"], records.to_distance_grid(x, {"a": a}, 0.25)[1]["a"])
+    xu, merged, _ = records._merge_repeats(x, {"speed_kmh": v})
+    assert np.array_equal(c1["speed_kmh"], np.interp(g1, xu, merged["speed_kmh"]))
+    assert c1["speed_kmh"].min() >= 0.0 and "speed_kmh linearly" in note
+    with pytest.raises(ValueError, match="linear names channel"):
+        records.to_distance_grid(x, {"a": a}, 0.25, linear=("speed",))

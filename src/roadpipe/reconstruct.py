@@ -823,7 +823,8 @@ def _record_from_columns(path: Path, cols: dict, channels, source: dict, speed_k
                   warnings, np.asarray(v_samples, dtype=float))
 
 
-def resample(distance_m, channels: dict, dx_m: float) -> tuple[np.ndarray, dict, str | None]:
+def resample(distance_m, channels: dict, dx_m: float,
+             linear: tuple = ("speed_kmh",)) -> tuple[np.ndarray, dict, str | None]:
     """Put a record on the models' uniform spacing ``dx_m``: :func:`roadpipe.records.to_distance_grid`.
 
     Zero phase, consistent with the training data: a record finer than ``dx_m`` is
@@ -832,6 +833,8 @@ def resample(distance_m, channels: dict, dx_m: float) -> tuple[np.ndarray, dict,
     ``vehicle.simulate(antialias="zero_phase")`` samples the training responses) and sampled
     at ``x0 + k dx`` (x0 the first position); a coarser record is interpolated only; samples
     at one position (a stop) are averaged. A record already at ``dx_m`` is returned as it is.
+    The channels of ``linear`` that the record has (by default the speed, ``speed_kmh``) are
+    interpolated linearly, neither splined nor filtered (``to_distance_grid``'s item 5).
 
     Returns
     -------
@@ -846,7 +849,8 @@ def resample(distance_m, channels: dict, dx_m: float) -> tuple[np.ndarray, dict,
     from roadpipe import records
 
     try:
-        return records.to_distance_grid(distance_m, channels, dx_m, antialias="zero_phase")
+        return records.to_distance_grid(distance_m, channels, dx_m, antialias="zero_phase",
+                                        linear=tuple(k for k in linear if k in channels))
     except ValueError as exc:
         raise _input_error(f"resampling to {dx_m:g} m: {exc}") from None
 
@@ -1696,8 +1700,7 @@ def run(input_path, out_dir, *, speed_kmh=None, models_dir="results/models",
     speed_key = "speed_kmh"
     x, chans, note = resample(rec.distance_m, {**rec.channels, speed_key: rec.sample_speed_kmh},
                               ms.dx_m)
-    # the speed resampled with the accelerations (a stop merged into one position at 0 km/h);
-    # the spline and low-pass may overshoot a little below 0 next to a stop: not a speed
+    # the speed on the grid, linearly (a stop merged into one position at 0 km/h)
     v_grid = np.maximum(chans.pop(speed_key), 0.0)
     if note:
         warnings.append(note)

@@ -185,7 +185,8 @@ def _merge_repeats(x: np.ndarray, channels: dict) -> tuple[np.ndarray, dict, int
 
 
 def to_distance_grid(distance_m, channels: dict, dx_m: float, *, start_m: float | None = None,
-                     antialias: str = "zero_phase") -> tuple[np.ndarray, dict, str | None]:
+                     antialias: str = "zero_phase",
+                     linear: tuple = ()) -> tuple[np.ndarray, dict, str | None]:
     """Put a record sampled at non-decreasing positions on the uniform grid ``start + k dx``.
 
     1. Samples at the same position (a stop) are merged: their channels are averaged.
@@ -205,6 +206,11 @@ def to_distance_grid(distance_m, channels: dict, dx_m: float, *, start_m: float 
        sampled by the interpolation, not averaged.
     4. A record as coarse as dx or coarser is linearly interpolated only: wavelengths
        shorter than twice its step are missing and stay missing.
+    5. The channels named in ``linear`` (slow signals: the speed) are linearly interpolated
+       from the merged positions in every case: a speed is piecewise linear between GPS
+       fixes already, has nothing near the anti-alias band, and a spline would overshoot
+       below 0 next to a stop; leaving it out of the spline and the filter is a third of
+       their work for a record of two accelerations and a speed.
 
     A record already on the grid (uniform at dx within 1e-4 relative, first position on it)
     is returned unchanged, with note None.
@@ -222,6 +228,8 @@ def to_distance_grid(distance_m, channels: dict, dx_m: float, *, start_m: float 
         align with the road's grid.
     antialias : {"zero_phase", "causal"}
         Low-pass used when the record is finer than dx.
+    linear : tuple of str
+        Channels interpolated linearly only (item 5); unknown names are an error.
 
     Returns
     -------
@@ -254,6 +262,10 @@ def to_distance_grid(distance_m, channels: dict, dx_m: float, *, start_m: float 
         dx = math.nan
     if not (math.isfinite(dx) and dx > 0):
         raise ValueError(f"dx_m must be finite and > 0, got {dx_m!r}")
+    unknown = [k for k in linear if k not in chans]
+    if unknown:
+        raise ValueError(f"linear names channel(s) {', '.join(map(repr, unknown))} the record "
+                         "does not have")
     if antialias not in ANTIALIAS_MODES:
         raise ValueError(f"antialias must be one of {', '.join(ANTIALIAS_MODES)}, got {antialias!r}")
     if x.size and (np.diff(x) < 0).any():
@@ -290,20 +302,25 @@ def to_distance_grid(distance_m, channels: dict, dx_m: float, *, start_m: float 
         pick = (j % m == 0) & (j >= m * k0) & (j <= m * k1)
         fc = vehicle.ANTIALIAS_CUTOFF_FRACTION / dx  # [cycles/m]
         sos = butter_sos(vehicle.ANTIALIAS_ORDER, fc, fs=1.0 / hf)
-        names = list(chans)   # all channels in one spline and one filter call (column-wise)
-        a_f = scipy.interpolate.CubicSpline(x, np.column_stack([chans[k] for k in names]),
-                                            axis=0)(fine)
-        if antialias == "zero_phase":
-            a_f = sosfiltfilt(sos, a_f, axis=0,
-                              padlen=min(3 * (2 * len(sos) + 1), a_f.shape[0] - 1))
-        else:  # causal, starting at rest on the first value
-            a_f = a_f[0] + scipy.signal.sosfilt(sos, a_f - a_f[0], axis=0)
-        out = {k: np.ascontiguousarray(a_f[pick, i]) for i, k in enumerate(names)}
+        # the other channels in one spline and one filter call (column-wise)
+        names = [k for k in chans if k not in linear]
+        if names:
+            a_f = scipy.interpolate.CubicSpline(x, np.column_stack([chans[k] for k in names]),
+                                                axis=0)(fine)
+            if antialias == "zero_phase":
+                a_f = sosfiltfilt(sos, a_f, axis=0,
+                                  padlen=min(3 * (2 * len(sos) + 1), a_f.shape[0] - 1))
+            else:  # causal, starting at rest on the first value
+                a_f = a_f[0] + scipy.signal.sosfilt(sos, a_f - a_f[0], axis=0)
+            out = {k: np.ascontiguousarray(a_f[pick, i]) for i, k in enumerate(names)}
+        out.update({k: np.interp(grid, x, chans[k]) for k in chans if k in linear})
+        out = {k: out[k] for k in chans}   # the caller's order
         how = ("zero-phase (forwards-backwards, no delay, as the training data are sampled)"
                if antialias == "zero_phase" else "causal (delays the record by about 2 samples)")
         note = (f"{said}resampled from {kind}{h:.4g} m (median step) to {dx:g} m: cubic-spline "
                 f"interpolation to {hf:.4g} m, {how} 8th-order Butterworth low-pass at "
-                f"{fc:.3g} cycles/m, sampled at {x0:g} + k {dx:g} m")
+                f"{fc:.3g} cycles/m, sampled at {x0:g} + k {dx:g} m"
+                + (f" ({', '.join(k for k in chans if k in linear)} linearly)" if linear else ""))
     else:
         for k, a in chans.items():
             out[k] = np.interp(grid, x, a)
