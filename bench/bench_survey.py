@@ -9,50 +9,62 @@ What it does, all in a temporary directory (removed at the end unless ``--keep``
    (``--training-drives``, default 24 of 500 m; the config's ``range_linear`` spec unchanged,
    so the model reconstructs at the cost of the real one) via ``survey.training_responses``
    + ``survey.fit_range_model``;
-2. logger files: ``--files`` (default 50) files of the example survey x ``example.length_m``
-   (1 km) by ``survey.example_logger_file`` (the car as the config names it);
-3. (a) the 50 files through ``survey.process_drive`` (read_logger -> the record in memory ->
-   reconstruct.run: profile.csv, summary.json -> segments.csv, profile.erd, localized.csv),
-   as the survey workflow runs each drive; CPU time by ``time.process_time()`` around each
-   call, and where it goes;
+2. logger files: ``max(--files, --big)`` (default 1000) distinct files of the example survey x
+   ``example.length_m`` (1 km) by ``survey.example_logger_file`` (the car as the config names
+   it; each file its own road, speed profile, payload and noise), generated on two processes;
+3. (a) the first ``--files`` (50) through ``survey.process_drive`` (read_logger -> the record
+   in memory -> reconstruct.run: profile.csv, summary.json -> segments.csv, profile.erd,
+   localized.csv), as the survey workflow runs each drive; CPU time by ``time.process_time()``
+   around each call, and where it goes;
 4. the same 50 files with the model cache cleared before each file (= a model load per file);
-5. (b) a 1000 km set: 1000 drives x 1 km, the 50 generated files cycled 20 times (generating
-   1000 distinct files would only add simulation time, not survey time), each into its own
-   output folder, removed after the file (disk stays bounded; it does not touch the memory
-   measured); peak RSS (``ru_maxrss``) and current RSS after 10, 100 and 1000 files;
+5. (b) a 1000 km set: the 1000 distinct drives x 1 km (distinct, so that nothing a drive
+   designs for its own speed or length — the payload proxy's band-pass, the FIR's spectrum —
+   is found in a cache the earlier drives warmed), each into its own output folder, removed
+   after the file (disk stays bounded; it does not touch the memory measured); peak RSS
+   (``ru_maxrss``) and current RSS after 10, 100 and 1000 files;
 6. (c) ``roadpipe reconstruct`` on 10 normalised files: one process per file vs one batch
    process (children's CPU time, ``RUSAGE_CHILDREN``): what the batch's single start-up and
    model load save.
 
+A fixed reference workload (:func:`machine_reference_ms`) is timed at the start and the end:
+this machine's speed drifts (40 % within one run below), so compare figures as ratios.
+
     OMP_NUM_THREADS=1 .venv/bin/python bench/bench_survey.py [--files 50] [--big 1000]
 
-(about 5 min with the defaults, 2 of them in (b); ``--big 100`` for a quick look.)
+(about 10 min with the defaults: 3 of them generating the 1000 files, 423 MB in /tmp;
+``--big 100`` for a quick look.)
 
-Measured 2026-12-16 on this machine (2 cores, one thread used, load average ~1), the command
-above with the defaults; models from 24 training drives (18.4 s, in a child process), 50
-logger files (21 MB, 7.7 s). A 1 km file reconstructs 0.96 km (the model's tap windows at the
-ends). This machine ran the same code ~3.5x slower than on 2026-12-15 (resampling 26 against
-7 ms per file), so compare figures of one day only:
+Measured 2026-12-16 ~20:55 on this machine (2 cores, one thread used, nothing else running),
+the command above with the defaults; models from 24 training drives (23.0 s, in a child
+process), 1000 logger files (423 MB, 180 s on two processes). The reference workload took
+42.7 ms at the start, 60.4 ms at the end. A 1 km file reconstructs 0.96 km (the model's tap
+windows at the ends):
 
-- (a) 50 files x 1 km, models loaded once: 5.23 km per CPU-second, median 140 ms CPU per file,
-  the first 2348 ms (lazy imports, font cache). Per file: read_logger 36.6 ms, resampling 26.3,
-  the model 16.3, assessment 13.8, profile.csv + summary.json 14.0, segments.csv 9.2, the rest
-  (profile.erd, localized roughness) ~20.
-- the same 50 with the model cache cleared before each file: median 131 ms, the load itself
-  4.1 ms per file.
-- (b) 1000 drives x 1 km (962.5 km): 123.6 CPU-s = **7.79 km per CPU-second**, median 126 ms
-  per file. Peak RSS 117.0 MB after the imports, 200.6 MB after (a); in (b) 200.8 MB after 10
-  files, 200.9 after 100, 200.9 after 1000 (current 191.2 / 193.9 / 193.9 MB): memory does not
-  grow with the number of files.
-- (c) ``roadpipe reconstruct`` on 10 normalised 1 km files: one process per file 6.77 CPU-s
-  (8.08 s wall) per file; one batch process 1.96 CPU-s (2.24 s wall).
-- Against the code before the in-memory drive path (commit 5e5fd21: normalised.csv written and
-  read back, profile.nc, the row-loop CSV parser), in one run on 19 files x 3, alternating:
-  old 446 / 488 ms, new 88 / 139 ms median per file (2.0 / 2.3 against 10.7 / 6.8 km/CPU-s):
-  3.5-5x.
-- Target >= 20 km per CPU-second: NOT met (7.8 on this day's machine). What is left per file is
-  spread out: pandas' CSV parse (~25 ms), the cubic-spline + zero-phase anti-alias resampling
-  (~22), the range model (~12), the assessment (~13), the output files (~13 + ~20).
+- (a) 50 files x 1 km, models loaded once: 9.09 km per CPU-second over all 50, the first file
+  2063 ms (lazy imports), median 61 ms per file. Per file: read_logger 13.9 ms, resampling
+  12.6, the model 11.2, assessment 5.0, profile.csv + summary.json 8.0, segments.csv 6.4,
+  profile.erd + localized roughness 6.4.
+- the same 50 with the model cache cleared before each file: median 59 ms, the load itself
+  3.5 ms per file.
+- (b) 1000 distinct drives x 1 km (962.5 km): 82.2 CPU-s = **11.70 km per CPU-second**,
+  median 83 ms per file (read_logger 17.1, resampling 15.4, the model 12.7 — its payload
+  band-pass designed for each drive's speed —, assessment 5.7, outputs 10.9 + 7.4 + 7.5).
+  Peak RSS 180.5 MB after the imports (pyarrow's share is ~70 MB), 288.3 MB after 10, 100 and
+  1000 files (current 271.3 / 272.2 / 268.1 MB): memory does not grow with the number of
+  files.
+- (c) ``roadpipe reconstruct`` on 10 normalised 1 km files: one process per file 8.13 CPU-s
+  (8.46 s wall) per file; one batch process 2.62 CPU-s (2.67 s wall).
+- Against the session's starting code (99715b1), in one run on 20 files x 2, alternating three
+  times (/tmp A/B, same machine minutes): old 115.0 / 122.0 / 106.6 ms, new 73.4 / 60.2 /
+  58.2 ms median per file: 1.6-2.0x. (And 99715b1 was 3.5-5x the code before the in-memory
+  drive path, commit 5e5fd21.)
+- Target >= 20 km per CPU-second: NOT met (11.7 in (b); (a) without its first file 14.6). What
+  is left per file is spread: Arrow's CSV parse and the SHA-256 of the file (~5 + ~2 ms),
+  the not-a-knot spline and the zero-phase 8th-order filter of two accelerations on the 4x
+  fine grid (~10), the model's FFT FIR and payload proxy (~7-12), IRI/Welch/defects (~5),
+  formatting 11 500 numbers for profile.csv and 3 850 for profile.erd (~8), segments and
+  localized (~6). The same code's file parse took 2.8 ms at 19:16 and 5.7 ms at 20:50 on this
+  machine with nothing else running.
 """
 import os
 
