@@ -525,8 +525,9 @@ def test_the_survey_runs_unchanged_through_slurm(cluster, workdir):
     slurm_rules = {t[len("rule_"):] for t in tops if t.startswith("rule_")}
     groups = {t for t in tops if t.startswith("group_")}
     local_rules = {r for r in _executed(local.stderr) if r != "all"}
-    # group: survey_drives (the logger simulation and the batches of drives, survey_drive_<k>)
-    grouped = {"survey_logs"} | {r for r in local_rules if r.startswith("survey_drive_")}
+    # group: survey_drives (the batches of drives, survey_drive_<k>); the example's logger
+    # simulations (survey_logs) are Slurm jobs of their own
+    grouped = {r for r in local_rules if r.startswith("survey_drive_")}
     print(f"Slurm job logs: rules {sorted(slurm_rules)}, groups {sorted(groups)}")
     assert local_rules - grouped <= slurm_rules, (sorted(local_rules), sorted(slurm_rules))
     assert any("survey_drives" in g for g in groups), tops

@@ -232,8 +232,6 @@ rule survey_logs:
         code=survey_code("survey_logs.py"),
     log:
         sres("logs", "survey_logs_{drive}.log"),
-    group:
-        "survey_drives"
     script:
         "../scripts/survey_logs.py"
 
@@ -251,6 +249,11 @@ for _batch, _drives in SURVEY_BATCHES.items():
         segments.csv — so one bad file neither fails the batch nor holds up survey_table
         (roadpipe.survey.run_drive). On success status "ok" with km and seconds, and
         segments.csv beside it. Any other error fails the batch's job.
+
+        Alone in its group (survey_drives; a Slurm job of its own): with the example's logger
+        simulations (survey_logs) in it, a batch's group job asked one core per simulation that
+        could run in parallel (Snakemake sums them), more than a node may have (3 of 2 on the
+        test's node: pending for ever, reason PartitionConfig).
         """
         name:
             _batch
