@@ -53,15 +53,18 @@ class InputError(ValueError):
 
 
 # --------------------------------------------------------------------------- attributes
-def _jsonable(obj):
+def _jsonable(obj, nan_as_none: bool = False):
+    """``obj`` with str keys (sorted), lists for tuples and arrays, Python scalars for NumPy's;
+    with ``nan_as_none`` also NaN and +-inf as None (strict JSON's null)."""
+    if isinstance(obj, (np.ndarray, np.generic)):
+        return _jsonable(obj.tolist(), nan_as_none) if nan_as_none else obj.tolist()
+    if isinstance(obj, float):
+        return None if nan_as_none and not math.isfinite(obj) else obj
     if isinstance(obj, Mapping):
-        return {str(k): _jsonable(v) for k, v in sorted(obj.items(), key=lambda kv: str(kv[0]))}
+        return {str(k): _jsonable(v, nan_as_none)
+                for k, v in sorted(obj.items(), key=lambda kv: str(kv[0]))}
     if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.generic):
-        return obj.item()
+        return [_jsonable(v, nan_as_none) for v in obj]
     return obj
 
 
@@ -316,20 +319,8 @@ def write_csv_columns(path: str | os.PathLike, columns: Mapping[str, np.ndarray]
 
 def write_json(path: str | os.PathLike, obj) -> Path:
     """Write ``obj`` as indented JSON (NaN written as null), atomically."""
-
-    def clean(o):   # _jsonable and NaN -> None in one pass
-        if isinstance(o, float):
-            return o if math.isfinite(o) else None
-        if isinstance(o, Mapping):
-            return {str(k): clean(v) for k, v in sorted(o.items(), key=lambda kv: str(kv[0]))}
-        if isinstance(o, (list, tuple)):
-            return [clean(v) for v in o]
-        if isinstance(o, (np.ndarray, np.generic)):
-            return clean(o.tolist())
-        return o
-
     with atomic_path(path) as tmp:
-        tmp.write_text(json.dumps(clean(obj), indent=2) + "\n")
+        tmp.write_text(json.dumps(_jsonable(obj, nan_as_none=True), indent=2) + "\n")
     return Path(path)
 
 

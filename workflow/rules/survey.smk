@@ -76,7 +76,8 @@ def survey_logger(drive):
 # load) per batch. Each batch is its own rule, survey_drive_<k> (a job's outputs
 # must share one wildcard pattern, so the batches cannot be instances of one rule). Changing
 # drives_per_job regroups the jobs, reruns nothing else; adding a file reruns its batch.
-SURVEY_BATCHES = _survey.drive_batches(SURVEY_FILES, config.get("drives_per_job", 10))
+SURVEY_BATCHES = _survey.drive_batches(
+    SURVEY_FILES, config.get("drives_per_job", _survey.DRIVES_PER_JOB))
 
 
 def survey_code(script):
