@@ -264,6 +264,40 @@ def test_steady_state_matches_time_varying_and_missing_samples(params, drives, c
         assert std[1002] > std[500]
 
 
+def _riccati_residual(F, H, Q, R, P):
+    S = H @ P @ H.T + R
+    rhs = F @ P @ F.T - F @ P @ H.T @ np.linalg.solve(S, H @ P @ F.T) + Q
+    return np.abs(rhs - P).max() / np.abs(P).max()
+
+
+@pytest.mark.parametrize("speed, channels", [
+    (20.0, ["accel_sprung_mps2"]),
+    (50.0, ["accel_sprung_mps2", "accel_front_axle_mps2"])])
+def test_steady_state_covariance_solves_the_riccati_equation(params, speed, channels):
+    """The doubling solves the filter's DARE on the road models (delay-line eigenvalues 0,
+    where scipy's balanced QZ failed on one machine), to a residual far below scipy's own
+    tolerance, and equals scipy's unbalanced solution where that one passes."""
+    mdl = discrete_model(vehicle.assemble_lpp(params), channels, speed, DX)
+    assert np.abs(np.linalg.eigvals(mdl.F)).min() < 1e-12      # the case that failed
+    Q = mdl.q * np.outer(mdl.G, mdl.G)
+    R = np.diag(np.full(len(channels), 1e-3) * (1 + np.arange(len(channels))))
+    P = kalman.steady_state_covariance(mdl.F, mdl.H, Q, R)
+    np.testing.assert_array_equal(P, P.T)
+    assert np.linalg.eigvalsh(P).min() > -1e-12 * np.abs(P).max()
+    assert _riccati_residual(mdl.F, mdl.H, Q, R, P) < 1e-10
+    ref = scipy.linalg.solve_discrete_are(mdl.F.T, mdl.H.T, Q, R, balanced=False)
+    np.testing.assert_allclose(P, ref, rtol=0, atol=1e-6 * np.abs(ref).max())
+
+
+def test_steady_state_covariance_unstable_and_scalar():
+    # scalar DARE with the closed form: p = f^2 p r / (p + r) + q  (h = 1)
+    for f in (0.5, 1.2):
+        q, r = 0.3, 2.0
+        p = kalman.steady_state_covariance([[f]], [[1.0]], [[q]], [[r]])[0, 0]
+        b = r * (1 - f * f) - q                      # p^2 + b p - q r = 0 (positive root)
+        assert p == pytest.approx((-b + math.sqrt(b * b + 4 * q * r)) / 2, rel=1e-12)
+
+
 def test_smoother_and_simulator_share_one_discretisation(params):
     # 20 km/h at 0.25 m: the 5.5 m wheelbase is 22 samples, one exact step per sample
     veh = vehicle.assemble_lpp(params)

@@ -442,6 +442,71 @@ def _stationary_cov(F, Qs):
     return 0.5 * (P0 + P0.T)
 
 
+def steady_state_covariance(F, H, Q, R, *, tol: float = 1e-13, max_doublings: int = 60):
+    """Steady-state predicted covariance P of ``s[k+1] = F s[k] + w`` (cov Q),
+    ``y[k] = H s[k] + v`` (cov R): the filter's discrete algebraic Riccati equation
+
+        P = F P F^T - F P H^T (H P H^T + R)^-1 H P F^T + Q,
+
+    by the structure-preserving doubling algorithm (Chu, Fan, Lin & Wang 2004, *Linear
+    Algebra Appl.* 396:55-80), which needs neither F's inverse nor an eigen-decomposition and
+    converges quadratically for a stable F:
+
+        A <- A (I + G X)^-1 A,  G <- G + A (I + G X)^-1 G A^T,  X <- X + A^T X (I + G X)^-1 A
+
+    from A = F^T, G = H^T R^-1 H, X = Q, until X (-> P) changes by less than ``tol``
+    relative (about 15 doublings for the road models here, ~2 ms for 39 states).
+
+    Why not ``scipy.linalg.solve_discrete_are`` first: its ordered QZ of the symplectic pencil
+    meets infinite eigenvalues here (the road model's delay line gives F eigenvalues 0), and
+    on an AMD EPYC machine's OpenBLAS the balanced reordering was refused as too
+    ill-conditioned for a model whose call passed on another machine (the CI workflow's
+    kalman_iri_calibration failed on it). On that model the doubling's Riccati residual was
+    5e-13 relative, the unbalanced QZ's 4e-10. scipy (balanced, then not) remains the fallback
+    when the doubling does not converge (an unstable F).
+
+    Parameters
+    ----------
+    F : ndarray (n, n)
+    H : ndarray (m, n)
+    Q : ndarray (n, n)
+        Symmetric positive semi-definite.
+    R : ndarray (m, m)
+        Symmetric positive definite.
+
+    Returns
+    -------
+    ndarray (n, n), symmetric.
+    """
+    F, H, Q, R = (np.asarray(m, dtype=float) for m in (F, H, Q, R))
+    A, X = F.T.copy(), 0.5 * (Q + Q.T)
+    G = H.T @ np.linalg.solve(R, H)
+    eye = np.eye(F.shape[0])
+    with np.errstate(all="ignore"):
+        for _ in range(max_doublings):
+            W = np.linalg.solve(eye + G @ X, np.column_stack([A, G]))   # (I + G X)^-1 [A, G]
+            WA, WG = W[:, :A.shape[1]], W[:, A.shape[1]:]
+            X_new = X + A.T @ X @ WA
+            G = G + A @ WG @ A.T
+            A = A @ WA
+            X_new = 0.5 * (X_new + X_new.T)
+            if not np.all(np.isfinite(X_new)):
+                break
+            if np.linalg.norm(X_new - X) <= tol * max(np.linalg.norm(X_new), 1e-300):
+                return X_new
+            X = X_new
+    for balanced in (True, False):
+        try:
+            P = scipy.linalg.solve_discrete_are(F.T, H.T, Q, R, balanced=balanced)
+        except (ValueError, np.linalg.LinAlgError):
+            continue
+        if np.all(np.isfinite(P)):
+            return 0.5 * (P + P.T)
+    raise np.linalg.LinAlgError("no steady-state covariance: the Riccati equation's doubling "
+                                "did not converge and scipy's solver refused it (an unstable, "
+                                "undetectable model?)")
+
+
 def kalman_smooth(F, Q, H, R, x0, P0, y, rows=None, return_var=False, freeze_tol=1e-12,
                   P_steady=None):
     """Kalman filter forward and modified Bryson-Frazier (RTS) smoother backward.
@@ -460,7 +525,7 @@ def kalman_smooth(F, Q, H, R, x0, P0, y, rows=None, return_var=False, freeze_tol
     freeze_tol : float
         Relative change of the gain below which it is frozen (steady state); 0 disables.
     P_steady : ndarray, optional
-        Steady-state predicted covariance (``scipy.linalg.solve_discrete_are``): the
+        Steady-state predicted covariance (:func:`steady_state_covariance`): the
         steady-state filter is used from the first sample (``P0`` then only matters through
         it being replaced), every step a matrix-vector product. Ignored when ``y`` has
         missing samples or ``return_var`` is set.
@@ -742,7 +807,7 @@ class KalmanSmoother:
         filter states; ``"causal"`` the logger's causal Butterworth, 8 states per channel;
         ``"none"`` (``False``) plain sampling.
     steady_state : bool
-        Use the steady-state gain (``scipy.linalg.solve_discrete_are``, cached per speed,
+        Use the steady-state gain (:func:`steady_state_covariance`, cached per speed,
         spacing and noise ratio) from the first sample: matrix-vector products only. The
         exact time-varying filter (``False``; also used with missing samples or
         ``return_std``) differs only near the start, where the stationary prior is
@@ -1026,8 +1091,8 @@ class KalmanSmoother:
             r_unit = Rd / scale
             key = (round(speed_kmh, 9), round(dx_m, 12), tuple(np.round(np.log(r_unit), 9)))
             if key not in self._dare:
-                self._dare[key] = scipy.linalg.solve_discrete_are(
-                    mdl.F.T, mdl.H.T, mdl.q * np.outer(mdl.G, mdl.G), np.diag(r_unit))
+                self._dare[key] = steady_state_covariance(
+                    mdl.F, mdl.H, mdl.q * np.outer(mdl.G, mdl.G), np.diag(r_unit))
             P_ss = scale * self._dare[key]
         res = kalman_smooth(mdl.F, Q, mdl.H, np.diag(Rd), np.zeros(mdl.F.shape[0]), P0, y,
                             rows=[mdl.road_index], return_var=return_std, P_steady=P_ss)

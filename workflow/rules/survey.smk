@@ -59,6 +59,12 @@ def sres(*parts):
     return str(Path(SURVEY, *parts))
 
 
+def sbench(name):
+    """A rule's benchmark TSV (wall time, peak RSS, CPU time): what
+    config/profiles/slurm/resources_from_benchmarks.py --survey-run reads."""
+    return sres("benchmarks", f"{name}.tsv")
+
+
 # the calibration drive: the user's (calibration_files) or the example's simulated stretch
 SURVEY_CAL_INPUT = SURVEY_USER_CAL or {
     "logger": sres("example", "calibration", "logger.csv"),
@@ -105,6 +111,8 @@ rule survey_calibration_logs:
         code=survey_code("survey_calibration_logs.py"),
     log:
         sres("logs", "survey_calibration_logs.log"),
+    benchmark:
+        sbench("survey_calibration_logs")
     script:
         "../scripts/survey_calibration_logs.py"
 
@@ -126,6 +134,8 @@ rule survey_calibrate:
         code=survey_code("survey_calibrate.py"),
     log:
         sres("logs", "survey_calibrate.log"),
+    benchmark:
+        sbench("survey_calibrate")
     script:
         "../scripts/survey_calibrate.py"
 
@@ -141,6 +151,8 @@ rule survey_training:
         code=survey_code("survey_training.py"),
     log:
         sres("logs", "survey_training.log"),
+    benchmark:
+        sbench("survey_training")
     script:
         "../scripts/survey_training.py"
 
@@ -166,6 +178,8 @@ rule survey_model:
         code=survey_code("survey_model.py"),
     log:
         sres("logs", "survey_model.log"),
+    benchmark:
+        sbench("survey_model")
     script:
         "../scripts/survey_model.py"
 
@@ -195,6 +209,8 @@ if SURVEY_UNKNOWN:
             code=survey_code("survey_calibration_runs.py"),
         log:
             sres("logs", "survey_calibration_runs.log"),
+        benchmark:
+            sbench("survey_calibration_runs")
         script:
             "../scripts/survey_calibration_runs.py"
 
@@ -214,6 +230,8 @@ if SURVEY_UNKNOWN:
             code=survey_code("survey_model_unknown.py"),
         log:
             sres("logs", "survey_model_unknown.log"),
+        benchmark:
+            sbench("survey_model_unknown")
         script:
             "../scripts/survey_model_unknown.py"
 
@@ -233,6 +251,8 @@ rule survey_logs:
         code=survey_code("survey_logs.py"),
     log:
         sres("logs", "survey_logs_{drive}.log"),
+    benchmark:
+        sbench("survey_logs_{drive}")
     script:
         "../scripts/survey_logs.py"
 
@@ -272,6 +292,8 @@ for _batch, _drives in SURVEY_BATCHES.items():
             code=survey_code("survey_drive.py"),
         log:
             sres("logs", f"{_batch}.log"),
+        benchmark:
+            sbench(_batch)
         group:
             "survey_drives"
         script:
@@ -293,6 +315,8 @@ rule survey_table:
         code=survey_code("survey_table.py"),
     log:
         sres("logs", "survey_table.log"),
+    benchmark:
+        sbench("survey_table")
     script:
         "../scripts/survey_table.py"
 
@@ -313,6 +337,8 @@ rule survey_localized:
         code=survey_code("survey_localized.py"),
     log:
         sres("logs", "survey_localized.log"),
+    benchmark:
+        sbench("survey_localized")
     script:
         "../scripts/survey_localized.py"
 
@@ -332,6 +358,8 @@ rule survey_repeatability:
         code=survey_code("survey_repeatability.py"),
     log:
         sres("logs", "survey_repeatability.log"),
+    benchmark:
+        sbench("survey_repeatability")
     script:
         "../scripts/survey_repeatability.py"
 
@@ -354,6 +382,8 @@ rule survey_figures:
         code=survey_code("survey_figures.py"),
     log:
         sres("logs", "survey_figures.log"),
+    benchmark:
+        sbench("survey_figures")
     script:
         "../scripts/survey_figures.py"
 
@@ -382,5 +412,7 @@ if not SURVEY_USER:
             code=survey_code("survey_accuracy.py"),
         log:
             sres("logs", "survey_accuracy.log"),
+        benchmark:
+            sbench("survey_accuracy")
         script:
             "../scripts/survey_accuracy.py"

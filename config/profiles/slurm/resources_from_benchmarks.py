@@ -18,10 +18,20 @@ and time, the two ways a cluster job fails that a retry can fix). It prints the 
 between the ``# BEGIN resources_from_benchmarks`` and ``# END resources_from_benchmarks`` lines.
 
 A run is given as ``RESULTS_DIR`` (run with config/config.yaml, e.g. ``results``) or
-``RESULTS_DIR=CONFIGFILE[,CONFIGFILE...]`` for a run with extra config files, e.g.::
+``RESULTS_DIR=CONFIGFILE[,CONFIGFILE...]`` for a run with extra config files; a run of the
+survey workflow (``workflow/Snakefile.survey``, base config ``config/survey.yaml``) as
+``--survey-run RESULTS_DIR[=CONFIGFILE,...]``, e.g.::
 
     python config/profiles/slurm/resources_from_benchmarks.py \
         results  /tmp/rp-local=config/ci.yaml  --write
+    python config/profiles/slurm/resources_from_benchmarks.py --survey-run results/survey --write
+
+``--write`` keeps the entries (and their comment lines) of the rules this call did not
+measure, so the main grid and the survey can be measured in separate calls. The survey's drive
+batches are loop-generated rules, one per batch (``survey_drive_0000``, ...: their number
+follows the number of files), so they get no entry of their own: their maximum is written as a
+comment, and the script warns when it exceeds the profile's ``default-resources``, which they
+get.
 
 Run it from the repository root (the workflow's working directory).
 """
@@ -41,7 +51,14 @@ BEGIN = "# BEGIN resources_from_benchmarks"
 END = "# END resources_from_benchmarks"
 
 
-def _jobs(results_dir: Path, configfiles: list[Path]):
+SNAKEFILE = ROOT / "Snakefile"
+SURVEY_SNAKEFILE = ROOT / "workflow" / "Snakefile.survey"
+#: Loop-generated rules (one per batch of survey drives): folded into one comment line.
+BATCH_RULE = re.compile(r"^survey_drive_\d+$")
+BATCH_LABEL = "survey_drive_<k>"
+
+
+def _jobs(results_dir: Path, configfiles: list[Path], snakefile: Path = SNAKEFILE):
     """(rule name, benchmark path, threads) of every job of the DAG of `all` for that run."""
     from snakemake.api import SnakemakeApi
     from snakemake.settings.types import (ConfigSettings, DAGSettings, OutputSettings, Quietness,
@@ -53,7 +70,7 @@ def _jobs(results_dir: Path, configfiles: list[Path]):
             config_settings=ConfigSettings(configfiles=configfiles,
                                            config={"results_dir": str(results_dir)}),
             storage_settings=StorageSettings(),
-            snakefile=ROOT / "Snakefile",
+            snakefile=snakefile,
             workdir=ROOT,
         )
         wf.dag(DAGSettings()).execute_workflow(executor="dryrun")
@@ -81,13 +98,15 @@ def _read_benchmark(path: Path) -> dict:
     return {"s": num("s"), "max_rss": num("max_rss"), "cpu_time": num("cpu_time")}
 
 
-def measure(runs: list[tuple[Path, list[Path]]]) -> dict:
-    """Per rule: max wall time, max RSS, threads, job count, over every run given."""
+def measure(runs: list[tuple[Path, list[Path], Path]]) -> dict:
+    """Per rule: max wall time, max RSS, threads, job count, over every run given
+    (``(results_dir, configfiles, snakefile)``); the survey's batch rules as one, BATCH_LABEL."""
     per_rule: dict[str, dict] = {}
     unmeasured: set[str] = set()
-    for results_dir, configfiles in runs:
+    for results_dir, configfiles, snakefile in runs:
         found = 0
-        jobs = _jobs(results_dir, configfiles)
+        jobs = [(BATCH_LABEL if BATCH_RULE.match(rule) else rule, bench, threads)
+                for rule, bench, threads in _jobs(results_dir, configfiles, snakefile)]
         known = {bench.resolve() for _, bench, _ in jobs}
         stale = sorted(p.name for p in (results_dir / "benchmarks").glob("*.tsv") if p.resolve() not in known)
         if stale:
@@ -129,8 +148,38 @@ def derive(per_rule: dict, mem_factor: float, mem_floor: int, runtime_factor: fl
     return out
 
 
-def render(per_rule: dict, derived: dict, sources: list[str], args, unmeasured=()) -> str:
+def kept_entries(profile_text: str, measured) -> tuple[list[str], dict]:
+    """The current block's source lines, and its entries for rules not in ``measured``:
+    ``{rule: {"threads", "comment", "mem_mb", "runtime"}}`` (the expressions as written)."""
+    m = re.search(rf"^{re.escape(BEGIN)}\n(.*?)^{re.escape(END)}$", profile_text, re.S | re.M)
+    if not m:
+        return [], {}
+    lines = m.group(1).splitlines()
+    sources = [ln[4:] for ln in lines if ln.startswith("#   ")]
+    entries: dict[str, dict] = {}
+    section = None
+    for ln in lines:
+        if ln in ("set-threads:", "set-resources:"):
+            section = ln[:-1]
+            continue
+        head = re.match(r"^  ([A-Za-z_][\w]*):\s*(\S*)\s*(#.*)?$", ln)
+        if head and section == "set-threads":
+            entries.setdefault(head.group(1), {})["threads"] = head.group(2)
+        elif head and section == "set-resources":
+            rule = head.group(1)
+            entries.setdefault(rule, {})["comment"] = (head.group(3) or "#").lstrip("# ")
+        elif section == "set-resources" and (res := re.match(r"^    (mem_mb|runtime): (.+)$", ln)):
+            entries[rule][res.group(1)] = res.group(2)
+    return sources, {r: e for r, e in entries.items() if r not in measured}
+
+
+def render(per_rule: dict, derived: dict, sources: list[str], args, unmeasured=(),
+           kept: dict | None = None) -> str:
+    """The generated block: the measured rules (``derived``), the ``kept`` entries of earlier
+    measurements as they were, the batch rules' maximum as a comment."""
     today = _dt.date.today().isoformat()
+    kept = kept or {}
+    batch = derived.pop(BATCH_LABEL, None)
     lines = [
         BEGIN,
         f"# Generated {today} by resources_from_benchmarks.py from the benchmark files of:",
@@ -139,19 +188,40 @@ def render(per_rule: dict, derived: dict, sources: list[str], args, unmeasured=(
         f"# runtime [min] = max({args.runtime_floor}, ceil(max s / 60 x {args.runtime_factor:g})) x attempt.",
         "# Per rule: measured max wall time s, max RSS MB, CPU time / wall time, jobs measured.",
         *([f"# Not measured (default-resources apply): {', '.join(unmeasured)}"] if unmeasured else []),
-        "set-threads:",
     ]
-    for rule, d in derived.items():
-        lines.append(f"  {rule}: {d['threads']}")
+    if batch is not None:
+        m = per_rule[BATCH_LABEL]
+        lines.append(f"# {BATCH_LABEL} (one rule per batch of survey drives; default-resources "
+                     f"apply): max {m['s']:.1f} s, {m['max_rss']:.0f} MB, cpu/wall "
+                     f"{m['cpu_ratio']:.2f}, {m['jobs']} jobs -> would be mem_mb {batch['mem_mb']}, "
+                     f"runtime {batch['runtime']}")
+    rules = sorted(set(derived) | {r for r, e in kept.items() if "mem_mb" in e or "threads" in e})
+    lines.append("set-threads:")
+    for rule in rules:
+        threads = derived[rule]["threads"] if rule in derived else kept[rule].get("threads")
+        if threads is not None:
+            lines.append(f"  {rule}: {threads}")
     lines.append("set-resources:")
-    for rule, d in derived.items():
-        m = per_rule[rule]
-        lines.append(f"  {rule}:  # max {m['s']:.1f} s, {m['max_rss']:.0f} MB, "
-                     f"cpu/wall {m['cpu_ratio']:.2f}, {m['jobs']} jobs")
-        lines.append(f"    mem_mb: {d['mem_mb']}*attempt")
-        lines.append(f"    runtime: {d['runtime']}*attempt")
+    for rule in rules:
+        if rule in derived:
+            d, m = derived[rule], per_rule[rule]
+            lines += [f"  {rule}:  # max {m['s']:.1f} s, {m['max_rss']:.0f} MB, "
+                      f"cpu/wall {m['cpu_ratio']:.2f}, {m['jobs']} jobs",
+                      f"    mem_mb: {d['mem_mb']}*attempt", f"    runtime: {d['runtime']}*attempt"]
+        elif "mem_mb" in kept[rule]:
+            e = kept[rule]
+            lines += [f"  {rule}:  # {e.get('comment', '')}".rstrip(),
+                      f"    mem_mb: {e['mem_mb']}", f"    runtime: {e['runtime']}"]
     lines.append(END)
     return "\n".join(lines) + "\n"
+
+
+def default_resources(profile_text: str) -> dict:
+    """The profile's ``default-resources`` (mem_mb, runtime) as numbers."""
+    import yaml
+
+    got = (yaml.safe_load(profile_text) or {}).get("default-resources") or {}
+    return {k: float(got[k]) for k in ("mem_mb", "runtime") if k in got}
 
 
 def write(profile: Path, block: str) -> None:
@@ -162,16 +232,22 @@ def write(profile: Path, block: str) -> None:
     profile.write_text(pattern.sub(lambda _: block, text, count=1))
 
 
-def _parse_run(spec: str) -> tuple[Path, list[Path]]:
+def _parse_run(spec: str, survey: bool = False) -> tuple[Path, list[Path], Path]:
+    """``RESULTS_DIR[=CONFIGFILE,...]`` -> (results dir, config files, Snakefile)."""
     results_dir, _, cfgs = spec.partition("=")
-    configfiles = [ROOT / "config" / "config.yaml"] + [Path(c).resolve() for c in cfgs.split(",") if c]
-    return Path(results_dir).resolve(), configfiles
+    base = ROOT / "config" / ("survey.yaml" if survey else "config.yaml")
+    configfiles = [base] + [Path(c).resolve() for c in cfgs.split(",") if c]
+    return (Path(results_dir).resolve(), configfiles,
+            SURVEY_SNAKEFILE if survey else SNAKEFILE)
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("runs", nargs="+", metavar="RESULTS_DIR[=CONFIGFILE,...]",
+    ap.add_argument("runs", nargs="*", metavar="RESULTS_DIR[=CONFIGFILE,...]",
                     help="a measured run: its results directory and the config files it used")
+    ap.add_argument("--survey-run", action="append", default=[],
+                    metavar="RESULTS_DIR[=CONFIGFILE,...]",
+                    help="a measured run of workflow/Snakefile.survey (base config/survey.yaml)")
     ap.add_argument("--mem-factor", type=float, default=2.0, help="safety factor on max_rss (2)")
     ap.add_argument("--mem-floor", type=int, default=1000, help="minimum mem_mb (1000)")
     ap.add_argument("--mem-overhead", type=int, default=300,
@@ -183,14 +259,32 @@ def main(argv=None) -> int:
     ap.add_argument("--profile", type=Path, default=PROFILE, help="profile file to update")
     args = ap.parse_args(argv)
 
-    runs = [_parse_run(s) for s in args.runs]
-    sources = [f"{r} (configs: {', '.join(str(c.relative_to(ROOT)) if c.is_relative_to(ROOT) else str(c) for c in cf)})"
-               for r, cf in runs]
+    runs = [_parse_run(s) for s in args.runs] + [_parse_run(s, True) for s in args.survey_run]
+    if not runs:
+        ap.error("give at least one run (RESULTS_DIR or --survey-run RESULTS_DIR)")
+
+    def rel(c: Path) -> str:
+        return str(c.relative_to(ROOT)) if c.is_relative_to(ROOT) else str(c)
+
+    sources = [f"{r} (configs: {', '.join(rel(c) for c in cf)})" for r, cf, _ in runs]
     per_rule, unmeasured = measure(runs)
-    block = render(per_rule, derive(per_rule, args.mem_factor, args.mem_floor,
-                                    args.runtime_factor, args.runtime_floor, args.mem_overhead),
-                   sources, args,
-                   unmeasured)
+    derived = derive(per_rule, args.mem_factor, args.mem_floor, args.runtime_factor,
+                     args.runtime_floor, args.mem_overhead)
+    text = args.profile.read_text()
+    old_sources, kept = kept_entries(text, set(per_rule)) if args.write else ([], {})
+    if kept:
+        print(f"kept the entries of {len(kept)} rules not measured here: "
+              f"{', '.join(sorted(kept))}", file=sys.stderr)
+    batch = derived.get(BATCH_LABEL)
+    default = default_resources(text)
+    if batch and any(batch[k] > default.get(k, float("inf")) for k in ("mem_mb", "runtime")):
+        print(f"warning: the survey's drive batches measured above the profile's "
+              f"default-resources {default}: mem_mb {batch['mem_mb']}, runtime "
+              f"{batch['runtime']} -- raise default-resources or lower drives_per_job",
+              file=sys.stderr)
+    all_sources = sources + [s for s in old_sources if s not in sources and kept]
+    block = render(per_rule, derived, all_sources, args,
+                   [r for r in unmeasured if r not in kept], kept)
     if args.write:
         write(args.profile, block)
         print(f"updated {args.profile}", file=sys.stderr)
