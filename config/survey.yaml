@@ -19,8 +19,11 @@
 # runs in); each file is one drive, named by its stem
 # (two files with one stem, or a glob matching nothing, are refused when the workflow starts).
 # calibration_files: [{logger: <logger file>, profile: <measured profile of the same stretch,
-# CSV distance_m,elevation_m or ERD>}] -- one entry (the known-road fit takes one drive); with
-# vehicle: unknown at least 3 (see vehicle below).
+# CSV distance_m,elevation_m or ERD>}, ...] -- one entry or several (runs of the same vehicle at
+# the same load: each is calibrated on its own and the factors combined by inverse-variance
+# weighting, roadpipe.selfcal.combine_known_road_calibrations; runs that disagree beyond their
+# standard errors are warned in survey/calibration.json); with vehicle: unknown at least 3 (see
+# vehicle below).
 # Either given replaces the simulated example's survey files / calibration stretch; absent or
 # null keeps the example. With survey_files the accuracy outputs (survey/accuracy.*, against
 # the simulated truth) are not made: real files have no truth. The example's blocks below
@@ -160,6 +163,9 @@ drive_conditions:
 # geometric-mean Gd(n0) of iso_class (seed), written as example/calibration/profile.csv (exact: a
 # profilometer's error is far below the car's), and the TRUE car's logger file over it at a
 # constant speed_kmh with payload_fraction and noise_to_signal, along its own route.
+# Several runs over the stretch: runs: [{speed_kmh: [40.0]}, {speed_kmh: [80.0]}, ...] (each a
+# speed profile's knots, optional payload_fraction / noise_to_signal; example/calibration/run_<k>.csv),
+# each calibrated on its own and the factors combined (roadpipe.survey.calibrate).
 calibration:
   length_m: 2000.0
   iso_class: B

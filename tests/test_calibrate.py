@@ -221,3 +221,44 @@ def test_calibrate_command_bad_input_writes_nothing(files, tmp_path, capsys, arg
     assert rc == 2
     assert len(err.strip().splitlines()) == 1 and match in err, err
     assert not models.exists()
+
+
+# ----------------------------------------------------------------- several runs combined
+class _Run:
+    def __init__(self, factors, std_error):
+        self.factors, self.std_error = factors, std_error
+
+
+def test_runs_combine_by_inverse_variance():
+    """Weighted mean with weights 1/se^2; the standard error 1/sqrt(sum w), inflated by the
+    Birge ratio when the runs scatter more than their errors say; a factor the runs disagree
+    on beyond RUNS_DISAGREE_P is warned."""
+    a = _Run({"k": 1.00, "c": 2.0}, {"k": 0.01, "c": 0.1})
+    b = _Run({"k": 1.02, "c": 2.1}, {"k": 0.02, "c": 0.1})
+    got = selfcal.combine_known_road_calibrations([a, b])
+    w = np.array([1 / 0.01**2, 1 / 0.02**2])
+    mean = float(np.sum(w * [1.00, 1.02]) / w.sum())
+    assert got["factors"]["k"] == pytest.approx(mean, rel=1e-12)
+    chi2 = float(np.sum(w * (np.array([1.00, 1.02]) - mean) ** 2))        # 0.8: no inflation
+    assert got["chi2"]["k"] == pytest.approx(chi2) and chi2 < 1
+    assert got["std_error"]["k"] == pytest.approx(1 / np.sqrt(w.sum()), rel=1e-12)
+    assert got["factors"]["c"] == pytest.approx(2.05)
+    assert got["std_error"]["c"] == pytest.approx(0.1 / np.sqrt(2), rel=1e-12)   # chi2 0.5
+    assert got["warnings"] == [] and got["runs"] == 2 and got["dof"] == 1
+    # the same runs 10x more precise: chi2 x 100 -> Birge-inflated and warned
+    tight = [_Run(r.factors, {k: v / 10 for k, v in r.std_error.items()}) for r in (a, b)]
+    got = selfcal.combine_known_road_calibrations(tight)
+    assert got["chi2"]["k"] == pytest.approx(100 * chi2)
+    assert got["std_error"]["k"] == pytest.approx(
+        np.sqrt(1 / (100 * w.sum())) * np.sqrt(100 * chi2), rel=1e-9)
+    assert len(got["warnings"]) == 2 and got["warnings"][0].startswith("k: the 2 runs disagree")
+    # one run alone: its own numbers; no standard error anywhere: the plain mean
+    one = selfcal.combine_known_road_calibrations([a])
+    assert one["factors"] == a.factors and one["std_error"] == a.std_error
+    nan = selfcal.combine_known_road_calibrations(
+        [_Run({"k": 1.0}, {"k": float("nan")}), _Run({"k": 1.2}, {"k": float("nan")})])
+    assert nan["factors"]["k"] == pytest.approx(1.1) and nan["std_error"]["k"] == pytest.approx(0.1)
+    with pytest.raises(ValueError, match="must fit the same factors"):
+        selfcal.combine_known_road_calibrations([a, _Run({"k": 1.0}, {"k": 0.1})])
+    with pytest.raises(ValueError, match="no calibration run"):
+        selfcal.combine_known_road_calibrations([])

@@ -310,6 +310,46 @@ def test_file_turned_bad_is_refused_on_rerun(tiny):
         assert {r["drive"] for r in csv.DictReader(fh)} == {"drive_000", "drive_002", "drive_003"}
 
 
+def test_several_calibration_runs(tiny, tmp_path):
+    """A named vehicle with calibration.runs: the example drives two runs over its known
+    stretch (40 and 75 km/h); each is calibrated on its own, the factors are combined by
+    inverse-variance weighting into the calibrated vehicle, both runs are training drives
+    (each aligned by its own offset) and the manifest lists both."""
+    import numpy as np
+
+    from roadpipe import reconstructors, selfcal, vehicle
+
+    _, path, _, _ = tiny
+    cfg = yaml.safe_load(path.read_text())
+    res = tmp_path / "results"
+    cfg["results_dir"] = str(res)
+    cfg["calibration"]["runs"] = [{"speed_kmh": [40.0]}, {"speed_kmh": [75.0]}]
+    user = tmp_path / "runs.yaml"
+    user.write_text(yaml.safe_dump(cfg))
+    proc = _smk(user, str(res / "models" / "MANIFEST.json"))
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    cal = json.loads((res / "survey" / "calibration.json").read_text())
+    runs = cal["runs"]
+    assert [Path(r["record"]).name for r in runs] == ["run_00.csv", "run_01.csv"]
+    assert [round(r["speed_kmh"]) for r in runs] == [40, 75]
+    assert all(r["warnings"] == [] for r in runs) and set(cal["combination"]["chi2"]) == set(cal["factors"])
+    for name, value in cal["factors"].items():
+        f = np.array([r["factors"][name] for r in runs])
+        w = 1.0 / np.array([r["std_error"][name] for r in runs]) ** 2
+        assert value == pytest.approx(float(np.sum(w * f) / w.sum()), rel=1e-12), name
+        assert min(f) <= value <= max(f)
+    calibrated = vehicle.load_parameters(str(res / "models" / "vehicle" / "calibrated.yaml"))
+    expected = selfcal.calibrated_parameters(vehicle.load_parameters(cfg["vehicle"]), cal["factors"])
+    for blk, key in (("front_axle", "tyre_stiffness_npm"), ("body", "pitch_inertia_kgm2")):
+        assert calibrated[blk][key] == pytest.approx(expected[blk][key], rel=1e-12)
+    model = reconstructors.RangeLinear.load(res / "models" / "range_linear" / "ALL.npz")
+    used = model.metadata["training_drives"]["calibration"]
+    assert [d["offset_m"] for d in used] == [r["offset_m"] for r in runs]
+    manifest = json.loads((res / "models" / "MANIFEST.json").read_text())
+    assert [r["offset_m"] for r in manifest["vehicle"]["runs"]] == [r["offset_m"] for r in runs]
+    assert "calibration run 1" in (res / "logs" / "survey_calibration_logs.log").read_text()
+
+
 def test_own_files(tiny, tmp_path):
     """survey_files (a glob of the user's logger files: two of the example's and its malformed
     one, copied) and calibration_files (the example's simulated stretch): drives named by the

@@ -28,9 +28,9 @@ CFG = _merge(yaml.safe_load((ROOT / "config" / "survey.yaml").read_text()),
 
 def test_shipped_example_passes_and_short_sets_are_refused():
     """The shipped example passes the start-up check (5 runs over 30-95 km/h covering the
-    survey files' 30-87 km/h); one run, two calibration files, the payload basis, runs too slow
-    for the survey, or runs with a named vehicle are refused with one line saying what is
-    needed."""
+    survey files' 30-87 km/h); one run, two calibration files, the payload basis, or runs too
+    slow for the survey are refused with one line saying what is needed. A named vehicle takes
+    the runs (each calibrated on its own, the factors combined)."""
     from snakemake.utils import validate
 
     validate(copy.deepcopy(CFG), str(ROOT / "workflow" / "schemas" / "survey.schema.yaml"))
@@ -43,14 +43,16 @@ def test_shipped_example_passes_and_short_sets_are_refused():
              "needs at least 3 (calibration_files has 2)"),
             ({"range_linear": {"payload_basis": True}}, "payload_basis"),
             ({"calibration": {"runs": [{"speed_kmh": [40.0]}, {"speed_kmh": [60.0]},
-                                       {"speed_kmh": [95.0]}]}}, "outside the calibration.runs' 40-95"),
-            ({"vehicle": "passenger_car"}, "calibration.runs is for vehicle: unknown")):
+                                       {"speed_kmh": [95.0]}]}}, "outside the calibration.runs' 40-95")):
         with pytest.raises(ValueError) as exc:
             survey.check_calibration_set(_merge(CFG, change))
         msg = str(exc.value)
         assert says in msg and "\n" not in msg and msg.startswith("survey config: "), msg
     with pytest.raises(ValueError, match="at least 3 calibration drives; got 2"):
         survey.fit_calibration_model(CFG, [{"logger": "a", "profile": "b"}] * 2, "unused")
+    named = _merge(CFG, {"vehicle": "passenger_car", "range_linear": {"payload_basis": True}})
+    survey.check_calibration_set(named)                       # runs and payload basis: fine
+    assert len(survey.example_calibration_set(named, "r")) == len(CFG["calibration"]["runs"])
 
 
 #: misregistration of one calibration run's profile [m] (the leave-one-out alignment finds it)

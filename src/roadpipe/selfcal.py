@@ -1392,6 +1392,79 @@ def calibrate_on_known_road(profile_x_m, profile_z_m, record_channels: dict, rec
 #: Where :func:`register_vehicle` lists the calibrated vehicle in a models directory, and the
 #: file's conventional place there.
 MANIFEST_VEHICLE_KEY = "vehicle"
+#: Runs whose factor disagrees beyond this chi-square tail probability (given their standard
+#: errors) are warned: at 1e-3 the three 2 km runs of the example's car at 40, 60 and 80 km/h
+#: (largest chi2 7.4 on 2 dof, p 0.025, pitch inertia) pass.
+RUNS_DISAGREE_P = 1e-3
+
+
+def combine_known_road_calibrations(cals) -> dict:
+    """One vehicle from several :func:`calibrate_on_known_road` runs of it (same vehicle, same
+    load; other speeds, other days): per factor the inverse-variance weighted mean.
+
+    For factor f with run estimates f_i and standard errors s_i (weights w_i = 1/s_i^2; the
+    runs whose s_i is finite, all of them equally weighted when none is):
+
+        f = sum w_i f_i / sum w_i,   s = sqrt(1 / sum w_i) * max(1, sqrt(chi2 / (n - 1))),
+        chi2 = sum w_i (f_i - f)^2,
+
+    the standard error inflated by the Birge ratio when the runs scatter more than their own
+    errors say (model error; measured on three runs of the example's car: the runs agree within
+    0.5 % on every factor, about 1 % on the pitch inertia, chi2 up to 7.4 on 2 dof). A factor
+    whose chi2 tail probability is below :data:`RUNS_DISAGREE_P` is warned: the runs do not
+    describe one vehicle (a different load? a tyre pressure changed?).
+
+    Parameters
+    ----------
+    cals : sequence of KnownRoadCalibration
+        At least one, all with the same fitted factors.
+
+    Returns
+    -------
+    dict
+        ``factors``, ``std_error`` (combined), ``chi2`` per factor, ``dof`` (runs - 1),
+        ``runs`` (count), ``warnings``.
+    """
+    cals = list(cals)
+    if not cals:
+        raise ValueError("no calibration run to combine")
+    names = list(cals[0].factors)
+    for k, c in enumerate(cals[1:], 1):
+        if list(c.factors) != names:
+            raise ValueError(f"calibration run {k} fitted {sorted(c.factors)}, run 0 {sorted(names)}: "
+                             "runs to combine must fit the same factors")
+    factors, std_error, chi2, warnings = {}, {}, {}, []
+    n = len(cals)
+    for name in names:
+        f = np.array([float(c.factors[name]) for c in cals])
+        se = np.array([float(c.std_error.get(name, math.nan)) for c in cals])
+        ok = np.isfinite(se) & (se > 0)
+        if ok.any():
+            w = np.where(ok, 1.0 / np.where(ok, se, 1.0) ** 2, 0.0)
+            mean = float(np.sum(w * f) / np.sum(w))
+            c2 = float(np.sum(w * (f - mean) ** 2))
+            birge = math.sqrt(c2 / (ok.sum() - 1)) if ok.sum() > 1 else 1.0
+            std_error[name] = float(math.sqrt(1.0 / np.sum(w)) * max(1.0, birge))
+        else:
+            mean, c2 = float(np.mean(f)), math.nan
+            std_error[name] = (float(np.std(f, ddof=1) / math.sqrt(n)) if n > 1 else math.nan)
+        factors[name] = mean
+        chi2[name] = c2
+        dof = int(ok.sum()) - 1
+        if dof >= 1 and np.isfinite(c2):
+            import scipy.stats
+
+            p = float(scipy.stats.chi2.sf(c2, dof))
+            if p < RUNS_DISAGREE_P:
+                warnings.append(
+                    f"{name}: the {n} runs disagree beyond their standard errors (chi2 {c2:.3g} "
+                    f"on {dof} dof, p {p:.2g}; estimates "
+                    + ", ".join(f"{v:.4g}" for v in f)
+                    + "): not one vehicle at one load?")
+    return {"factors": factors, "std_error": std_error, "chi2": chi2, "dof": n - 1,
+            "runs": n, "warnings": warnings}
+
+
 CALIBRATED_VEHICLE_FILE = "vehicle/calibrated.yaml"
 
 

@@ -279,23 +279,6 @@ def user_survey_files(cfg: dict) -> dict[str, str] | None:
     return out
 
 
-def user_calibration(cfg: dict) -> dict | None:
-    """The user's calibration drive (config ``calibration_files``: a list of ``{logger,
-    profile}``) or ``None`` (the example's simulated stretch). The known-road fit takes one
-    record, so one entry is accepted; missing files are refused (one line, ValueError)."""
-    entries = cfg.get("calibration_files")
-    if entries is None:
-        return None
-    if len(entries) != 1:
-        raise ValueError(f"survey config: calibration_files has {len(entries)} entries; the "
-                         "known-road calibration fits one drive (give one)")
-    entry = {k: str(entries[0][k]) for k in ("logger", "profile")}
-    for k, path in entry.items():
-        if not Path(path).is_file():
-            raise ValueError(f"survey config: calibration_files {k} {path!r} is not a file")
-    return entry
-
-
 def simulate_logger_columns(cfg: dict, vehicle_cfg: dict, x_m, z_m, speed_kmh_at_x,
                             payload_fraction: float, noise_to_signal: float, rng,
                             route: dict, route_start_m: float = 0.0) -> dict:
@@ -466,6 +449,15 @@ def calibrate(cfg: dict, nominal_params: dict, logger_path, profile_path, vehicl
               summary_path=None, normalised_path=None) -> dict:
     """Calibrate the nominal vehicle on the calibration stretch -> the calibrated vehicle YAML.
 
+    ``logger_path``/``profile_path``: one calibration run and its measured profile, or a list
+    of each (several runs, same vehicle and load: other speeds, other days, other stretches).
+    Each run is calibrated on its own as below (its own offset; refused as a whole when one
+    run's factor sits on its bound), then the factors are combined by
+    :func:`roadpipe.selfcal.combine_known_road_calibrations` (inverse-variance weighted mean,
+    Birge-inflated standard errors; runs that disagree beyond their errors are warned) and the
+    calibrated vehicle is made from the combination. ``normalised_path``: one path per run
+    (a list for several; default beside ``vehicle_path``, numbered from the second run).
+
     The calibration logger file is read as every survey file is
     (:func:`roadpipe.logger.read_logger` with the config's ``logger`` block, then
     :meth:`~roadpipe.logger.LoggerRecord.to_csv` to ``normalised_path`` (default: beside
@@ -485,8 +477,10 @@ def calibrate(cfg: dict, nominal_params: dict, logger_path, profile_path, vehicl
 
     ``summary_path`` (JSON): the calibration's factors, standard errors, offset, rms residuals
     (after the fit and with the nominal vehicle) [m/s^2] and relative to the record's rms,
-    condition number, warnings and notes, plus the record's own warnings and the reader's notes.
-    Returns that summary.
+    condition number, warnings and notes, plus the record's own warnings and the reader's notes;
+    with several runs the top level holds the combination (``factors``, ``std_error``,
+    ``combination``: chi2 per factor, ``warnings``: the combination's and every run's, prefixed)
+    and ``runs`` each run's summary as one run's. Returns that summary.
 
     Factors: ``calibration.factors`` (default :data:`roadpipe.selfcal.KNOWN_ROAD_FACTORS`). The
     example holds the body's mass and fits the front unsprung mass instead of the payload (see
@@ -500,50 +494,91 @@ def calibrate(cfg: dict, nominal_params: dict, logger_path, profile_path, vehicl
 
     from roadpipe import io, selfcal
 
+    def as_list(v):
+        return [v] if v is None or isinstance(v, (str, Path)) else list(v)
+
+    loggers, profiles = as_list(logger_path), as_list(profile_path)
+    if len(loggers) != len(profiles) or not loggers:
+        raise ValueError(f"calibrate: {len(loggers)} logger files and {len(profiles)} profiles; "
+                         "give one profile per calibration run")
+    default = Path(vehicle_path).with_name("calibration_normalised.csv")
+    normalised = as_list(normalised_path)
+    if normalised == [None]:
+        normalised = [default.with_name(f"{default.stem}{'' if k == 0 else f'_{k}'}.csv")
+                      for k in range(len(loggers))]
+    if len(normalised) != len(loggers):
+        raise ValueError(f"calibrate: {len(normalised)} normalised paths for {len(loggers)} runs")
     c = cfg["calibration"]
-    normalised_path = Path(normalised_path if normalised_path is not None
-                           else Path(vehicle_path).with_name("calibration_normalised.csv"))
-    normalised_path.parent.mkdir(parents=True, exist_ok=True)
-    rec0, rec, channels = read_calibration_record(cfg, logger_path, normalised_path)
-    prof = read_measured_profile(profile_path)
-    speed = rec.sample_speed_kmh if rec.sample_speed_kmh is not None else rec.speed_kmh
-    cal = selfcal.calibrate_on_known_road(
-        prof["distance_m"], prof["elevation_m"], rec.channels, rec.distance_m, speed,
-        nominal_params, factors=list(c.get("factors", selfcal.KNOWN_ROAD_FACTORS)),
-        fit_offset=True, max_offset_m=float(c.get("max_offset_m", 5.0)))
-    on_bound = [w for w in cal.warnings if "sits on its bound" in w]
-    if on_bound and not bool(c.get("allow_bounds", False)):
-        raise io.InputError(f"{logger_path}: calibration refused: {on_bound[0]} (outside the "
-                            "physical range the calibration accepts; calibration.allow_bounds "
-                            "writes it anyway)")
-    calibrated = cal.vehicle_parameters(nominal_params)
+    runs, cals = [], []
+    for lp, pp, npath in zip(loggers, profiles, normalised):
+        npath = Path(npath)
+        npath.parent.mkdir(parents=True, exist_ok=True)
+        rec0, rec, channels = read_calibration_record(cfg, lp, npath)
+        prof = read_measured_profile(pp)
+        speed = rec.sample_speed_kmh if rec.sample_speed_kmh is not None else rec.speed_kmh
+        cal = selfcal.calibrate_on_known_road(
+            prof["distance_m"], prof["elevation_m"], rec.channels, rec.distance_m, speed,
+            nominal_params, factors=list(c.get("factors", selfcal.KNOWN_ROAD_FACTORS)),
+            fit_offset=True, max_offset_m=float(c.get("max_offset_m", 5.0)))
+        on_bound = [w for w in cal.warnings if "sits on its bound" in w]
+        if on_bound and not bool(c.get("allow_bounds", False)):
+            raise io.InputError(f"{lp}: calibration refused: {on_bound[0]} (outside the "
+                                "physical range the calibration accepts; calibration.allow_bounds "
+                                "writes it anyway)")
+        sha = {p: hashlib.sha256(Path(p).read_bytes()).hexdigest() for p in (lp, pp)}
+        runs.append({
+            "record": str(lp), "record_sha256": sha[lp], "profile": str(pp),
+            "profile_sha256": sha[pp],
+            **{k: v for k, v in cal.as_dict().items() if k != "correlation"},
+            "largest_abs_correlation": _largest_correlation(cal),
+            "record_warnings": list(rec.warnings), "reader_notes": list(rec0.notes)})
+        cals.append(cal)
+    if len(cals) == 1:
+        factors, std_error, combination = cals[0].factors, cals[0].std_error, None
+        warnings = list(cals[0].warnings)
+    else:
+        combination = selfcal.combine_known_road_calibrations(cals)
+        factors, std_error = combination.pop("factors"), combination.pop("std_error")
+        warnings = combination.pop("warnings") + [f"run {k} ({Path(r['record']).name}): {w}"
+                                                   for k, r in enumerate(runs)
+                                                   for w in r["warnings"]]
+    calibrated = selfcal.calibrated_parameters(nominal_params, factors)
     calibrated["name"] = f"{nominal_params.get('name', 'vehicle')}_calibrated"
-    sha = {p: hashlib.sha256(Path(p).read_bytes()).hexdigest() for p in (logger_path, profile_path)}
+    per_run = ("record", "record_sha256", "profile", "profile_sha256", "channels", "speed_kmh",
+               "stretch_m", "factors", "std_error", "offset_m", "rms_residual",
+               "relative_rms_residual")
     provenance = {
         "command": "roadpipe.survey.calibrate (workflow/Snakefile.survey, rule survey_calibrate)",
-        "record": str(logger_path), "record_sha256": sha[logger_path],
-        "profile": str(profile_path), "profile_sha256": sha[profile_path],
-        "nominal_vehicle": str(cfg["vehicle"]), "channels": cal.channels,
-        "speed_kmh": cal.speed_kmh, "stretch_m": list(cal.stretch_m), "factors": cal.factors,
-        "std_error": cal.std_error, "offset_m": cal.offset_m,
-        "rms_residual_mps2": cal.rms_residual, "relative_rms_residual": cal.relative_rms_residual,
+        **({k if k != "rms_residual" else "rms_residual_mps2": runs[0][k] for k in per_run}
+           if len(runs) == 1 else
+           {"runs": [{k if k != "rms_residual" else "rms_residual_mps2": r[k] for k in per_run}
+                     for r in runs],
+            "factors": factors, "std_error": std_error,
+            "combination": "inverse-variance weighted mean of the runs' factors "
+                           "(roadpipe.selfcal.combine_known_road_calibrations)"}),
+        "nominal_vehicle": str(cfg["vehicle"]),
         "anchor": "front unsprung mass held at nominal (the overall mass scale is not "
                   "identifiable from accelerations)",
-        "warnings": cal.warnings,
+        "warnings": warnings,
     }
     path = selfcal.save_calibrated_vehicle(calibrated, vehicle_path, provenance)
-    summary = {
-        "vehicle_file": str(path), "vehicle_sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
-        "nominal_vehicle": str(cfg["vehicle"]), "record": str(logger_path),
-        "record_sha256": sha[logger_path], "profile": str(profile_path),
-        "profile_sha256": sha[profile_path],
-        **{k: v for k, v in cal.as_dict().items() if k != "correlation"},
-        "largest_abs_correlation": _largest_correlation(cal),
-        "record_warnings": list(rec.warnings), "reader_notes": list(rec0.notes),
-    }
+    head = {"vehicle_file": str(path),
+            "vehicle_sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
+            "nominal_vehicle": str(cfg["vehicle"])}
+    if len(runs) == 1:
+        summary = {**head, **runs[0]}
+    else:
+        summary = {**head, "factors": factors, "std_error": std_error,
+                   "combination": combination, "warnings": warnings, "runs": runs}
     if summary_path is not None:
         io.write_json(summary_path, summary)
     return summary
+
+
+def calibration_runs_of(summary: dict) -> list[dict]:
+    """The runs of a :func:`calibrate` summary (``summary["runs"]``, or the summary itself for
+    one run): each with ``record``, ``profile``, their hashes, ``offset_m``, residuals."""
+    return list(summary.get("runs") or [summary])
 
 
 def read_calibration_record(cfg: dict, logger_path, normalised_path):
@@ -647,14 +682,20 @@ def register_calibrated_vehicle(models_dir, calibration: dict) -> dict:
     :func:`roadpipe.reconstruct.write_manifest`, which rewrites it):
     :func:`roadpipe.selfcal.register_vehicle` with the calibration's nominal vehicle, record and
     profile hashes, factors, standard errors, offset and relative residuals, as ``roadpipe
-    calibrate`` lists them; ``roadpipe reconstruct --method kalman --models <dir>`` then starts
-    from it (:func:`roadpipe.reconstruct.kalman_vehicle`)."""
+    calibrate`` lists them (several runs: each run's under ``runs``); ``roadpipe reconstruct
+    --method kalman --models <dir>`` then starts from it
+    (:func:`roadpipe.reconstruct.kalman_vehicle`)."""
     from roadpipe import selfcal
 
     path = Path(models_dir, selfcal.CALIBRATED_VEHICLE_FILE)
-    return selfcal.register_vehicle(models_dir, path, info={
-        k: calibration[k] for k in ("nominal_vehicle", "record_sha256", "profile_sha256",
-                                    "factors", "std_error", "offset_m", "relative_rms_residual")})
+    info = {k: calibration[k] for k in ("nominal_vehicle", "factors", "std_error")}
+    runs = calibration_runs_of(calibration)
+    per_run = ("record_sha256", "profile_sha256", "offset_m", "relative_rms_residual")
+    if "runs" in calibration:   # several runs: each its own record, offset and residuals
+        info["runs"] = [{k: r[k] for k in per_run} for r in runs]
+    else:
+        info.update({k: calibration[k] for k in per_run})
+    return selfcal.register_vehicle(models_dir, path, info=info)
 
 
 
@@ -711,15 +752,10 @@ def check_calibration_set(cfg: dict) -> None:
     :func:`calibration_speed_span`). A user's survey files are checked drive by drive when they
     are reconstructed: a speed outside the calibration drives' range is refused, or clipped with
     a warning under ``allow_extrapolation`` (:func:`roadpipe.reconstruct.check_speed_range`).
-    A named vehicle: one calibration drive and no ``calibration.runs`` (the known-road fit takes
-    one drive; :func:`user_calibration` checks ``calibration_files``).
+    A named vehicle: any number of calibration drives (each calibrated on its own, the factors
+    combined: :func:`calibrate`).
     """
-    runs = cfg["calibration"].get("runs")
     if not is_unknown_vehicle(cfg):
-        if runs:
-            raise ValueError("survey config: calibration.runs is for vehicle: unknown; with a "
-                             "vehicle parameter file the known-road calibration fits one run "
-                             "(calibration.speed_kmh)")
         return
     own = cfg.get("calibration_files")
     n = len(own) if own is not None else len(calibration_runs(cfg))
@@ -744,9 +780,10 @@ def check_calibration_set(cfg: dict) -> None:
 
 
 def user_calibration_set(cfg: dict) -> list[dict] | None:
-    """``vehicle: unknown``: the user's calibration drives (config ``calibration_files``, every
-    entry ``{logger, profile}``) or ``None`` (the example's simulated runs); missing files are
-    refused (one line, ValueError). The count is :func:`check_calibration_set`'s."""
+    """The user's calibration drives (config ``calibration_files``, every entry ``{logger,
+    profile}``) or ``None`` (the example's simulated runs: :func:`example_calibration_set`);
+    missing files are refused (one line, ValueError). The count is
+    :func:`check_calibration_set`'s."""
     entries = cfg.get("calibration_files")
     if entries is None:
         return None
@@ -756,6 +793,23 @@ def user_calibration_set(cfg: dict) -> list[dict] | None:
             if not Path(path).is_file():
                 raise ValueError(f"survey config: calibration_files {k} {path!r} is not a file")
     return out
+
+
+def example_calibration_set(cfg: dict, results_dir) -> list[dict]:
+    """The example's calibration drives under ``results_dir``: ``[{logger, profile}]``, one per
+    run of :func:`calibration_runs`, all over one measured stretch. ``vehicle: unknown``:
+    ``example/calibration_runs/run_<k>.csv``; a named vehicle: ``example/calibration/logger.csv``
+    for the single run (no ``calibration.runs``), else ``example/calibration/run_<k>.csv``."""
+    root = Path(results_dir, "example")
+    n = len(calibration_runs(cfg))
+    if is_unknown_vehicle(cfg):
+        folder, names = root / "calibration_runs", [f"run_{k:02d}.csv" for k in range(n)]
+    else:
+        folder = root / "calibration"
+        names = (["logger.csv"] if not cfg["calibration"].get("runs")
+                 else [f"run_{k:02d}.csv" for k in range(n)])
+    return [{"logger": str(folder / name), "profile": str(folder / "profile.csv")}
+            for name in names]
 
 
 def _uniform_profile(profile_path, dx: float) -> tuple[np.ndarray, np.ndarray]:

@@ -25,7 +25,7 @@ SURVEY_UNKNOWN = _survey.is_unknown_vehicle(config)
 # The user's own files (config survey_files / calibration_files; roadpipe.survey): None = the
 # simulated example. A drive is named by its file's stem.
 SURVEY_USER = _survey.user_survey_files(config)
-SURVEY_USER_CAL = None if SURVEY_UNKNOWN else _survey.user_calibration(config)
+SURVEY_USER_CAL = _survey.user_calibration_set(config)
 try:
     # the NOMINAL (data-sheet) vehicle the user believes in: calibration starts from it
     SURVEY_VEHICLE = None if SURVEY_UNKNOWN else json.loads(json.dumps(
@@ -65,10 +65,12 @@ def sbench(name):
     return sres("benchmarks", f"{name}.tsv")
 
 
-# the calibration drive: the user's (calibration_files) or the example's simulated stretch
-SURVEY_CAL_INPUT = SURVEY_USER_CAL or {
-    "logger": sres("example", "calibration", "logger.csv"),
-    "profile": sres("example", "calibration", "profile.csv")}
+# The calibration drives: the user's (calibration_files) or the example's simulated runs over
+# its known stretch (one run, or calibration.runs; roadpipe.survey.example_calibration_set).
+SURVEY_EXAMPLE_CAL = _survey.example_calibration_set(config, SURVEY)
+SURVEY_CAL_SET = SURVEY_USER_CAL or SURVEY_EXAMPLE_CAL
+SURVEY_CAL_LOGGERS = [e["logger"] for e in SURVEY_CAL_SET]
+SURVEY_CAL_PROFILES = [e["profile"] for e in SURVEY_CAL_SET]
 
 
 def survey_logger(drive):
@@ -100,11 +102,12 @@ def survey_outputs():
 
 
 rule survey_calibration_logs:
-    """The example's calibration stretch (config calibration): the "profilometer" profile of a
-    known road and the logger file of the TRUE car over it (same writer as the survey files)."""
+    """The example's calibration drives (config calibration; roadpipe.survey.calibration_files):
+    the "profilometer" profile of a known road and one logger file of the TRUE car per run over
+    it (same writer as the survey files): one run at calibration.speed_kmh, or calibration.runs."""
     output:
-        logger=sres("example", "calibration", "logger.csv"),
-        profile=sres("example", "calibration", "profile.csv"),
+        runs=[e["logger"] for e in SURVEY_EXAMPLE_CAL],
+        profile=SURVEY_EXAMPLE_CAL[0]["profile"],
     params:
         cfg=SURVEY_CFG,
         vehicle=SURVEY_TRUE_VEHICLE,
@@ -119,15 +122,19 @@ rule survey_calibration_logs:
 
 rule survey_calibrate:
     """The NOMINAL vehicle calibrated on the known road (roadpipe.selfcal.calibrate_on_known_road,
-    as roadpipe calibrate) -> models/vehicle/calibrated.yaml + survey/calibration.json (factors,
-    residuals, warnings). The manifest lists it once survey_model has written the manifest."""
+    as roadpipe calibrate; several runs: each on its own, the factors combined,
+    roadpipe.survey.calibrate) -> models/vehicle/calibrated.yaml + survey/calibration.json
+    (factors, residuals, warnings). The manifest lists it once survey_model has written the
+    manifest."""
     input:
-        logger=SURVEY_CAL_INPUT["logger"],
-        profile=SURVEY_CAL_INPUT["profile"],
+        loggers=SURVEY_CAL_LOGGERS,
+        profiles=SURVEY_CAL_PROFILES,
     output:
         vehicle=sres("models", "vehicle", "calibrated.yaml"),
         summary=sres("survey", "calibration.json"),
-        normalised=sres("calibration", "normalised.csv"),
+        normalised=([sres("calibration", "normalised.csv")] if len(SURVEY_CAL_SET) == 1 else
+                    [sres("calibration", f"normalised_{k:02d}.csv")
+                     for k in range(len(SURVEY_CAL_SET))]),
     params:
         cfg=SURVEY_CFG,
         vehicle=SURVEY_VEHICLE,
@@ -159,17 +166,17 @@ rule survey_training:
 
 rule survey_model:
     """RangeLinear fitted on the training drives (the simulated ones and, with
-    training.include_calibration_drives, the calibration drive aligned by the calibration's
-    offset_m) -> models/range_linear/ALL.npz + MANIFEST.json,
+    training.include_calibration_drives, the calibration drives, each aligned by its run's
+    fitted offset_m) -> models/range_linear/ALL.npz + MANIFEST.json,
     then the calibrated vehicle registered in the manifest (after write_manifest, which
     rewrites it), so roadpipe reconstruct --method kalman --models <dir> starts from it."""
     input:
         responses=sres("training", "responses.nc"),
         vehicle=sres("models", "vehicle", "calibrated.yaml"),
         calibration=sres("survey", "calibration.json"),
-        # training.include_calibration_drives: the calibration drive is a training drive too
-        cal_logger=SURVEY_CAL_INPUT["logger"],
-        cal_profile=SURVEY_CAL_INPUT["profile"],
+        # training.include_calibration_drives: the calibration drives are training drives too
+        cal_loggers=SURVEY_CAL_LOGGERS,
+        cal_profiles=SURVEY_CAL_PROFILES,
     output:
         model=sres("models", "range_linear", "ALL.npz"),
         manifest=sres("models", "MANIFEST.json"),
@@ -188,39 +195,16 @@ rule survey_model:
 # make the models directory and survey/calibration.json instead of survey_calibrate ->
 # survey_training -> survey_model (ruleorder: they write the same files).
 if SURVEY_UNKNOWN:
-    # the calibration drives: the user's (calibration_files) or the example's runs
-    SURVEY_CAL_SET = _survey.user_calibration_set(config) or [
-        {"logger": sres("example", "calibration_runs", f"run_{k:02d}.csv"),
-         "profile": sres("example", "calibration_runs", "profile.csv")}
-        for k in range(len(_survey.calibration_runs(config)))]
-
     ruleorder: survey_model_unknown > survey_model
     ruleorder: survey_model_unknown > survey_calibrate
-
-    rule survey_calibration_runs:
-        """The example's calibration runs (config calibration.runs): the known stretch's
-        profile and one logger file of the TRUE car per run (roadpipe.survey.calibration_files)."""
-        output:
-            runs=[e["logger"] for e in SURVEY_CAL_SET],
-            profile=sres("example", "calibration_runs", "profile.csv"),
-        params:
-            cfg=SURVEY_CFG,
-            vehicle=SURVEY_TRUE_VEHICLE,
-            code=survey_code("survey_calibration_runs.py"),
-        log:
-            sres("logs", "survey_calibration_runs.log"),
-        benchmark:
-            sbench("survey_calibration_runs")
-        script:
-            "../scripts/survey_calibration_runs.py"
 
     rule survey_model_unknown:
         """RangeLinear trained on the calibration drives alone, offsets and a held-out check
         leave one out (roadpipe.survey.fit_calibration_model) -> models/range_linear/ALL.npz +
         MANIFEST.json ("vehicle": {"model": "unknown"}: no vehicle) + survey/calibration.json."""
         input:
-            loggers=[e["logger"] for e in SURVEY_CAL_SET],
-            profiles=[e["profile"] for e in SURVEY_CAL_SET],
+            loggers=SURVEY_CAL_LOGGERS,
+            profiles=SURVEY_CAL_PROFILES,
         output:
             model=sres("models", "range_linear", "ALL.npz"),
             manifest=sres("models", "MANIFEST.json"),

@@ -1,18 +1,27 @@
-"""The nominal vehicle calibrated on the known road -> models/vehicle/calibrated.yaml and
-survey/calibration.json (rule survey_calibrate)."""
+"""The nominal vehicle calibrated on the known road (one run, or several combined) ->
+models/vehicle/calibrated.yaml and survey/calibration.json (rule survey_calibrate)."""
+from pathlib import Path
+
 from roadpipe import survey
 from roadpipe.scripting import run
 
 
 def main(inputs, outputs, params, threads):
-    s = survey.calibrate(params.cfg, params.vehicle, inputs.logger, inputs.profile,
-                         outputs.vehicle, outputs.summary, outputs.normalised)
+    s = survey.calibrate(params.cfg, params.vehicle, list(inputs.loggers), list(inputs.profiles),
+                         outputs.vehicle, outputs.summary, list(outputs.normalised))
+    runs = survey.calibration_runs_of(s)
+    if len(runs) > 1:
+        print(f"{len(runs)} calibration runs, factors combined (inverse-variance weighted):")
     for name, value in s["factors"].items():
         print(f"  {name:28s} {value:8.4f} +- {s['std_error'][name]:.4f}")
-    for c, r in s["relative_rms_residual"].items():
-        print(f"  rms residual {c}: {s['rms_residual'][c]:.4g} m/s^2 ({100 * r:.2f} % of the "
-              f"record's rms; nominal vehicle {s['nominal_rms_residual'][c]:.4g} m/s^2)")
-    for w in s["warnings"] + s["record_warnings"]:
+    for k, r in enumerate(runs):
+        head = f"  run {k} ({Path(r['record']).name}): " if len(runs) > 1 else "  "
+        for c, rel in r["relative_rms_residual"].items():
+            print(f"{head}rms residual {c}: {r['rms_residual'][c]:.4g} m/s^2 ({100 * rel:.2f} % "
+                  f"of the record's rms; nominal vehicle {r['nominal_rms_residual'][c]:.4g} m/s^2)")
+        for w in r["record_warnings"]:
+            print(f"{head}warning: {w}")
+    for w in s["warnings"]:
         print(f"  warning: {w}")
 
 

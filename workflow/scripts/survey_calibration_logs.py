@@ -1,12 +1,13 @@
-"""The example's calibration stretch: measured profile + the true car's logger file
-(rule survey_calibration_logs)."""
+"""The example's calibration drives: the known stretch's measured profile + one logger file of
+the true car per run (rule survey_calibration_logs)."""
 from roadpipe import survey
 from roadpipe.scripting import run
 
 
 def main(inputs, outputs, params, threads):
-    drawn = survey.calibration_files(params.cfg, params.vehicle, outputs.logger, outputs.profile)
-    print(f"calibration stretch: {drawn}")
+    for k, path in enumerate(outputs.runs):
+        drawn = survey.calibration_files(params.cfg, params.vehicle, path, outputs.profile, run=k)
+        print(f"calibration run {k}: {drawn}")
 
 
 run(main, globals())

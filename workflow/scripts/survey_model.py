@@ -1,8 +1,8 @@
 """The survey vehicle's range model and manifest, listing the calibrated vehicle (rule survey_model).
 
-With training.include_calibration_drives (default true) the calibration drive (the real logger
-record over the measured stretch, aligned by the calibration's fitted offset_m) is one more
-training drive beside the simulated ones (roadpipe.survey.calibration_training_drive)."""
+With training.include_calibration_drives (default true) each calibration drive (the real logger
+record over its measured stretch, aligned by its run's fitted offset_m) is one more training
+drive beside the simulated ones (roadpipe.survey.calibration_training_drive)."""
 import json
 import tempfile
 from pathlib import Path
@@ -16,14 +16,17 @@ def main(inputs, outputs, params, threads):
     calibration = json.loads(Path(inputs.calibration).read_text())
     drives = []
     if params.cfg["training"].get("include_calibration_drives", True):
+        runs = survey.calibration_runs_of(calibration)
         with tempfile.TemporaryDirectory() as tmp:
-            drive = survey.calibration_training_drive(
-                params.cfg, inputs.cal_logger, inputs.cal_profile, calibration["offset_m"],
-                Path(tmp, "calibration_normalised.csv"))
-        info = drive[2]
-        print(f"  calibration drive in the training set: {info['length_m']:.0f} m, offset "
-              f"{info['offset_m']:+.3f} m ({info['logger']})")
-        drives.append(drive)
+            for k, (logger, profile, r) in enumerate(zip(inputs.cal_loggers, inputs.cal_profiles,
+                                                         runs)):
+                drive = survey.calibration_training_drive(
+                    params.cfg, logger, profile, r["offset_m"],
+                    Path(tmp, f"calibration_normalised_{k}.csv"))
+                info = drive[2]
+                print(f"  calibration drive in the training set: {info['length_m']:.0f} m, "
+                      f"offset {info['offset_m']:+.3f} m ({info['logger']})")
+                drives.append(drive)
     survey.fit_range_model(responses, params.cfg, Path(outputs.manifest).parent, calibration,
                            calibration_drives=drives)
 
