@@ -23,15 +23,20 @@ default-resources:
   runtime: 10
 # Measured jobs, generated; regenerate after changing the grid or the code:
 #   python config/profiles/slurm/resources_from_benchmarks.py results /tmp/rp-local=config/ci.yaml --write
+#   python config/profiles/slurm/resources_from_benchmarks.py --survey-run results/survey --write
+# (each call keeps the entries of the rules it did not measure). The survey's drive batches
+# (survey_drive_<k>, one rule per batch) get default-resources: the script warns if they need more.
 # set-threads overrides the rules' `threads:` (config `training.threads`) under this profile:
 # regenerate (or edit) it when you change that key.
 # BEGIN resources_from_benchmarks
-# Generated 2026-12-13 by resources_from_benchmarks.py from the benchmark files of:
+# Generated 2026-12-18 by resources_from_benchmarks.py from the benchmark files of:
+#   /tmp/sv_full (configs: config/survey.yaml)
 #   /work/main/results (configs: config/config.yaml)
 #   /tmp/rp-ci2 (configs: config/config.yaml, config/ci.yaml)
 # mem_mb = max(1000, max_rss x 2 + 300, rounded up to 100) x attempt;
 # runtime [min] = max(10, ceil(max s / 60 x 3)) x attempt.
 # Per rule: measured max wall time s, max RSS MB, CPU time / wall time, jobs measured.
+# survey_drive_<k> (one rule per batch of survey drives; default-resources apply): max 2.5 s, 258 MB, cpu/wall 0.87, 7 jobs -> would be mem_mb 1000, runtime 10
 set-threads:
   assess: 1
   compare: 1
@@ -40,6 +45,16 @@ set-threads:
   reconstruct: 1
   report_md: 1
   step_response: 1
+  survey_accuracy: 1
+  survey_calibrate: 1
+  survey_calibration_logs: 1
+  survey_figures: 1
+  survey_localized: 1
+  survey_logs: 1
+  survey_model: 1
+  survey_repeatability: 1
+  survey_table: 1
+  survey_training: 1
   table: 1
   test_responses: 1
   test_roads: 1
@@ -68,6 +83,36 @@ set-resources:
     mem_mb: 1000*attempt
     runtime: 10*attempt
   step_response:  # max 26.9 s, 326 MB, cpu/wall 0.31, 2 jobs
+    mem_mb: 1000*attempt
+    runtime: 10*attempt
+  survey_accuracy:  # max 2.9 s, 227 MB, cpu/wall 0.82, 1 jobs
+    mem_mb: 1000*attempt
+    runtime: 10*attempt
+  survey_calibrate:  # max 4.9 s, 270 MB, cpu/wall 0.90, 1 jobs
+    mem_mb: 1000*attempt
+    runtime: 10*attempt
+  survey_calibration_logs:  # max 1.9 s, 231 MB, cpu/wall 0.78, 1 jobs
+    mem_mb: 1000*attempt
+    runtime: 10*attempt
+  survey_figures:  # max 3.1 s, 261 MB, cpu/wall 0.93, 1 jobs
+    mem_mb: 1000*attempt
+    runtime: 10*attempt
+  survey_localized:  # max 0.8 s, 139 MB, cpu/wall 0.65, 1 jobs
+    mem_mb: 1000*attempt
+    runtime: 10*attempt
+  survey_logs:  # max 2.1 s, 266 MB, cpu/wall 0.94, 61 jobs
+    mem_mb: 1000*attempt
+    runtime: 10*attempt
+  survey_model:  # max 43.8 s, 6761 MB, cpu/wall 0.35, 1 jobs
+    mem_mb: 13900*attempt
+    runtime: 10*attempt
+  survey_repeatability:  # max 0.9 s, 136 MB, cpu/wall 0.53, 1 jobs
+    mem_mb: 1000*attempt
+    runtime: 10*attempt
+  survey_table:  # max 1.2 s, 155 MB, cpu/wall 0.76, 1 jobs
+    mem_mb: 1000*attempt
+    runtime: 10*attempt
+  survey_training:  # max 4.8 s, 267 MB, cpu/wall 0.91, 1 jobs
     mem_mb: 1000*attempt
     runtime: 10*attempt
   table:  # max 32.3 s, 357 MB, cpu/wall 0.52, 8 jobs
