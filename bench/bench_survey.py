@@ -27,44 +27,41 @@ What it does, all in a temporary directory (removed at the end unless ``--keep``
    model load save.
 
 A fixed reference workload (:func:`machine_reference_ms`) is timed at the start and the end:
-this machine's speed drifts (40 % within one run below), so compare figures as ratios.
+this machine's speed drifts (40 % within one run on 2026-12-16), so compare figures as ratios.
 
     OMP_NUM_THREADS=1 .venv/bin/python bench/bench_survey.py [--files 50] [--big 1000]
 
-(about 10 min with the defaults: 3 of them generating the 1000 files, 423 MB in /tmp;
+(4 min with the defaults on 2026-12-18, 10 on 2026-12-16; over a third of it generating
+the 1000 files, 423 MB in /tmp;
 ``--big 100`` for a quick look.)
 
-Measured 2026-12-16 ~20:55 on this machine (2 cores, one thread used, nothing else running),
-the command above with the defaults; models from 24 training drives (23.0 s, in a child
-process), 1000 logger files (423 MB, 180 s on two processes). The reference workload took
-42.7 ms at the start, 60.4 ms at the end. A 1 km file reconstructs 0.96 km (the model's tap
-windows at the ends):
+Measured 2026-12-18 ~21:25 (commit abd57c1's survey path; this session's machine is an AMD
+EPYC, 2 cores, one thread used, nothing else running), the command above with the defaults:
+models from 24 training drives (10.4 s), 1000 logger files (423 MB, 73 s on two processes).
+The reference workload took 19.7 ms at the start and 18.8 ms at the end. A 1 km file
+reconstructs 0.96 km (the model's tap windows at the ends):
 
-- (a) 50 files x 1 km, models loaded once: 9.09 km per CPU-second over all 50, the first file
-  2063 ms (lazy imports), median 61 ms per file. Per file: read_logger 13.9 ms, resampling
-  12.6, the model 11.2, assessment 5.0, profile.csv + summary.json 8.0, segments.csv 6.4,
-  profile.erd + localized roughness 6.4.
-- the same 50 with the model cache cleared before each file: median 59 ms, the load itself
-  3.5 ms per file.
-- (b) 1000 distinct drives x 1 km (962.5 km): 82.2 CPU-s = **11.70 km per CPU-second**,
-  median 83 ms per file (read_logger 17.1, resampling 15.4, the model 12.7 — its payload
-  band-pass designed for each drive's speed —, assessment 5.7, outputs 10.9 + 7.4 + 7.5).
-  Peak RSS 180.5 MB after the imports (pyarrow's share is ~70 MB), 288.3 MB after 10, 100 and
-  1000 files (current 271.3 / 272.2 / 268.1 MB): memory does not grow with the number of
-  files.
-- (c) ``roadpipe reconstruct`` on 10 normalised 1 km files: one process per file 8.13 CPU-s
-  (8.46 s wall) per file; one batch process 2.62 CPU-s (2.67 s wall).
-- Against the session's starting code (99715b1), in one run on 20 files x 2, alternating three
-  times (/tmp A/B, same machine minutes): old 115.0 / 122.0 / 106.6 ms, new 73.4 / 60.2 /
-  58.2 ms median per file: 1.6-2.0x. (And 99715b1 was 3.5-5x the code before the in-memory
-  drive path, commit 5e5fd21.)
-- Target >= 20 km per CPU-second: NOT met (11.7 in (b); (a) without its first file 14.6). What
-  is left per file is spread: Arrow's CSV parse and the SHA-256 of the file (~5 + ~2 ms),
-  the not-a-knot spline and the zero-phase 8th-order filter of two accelerations on the 4x
-  fine grid (~10), the model's FFT FIR and payload proxy (~7-12), IRI/Welch/defects (~5),
-  formatting 11 500 numbers for profile.csv and 3 850 for profile.erd (~8), segments and
-  localized (~6). The same code's file parse took 2.8 ms at 19:16 and 5.7 ms at 20:50 on this
-  machine with nothing else running.
+- (a) 50 files x 1 km, models loaded once: **21.29 km per CPU-second** over all 50, the first
+  file 923 ms (lazy imports), median 27 ms per file (read_logger 5.8 ms, resampling 4.3, the
+  model 2.4, assessment 2.4, profile.csv + summary.json 4.0, segments.csv 2.7, profile.erd +
+  localized 2.5).
+- the same 50 with the model cache cleared before each file: median 29 ms, the load 1.9 ms.
+- (b) 1000 distinct drives x 1 km (962.5 km): 29.6 CPU-s = **32.50 km per CPU-second**, median
+  28 ms per file. Peak RSS 181.6 MB after the imports, 298.6 MB after 10, 100 and 1000 files
+  (current 280.9 / 281.4 / 277.7 MB): memory does not grow with the number of files.
+- (c) ``roadpipe reconstruct`` on 10 normalised 1 km files: one process per file 3.02 CPU-s
+  per file; one batch process 0.93 CPU-s.
+- Target >= 20 km per CPU-second: met in (a) and (b) on this machine.
+
+Nearly the same code measured 2026-12-16 on that day's machine, whose reference workload took
+42.7 ms at the start and 60.4 ms at the end (2.2-3.2x today's): (a) 14.6 km per CPU-second
+without its first file, (b) **11.70**, median 83 ms per file, peak RSS 288.3 MB. Today's (b)
+over that day's is 2.8x, inside the reference workload's 2.2-3.2x: the survey path changed
+between the two only in how summary.json's values are cleaned (io._jsonable); the machine
+changed. So the target holds on a machine as fast as today's and not on one as slow as
+2026-12-16's; compare figures as ratios to the reference workload. That day, against the
+starting code 99715b1 in one run (20 files x 2, alternating three times): old 115.0 / 122.0 /
+106.6 ms, new 73.4 / 60.2 / 58.2 ms median per file, 1.6-2.0x.
 """
 import os
 
