@@ -51,6 +51,31 @@ def test_fit_equals_direct_least_squares(rel):
     assert rec.attrs["ridge_rule"] == "relative" and rec.attrs["n_weights"] == 9
 
 
+def test_incomplete_rows_are_left_out_and_r_train_is_the_fit_correlation():
+    """The normal equations are built record by record: rows with a NaN input or target are
+    left out (as if the records held only the complete rows' windows), and r_train (from the
+    normal equations) is the Pearson R of the fitted values on the training rows."""
+    rng = np.random.default_rng(3)
+    inputs = [rng.standard_normal((60, 2)), rng.standard_normal((50, 2))]
+    targets = [rng.standard_normal(60), rng.standard_normal(50)]
+    inputs[0][10, 1] = np.nan            # spoils the rows whose window holds sample 10
+    targets[1][20] = np.nan
+    offsets = [-1, 0, 2]
+    model, rec = fit_linear(["a", "b"], offsets, inputs, targets, 0.25, ridge=1e-2)
+    X, y, _, _ = linear.linear_design(inputs, targets, [-k for k in offsets])
+    ok = np.all(np.isfinite(X), axis=1) & np.isfinite(y)
+    assert rec.attrs["n_samples"] == int(ok.sum()) == X.shape[0] - 3 - 1
+    fit = X[ok] @ model.weights[:-1] + model.weights[-1]
+    assert rec.attrs["r_train"] == pytest.approx(np.corrcoef(fit, y[ok])[0, 1], rel=1e-12)
+    # the same rows by hand: the design's complete rows as a direct ridge problem
+    s = np.repeat(np.nanstd(np.concatenate(inputs), axis=0), len(offsets))
+    Xs = X[ok] / s
+    Xc, yc = Xs - Xs.mean(axis=0), y[ok] - y[ok].mean()
+    lam = 1e-2 * np.trace(Xc.T @ Xc) / X.shape[1]
+    w = np.linalg.solve(Xc.T @ Xc + lam * np.eye(X.shape[1]), Xc.T @ yc) / s
+    np.testing.assert_allclose(model.weights[:-1], w, rtol=1e-10, atol=1e-12)
+
+
 def test_gcv_picks_a_grid_value_and_matches_its_direct_solution():
     rng = np.random.default_rng(1)
     u = rng.standard_normal((300, 1))

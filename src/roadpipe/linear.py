@@ -299,30 +299,53 @@ def fit_linear(channels, offsets, inputs, targets, dx_m: float, ridge="gcv",
     if len(inputs) != len(targets):
         raise ValueError("inputs and targets must be lists of the same number of records")
     ins = [model._inputs_2d(u) for u in inputs]
-    X, y, _, _ = linear_design(ins, targets, delays)
-    ok = np.all(np.isfinite(X), axis=1) & np.isfinite(y)
-    X, y = X[ok], y[ok]
-    n, p = X.shape
-    if n <= p:
-        raise ValueError(f"too few complete training rows ({n}) for {p} taps")
+    zs = []
+    for i, (u, z) in enumerate(zip(ins, targets)):
+        z = np.asarray(z, dtype=np.float64).reshape(-1)
+        if z.shape[0] != u.shape[0]:
+            raise ValueError(f"record {i}: inputs and targets differ in length")
+        zs.append(z)
     # per-channel standardisation (same scale for every tap of a channel)
     allu = np.concatenate(ins)
     model.input_min, model.input_max = np.nanmin(allu, axis=0), np.nanmax(allu, axis=0)
     s_c = np.nanstd(allu, axis=0)
     s_c = np.where(s_c > 0, s_c, 1.0)
     col_scale = np.repeat(s_c, len(delays))
-    Xs = X / col_scale
-    xm, ym = Xs.mean(axis=0), y.mean()
-    Xc, yc = Xs - xm, y - ym
-    XtX = Xc.T @ Xc
-    Xty = Xc.T @ yc
+    p = col_scale.size
+
+    def rows(i):
+        """Standardised tap matrix and targets of record i, complete rows only."""
+        X, idx = _design_one(ins[i], delays)
+        y = zs[i][idx]
+        ok = np.all(np.isfinite(X), axis=1) & np.isfinite(y)
+        return X[ok] / col_scale, y[ok]
+
+    # The normal equations record by record (two passes: the means, then the centred
+    # products), never the whole tap matrix: for the survey's range model (100 drives of 500 m,
+    # 1696-2400 columns) that matrix and its copies were 3-7 GB.
+    n, sx, sy = 0, np.zeros(p), 0.0
+    for i in range(len(ins)):
+        Xs, y = rows(i)
+        n += y.size
+        sx += Xs.sum(axis=0)
+        sy += float(y.sum())
+    if n <= p:
+        raise ValueError(f"too few complete training rows ({n}) for {p} taps")
+    xm, ym = sx / n, sy / n
+    XtX, Xty, yty = np.zeros((p, p)), np.zeros(p), 0.0
+    for i in range(len(ins)):
+        Xs, y = rows(i)
+        Xc, yc = Xs - xm, y - ym
+        XtX += Xc.T @ Xc
+        Xty += Xc.T @ yc
+        yty += float(yc @ yc)
     base = float(np.trace(XtX)) / p
     scores = None
     evals, V = scipy.linalg.eigh(XtX)
     if isinstance(ridge, str):
         if ridge != "gcv":
             raise ValueError(f"ridge must be 'gcv' or a float >= 0, got {ridge!r}")
-        scores, dfs = _gcv_scores(evals, V.T @ Xty, float(yc @ yc), n, GCV_GRID_REL * base)
+        scores, dfs = _gcv_scores(evals, V.T @ Xty, yty, n, GCV_GRID_REL * base)
         best = int(np.argmin(scores))
         rel = float(GCV_GRID_REL[best])
         rule = "gcv"
@@ -336,12 +359,16 @@ def fit_linear(channels, offsets, inputs, targets, dx_m: float, ridge="gcv",
     try:
         w_std = scipy.linalg.cho_solve(scipy.linalg.cho_factor(A, lower=True), Xty)
     except np.linalg.LinAlgError:   # rank-deficient without ridge: minimum-norm solution
-        w_std = scipy.linalg.lstsq(Xc, yc)[0]
+        e = np.maximum(evals, 0.0)
+        inv = np.where(e > e.max() * 1e-12, 1.0 / np.where(e > 0, e, 1.0), 0.0)
+        w_std = V @ (inv * (V.T @ Xty))          # pinv(X^T X) X^T y = pinv(X) y
     w = w_std / col_scale
     b = ym - (xm * col_scale) @ w
     model.weights = np.concatenate([w, [b]])
-    fit = X @ w + b
-    r_train = float(np.corrcoef(fit, y)[0, 1]) if n > 1 else math.nan
+    # fit - mean(y) = Xc w_std on the training rows, so R from the normal equations
+    fit_ss = float(w_std @ XtX @ w_std)
+    r_train = (float(w_std @ Xty) / math.sqrt(fit_ss * yty)
+               if n > 1 and fit_ss > 0 and yty > 0 else math.nan)
     e = np.maximum(evals, 0.0)
     df = float(np.sum(e / (e + lam))) if lam > 0 else float(np.sum(e > e.max() * 1e-12))
     duration = time.perf_counter() - t0
