@@ -36,7 +36,7 @@ default-resources:
 # mem_mb = max(1000, max_rss x 2 + 300, rounded up to 100) x attempt;
 # runtime [min] = max(10, ceil(max s / 60 x 3)) x attempt.
 # Per rule: measured max wall time s, max RSS MB, CPU time / wall time, jobs measured.
-# survey_drive_<k> (one rule per batch of survey drives; default-resources apply): max 2.5 s, 258 MB, cpu/wall 0.87, 7 jobs -> would be mem_mb 1000, runtime 10
+# survey_drive_<k> (one rule per batch of survey drives; default-resources apply): max 2.3 s, 257 MB, cpu/wall 0.93, 7 jobs -> would be mem_mb 1000, runtime 10
 set-threads:
   assess: 1
   compare: 1
@@ -85,34 +85,34 @@ set-resources:
   step_response:  # max 26.9 s, 326 MB, cpu/wall 0.31, 2 jobs
     mem_mb: 1000*attempt
     runtime: 10*attempt
-  survey_accuracy:  # max 2.9 s, 227 MB, cpu/wall 0.82, 1 jobs
+  survey_accuracy:  # max 2.9 s, 231 MB, cpu/wall 0.87, 1 jobs
     mem_mb: 1000*attempt
     runtime: 10*attempt
-  survey_calibrate:  # max 4.9 s, 270 MB, cpu/wall 0.90, 1 jobs
+  survey_calibrate:  # max 5.1 s, 270 MB, cpu/wall 0.86, 1 jobs
     mem_mb: 1000*attempt
     runtime: 10*attempt
-  survey_calibration_logs:  # max 1.9 s, 231 MB, cpu/wall 0.78, 1 jobs
+  survey_calibration_logs:  # max 2.0 s, 229 MB, cpu/wall 0.71, 1 jobs
     mem_mb: 1000*attempt
     runtime: 10*attempt
-  survey_figures:  # max 3.1 s, 261 MB, cpu/wall 0.93, 1 jobs
+  survey_figures:  # max 3.1 s, 260 MB, cpu/wall 0.96, 1 jobs
     mem_mb: 1000*attempt
     runtime: 10*attempt
-  survey_localized:  # max 0.8 s, 139 MB, cpu/wall 0.65, 1 jobs
+  survey_localized:  # max 0.8 s, 136 MB, cpu/wall 0.63, 1 jobs
     mem_mb: 1000*attempt
     runtime: 10*attempt
-  survey_logs:  # max 2.1 s, 266 MB, cpu/wall 0.94, 61 jobs
+  survey_logs:  # max 2.1 s, 265 MB, cpu/wall 0.95, 61 jobs
     mem_mb: 1000*attempt
     runtime: 10*attempt
-  survey_model:  # max 43.8 s, 6761 MB, cpu/wall 0.35, 1 jobs
-    mem_mb: 13900*attempt
+  survey_model:  # max 26.9 s, 730 MB, cpu/wall 0.57, 1 jobs
+    mem_mb: 1800*attempt
     runtime: 10*attempt
-  survey_repeatability:  # max 0.9 s, 136 MB, cpu/wall 0.53, 1 jobs
+  survey_repeatability:  # max 0.9 s, 136 MB, cpu/wall 0.56, 1 jobs
     mem_mb: 1000*attempt
     runtime: 10*attempt
-  survey_table:  # max 1.2 s, 155 MB, cpu/wall 0.76, 1 jobs
+  survey_table:  # max 0.9 s, 137 MB, cpu/wall 0.58, 1 jobs
     mem_mb: 1000*attempt
     runtime: 10*attempt
-  survey_training:  # max 4.8 s, 267 MB, cpu/wall 0.91, 1 jobs
+  survey_training:  # max 4.9 s, 280 MB, cpu/wall 0.93, 1 jobs
     mem_mb: 1000*attempt
     runtime: 10*attempt
   table:  # max 32.3 s, 357 MB, cpu/wall 0.52, 8 jobs
