@@ -244,14 +244,14 @@ def test_runs_combine_by_inverse_variance():
     assert got["std_error"]["k"] == pytest.approx(1 / np.sqrt(w.sum()), rel=1e-12)
     assert got["factors"]["c"] == pytest.approx(2.05)
     assert got["std_error"]["c"] == pytest.approx(0.1 / np.sqrt(2), rel=1e-12)   # chi2 0.5
-    assert got["warnings"] == [] and got["runs"] == 2 and got["dof"] == 1
+    assert got["warnings"] == [] and got["runs"] == 2 and got["dof"] == {"k": 1, "c": 1}
     # the same runs 10x more precise: chi2 x 100 -> Birge-inflated and warned
     tight = [_Run(r.factors, {k: v / 10 for k, v in r.std_error.items()}) for r in (a, b)]
     got = selfcal.combine_known_road_calibrations(tight)
     assert got["chi2"]["k"] == pytest.approx(100 * chi2)
     assert got["std_error"]["k"] == pytest.approx(
         np.sqrt(1 / (100 * w.sum())) * np.sqrt(100 * chi2), rel=1e-9)
-    assert len(got["warnings"]) == 2 and got["warnings"][0].startswith("k: the 2 runs disagree")
+    assert len(got["warnings"]) == 2 and got["warnings"][0].startswith("k: the 2 runs with a")
     # one run alone: its own numbers; no standard error anywhere: the plain mean
     one = selfcal.combine_known_road_calibrations([a])
     assert one["factors"] == a.factors and one["std_error"] == a.std_error

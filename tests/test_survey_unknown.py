@@ -52,6 +52,10 @@ def test_shipped_example_passes_and_short_sets_are_refused():
         survey.fit_calibration_model(CFG, [{"logger": "a", "profile": "b"}] * 2, "unused")
     named = _merge(CFG, {"vehicle": "passenger_car", "range_linear": {"payload_basis": True}})
     survey.check_calibration_set(named)                       # runs and payload basis: fine
+    loads = _merge(named, {"calibration": {"runs": [{"speed_kmh": [40.0]},
+                                                    {"speed_kmh": [60.0], "payload_fraction": 0.3}]}})
+    with pytest.raises(ValueError, match=r"payload_fraction differ \(0, 0.3\); drive them at one load"):
+        survey.check_calibration_set(loads)
     assert len(survey.example_calibration_set(named, "r")) == len(CFG["calibration"]["runs"])
 
 

@@ -442,6 +442,17 @@ def _stationary_cov(F, Qs):
     return 0.5 * (P0 + P0.T)
 
 
+def _is_stabilising(F, H, Q, R, P, rtol: float = 1e-8) -> bool:
+    """``P`` solves the filter DARE to ``rtol`` (relative to P's largest entry) and gives a
+    stable filter: spectral radius of ``F - K H`` below 1, K the steady-state gain."""
+    S = H @ P @ H.T + R
+    K = F @ P @ H.T @ np.linalg.inv(S)
+    resid = F @ P @ F.T - K @ H @ P @ F.T + Q - P
+    scale = max(float(np.abs(P).max()), float(np.abs(Q).max()), 1e-300)
+    return (bool(np.all(np.isfinite(resid))) and float(np.abs(resid).max()) <= rtol * scale
+            and float(np.abs(np.linalg.eigvals(F - K @ H)).max()) < 1.0)
+
+
 def steady_state_covariance(F, H, Q, R, *, tol: float = 1e-13, max_doublings: int = 60):
     """Steady-state predicted covariance P of ``s[k+1] = F s[k] + w`` (cov Q),
     ``y[k] = H s[k] + v`` (cov R): the filter's discrete algebraic Riccati equation
@@ -450,12 +461,15 @@ def steady_state_covariance(F, H, Q, R, *, tol: float = 1e-13, max_doublings: in
 
     by the structure-preserving doubling algorithm (Chu, Fan, Lin & Wang 2004, *Linear
     Algebra Appl.* 396:55-80), which needs neither F's inverse nor an eigen-decomposition and
-    converges quadratically for a stable F:
+    converges quadratically where the stabilising solution exists (a detectable, stabilisable
+    model; F itself need not be stable):
 
         A <- A (I + G X)^-1 A,  G <- G + A (I + G X)^-1 G A^T,  X <- X + A^T X (I + G X)^-1 A
 
     from A = F^T, G = H^T R^-1 H, X = Q, until X (-> P) changes by less than ``tol``
-    relative (about 15 doublings for the road models here, ~2 ms for 39 states).
+    relative to its largest entry (about 15 doublings for the road models here, ~2 ms for 39
+    states); the result is accepted only if it solves the equation (relative residual 1e-8)
+    and gives a stable filter (spectral radius of F - K H < 1).
 
     Why not ``scipy.linalg.solve_discrete_are`` first: its ordered QZ of the symplectic pencil
     meets infinite eigenvalues here (the road model's delay line gives F eigenvalues 0), and
@@ -463,7 +477,8 @@ def steady_state_covariance(F, H, Q, R, *, tol: float = 1e-13, max_doublings: in
     ill-conditioned for a model whose call passed on another machine (the CI workflow's
     kalman_iri_calibration failed on it). On that model the doubling's Riccati residual was
     5e-13 relative, the unbalanced QZ's 4e-10. scipy (balanced, then not) remains the fallback
-    when the doubling does not converge (an unstable F).
+    when the doubling fails or its result is not accepted (e.g. an unstable mode the
+    measurements cannot see: then no stabilising solution exists and scipy refuses too).
 
     Parameters
     ----------
@@ -484,7 +499,10 @@ def steady_state_covariance(F, H, Q, R, *, tol: float = 1e-13, max_doublings: in
     eye = np.eye(F.shape[0])
     with np.errstate(all="ignore"):
         for _ in range(max_doublings):
-            W = np.linalg.solve(eye + G @ X, np.column_stack([A, G]))   # (I + G X)^-1 [A, G]
+            try:
+                W = np.linalg.solve(eye + G @ X, np.column_stack([A, G]))  # (I + G X)^-1 [A, G]
+            except np.linalg.LinAlgError:
+                break
             WA, WG = W[:, :A.shape[1]], W[:, A.shape[1]:]
             X_new = X + A.T @ X @ WA
             G = G + A @ WG @ A.T
@@ -492,8 +510,11 @@ def steady_state_covariance(F, H, Q, R, *, tol: float = 1e-13, max_doublings: in
             X_new = 0.5 * (X_new + X_new.T)
             if not np.all(np.isfinite(X_new)):
                 break
-            if np.linalg.norm(X_new - X) <= tol * max(np.linalg.norm(X_new), 1e-300):
-                return X_new
+            scale = float(np.abs(X_new).max())
+            if float(np.abs(X_new - X).max()) <= tol * max(scale, 1e-300):
+                if _is_stabilising(F, H, Q, R, X_new):
+                    return X_new
+                break
             X = X_new
     for balanced in (True, False):
         try:

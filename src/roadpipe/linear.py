@@ -367,7 +367,7 @@ def fit_linear(channels, offsets, inputs, targets, dx_m: float, ridge="gcv",
     model.weights = np.concatenate([w, [b]])
     # fit - mean(y) = Xc w_std on the training rows, so R from the normal equations
     fit_ss = float(w_std @ XtX @ w_std)
-    r_train = (float(w_std @ Xty) / math.sqrt(fit_ss * yty)
+    r_train = (float(np.clip(float(w_std @ Xty) / math.sqrt(fit_ss * yty), -1.0, 1.0))
                if n > 1 and fit_ss > 0 and yty > 0 else math.nan)
     e = np.maximum(evals, 0.0)
     df = float(np.sum(e / (e + lam))) if lam > 0 else float(np.sum(e > e.max() * 1e-12))

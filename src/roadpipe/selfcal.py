@@ -1422,8 +1422,8 @@ def combine_known_road_calibrations(cals) -> dict:
     Returns
     -------
     dict
-        ``factors``, ``std_error`` (combined), ``chi2`` per factor, ``dof`` (runs - 1),
-        ``runs`` (count), ``warnings``.
+        ``factors``, ``std_error`` (combined), ``chi2`` and ``dof`` per factor (the runs with
+        a finite standard error, less one), ``runs`` (count), ``warnings``.
     """
     cals = list(cals)
     if not cals:
@@ -1433,35 +1433,34 @@ def combine_known_road_calibrations(cals) -> dict:
         if list(c.factors) != names:
             raise ValueError(f"calibration run {k} fitted {sorted(c.factors)}, run 0 {sorted(names)}: "
                              "runs to combine must fit the same factors")
-    factors, std_error, chi2, warnings = {}, {}, {}, []
+    factors, std_error, chi2, dofs, warnings = {}, {}, {}, {}, []
     n = len(cals)
     for name in names:
         f = np.array([float(c.factors[name]) for c in cals])
         se = np.array([float(c.std_error.get(name, math.nan)) for c in cals])
         ok = np.isfinite(se) & (se > 0)
+        dof = int(ok.sum()) - 1
         if ok.any():
             w = np.where(ok, 1.0 / np.where(ok, se, 1.0) ** 2, 0.0)
             mean = float(np.sum(w * f) / np.sum(w))
             c2 = float(np.sum(w * (f - mean) ** 2))
-            birge = math.sqrt(c2 / (ok.sum() - 1)) if ok.sum() > 1 else 1.0
+            birge = math.sqrt(c2 / dof) if dof >= 1 else 1.0
             std_error[name] = float(math.sqrt(1.0 / np.sum(w)) * max(1.0, birge))
         else:
-            mean, c2 = float(np.mean(f)), math.nan
+            mean, c2, dof = float(np.mean(f)), math.nan, n - 1
             std_error[name] = (float(np.std(f, ddof=1) / math.sqrt(n)) if n > 1 else math.nan)
-        factors[name] = mean
-        chi2[name] = c2
-        dof = int(ok.sum()) - 1
+        factors[name], chi2[name], dofs[name] = mean, c2, dof
         if dof >= 1 and np.isfinite(c2):
             import scipy.stats
 
             p = float(scipy.stats.chi2.sf(c2, dof))
             if p < RUNS_DISAGREE_P:
                 warnings.append(
-                    f"{name}: the {n} runs disagree beyond their standard errors (chi2 {c2:.3g} "
-                    f"on {dof} dof, p {p:.2g}; estimates "
-                    + ", ".join(f"{v:.4g}" for v in f)
+                    f"{name}: the {dof + 1} runs with a standard error disagree beyond it "
+                    f"(chi2 {c2:.3g} on {dof} dof, p {p:.2g}; estimates "
+                    + ", ".join(f"{v:.4g}" for v in f[ok])
                     + "): not one vehicle at one load?")
-    return {"factors": factors, "std_error": std_error, "chi2": chi2, "dof": n - 1,
+    return {"factors": factors, "std_error": std_error, "chi2": chi2, "dof": dofs,
             "runs": n, "warnings": warnings}
 
 

@@ -53,6 +53,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -389,8 +390,9 @@ def example_logger_file(cfg: dict, vehicle_cfg: dict, i: int, path, truth_path=N
 
 def calibration_runs(cfg: dict) -> list[dict]:
     """The example's calibration runs over its known stretch, each ``{"speed_kmh": [knots],
-    "payload_fraction", "noise_to_signal"}``: ``calibration.runs`` (the ``vehicle: unknown``
-    example: several runs, their own speeds), or the one run at ``calibration.speed_kmh``.
+    "payload_fraction", "noise_to_signal"}``: ``calibration.runs`` (several runs, their own
+    speeds: ``vehicle: unknown``'s training drives, or a named vehicle's calibration runs,
+    combined by :func:`calibrate`), or the one run at ``calibration.speed_kmh``.
     ``speed_kmh`` knots lie evenly spaced from the start to the end of the drive (stretch +
     run-out), the speed linear between them (one knot: constant); a run's ``payload_fraction``
     and ``noise_to_signal`` default to ``calibration``'s."""
@@ -495,7 +497,7 @@ def calibrate(cfg: dict, nominal_params: dict, logger_path, profile_path, vehicl
     from roadpipe import io, selfcal
 
     def as_list(v):
-        return [v] if v is None or isinstance(v, (str, Path)) else list(v)
+        return [v] if v is None or isinstance(v, (str, os.PathLike)) else list(v)
 
     loggers, profiles = as_list(logger_path), as_list(profile_path)
     if len(loggers) != len(profiles) or not loggers:
@@ -544,23 +546,30 @@ def calibrate(cfg: dict, nominal_params: dict, logger_path, profile_path, vehicl
                                                    for w in r["warnings"]]
     calibrated = selfcal.calibrated_parameters(nominal_params, factors)
     calibrated["name"] = f"{nominal_params.get('name', 'vehicle')}_calibrated"
-    per_run = ("record", "record_sha256", "profile", "profile_sha256", "channels", "speed_kmh",
-               "stretch_m", "factors", "std_error", "offset_m", "rms_residual",
-               "relative_rms_residual")
-    provenance = {
-        "command": "roadpipe.survey.calibrate (workflow/Snakefile.survey, rule survey_calibrate)",
-        **({k if k != "rms_residual" else "rms_residual_mps2": runs[0][k] for k in per_run}
-           if len(runs) == 1 else
-           {"runs": [{k if k != "rms_residual" else "rms_residual_mps2": r[k] for k in per_run}
-                     for r in runs],
-            "factors": factors, "std_error": std_error,
-            "combination": "inverse-variance weighted mean of the runs' factors "
-                           "(roadpipe.selfcal.combine_known_road_calibrations)"}),
-        "nominal_vehicle": str(cfg["vehicle"]),
+
+    def run_provenance(r):
+        keys = ("record", "record_sha256", "profile", "profile_sha256", "channels",
+                "speed_kmh", "stretch_m", "factors", "std_error", "offset_m", "rms_residual",
+                "relative_rms_residual")
+        return {("rms_residual_mps2" if k == "rms_residual" else k): r[k] for k in keys}
+
+    command = "roadpipe.survey.calibrate (workflow/Snakefile.survey, rule survey_calibrate)"
+    if len(runs) == 1:   # (key order as the single-run file has always had it)
+        one = run_provenance(runs[0])
+        provenance = {"command": command,
+                      **{k: one[k] for k in ("record", "record_sha256", "profile", "profile_sha256")},
+                      "nominal_vehicle": str(cfg["vehicle"]),
+                      **{k: v for k, v in one.items() if k not in ("record", "record_sha256", "profile", "profile_sha256")}}
+    else:
+        provenance = {"command": command, "nominal_vehicle": str(cfg["vehicle"]),
+                      "runs": [run_provenance(r) for r in runs],
+                      "factors": factors, "std_error": std_error,
+                      "combination": "inverse-variance weighted mean of the runs' factors "
+                                     "(roadpipe.selfcal.combine_known_road_calibrations)"}
+    provenance.update({
         "anchor": "front unsprung mass held at nominal (the overall mass scale is not "
                   "identifiable from accelerations)",
-        "warnings": warnings,
-    }
+        "warnings": warnings})
     path = selfcal.save_calibrated_vehicle(calibrated, vehicle_path, provenance)
     head = {"vehicle_file": str(path),
             "vehicle_sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
@@ -753,9 +762,18 @@ def check_calibration_set(cfg: dict) -> None:
     are reconstructed: a speed outside the calibration drives' range is refused, or clipped with
     a warning under ``allow_extrapolation`` (:func:`roadpipe.reconstruct.check_speed_range`).
     A named vehicle: any number of calibration drives (each calibrated on its own, the factors
-    combined: :func:`calibrate`).
+    combined as one vehicle at one load: :func:`calibrate`), so the example's
+    ``calibration.runs`` must share one ``payload_fraction`` (a user's files are the user's to
+    drive at one load; runs that disagree are warned in the calibration's summary).
     """
     if not is_unknown_vehicle(cfg):
+        if cfg["calibration"].get("runs"):
+            loads = sorted({r["payload_fraction"] for r in calibration_runs(cfg)})
+            if len(loads) > 1:
+                raise ValueError(
+                    f"survey config: calibration.runs: with a vehicle parameter file the runs "
+                    f"are combined as one vehicle at one load, but their payload_fraction "
+                    f"differ ({', '.join(f'{p:g}' for p in loads)}); drive them at one load")
         return
     own = cfg.get("calibration_files")
     n = len(own) if own is not None else len(calibration_runs(cfg))

@@ -123,7 +123,8 @@ properties:
       allow_bounds: {type: boolean, default: false}
       factors: {type: array, items: {type: string}, minItems: 1}
       route: {$ref: "#/definitions/route"}
-      # vehicle: unknown only: several runs over the stretch (roadpipe.survey.calibration_runs)
+      # several runs over the stretch (roadpipe.survey.calibration_runs): vehicle: unknown's
+      # training drives, or a named vehicle's calibration runs (combined; one payload_fraction)
       runs:
         type: array
         minItems: 1

@@ -19,7 +19,7 @@ def main(inputs, outputs, params, threads):
         runs = survey.calibration_runs_of(calibration)
         with tempfile.TemporaryDirectory() as tmp:
             for k, (logger, profile, r) in enumerate(zip(inputs.cal_loggers, inputs.cal_profiles,
-                                                         runs)):
+                                                         runs, strict=True)):
                 drive = survey.calibration_training_drive(
                     params.cfg, logger, profile, r["offset_m"],
                     Path(tmp, f"calibration_normalised_{k}.csv"))
