@@ -547,22 +547,21 @@ def calibrate(cfg: dict, nominal_params: dict, logger_path, profile_path, vehicl
     calibrated = selfcal.calibrated_parameters(nominal_params, factors)
     calibrated["name"] = f"{nominal_params.get('name', 'vehicle')}_calibrated"
 
-    def run_provenance(r):
-        keys = ("record", "record_sha256", "profile", "profile_sha256", "channels",
-                "speed_kmh", "stretch_m", "factors", "std_error", "offset_m", "rms_residual",
-                "relative_rms_residual")
+    files = ("record", "record_sha256", "profile", "profile_sha256")
+    fit = ("channels", "speed_kmh", "stretch_m", "factors", "std_error", "offset_m",
+           "rms_residual", "relative_rms_residual")
+
+    def run_provenance(r, keys):
         return {("rms_residual_mps2" if k == "rms_residual" else k): r[k] for k in keys}
 
     command = "roadpipe.survey.calibrate (workflow/Snakefile.survey, rule survey_calibrate)"
-    if len(runs) == 1:   # (key order as the single-run file has always had it)
-        one = run_provenance(runs[0])
-        provenance = {"command": command,
-                      **{k: one[k] for k in ("record", "record_sha256", "profile", "profile_sha256")},
-                      "nominal_vehicle": str(cfg["vehicle"]),
-                      **{k: v for k, v in one.items() if k not in ("record", "record_sha256", "profile", "profile_sha256")}}
+    nominal = {"nominal_vehicle": str(cfg["vehicle"])}
+    if len(runs) == 1:   # the key order the single-run file has always had
+        provenance = {"command": command, **run_provenance(runs[0], files), **nominal,
+                      **run_provenance(runs[0], fit)}
     else:
-        provenance = {"command": command, "nominal_vehicle": str(cfg["vehicle"]),
-                      "runs": [run_provenance(r) for r in runs],
+        provenance = {"command": command, **nominal,
+                      "runs": [run_provenance(r, files + fit) for r in runs],
                       "factors": factors, "std_error": std_error,
                       "combination": "inverse-variance weighted mean of the runs' factors "
                                      "(roadpipe.selfcal.combine_known_road_calibrations)"}

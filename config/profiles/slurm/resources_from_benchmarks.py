@@ -179,7 +179,8 @@ def render(per_rule: dict, derived: dict, sources: list[str], args, unmeasured=(
     measurements as they were, the batch rules' maximum as a comment."""
     today = _dt.date.today().isoformat()
     kept = kept or {}
-    batch = derived.pop(BATCH_LABEL, None)
+    batch = derived.get(BATCH_LABEL)
+    derived = {r: d for r, d in derived.items() if r != BATCH_LABEL}
     lines = [
         BEGIN,
         f"# Generated {today} by resources_from_benchmarks.py from the benchmark files of:",
