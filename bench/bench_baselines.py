@@ -9,7 +9,9 @@ import time
 
 import numpy as np
 
-from roadpipe import assess, experiment, kalman, linear, road, vehicle
+from roadpipe.physics import assess, road, vehicle
+from roadpipe.applications import experiment
+from roadpipe.estimators import kalman, linear
 
 TAPS_M = [[-15.0, -2.0, 2.0], [-2.0, 10.0, 0.5], [10.0, 30.0, 2.0]]
 DX, SPEED, N_RUNS = 0.25, 20.0, 7

@@ -1,4 +1,4 @@
-"""Benchmark the varying-speed Kalman smoother (roadpipe.kalman, issue 12) on one thread.
+"""Benchmark the varying-speed Kalman smoother (roadpipe.estimators.kalman, issue 12) on one thread.
 
 512 m class C road (road.synthesize_profile, seed 1), exact unladen truck, speed
 50 + 20 sin(2 pi x / 256 m) km/h (30-70 km/h), simulate_drive logged at 200 Hz
@@ -24,8 +24,9 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from roadpipe import assess, records, road, vehicle  # noqa: E402
-from roadpipe.kalman import KalmanSmoother  # noqa: E402
+from roadpipe.physics import assess, road, vehicle
+from roadpipe.reconstruction import records
+from roadpipe.estimators.kalman import KalmanSmoother  # noqa: E402
 
 DX = 0.25
 RUNS = 7

@@ -19,7 +19,8 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 import yaml  # noqa: E402
 
-from roadpipe import reconstructors, road, vehicle  # noqa: E402
+from roadpipe.reconstruction import reconstructors
+from roadpipe.physics import road, vehicle
 
 
 def _model(models: Path, cfg: dict):

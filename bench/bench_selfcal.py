@@ -4,7 +4,7 @@ likelihood evaluations, payload error, and what the calibrated model buys the sm
 Seed 9505 (disjoint from every workflow set); 512 m drives, half at constant speed and half
 at varying speed (sinusoid, ramps, stop-and-go). For each drive, from the NOMINAL truck
 (config baselines.kalman.nominal: ±10 % on every parameter, seed 11) on the two default
-channels: `roadpipe.experiment.selfcal_drive` (self-calibration, smoother, 100 posterior
+channels: `roadpipe.applications.experiment.selfcal_drive` (self-calibration, smoother, 100 posterior
 draws — what `kalman_selfcal` and `roadpipe reconstruct --method kalman` run), timed as a
 whole and by part; the payload error (estimated minus true, unladen-GVW fractions) and the
 sprung-mass error (nominal body + estimated payload against the true body + payload: what the
@@ -26,8 +26,9 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from roadpipe import assess, experiment, generalisation, vehicle
-from roadpipe.kalman import KalmanSmoother
+from roadpipe.physics import assess, vehicle
+from roadpipe.applications import experiment, generalisation
+from roadpipe.estimators.kalman import KalmanSmoother
 
 
 def main():

@@ -122,9 +122,11 @@ def _timed(owner, name: str, label: str) -> None:
 def instrument() -> None:
     from matplotlib.figure import Figure
 
-    from roadpipe import logger, reconstruct, survey
+    from roadpipe.reconstruction import logger, reconstruct
+    from roadpipe.applications import survey
 
-    from roadpipe import io, reconstructors
+    from roadpipe import io
+    from roadpipe.reconstruction import reconstructors
 
     _timed(logger, "read_logger", "read_logger")
     _timed(logger.LoggerRecord, "to_csv", "normalised.csv")
@@ -165,7 +167,7 @@ def machine_reference_ms(repeats: int = 7) -> float:
 
 
 def make_models(cfg: dict, vehicle_cfg: dict, models: Path, drives: int) -> float:
-    from roadpipe import survey
+    from roadpipe.applications import survey
 
     t0 = time.perf_counter()
     cfg = yaml.safe_load(yaml.safe_dump(cfg))
@@ -177,7 +179,8 @@ def make_models(cfg: dict, vehicle_cfg: dict, models: Path, drives: int) -> floa
 
 def prepare(cfg_path: str, tmp: Path, n_files: int, drives: int) -> None:
     """Models and logger files (run in a child process: training's memory is not the survey's)."""
-    from roadpipe import survey, vehicle
+    from roadpipe.applications import survey
+    from roadpipe.physics import vehicle
 
     cfg = yaml.safe_load(Path(cfg_path).read_text())
     vehicle_cfg = vehicle.load_parameters(cfg["vehicle"])
@@ -202,7 +205,8 @@ def prepare(cfg_path: str, tmp: Path, n_files: int, drives: int) -> None:
 
 def survey_pass(files, out_root: Path, models: Path, cfg: dict, *, clear_cache=False,
                 remove=False, checkpoints=(), label="") -> dict:
-    from roadpipe import reconstruct, survey
+    from roadpipe.reconstruction import reconstruct
+    from roadpipe.applications import survey
 
     cpu, km, done, per_file = 0.0, 0.0, 0, []
     CPU.clear()
@@ -256,7 +260,7 @@ def print_pass(name: str, r: dict) -> None:
 
 def normalised_files(files, out: Path, cfg: dict) -> list[Path]:
     """The logger files as ``roadpipe reconstruct`` reads them (read_logger -> to_csv)."""
-    from roadpipe import logger
+    from roadpipe.reconstruction import logger
 
     out.mkdir(parents=True)
     lg = cfg["logger"]
@@ -315,7 +319,7 @@ def main() -> int:
         models = tmp / "models"
         every = sorted((tmp / "logger").glob("drive_*.csv"))
         files = every[:args.files]
-        import roadpipe.survey  # noqa: F401  (the survey's imports before the first RSS)
+        import roadpipe.applications.survey  # noqa: F401  (the survey's imports before the first RSS)
         import matplotlib.figure  # noqa: F401
 
         instrument()

@@ -1,4 +1,4 @@
-"""Benchmark of roadpipe.trainbr (BR-LM) on the paper's 1-20-1 NARX, 15+15 delays (641 weights).
+"""Benchmark of roadpipe.estimators.trainbr (BR-LM) on the paper's 1-20-1 NARX, 15+15 delays (641 weights).
 
 Plain script; prints medians and ratios, asserts nothing about time.
 
@@ -6,7 +6,7 @@ Plain script; prints medians and ratios, asserts nothing about time.
    iteration (epoch) and, in the same run, the floor of one iteration: one JᵀJ of a
    Jacobian of the same size plus one Cholesky factorisation and solve of size N_w
    (project issue 11, goal ratio <= 1.3).  The JᵀJ of the floor is the fastest of
-   torch's blocked SYRK (``roadpipe.trainbr.gram_lower``, what trainbr uses),
+   torch's blocked SYRK (``roadpipe.estimators.trainbr.gram_lower``, what trainbr uses),
    ``scipy.linalg.blas.dsyrk`` on the Fortran-ordered J, and a torch GEMM ``J.T @ J``,
    all timed first and all printed.  The machine is shared, so the floor is measured
    *interleaved* with the training: once after every epoch, from trainbr's callback (the
@@ -27,8 +27,8 @@ import time
 import numpy as np
 import torch
 
-from roadpipe.narx import delay_design, fit, narx_network
-from roadpipe.trainbr import (MLPProblem, _chol_solve, gram_lower, mlp_forward,
+from roadpipe.estimators.narx import delay_design, fit, narx_network
+from roadpipe.estimators.trainbr import (MLPProblem, _chol_solve, gram_lower, mlp_forward,
                               nguyen_widrow_init, trainbr)
 
 torch.set_num_threads(2)

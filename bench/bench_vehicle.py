@@ -1,4 +1,4 @@
-"""Benchmark roadpipe.vehicle.simulate against scipy.integrate.solve_ivp (RK45).
+"""Benchmark roadpipe.physics.vehicle.simulate against scipy.integrate.solve_ivp (RK45).
 
 512 m class-C-like random profile (standalone: integrated-white-noise displacement with
 Gd(0.1) ~ 256e-6 m^3, does not use road.py), 20 km/h, 8-DOF LPP, 2000 Hz internal rate.
@@ -11,7 +11,7 @@ import time
 import numpy as np
 import scipy.integrate
 
-from roadpipe import vehicle as V
+from roadpipe.physics import vehicle as V
 
 DX = 0.25
 LENGTH = 512.0

@@ -17,7 +17,9 @@ import time
 import numpy as np
 import yaml
 
-from roadpipe import assess, experiment, generalisation, linear, vehicle
+from roadpipe.physics import assess, vehicle
+from roadpipe.applications import experiment, generalisation
+from roadpipe.estimators import linear
 
 
 def drives(cfg, n, seed, speed_range=(15.0, 85.0)):

@@ -1,6 +1,6 @@
 """Design study of the look-ahead NETWORK over the whole operating range (issue 11).
 
-The counterpart of bench/design_range.py for :class:`roadpipe.reconstructors.RangeNetwork`:
+The counterpart of bench/design_range.py for :class:`roadpipe.reconstruction.reconstructors.RangeNetwork`:
 the same training (seed 9101) and validation (seed 9202) range drives, the same metrics
 (``design_range.evaluate``: median / p10 band R 1-50 m, median / p90 |IRI error| on the
 validation drives), and the linear default (``RangeLinear``, both channels, cubic in speed)
@@ -31,7 +31,8 @@ import yaml
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import design_range  # noqa: E402  (same drives and metrics)
 
-from roadpipe import narx, reconstructors  # noqa: E402
+from roadpipe.estimators import narx
+from roadpipe.reconstruction import reconstructors
 
 BOTH = ("accel_sprung_mps2", "accel_front_axle_mps2")
 TAPS = {"default": [[-15.0, -5.0, 1.0], [-5.0, 15.0, 0.25], [15.0, 30.0, 1.0]],

@@ -16,7 +16,8 @@ import numpy as np
 import torch
 import yaml
 
-from roadpipe import assess, experiment, vehicle
+from roadpipe.physics import assess, vehicle
+from roadpipe.applications import experiment
 
 ROOT = Path(__file__).resolve().parents[1]
 

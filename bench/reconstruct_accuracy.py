@@ -2,7 +2,7 @@
 
 For classes A-F at 20/50/80 km/h on fresh seeds: simulate the truck, write the accelerations
 as a user's CSV (no true-road columns), run the command's library entry point
-(`roadpipe.reconstruct.run`) with each protocol, and compare with the true road: R in the
+(`roadpipe.reconstruction.reconstruct.run`) with each protocol, and compare with the true road: R in the
 observable band (1-50 m), |IRI error|, ISO class hit. Needs the workflow's models
 (`make all` → results/models).
 
@@ -15,7 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from roadpipe import assess, io, reconstruct, road, vehicle
+from roadpipe.physics import assess, road, vehicle
+from roadpipe import io
+from roadpipe.reconstruction import reconstruct
 
 ROUTES = [("network", "lookahead"), ("network", "closed_loop"), ("linear", "linear")]
 

@@ -5,9 +5,9 @@ Plain script, after the example survey has run::
 
     python bench/survey_localized.py [results/survey] [config/survey.yaml] [thresholds] [gaps]
 
-Per ISO class, the 7.62 m continuous IRI (:func:`roadpipe.indices.continuous_iri`) of the
+Per ISO class, the 7.62 m continuous IRI (:func:`roadpipe.physics.indices.continuous_iri`) of the
 reconstructed profiles and of the truth on the same stations, away from the drawn defects
-(10 m either side); per drive over a pothole or patch (:func:`roadpipe.generalisation.draw_drives`,
+(10 m either side); per drive over a pothole or patch (:func:`roadpipe.applications.generalisation.draw_drives`,
 the example's draws) the peak there; and for each threshold and merge gap the exceedances, how
 many of them lie off a defect per class, and how many defects an exceedance overlaps (within 4 m).
 """
@@ -18,7 +18,9 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from roadpipe import generalisation, indices, io, survey
+from roadpipe.applications import generalisation, survey
+from roadpipe.physics import indices
+from roadpipe import io
 
 res = Path(sys.argv[1] if len(sys.argv) > 1 else "results/survey")
 cfg = yaml.safe_load(Path(sys.argv[2] if len(sys.argv) > 2 else "config/survey.yaml").read_text())

@@ -64,7 +64,7 @@ baselines:
     selfcal_scenarios: [classes, payload, generalisation]  # kalman_selfcal (issue 12): ~1-5 s a record
     noise_to_signal: 0.01    # assumed sensor noise (rms relative to each channel)
     corner_cpm: 0.005        # road prior: n^-2 with a corner at 1/(200 m), beyond the observable
-                             # band (not the synthesis band's 0.01; see roadpipe.kalman)
+                             # band (not the synthesis band's 0.01; see roadpipe.estimators.kalman)
     nominal:                 # the vehicle the smoother believes in (no inverse crime):
       uncertainty: 0.10      # each mass, stiffness, damping x U(1 - u, 1 + u), one seeded draw
       seed: 11
@@ -76,7 +76,7 @@ range_models:
   train: {drives: 100, seed: 8100}
   validation: {drives: 30, seed: 8200}   # for tuning; never a test set
   speed_range_kmh: [15.0, 85.0]           # constant speeds of the training drives
-  range_linear:              # speed-varying FIR by ridge regression (roadpipe.reconstructors)
+  range_linear:              # speed-varying FIR by ridge regression (roadpipe.reconstruction.reconstructors)
     channels: [accel_sprung_mps2, accel_front_axle_mps2]
     taps_m: [[-15.0, -5.0, 1.0], [-5.0, 15.0, 0.25], [15.0, 30.0, 1.0]]
     speed_basis: {centre_kmh: 50.0, scale_kmh: 30.0, degree: 3}   # weights cubic in speed
@@ -183,7 +183,7 @@ assessment:
   welch_nperseg: 256
   # Class selection without the true profile: "psd_consistency" picks the class network
   # whose reconstruction's ISO class agrees with the class it was trained for, best fit
-  # first (see roadpipe.select).  The paper's choice (minimum error against the true profile)
+  # first (see roadpipe.estimators.select).  The paper's choice (minimum error against the true profile)
   # is also reported, labelled "oracle".
   selection: psd_consistency
 

@@ -14,14 +14,14 @@
 # (tests/test_survey.py) runs a tiny copy.
 
 # YOUR OWN FILES. survey_files: a glob (quoted, e.g. "/data/fleet/2024-*/*.csv") or a
-# directory (its *.csv, *.nc files) of logger files as roadpipe.logger.read_logger reads them
+# directory (its *.csv, *.nc files) of logger files as roadpipe.reconstruction.logger.read_logger reads them
 # (CSV or netCDF, columns per logger.mapping below; relative paths from the directory snakemake
 # runs in); each file is one drive, named by its stem
 # (two files with one stem, or a glob matching nothing, are refused when the workflow starts).
 # calibration_files: [{logger: <logger file>, profile: <measured profile of the same stretch,
 # CSV distance_m,elevation_m or ERD>}, ...] -- one entry or several (runs of the same vehicle at
 # the same load: each is calibrated on its own and the factors combined by inverse-variance
-# weighting, roadpipe.selfcal.combine_known_road_calibrations; runs that disagree beyond their
+# weighting, roadpipe.estimators.selfcal.combine_known_road_calibrations; runs that disagree beyond their
 # standard errors are warned in survey/calibration.json); with vehicle: unknown at least 3 (see
 # vehicle below).
 # Either given replaces the simulated example's survey files / calibration stretch; absent or
@@ -35,7 +35,7 @@ calibration_files: null
 results_dir: results/survey
 
 # The vehicle as its data sheet gives it (the NOMINAL vehicle the user believes in): a packaged
-# parameter file (roadpipe.vehicle.load_parameters: haul_truck, passenger_car) or a path to one.
+# parameter file (roadpipe.physics.vehicle.load_parameters: haul_truck, passenger_car) or a path to one.
 # "unknown" (no vehicle model): the range model is trained on the calibration drives alone
 # (config/survey_unknown.yaml is that example); it needs at least 3 calibration drives at speeds
 # spanning the survey's and no payload_basis, and is refused when the workflow starts otherwise.
@@ -47,7 +47,7 @@ results_dir: results/survey
 vehicle: passenger_car
 
 # How the logger names its columns: {roadpipe name: column in the logger file}
-# (roadpipe.logger.read_logger). The example's files are written with these names.
+# (roadpipe.reconstruction.logger.read_logger). The example's files are written with these names.
 logger:
   mapping:
     time_s: t_s
@@ -60,10 +60,10 @@ logger:
   speed_units: auto      # auto | kmh | mps  (the example logs m/s; auto checks it on lat/lon)
   gravity: auto          # auto | remove | keep
 
-# Reconstruction of every drive (roadpipe.reconstruct.run) and the table's segment length.
+# Reconstruction of every drive (roadpipe.reconstruction.reconstruct.run) and the table's segment length.
 method: range
 # IRI per segment of segment_m [m] (survey/segments.csv; 20, 100 and 160.9344 = 0.1 mile are
-# the standard lengths). Segment convention (roadpipe.indices, as `roadpipe iri --segment-m`
+# the standard lengths). Segment convention (roadpipe.physics.indices, as `roadpipe iri --segment-m`
 # with its index options): laid end to end from each drive's first reconstructed station at
 # exact multiples of segment_m (no drift when it is not a whole number of 0.25 m samples), one
 # continuous Golden-Car run over the drive, the last, shorter segment reported with its own
@@ -79,7 +79,7 @@ segment_m: 100.0
 # keyword; readers that do not know it (ProVAL) start the profile at 0, so add XSTART to their
 # distances for the survey's chainage.
 profile_format: erd
-# Localized roughness (roadpipe.indices.localized_roughness; rule survey_localized): the
+# Localized roughness (roadpipe.physics.indices.localized_roughness; rule survey_localized): the
 # continuous IRI of each drive's reconstructed profile over base_m [m], the window sliding one
 # sample (0.25 m), and every run above threshold_m_per_km [m/km], listed per drive
 # (drives/<drive>/localized.csv) and for the survey (survey/localized.csv: chainage, lat/lon,
@@ -157,7 +157,7 @@ drive_conditions:
   pothole_width_m: [0.5, 2.0]
   pothole_depth_m: [0.02, 0.06]
 
-# Calibration on a known road (rule survey_calibrate; roadpipe.selfcal.calibrate_on_known_road,
+# Calibration on a known road (rule survey_calibrate; roadpipe.estimators.selfcal.calibrate_on_known_road,
 # as `roadpipe calibrate`): a stretch whose profile was measured once (a profilometer) and one
 # logger file driven over it. The example simulates both: a road of length_m synthesised at the
 # geometric-mean Gd(n0) of iso_class (seed), written as example/calibration/profile.csv (exact: a
@@ -165,7 +165,7 @@ drive_conditions:
 # constant speed_kmh with payload_fraction and noise_to_signal, along its own route.
 # Several runs over the stretch: runs: [{speed_kmh: [40.0]}, {speed_kmh: [80.0]}, ...] (each a
 # speed profile's knots, optional payload_fraction / noise_to_signal; example/calibration/run_<k>.csv),
-# each calibrated on its own and the factors combined (roadpipe.survey.calibrate).
+# each calibrated on its own and the factors combined (roadpipe.applications.survey.calibrate).
 calibration:
   length_m: 2000.0
   iso_class: B
@@ -201,7 +201,7 @@ training:
   speed_range_kmh: [30.0, 100.0]
   # The calibration drive itself (the real logger record over the measured stretch) as one more
   # training drive: put on the road.dx_m grid as every survey record is, its target the measured
-  # profile shifted by the calibration's fitted offset_m (roadpipe.survey.calibration_training_drive;
+  # profile shifted by the calibration's fitted offset_m (roadpipe.applications.survey.calibration_training_drive;
   # the model's metadata training_drives lists it). false: the simulated drives alone.
   # Measured (default example, 600 segments): with it median band R 0.9752, |IRI error| median
   # 2.04 %, p90 5.39 %; without 0.9755, 2.01 %, 5.40 % -- no change: 2 km of one steady speed
@@ -218,7 +218,7 @@ range_linear:
 
 # The example survey: logger files simulated from the example's TRUE car (seeded; not committed data).
 example:
-  # The car that really drives: roadpipe.vehicle.nominal_parameters(vehicle, uncertainty, seed),
+  # The car that really drives: roadpipe.physics.vehicle.nominal_parameters(vehicle, uncertainty, seed),
   # every mass, stiffness and damping of the data sheet off by its own factor in [1-u, 1+u]
   # (as the main workflow's nominal truck). The survey never sees it: it calibrates the data
   # sheet's vehicle on the known road instead (no inverse crime).
@@ -231,7 +231,7 @@ example:
   # column) after the others, so the example shows a refused file: a file read_logger or the
   # reconstruction refuses gets status "refused" with its one-line reason in survey/drives.csv
   # (and once on stderr), no segments; its job still succeeds and the other files complete
-  # (rules survey_drive_<k>, roadpipe.survey.run_drive). 0 for none.
+  # (rules survey_drive_<k>, roadpipe.applications.survey.run_drive). 0 for none.
   malformed_files: 1
   files: 50                  # >= 50 files ...
   length_m: 1000.0           # ... of >= 1 km: 50 km of road

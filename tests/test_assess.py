@@ -1,4 +1,4 @@
-"""Tests of roadpipe.assess: IRI against the ERPUG reference set, PSD, class, metrics."""
+"""Tests of roadpipe.physics.assess: IRI against the ERPUG reference set, PSD, class, metrics."""
 
 import os
 from pathlib import Path
@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from roadpipe import assess, road
+from roadpipe.physics import assess, road
 
 # The ERPUG / EN 13036-5 IRI validation set, vendored (1.2 MB) so the test runs on any clone;
 # ROADPIPE_ERPUG_DIR points elsewhere if needed.

@@ -5,7 +5,10 @@ import json
 import numpy as np
 import pytest
 
-from roadpipe import cli, io, road, selfcal, vehicle
+from roadpipe.applications import cli
+from roadpipe import io
+from roadpipe.physics import road, vehicle
+from roadpipe.estimators import selfcal
 
 EXACT = vehicle.load_parameters()
 #: the vehicle the user believes in: every mass/stiffness/damping off by up to 10 %
@@ -95,9 +98,9 @@ def test_calibrated_file_round_trips_and_is_registered(run, tmp_path):
 
 
 def test_reconstruct_reads_the_registered_vehicle(run, tmp_path):
-    """The kalman route's reader (roadpipe.reconstruct.kalman_vehicle) takes the file the
+    """The kalman route's reader (roadpipe.reconstruction.reconstruct.kalman_vehicle) takes the file the
     manifest lists, with payload 0 (the payload is in the file's body)."""
-    reconstruct = pytest.importorskip("roadpipe.reconstruct")
+    reconstruct = pytest.importorskip("roadpipe.reconstruction.reconstruct")
     if not hasattr(reconstruct, "kalman_vehicle"):
         pytest.skip("reconstruct.kalman_vehicle not there yet")
     *_, cal = run

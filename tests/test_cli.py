@@ -6,11 +6,11 @@ import sys
 import numpy as np
 import pytest
 
-from roadpipe import cli
+from roadpipe.applications import cli
 
 
 def run(*args):
-    return subprocess.run([sys.executable, "-m", "roadpipe.cli", *map(str, args)],
+    return subprocess.run([sys.executable, "-m", "roadpipe.applications.cli", *map(str, args)],
                           capture_output=True, text=True)
 
 

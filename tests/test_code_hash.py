@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from roadpipe.workflow_support import code_hash, import_closure
+from roadpipe.applications.workflow_support import code_hash, import_closure
 
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "src" / "roadpipe"
@@ -19,14 +19,16 @@ def _stems(script, package_dir=SRC):
 def test_figure_closure_includes_plots_road_and_assess():
     # figure.py imports io and plots; plots imports road at module level, and select (hence
     # assess) and report inside functions
-    closure = _stems(SCRIPTS / "figure.py")
+    closure = {Path(s).name for s in _stems(SCRIPTS / "figure.py")}
     assert {"plots", "road", "assess", "io", "scripting", "__init__"} <= closure
     assert "trainbr" in closure           # plots -> experiment (in a function) -> narx -> trainbr
 
 
 def test_table_closure_is_only_what_it_imports():
     # a negative control: the closure is not simply "every module"
-    assert _stems(SCRIPTS / "table.py") == {"__init__", "io", "formats", "scripting", "tables", "vehicle"}
+    assert _stems(SCRIPTS / "table.py") == {
+        "__init__", "io", "physics/__init__", "physics/formats", "physics/vehicle",
+        "applications/__init__", "applications/scripting", "applications/tables"}
 
 
 def _package(tmp_path):
@@ -67,10 +69,14 @@ def _direct_roadpipe_modules(script):
     out = set()
     for node in ast.walk(ast.parse(script.read_text())):
         if isinstance(node, ast.ImportFrom) and (node.module or "").split(".")[0] == "roadpipe":
-            out.add(node.module.partition(".")[2] or "__init__")
-            out |= {a.name for a in node.names if (SRC / f"{a.name}.py").is_file()}
+            sub = node.module.partition(".")[2].replace(".", "/")
+            module = sub if (SRC / f"{sub}.py").is_file() else f"{sub}/__init__".lstrip("/")
+            out.add(module)
+            out |= {f"{sub}/{a.name}".lstrip("/") for a in node.names
+                    if (SRC / sub / f"{a.name}.py").is_file()}
         elif isinstance(node, ast.Import):
-            out |= {a.name.partition(".")[2] for a in node.names if a.name.startswith("roadpipe.")}
+            out |= {a.name.partition(".")[2].replace(".", "/") for a in node.names
+                    if a.name.startswith("roadpipe.")}
     return out
 
 

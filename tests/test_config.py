@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from roadpipe import vehicle
+from roadpipe.physics import vehicle
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -7,7 +7,9 @@ import xarray as xr
 import yaml
 from pathlib import Path
 
-from roadpipe import assess, experiment, road, select, vehicle
+from roadpipe.physics import assess, road, vehicle
+from roadpipe.applications import experiment
+from roadpipe.estimators import select
 
 ROOT = Path(__file__).resolve().parents[1]
 CFG = yaml.safe_load((ROOT / "config/config.yaml").read_text())
@@ -128,7 +130,7 @@ def kalman_drives():
 def kalman_selfcal_run(kalman_drives):
     """reconstruct_kalman(selfcal=True) with a calibration of factor WIDEN; the segment
     lengths self_calibrate was called with."""
-    from roadpipe import selfcal
+    from roadpipe.estimators import selfcal
 
     roads, resp, params = kalman_drives
     seen = []
@@ -188,7 +190,7 @@ def test_reconstruct_kalman_selfcal_protocol_and_variables(kalman_drives, kalman
 def test_assessment_carries_the_selfcal_variables(kalman_drives, kalman_selfcal_run):
     """assess_scenario copies CARRIED_PER_RECORD per protocol, with their units; report's
     interval coverage reads them."""
-    from roadpipe import report
+    from roadpipe.applications import report
 
     roads, resp, params = kalman_drives
     ds, _ = kalman_selfcal_run

@@ -1,9 +1,9 @@
-"""roadpipe.filters: the cached designs and the zero-phase filter equal scipy's to the bit."""
+"""roadpipe.physics.filters: the cached designs and the zero-phase filter equal scipy's to the bit."""
 import numpy as np
 import pytest
 import scipy.signal
 
-from roadpipe import filters
+from roadpipe.physics import filters
 
 
 @pytest.mark.parametrize("shape, axis, padlen", [((4000, 2), 0, 27), ((3852, 2), 0, None),

@@ -5,7 +5,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from roadpipe import assess, cli, formats, io
+from roadpipe.physics import assess, formats
+from roadpipe.applications import cli
+from roadpipe import io
 
 DATA = Path(__file__).parent / "data" / "formats"
 ERPUG = Path(__file__).parent / "data" / "erpug"
@@ -238,7 +240,7 @@ def test_irregular_refusals_stay(tmp_path, capsys):
 def test_reconstruct_writes_profile_erd_on_request(tmp_path):
     """write_outputs (what `reconstruct --profile-format erd` calls) adds profile.erd, the
     same profile as profile.csv; without it the five files are unchanged."""
-    from roadpipe import reconstruct
+    from roadpipe.reconstruction import reconstruct
 
     x, z = _erpug("medium")
     x, z = x[::5], z[::5]                                        # 0.25 m

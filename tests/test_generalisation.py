@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 import yaml
 
-from roadpipe import defects, experiment, generalisation, road, vehicle
+from roadpipe.physics import defects, road, vehicle
+from roadpipe.applications import experiment, generalisation
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = yaml.safe_load((ROOT / "config" / "config.yaml").read_text())

@@ -1,11 +1,13 @@
-"""Tests of roadpipe.indices against the definitions: MRI/HRI, segments, localized roughness,
+"""Tests of roadpipe.physics.indices against the definitions: MRI/HRI, segments, localized roughness,
 homogeneous sections; and the `roadpipe iri` options that use them."""
 import json
 
 import numpy as np
 import pytest
 
-from roadpipe import assess, cli, indices, io, road
+from roadpipe.physics import assess, indices, road
+from roadpipe.applications import cli
+from roadpipe import io
 
 DX = 0.25
 MILE_TENTH = 160.9344
@@ -304,7 +306,7 @@ def test_cli_missing_track_is_one_line_and_writes_nothing(tmp_path, capsys):
 
 
 def test_cli_right_track_from_an_erd_channel(tmp_path, capsys):
-    formats = pytest.importorskip("roadpipe.formats")
+    formats = pytest.importorskip("roadpipe.physics.formats")
     x, zl = _iso(9, length=300.0)
     _, zr = _iso(10, length=300.0)
     path = tmp_path / "two.erd"

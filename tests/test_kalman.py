@@ -1,4 +1,4 @@
-"""Tests of roadpipe.kalman: the smoother against the batch Gaussian posterior, the road model
+"""Tests of roadpipe.estimators.kalman: the smoother against the batch Gaussian posterior, the road model
 against ISO 8608, the augmented discrete model against vehicle.simulate (each anti-alias
 mode), recovery of a known road from noise-free accelerations of the assumed model, the cost
 of a wrong payload, of a wrong sensor timing and of a nominal (+-10 %) truck, and
@@ -18,8 +18,11 @@ import scipy.signal
 
 import xarray as xr
 
-from roadpipe import assess, experiment, kalman, records, road, vehicle
-from roadpipe.kalman import KalmanSmoother, discrete_model, kalman_smooth, road_process
+from roadpipe.physics import assess, road, vehicle
+from roadpipe.applications import experiment
+from roadpipe.estimators import kalman
+from roadpipe.reconstruction import records
+from roadpipe.estimators.kalman import KalmanSmoother, discrete_model, kalman_smooth, road_process
 
 DX = 0.25
 BAND = (1.0, 50.0)
@@ -734,7 +737,7 @@ def test_conformal_bad_values_raise(key, index, value):
 
 def test_conformal_non_finite_interval_raises():
     """An infinite posterior bound would give an infinite factor, which
-    roadpipe.reconstruct.kalman_iri_calibration_of refuses when it reads the file."""
+    roadpipe.reconstruction.reconstruct.kalman_iri_calibration_of refuses when it reads the file."""
     args = {k: list(v) for k, v in _GOOD.items()}
     args["low"][0] = args["high"][0] = float("inf")
     with pytest.raises(ValueError):
@@ -810,7 +813,7 @@ def test_tyre_damping_left_to_the_noise():
     """A damped tyre (the passenger car's 29.2 N s/m) feeds the road velocity into the axle
     acceleration, which the zero-phase model leaves to the measurement noise: it used to be
     refused; the cost is negligible (measured band R 0.99957 at 40 km/h, module docstring)."""
-    from roadpipe import assess, road
+    from roadpipe.physics import assess, road
 
     car = vehicle.load_parameters("passenger_car")
     assert car["front_axle"]["tyre_damping_nspm"] > 0

@@ -1,4 +1,4 @@
-"""Tests of roadpipe.linear: the ridge FIR inverse equals a direct least-squares solution,
+"""Tests of roadpipe.estimators.linear: the ridge FIR inverse equals a direct least-squares solution,
 records are never mixed inside a window, files round-trip and detect tampering, and the
 inverse reconstructs a simulated road in the observable band."""
 
@@ -8,8 +8,10 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from roadpipe import assess, experiment, linear, road, vehicle
-from roadpipe.linear import LinearInverse, fit_linear, load_any, load_linear, save_linear
+from roadpipe.physics import assess, road, vehicle
+from roadpipe.applications import experiment
+from roadpipe.estimators import linear
+from roadpipe.estimators.linear import LinearInverse, fit_linear, load_any, load_linear, save_linear
 
 TAPS_M = [[-15.0, -2.0, 2.0], [-2.0, 10.0, 0.5], [10.0, 30.0, 2.0]]   # config lookahead taps
 
@@ -156,7 +158,7 @@ def test_save_load_round_trip_and_tamper_detection(tmp_path):
 
 
 def test_load_any_dispatches_narx_files(tmp_path):
-    narx = pytest.importorskip("roadpipe.narx")
+    narx = pytest.importorskip("roadpipe.estimators.narx")
     net = narx.TappedDelayNetwork("lookahead", ("a",), (2, 1, 0, -1, -2), (), n_hidden=2)
     net.weights = np.linspace(-1.0, 1.0, net.n_weights)
     net.input_min, net.input_max = np.array([-1.0]), np.array([1.0])

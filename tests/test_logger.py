@@ -1,4 +1,4 @@
-"""roadpipe.logger.read_logger: logger files as they come (issue 13, section 2).
+"""roadpipe.reconstruction.logger.read_logger: logger files as they come (issue 13, section 2).
 
 Every file is generated here in tmp_path from a known signal: a 200 Hz IMU in g with
 gravity and a sensor offset, renamed columns, GPS speed at 5 Hz in m/s with a dropout,
@@ -7,7 +7,7 @@ lat/lon at 1 Hz along a straight road north.
 import numpy as np
 import pytest
 
-from roadpipe import logger, reconstruct
+from roadpipe.reconstruction import logger, reconstruct
 from roadpipe.io import InputError
 
 G = logger.STANDARD_GRAVITY

@@ -1,4 +1,4 @@
-"""Tests of roadpipe.narx: tap layout (paper Table 4), protocols, records, files."""
+"""Tests of roadpipe.estimators.narx: tap layout (paper Table 4), protocols, records, files."""
 
 import time
 
@@ -6,14 +6,14 @@ import numpy as np
 import pytest
 import torch
 
-from roadpipe import narx
-from roadpipe.narx import (TappedDelayNetwork, delay_design, fit, load_model, narx_network,
+from roadpipe.estimators import narx
+from roadpipe.estimators.narx import (TappedDelayNetwork, delay_design, fit, load_model, narx_network,
                            save_model)
 
 
 def _lookahead(channels, offsets, n_hidden=20):
     """An untrained look-ahead network on tap `offsets` [samples], positive = ahead (as
-    roadpipe.experiment.network_from_config builds them)."""
+    roadpipe.applications.experiment.network_from_config builds them)."""
     return TappedDelayNetwork("lookahead", tuple(channels), tuple(-k for k in offsets), (),
                               n_hidden=n_hidden)
 

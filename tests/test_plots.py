@@ -17,9 +17,10 @@ import xarray as xr
 import yaml
 from matplotlib.figure import Figure
 
-from roadpipe import experiment, plots, tables, vehicle
-from roadpipe.assess import welch_psd
-from roadpipe.road import ISO_CLASSES, gd_n0, synthesize_profile
+from roadpipe.applications import experiment, plots, tables
+from roadpipe.physics import vehicle
+from roadpipe.physics.assess import welch_psd
+from roadpipe.physics.road import ISO_CLASSES, gd_n0, synthesize_profile
 
 ROOT = Path(__file__).resolve().parents[1]
 PROTOCOLS = ["open_loop", "closed_loop", "lookahead"]
@@ -51,7 +52,7 @@ def _records(scenario):
 
 
 def make_fake_assessment(scenario: str, protocols=PROTOCOLS, seed: int = 0) -> xr.Dataset:
-    """A synthetic assessment dataset with the structure roadpipe.experiment will write."""
+    """A synthetic assessment dataset with the structure roadpipe.applications.experiment will write."""
     rng = np.random.default_rng(seed)
     rows = _records(scenario)
     nrec, npro, nsel = len(rows), len(protocols), len(SELECTIONS)
@@ -119,7 +120,7 @@ def make_fake_assessment(scenario: str, protocols=PROTOCOLS, seed: int = 0) -> x
 
 
 def test_fig08_takes_the_pothole_from_the_assessment(fakes):
-    from roadpipe import plots
+    from roadpipe.applications import plots
 
     ds = fakes["pothole"].copy()
     ds.attrs["defects_json"] = json.dumps([[{"kind": "pothole", "centre_m": 121.0, "width_m": 2.0}]] * ds.sizes["record"])

@@ -3,7 +3,8 @@ speed as an input channel or as the linear model's basis; files without pickle."
 import numpy as np
 import pytest
 
-from roadpipe import reconstructors, road, vehicle
+from roadpipe.reconstruction import reconstructors
+from roadpipe.physics import road, vehicle
 
 TAPS = [[-6.0, 8.0, 1.0]]
 TRUCK = vehicle.assemble_lpp()

@@ -13,7 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from roadpipe import cli, io, reconstruct
+from roadpipe.applications import cli
+from roadpipe import io
+from roadpipe.reconstruction import reconstruct
 
 CLASSES = ("A", "C", "E")
 SPEEDS = (20, 30, 50, 80)
@@ -33,7 +35,9 @@ def build_models(models_dir: Path, lookahead=LOOKAHEAD, narx_cfg=NARX, training=
     """A small model set in the workflow's layout, with its manifest."""
     import torch
 
-    from roadpipe import experiment, narx, vehicle
+    from roadpipe.applications import experiment
+    from roadpipe.estimators import narx
+    from roadpipe.physics import vehicle
 
     torch.set_num_threads(1)
     params = vehicle.load_parameters()
@@ -63,7 +67,7 @@ def make_record(tmp, iso_class="C", seed=4242, speed_kmh=40.0, pothole_at_m=None
 
     Returns (accel CSV path, true profile (x, z)).
     """
-    from roadpipe import road
+    from roadpipe.physics import road
 
     road_csv, sim_csv = tmp / f"road_{seed}.csv", tmp / f"sim_{seed}.csv"
     args = ["road", "--iso-class", iso_class, "--seed", str(seed), "--length-m", str(length_m),
@@ -272,7 +276,7 @@ def test_open_loop_refused(models, record, tmp_path, capsys):
 
 def test_time_based_and_resampled_records(models, record, user_columns, tmp_path, capsys):
     """time_s x --speed-kmh gives the distance-based result; a finer record is resampled."""
-    from roadpipe import reconstruct as rc
+    from roadpipe.reconstruction import reconstruct as rc
 
     acc, _ = record
     ref = rc.run(acc, tmp_path / "ref", models_dir=models, method="network")
@@ -320,8 +324,8 @@ E2E_IRI_RATIO = (0.5, 6.0)
 
 
 def test_end_to_end_on_a_road_never_seen(models, record, tmp_path):
-    from roadpipe import assess
-    from roadpipe.road import ISO_CLASSES
+    from roadpipe.physics import assess
+    from roadpipe.physics.road import ISO_CLASSES
 
     acc, (x, z) = record
     out = tmp_path / "recon"
@@ -448,7 +452,8 @@ RANGE_BAND_R_FLOOR = 0.88
 
 
 def build_range_models(models_dir: Path) -> Path:
-    from roadpipe import reconstructors, road, vehicle
+    from roadpipe.reconstruction import reconstructors
+    from roadpipe.physics import road, vehicle
 
     truck = vehicle.assemble_lpp()
     noise = np.random.default_rng(5)
@@ -481,7 +486,7 @@ def varying(tmp_path_factory):
     """A drive at 30 -> 60 -> 30 km/h (45 - 15 cos(2 pi x / 512 m)) over a fresh class C road
     with a 50 mm pothole at 120-122 m, logged at 200 Hz in time (vehicle.simulate_drive),
     written as a user's CSV: time_s, speed_kmh and the accelerations."""
-    from roadpipe import road, vehicle
+    from roadpipe.physics import road, vehicle
 
     tmp = tmp_path_factory.mktemp("varying")
     x, z = road.synthesize_profile(512.0, 0.25, road.gd_n0("C"), 4242)
@@ -498,7 +503,7 @@ def _profile(out: Path) -> dict:
 
 
 def _band_r(profile: dict, truth) -> float:
-    from roadpipe import assess
+    from roadpipe.physics import assess
 
     x, z = truth
     true = np.interp(profile["distance_m"], x, z)
@@ -592,7 +597,7 @@ def test_speed_outside_the_trained_range(range_models, varying, tmp_path, capsys
     uses and warns with the share. (1) a simulated drive slowing to 12 km/h around 300 m;
     (2) a 3 s stop (speed 0) in the time-logged drive, merged into one position by the
     resampling, the approach to it below the range."""
-    from roadpipe import road, vehicle
+    from roadpipe.physics import road, vehicle
 
     x, z = road.synthesize_profile(512.0, 0.25, road.gd_n0("C"), 4343)
     sim = vehicle.simulate_drive(x, z, vehicle.assemble_lpp(),
@@ -640,7 +645,7 @@ def test_stationing_offset_of_a_distance_column(range_models, varying, tmp_path)
     the offset only: the profile is the integrated-speed one moved by its first value."""
     path, cols, _ = varying
     ref = reconstruct.run(path, tmp_path / "ref", models_dir=range_models)
-    from roadpipe import records
+    from roadpipe.reconstruction import records
 
     odo = 1000.0 + np.floor(records.distance_from_speed(cols["time_s"], cols["speed_kmh"]))
     got = reconstruct.run(_table(tmp_path / "odo.csv", {"distance_m": odo, **cols}), tmp_path / "odo",
@@ -677,7 +682,7 @@ IRI_CLOSE = 0.05
 
 
 def _kalman_drive(tmp: Path, seed=11, length_m=512.0, speed_kmh=40.0):
-    from roadpipe import road, vehicle
+    from roadpipe.physics import road, vehicle
 
     x, z = road.synthesize_profile(length_m, 0.25, road.gd_n0("C"), seed)
     truck = vehicle.assemble_lpp(payload_fraction=KALMAN_PAYLOAD)
@@ -701,7 +706,7 @@ def kalman_run(tmp_path_factory):
 
 
 def test_kalman_route_interval_classes_and_std(kalman_run):
-    from roadpipe import assess
+    from roadpipe.physics import assess
 
     path, cols, (x, z), out, s = kalman_run
     assert sorted(p.name for p in out.iterdir()) == sorted(reconstruct.OUTPUT_FILES)
@@ -746,7 +751,7 @@ def test_kalman_without_selfcal_and_calibrated_vehicle(kalman_run, tmp_path):
     models = tmp_path / "models"
     (models / "vehicle").mkdir(parents=True)
     yaml_file = models / reconstruct.CALIBRATED_VEHICLE
-    shutil.copy(Path(reconstruct.__file__).parent / "data" / "haul_truck.yaml", yaml_file)
+    shutil.copy(Path(reconstruct.__file__).parents[1] / "data" / "haul_truck.yaml", yaml_file)
     out = tmp_path / "unlisted"
     assert cli.main(["reconstruct", "--quiet", str(path), "--method", "kalman", "--no-selfcal",
                      "--samples", "20", "--models", str(models), "--out", str(out)]) == 0
@@ -768,7 +773,7 @@ def test_kalman_without_selfcal_and_calibrated_vehicle(kalman_run, tmp_path):
 
 
 def test_kalman_estimate_on_a_bound_is_a_warning(kalman_run, tmp_path, monkeypatch):
-    from roadpipe import selfcal
+    from roadpipe.estimators import selfcal
 
     real = selfcal.self_calibrate
 
@@ -791,7 +796,7 @@ def test_kalman_bad_input(kalman_run, tmp_path, capsys):
     path, cols, _, _, _ = kalman_run
     out = tmp_path / "out"
     base = ("--method", "kalman", "--models", tmp_path / "none", "--out", out)
-    from roadpipe import selfcal
+    from roadpipe.estimators import selfcal
 
     # too short to identify anything: fewer than 2 self-calibration segments
     need = reconstruct.MIN_SELFCAL_SEGMENTS * selfcal.SEGMENT_M
@@ -848,7 +853,7 @@ def test_kalman_applies_the_iri_calibration_of_the_models_dir(kalman_run, tmp_pa
     """kalman/iri_calibration.json (factor 1.2): the summary's interval is the posterior's
     widened, the posterior's kept beside it; the same record, seed and samples as kalman_run
     (no calibration file) give the same posterior and segment intervals."""
-    from roadpipe import kalman
+    from roadpipe.estimators import kalman
 
     y, m, lo, hi = np.full(12, 8.0), np.full(12, 8.1), np.full(12, 7.9), np.full(12, 8.3)
     cal = {**kalman.conformal_iri_calibration(y, m, lo, hi), "widening_factor": 1.2}
@@ -916,7 +921,8 @@ def test_range_model_trained_on_every_class_accepts_a_smooth_road(tmp_path):
     """One model for every class keeps its smoothest training drive's range in the manifest:
     a smooth road is not taken for a record in g (the per-class rule would have used the
     roughest drive's range, ~7 x the smoothest one's here; the test fails without the floor)."""
-    from roadpipe import reconstructors, road, vehicle
+    from roadpipe.reconstruction import reconstructors
+    from roadpipe.physics import road, vehicle
 
     truck = vehicle.assemble_lpp()
     recs, targets = [], []

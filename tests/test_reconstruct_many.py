@@ -11,7 +11,9 @@ import shutil
 import numpy as np
 import pytest
 
-from roadpipe import cli, io, reconstruct
+from roadpipe.applications import cli
+from roadpipe import io
+from roadpipe.reconstruction import reconstruct
 
 CHANNELS = ("accel_sprung_mps2", "accel_front_axle_mps2")
 ASSESSMENT = {"classify_band_cpm": [0.05, 1.0], "welch_nperseg": 256, "iri_segment_m": 20.0,
@@ -21,7 +23,8 @@ NAMES = ("drive_a", "drive_b", "drive_c")
 
 @pytest.fixture(scope="module")
 def setup(tmp_path_factory):
-    from roadpipe import reconstructors, road, vehicle
+    from roadpipe.reconstruction import reconstructors
+    from roadpipe.physics import road, vehicle
 
     tmp = tmp_path_factory.mktemp("many")
     truck = vehicle.assemble_lpp()

@@ -3,7 +3,8 @@ reconstructor (speed-varying FIR), files without pickle."""
 import numpy as np
 import pytest
 
-from roadpipe import assess, reconstructors, road, vehicle
+from roadpipe.physics import assess, road, vehicle
+from roadpipe.reconstruction import reconstructors
 
 TAPS = [[-6.0, 8.0, 0.25]]
 TRUCK = vehicle.assemble_lpp()
@@ -93,7 +94,7 @@ def test_unknown_kind_is_refused():
 
 
 def test_fast_fir_equals_the_design_matrix_prediction(training):
-    from roadpipe.reconstructors import _fir_apply
+    from roadpipe.reconstruction.reconstructors import _fir_apply
 
     model, _ = _fit(training, 2)
     test, _ = _drive(12, 47.0)
@@ -107,7 +108,7 @@ def test_fast_fir_equals_the_design_matrix_prediction(training):
 def test_amplitude_gains_undo_a_known_band_gain():
     """A profile whose 0.5-1 cycles/m content was doubled gets gains ~0.5 there, ~1 elsewhere,
     and applying them restores the PSD."""
-    from roadpipe import assess
+    from roadpipe.physics import assess
 
     x, z = road.synthesize_profile(1024.0, 0.25, road.gd_n0("C"), 3)
     edges = reconstructors.AMPLITUDE_BANDS_CPM

@@ -1,9 +1,10 @@
-"""roadpipe.records: time-logged records onto the models' distance grid, zero phase."""
+"""roadpipe.reconstruction.records: time-logged records onto the models' distance grid, zero phase."""
 import numpy as np
 import pytest
 
-from roadpipe import records, road
-from roadpipe import vehicle as V
+from roadpipe.reconstruction import records
+from roadpipe.physics import road
+from roadpipe.physics import vehicle as V
 
 DX = 0.25
 FC = V.ANTIALIAS_CUTOFF_FRACTION / DX  # 1.6 cycles/m

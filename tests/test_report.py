@@ -1,11 +1,11 @@
-"""roadpipe.report's kalman_selfcal sentences and target table (issue 12) on a small
+"""roadpipe.applications.report's kalman_selfcal sentences and target table (issue 12) on a small
 hand-made assessment-like dataset: every number is chosen, so each target's ``met`` flag
 can be flipped by changing one array."""
 import numpy as np
 import pytest
 import xarray as xr
 
-from roadpipe import report
+from roadpipe.applications import report
 
 N = 20
 PROTOCOLS = ["kalman", "kalman_selfcal", "range_linear"]

@@ -1,9 +1,9 @@
-"""Tests of roadpipe.road: ISO 8608 classes, Eq. 7 PSDs, Eq. 8 synthesis, Eq. 12 defects."""
+"""Tests of roadpipe.physics.road: ISO 8608 classes, Eq. 7 PSDs, Eq. 8 synthesis, Eq. 12 defects."""
 
 import numpy as np
 import pytest
 
-from roadpipe import assess, road
+from roadpipe.physics import assess, road
 
 DX = 0.25  # [m] the paper's 4 samples/m
 LENGTH = 512.0  # [m] the paper's road length

@@ -4,7 +4,8 @@ import pytest
 import scipy.linalg
 import scipy.signal
 
-from roadpipe import road, selfcal, vehicle
+from roadpipe.physics import road, vehicle
+from roadpipe.estimators import selfcal
 
 PARAMS = vehicle.load_parameters()
 CHANNELS = ["accel_sprung_mps2", "accel_front_axle_mps2"]

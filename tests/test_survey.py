@@ -58,12 +58,12 @@ def test_table_and_geojson(tiny):
     for r in rows:
         assert -90 <= float(r["start_lat"]) <= 90 and -180 <= float(r["end_lon"]) <= 180
         assert float(r["end_m"]) > float(r["start_m"])
-        # roadpipe.indices' convention: only a drive's last segment may be partial
+        # roadpipe.physics.indices' convention: only a drive's last segment may be partial
         last = r is [q for q in rows if q["drive"] == r["drive"]][-1]
         short = float(r["end_m"]) - float(r["start_m"]) < 100.0 - 1e-6
         assert r["partial"] == str(short) and (last or not short), r
     # segment ends where the car was: the example's route at the chainage (exact GPS)
-    from roadpipe import survey
+    from roadpipe.applications import survey
     cfg = yaml.safe_load(path.read_text())
     first = [r for r in rows if r["drive"] == "drive_000"]
     for r in first:
@@ -84,7 +84,9 @@ def test_table_and_geojson(tiny):
 def test_calibrated_vehicle_in_manifest(tiny):
     """The models directory lists the vehicle calibrated on the known road; it is not the
     nominal one (the calibration moved it) and not the example's true car either."""
-    from roadpipe import reconstruct, survey, vehicle
+    from roadpipe.reconstruction import reconstruct
+    from roadpipe.applications import survey
+    from roadpipe.physics import vehicle
 
     _, path, res, _ = tiny
     cfg = yaml.safe_load(path.read_text())
@@ -117,7 +119,8 @@ def test_calibration_drive_in_training_set(tiny, tmp_path):
     its target is the measured profile at the record's stations + offset_m."""
     import numpy as np
 
-    from roadpipe import reconstructors, survey
+    from roadpipe.reconstruction import reconstructors
+    from roadpipe.applications import survey
 
     _, path, res, _ = tiny
     cfg = yaml.safe_load(path.read_text())
@@ -165,7 +168,7 @@ def test_drives_run_in_batches(tiny):
     """drives_per_job: 2 -> the 5 files in three jobs (survey_drive_0000..0002), in file
     order, the malformed file's batch among them: each batch's log has a line per file."""
     _, _, res, proc = tiny
-    from roadpipe import survey
+    from roadpipe.applications import survey
 
     names = sorted(p.stem for p in (res / "example" / "logger").glob("*.csv"))
     batches = survey.drive_batches(names, 2)
@@ -265,7 +268,9 @@ def test_profile_erd_and_localized(tiny):
     patch; survey/localized.csv holds every drive's rows, localized.json counts them."""
     import numpy as np
 
-    from roadpipe import formats, io, survey
+    from roadpipe.physics import formats
+    from roadpipe import io
+    from roadpipe.applications import survey
 
     _, _, res, _ = tiny
     for d in GOOD:
@@ -317,7 +322,9 @@ def test_several_calibration_runs(tiny, tmp_path):
     (each aligned by its own offset) and the manifest lists both."""
     import numpy as np
 
-    from roadpipe import reconstructors, selfcal, vehicle
+    from roadpipe.reconstruction import reconstructors
+    from roadpipe.estimators import selfcal
+    from roadpipe.physics import vehicle
 
     _, path, _, _ = tiny
     cfg = yaml.safe_load(path.read_text())

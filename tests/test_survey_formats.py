@@ -1,4 +1,4 @@
-"""The survey's per-drive exports of issue 14 (roadpipe.survey.drive_exports, localized_table,
+"""The survey's per-drive exports of issue 14 (roadpipe.applications.survey.drive_exports, localized_table,
 schema_error) on hand-made drive folders: no workflow run (tests/test_survey.py has the run)."""
 import json
 from pathlib import Path
@@ -8,7 +8,9 @@ import numpy as np
 import pytest
 import yaml
 
-from roadpipe import formats, io, road, survey
+from roadpipe.physics import formats, road
+from roadpipe import io
+from roadpipe.applications import survey
 
 ROOT = Path(__file__).resolve().parents[1]
 BUMP_AT_M, BUMP_WIDTH_M = 150.0, 1.0

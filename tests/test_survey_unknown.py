@@ -1,5 +1,5 @@
 """vehicle: unknown in the survey (issue 13): the range model trained on calibration drives
-alone (roadpipe.survey.fit_calibration_model), its refusals, and its models directory."""
+alone (roadpipe.applications.survey.fit_calibration_model), its refusals, and its models directory."""
 import copy
 import json
 from pathlib import Path
@@ -8,7 +8,10 @@ import numpy as np
 import pytest
 import yaml
 
-from roadpipe import assess, io, reconstruct, reconstructors, survey
+from roadpipe.physics import assess
+from roadpipe import io
+from roadpipe.reconstruction import reconstruct, reconstructors
+from roadpipe.applications import survey
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -148,7 +151,7 @@ def test_calibration_drives_alone_reconstruct_a_new_road(tiny):
 def test_models_directory_serves_reconstruct_and_kalman_asks_for_a_vehicle(tiny):
     """roadpipe reconstruct --models <dir> (the range model) works on a logger file as the
     survey reads it; --method kalman refuses with one line naming --vehicle, and runs with it."""
-    from roadpipe import logger
+    from roadpipe.reconstruction import logger
 
     tmp, cfg, _, _ = tiny
     lg = cfg["logger"]

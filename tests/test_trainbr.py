@@ -1,10 +1,10 @@
-"""Tests of roadpipe.trainbr (Bayesian-regularised Levenberg–Marquardt, MATLAB trainbr)."""
+"""Tests of roadpipe.estimators.trainbr (Bayesian-regularised Levenberg–Marquardt, MATLAB trainbr)."""
 
 import numpy as np
 import pytest
 import torch
 
-from roadpipe.trainbr import (FunctionProblem, MLPProblem, mlp_forward, mlp_n_weights,
+from roadpipe.estimators.trainbr import (FunctionProblem, MLPProblem, mlp_forward, mlp_n_weights,
                               module_problem, nguyen_widrow_init, trainbr)
 
 

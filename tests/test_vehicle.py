@@ -1,4 +1,4 @@
-"""Physics tests of roadpipe.vehicle against the paper's Appendix, analytic results and an
+"""Physics tests of roadpipe.physics.vehicle against the paper's Appendix, analytic results and an
 independent RK4 integration (Ngwangwa et al. 2010)."""
 import copy
 
@@ -7,7 +7,7 @@ import pytest
 import scipy.signal
 import yaml
 
-from roadpipe import vehicle as V
+from roadpipe.physics import vehicle as V
 
 G = 9.81
 
@@ -790,7 +790,7 @@ def test_passenger_car_modes_in_car_bands(car_params, car):
 
 
 def test_passenger_car_simulates_class_c_at_50_kmh(car):
-    from roadpipe import road
+    from roadpipe.physics import road
 
     dx = 0.25
     x, zr = road.synthesize_profile(256.0, dx, road.gd_n0("C"), 7)
@@ -823,7 +823,7 @@ def test_passenger_car_cli_vehicle_json():
     import subprocess
     import sys
 
-    r = subprocess.run([sys.executable, "-m", "roadpipe.cli", "vehicle", "--vehicle",
+    r = subprocess.run([sys.executable, "-m", "roadpipe.applications.cli", "vehicle", "--vehicle",
                         "passenger_car", "--json"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)

@@ -137,7 +137,7 @@ def _assessment(results, scenario):
 def _r(ds, protocol, var="r_raw"):
     import numpy as np
 
-    from roadpipe.select import selection_for
+    from roadpipe.estimators.select import selection_for
 
     return float(np.nanmedian(ds[var].sel(protocol=protocol, selection=selection_for(protocol)).values))
 

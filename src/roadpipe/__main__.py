@@ -1,6 +1,6 @@
 """``python -m roadpipe`` runs the command line."""
 import sys
 
-from roadpipe.cli import main
+from roadpipe.applications.cli import main
 
 sys.exit(main())

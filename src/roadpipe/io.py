@@ -355,7 +355,7 @@ def read_profile(path: str | os.PathLike, *, track=None, offset_m: float = 0.0,
                  allow_irregular: bool = False) -> xr.Dataset:
     """Read a road profile from ``.nc``, ``.csv`` (``distance_m,elevation_m``), ``.erd`` or ``.crg``.
 
-    ``.erd`` and ``.crg`` go through :mod:`roadpipe.formats`: ``track`` picks the ERD channel
+    ``.erd`` and ``.crg`` go through :mod:`roadpipe.physics.formats`: ``track`` picks the ERD channel
     (wheel track; 1-based number or SHORTNAM label, default the first) and ``offset_m`` the
     lateral position of the OpenCRG long section [m, + left of the reference line]. With
     several ERD channels every channel is also a variable named by its SHORTNAM label
@@ -364,10 +364,10 @@ def read_profile(path: str | os.PathLike, *, track=None, offset_m: float = 0.0,
     The profile must be finite and strictly increasing in distance (duplicate or
     decreasing stations are refused). It must be uniformly spaced unless
     ``allow_irregular``: then irregular stationing is resampled by linear interpolation
-    to the mean spacing (:func:`roadpipe.formats.resample_uniform`) and the attribute
+    to the mean spacing (:func:`roadpipe.physics.formats.resample_uniform`) and the attribute
     ``resampling`` says so.
     """
-    from roadpipe import formats
+    from roadpipe.physics import formats
 
     path = Path(path)
     tracks = None
@@ -417,10 +417,10 @@ def read_profile(path: str | os.PathLike, *, track=None, offset_m: float = 0.0,
 
 def write_profile(ds: xr.Dataset, path: str | os.PathLike, variable: str = "elevation_m") -> Path:
     """Write a profile dataset as ``.nc`` (everything), ``.csv`` (``distance_m,elevation_m``)
-    or ``.erd`` (text ERD, one channel, metres: :func:`roadpipe.formats.write_erd`)."""
+    or ``.erd`` (text ERD, one channel, metres: :func:`roadpipe.physics.formats.write_erd`)."""
     path = Path(path)
     if path.suffix.lower() == ".erd":
-        from roadpipe import formats
+        from roadpipe.physics import formats
 
         title = f"roadpipe {ds.attrs.get('kind', 'profile')} ({variable})"
         return formats.write_erd(path, ds["distance_m"].values, [ds[variable].values],

@@ -2,8 +2,8 @@
 import json
 from pathlib import Path
 
-from roadpipe.vehicle import load_parameters
-from roadpipe.workflow_support import code_hash
+from roadpipe.physics.vehicle import load_parameters
+from roadpipe.applications.workflow_support import code_hash
 
 RESULTS = config["results_dir"]
 
@@ -11,7 +11,7 @@ SRC = Path(workflow.basedir) / "src" / "roadpipe"
 SCRIPTS = Path(workflow.basedir) / "workflow" / "scripts"
 CLASSES = list(config["train_classes"])
 COMBOS = list(config["table4"]["rows"])
-#: Reconstructors over the whole operating range (roadpipe.reconstructors, issue 11).
+#: Reconstructors over the whole operating range (roadpipe.reconstruction.reconstructors, issue 11).
 RANGE_FAMILIES = ["range_linear"] if "range_models" in config else []
 FAMILIES = ["persistence", "narx", "lookahead", "linear", "kalman"] + RANGE_FAMILIES
 #: Families without trained model files: the trap's baseline and the model-based smoother.
@@ -70,7 +70,7 @@ except ValueError as _exc:
 
 def script_code(script):
     """Hash of a rule's script (a file in workflow/scripts) and of every roadpipe module it
-    imports, directly or through other modules (roadpipe.workflow_support).
+    imports, directly or through other modules (roadpipe.applications.workflow_support).
 
     Snakemake does not track modules a script imports; passing this as a param makes a
     change in that source code rerun the rule (params are a rerun trigger).

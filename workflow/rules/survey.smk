@@ -3,9 +3,9 @@
 import json
 from pathlib import Path
 
-from roadpipe import survey as _survey
-from roadpipe.vehicle import load_parameters
-from roadpipe.workflow_support import code_hash
+from roadpipe.applications import survey as _survey
+from roadpipe.physics.vehicle import load_parameters
+from roadpipe.applications.workflow_support import code_hash
 
 SURVEY = config.get("results_dir", "results/survey")
 REPO = Path(workflow.basedir).parent
@@ -22,7 +22,7 @@ if config["calibration"]["seed"] in (config["example"]["seed"], config["training
 # alone (rule survey_model_unknown); too few of them, or too narrow a speed span, is refused here
 _survey.check_calibration_set(config)
 SURVEY_UNKNOWN = _survey.is_unknown_vehicle(config)
-# The user's own files (config survey_files / calibration_files; roadpipe.survey): None = the
+# The user's own files (config survey_files / calibration_files; roadpipe.applications.survey): None = the
 # simulated example. A drive is named by its file's stem.
 SURVEY_USER = _survey.user_survey_files(config)
 SURVEY_USER_CAL = _survey.user_calibration_set(config)
@@ -41,8 +41,8 @@ SURVEY_EXAMPLE = _survey.example_files(config)
 SURVEY_FILES = list(SURVEY_USER) if SURVEY_USER else [f["name"] for f in SURVEY_EXAMPLE]
 # the rules' params: the user's file lists are inputs, not parameters (a model does not
 # rerun because the survey's file list changed); the per-drive output keys (profile_format,
-# localized: roadpipe.survey.drive_exports; write_normalised, drive_netcdf:
-# roadpipe.survey.process_drive) reach the survey_drive_<k> rules alone, so changing them reruns the drive
+# localized: roadpipe.applications.survey.drive_exports; write_normalised, drive_netcdf:
+# roadpipe.applications.survey.process_drive) reach the survey_drive_<k> rules alone, so changing them reruns the drive
 # jobs, not the calibration, training or model
 SURVEY_EXPORT_KEYS = ("profile_format", "localized", "write_normalised", "drive_netcdf")
 SURVEY_CFG = json.loads(json.dumps({k: v for k, v in config.items()
@@ -66,7 +66,7 @@ def sbench(name):
 
 
 # The calibration drives: the user's (calibration_files) or the example's simulated runs over
-# its known stretch (one run, or calibration.runs; roadpipe.survey.example_calibration_set).
+# its known stretch (one run, or calibration.runs; roadpipe.applications.survey.example_calibration_set).
 SURVEY_EXAMPLE_CAL = _survey.example_calibration_set(config, SURVEY)
 SURVEY_CAL_SET = SURVEY_USER_CAL or SURVEY_EXAMPLE_CAL
 SURVEY_CAL_LOGGERS = [e["logger"] for e in SURVEY_CAL_SET]
@@ -102,7 +102,7 @@ def survey_outputs():
 
 
 rule survey_calibration_logs:
-    """The example's calibration drives (config calibration; roadpipe.survey.calibration_files):
+    """The example's calibration drives (config calibration; roadpipe.applications.survey.calibration_files):
     the "profilometer" profile of a known road and one logger file of the TRUE car per run over
     it (same writer as the survey files): one run at calibration.speed_kmh, or calibration.runs."""
     output:
@@ -121,9 +121,9 @@ rule survey_calibration_logs:
 
 
 rule survey_calibrate:
-    """The NOMINAL vehicle calibrated on the known road (roadpipe.selfcal.calibrate_on_known_road,
+    """The NOMINAL vehicle calibrated on the known road (roadpipe.estimators.selfcal.calibrate_on_known_road,
     as roadpipe calibrate; several runs: each on its own, the factors combined,
-    roadpipe.survey.calibrate) -> models/vehicle/calibrated.yaml + survey/calibration.json
+    roadpipe.applications.survey.calibrate) -> models/vehicle/calibrated.yaml + survey/calibration.json
     (factors, residuals, warnings). The manifest lists it once survey_model has written the
     manifest."""
     input:
@@ -200,7 +200,7 @@ if SURVEY_UNKNOWN:
 
     rule survey_model_unknown:
         """RangeLinear trained on the calibration drives alone, offsets and a held-out check
-        leave one out (roadpipe.survey.fit_calibration_model) -> models/range_linear/ALL.npz +
+        leave one out (roadpipe.applications.survey.fit_calibration_model) -> models/range_linear/ALL.npz +
         MANIFEST.json ("vehicle": {"model": "unknown"}: no vehicle) + survey/calibration.json."""
         input:
             loggers=SURVEY_CAL_LOGGERS,
@@ -221,7 +221,7 @@ if SURVEY_UNKNOWN:
 
 
 rule survey_logs:
-    """The example's logger files (roadpipe.survey.example_files: survey, repeat, malformed),
+    """The example's logger files (roadpipe.applications.survey.example_files: survey, repeat, malformed),
     simulated from the example's TRUE car (the user's "logger files")."""
     output:
         logger=sres("example", "logger", "{drive}.csv"),
@@ -246,13 +246,13 @@ for _batch, _drives in SURVEY_BATCHES.items():
     rule:
         """A batch of logger files, each: read_logger -> the record in memory ->
         reconstruct.run -> segments.csv, localized.csv and, with profile_format: erd,
-        profile.erd (roadpipe.survey.process_drive; its own folder drives/<drive>/).
+        profile.erd (roadpipe.applications.survey.process_drive; its own folder drives/<drive>/).
 
         Declared outputs: each drive's status.json, written whatever the file holds. A file
         read_logger or the reconstruction refuses (one-line InputError) is a result, not a
         failure: status "refused" with the reason, the line printed once on stderr, no
         segments.csv — so one bad file neither fails the batch nor holds up survey_table
-        (roadpipe.survey.run_drive). On success status "ok" with km and seconds, and
+        (roadpipe.applications.survey.run_drive). On success status "ok" with km and seconds, and
         segments.csv beside it. Any other error fails the batch's job.
 
         Alone in its group (survey_drives; a Slurm job of its own): with the example's logger
@@ -309,7 +309,7 @@ rule survey_localized:
     """Every localized-roughness exceedance of the ok drives (each drive's localized.csv:
     continuous IRI over localized.base_m above localized.threshold_m_per_km, written by
     survey_drive_<k>) in one table, with a summary (count, length, share of the km, highest peak)
-    -- roadpipe.survey.localized_table."""
+    -- roadpipe.applications.survey.localized_table."""
     input:
         expand(sres("drives", "{drive}", "status.json"), drive=SURVEY_FILES),
     output:
@@ -330,7 +330,7 @@ rule survey_localized:
 rule survey_repeatability:
     """Every pair of drives over the same stretch (segment ends within repeatability.tolerance_m
     by lat/lon): per-segment IRI of both, and the summary (count, median |difference| %,
-    correlation, ISO 5725 repeatability limit) — roadpipe.survey.repeatability_summary."""
+    correlation, ISO 5725 repeatability limit) — roadpipe.applications.survey.repeatability_summary."""
     input:
         table=sres("survey", "segments.csv"),
     output:
@@ -349,7 +349,7 @@ rule survey_repeatability:
 
 
 rule survey_figures:
-    """IRI along each drive, IRI per ISO class, lat/lon map coloured by IRI (roadpipe.plots)."""
+    """IRI along each drive, IRI per ISO class, lat/lon map coloured by IRI (roadpipe.applications.plots)."""
     input:
         table=sres("survey", "segments.csv"),
     output:
@@ -378,7 +378,7 @@ if not SURVEY_USER:
     rule survey_accuracy:
         """The example against its simulated truth: per drive band R (1-50 m) and |IRI error| per
         segment, medians and 90th percentiles against the issue's targets, and the calibrated
-        vehicle against the true car (roadpipe.survey.accuracy). Example only: a real survey has no
+        vehicle against the true car (roadpipe.applications.survey.accuracy). Example only: a real survey has no
         truth files."""
         input:
             statuses=expand(sres("drives", "{drive}", "status.json"), drive=SURVEY_FILES),

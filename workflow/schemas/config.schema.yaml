@@ -308,6 +308,6 @@ properties:
             font_size: {$ref: "#/definitions/positive"}
             line_width: {$ref: "#/definitions/positive"}
             width_in: {$ref: "#/definitions/positive"}
-  # a packaged parameter file's name (roadpipe.vehicle.packaged_vehicles) or a YAML path;
-  # common.smk loads and validates it (roadpipe.vehicle.load_parameters)
+  # a packaged parameter file's name (roadpipe.physics.vehicle.packaged_vehicles) or a YAML path;
+  # common.smk loads and validates it (roadpipe.physics.vehicle.load_parameters)
   vehicle: {type: string, minLength: 1}

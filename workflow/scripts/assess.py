@@ -1,6 +1,7 @@
 """Metrics of one scenario's reconstructions, with both class selections (rule assess)."""
-from roadpipe import experiment, io
-from roadpipe.scripting import run
+from roadpipe.applications import experiment
+from roadpipe import io
+from roadpipe.applications.scripting import run
 
 
 def main(inputs, outputs, params, threads):

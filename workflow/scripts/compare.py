@@ -1,8 +1,9 @@
 """One scenario's method comparison as a table and a figure (rule compare)."""
 import pandas as pd
 
-from roadpipe import io, plots, report
-from roadpipe.scripting import run
+from roadpipe import io
+from roadpipe.applications import plots, report
+from roadpipe.applications.scripting import run
 
 
 def main(inputs, outputs, params, threads):

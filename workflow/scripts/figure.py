@@ -4,8 +4,9 @@ params: figure ("fig03".."fig17"), style (font_size, line_width, width_in, dpi),
 (config subtrees the figure draws on: fig03 {"psd"}, fig04 {"narx", "lookahead"}).
 inputs: the figure's netCDF datasets (see FIGURE_INPUTS in workflow/rules/figures.smk).
 """
-from roadpipe import io, plots
-from roadpipe.scripting import run
+from roadpipe import io
+from roadpipe.applications import plots
+from roadpipe.applications.scripting import run
 
 FIGURES = plots.FIGURES
 

@@ -1,8 +1,9 @@
 """The generalisation set's tables and figures (rule generalisation_summary)."""
 import pandas as pd
 
-from roadpipe import io, plots, report
-from roadpipe.scripting import run
+from roadpipe import io
+from roadpipe.applications import plots, report
+from roadpipe.applications.scripting import run
 
 
 def main(inputs, outputs, params, threads):

@@ -2,8 +2,9 @@
 (rule kalman_iri_calibration)."""
 import json
 
-from roadpipe import experiment, io
-from roadpipe.scripting import run
+from roadpipe.applications import experiment
+from roadpipe import io
+from roadpipe.applications.scripting import run
 
 
 def main(inputs, outputs, params, threads):

@@ -1,6 +1,7 @@
 """Held-out test roads of one scenario (rule test_roads)."""
-from roadpipe import experiment, generalisation, io
-from roadpipe.scripting import run
+from roadpipe.applications import experiment, generalisation
+from roadpipe import io
+from roadpipe.applications.scripting import run
 
 
 def main(inputs, outputs, params, threads):

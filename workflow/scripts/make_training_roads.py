@@ -1,6 +1,7 @@
 """Training roads of one ISO class at each PSD bound (rule training_roads)."""
-from roadpipe import experiment, io
-from roadpipe.scripting import run
+from roadpipe.applications import experiment
+from roadpipe import io
+from roadpipe.applications.scripting import run
 
 
 def main(inputs, outputs, params, threads):

@@ -1,6 +1,6 @@
 """Manifest of the trained models for `roadpipe reconstruct` (rule models_manifest)."""
-from roadpipe import reconstruct
-from roadpipe.scripting import run
+from roadpipe.reconstruction import reconstruct
+from roadpipe.applications.scripting import run
 
 
 def main(inputs, outputs, params, threads):

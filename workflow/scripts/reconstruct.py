@@ -1,7 +1,8 @@
 """Every class network (or the model-based smoother) of a family on one scenario's drives
 (rule reconstruct)."""
-from roadpipe import experiment, io
-from roadpipe.scripting import run
+from roadpipe.applications import experiment
+from roadpipe import io
+from roadpipe.applications.scripting import run
 
 
 def main(inputs, outputs, params, threads):
@@ -13,7 +14,7 @@ def main(inputs, outputs, params, threads):
     if params.family == "persistence":
         ds = experiment.reconstruct_persistence(responses)
     elif params.family.startswith("range_"):
-        from roadpipe import reconstructors
+        from roadpipe.reconstruction import reconstructors
 
         ds = experiment.reconstruct_range(params.family, responses, reconstructors.load(inputs.models[0]))
     elif params.family == "kalman":

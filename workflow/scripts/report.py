@@ -1,8 +1,9 @@
 """results/REPORT.md from the assessments, Table 4 and the vehicle modes (rule report_md)."""
 from pathlib import Path
 
-from roadpipe import io, report
-from roadpipe.scripting import run
+from roadpipe import io
+from roadpipe.applications import report
+from roadpipe.applications.scripting import run
 
 
 def main(inputs, outputs, params, threads):

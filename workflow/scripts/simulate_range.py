@@ -1,6 +1,7 @@
 """The truck over the range drives (rule range_responses)."""
-from roadpipe import generalisation, io
-from roadpipe.scripting import run
+from roadpipe.applications import generalisation
+from roadpipe import io
+from roadpipe.applications.scripting import run
 
 
 def main(inputs, outputs, params, threads):

@@ -1,6 +1,7 @@
 """The truck over one scenario's test roads: speeds, payloads, sensor noise (rule test_responses)."""
-from roadpipe import experiment, generalisation, io
-from roadpipe.scripting import run
+from roadpipe.applications import experiment, generalisation
+from roadpipe import io
+from roadpipe.applications.scripting import run
 
 
 def main(inputs, outputs, params, threads):

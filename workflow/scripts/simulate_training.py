@@ -1,6 +1,7 @@
 """The truck over one class's training roads at every grid speed (rule training_responses)."""
-from roadpipe import experiment, io
-from roadpipe.scripting import run
+from roadpipe.applications import experiment
+from roadpipe import io
+from roadpipe.applications.scripting import run
 
 
 def main(inputs, outputs, params, threads):

@@ -1,6 +1,7 @@
 """Quarter-car and pitch-plane step responses and modes, for Fig. 5 (rule step_response)."""
-from roadpipe import experiment, io
-from roadpipe.scripting import run
+from roadpipe.applications import experiment
+from roadpipe import io
+from roadpipe.applications.scripting import run
 
 
 def main(inputs, outputs, params, threads):

@@ -1,6 +1,6 @@
 """The example survey against its simulated truth: accuracy.csv/.md/.json (rule survey_accuracy)."""
-from roadpipe import survey
-from roadpipe.scripting import run
+from roadpipe.applications import survey
+from roadpipe.applications.scripting import run
 
 
 def main(inputs, outputs, params, threads):

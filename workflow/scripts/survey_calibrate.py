@@ -2,8 +2,8 @@
 models/vehicle/calibrated.yaml and survey/calibration.json (rule survey_calibrate)."""
 from pathlib import Path
 
-from roadpipe import survey
-from roadpipe.scripting import run
+from roadpipe.applications import survey
+from roadpipe.applications.scripting import run
 
 
 def main(inputs, outputs, params, threads):

@@ -1,7 +1,7 @@
 """The example's calibration drives: the known stretch's measured profile + one logger file of
 the true car per run (rule survey_calibration_logs)."""
-from roadpipe import survey
-from roadpipe.scripting import run
+from roadpipe.applications import survey
+from roadpipe.applications.scripting import run
 
 
 def main(inputs, outputs, params, threads):

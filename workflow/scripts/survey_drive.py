@@ -1,11 +1,11 @@
 """A batch of logger files -> each one's drive folder and status.json (rules survey_drive_<k>:
 one process, one model load, for config drives_per_job files). A file read_logger or the
-reconstruction refuses is recorded as "refused" (roadpipe.survey.run_drive) with one line on
+reconstruction refuses is recorded as "refused" (roadpipe.applications.survey.run_drive) with one line on
 stderr (and in the log); the job still succeeds, so the table lists it."""
 import sys
 
-from roadpipe import survey
-from roadpipe.scripting import run
+from roadpipe.applications import survey
+from roadpipe.applications.scripting import run
 
 
 def main(inputs, outputs, params, threads):

@@ -1,6 +1,6 @@
 """The survey's figures: IRI along each drive, IRI per ISO class, lat/lon map (rule survey_figures)."""
-from roadpipe import survey
-from roadpipe.scripting import run
+from roadpipe.applications import survey
+from roadpipe.applications.scripting import run
 
 
 def main(inputs, outputs, params, threads):

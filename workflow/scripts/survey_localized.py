@@ -1,7 +1,7 @@
 """Every localized-roughness exceedance of the ok drives: localized.csv + localized.json
 (rule survey_localized)."""
-from roadpipe import survey
-from roadpipe.scripting import run
+from roadpipe.applications import survey
+from roadpipe.applications.scripting import run
 
 
 def main(inputs, outputs, params, threads):

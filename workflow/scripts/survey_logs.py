@@ -1,6 +1,6 @@
 """One logger file of the example survey, simulated from the vehicle (rule survey_logs)."""
-from roadpipe import survey
-from roadpipe.scripting import run
+from roadpipe.applications import survey
+from roadpipe.applications.scripting import run
 
 
 def main(inputs, outputs, params, threads):

@@ -2,13 +2,14 @@
 
 With training.include_calibration_drives (default true) each calibration drive (the real logger
 record over its measured stretch, aligned by its run's fitted offset_m) is one more training
-drive beside the simulated ones (roadpipe.survey.calibration_training_drive)."""
+drive beside the simulated ones (roadpipe.applications.survey.calibration_training_drive)."""
 import json
 import tempfile
 from pathlib import Path
 
-from roadpipe import io, survey
-from roadpipe.scripting import run
+from roadpipe import io
+from roadpipe.applications import survey
+from roadpipe.applications.scripting import run
 
 
 def main(inputs, outputs, params, threads):

@@ -1,10 +1,10 @@
 """vehicle: unknown: the range model trained on the calibration drives alone, with the
-leave-one-out offsets and check (rule survey_model_unknown; roadpipe.survey.fit_calibration_model)."""
+leave-one-out offsets and check (rule survey_model_unknown; roadpipe.applications.survey.fit_calibration_model)."""
 import tempfile
 from pathlib import Path
 
-from roadpipe import survey
-from roadpipe.scripting import run
+from roadpipe.applications import survey
+from roadpipe.applications.scripting import run
 
 
 def main(inputs, outputs, params, threads):

@@ -1,6 +1,6 @@
 """Segments covered by two drives: repeatability.csv + repeatability.json (rule survey_repeatability)."""
-from roadpipe import survey
-from roadpipe.scripting import run
+from roadpipe.applications import survey
+from roadpipe.applications.scripting import run
 
 
 def main(inputs, outputs, params, threads):

@@ -1,7 +1,7 @@
 """Every drive's status and every segment of the drives that succeeded: segments.csv,
 segments.geojson, drives.csv (rule survey_table)."""
-from roadpipe import survey
-from roadpipe.scripting import run
+from roadpipe.applications import survey
+from roadpipe.applications.scripting import run
 
 
 def main(inputs, outputs, params, threads):

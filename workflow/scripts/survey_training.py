@@ -1,6 +1,8 @@
 """The calibrated vehicle over its training drives (rule survey_training)."""
-from roadpipe import io, survey, vehicle
-from roadpipe.scripting import run
+from roadpipe import io
+from roadpipe.applications import survey
+from roadpipe.physics import vehicle
+from roadpipe.applications.scripting import run
 
 
 def main(inputs, outputs, params, threads):

@@ -3,8 +3,9 @@
 params: table ("table1".."table4"), vehicle (parameter dict as in roadpipe/data/haul_truck.yaml),
 combos (config table4.combos). inputs: for table4 the training records, one per combo.
 """
-from roadpipe import io, tables
-from roadpipe.scripting import run
+from roadpipe import io
+from roadpipe.applications import tables
+from roadpipe.applications.scripting import run
 
 TITLES = {
     "table1": "Table 1 — seat cushion c0, k0 by static pre-load (Wei and Griffin)",

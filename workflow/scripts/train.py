@@ -1,8 +1,10 @@
 """Train one network on a class's drives (rules train_network and train_table4)."""
 import torch
 
-from roadpipe import experiment, io, narx
-from roadpipe.scripting import run
+from roadpipe.applications import experiment
+from roadpipe import io
+from roadpipe.estimators import narx
+from roadpipe.applications.scripting import run
 
 
 def main(inputs, outputs, params, threads):

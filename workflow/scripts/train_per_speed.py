@@ -1,8 +1,9 @@
 """One class's per-speed networks: one model per grid speed (rule train_per_speed)."""
 import torch
 
-from roadpipe import experiment, io
-from roadpipe.scripting import run
+from roadpipe.applications import experiment
+from roadpipe import io
+from roadpipe.applications.scripting import run
 
 
 def main(inputs, outputs, params, threads):

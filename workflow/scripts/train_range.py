@@ -1,6 +1,7 @@
 """One range reconstructor: fit on the training drives, score on the validation drives (rule train_range)."""
-from roadpipe import experiment, io
-from roadpipe.scripting import run
+from roadpipe.applications import experiment
+from roadpipe import io
+from roadpipe.applications.scripting import run
 
 
 def main(inputs, outputs, params, threads):

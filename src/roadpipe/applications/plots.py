@@ -34,9 +34,9 @@ import scipy.signal
 from matplotlib.figure import Figure
 from matplotlib.patches import FancyArrowPatch, FancyBboxPatch
 
-from .io import atomic_path
-from .select import selection_for
-from .road import ISO_CLASSES, ISO_N0_CPM, class_bounds_table, displacement_psd
+from roadpipe.io import atomic_path
+from roadpipe.estimators.select import selection_for
+from roadpipe.physics.road import ISO_CLASSES, ISO_N0_CPM, class_bounds_table, displacement_psd
 
 __all__ = [
     "OPEN_LOOP_NOTE",
@@ -433,7 +433,7 @@ def fig04_protocols(narx: Mapping | None = None, lookahead: Mapping | None = Non
     dx_m : float
         Sample spacing [m] (config ``road.dx_m``) that turns ``taps_m`` into samples.
     """
-    from .experiment import lookahead_offsets
+    from roadpipe.applications.experiment import lookahead_offsets
 
     narx = dict(narx or {})
     la = dict(lookahead or {"taps_m": FIG04_DEFAULT_TAPS_M})
@@ -1003,7 +1003,7 @@ def fig17_payload_psds(ds, *, width_in: float = 7.0) -> Figure:
 def comparison_figure(rows, scenario: str = "", width_in: float = 7.0) -> Figure:
     """All methods side by side on one scenario's held-out drives (issue 6).
 
-    ``rows`` as from :func:`roadpipe.report.comparison_rows`: band-limited R and error,
+    ``rows`` as from :func:`roadpipe.applications.report.comparison_rows`: band-limited R and error,
     IRI error, ISO class hit rate and pothole location error per protocol.
     """
     metrics = [("r_band_pct", "R, observable band [%]"), ("error_band_pct", "Error, observable band [%]"),
@@ -1033,7 +1033,7 @@ def comparison_figure(rows, scenario: str = "", width_in: float = 7.0) -> Figure
 def generalisation_r_figure(ds, by: str = "speed_kmh", width_in: float = 7.0) -> Figure:
     """Band-limited R of every drive against its mean speed (``by="speed_kmh"``) or payload
     (``by="payload_fraction"``), one panel per method; varying-speed drives hollow."""
-    from roadpipe.report import drive_metrics
+    from roadpipe.applications.report import drive_metrics
 
     protocols = ds["protocol"].values.tolist()
     ncols = min(4, len(protocols))
@@ -1067,7 +1067,7 @@ def generalisation_r_figure(ds, by: str = "speed_kmh", width_in: float = 7.0) ->
 
 def generalisation_iri_figure(ds, width_in: float = 7.0) -> Figure:
     """IRI estimated against true (same span), log-log, per method, with 1:1 and ±10 % lines."""
-    from roadpipe.report import _iri_true, selection_for
+    from roadpipe.applications.report import _iri_true, selection_for
 
     protocols = ds["protocol"].values.tolist()
     ncols = min(4, len(protocols))

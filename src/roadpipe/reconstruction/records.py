@@ -4,7 +4,7 @@ A data logger samples accelerations in time (typically 100-1000 Hz) with the veh
 beside them; the networks work in distance, on a uniform grid of spacing dx (0.25 m), and were
 trained on responses sampled ideally: the 8th-order Butterworth anti-alias low-pass at 0.4 x
 the output rate applied forwards and backwards (zero phase, no delay;
-``roadpipe.vehicle.simulate(antialias="zero_phase")``, DESIGN: sensor timing). A record must
+``roadpipe.physics.vehicle.simulate(antialias="zero_phase")``, DESIGN: sensor timing). A record must
 reach the grid through the same filter, or it carries a delay (about two samples, 0.5 m, for
 the causal filter) that the training data lack.
 
@@ -18,9 +18,9 @@ Steps, each a pure function:
    fine uniform grid, zero-phase low-pass at 0.4 / dx cycles/m, sampling of the grid
    ``start + k dx``.
 
-``roadpipe reconstruct`` (:func:`roadpipe.reconstruct.read_record`,
-:func:`roadpipe.reconstruct.resample`) and the generalisation test set both call these.
-Imports: numpy at import time; scipy and :mod:`roadpipe.vehicle` inside the functions.
+``roadpipe reconstruct`` (:func:`roadpipe.reconstruction.reconstruct.read_record`,
+:func:`roadpipe.reconstruction.reconstruct.resample`) and the generalisation test set both call these.
+Imports: numpy at import time; scipy and :mod:`roadpipe.physics.vehicle` inside the functions.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ import math
 
 import numpy as np
 
-from roadpipe.filters import butter_sos, sosfiltfilt
+from roadpipe.physics.filters import butter_sos, sosfiltfilt
 
 #: Anti-alias modes of :func:`to_distance_grid`.
 ANTIALIAS_MODES = ("zero_phase", "causal")
@@ -198,7 +198,7 @@ def to_distance_grid(distance_m, channels: dict, dx_m: float, *, start_m: float 
        ``start_m + j dx / m``, m = max(4, ceil(dx / median step)) (at most
        :data:`MAX_SUBDIVISION`), which holds every grid point; low-passed there by the
        training logger's 8th-order Butterworth at 0.4 / dx cycles/m
-       (:data:`roadpipe.vehicle.ANTIALIAS_ORDER`, :data:`~roadpipe.vehicle.ANTIALIAS_CUTOFF_FRACTION`),
+       (:data:`roadpipe.physics.vehicle.ANTIALIAS_ORDER`, :data:`~roadpipe.physics.vehicle.ANTIALIAS_CUTOFF_FRACTION`),
        applied forwards and backwards (``"zero_phase"``: no delay, squared magnitude, as
        ``vehicle.simulate(antialias="zero_phase")`` samples the training data) or forwards
        only (``"causal"``: the older logger, delay about 5.13 / (2 pi fc), two samples); and
@@ -249,7 +249,7 @@ def to_distance_grid(distance_m, channels: dict, dx_m: float, *, start_m: float 
     import scipy.interpolate
     import scipy.signal
 
-    from roadpipe import vehicle
+    from roadpipe.physics import vehicle
 
     x = _vector("distance_m", distance_m)
     chans = {k: _vector(k, a) for k, a in channels.items()}

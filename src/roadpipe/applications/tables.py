@@ -18,8 +18,8 @@ from typing import Iterable, Mapping, Sequence
 import numpy as np
 import pandas as pd
 
-from . import vehicle
-from .io import atomic_path
+from roadpipe.physics import vehicle
+from roadpipe.io import atomic_path
 
 __all__ = ["PAPER_TABLE4", "CHANNEL_SYMBOLS", "table1", "table2", "table3", "table4",
            "enop", "to_markdown", "write_table"]
@@ -68,7 +68,7 @@ def table1(params: Mapping) -> pd.DataFrame:
 
     The last row is the driver's pre-load (seated_fraction x standing mass x g =
     0.75 x 70 kg x 9.81 = 52.5 kg x 9.81 = 515 N by default) with k0 and c0 linearly
-    interpolated by :func:`roadpipe.vehicle.seat_cushion`.
+    interpolated by :func:`roadpipe.physics.vehicle.seat_cushion`.
 
     Columns: ``pre-load [N]``, ``c0 [N s/m]``, ``k0 [N/m]``, ``source``.
     """

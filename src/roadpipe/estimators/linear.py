@@ -1,12 +1,12 @@
 """Learned linear inverse: a non-causal FIR filter from accelerations to the road profile,
-fitted by ridge regression (a baseline beside the networks of :mod:`roadpipe.narx`).
+fitted by ridge regression (a baseline beside the networks of :mod:`roadpipe.estimators.narx`).
 
 Model
 -----
 ``z_r(t) = b + sum_c sum_d w_{c,d} u_c(t - d)`` for every channel ``c`` of :attr:`channels`
 and every delay ``d`` of :attr:`input_delays` [samples]. The delay convention is that of
-:class:`roadpipe.narx.TappedDelayNetwork`: tap ``u(t - d)``, negative ``d`` = future sample.
-:func:`fit_linear` takes *offsets* ``k`` as :func:`roadpipe.experiment.lookahead_offsets`
+:class:`roadpipe.estimators.narx.TappedDelayNetwork`: tap ``u(t - d)``, negative ``d`` = future sample.
+:func:`fit_linear` takes *offsets* ``k`` as :func:`roadpipe.applications.experiment.lookahead_offsets`
 returns them (positive = ahead) and stores ``d = -k``, so the same ``taps_m`` config gives
 the same window as the ``lookahead`` network. It is data-driven like the networks: no
 vehicle model is used.
@@ -15,7 +15,7 @@ Fitting
 -------
 Training data are LISTS of records; the tap matrix is built per record and the rows are
 stacked afterwards, so no window spans two records, and rows with an incomplete window are
-dropped (the same rule as :func:`roadpipe.narx.delay_design`).
+dropped (the same rule as :func:`roadpipe.estimators.narx.delay_design`).
 
 Ridge regression on standardised taps: every tap column of channel ``c`` is divided by that
 channel's standard deviation ``s_c`` over the training samples (so channels of different
@@ -37,7 +37,7 @@ Files
 :func:`save_linear` / :func:`load_linear`: ``numpy.savez`` of numeric and string arrays only
 (loaded with ``allow_pickle=False``) plus a JSON ``header`` with ``kind="linear"``, the
 format version, the roadpipe version and the SHA-256 of the weights, checked on load.
-:func:`load_any` opens either a linear model or a :mod:`roadpipe.narx` network file.
+:func:`load_any` opens either a linear model or a :mod:`roadpipe.estimators.narx` network file.
 """
 
 from __future__ import annotations
@@ -55,7 +55,7 @@ import numpy as np
 import scipy.linalg
 import xarray as xr
 
-from . import __version__
+from roadpipe import __version__
 
 __all__ = ["LinearInverse", "fit_linear", "linear_design", "save_linear", "load_linear",
            "load_any", "FORMAT_VERSION", "GCV_GRID_REL"]
@@ -79,7 +79,7 @@ class LinearInverse:
         Sample spacing along the road [m].
     weights : numpy.ndarray, shape (n_channels * n_taps + 1,)
         Coefficients, channel-major (channel outer, delay inner, as
-        :func:`roadpipe.narx.delay_design`) [m per channel unit], then the intercept [m].
+        :func:`roadpipe.estimators.narx.delay_design`) [m per channel unit], then the intercept [m].
     metadata : dict
         JSON-serialisable (training summary, config...).
     input_min, input_max : numpy.ndarray or None, shape (n_channels,)
@@ -145,7 +145,7 @@ class LinearInverse:
 
     def _check_ready(self):
         if self.weights is None:
-            raise ValueError("model is not trained (no weights); call roadpipe.linear.fit_linear")
+            raise ValueError("model is not trained (no weights); call roadpipe.estimators.linear.fit_linear")
 
     def _inputs_2d(self, u) -> np.ndarray:
         u = np.asarray(u, dtype=np.float64)
@@ -192,7 +192,7 @@ class LinearInverse:
 def _design_one(u: np.ndarray, input_delays) -> tuple[np.ndarray, np.ndarray]:
     """Tap matrix of one record (rows with a complete window) and their sample indices.
 
-    Columns ``u_c(t - d)``, channel outer, delay inner (as :mod:`roadpipe.narx`)."""
+    Columns ``u_c(t - d)``, channel outer, delay inner (as :mod:`roadpipe.estimators.narx`)."""
     T, C = u.shape
     ind = np.asarray(input_delays, dtype=int)
     lo = max(int(ind.max()), 0)
@@ -266,7 +266,7 @@ def fit_linear(channels, offsets, inputs, targets, dx_m: float, ridge="gcv",
     channels : sequence of str
         Channel names, in the column order of every ``inputs[i]``.
     offsets : sequence of int
-        Tap offsets [samples], positive = ahead (:func:`roadpipe.experiment.lookahead_offsets`);
+        Tap offsets [samples], positive = ahead (:func:`roadpipe.applications.experiment.lookahead_offsets`);
         stored as ``input_delays = -offsets``.
     inputs : list of array_like, each (T_i, n_channels)
         Training records [channel units]; a single 2-D array is taken as one record.
@@ -509,9 +509,9 @@ def load_linear(path) -> LinearInverse:
 def load_any(path):
     """Load any roadpipe model file, dispatching on the ``kind`` in its JSON header.
 
-    Both :func:`save_linear` and :func:`roadpipe.narx.save_model` store a 0-d unicode array
+    Both :func:`save_linear` and :func:`roadpipe.estimators.narx.save_model` store a 0-d unicode array
     ``header`` holding a JSON object with ``kind``: ``"linear"`` goes to
-    :func:`load_linear`, ``"narx"`` and ``"lookahead"`` to :func:`roadpipe.narx.load_model`
+    :func:`load_linear`, ``"narx"`` and ``"lookahead"`` to :func:`roadpipe.estimators.narx.load_model`
     (imported only then: it needs torch). Anything else raises ``ValueError``.
     """
     header, _ = _read_header(path)
@@ -519,7 +519,7 @@ def load_any(path):
     if kind == "linear":
         return load_linear(path)
     if kind in ("narx", "lookahead"):
-        from . import narx
+        from roadpipe.estimators import narx
         return narx.load_model(path)
     raise ValueError(f"{path}: unknown model kind {kind!r} "
                      "(expected 'linear', 'narx' or 'lookahead')")

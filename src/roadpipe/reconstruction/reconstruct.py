@@ -11,10 +11,10 @@ trap) is refused. Steps, each a pure function here:
    offset by the input's stationing) and the speed at every sample. A time-logged record
    (``time_s`` with ``speed_kmh``; the speed may be empty on rows without a GPS value, gaps
    up to :data:`MAX_SPEED_GAP_S` bridged in time by :func:`fill_speed_gaps`) is mapped by
-   :func:`roadpipe.records.distance_from_speed`; a known logger delay (``--sensor-delay-s``)
-   moves the samples back by delay x speed (:func:`roadpipe.records.apply_sensor_delay`).
+   :func:`roadpipe.reconstruction.records.distance_from_speed`; a known logger delay (``--sensor-delay-s``)
+   moves the samples back by delay x speed (:func:`roadpipe.reconstruction.records.apply_sensor_delay`).
 3. :func:`resample` — the accelerations and the speed onto the models' spacing dx by
-   :func:`roadpipe.records.to_distance_grid`,
+   :func:`roadpipe.reconstruction.records.to_distance_grid`,
    the code the generalisation set uses too: when downsampling, the training logger's
    8th-order Butterworth at 0.4 x the output rate applied forwards and backwards (zero
    phase, no delay, as ``vehicle.simulate(antialias="zero_phase")`` samples the training
@@ -23,12 +23,12 @@ trap) is refused. Steps, each a pure function here:
    the models were trained on (rule in its docstring); for a range family also
    :func:`check_speed_range` — the speed at every grid sample within the trained range.
 5. Range families (:data:`RANGE_FAMILIES`, the default ``--method range``): the one model
-   reconstructs from :class:`roadpipe.reconstructors.DriveRecord` (accelerations and the
+   reconstructs from :class:`roadpipe.reconstruction.reconstructors.DriveRecord` (accelerations and the
    speed at every sample), no class selection. Per-class families: :func:`reconstruct_all` +
-   :func:`roadpipe.select.select_psd_consistency` — every class network reconstructs the
+   :func:`roadpipe.estimators.select.select_psd_consistency` — every class network reconstructs the
    record at its mean speed; the class network is chosen from the accelerations alone.
 6. :func:`assess_profile` — ISO 8608 class (Welch PSD, fixed-slope fit of Gd(n0)), IRI (ASTM
-   E1926) per record and per segment, and :func:`roadpipe.defects.detect_depressions` (the
+   E1926) per record and per segment, and :func:`roadpipe.physics.defects.detect_depressions` (the
    workflow's detector too).
 7. :func:`write_outputs` — ``profile.csv``, ``profile.nc``, ``summary.json``, ``profile.png``,
    ``psd.png``, all or nothing (:func:`roadpipe.io.atomic_outputs`).
@@ -41,7 +41,7 @@ A new family is a :data:`FAMILY_LOADERS` entry and a :data:`ROUTES` line (and a
 :data:`RANGE_FAMILIES` entry when it is one model taking the speed at every sample).
 
 Import cost: this module imports only the standard library and numpy at import time (it is
-imported by :mod:`roadpipe.cli` to register the subcommand); everything else is imported
+imported by :mod:`roadpipe.applications.cli` to register the subcommand); everything else is imported
 inside the functions.
 """
 
@@ -64,12 +64,12 @@ MANIFEST_NAME = "MANIFEST.json"
 #: when its manifest has this format AND was written by the same major.minor roadpipe version.
 MANIFEST_FORMAT = 1
 #: Family folders :func:`write_manifest` scans, and the loader of each (``module:function``;
-#: ``roadpipe.linear`` may not exist yet — its folder is then refused with a message).
+#: ``roadpipe.estimators.linear`` may not exist yet — its folder is then refused with a message).
 FAMILY_LOADERS = {
-    "narx": "roadpipe.narx:load_model",
-    "lookahead": "roadpipe.narx:load_model",
-    "linear": "roadpipe.linear:load_any",
-    "range_linear": "roadpipe.reconstructors:load",
+    "narx": "roadpipe.estimators.narx:load_model",
+    "lookahead": "roadpipe.estimators.narx:load_model",
+    "linear": "roadpipe.estimators.linear:load_any",
+    "range_linear": "roadpipe.reconstruction.reconstructors:load",
 }
 #: (method, protocol) -> model family. ``open_loop`` is never here: it needs the true profile.
 ROUTES = {
@@ -89,9 +89,9 @@ DEFAULT_PROTOCOLS = {"range": "range_linear", "network": "lookahead", "linear": 
 #: :func:`run_kalman`). ``kalman_selfcal`` estimates the vehicle factors from the record,
 #: ``kalman`` (``--no-selfcal``) smooths with the nominal vehicle as it is.
 MODEL_FREE_FAMILIES = frozenset({"kalman"})
-#: Families of :mod:`roadpipe.reconstructors`: ONE model for every speed, payload and class
+#: Families of :mod:`roadpipe.reconstruction.reconstructors`: ONE model for every speed, payload and class
 #: (no class selection), applied with the speed at every sample of the record
-#: (:class:`roadpipe.reconstructors.DriveRecord`). The other families are per class (and per
+#: (:class:`roadpipe.reconstruction.reconstructors.DriveRecord`). The other families are per class (and per
 #: grid speed) and assume a constant speed.
 RANGE_FAMILIES = frozenset({"range_linear"})
 #: Longest stretch [s] of a time-logged record without a speed value (a GPS beside a faster
@@ -194,7 +194,8 @@ def write_manifest(models_dir, assessment_cfg: dict | None = None) -> Path:
     pathlib.Path
         The manifest written (atomically).
     """
-    from roadpipe import __version__, io, narx
+    from roadpipe import __version__, io
+    from roadpipe.estimators import narx
 
     models_dir = Path(models_dir)
     if not models_dir.is_dir():
@@ -345,7 +346,7 @@ def load_model_set(models_dir, family: str) -> ModelSet:
         all` first"); the manifest is unreadable, of another manifest format or from another
         major.minor roadpipe version (the rule for compatibility); the family is not in it;
         a listed file is missing, or its SHA-256 differs from the manifest (tampered or
-        replaced); a file fails :func:`roadpipe.narx.load_model`'s own checks.
+        replaced); a file fails :func:`roadpipe.estimators.narx.load_model`'s own checks.
     """
     from roadpipe import __version__
     from roadpipe.io import InputError
@@ -550,8 +551,8 @@ def _position_column(path, cols: dict, first: str, prefer_time: bool, where) -> 
 
 
 def _sensor_delay(value) -> float:
-    """``--sensor-delay-s`` checked by :func:`roadpipe.records.check_delay`, as an InputError."""
-    from roadpipe import records
+    """``--sensor-delay-s`` checked by :func:`roadpipe.reconstruction.records.check_delay`, as an InputError."""
+    from roadpipe.reconstruction import records
 
     try:
         return records.check_delay(value)
@@ -612,12 +613,12 @@ def read_record(path, channels, speed_kmh: float | None = None,
                 sensor_delay_s: float = 0.0, *, per_sample_speed: bool = False) -> Record:
     """Read an acceleration record and put it in the distance domain.
 
-    Position (all through :mod:`roadpipe.records`, the code the generalisation set uses),
+    Position (all through :mod:`roadpipe.reconstruction.records`, the code the generalisation set uses),
     always the true travelled distance of the front axle:
 
     - **time-logged** (a strictly increasing ``time_s`` and a ``speed_kmh`` column, no
       ``--speed-kmh``): the trapezoidal integral of the speed over time
-      (:func:`roadpipe.records.distance_from_speed`), starting at the input's stationing
+      (:func:`roadpipe.reconstruction.records.distance_from_speed`), starting at the input's stationing
       (the first value of a ``distance_m`` column, whose other values are not used) or at 0
       without one. A stop (speed 0) gives repeated positions that :func:`resample` merges.
     - else ``distance_m`` when present (the input's stationing);
@@ -642,9 +643,9 @@ def read_record(path, channels, speed_kmh: float | None = None,
     ``distance_m``, ``time_s``) must always be complete.
 
     A known logger delay ``sensor_delay_s`` (accelerations logged at t describe the vehicle
-    at t - delay, :func:`roadpipe.records.apply_sensor_delay`) moves every sample back: with
+    at t - delay, :func:`roadpipe.reconstruction.records.apply_sensor_delay`) moves every sample back: with
     ``time_s`` the corrected times are mapped through the drive's track
-    (:func:`roadpipe.records.positions_at`, the speed per sample likewise taken at the
+    (:func:`roadpipe.reconstruction.records.positions_at`, the speed per sample likewise taken at the
     corrected times); a ``distance_m`` record without (a strictly increasing) ``time_s``
     moves back by delay x speed (the ``speed_kmh`` column per sample, else the constant
     speed). It is recorded in ``source`` (``sensor_delay_s``, and a ``sensor_delay_note``
@@ -682,10 +683,10 @@ def read_record(path, channels, speed_kmh: float | None = None,
 def record_from_logger(logged, channels, speed_kmh: float | None = None,
                        sensor_delay_s: float = 0.0, *, per_sample_speed: bool = False) -> Record:
     """:func:`read_record` of a logger record already read by
-    :func:`roadpipe.logger.read_logger`, without the file round trip.
+    :func:`roadpipe.reconstruction.logger.read_logger`, without the file round trip.
 
     The same :class:`Record` as ``read_record`` of the file
-    :meth:`~roadpipe.logger.LoggerRecord.to_csv` writes (that CSV, read back, differs only by
+    :meth:`~roadpipe.reconstruction.logger.LoggerRecord.to_csv` writes (that CSV, read back, differs only by
     its 9-10 significant digits): its columns ``time_s``, ``speed_kmh`` (gaps already
     bridged), the accelerations and ``distance_m``, taken as time-logged unless ``speed_kmh``
     is given. ``source`` names the logger file and its SHA-256, and carries the logger
@@ -720,7 +721,7 @@ def record_from_logger(logged, channels, speed_kmh: float | None = None,
 def _record_from_columns(path: Path, cols: dict, channels, source: dict, speed_kmh, delay: float,
                          per_sample_speed: bool) -> Record:
     """The body of :func:`read_record` once the columns are read: position, speed, delay."""
-    from roadpipe import records
+    from roadpipe.reconstruction import records
     from roadpipe.io import InputError
 
     warnings = []
@@ -825,7 +826,7 @@ def _record_from_columns(path: Path, cols: dict, channels, source: dict, speed_k
 
 def resample(distance_m, channels: dict, dx_m: float,
              linear: tuple = ("speed_kmh",)) -> tuple[np.ndarray, dict, str | None]:
-    """Put a record on the models' uniform spacing ``dx_m``: :func:`roadpipe.records.to_distance_grid`.
+    """Put a record on the models' uniform spacing ``dx_m``: :func:`roadpipe.reconstruction.records.to_distance_grid`.
 
     Zero phase, consistent with the training data: a record finer than ``dx_m`` is
     interpolated to a fine uniform grid, low-passed by the training logger's 8th-order
@@ -846,7 +847,7 @@ def resample(distance_m, channels: dict, dx_m: float,
     roadpipe.io.InputError
         The record cannot be put on the grid (message of ``to_distance_grid``).
     """
-    from roadpipe import records
+    from roadpipe.reconstruction import records
 
     try:
         return records.to_distance_grid(distance_m, channels, dx_m, antialias="zero_phase",
@@ -858,7 +859,7 @@ def resample(distance_m, channels: dict, dx_m: float,
 # ----------------------------------------------------------------------------- checks
 def _models_at(model_set: ModelSet, speed_kmh: float, extrapolate: bool):
     """Grid speeds (with blend weights) used at ``speed_kmh``; warnings; raises outside range."""
-    from roadpipe import experiment
+    from roadpipe.applications import experiment
     from roadpipe.io import InputError
 
     grid = model_set.speeds_kmh
@@ -958,7 +959,7 @@ def reconstruct_all(model_set: ModelSet, channels: dict, speed_kmh: float, proto
     """Every class network's reconstruction of the record ``{class: elevation [m]}``.
 
     Per-speed families blend the grid speeds of ``weights`` (``[(speed, weight), ...]``, see
-    :func:`roadpipe.experiment.speed_weights`); NaN where a network's window is incomplete.
+    :func:`roadpipe.applications.experiment.speed_weights`); NaN where a network's window is incomplete.
     """
     out = {}
     for i, cls in enumerate(model_set.classes):
@@ -982,7 +983,7 @@ def _finite_span(z) -> slice:
 
 def assess_profile(distance_m, elevation_m, dx_m: float, segment_m: float, assessment: dict) -> dict:
     """ISO 8608 class, Gd(n0), PSD, IRI (whole and per segment) and depressions of a profile."""
-    from roadpipe import assess, defects
+    from roadpipe.physics import assess, defects
 
     band = tuple(assessment["classify_band_cpm"])
     nperseg = int(assessment["welch_nperseg"])
@@ -1048,8 +1049,8 @@ def psd_figure(result: dict, title: str):
     """Welch PSD of the reconstruction on the ISO 8608 chart, with the fitted Gd(n0) line."""
     from matplotlib.figure import Figure
 
-    from roadpipe.plots import iso_chart
-    from roadpipe.road import ISO_N0_CPM, displacement_psd
+    from roadpipe.applications.plots import iso_chart
+    from roadpipe.physics.road import ISO_N0_CPM, displacement_psd
 
     fig = Figure(figsize=(6.0, 4.6), layout="constrained")
     ax = fig.subplots()
@@ -1138,7 +1139,7 @@ KALMAN_IRI_CALIBRATION = "kalman/iri_calibration.json"
 
 def kalman_iri_calibration_of(models_dir) -> dict | None:
     """The conformal IRI calibration of ``models_dir`` (:data:`KALMAN_IRI_CALIBRATION`,
-    :func:`roadpipe.kalman.conformal_iri_calibration`), or None when there is none."""
+    :func:`roadpipe.estimators.kalman.conformal_iri_calibration`), or None when there is none."""
     from roadpipe.io import InputError
 
     if models_dir is None:
@@ -1155,7 +1156,7 @@ def kalman_iri_calibration_of(models_dir) -> dict | None:
     except (json.JSONDecodeError, UnicodeDecodeError, AttributeError):
         bad = ["(not a JSON object)"]
     if bad:
-        raise InputError(f"{path}: not an IRI calibration of roadpipe.kalman.conformal_iri_calibration "
+        raise InputError(f"{path}: not an IRI calibration of roadpipe.estimators.kalman.conformal_iri_calibration "
                          f"(missing or mistyped: {', '.join(bad)}); delete it or rerun the workflow")
     factor = float(cal["widening_factor"])
     if not (math.isfinite(factor) and factor > 0):
@@ -1169,7 +1170,7 @@ def kalman_measurement_variance(noise_psd, channels: dict, speed_kmh, dx_m: floa
 
     Derivation: the calibration's sensor noise is white in TIME with one-sided PSD ``N_c``
     [(m/s^2)^2/Hz]. At speed v [m/s] a frequency f is the wave number n = f / v, so in
-    distance its PSD is ``N_c v`` per cycle/m (what :mod:`roadpipe.selfcal`'s likelihood adds
+    distance its PSD is ``N_c v`` per cycle/m (what :mod:`roadpipe.estimators.selfcal`'s likelihood adds
     to the spectral matrix). White noise of variance R on stations dx apart has the one-sided
     PSD ``2 R dx`` over 0 .. 1/(2 dx); equating the two in the band the calibration saw gives
 
@@ -1247,7 +1248,7 @@ def _manifest_vehicle_entry(manifest: dict):
 
 def _trained_without_vehicle(manifest_path) -> bool:
     """Whether a models manifest says its models had no vehicle model (``"vehicle":
-    {"model": "unknown"}``, :data:`roadpipe.survey.NO_VEHICLE_ENTRY`)."""
+    {"model": "unknown"}``, :data:`roadpipe.applications.survey.NO_VEHICLE_ENTRY`)."""
     try:
         entry = json.loads(Path(manifest_path).read_text()).get("vehicle")
     except (OSError, json.JSONDecodeError, UnicodeDecodeError, AttributeError):
@@ -1258,7 +1259,7 @@ def _trained_without_vehicle(manifest_path) -> bool:
 def kalman_vehicle(vehicle=None, models_dir=None) -> tuple[dict, float, dict, list[str]]:
     """The vehicle the Kalman route starts from: ``(params, payload_fraction, info, warnings)``.
 
-    ``--vehicle NAME_OR_YAML`` when given (:func:`roadpipe.vehicle.load_parameters`); else the
+    ``--vehicle NAME_OR_YAML`` when given (:func:`roadpipe.physics.vehicle.load_parameters`); else the
     calibrated vehicle of the models directory, ``<models>/vehicle/calibrated.yaml``, when it
     exists AND ``MANIFEST.json`` lists it under ``"vehicle"`` (its ``sha256``, when listed, must
     match; its ``payload_fraction``, when listed, is the starting payload); else the packaged
@@ -1267,7 +1268,7 @@ def kalman_vehicle(vehicle=None, models_dir=None) -> tuple[dict, float, dict, li
     whose manifest says it was trained without a vehicle model (``vehicle: unknown`` survey) is
     an InputError without ``--vehicle``: the packaged default would be a guess.
     """
-    from roadpipe import vehicle as vmod
+    from roadpipe.physics import vehicle as vmod
     from roadpipe.io import InputError
 
     warnings = []
@@ -1348,25 +1349,26 @@ def run_kalman(input_path, out_dir, *, protocol="kalman_selfcal", speed_kmh=None
        :func:`resample` onto :data:`KALMAN_DX_M` with the speed per station, as the other
        routes; a station slower than :data:`KALMAN_MIN_SPEED_KMH` (a stop) is refused.
     2. The vehicle (:func:`kalman_vehicle`).
-    3. ``kalman_selfcal``: :func:`roadpipe.selfcal.self_calibrate` on the record (payload,
+    3. ``kalman_selfcal``: :func:`roadpipe.estimators.selfcal.self_calibrate` on the record (payload,
        suspension stiffness/damping and tyre stiffness factors, road level and waviness, noise
        per channel); an estimate on its bound or not identifiable is a warning in
        summary.json. ``kalman`` (``--no-selfcal``): the vehicle as it is, noise
        :data:`NOISE_FLOOR` x each channel's rms.
-    4. :class:`roadpipe.kalman.KalmanSmoother` with the (calibrated) vehicle at the speed per
+    4. :class:`roadpipe.estimators.kalman.KalmanSmoother` with the (calibrated) vehicle at the speed per
        station, measurement noise :func:`kalman_measurement_variance`, road level
        moment-matched to the record (the prior is ISO w = 2; the calibration's Gd(n0) and
        waviness are reported, not imposed: with w != 2 a fixed Gd(n0) would mis-scale the
        prior in the band the accelerations carry); the smoothed mean and standard deviation.
     5. ``samples`` posterior draws (seeded), IRI 90 % interval overall and per segment
-       (:func:`roadpipe.kalman.iri_interval`) and ISO class probabilities
-       (:func:`roadpipe.kalman.class_probabilities`). The reported IRI and class are those of
+       (:func:`roadpipe.estimators.kalman.iri_interval`) and ISO class probabilities
+       (:func:`roadpipe.estimators.kalman.class_probabilities`). The reported IRI and class are those of
        the draws (median, most probable class): the mean profile is shrunk where the data say
        little (DESIGN "Shrinkage"); the mean's own values are in ``mean_profile``.
     """
     import time
 
-    from roadpipe import io, kalman, selfcal
+    from roadpipe import io
+    from roadpipe.estimators import kalman, selfcal
 
     say = progress or (lambda msg: None)
     samples = int(samples)
@@ -1427,7 +1429,7 @@ def run_kalman(input_path, out_dir, *, protocol="kalman_selfcal", speed_kmh=None
         Rd, notes = kalman_measurement_variance(cal.noise_psd, chans, v_grid, dx)
         warnings += [f"self-calibration: {w}" for w in cal.warnings]
         calibration = {
-            "method": "roadpipe.selfcal.self_calibrate (Whittle likelihood)",
+            "method": "roadpipe.estimators.selfcal.self_calibrate (Whittle likelihood)",
             "factors": cal.factors, "std_error": cal.std_error,
             "road": {"gd_n0_m3": cal.gd_n0_m3, "waviness": cal.waviness},
             "noise_psd_per_hz": cal.noise_psd, "nll": cal.nll,
@@ -1509,7 +1511,7 @@ def run_kalman(input_path, out_dir, *, protocol="kalman_selfcal", speed_kmh=None
             "channels": chans_used, "antialias": "zero_phase",
             "measurement_var_m2ps4": dict(zip(chans_used, map(float, Rd))),
             "gd_n0_m3_prior": info.get("gd_n0_m3"), "road_prior": "ISO 8608 w = 2, "
-            "moment-matched level, corner 1/(200 m) (roadpipe.kalman)",
+            "moment-matched level, corner 1/(200 m) (roadpipe.estimators.kalman)",
             "smoothing_seconds": smooth_s, "seed": seed,
         },
         "calibration": calibration,
@@ -1528,9 +1530,9 @@ def run_kalman(input_path, out_dir, *, protocol="kalman_selfcal", speed_kmh=None
         "source": rec.source,
         "warnings": warnings,
     }
-    from roadpipe import defects
+    from roadpipe.physics import defects
 
-    summary["defect_detector"] = {"function": "roadpipe.defects.detect_depressions (on the mean)",
+    summary["defect_detector"] = {"function": "roadpipe.physics.defects.detect_depressions (on the mean)",
                                   "highpass_m": defects.HIGHPASS_M,
                                   "k_robust_rms": defects.K_ROBUST_RMS,
                                   "max_width_m": defects.MAX_WIDTH_M}
@@ -1601,8 +1603,8 @@ def run(input_path, out_dir, *, speed_kmh=None, models_dir="results/models",
         record=None, profile_out: dict | None = None, netcdf: bool = True) -> dict:
     """The whole command: returns the summary dict; writes the five files of OUTDIR or none.
 
-    ``record``: a :class:`roadpipe.logger.LoggerRecord` of ``input_path`` already read
-    (:func:`roadpipe.logger.read_logger`; the survey), taken through
+    ``record``: a :class:`roadpipe.reconstruction.logger.LoggerRecord` of ``input_path`` already read
+    (:func:`roadpipe.reconstruction.logger.read_logger`; the survey), taken through
     :func:`record_from_logger` instead of reading ``input_path`` again. ``profile_out``: a
     dict that gets the written profile's arrays (``distance_m``, ``elevation_m``,
     ``speed_kmh``), so a caller need not read profile.csv back.
@@ -1621,7 +1623,7 @@ def run(input_path, out_dir, *, speed_kmh=None, models_dir="results/models",
     protocol (:data:`DEFAULT_PROTOCOLS`). A range family
     (:data:`RANGE_FAMILIES`) is one model for every class: no class selection; the record's
     speed at every sample is resampled onto the grid with the accelerations and the model
-    reconstructs with it (:class:`roadpipe.reconstructors.DriveRecord`), after
+    reconstructs with it (:class:`roadpipe.reconstruction.reconstructors.DriveRecord`), after
     :func:`check_speed_range`. The per-class families reconstruct with every class network at
     the record's mean speed and select the class from the accelerations.
 
@@ -1633,7 +1635,9 @@ def run(input_path, out_dir, *, speed_kmh=None, models_dir="results/models",
     (``--samples``/``--seed``); ``selfcal=False`` (``--no-selfcal``) is the ``kalman``
     protocol (nominal vehicle, no estimation).
     """
-    from roadpipe import defects, io, select
+    from roadpipe.physics import defects
+    from roadpipe import io
+    from roadpipe.estimators import select
 
     say = progress or (lambda msg: None)
     if method is None:
@@ -1716,7 +1720,7 @@ def run(input_path, out_dir, *, speed_kmh=None, models_dir="results/models",
             f"{(need - past - future) * dx:g} m to assess: at least {(need - 1) * dx:g} m")
     grid_speeds = [s for s, _ in weights] if weights else None
     if one_model:
-        from roadpipe import reconstructors
+        from roadpipe.reconstruction import reconstructors
 
         (chosen, model), = ms.models.items()
         v_used, w, speed_info = check_speed_range(v_grid, model.info()["speed_range_kmh"],
@@ -1776,7 +1780,7 @@ def run(input_path, out_dir, *, speed_kmh=None, models_dir="results/models",
         "channels": ms.channels,
         "resampling": note,
         "defects": result["defects"],
-        "defect_detector": {"function": "roadpipe.defects.detect_depressions",
+        "defect_detector": {"function": "roadpipe.physics.defects.detect_depressions",
                             "highpass_m": defects.HIGHPASS_M, "k_robust_rms": defects.K_ROBUST_RMS,
                             "max_width_m": defects.MAX_WIDTH_M},
         "assessment": ms.assessment,
@@ -1878,7 +1882,7 @@ def write_outputs(out_dir, x, z, result: dict, summary: dict, speed_kmh=None,
         for fig, name in zip(figs, ("profile.png", "psd.png")):
             fig.savefig(tmp[name], format="png", dpi=120)
         if "profile.erd" in tmp:   # the reconstructed profile for ProVAL & co. (speed_kmh stays in the csv)
-            from roadpipe import formats
+            from roadpipe.physics import formats
 
             formats.write_erd(tmp["profile.erd"], x, [z], labels=["elevation_est"],
                               title=f"roadpipe reconstructed profile | {title}", digits=9)
@@ -2065,7 +2069,7 @@ def _cmd_many(args, paths) -> int:
 
 def add_subcommand(sub) -> None:
     """Register ``roadpipe reconstruct`` on the CLI's subparsers (``cli._EXTRA_COMMANDS``)."""
-    from roadpipe.cli import positive_arg
+    from roadpipe.applications.cli import positive_arg
 
     p = sub.add_parser(
         "reconstruct",

@@ -1,7 +1,7 @@
 """Tapped-delay networks for road-profile reconstruction (Ngwangwa et al. 2010, Sec. 3.3).
 
 One hidden tanh ("tansig") layer, linear ("purelin") output, trained with
-:func:`roadpipe.trainbr.trainbr` (MATLAB ``trainbr``).  Two kinds of network:
+:func:`roadpipe.estimators.trainbr.trainbr` (MATLAB ``trainbr``).  Two kinds of network:
 
 ``kind="narx"`` — the paper's NARX (Eq. 9), ``z_r(t) = g(u(t - d_u) ..., z_r(t - d_z) ...)``.
     Input taps ``u_c(t - d)`` for every channel ``c`` and every ``d`` in
@@ -60,8 +60,8 @@ from typing import Sequence
 import numpy as np
 import torch
 
-from . import __version__
-from .trainbr import MLPProblem, TrainBRResult, mlp_forward, mlp_n_weights, nguyen_widrow_init, trainbr
+from roadpipe import __version__
+from roadpipe.estimators.trainbr import MLPProblem, TrainBRResult, mlp_forward, mlp_n_weights, nguyen_widrow_init, trainbr
 
 __all__ = [
     "PROTOCOLS",
@@ -117,7 +117,7 @@ class TappedDelayNetwork:
     dx_m : float
         Spacing of the samples along the road [m] (paper: 0.25 m).
     weights : numpy.ndarray or None
-        Flat weight vector, layout of :func:`roadpipe.trainbr.mlp_unpack`; None if untrained.
+        Flat weight vector, layout of :func:`roadpipe.estimators.trainbr.mlp_unpack`; None if untrained.
     input_min, input_max : numpy.ndarray, shape (n_channels,)
         mapminmax ranges of the inputs [channel units].
     output_min, output_max : float
@@ -197,7 +197,7 @@ class TappedDelayNetwork:
 
     def _check_ready(self):
         if self.weights is None or not self.is_scaled:
-            raise ValueError("model is not trained (no weights/scaling); call roadpipe.narx.fit")
+            raise ValueError("model is not trained (no weights/scaling); call roadpipe.estimators.narx.fit")
 
     def _inputs_2d(self, u) -> np.ndarray:
         u = np.asarray(u, dtype=np.float64)
@@ -394,7 +394,7 @@ def delay_design(inputs: Sequence, targets: Sequence | None, input_delays, feedb
 # --------------------------------------------------------------------------- training
 def fit(model: TappedDelayNetwork, inputs: Sequence, targets: Sequence, *,
         seed: int | np.random.Generator = 0, **trainbr_options) -> tuple[TappedDelayNetwork, TrainBRResult]:
-    """Fit scaling and weights by BR-LM (:func:`roadpipe.trainbr.trainbr`).
+    """Fit scaling and weights by BR-LM (:func:`roadpipe.estimators.trainbr.trainbr`).
 
     NARX networks are trained series-parallel (true past profile in the feedback taps,
     as in the paper and MATLAB's ``narxnet``); that is legitimate for training — only
@@ -411,7 +411,7 @@ def fit(model: TappedDelayNetwork, inputs: Sequence, targets: Sequence, *,
     seed : int or numpy.random.Generator
         Nguyen–Widrow initialisation seed.
     **trainbr_options
-        Passed to :func:`roadpipe.trainbr.trainbr` (epochs, mu, stall_tol, ...).
+        Passed to :func:`roadpipe.estimators.trainbr.trainbr` (epochs, mu, stall_tol, ...).
 
     Returns
     -------

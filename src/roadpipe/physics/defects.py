@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from roadpipe.filters import butter_sos, sosfiltfilt
+from roadpipe.physics.filters import butter_sos, sosfiltfilt
 
 #: Detector settings: high-pass corner [m], threshold [robust rms], widest depression [m].
 HIGHPASS_M = 5.0

@@ -13,10 +13,10 @@ like that. Each drive here draws, from its own seeded stream,
 - a payload fraction and a sensor-noise level, uniform over their ranges;
 - a defect: a pothole (random position, width, depth), a short damaged patch, or none.
 
-The truck (:func:`roadpipe.vehicle.simulate_drive`) is driven in time and logged in time at
+The truck (:func:`roadpipe.physics.vehicle.simulate_drive`) is driven in time and logged in time at
 ``log_rate_hz``, as a GPS + IMU logger records; white sensor noise is added to every channel at
 the log rate. Each log is then put on the road's distance grid by the same function
-``roadpipe reconstruct`` uses (:func:`roadpipe.records.to_distance_grid`, positions from the
+``roadpipe reconstruct`` uses (:func:`roadpipe.reconstruction.records.to_distance_grid`, positions from the
 logged speed), so the methods see a drive exactly as the command would. The record's
 ``speed_kmh`` is the drive's mean speed (distance / time), which is what a constant-speed
 method is given; the speed at every station is kept in ``speed_at_distance_kmh``.
@@ -33,7 +33,7 @@ import math
 import numpy as np
 import xarray as xr
 
-from roadpipe import road as _road
+from roadpipe.physics import road as _road
 from roadpipe.io import annotate, provenance_attrs
 
 SPEED_PROFILES = ("constant", "sinusoid", "ramps", "stop_and_go")
@@ -150,7 +150,7 @@ def _road_of(d: dict, spec: dict, road_cfg: dict, i: int, length_m: float):
 
 
 def _defect_list(defect: dict) -> list[dict]:
-    """One road's defects in the form of :func:`roadpipe.experiment.true_defects`."""
+    """One road's defects in the form of :func:`roadpipe.applications.experiment.true_defects`."""
     if defect["kind"] == "pothole":
         return [{"kind": "pothole", "centre_m": defect["start_m"] + defect["width_m"] / 2,
                  "width_m": defect["width_m"]}]
@@ -223,13 +223,14 @@ def roads(spec: dict, road_cfg: dict) -> xr.Dataset:
 def drives(roads_ds: xr.Dataset, spec: dict, vehicle_cfg: dict, simulation_cfg: dict) -> xr.Dataset:
     """Every generalisation drive simulated in time, logged, noised and put on the road grid.
 
-    Returns the same layout as :func:`roadpipe.experiment.drive` (dimension ``record``, one per
+    Returns the same layout as :func:`roadpipe.applications.experiment.drive` (dimension ``record``, one per
     road case; channels on ``distance_m``) plus ``speed_at_distance_kmh`` and the coordinates
     ``speed_profile``, ``speed_min_kmh``, ``speed_max_kmh``, ``varying_speed``.
     """
     import json
 
-    from roadpipe import records, vehicle
+    from roadpipe.reconstruction import records
+    from roadpipe.physics import vehicle
 
     vehicle.validate_parameters(vehicle_cfg)
     drawn = json.loads(roads_ds.attrs["drives_json"])
@@ -289,7 +290,7 @@ def drives(roads_ds: xr.Dataset, spec: dict, vehicle_cfg: dict, simulation_cfg: 
             {"vehicle": vehicle_cfg, "simulation": simulation_cfg, "spec": spec},
             case_dim="road_case", scenario="generalisation", log_rate_hz=log_rate,
             logged="in time at log_rate_hz; positions from the logged speed; resampled by "
-                   "roadpipe.records.to_distance_grid (as roadpipe reconstruct)",
+                   "roadpipe.reconstruction.records.to_distance_grid (as roadpipe reconstruct)",
             sensor_noise="white, rms = noise_to_signal x channel rms, at the log rate",
             antialias=str(attrs0.get("antialias")),
         ),

@@ -2,8 +2,8 @@
 localized roughness (continuous IRI over a short base) and homogeneous sections.
 
 Every index here averages the rectified slope of ONE Golden-Car simulation per profile
-(:func:`roadpipe.assess.rectified_slope`, the same continuous ASTM E1926 run as
-:func:`roadpipe.assess.iri`: 250 mm moving average, 11 m initialisation at the start, exact
+(:func:`roadpipe.physics.assess.rectified_slope`, the same continuous ASTM E1926 run as
+:func:`roadpipe.physics.assess.iri`: 250 mm moving average, 11 m initialisation at the start, exact
 transition matrices); only the windows the average is taken over differ.
 
 Definitions
@@ -21,17 +21,17 @@ Segments are fixed intervals of ``segment_m`` laid end to end from ``start_m`` (
 first station, ``x[0]``); segment k covers stations [start + k L, start + (k + 1) L). The
 boundaries are exact multiples of L on the station axis, not whole numbers of samples, so a
 0.1 mile (160.9344 m) interval does not drift at dx = 0.25 m (where
-:func:`roadpipe.assess.iri`'s ``nint(L / dx)``-sample segments would be 161.0 m long). As
-in :func:`roadpipe.assess.iri`, rectified-slope value i (the step from sample i to
+:func:`roadpipe.physics.assess.iri`'s ``nint(L / dx)``-sample segments would be 161.0 m long). As
+in :func:`roadpipe.physics.assess.iri`, rectified-slope value i (the step from sample i to
 i + base) stands for the road from ``start + i dx`` to ``start + (i + 1) dx``, the run is
 continuous (no re-initialisation per segment), and the profile's road ends at
 ``start + N dx`` (each of the N samples stands for dx of road). When L / dx is an integer
-the segments are exactly :func:`roadpipe.assess.iri`'s. The last segment is usually
+the segments are exactly :func:`roadpipe.physics.assess.iri`'s. The last segment is usually
 partial: it is REPORTED with its own length and ``partial = True`` (ProVAL's fixed-interval
 report and the 0.1-mile MRI specifications, e.g. FHWA 401.16 / Iowa DOT 2317, keep and
 prorate the partial last segment); ``partial="drop"`` leaves it out. A segment without any
 rectified-slope value (the last ``base`` steps have none) is never reported. The
-whole-profile value is the mean over all values, i.e. :func:`roadpipe.assess.iri`.
+whole-profile value is the mean over all values, i.e. :func:`roadpipe.physics.assess.iri`.
 ERPUG's files put the first sample at x = dx from the profile start; ``start_m = x[0] - dx``
 reproduces their segment ends.
 
@@ -77,7 +77,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.stats
 
-from .assess import _samples_half_up, rectified_slope
+from roadpipe.physics.assess import _samples_half_up, rectified_slope
 
 __all__ = [
     "MILE_M",

@@ -74,7 +74,7 @@ def gd_n0(iso_class: str, bound: str = "mean") -> float:
     -----
     ISO 8608 leaves the lower limit of A and the upper limit of H open. roadpipe closes
     them with the same factor 2 (A lower = 8e-6 m^3, H upper = 2 * 16e-6 * 4**7 m^3),
-    so that every class has a finite band for plotting; :func:`roadpipe.assess.iso_class_of`
+    so that every class has a finite band for plotting; :func:`roadpipe.physics.assess.iso_class_of`
     still maps values beyond them to A or H.
     """
     i = _class_index(iso_class)

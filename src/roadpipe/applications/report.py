@@ -13,7 +13,7 @@ import json
 import numpy as np
 import xarray as xr
 
-from roadpipe.select import selection_for
+from roadpipe.estimators.select import selection_for
 
 #: The paper's headline numbers (Ngwangwa et al. 2010, Section 5), as quoted in its text.
 PAPER = {
@@ -197,7 +197,7 @@ def build_report(assessments: dict, table4_md: str, modes: xr.Dataset) -> str:
         "feedback taps, so it is one-step-ahead prediction of a known signal and is not available",
         "on measured data; it is reported with the paper's *oracle* class selection (network with",
         "the least error against the true profile). **`closed_loop`** and **`lookahead`** use the",
-        "accelerations only, with the class network chosen by `psd_consistency` (roadpipe.select).",
+        "accelerations only, with the class network chosen by `psd_consistency` (roadpipe.estimators.select).",
         "**`persistence`** is the true profile one sample late: the paper's protocol scores like it.",
         "`kalman` believes in a nominal truck (±10 %, payload unknown); `kalman_selfcal` starts",
         "from the same nominal truck and estimates payload and vehicle factors from each record",
@@ -564,7 +564,7 @@ PAYLOAD_HOW = {
     "range_linear": "reads the payload from each record itself (no vehicle model, "
                     "`reconstructors.PayloadProxy`)",
     "kalman_selfcal": "estimates it with the vehicle factors by the record's Whittle likelihood "
-                      "(`roadpipe.selfcal`), from the nominal truck",
+                      "(`roadpipe.estimators.selfcal`), from the nominal truck",
 }
 
 
@@ -630,7 +630,7 @@ def interval_lines(ds: xr.Dataset) -> list[str]:
                 f"{_fmt(post['width_pct_median'])} % of the IRI)")
         if cal:
             text += (f"; widened by the conformal factor from the validation drives "
-                     f"(`roadpipe.kalman.conformal_iri_calibration`) on "
+                     f"(`roadpipe.estimators.kalman.conformal_iri_calibration`) on "
                      f"{_fmt(cal['coverage_pct'], 0)} % (median width {_fmt(cal['width_pct_median'])} %)")
         lines += [text + ".", ""]
     return lines

@@ -22,8 +22,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from roadpipe.assess import classify_profile, error_percent
-from roadpipe.road import gd_n0
+from roadpipe.physics.assess import classify_profile, error_percent
+from roadpipe.physics.road import gd_n0
 
 SELECTIONS = ("psd_consistency", "oracle")
 

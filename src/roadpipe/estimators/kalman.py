@@ -46,7 +46,7 @@ Raw (unfiltered) R does depend on the corner, and its best corner follows the sy
 band (50 km/h: best 0.02 on the 0.01-2 band, 0.941; best 0.002-0.005 on the 0.002-5 band,
 0.83): raw R rewards tuning to the simulator, which is why the choice is not made on it. Sampled every ``dx`` it is exactly the AR(1) sequence
 ``r[k+1] = phi r[k] + e[k]``, ``phi = exp(-a dx)``, ``var e = q_x (1 - phi^2) / (2 a)``;
-between samples the road is linear (first-order hold), as :func:`roadpipe.vehicle.simulate`
+between samples the road is linear (first-order hold), as :func:`roadpipe.physics.vehicle.simulate`
 assumes.
 
 Augmented discrete state (sampling interval ``T = dx / v``)
@@ -55,15 +55,15 @@ Augmented discrete state (sampling interval ``T = dx / v``)
 r[k-D]]``. The rear wheel meets the front wheel's road one wheelbase later: with
 ``wheelbase / dx = D0 + alpha``, the rear input is ``(1 - alpha) r[k - D0] + alpha r[k - D0 - 1]``
 (22 samples for 5.5 m at 0.25 m; linear interpolation between two taps otherwise). The
-vehicle and filter (continuous ``A, B`` of :func:`roadpipe.vehicle.state_space` plus the
+vehicle and filter (continuous ``A, B`` of :func:`roadpipe.physics.vehicle.state_space` plus the
 filter) are discretised exactly with a first-order hold on both road inputs
-(:func:`roadpipe.vehicle.discretise`, as the simulator is); when dx does not divide the
+(:func:`roadpipe.physics.vehicle.discretise`, as the simulator is); when dx does not divide the
 wheelbase the rear road's knot inside the interval (at ``alpha T``) is honoured by two exact
 sub-steps, so the model stays exact for the piecewise-linear road. The only process noise is
 ``e[k]``, which enters ``r[k+1]`` and, through the hold, ``x[k+1]``.
 
-Anti-alias filter (``antialias``, mirroring :func:`roadpipe.vehicle.simulate`):
-:func:`roadpipe.vehicle.simulate` low-passes the inputs at the internal rate with a digital
+Anti-alias filter (``antialias``, mirroring :func:`roadpipe.physics.vehicle.simulate`):
+:func:`roadpipe.physics.vehicle.simulate` low-passes the inputs at the internal rate with a digital
 8th-order Butterworth at 0.4 x the output rate, either causally (``"causal"``, a logger's
 analogue filter: it delays the band by about two samples) or forwards and backwards
 (``"zero_phase"``, offline resampling: no delay).
@@ -99,7 +99,7 @@ Extraneous forces (engine, tyre non-uniformity) are not modelled: they appear as
 Measurements: the chosen acceleration channels, white noise of variance
 ``R_c = noise_to_signal^2 var_c / (1 + noise_to_signal^2)``, ``var_c`` the record's channel
 variance (``noise_to_signal`` = noise rms / clean-signal rms, as in
-:func:`roadpipe.experiment.drive`), or ``measurement_var_m2ps4`` given. Samples with NaN are
+:func:`roadpipe.applications.experiment.drive`), or ``measurement_var_m2ps4`` given. Samples with NaN are
 missing data (no update).
 
 Road level: ``gd_n0_m3=None`` (default) sets Gd(n0) per record by moment matching: the
@@ -159,7 +159,7 @@ import numpy as np
 import scipy.linalg
 import scipy.signal
 
-from . import vehicle as _vehicle
+from roadpipe.physics import vehicle as _vehicle
 
 __all__ = ["KalmanSmoother", "DiscreteRoadModel", "road_process", "antialias_state_space",
            "discrete_model", "kalman_smooth", "tv_gains", "tv_smooth", "tv_smoothed_var",
@@ -195,7 +195,7 @@ def road_process(gd_n0_m3: float, dx_m: float, n0_cpm: float = 0.1, corner_cpm: 
 
 def antialias_state_space(cutoff_hz: float, order: int = _vehicle.ANTIALIAS_ORDER):
     """Analogue Butterworth low-pass ``x' = A x + B u, y = C x`` (unit DC gain), the
-    continuous counterpart of the logger filter of :func:`roadpipe.vehicle.simulate`.
+    continuous counterpart of the logger filter of :func:`roadpipe.physics.vehicle.simulate`.
 
     Built from the normalised prototype (``scipy.signal.buttap``) and scaled in time by
     ``wc = 2 pi cutoff_hz``, which keeps the matrices well conditioned.
@@ -303,7 +303,7 @@ def _continuous(veh, channels, speed_kmh, dx_m, causal):
 
 class _ModalFOH:
     """Exact first-order-hold discretisation of ``x' = A x + B u + B_rate u'`` at any step
-    from ONE eigendecomposition of ``A`` (what :func:`roadpipe.vehicle.discretise` gives
+    from ONE eigendecomposition of ``A`` (what :func:`roadpipe.physics.vehicle.discretise` gives
     with one matrix exponential per step): ``Phi = V e^(Lambda h) V^-1``,
     ``int_0^h e^(A(h-s)) ds = V h phi1(Lambda h) V^-1`` and
     ``int_0^h e^(A(h-s)) s/h ds = V h phi2(Lambda h) V^-1``, ``phi1(z) = (e^z - 1) / z``,
@@ -415,7 +415,7 @@ def discrete_model(veh, channels, speed_kmh: float, dx_m: float, *, antialias="z
 
     Parameters
     ----------
-    veh : roadpipe.vehicle.LinearVehicle
+    veh : roadpipe.physics.vehicle.LinearVehicle
     channels : sequence of str
         Measured accelerations (``accel_sprung_mps2``...).
     speed_kmh, dx_m : float
@@ -807,7 +807,7 @@ class KalmanSmoother:
     Parameters
     ----------
     vehicle_params : dict, optional
-        Vehicle parameters (:func:`roadpipe.vehicle.load_parameters` layout; default the
+        Vehicle parameters (:func:`roadpipe.physics.vehicle.load_parameters` layout; default the
         packaged truck). The smoother's ASSUMED vehicle.
     payload_fraction : float
         Payload the smoother assumes, fraction of unladen GVW (:func:`assemble_lpp`).
@@ -823,7 +823,7 @@ class KalmanSmoother:
         Road-model corner (default 0.005 = 1/(200 m), chosen from the observable band, not
         the synthesis band: module docstring) and ISO datum [cycles/m].
     antialias : {"zero_phase", "causal", "none"} or bool
-        The anti-alias filter the data went through, as :func:`roadpipe.vehicle.simulate`'s
+        The anti-alias filter the data went through, as :func:`roadpipe.physics.vehicle.simulate`'s
         argument: ``"zero_phase"`` (default; ``True``) offline zero-phase resampling, no
         filter states; ``"causal"`` the logger's causal Butterworth, 8 states per channel;
         ``"none"`` (``False``) plain sampling.
@@ -1202,10 +1202,10 @@ def _check_samples(samples, dx_m):
 
 
 def _iri_batch(z, dx_m, segment_m=None, speed_kmh=80.0):
-    """:func:`roadpipe.assess.iri` of every row of ``z`` at once: assess's own Golden Car run
+    """:func:`roadpipe.physics.assess.iri` of every row of ``z`` at once: assess's own Golden Car run
     on all rows together (one matrix exponential for the batch instead of one per profile).
     Returns (whole (n,), segments (n, n_seg) or None, ends)."""
-    from . import assess
+    from roadpipe.physics import assess
 
     rs = assess._rectified_slope(np.atleast_2d(np.asarray(z, float)), dx_m, speed_kmh)
     whole = 1000.0 * rs.mean(axis=1)
@@ -1216,7 +1216,7 @@ def _iri_batch(z, dx_m, segment_m=None, speed_kmh=80.0):
 
 
 def iri_interval(samples, dx_m: float, segment_m: float | None = None, level: float = 0.9):
-    """IRI (ASTM E1926, :func:`roadpipe.assess.iri`) of every posterior draw and its
+    """IRI (ASTM E1926, :func:`roadpipe.physics.assess.iri`) of every posterior draw and its
     median and central ``level`` interval, overall and per segment.
 
     Parameters
@@ -1226,7 +1226,7 @@ def iri_interval(samples, dx_m: float, segment_m: float | None = None, level: fl
     dx_m : float
         Sample spacing [m].
     segment_m : float, optional
-        Also per consecutive segment of this length [m] (as :func:`roadpipe.assess.iri`).
+        Also per consecutive segment of this length [m] (as :func:`roadpipe.physics.assess.iri`).
     level : float
         Central probability of the interval, in (0, 1): quantiles ``(1 - level) / 2`` and
         ``(1 + level) / 2`` of the draws.
@@ -1259,7 +1259,7 @@ def iri_interval(samples, dx_m: float, segment_m: float | None = None, level: fl
 
 
 def class_probabilities(samples, dx_m: float, band_cpm=None, nperseg: int = 256) -> dict:
-    """Share of posterior draws in each ISO 8608 class (:func:`roadpipe.assess.classify_profile`
+    """Share of posterior draws in each ISO 8608 class (:func:`roadpipe.physics.assess.classify_profile`
     on every draw: Welch PSD, fixed-slope fit of Gd(n0) in ``band_cpm``, class lookup).
 
     Returns
@@ -1267,8 +1267,8 @@ def class_probabilities(samples, dx_m: float, band_cpm=None, nperseg: int = 256)
     dict
         ``{class letter: share}`` for every class A..H (shares sum to 1).
     """
-    from . import assess
-    from .road import ISO_CLASSES
+    from roadpipe.physics import assess
+    from roadpipe.physics.road import ISO_CLASSES
 
     z = _check_samples(samples, dx_m)
     band = assess.DEFAULT_FIT_BAND_CPM if band_cpm is None else band_cpm

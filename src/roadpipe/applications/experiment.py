@@ -20,8 +20,8 @@ import numpy as np
 import scipy.signal
 import xarray as xr
 
-from roadpipe import road as _road
-from roadpipe import vehicle
+from roadpipe.physics import road as _road
+from roadpipe.physics import vehicle
 from roadpipe.io import annotate, parameters_of, provenance_attrs
 
 def _seed(*parts: int) -> np.random.Generator:
@@ -170,7 +170,7 @@ def drive(
     speeds_kmh : sequence of float
         Constant speeds [km/h].
     vehicle_cfg, simulation_cfg : dict
-        Config ``vehicle`` (parameters, :func:`roadpipe.vehicle.validate_parameters`) and
+        Config ``vehicle`` (parameters, :func:`roadpipe.physics.vehicle.validate_parameters`) and
         ``simulation`` (``internal_rate_hz``, ``antialias``, ``extraneous_forces``,
         ``force_seed``).
     payload_fractions : sequence of float
@@ -321,7 +321,7 @@ def lookahead_offsets(taps_m, dx_m: float) -> list[int]:
 
 def network_from_config(family: str, network_cfg: dict, dx_m: float, metadata: dict | None = None):
     """An untrained network of ``family`` (``narx`` or ``lookahead``) from its config block."""
-    from roadpipe import narx
+    from roadpipe.estimators import narx
 
     if family == "narx":
         return narx.narx_network(
@@ -356,12 +356,12 @@ def train_network(family: str, roads: xr.Dataset, responses: xr.Dataset, network
     Each drive is one record (no delay line spans two drives); the target is the road under
     the front wheel at the logged samples. ``speeds_kmh`` restricts the drives to those
     speeds (the per-speed families); None uses every speed (the paper's NARX).
-    Returns ``(model, record)``: the trained :class:`roadpipe.narx.TappedDelayNetwork`
+    Returns ``(model, record)``: the trained :class:`roadpipe.estimators.narx.TappedDelayNetwork`
     (metadata: class, speeds, vehicle and training config) and the trainbr training record
     with Table 4's summary in its attributes.
     """
     from roadpipe import io as _io
-    from roadpipe import narx
+    from roadpipe.estimators import narx
 
     dx = _io.uniform_spacing(responses["distance_m"].values)
     speeds = responses["speed_kmh"].values
@@ -382,7 +382,7 @@ def train_network(family: str, roads: xr.Dataset, responses: xr.Dataset, network
         "roads_parameters": _io.parameters_of(roads),
     }
     if family == "linear":
-        from roadpipe import linear
+        from roadpipe.estimators import linear
 
         offsets = lookahead_offsets(network_cfg["taps_m"], dx)
         model, rec = linear.fit_linear(network_cfg["channels"], offsets, inputs, targets, dx,
@@ -519,14 +519,15 @@ def reconstruct(family: str, responses: xr.Dataset, models: dict) -> xr.Dataset:
 
 def train_range(kind: str, train: xr.Dataset, validation: xr.Dataset, spec: dict,
                 assessment_cfg: dict):
-    """Fit one range reconstructor (:mod:`roadpipe.reconstructors`) on the training drives and
+    """Fit one range reconstructor (:mod:`roadpipe.reconstruction.reconstructors`) on the training drives and
     score it on the validation drives (band R and |IRI error| per drive in the record).
 
     Returns ``(model, record)``; the record's attributes hold the validation medians
     (``val_r_band_median``, ``val_r_band_p10``, ``val_iri_error_pct_median``,
     ``val_iri_error_pct_p90``), the numbers the design was tuned on.
     """
-    from roadpipe import assess, reconstructors
+    from roadpipe.physics import assess
+    from roadpipe.reconstruction import reconstructors
 
     recs = reconstructors.records_from_responses(train, with_payload=True)
     targets = [train["road_front_m"].values[r] for r in range(train.sizes["record"])]
@@ -564,7 +565,7 @@ def reconstruct_range(family: str, responses: xr.Dataset, model) -> xr.Dataset:
     """A range reconstructor on every drive, with the speed at every sample
     (``speed_at_distance_kmh`` where the drive varies its speed). Same layout as
     :func:`reconstruct`, one ``network`` entry ``"ALL"``."""
-    from roadpipe import reconstructors
+    from roadpipe.reconstruction import reconstructors
 
     protocols = FAMILY_PROTOCOLS[family]
     est = np.full((1, 1) + (responses.sizes["record"], responses.sizes["distance_m"]), np.nan)
@@ -638,18 +639,18 @@ SELFCAL_IRI_LEVEL = 0.9
 def selfcal_drive(u, speed_kmh, dx_m: float, nominal: dict, channels, *, seed: int,
                   draws: int = SELFCAL_DRAWS, level: float = SELFCAL_IRI_LEVEL,
                   segment_m: float | None = None) -> dict:
-    """``kalman_selfcal`` on one drive: :func:`roadpipe.selfcal.self_calibrate` from the nominal
+    """``kalman_selfcal`` on one drive: :func:`roadpipe.estimators.selfcal.self_calibrate` from the nominal
     vehicle, the smoother with the calibrated vehicle (measurement noise
-    :func:`roadpipe.reconstruct.kalman_measurement_variance`, as ``roadpipe reconstruct
+    :func:`roadpipe.reconstruction.reconstruct.kalman_measurement_variance`, as ``roadpipe reconstruct
     --method kalman``), ``draws`` posterior profiles and their IRI interval
-    (:func:`roadpipe.kalman.iri_interval`).
+    (:func:`roadpipe.estimators.kalman.iri_interval`).
 
-    Returns a dict: ``mean`` (profile [m]), ``calibration`` (:class:`roadpipe.selfcal.Calibration`),
+    Returns a dict: ``mean`` (profile [m]), ``calibration`` (:class:`roadpipe.estimators.selfcal.Calibration`),
     ``iri`` (median, low, high [m/km] of the draws), ``seconds``. ``segment_m``: the
-    likelihood's segment length (default :data:`roadpipe.selfcal.SEGMENT_M`).
+    likelihood's segment length (default :data:`roadpipe.estimators.selfcal.SEGMENT_M`).
     """
-    from roadpipe import kalman, selfcal
-    from roadpipe.reconstruct import kalman_measurement_variance
+    from roadpipe.estimators import kalman, selfcal
+    from roadpipe.reconstruction.reconstruct import kalman_measurement_variance
 
     t0 = time.perf_counter()
     cal = selfcal.self_calibrate(u, speed_kmh, dx_m, nominal, channels,
@@ -671,19 +672,19 @@ def reconstruct_kalman(responses: xr.Dataset, vehicle_cfg: dict, kalman_cfg: dic
     Protocols (DESIGN: no inverse crime):
 
     * ``kalman`` -- the honest use without estimation: the NOMINAL truck a user believes in,
-      :func:`roadpipe.vehicle.nominal_parameters` of `vehicle_cfg` (every mass, inertia,
+      :func:`roadpipe.physics.vehicle.nominal_parameters` of `vehicle_cfg` (every mass, inertia,
       stiffness and damping off by a seeded factor in [1 - u, 1 + u]), unladen (the
       payload is unknown to it).
     * ``kalman_selfcal`` (when ``selfcal``) -- the same nominal truck, its payload and
       factors estimated from each record (:func:`selfcal_drive`); also per drive the
       estimated payload and factors and the IRI 90 % interval of the posterior draws, and,
-      given ``iri_calibration`` (:func:`roadpipe.kalman.conformal_iri_calibration` of
+      given ``iri_calibration`` (:func:`roadpipe.estimators.kalman.conformal_iri_calibration` of
       validation drives), the calibrated interval.
     * ``kalman_true_vehicle`` -- a BOUND, not a result: the simulator's exact truck
       carrying each drive's true payload (an inverse crime), labelled so in the attrs.
 
     None sees the road. A drive at varying speed is smoothed with the speed at every
-    station (the time-varying filter of :meth:`roadpipe.kalman.KalmanSmoother.predict`), a
+    station (the time-varying filter of :meth:`roadpipe.estimators.kalman.KalmanSmoother.predict`), a
     constant-speed drive with the steady-state gain. The anti-alias filter the smoother models is the one the data
     went through (a user knows the logger): ``kalman_cfg["antialias"]`` if given, else the
     responses' recorded ``simulation.antialias``, else the smoother's default.
@@ -699,7 +700,7 @@ def reconstruct_kalman(responses: xr.Dataset, vehicle_cfg: dict, kalman_cfg: dic
     kalman_cfg : dict
         Config ``baselines.kalman``: ``channels``; ``nominal`` (``uncertainty`` [-], ``seed``;
         default ``{"uncertainty": 0.10, "seed": 11}``); ``selfcal_scenarios`` (read by the
-        workflow), ``selfcal_segment_m``; every other key is passed to :class:`roadpipe.kalman.KalmanSmoother`
+        workflow), ``selfcal_segment_m``; every other key is passed to :class:`roadpipe.estimators.kalman.KalmanSmoother`
         (``noise_to_signal``, ``corner_cpm`` ...).
 
     Returns
@@ -710,9 +711,9 @@ def reconstruct_kalman(responses: xr.Dataset, vehicle_cfg: dict, kalman_cfg: dic
         JSON ``{"block.key": factor}``) and the filter modelled.
     """
     from roadpipe import io as _io
-    from roadpipe import selfcal as _selfcal
-    from roadpipe import vehicle as _vehicle
-    from roadpipe.kalman import KalmanSmoother, calibrated_iri_interval
+    from roadpipe.estimators import selfcal as _selfcal
+    from roadpipe.physics import vehicle as _vehicle
+    from roadpipe.estimators.kalman import KalmanSmoother, calibrated_iri_interval
 
     dx = _io.uniform_spacing(responses["distance_m"].values)
     protocols = FAMILY_PROTOCOLS["kalman"] if selfcal else FAMILY_PROTOCOLS["kalman"][:2]
@@ -820,7 +821,7 @@ def reconstruct_kalman(responses: xr.Dataset, vehicle_cfg: dict, kalman_cfg: dic
                                antialias_modelled=str(antialias),
                                kalman_note="nominal vehicle (data sheet +-10 %), unladen: payload unknown",
                                kalman_selfcal_note=("nominal vehicle, payload and factors estimated "
-                                                    "from each record (roadpipe.selfcal)") if selfcal else "not run",
+                                                    "from each record (roadpipe.estimators.selfcal)") if selfcal else "not run",
                                iri_calibration=json.dumps(iri_calibration or {}),
                                kalman_true_vehicle_note=("BOUND, not a result: the simulator's exact "
                                                          "vehicle and each drive's true payload "
@@ -837,13 +838,13 @@ def reconstruct_kalman(responses: xr.Dataset, vehicle_cfg: dict, kalman_cfg: dic
 def kalman_iri_calibration(responses: xr.Dataset, vehicle_cfg: dict, kalman_cfg: dict,
                            level: float = SELFCAL_IRI_LEVEL) -> dict:
     """The conformal calibration of ``kalman_selfcal``'s IRI interval on validation drives
-    (:func:`roadpipe.kalman.conformal_iri_calibration`): :func:`selfcal_drive` on every drive
+    (:func:`roadpipe.estimators.kalman.conformal_iri_calibration`): :func:`selfcal_drive` on every drive
     of ``responses`` (drives disjoint from every test set), against the IRI of its true
     front-wheel profile."""
     from roadpipe import io as _io
-    from roadpipe import vehicle as _vehicle
-    from roadpipe.assess import iri
-    from roadpipe.kalman import conformal_iri_calibration
+    from roadpipe.physics import vehicle as _vehicle
+    from roadpipe.physics.assess import iri
+    from roadpipe.estimators.kalman import conformal_iri_calibration
 
     dx = _io.uniform_spacing(responses["distance_m"].values)
     nominal = _vehicle.nominal_parameters(vehicle_cfg, **dict(kalman_cfg.get("nominal", {"uncertainty": 0.10, "seed": 11})))
@@ -861,11 +862,11 @@ def kalman_iri_calibration(responses: xr.Dataset, vehicle_cfg: dict, kalman_cfg:
 def save_model(model, path) -> None:
     """Write a trained model (network or linear inverse) in its own loadable-without-code format."""
     if getattr(model, "kind", None) == "linear":
-        from roadpipe import linear
+        from roadpipe.estimators import linear
 
         linear.save_linear(model, path)
     else:
-        from roadpipe import narx
+        from roadpipe.estimators import narx
 
         narx.save_model(model, path)
 
@@ -875,7 +876,7 @@ def load_models(paths) -> dict:
     (``C.npz``; ``C_20kmh.npz``)."""
     from pathlib import Path
 
-    from roadpipe import linear
+    from roadpipe.estimators import linear
 
     out: dict = {}
     for p in paths:
@@ -900,7 +901,7 @@ def _finite_span(z: np.ndarray) -> slice:
 
 def true_defects(roads: xr.Dataset, case: int) -> tuple[list, list]:
     """``(potholes, patches)`` of one test road from its ``defects_json`` attribute:
-    ``[(centre_m, width_m)]`` and ``[(start_m, end_m)]`` (see :mod:`roadpipe.defects`)."""
+    ``[(centre_m, width_m)]`` and ``[(start_m, end_m)]`` (see :mod:`roadpipe.physics.defects`)."""
     listed = json.loads(roads.attrs.get("defects_json", "[]"))
     if not listed:
         return [], []
@@ -911,11 +912,11 @@ def true_defects(roads: xr.Dataset, case: int) -> tuple[list, list]:
 
 
 def defect_metrics(est: np.ndarray, distance_m: np.ndarray, dx_m: float, potholes, patches) -> dict:
-    """Defects found in a reconstruction by :func:`roadpipe.defects.detect_depressions` (the
+    """Defects found in a reconstruction by :func:`roadpipe.physics.defects.detect_depressions` (the
     command's detector, over the whole record, from the reconstruction alone), scored against
     the true defects: location error of the first pothole [m] (NaN if missed or none), missed
     potholes and false detections (counts)."""
-    from roadpipe import defects
+    from roadpipe.physics import defects
 
     found = defects.detect_depressions(distance_m, est, dx_m)
     score = defects.score_detections([d["position_m"] for d in found], potholes, patches)
@@ -932,7 +933,7 @@ def profile_metrics(est: np.ndarray, true: np.ndarray, dx_m: float, assessment_c
     true IRI, ``iri_true_span_m_per_km``). The band-passed
     comparison filters both profiles over that span with the same zero-phase filter.
     """
-    from roadpipe import assess
+    from roadpipe.physics import assess
 
     span = _finite_span(est)
     e, t = est[span], true[span]
@@ -971,14 +972,15 @@ def assess_scenario(roads: xr.Dataset, responses: xr.Dataset, reconstructions: l
                     assessment_cfg: dict, pothole: dict | None = None) -> xr.Dataset:
     """Metrics of every drive under every protocol, with two ways of choosing the class network.
 
-    ``psd_consistency`` uses the accelerations only (:mod:`roadpipe.select`); ``oracle`` is
+    ``psd_consistency`` uses the accelerations only (:mod:`roadpipe.estimators.select`); ``oracle`` is
     the paper's choice (minimum error against the TRUE profile) and is labelled as such.
     ``open_loop`` rows used the true profile in the network's feedback taps (the paper's
     protocol). Defects are found by the command's detector over the whole record and scored
     against the roads' ``defects_json`` (:func:`defect_metrics`); ``pothole`` is kept in the
     provenance only.
     """
-    from roadpipe import assess, select
+    from roadpipe.physics import assess
+    from roadpipe.estimators import select
 
     dx = float(roads["distance_m"].values[1] - roads["distance_m"].values[0])
     x = roads["distance_m"].values
@@ -1082,7 +1084,7 @@ def assess_scenario(roads: xr.Dataset, responses: xr.Dataset, reconstructions: l
             open_loop_note="open_loop used the true profile in the feedback taps (paper's protocol)",
             persistence_note="persistence is the TRUE profile one sample late (the trap's baseline)",
             defects_json=roads.attrs.get("defects_json", "[]"),
-            defect_detector="roadpipe.defects.detect_depressions over the whole record",
+            defect_detector="roadpipe.physics.defects.detect_depressions over the whole record",
             oracle_note="selection 'oracle' chose the network by its error against the true profile (paper's choice)",
         ),
     )

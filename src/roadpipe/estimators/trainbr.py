@@ -50,7 +50,7 @@ Stop reasons (``TrainBRResult.stop_reason`` and ``record.attrs["stop_reason"]``)
 Two ways to supply the model:
 
 - :class:`MLPProblem` — the fast path for the single-hidden-layer tanh network used by
-  :mod:`roadpipe.narx`, with the closed-form Jacobian
+  :mod:`roadpipe.estimators.narx`, with the closed-form Jacobian
   ``d out/d W2 = h``, ``d out/d b2 = 1``, ``d out/d b1 = W2 (1 - h²)``,
   ``d out/d W1 = (W2 (1 - h²)) ⊗ x``;
 - :class:`FunctionProblem` — any ``residual(w) -> e`` written in torch, Jacobian by

@@ -56,7 +56,8 @@ def _print_json(obj) -> None:
 
 # ----------------------------------------------------------------------------- road
 def cmd_road(args) -> int:
-    from roadpipe import io, road
+    from roadpipe import io
+    from roadpipe.physics import road
 
     gd = road.gd_n0(args.iso_class, args.bound)
     band = tuple(args.band_cpm) if args.band_cpm else road.DEFAULT_BAND_CPM
@@ -115,7 +116,8 @@ def _read_input_profile(args, name: str, allow_irregular: bool = False):
 
 # ----------------------------------------------------------------------------- iri / classify
 def cmd_iri(args) -> int:
-    from roadpipe import assess, io
+    from roadpipe.physics import assess
+    from roadpipe import io
 
     ds = _read_input_profile(args, "profile", allow_irregular=True)
     dx = io.uniform_spacing(ds["distance_m"].values)
@@ -173,11 +175,12 @@ def _track(args, ds, column: str):
 def _cmd_iri_indices(args, ds, dx) -> int:
     """`roadpipe iri` with a second track, 0.1-mile segments, localized roughness or sections.
 
-    Segments are laid from the first station (roadpipe.indices: station-based boundaries,
+    Segments are laid from the first station (roadpipe.physics.indices: station-based boundaries,
     last partial segment reported unless --partial drop); the one-track output without
     these options is assess.iri's, unchanged.
     """
-    from roadpipe import indices, io
+    from roadpipe.physics import indices
+    from roadpipe import io
 
     x = ds["distance_m"].values
     left = _track(args, ds, args.left) if args.left else ds["elevation_m"].values
@@ -269,7 +272,8 @@ def _cmd_iri_indices(args, ds, dx) -> int:
 
 
 def cmd_classify(args) -> int:
-    from roadpipe import assess, io
+    from roadpipe.physics import assess
+    from roadpipe import io
 
     ds = _read_input_profile(args, "profile", allow_irregular=True)
     dx = io.uniform_spacing(ds["distance_m"].values)
@@ -283,13 +287,15 @@ def cmd_classify(args) -> int:
 
 # ----------------------------------------------------------------------------- simulate / vehicle
 def _vehicle_params(path):
-    from roadpipe import vehicle
+    from roadpipe.physics import vehicle
 
     return vehicle.load_parameters(path)     # ValueError naming `path` when it is not usable
 
 
 def cmd_simulate(args) -> int:
-    from roadpipe import experiment, io, vehicle
+    from roadpipe.applications import experiment
+    from roadpipe import io
+    from roadpipe.physics import vehicle
 
     out = _output_path(args.out)
     ds_road = _read_input_profile(args, "road")
@@ -322,7 +328,7 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_vehicle(args) -> int:
-    from roadpipe import vehicle
+    from roadpipe.physics import vehicle
 
     params = _vehicle_params(args.vehicle)
     truck = vehicle.assemble_lpp(params, payload_fraction=args.payload_fraction)
@@ -380,7 +386,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--segment-m", type=positive_arg("--segment-m"), default=20.0)
     p.add_argument("--json", action="store_true")
     g = p.add_argument_group("two tracks, standard segments, localized roughness, sections "
-                             "(roadpipe.indices; segments from the first station)")
+                             "(roadpipe.physics.indices; segments from the first station)")
     g.add_argument("--right", metavar="COLUMN",
                    help="right wheel-track elevation column/variable [m]: adds MRI and HRI")
     g.add_argument("--left", metavar="COLUMN",
@@ -448,7 +454,7 @@ _EXTRA_COMMANDS: list = []
 
 
 def _register_reconstruct(sub):
-    from roadpipe.reconstruct import add_subcommand  # stdlib + numpy only at import time
+    from roadpipe.reconstruction.reconstruct import add_subcommand  # stdlib + numpy only at import time
 
     add_subcommand(sub)
 
@@ -457,12 +463,12 @@ _EXTRA_COMMANDS.append(_register_reconstruct)
 
 
 def _register_calibrate(sub):
-    """``roadpipe calibrate``: a vehicle calibrated on a known road (roadpipe.selfcal)."""
+    """``roadpipe calibrate``: a vehicle calibrated on a known road (roadpipe.estimators.selfcal)."""
     p = sub.add_parser(
         "calibrate",
         help="calibrate the vehicle on a road of known profile; save it with the models",
         description="Fit payload and vehicle factors to a calibration record driven over a "
-                    "measured profile (roadpipe.selfcal.calibrate_on_known_road); write "
+                    "measured profile (roadpipe.estimators.selfcal.calibrate_on_known_road); write "
                     "DIR/vehicle/calibrated.yaml and list it in DIR/MANIFEST.json under "
                     "\"vehicle\" (reconstruct --method kalman uses it).")
     p.add_argument("record", help="acceleration record as `roadpipe reconstruct` reads it: "
@@ -493,7 +499,7 @@ def _register_calibrate(sub):
 
 
 def cmd_calibrate(args) -> int:
-    from roadpipe import selfcal
+    from roadpipe.estimators import selfcal
 
     return selfcal.calibrate_command(args, _read_input_profile, CommandError, _print_json)
 

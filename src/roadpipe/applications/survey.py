@@ -6,31 +6,31 @@ path), a calibration stretch, the logger's column mapping and how the example's 
 drawn. The pieces, each reusing the library:
 
 - :func:`true_vehicle` -- the example's TRUE car, the data sheet off by a tolerance
-  (:func:`roadpipe.vehicle.nominal_parameters`); only the example's simulation sees it;
+  (:func:`roadpipe.physics.vehicle.nominal_parameters`); only the example's simulation sees it;
 - :func:`calibration_files` -- the calibration stretch: a known ("profilometer") profile and
   the true car's logger file over it;
 - :func:`calibrate` -- the nominal vehicle calibrated on that stretch
-  (:func:`roadpipe.selfcal.calibrate_on_known_road`, as ``roadpipe calibrate``) ->
+  (:func:`roadpipe.estimators.selfcal.calibrate_on_known_road`, as ``roadpipe calibrate``) ->
   ``<models>/vehicle/calibrated.yaml`` and a summary (factors, residuals, warnings);
 - :func:`training_responses` -- simulated drives of the CALIBRATED vehicle across its operating
   range, drawn and simulated like the main workflow's generalisation set
-  (:func:`roadpipe.generalisation.roads` / :func:`~roadpipe.generalisation.drives`);
-- :func:`fit_range_model` -- one :class:`roadpipe.reconstructors.RangeLinear` fitted on them,
+  (:func:`roadpipe.applications.generalisation.roads` / :func:`~roadpipe.applications.generalisation.drives`);
+- :func:`fit_range_model` -- one :class:`roadpipe.reconstruction.reconstructors.RangeLinear` fitted on them,
   saved as ``<models>/range_linear/ALL.npz`` with ``MANIFEST.json``
-  (:func:`roadpipe.reconstruct.write_manifest`), the calibrated vehicle then listed in it
+  (:func:`roadpipe.reconstruction.reconstruct.write_manifest`), the calibrated vehicle then listed in it
   (:func:`register_calibrated_vehicle`), so ``roadpipe reconstruct --models`` uses both;
 - :func:`example_files` / :func:`example_logger_file` -- the example survey's "logger files",
-  simulated from the true car in time (:func:`roadpipe.vehicle.simulate_drive`) and written as
+  simulated from the true car in time (:func:`roadpipe.physics.vehicle.simulate_drive`) and written as
   a logger writes them (:func:`simulate_logger_columns`, :func:`write_logger_file`): IMU at
   ``log_rate_hz`` in g WITH gravity, GPS speed in m/s at ``gps_rate_hz`` with empty cells
   between fixes (and a few lost fixes), ``lat``/``lon`` along a synthetic route, the logger's
   own column names (the config's ``logger.mapping``);
-- :func:`process_drive` -- one logger file as it comes: :func:`roadpipe.logger.read_logger` ->
-  :meth:`~roadpipe.logger.LoggerRecord.to_csv` -> :func:`roadpipe.reconstruct.run` (profile.csv,
+- :func:`process_drive` -- one logger file as it comes: :func:`roadpipe.reconstruction.logger.read_logger` ->
+  :meth:`~roadpipe.reconstruction.logger.LoggerRecord.to_csv` -> :func:`roadpipe.reconstruction.reconstruct.run` (profile.csv,
   summary.json, ...) -> ``segments.csv`` (IRI per segment, its ISO class, lat/lon of its ends,
-  homogeneous section from :func:`roadpipe.indices.homogeneous_sections`) -> :func:`drive_exports`
+  homogeneous section from :func:`roadpipe.physics.indices.homogeneous_sections`) -> :func:`drive_exports`
   (``profile.erd`` for ProVAL with ``profile_format: erd``; ``localized.csv``, the
-  localized-roughness exceedances of :func:`roadpipe.indices.localized_roughness`);
+  localized-roughness exceedances of :func:`roadpipe.physics.indices.localized_roughness`);
 - :func:`run_drive` -- :func:`process_drive` with a refused file recorded (``status.json``:
   ``ok`` or ``refused`` with the one-line reason) instead of failing the job;
 - :func:`survey_table` -- every drive's status (``drives.csv``), every segment of the ok drives
@@ -39,7 +39,7 @@ drawn. The pieces, each reusing the library:
 - :func:`repeatability` -- segments two drives cover alike (ends matched by lat/lon within a
   tolerance): both IRIs, their median |difference| %, correlation, ISO 5725 repeatability limit;
 - :func:`survey_figures` -- IRI along each drive, IRI per ISO class, lat/lon map coloured by
-  IRI (:data:`roadpipe.plots.SURVEY_FIGURES`);
+  IRI (:data:`roadpipe.applications.plots.SURVEY_FIGURES`);
 - :func:`accuracy` -- the example only: band R and |IRI error| per segment against the truth,
   with the issue's targets, and the calibrated vehicle against the true car.
 
@@ -58,13 +58,13 @@ from pathlib import Path
 
 import numpy as np
 
-from roadpipe.logger import STANDARD_GRAVITY
+from roadpipe.reconstruction.logger import STANDARD_GRAVITY
 
 #: Columns of the survey table (one row per segment), in order.
 TABLE_COLUMNS = ("drive", "segment", "start_m", "end_m", "start_lat", "start_lon", "end_lat",
                  "end_lon", "iri_m_per_km", "iso_class", "gd_n0_m3", "section", "method",
                  "partial")
-#: Metres per degree of latitude (mean Earth radius, as roadpipe.logger's track length).
+#: Metres per degree of latitude (mean Earth radius, as roadpipe.reconstruction.logger's track length).
 _M_PER_DEG = 6371008.8 * math.pi / 180.0
 
 
@@ -95,7 +95,7 @@ def training_responses(cfg: dict, vehicle_cfg: dict):
     training drives' payloads (``drive_conditions.payload_range``, fractions of its own gross
     mass), never the example's true car.
     """
-    from roadpipe import generalisation
+    from roadpipe.applications import generalisation
 
     spec = drive_spec(cfg, "training")
     roads = generalisation.roads(spec, road_cfg(cfg, "training"))
@@ -105,9 +105,10 @@ def training_responses(cfg: dict, vehicle_cfg: dict):
 
 
 def save_range_model(model, models_dir, assessment: dict) -> Path:
-    """Save a fitted :class:`roadpipe.reconstructors.RangeLinear` as the models directory's one
+    """Save a fitted :class:`roadpipe.reconstruction.reconstructors.RangeLinear` as the models directory's one
     range model (``range_linear/ALL.npz``, atomically) and rewrite its ``MANIFEST.json``."""
-    from roadpipe import io, reconstruct
+    from roadpipe import io
+    from roadpipe.reconstruction import reconstruct
 
     path = Path(models_dir, "range_linear", "ALL.npz")
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -131,9 +132,10 @@ def fit_range_model(responses, cfg: dict, models_dir, calibration: dict | None =
     ``calibration`` (the summary of :func:`calibrate`, whose vehicle file lies in
     ``models_dir/vehicle/calibrated.yaml``): the calibrated vehicle the training drives were
     simulated with is then listed in the manifest (:func:`register_calibrated_vehicle`) AFTER
-    :func:`roadpipe.reconstruct.write_manifest`, which rewrites the manifest and would drop it.
+    :func:`roadpipe.reconstruction.reconstruct.write_manifest`, which rewrites the manifest and would drop it.
     """
-    from roadpipe import io, reconstructors
+    from roadpipe import io
+    from roadpipe.reconstruction import reconstructors
 
     recs = reconstructors.records_from_responses(responses, with_payload=True)
     targets = [responses["road_front_m"].values[r] for r in range(responses.sizes["record"])]
@@ -158,7 +160,7 @@ def fit_range_model(responses, cfg: dict, models_dir, calibration: dict | None =
 def true_vehicle(cfg: dict) -> dict:
     """The example's TRUE car: the config's (nominal, data-sheet) vehicle off by a tolerance.
 
-    ``roadpipe.vehicle.nominal_parameters(load_parameters(cfg["vehicle"]), uncertainty, seed)``
+    ``roadpipe.physics.vehicle.nominal_parameters(load_parameters(cfg["vehicle"]), uncertainty, seed)``
     with ``cfg["example"]["true_vehicle"] = {uncertainty, seed}``: every mass, inertia,
     stiffness and damping multiplied by its own factor in ``[1 - u, 1 + u]``. The function is
     the same one the main workflow uses to make a nominal truck from the true one; the relation
@@ -169,7 +171,7 @@ def true_vehicle(cfg: dict) -> dict:
     sheet) the example's data sheet is ``example.true_vehicle.vehicle`` instead, which only the
     example's simulation sees.
     """
-    from roadpipe import vehicle
+    from roadpipe.physics import vehicle
 
     tv = cfg["example"]["true_vehicle"]
     sheet = tv.get("vehicle", cfg["vehicle"])
@@ -231,7 +233,7 @@ def example_files(cfg: dict) -> list[dict]:
 
 
 #: What a ``survey_files`` directory contributes: its files with these suffixes (a glob takes
-#: every file it matches; :func:`roadpipe.logger.read_logger` tells CSV from netCDF).
+#: every file it matches; :func:`roadpipe.reconstruction.logger.read_logger` tells CSV from netCDF).
 LOGGER_SUFFIXES = (".csv", ".nc", ".nc4", ".netcdf")
 
 
@@ -285,9 +287,9 @@ def simulate_logger_columns(cfg: dict, vehicle_cfg: dict, x_m, z_m, speed_kmh_at
                             route: dict, route_start_m: float = 0.0) -> dict:
     """One drive as the example's logger writes it: ``{file column: list of str}``.
 
-    The vehicle (``vehicle_cfg`` at ``payload_fraction``, :func:`roadpipe.vehicle.assemble_lpp`)
+    The vehicle (``vehicle_cfg`` at ``payload_fraction``, :func:`roadpipe.physics.vehicle.assemble_lpp`)
     is driven in time over the road ``x_m``/``z_m`` [m] at ``speed_kmh_at_x`` [km/h per station]
-    (:func:`roadpipe.vehicle.simulate_drive`, the config's ``simulation``); then, as a logger:
+    (:func:`roadpipe.physics.vehicle.simulate_drive`, the config's ``simulation``); then, as a logger:
 
     - time [s] from a random clock start in [0, 1e4) s;
     - both accelerometers plus white noise of rms ``noise_to_signal`` x the channel's rms, in g
@@ -298,7 +300,7 @@ def simulate_logger_columns(cfg: dict, vehicle_cfg: dict, x_m, z_m, speed_kmh_at
 
     Column names are the config's ``logger.mapping`` (roadpipe names where it maps none).
     """
-    from roadpipe import vehicle
+    from roadpipe.physics import vehicle
 
     x = np.asarray(x_m, dtype=float)
     car = vehicle.assemble_lpp(vehicle_cfg, payload_fraction=float(payload_fraction))
@@ -356,13 +358,14 @@ def example_logger_file(cfg: dict, vehicle_cfg: dict, i: int, path, truth_path=N
     """Simulate logger file ``i`` of :func:`example_files` and write it as the logger would.
 
     ``vehicle_cfg`` is the car that drives (the example's :func:`true_vehicle`). Road: drawn
-    class and Gd(n0), defect (:func:`roadpipe.generalisation.draw_drives`, ``example`` spec,
+    class and Gd(n0), defect (:func:`roadpipe.applications.generalisation.draw_drives`, ``example`` spec,
     road stream of the file's ``road``); speed profile, payload and noise of its ``draw``. A
     ``malformed`` file gets :data:`MALFORMED_CELL` in the body accelerometer's column on data
     row :data:`MALFORMED_ROW`. ``truth_path``: the road's profile over ``length_m``
     (``distance_m, elevation_m``), for the accuracy check only.
     """
-    from roadpipe import generalisation, io
+    from roadpipe.applications import generalisation
+    from roadpipe import io
 
     files = example_files(cfg)
     f = files[int(i)]
@@ -421,7 +424,9 @@ def calibration_files(cfg: dict, vehicle_cfg: dict, logger_path, profile_path,
     both are driven alike). ``vehicle_cfg``: the car that drives (:func:`true_vehicle`).
     Returns the drawn conditions.
     """
-    from roadpipe import generalisation, io, road
+    from roadpipe.applications import generalisation
+    from roadpipe import io
+    from roadpipe.physics import road
 
     c = cfg["calibration"]
     runs = calibration_runs(cfg)
@@ -455,27 +460,27 @@ def calibrate(cfg: dict, nominal_params: dict, logger_path, profile_path, vehicl
     of each (several runs, same vehicle and load: other speeds, other days, other stretches).
     Each run is calibrated on its own as below (its own offset; refused as a whole when one
     run's factor sits on its bound), then the factors are combined by
-    :func:`roadpipe.selfcal.combine_known_road_calibrations` (inverse-variance weighted mean,
+    :func:`roadpipe.estimators.selfcal.combine_known_road_calibrations` (inverse-variance weighted mean,
     Birge-inflated standard errors; runs that disagree beyond their errors are warned) and the
     calibrated vehicle is made from the combination. ``normalised_path``: one path per run
     (a list for several; default beside ``vehicle_path``, numbered from the second run).
 
     The calibration logger file is read as every survey file is
-    (:func:`roadpipe.logger.read_logger` with the config's ``logger`` block, then
-    :meth:`~roadpipe.logger.LoggerRecord.to_csv` to ``normalised_path`` (default: beside
+    (:func:`roadpipe.reconstruction.logger.read_logger` with the config's ``logger`` block, then
+    :meth:`~roadpipe.reconstruction.logger.LoggerRecord.to_csv` to ``normalised_path`` (default: beside
     ``vehicle_path``) and
-    :func:`roadpipe.reconstruct.read_record` with the speed per sample), the measured profile
+    :func:`roadpipe.reconstruction.reconstruct.read_record` with the speed per sample), the measured profile
     by :func:`roadpipe.io.read_csv_columns`; then, as ``roadpipe calibrate``
-    (:func:`roadpipe.selfcal.calibrate_command`):
-    :func:`roadpipe.selfcal.calibrate_on_known_road` from ``nominal_params`` (the config's
+    (:func:`roadpipe.estimators.selfcal.calibrate_command`):
+    :func:`roadpipe.estimators.selfcal.calibrate_on_known_road` from ``nominal_params`` (the config's
     ``vehicle``) on the channels of ``range_linear.channels`` the record has, with the along-road
     offset fitted (``calibration.max_offset_m``); a factor on its bound refuses the calibration
     (InputError, nothing written) unless ``calibration.allow_bounds``; the calibrated vehicle
-    (:meth:`~roadpipe.selfcal.KnownRoadCalibration.vehicle_parameters`: the calibration run's
+    (:meth:`~roadpipe.estimators.selfcal.KnownRoadCalibration.vehicle_parameters`: the calibration run's
     payload folded into the body, to be used at payload 0) is written by
-    :func:`roadpipe.selfcal.save_calibrated_vehicle` with its provenance. It is NOT registered
+    :func:`roadpipe.estimators.selfcal.save_calibrated_vehicle` with its provenance. It is NOT registered
     in a manifest here: :func:`fit_range_model` writes the models directory's manifest and then
-    registers it (:func:`roadpipe.reconstruct.write_manifest` rewrites the whole manifest).
+    registers it (:func:`roadpipe.reconstruction.reconstruct.write_manifest` rewrites the whole manifest).
 
     ``summary_path`` (JSON): the calibration's factors, standard errors, offset, rms residuals
     (after the fit and with the nominal vehicle) [m/s^2] and relative to the record's rms,
@@ -484,7 +489,7 @@ def calibrate(cfg: dict, nominal_params: dict, logger_path, profile_path, vehicl
     ``combination``: chi2 per factor, ``warnings``: the combination's and every run's, prefixed)
     and ``runs`` each run's summary as one run's. Returns that summary.
 
-    Factors: ``calibration.factors`` (default :data:`roadpipe.selfcal.KNOWN_ROAD_FACTORS`). The
+    Factors: ``calibration.factors`` (default :data:`roadpipe.estimators.selfcal.KNOWN_ROAD_FACTORS`). The
     example holds the body's mass and fits the front unsprung mass instead of the payload (see
     config/survey.yaml): measured on its 2 km stretch (class B, 60 km/h, 2 % noise), rms residual
     0.0142 m/s^2 body / 0.382 m/s^2 front axle (3.46 % / 5.35 % of the record's rms; nominal
@@ -494,7 +499,8 @@ def calibrate(cfg: dict, nominal_params: dict, logger_path, profile_path, vehicl
     """
     import hashlib
 
-    from roadpipe import io, selfcal
+    from roadpipe import io
+    from roadpipe.estimators import selfcal
 
     def as_list(v):
         return [v] if v is None or isinstance(v, (str, os.PathLike)) else list(v)
@@ -554,7 +560,7 @@ def calibrate(cfg: dict, nominal_params: dict, logger_path, profile_path, vehicl
     def run_provenance(r, keys):
         return {("rms_residual_mps2" if k == "rms_residual" else k): r[k] for k in keys}
 
-    command = "roadpipe.survey.calibrate (workflow/Snakefile.survey, rule survey_calibrate)"
+    command = "roadpipe.applications.survey.calibrate (workflow/Snakefile.survey, rule survey_calibrate)"
     nominal = {"nominal_vehicle": str(cfg["vehicle"])}
     if len(runs) == 1:   # the key order the single-run file has always had
         provenance = {"command": command, **run_provenance(runs[0], files), **nominal,
@@ -564,7 +570,7 @@ def calibrate(cfg: dict, nominal_params: dict, logger_path, profile_path, vehicl
                       "runs": [run_provenance(r, files + fit) for r in runs],
                       "factors": factors, "std_error": std_error,
                       "combination": "inverse-variance weighted mean of the runs' factors "
-                                     "(roadpipe.selfcal.combine_known_road_calibrations)"}
+                                     "(roadpipe.estimators.selfcal.combine_known_road_calibrations)"}
     provenance.update({
         "anchor": "front unsprung mass held at nominal (the overall mass scale is not "
                   "identifiable from accelerations)",
@@ -591,11 +597,12 @@ def calibration_runs_of(summary: dict) -> list[dict]:
 
 def read_calibration_record(cfg: dict, logger_path, normalised_path):
     """The calibration logger file read as every survey file is: ``(logger record, distance
-    record, channels)`` -- :func:`roadpipe.logger.read_logger` with the config's ``logger``
-    block, :meth:`~roadpipe.logger.LoggerRecord.to_csv` to ``normalised_path``, then
-    :func:`roadpipe.reconstruct.read_record` (speed per sample) on the channels of
+    record, channels)`` -- :func:`roadpipe.reconstruction.logger.read_logger` with the config's ``logger``
+    block, :meth:`~roadpipe.reconstruction.logger.LoggerRecord.to_csv` to ``normalised_path``, then
+    :func:`roadpipe.reconstruction.reconstruct.read_record` (speed per sample) on the channels of
     ``range_linear.channels`` the file has (InputError, one line, when it has none)."""
-    from roadpipe import io, logger, reconstruct
+    from roadpipe import io
+    from roadpipe.reconstruction import logger, reconstruct
 
     lg = cfg["logger"]
     rec0 = logger.read_logger(logger_path, lg["mapping"], accel_units=lg["accel_units"],
@@ -623,7 +630,7 @@ def calibration_grid(cfg: dict, logger_path, normalised_path) -> tuple:
     """A calibration logger file on the ``road.dx_m`` grid, as
     :func:`calibration_training_drive` puts it there: ``(x, channels, speed_kmh, note,
     channel names)``."""
-    from roadpipe import reconstruct
+    from roadpipe.reconstruction import reconstruct
 
     _, rec, channels = read_calibration_record(cfg, logger_path, normalised_path)
     dx = float(cfg["road"]["dx_m"])
@@ -641,11 +648,11 @@ def calibration_training_drive(cfg: dict, logger_path, profile_path, offset_m: f
 
     The record is read as :func:`calibrate` reads it (:func:`read_calibration_record`) and put
     on the ``road.dx_m`` grid as ``roadpipe reconstruct`` puts every survey record on the
-    model's grid (:func:`roadpipe.reconstruct.resample`, the speed resampled with the
+    model's grid (:func:`roadpipe.reconstruction.reconstruct.resample`, the speed resampled with the
     accelerations; zero-phase anti-alias as the simulated training drives). Its target is the
     measured profile at the record's stations shifted by the calibration's fitted
     ``offset_m`` (the record's sample at x is the vehicle at x + offset_m of the profile's
-    stationing; :func:`roadpipe.selfcal.calibrate_on_known_road`), linearly interpolated;
+    stationing; :func:`roadpipe.estimators.selfcal.calibrate_on_known_road`), linearly interpolated;
     stations whose shifted position lies outside the measured profile are dropped (the
     logger's run-out past the measured stretch). ``payload_fraction`` 0: the calibrated
     vehicle has the calibration run's payload folded into its body (it is used at payload 0).
@@ -653,7 +660,8 @@ def calibration_training_drive(cfg: dict, logger_path, profile_path, offset_m: f
     0.1 km/h (a DriveRecord needs a speed > 0; the range model's speed basis sees the stop as
     its slowest speed). ``grid``: the record already read (:func:`calibration_grid`), to
     retarget it at another offset without reading the file again."""
-    from roadpipe import io, reconstructors
+    from roadpipe import io
+    from roadpipe.reconstruction import reconstructors
 
     x, chans, v, note, channels = grid or calibration_grid(cfg, logger_path, normalised_path)
     prof = read_measured_profile(profile_path)
@@ -687,13 +695,13 @@ def _largest_correlation(cal) -> dict | None:
 
 def register_calibrated_vehicle(models_dir, calibration: dict) -> dict:
     """List the calibrated vehicle in ``<models_dir>/MANIFEST.json`` (after
-    :func:`roadpipe.reconstruct.write_manifest`, which rewrites it):
-    :func:`roadpipe.selfcal.register_vehicle` with the calibration's nominal vehicle, record and
+    :func:`roadpipe.reconstruction.reconstruct.write_manifest`, which rewrites it):
+    :func:`roadpipe.estimators.selfcal.register_vehicle` with the calibration's nominal vehicle, record and
     profile hashes, factors, standard errors, offset and relative residuals, as ``roadpipe
     calibrate`` lists them (several runs: each run's under ``runs``); ``roadpipe reconstruct
     --method kalman --models <dir>`` then starts from it
-    (:func:`roadpipe.reconstruct.kalman_vehicle`)."""
-    from roadpipe import selfcal
+    (:func:`roadpipe.reconstruction.reconstruct.kalman_vehicle`)."""
+    from roadpipe.estimators import selfcal
 
     path = Path(models_dir, selfcal.CALIBRATED_VEHICLE_FILE)
     info = {k: calibration[k] for k in ("nominal_vehicle", "factors", "std_error")}
@@ -734,10 +742,10 @@ def calibration_speed_span(cfg: dict) -> tuple[float, float]:
 
 def example_speed_span(cfg: dict) -> tuple[float, float]:
     """Lowest and highest speed [km/h] of every example survey file, from the drawn speed
-    profiles (:func:`roadpipe.generalisation.draw_drives`, as :func:`example_logger_file`
+    profiles (:func:`roadpipe.applications.generalisation.draw_drives`, as :func:`example_logger_file`
     draws them; 1 m steps over each drive with its run-out). Wider than
     ``example.speed_range_kmh``: the sinusoid and stop-and-go profiles have their own speeds."""
-    from roadpipe import generalisation
+    from roadpipe.applications import generalisation
 
     spec = drive_spec(cfg, "example")
     spec["drives"] = len(example_files(cfg))
@@ -759,7 +767,7 @@ def check_calibration_set(cfg: dict) -> None:
     speed within the calibration runs' span (:func:`example_speed_span`,
     :func:`calibration_speed_span`). A user's survey files are checked drive by drive when they
     are reconstructed: a speed outside the calibration drives' range is refused, or clipped with
-    a warning under ``allow_extrapolation`` (:func:`roadpipe.reconstruct.check_speed_range`).
+    a warning under ``allow_extrapolation`` (:func:`roadpipe.reconstruction.reconstruct.check_speed_range`).
     A named vehicle: any number of calibration drives (each calibrated on its own, the factors
     combined as one vehicle at one load: :func:`calibrate`), so the example's
     ``calibration.runs`` must share one ``payload_fraction`` (a user's files are the user's to
@@ -843,7 +851,7 @@ def profile_lag_m(estimate, distance_m, profile_x, profile_z, dx: float, band_m,
     Both band-passed to ``band_m`` (the observable waveband); the band R is evaluated every
     dx/5 over the stations whose shifted positions stay inside the profile for every d, and its
     peak refined by a parabola through the three best points."""
-    from roadpipe import assess
+    from roadpipe.physics import assess
 
     z = np.asarray(estimate, float)
     x = np.asarray(distance_m, float)
@@ -867,7 +875,7 @@ def profile_lag_m(estimate, distance_m, profile_x, profile_z, dx: float, band_m,
 
 def _held_out_check(model, drive, target, dx: float, cfg: dict) -> dict:
     """Band R and per-segment IRI error of ``model`` on a drive it was not trained on."""
-    from roadpipe import assess
+    from roadpipe.physics import assess
 
     z = np.asarray(model.reconstruct(drive), float)
     ok = np.isfinite(z)
@@ -891,12 +899,12 @@ def fit_calibration_model(cfg: dict, calibration_set, models_dir, summary_path=N
     drive (``calibration_set``: ``[{logger, profile}]``) becomes one training drive as
     :func:`calibration_training_drive` makes one (the record on the ``road.dx_m`` grid, its
     target the measured profile at the record's stations + the drive's offset), and one
-    :class:`roadpipe.reconstructors.RangeLinear` (config ``range_linear``, without the payload
+    :class:`roadpipe.reconstruction.reconstructors.RangeLinear` (config ``range_linear``, without the payload
     basis) is fitted on all of them -> ``models_dir/range_linear/ALL.npz`` + ``MANIFEST.json``,
     whose ``vehicle`` entry says there is no vehicle model (:data:`NO_VEHICLE_ENTRY`; ``roadpipe
     reconstruct --method kalman --models`` then asks for ``--vehicle``). Its trained speed range
     is the drives' (per sample): a survey drive outside it is refused or clipped
-    (:func:`roadpipe.reconstruct.check_speed_range`).
+    (:func:`roadpipe.reconstruction.reconstruct.check_speed_range`).
 
     Offsets. Without a vehicle model the along-road misregistration of a record and its profile
     cannot be fitted as :func:`calibrate` fits it; it is fitted from the data instead, leave one
@@ -922,8 +930,9 @@ def fit_calibration_model(cfg: dict, calibration_set, models_dir, summary_path=N
     """
     import tempfile
 
-    from roadpipe import io, reconstructors
-    from roadpipe.reconstruct import _sha256_file
+    from roadpipe import io
+    from roadpipe.reconstruction import reconstructors
+    from roadpipe.reconstruction.reconstruct import _sha256_file
 
     entries = list(calibration_set)
     if len(entries) < MIN_UNKNOWN_CALIBRATION_DRIVES:
@@ -1012,7 +1021,7 @@ def fit_calibration_model(cfg: dict, calibration_set, models_dir, summary_path=N
 
 
 #: The models manifest's ``vehicle`` entry of a ``vehicle: unknown`` survey (no file: nothing
-#: to start the Kalman route from; :func:`roadpipe.reconstruct.kalman_vehicle` refuses it).
+#: to start the Kalman route from; :func:`roadpipe.reconstruction.reconstruct.kalman_vehicle` refuses it).
 NO_VEHICLE_ENTRY = {"model": UNKNOWN_VEHICLE,
                     "note": "trained on calibration drives alone (survey vehicle: unknown): no "
                             "vehicle model; --method kalman needs --vehicle"}
@@ -1020,8 +1029,9 @@ NO_VEHICLE_ENTRY = {"model": UNKNOWN_VEHICLE,
 
 def mark_no_vehicle(models_dir) -> dict:
     """Set ``<models_dir>/MANIFEST.json``'s ``vehicle`` to :data:`NO_VEHICLE_ENTRY` (after
-    :func:`roadpipe.reconstruct.write_manifest`, which rewrites the manifest)."""
-    from roadpipe import io, selfcal
+    :func:`roadpipe.reconstruction.reconstruct.write_manifest`, which rewrites the manifest)."""
+    from roadpipe import io
+    from roadpipe.estimators import selfcal
 
     manifest = selfcal.read_manifest(models_dir)
     manifest["vehicle"] = dict(NO_VEHICLE_ENTRY)
@@ -1031,11 +1041,11 @@ def mark_no_vehicle(models_dir) -> dict:
 
 def _segment_rows(name: str, summary: dict, profile: dict, rec, cfg: dict) -> list[dict]:
     """Rows of segments.csv; ``profile`` the reconstruction's ``distance_m``/``elevation_m``."""
-    from roadpipe import assess, indices
+    from roadpipe.physics import assess, indices
 
     x, z = np.asarray(profile["distance_m"]), np.asarray(profile["elevation_m"])
     dx = float(np.median(np.diff(x)))
-    # roadpipe.indices' segment convention, as `roadpipe iri --segment-m` with its index
+    # roadpipe.physics.indices' segment convention, as `roadpipe iri --segment-m` with its index
     # options: from the first station at exact multiples of segment_m (no drift when it is
     # not a whole number of samples), one continuous Golden-Car run, the last (shorter)
     # segment reported and flagged partial. For 100 m at 0.25 m: reconstruct's own segments.
@@ -1112,7 +1122,7 @@ def process_drive(logger_path, out_dir, models_dir, cfg: dict) -> dict:
     profile.erd and localized.csv).
 
     The logger record goes to the reconstruction in memory
-    (:func:`roadpipe.reconstruct.record_from_logger`; its notes land in summary.json's
+    (:func:`roadpipe.reconstruction.reconstruct.record_from_logger`; its notes land in summary.json's
     ``source.logger_notes``): the normalised.csv round trip was ~40 % of a drive's CPU time
     (bench/bench_survey.py), so it is written only on request — for re-running
     ``roadpipe reconstruct`` on one drive by hand.
@@ -1123,7 +1133,7 @@ def process_drive(logger_path, out_dir, models_dir, cfg: dict) -> dict:
     file read_logger or the reconstruction refuses. The returned summary also has
     ``segment_rows`` and ``record_duration_s`` (the logger record's time span [s]).
     """
-    from roadpipe import logger, reconstruct
+    from roadpipe.reconstruction import logger, reconstruct
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -1179,7 +1189,7 @@ def run_drive(logger_path, out_dir, models_dir, cfg: dict) -> dict:
     ``out_dir/status.json``.
 
     Decision (issue 13, "a bad file fails its own job ... and the survey table lists failed
-    files and why"): a logger file that :func:`roadpipe.logger.read_logger` or the
+    files and why"): a logger file that :func:`roadpipe.reconstruction.logger.read_logger` or the
     reconstruction refuses is a RESULT of the survey, not a failure of the workflow. Its status
     is ``{"file", "status": "refused", "reason"}`` (``reason`` the one-line
     :class:`roadpipe.io.InputError`, the file's path included) and no ``segments.csv`` is left;
@@ -1299,7 +1309,7 @@ def localized_rows(name: str, x_m, z_m, rec, base_m: float, threshold_m_per_km: 
                    merge_gap_m: float, segment_m: float) -> list[dict]:
     """Localized roughness of one drive's reconstructed profile: one row per exceedance.
 
-    :func:`roadpipe.indices.localized_roughness` on the elevation ``z_m`` [m] at the uniform
+    :func:`roadpipe.physics.indices.localized_roughness` on the elevation ``z_m`` [m] at the uniform
     stations ``x_m`` [m] (the survey's chainage): the continuous IRI over ``base_m`` [m]
     (window centres from the first station), its runs strictly above ``threshold_m_per_km``
     [m/km], runs at most ``merge_gap_m`` [m] apart merged. Per exceedance
@@ -1309,7 +1319,8 @@ def localized_rows(name: str, x_m, z_m, rec, base_m: float, threshold_m_per_km: 
     holds the peak (segments from the first station at multiples of ``segment_m``), and
     ``area_m_per_km_m``, the area above the threshold [m/km x m].
     """
-    from roadpipe import indices, io
+    from roadpipe.physics import indices
+    from roadpipe import io
 
     x, z = np.asarray(x_m, dtype=float), np.asarray(z_m, dtype=float)
     dx = io.uniform_spacing(x)
@@ -1342,18 +1353,19 @@ def drive_exports(name: str, out_dir, rec, cfg: dict, profile: dict | None = Non
 
     - ``profile.erd`` when ``cfg["profile_format"]`` is ``"erd"`` (as ``roadpipe reconstruct
       --profile-format erd``; ``csv``, the default, removes one an earlier run left): text ERD
-      (:func:`roadpipe.formats.write_erd`: metres, one channel ``elevation_est``, the first
+      (:func:`roadpipe.physics.formats.write_erd`: metres, one channel ``elevation_est``, the first
       station in roadpipe's ``XSTART`` keyword) of the profile's stations and elevations
-      at profile.csv's 9 significant digits (:func:`roadpipe.formats.read_erd` gives back
+      at profile.csv's 9 significant digits (:func:`roadpipe.physics.formats.read_erd` gives back
       profile.csv's values exactly; a third of the formatting time of shortest round-trip
       numbers);
     - ``localized.csv``: :func:`localized_rows` with :func:`localized_config` and the table's
       ``segment_m`` (a header alone when nothing exceeds).
 
-    ``rec``: the drive's :class:`roadpipe.logger.LoggerRecord` (its lat/lon). Returns
+    ``rec``: the drive's :class:`roadpipe.reconstruction.logger.LoggerRecord` (its lat/lon). Returns
     ``{"erd": written or not, "exceedances": rows of localized.csv}``.
     """
-    from roadpipe import formats, io
+    from roadpipe.physics import formats
+    from roadpipe import io
 
     out_dir = Path(out_dir)
     p = profile or io.read_csv_columns(out_dir / "profile.csv", ["distance_m", "elevation_m"])
@@ -1549,15 +1561,16 @@ def drive_accuracy(profile_csv, summary_json, truth_csv, cfg: dict) -> tuple[dic
     reconstruction's stations (the same grid: exact) over the reconstructed span only, so both
     IRIs cover the same span and start their 11 m initialisation at the same station.
 
-    - ``band_r``: Pearson's R (:func:`roadpipe.assess.pearson_r`) of the two profiles
-      band-passed to ``assessment.observable_band_m`` (1-50 m; :func:`roadpipe.assess.bandpass`),
+    - ``band_r``: Pearson's R (:func:`roadpipe.physics.assess.pearson_r`) of the two profiles
+      band-passed to ``assessment.observable_band_m`` (1-50 m; :func:`roadpipe.physics.assess.bandpass`),
       the waveband a vehicle observes;
     - per segment: the estimated and the true IRI on the survey table's segments
-      (:func:`roadpipe.indices.two_track_indices` with ``segment_m`` from the first station,
+      (:func:`roadpipe.physics.indices.two_track_indices` with ``segment_m`` from the first station,
       as segments.csv; the last, partial segment included as the table reports it) and
       ``iri_error_percent`` = 100 (estimate - true) / true.
     """
-    from roadpipe import assess, indices, io
+    from roadpipe.physics import assess, indices
+    from roadpipe import io
 
     p = io.read_csv_columns(profile_csv, ["distance_m", "elevation_m"])
     t = io.read_csv_columns(truth_csv, ["distance_m", "elevation_m"])
@@ -1600,7 +1613,7 @@ def calibration_check(nominal: dict, calibrated: dict, true: dict, factors) -> d
     imposed) and each ratio's deviation from the median [%]; beside them true / nominal, the
     data sheet's error the calibration had to find.
     """
-    from roadpipe import selfcal
+    from roadpipe.estimators import selfcal
 
     rows = {}
     keys = [("body", "sprung_mass_kg")] + [
@@ -1649,7 +1662,8 @@ def accuracy(status_files, truth_files, cfg: dict, out_csv, out_md, out_json,
     calibration against the true car (:func:`calibration_check`). ``segments_csv``: every
     segment's true and estimated IRI.
     """
-    from roadpipe import io, vehicle
+    from roadpipe import io
+    from roadpipe.physics import vehicle
 
     kinds = {f["name"]: f["kind"] for f in example_files(cfg)}
     rows, segs = [], []
@@ -1737,9 +1751,10 @@ def _accuracy_md(s: dict, rows: list[dict]) -> str:
 # ----------------------------------------------------------------------------- figures
 def survey_figures(table_csv, outputs: dict, dpi: float = 150) -> dict:
     """The survey's figures from its segment table: ``outputs = {name: png path}`` for names
-    of :data:`roadpipe.plots.SURVEY_FIGURES` (IRI along each drive, IRI per ISO class, the
+    of :data:`roadpipe.applications.plots.SURVEY_FIGURES` (IRI along each drive, IRI per ISO class, the
     lat/lon map coloured by IRI), each written atomically; returns the paths."""
-    from roadpipe import io, plots
+    from roadpipe import io
+    from roadpipe.applications import plots
 
     rows = _read_rows(table_csv)
     out = {}

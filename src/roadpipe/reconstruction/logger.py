@@ -6,7 +6,7 @@ IMU (empty cells on the rows without a fix), perhaps ``lat``/``lon``. :func:`rea
 reads such a file (CSV or netCDF), decides what it holds by the rules below, says in
 ``notes`` what it decided, and returns a :class:`LoggerRecord` in roadpipe's units
 (time [s], speed [km/h], accelerations [m/s^2] without gravity, distance [m]).
-:meth:`LoggerRecord.to_csv` writes the layout :func:`roadpipe.reconstruct.read_record`
+:meth:`LoggerRecord.to_csv` writes the layout :func:`roadpipe.reconstruction.reconstruct.read_record`
 reads, so ``roadpipe reconstruct`` consumes a normalised logger file unchanged.
 
 Formats
@@ -67,14 +67,14 @@ Speed units (``speed_units``: "auto", "kmh", "mps"), the first rule that applies
 4. without a reference, the maximum: above :data:`MAX_SPEED_MPS` (40; 144 km/h as m/s) the
    column is km/h; at or below it **refused** (30 km/h and 30 m/s are both road speeds).
 
-Speed gaps: :func:`roadpipe.reconstruct.fill_speed_gaps` (linear in time between GPS
+Speed gaps: :func:`roadpipe.reconstruction.reconstruct.fill_speed_gaps` (linear in time between GPS
 values, the nearest value held at the ends; a gap longer than
-:data:`roadpipe.reconstruct.MAX_SPEED_GAP_S` is an error). A stop (speed 0) is allowed; a
+:data:`roadpipe.reconstruction.reconstruct.MAX_SPEED_GAP_S` is an error). A stop (speed 0) is allowed; a
 negative speed is an error. Without a speed column the speed is the gradient of
 ``distance_m`` over time. ``lat``/``lon``: a fix is a row with both; the rows between
 fixes are interpolated linearly in time, those before the first or after the last fix stay
 NaN. Distance: the ``distance_m`` column when there is one (non-decreasing), else the
-speed integrated by :func:`roadpipe.records.distance_from_speed` from 0.
+speed integrated by :func:`roadpipe.reconstruction.records.distance_from_speed` from 0.
 
 Every refusal is one :class:`roadpipe.io.InputError` line naming the file and the problem.
 
@@ -183,7 +183,7 @@ class LoggerRecord:
         if self.lat is not None:
             cols.update(lat=self.lat, lon=self.lon)
             fmts += ["%.10f", "%.10f"]
-        comments = [f"# normalised by roadpipe.logger.read_logger from {self.source.get('file')} "
+        comments = [f"# normalised by roadpipe.reconstruction.logger.read_logger from {self.source.get('file')} "
                     f"(sha256 {self.source.get('sha256')})"]
         comments += ["# " + " ".join(str(n).split()) for n in self.notes]
         data = np.column_stack([np.asarray(v, dtype=float) for v in cols.values()])
@@ -518,7 +518,7 @@ def _track_length(lat: np.ndarray, lon: np.ndarray) -> float:
 def _speed_units(path, t, v_raw_filled, v_max, declared: str | None, forced: str,
                  distance, fixes, notes: list) -> str:
     """'kmh' or 'mps' for the speed column (rules in the module docstring)."""
-    from roadpipe import records
+    from roadpipe.reconstruction import records
 
     if forced != "auto":
         notes.append(f"speed taken as {'km/h' if forced == 'kmh' else 'm/s'} "
@@ -624,12 +624,12 @@ def read_logger(path, mapping=None, *, accel_units: str = "auto", speed_units: s
     roadpipe.io.InputError
         One line naming the file and the problem: missing file or mapped column, non-numeric
         or non-finite cells, time not strictly increasing, a GPS speed gap longer than
-        :data:`roadpipe.reconstruct.MAX_SPEED_GAP_S`, negative speed, ambiguous units or
+        :data:`roadpipe.reconstruction.reconstruct.MAX_SPEED_GAP_S`, negative speed, ambiguous units or
         gravity level (unless forced), lat/lon out of range.
     """
-    from roadpipe import records
+    from roadpipe.reconstruction import records
     from roadpipe.io import InputError
-    from roadpipe.reconstruct import fill_speed_gaps
+    from roadpipe.reconstruction.reconstruct import fill_speed_gaps
 
     for arg, value, choices in (("accel_units", accel_units, ACCEL_UNIT_CHOICES),
                                 ("speed_units", speed_units, SPEED_UNIT_CHOICES),

@@ -73,7 +73,7 @@ import numpy as np
 import scipy.fft
 import scipy.optimize
 
-from roadpipe import vehicle as _vehicle
+from roadpipe.physics import vehicle as _vehicle
 
 #: Vehicle parameters estimated, in the order of the optimiser's vector.
 PARAMETERS = ("payload_fraction", "front_suspension_stiffness", "rear_suspension_stiffness",
@@ -383,7 +383,7 @@ class VehicleFamily:
     ``base + 1_B`` (Moebius inversion, ``c_A = sum_{B in A} (-1)^(|A|-|B|) X(base + 1_B)``).
     Products of more than :data:`MAX_INTERACTION` parameters are not expanded: the expansion
     is checked at construction at an off-grid point, and a vehicle (or parameter set) where
-    it does not hold falls back to :func:`roadpipe.vehicle.assemble_lpp` every evaluation
+    it does not hold falls back to :func:`roadpipe.physics.vehicle.assemble_lpp` every evaluation
     (``linear`` False).
     """
 
@@ -868,7 +868,7 @@ def axle_scaled_parameters(params: dict, factors: dict) -> dict:
     ``front_`` or ``rear_`` prefix (that axle only; multiplied with a common factor when both
     are given) and ``pitch_inertia`` (the body's). ``payload_fraction`` and other keys (e.g.
     ``offset_m``) are ignored: the payload is an argument of
-    :func:`roadpipe.vehicle.assemble_lpp` (see :func:`calibrated_parameters`).
+    :func:`roadpipe.physics.vehicle.assemble_lpp` (see :func:`calibrated_parameters`).
     """
     out = copy.deepcopy(params)
     for name, f in factors.items():
@@ -892,8 +892,8 @@ def calibrated_parameters(nominal: dict, factors: dict) -> dict:
     """The calibrated vehicle as a parameter dict (layout of ``data/haul_truck.yaml``).
 
     :func:`axle_scaled_parameters`, then the payload ``factors["payload_fraction"]`` folded into
-    the body exactly as :func:`roadpipe.vehicle.assemble_lpp` adds it: sprung mass
-    ``Ms + p GVW`` (GVW of the scaled vehicle, :func:`roadpipe.vehicle.gross_vehicle_mass`),
+    the body exactly as :func:`roadpipe.physics.vehicle.assemble_lpp` adds it: sprung mass
+    ``Ms + p GVW`` (GVW of the scaled vehicle, :func:`roadpipe.physics.vehicle.gross_vehicle_mass`),
     pitch inertia ``Is (Ms + dM) / Ms``. So ``assemble_lpp(calibrated_parameters(nom, f))``
     (payload 0) is ``assemble_lpp(axle_scaled_parameters(nom, f), f["payload_fraction"])``.
     """
@@ -966,7 +966,7 @@ class KnownRoadCalibration:
 
 
 def _finite_vector(name, values) -> np.ndarray:
-    from roadpipe.records import finite_vector
+    from roadpipe.reconstruction.records import finite_vector
 
     return finite_vector(name, values)
 
@@ -1035,13 +1035,13 @@ def calibrate_on_known_road(profile_x_m, profile_z_m, record_channels: dict, rec
     ------
     1. The record's channels go onto the uniform comparison grid ``x_r0 + k dx`` (``x_r0`` the
        record's first position, ``dx`` the coarser of the profile's and the record's spacing)
-       by :func:`roadpipe.records.to_distance_grid` (zero phase: the logger model of the
+       by :func:`roadpipe.reconstruction.records.to_distance_grid` (zero phase: the logger model of the
        training data; a record already uniform at ``dx`` is used as it is, even off the
        profile's stations); a non-uniform profile is interpolated linearly to its mean spacing.
     2. For trial factors the vehicle (:func:`axle_scaled_parameters`, payload by
-       :func:`roadpipe.vehicle.assemble_lpp`) is simulated over the profile: at constant speed
-       (the speed varies by < 0.5 % about its mean) by :func:`roadpipe.vehicle.simulate` at
-       the mean speed, else by :func:`roadpipe.vehicle.simulate_drive` with the speed at
+       :func:`roadpipe.physics.vehicle.assemble_lpp`) is simulated over the profile: at constant speed
+       (the speed varies by < 0.5 % about its mean) by :func:`roadpipe.physics.vehicle.simulate` at
+       the mean speed, else by :func:`roadpipe.physics.vehicle.simulate_drive` with the speed at
        each profile station (interpolated from the record's samples); zero-phase sampling,
        then onto the profile's grid at ``dx`` and moved onto the record's by a band-limited
        (FFT) fractional shift.
@@ -1106,7 +1106,7 @@ def calibrate_on_known_road(profile_x_m, profile_z_m, record_channels: dict, rec
         NaN/inf values, channels of another length, a speed <= 0, profile and record that do
         not overlap or overlap by less than ``min_overlap_m``, an unknown channel or factor.
     """
-    from roadpipe import records
+    from roadpipe.reconstruction import records
 
     t_start = time.perf_counter()
     factors = list(factors)
@@ -1486,11 +1486,11 @@ def save_calibrated_vehicle(params: dict, path, provenance: dict):
 
     ``params`` is a complete parameter dict (e.g. :meth:`KnownRoadCalibration.vehicle_parameters`:
     the payload folded into the body, so the file is the laden truck at payload 0); it is
-    validated (:func:`roadpipe.vehicle.validate_parameters`) before anything is written. The
+    validated (:func:`roadpipe.physics.vehicle.validate_parameters`) before anything is written. The
     file starts with a comment block saying what made it: roadpipe's version, the UTC time and
     one ``# key: value`` line per ``provenance`` entry (values as one-line JSON). Written
     atomically (:func:`roadpipe.io.atomic_path`); loadable by
-    :func:`roadpipe.vehicle.load_parameters` (a path ending in ``.yaml``).
+    :func:`roadpipe.physics.vehicle.load_parameters` (a path ending in ``.yaml``).
 
     Returns
     -------
@@ -1511,9 +1511,9 @@ def save_calibrated_vehicle(params: dict, path, provenance: dict):
     _vehicle.validate_parameters(params)
     stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
     lines = [f"# Calibrated vehicle: written by roadpipe {__version__} "
-             f"(roadpipe.selfcal.save_calibrated_vehicle) at {stamp}.",
+             f"(roadpipe.estimators.selfcal.save_calibrated_vehicle) at {stamp}.",
              "# Layout of roadpipe/data/haul_truck.yaml; load with "
-             "roadpipe.vehicle.load_parameters(path).",
+             "roadpipe.physics.vehicle.load_parameters(path).",
              "# The payload of the calibration run is in body.sprung_mass_kg and "
              "pitch_inertia_kgm2 (use it at payload_fraction 0)."]
     for key, value in (provenance or {}).items():
@@ -1538,8 +1538,8 @@ def register_vehicle(models_dir, path, info: dict | None = None):
     other key of the manifest (read-modify-write under an exclusive lock on
     ``<models_dir>/.MANIFEST.json.lock``, written atomically by :func:`roadpipe.io.write_json`).
     Without a manifest one is started with ``manifest_format`` and ``roadpipe_version`` (of
-    :mod:`roadpipe.reconstruct`) and the vehicle only; note that
-    :func:`roadpipe.reconstruct.write_manifest` rewrites the whole manifest (register again
+    :mod:`roadpipe.reconstruction.reconstruct`) and the vehicle only; note that
+    :func:`roadpipe.reconstruction.reconstruct.write_manifest` rewrites the whole manifest (register again
     after it). ``path`` must lie inside ``models_dir``.
 
     Returns
@@ -1572,7 +1572,7 @@ def register_vehicle(models_dir, path, info: dict | None = None):
         try:
             manifest = read_manifest(models_dir)
             if manifest is None:
-                from roadpipe import reconstruct
+                from roadpipe.reconstruction import reconstruct
                 manifest = {"manifest_format": reconstruct.MANIFEST_FORMAT,
                             "roadpipe_version": __version__}
             manifest[MANIFEST_VEHICLE_KEY] = entry
@@ -1623,14 +1623,14 @@ def _record_columns(path) -> list:
 
 
 def calibrate_command(args, read_profile, command_error, print_json) -> int:
-    """``roadpipe calibrate`` (registered in :mod:`roadpipe.cli`): every check before anything
+    """``roadpipe calibrate`` (registered in :mod:`roadpipe.applications.cli`): every check before anything
     is written; then ``<models>/vehicle/calibrated.yaml`` (:func:`save_calibrated_vehicle`) and
     its manifest entry (:func:`register_vehicle`)."""
     import hashlib
     import sys
     from pathlib import Path
 
-    from roadpipe import reconstruct
+    from roadpipe.reconstruction import reconstruct
 
     models = Path(args.models)
     if models.exists() and not models.is_dir():

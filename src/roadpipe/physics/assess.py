@@ -12,8 +12,8 @@ import numpy as np
 import scipy.linalg
 import scipy.signal
 
-from .road import ISO_CLASSES, ISO_N0_CPM, gd_n0
-from .filters import butter_sos, sosfiltfilt
+from roadpipe.physics.road import ISO_CLASSES, ISO_N0_CPM, gd_n0
+from roadpipe.physics.filters import butter_sos, sosfiltfilt
 
 __all__ = [
     "DEFAULT_FIT_BAND_CPM",
@@ -347,7 +347,7 @@ def rectified_slope(elevation_m, dx_m: float, speed_kmh: float = 80.0) -> np.nda
     dx).mean()``. Value i is the step from profile sample i to i + base (base =
     ``max(1, nint(0.25 / dx))`` samples), so there are ``len(z) - base`` values; callers
     that average it over other windows (segments on stations, a sliding base for
-    localized roughness, see :mod:`roadpipe.indices`) take value i to stand for the road
+    localized roughness, see :mod:`roadpipe.physics.indices`) take value i to stand for the road
     from ``i dx`` to ``(i + 1) dx`` after the first station, as :func:`iri`'s segments do.
 
     Parameters

@@ -33,7 +33,7 @@ from typing import ClassVar, Mapping, Sequence
 
 import numpy as np
 
-from roadpipe.filters import butter_sos, sosfiltfilt
+from roadpipe.physics.filters import butter_sos, sosfiltfilt
 
 __all__ = ["DriveRecord", "Reconstructor", "RangeLinear", "RangeNetwork", "REGISTRY", "load", "fit",
            "records_from_responses"]
@@ -108,7 +108,7 @@ class Reconstructor(ABC):
     def load(cls, path) -> "Reconstructor":
         """Read a model written by :meth:`save` (checks kind, version and SHA-256)."""
 
-    # attributes the models manifest reads (``roadpipe.reconstruct.write_manifest``); the
+    # attributes the models manifest reads (``roadpipe.reconstruction.reconstruct.write_manifest``); the
     # training range of each channel is kept in ``metadata``
     @property
     def input_min(self):
@@ -185,7 +185,7 @@ class RangeLinear(Reconstructor):
         Speed normalisation s = (v - centre) / scale.
     degree : int
         Highest power J of s in the weights (J = 0: one FIR for every speed).
-    inner : roadpipe.linear.LinearInverse or None
+    inner : roadpipe.estimators.linear.LinearInverse or None
         The fitted ridge model on the channels u_c s^j (its channel names ``"<c>*s^<j>"``).
     speed_range_kmh : (float, float)
         Range of the training speeds [km/h].
@@ -208,7 +208,7 @@ class RangeLinear(Reconstructor):
     #: pi = (p_hat - 0.25) / 0.25 multiplies a second copy of the features, or None.
     payload: PayloadProxy | None = None
 
-    # attributes the models manifest reads (``roadpipe.reconstruct.write_manifest``)
+    # attributes the models manifest reads (``roadpipe.reconstruction.reconstruct.write_manifest``)
     @property
     def input_delays(self) -> tuple:
         return tuple(-int(k) for k in self.offsets)
@@ -241,7 +241,8 @@ class RangeLinear(Reconstructor):
         ``amplitude_correction``: fit per-band gains on the training drives
         (:func:`amplitude_gains`) and apply them to every reconstruction.
         """
-        from roadpipe import experiment, linear
+        from roadpipe.applications import experiment
+        from roadpipe.estimators import linear
 
         if not records:
             raise ValueError("no training records")
@@ -292,7 +293,7 @@ class RangeLinear(Reconstructor):
                 "payload_proxy": list(self.payload.coef) if self.payload else None}
 
     def save(self, path) -> Path:
-        from roadpipe import linear
+        from roadpipe.estimators import linear
 
         self.inner.metadata = dict(self.inner.metadata, reconstructor=self._header())
         return linear.save_linear(self.inner, path)
@@ -306,7 +307,7 @@ class RangeLinear(Reconstructor):
 
     @classmethod
     def load(cls, path) -> "RangeLinear":
-        from roadpipe import linear
+        from roadpipe.estimators import linear
 
         inner = linear.load_linear(path)
         h = inner.metadata.get("reconstructor")
@@ -336,7 +337,7 @@ def amplitude_gains(estimates, truths, dx_m: float, edges=AMPLITUDE_BANDS_CPM) -
     gain of band b is ``sqrt(sum PSD_true / sum PSD_est)`` over the training drives (Welch,
     each drive weighted alike), 1 outside ``edges``.
     """
-    from roadpipe import assess
+    from roadpipe.physics import assess
 
     num = np.zeros(len(edges) - 1)
     den = np.zeros(len(edges) - 1)
@@ -388,7 +389,7 @@ def _kernel_spectrum(weights: bytes, offsets: tuple, n_features: int, nfft: int)
 
 def _fir_apply(features: np.ndarray, offsets, weights: np.ndarray) -> np.ndarray:
     """``b + sum_f sum_k w[f, k] u_f(t + offsets[k])``, NaN where the window leaves the record
-    or touches a non-finite sample. Equal to :meth:`roadpipe.linear.LinearInverse.predict` on
+    or touches a non-finite sample. Equal to :meth:`roadpipe.estimators.linear.LinearInverse.predict` on
     finite inputs (to rounding), without building the (T x taps) design matrix (10 km x 848
     taps would be 270 MB).
 
@@ -427,14 +428,14 @@ def _fir_apply(features: np.ndarray, offsets, weights: np.ndarray) -> np.ndarray
 
 
 # ----------------------------------------------------------------------------- network
-#: Keys of a ``training`` mapping that :meth:`RangeNetwork.fit` passes to ``roadpipe.trainbr``.
+#: Keys of a ``training`` mapping that :meth:`RangeNetwork.fit` passes to ``roadpipe.estimators.trainbr``.
 _TRAINBR_KEYS = ("mu", "mu_dec", "mu_inc", "mu_max", "min_grad", "stall_window", "stall_tol",
                  "max_time_s", "callback")
 
 
 @dataclass
 class RangeNetwork(Reconstructor):
-    """Look-ahead network (``roadpipe.narx.TappedDelayNetwork``, BR-LM) over the whole range.
+    """Look-ahead network (``roadpipe.estimators.narx.TappedDelayNetwork``, BR-LM) over the whole range.
 
     The speed enters in one of two ways (``speed_input``):
 
@@ -455,7 +456,7 @@ class RangeNetwork(Reconstructor):
         Speed normalisation s = (v - centre) / scale.
     degree : int
         ``basis`` only: highest power J of s (ignored by ``channel``).
-    net : roadpipe.narx.TappedDelayNetwork or None
+    net : roadpipe.estimators.narx.TappedDelayNetwork or None
         The trained look-ahead network on the features (channel names of :meth:`_feature_names`).
     speed_range_kmh : (float, float)
         Range of the training speeds [km/h].
@@ -483,7 +484,7 @@ class RangeNetwork(Reconstructor):
             raise ValueError("degree must be >= 0")
         self.degree = int(self.degree)
 
-    # attributes the models manifest reads (``roadpipe.reconstruct.write_manifest``)
+    # attributes the models manifest reads (``roadpipe.reconstruction.reconstruct.write_manifest``)
     @property
     def offsets(self) -> tuple:
         return tuple(-int(d) for d in self.net.input_delays) if self.net is not None else ()
@@ -523,7 +524,8 @@ class RangeNetwork(Reconstructor):
         workflow's ``training`` block such as ``epochs``/``seed`` are ignored: this block's
         own ``epochs``/``seed`` rule).
         """
-        from roadpipe import experiment, narx
+        from roadpipe.applications import experiment
+        from roadpipe.estimators import narx
 
         if not records:
             raise ValueError("no training records")
@@ -579,7 +581,7 @@ class RangeNetwork(Reconstructor):
                 "speed_range_kmh": list(self.speed_range_kmh), "metadata": self.metadata}
 
     def save(self, path) -> Path:
-        from roadpipe import narx
+        from roadpipe.estimators import narx
 
         if self.net is None:
             raise ValueError("model is not fitted")
@@ -588,7 +590,7 @@ class RangeNetwork(Reconstructor):
 
     @classmethod
     def load(cls, path) -> "RangeNetwork":
-        from roadpipe import narx
+        from roadpipe.estimators import narx
 
         net = narx.load_model(path)  # checks format version, shapes and the weights' SHA-256
         h = net.metadata.get("reconstructor")
@@ -612,7 +614,7 @@ REGISTRY: dict[str, type[Reconstructor]] = {RangeLinear.kind: RangeLinear,
 
 def load(path) -> Reconstructor:
     """Load any registered reconstructor, dispatching on the kind stored in its file."""
-    from roadpipe import linear
+    from roadpipe.estimators import linear
 
     header, _ = linear._read_header(path)
     kind = (header.get("metadata") or {}).get("reconstructor", {}).get("kind", header.get("kind"))
