@@ -53,7 +53,7 @@ networks:
     taps_m: [[-15.0, -5.0, 1.0], [-5.0, 15.0, 0.25], [15.0, 30.0, 1.0]]
     hidden: 4                # small on purpose: 10-20 neurons overfit (see config/README.md)
 
-# Baselines beside the networks (issue 6): a learned linear inverse and a model-based smoother.
+# Baselines beside the networks: a learned linear inverse and a model-based smoother.
 baselines:
   linear:                    # non-causal FIR by ridge regression, one per class and grid speed
     channels: [accel_sprung_mps2]
@@ -61,7 +61,7 @@ baselines:
     ridge: gcv               # generalised cross-validation; or a number (relative ridge)
   kalman:                    # Kalman filter + RTS smoother on the 8-DOF model + road model
     channels: [accel_sprung_mps2, accel_front_axle_mps2]   # as roadpipe reconstruct --method kalman
-    selfcal_scenarios: [classes, payload, generalisation]  # kalman_selfcal (issue 12): ~1-5 s a record
+    selfcal_scenarios: [classes, payload, generalisation]  # kalman_selfcal (self-calibrated): ~1-5 s a record
     noise_to_signal: 0.01    # assumed sensor noise (rms relative to each channel)
     corner_cpm: 0.005        # road prior: n^-2 with a corner at 1/(200 m), beyond the observable
                              # band (not the synthesis band's 0.01; see roadpipe.estimators.kalman)
@@ -69,7 +69,7 @@ baselines:
       uncertainty: 0.10      # each mass, stiffness, damping x U(1 - u, 1 + u), one seeded draw
       seed: 11
 
-# Beyond the paper (issue 11): ONE reconstructor for the whole operating range, trained on
+# Beyond the paper: ONE reconstructor for the whole operating range, trained on
 # drives like the generalisation set's (every other drive setting — classes, payload, noise,
 # speed profiles, defects, logging — follows scenarios.generalisation) on their own seeds.
 range_models:
@@ -147,7 +147,7 @@ scenarios:
     seed: 5600
     payload_fraction: [0.0, 0.1, 0.2, 0.3, 0.4, 0.5]
 
-  generalisation:            # beyond the paper: drives unlike the training grid (issue 10)
+  generalisation:            # beyond the paper: drives unlike the training grid, every method's test set
     drives: 120              # one road per drive; class cycles through iso_classes
     seed: 7100               # streams SeedSequence([seed, purpose, drive]), disjoint from training
     iso_classes: [A, B, C, D, E, F]   # Gd(n0) log-uniform between the class bounds

@@ -1,4 +1,4 @@
-# roadpipe survey (issue 13): your own vehicle on your own roads.
+# roadpipe survey (workflow/Snakefile.survey): your own vehicle on your own roads.
 #   snakemake -j2 -s workflow/Snakefile.survey --keep-going all --configfile config/survey.yaml
 #   snakemake -s workflow/Snakefile.survey --configfile config/survey.yaml --report survey.html
 # (the target before --configfile: that option takes several files and would swallow "all")

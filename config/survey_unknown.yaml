@@ -1,4 +1,4 @@
-# roadpipe survey with vehicle: unknown (no vehicle model; issue 13):
+# roadpipe survey with vehicle: unknown (no vehicle model; workflow/Snakefile.survey):
 #   snakemake -j2 -s workflow/Snakefile.survey --keep-going all --configfile config/survey_unknown.yaml
 # Merged over config/survey.yaml (the Snakefile's configfile; dictionaries merge key by key,
 # lists replace): everything not set here is the known-vehicle example's -- the same true car,
