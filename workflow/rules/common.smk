@@ -11,7 +11,7 @@ SRC = Path(workflow.basedir) / "src" / "roadpipe"
 SCRIPTS = Path(workflow.basedir) / "workflow" / "scripts"
 CLASSES = list(config["train_classes"])
 COMBOS = list(config["table4"]["rows"])
-#: Reconstructors over the whole operating range (roadpipe.reconstruction.reconstructors, issue 11).
+#: Reconstructors over the whole operating range (roadpipe.reconstruction.reconstructors).
 RANGE_FAMILIES = ["range_linear"] if "range_models" in config else []
 FAMILIES = ["persistence", "narx", "lookahead", "linear", "kalman"] + RANGE_FAMILIES
 #: Families without trained model files: the trap's baseline and the model-based smoother.

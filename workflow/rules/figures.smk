@@ -84,7 +84,7 @@ rule report_md:
 
 
 rule compare:
-    """Every method on one scenario's drives: a table and a figure (issue 6)."""
+    """Every method on one scenario's drives: a table and a figure (the method comparison)."""
     input:
         res("assessments", "{scenario}.nc"),
     output:
@@ -111,7 +111,7 @@ rule compare:
 
 
 rule generalisation_summary:
-    """The generalisation set: per-method table, splits, and band R / IRI figures (issue 10)."""
+    """The generalisation set: per-method table, splits, and band R / IRI figures."""
     input:
         res("assessments", "generalisation.nc"),
     output:

@@ -1,4 +1,4 @@
-# Beyond the paper (issue 11): drives over the whole operating range, and the reconstructors
+# Beyond the paper: drives over the whole operating range, and the reconstructors
 # trained on them (one model for every speed, payload and class).
 
 

@@ -377,7 +377,7 @@ if not SURVEY_USER:
 
     rule survey_accuracy:
         """The example against its simulated truth: per drive band R (1-50 m) and |IRI error| per
-        segment, medians and 90th percentiles against the issue's targets, and the calibrated
+        segment, medians and 90th percentiles against the survey's accuracy targets, and the calibrated
         vehicle against the true car (roadpipe.applications.survey.accuracy). Example only: a real survey has no
         truth files."""
         input:
