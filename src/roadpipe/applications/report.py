@@ -1,7 +1,7 @@
 """results/REPORT.md: the paper's reported numbers beside ours, under each protocol.
 
 Every number of ours is computed here from the assessment datasets; the paper's numbers are
-the ones quoted in its text (``../shared/paper/TABLES.md``, "Headline results") and are
+the ones quoted in its text and tables (Ngwangwa et al. 2010; :data:`PAPER`) and are
 marked as such. Each comparison ends with a sentence generated from the numbers, so the
 sentence cannot drift from the table above it.
 """
@@ -123,7 +123,8 @@ def _sentence_r(summary, paper=None):
 
 
 def comparison_rows(ds: xr.Dataset) -> list[dict]:
-    """One row per protocol: the comparison metrics of issue 6 for one scenario."""
+    """One row per protocol: the method-comparison metrics (R, error, IRI, class, pothole, time)
+    for one scenario."""
     summary = protocol_summary(ds)
     rows = []
     for p, sm in summary.items():
@@ -457,7 +458,7 @@ def generalisation_split_markdown(rows: list[dict]) -> str:
     return _md_table(header, body)
 
 
-#: The default reconstructor and the targets it is held to (issue 11) on the generalisation set.
+#: The default reconstructor and the operating-range targets it is held to on the generalisation set.
 DEFAULT_PROTOCOL = "range_linear"
 TARGETS = {"r_band_median": 0.95, "iri_error_pct_p90": 10.0, "class_hit_pct": 95.0, "pothole_within_m": 0.5}
 
@@ -548,11 +549,11 @@ def generalisation_section(ds: xr.Dataset) -> list[str]:
     if targets:
         lines += [f"The default reconstructor (`{DEFAULT_PROTOCOL}`, `roadpipe reconstruct`'s default: one "
                   "model for every speed, payload and class, the speed known at every sample) against "
-                  "the operating-range targets (issue 11), measured here:", "",
+                  "the operating-range targets, measured here:", "",
                   targets_markdown(targets), ""]
     sc = selfcal_target_rows(ds)
     if sc:
-        lines += ["`kalman_selfcal` against the self-calibration targets (issue 12), measured here "
+        lines += ["`kalman_selfcal` against the self-calibration targets, measured here "
                   "(payload error: estimated minus true payload, in unladen-GVW fractions; the nominal "
                   "truck's own errors, ±10 % on every mass, are part of it):", "",
                   selfcal_targets_markdown(sc), ""]
@@ -636,7 +637,7 @@ def interval_lines(ds: xr.Dataset) -> list[str]:
     return lines
 
 
-#: Issue 12's targets for ``kalman_selfcal``.
+#: The self-calibration targets ``kalman_selfcal`` is held to on the generalisation set.
 SELFCAL_TARGETS = {"r_band_median": 0.97, "iri_error_pct_p90": 7.0, "class_hit_pct": 95.0,
                    "payload_within_pct": 90.0, "coverage_pct": (85.0, 95.0), "learned_within_r": 0.02}
 
