@@ -10,7 +10,7 @@ import time
 import numpy as np
 
 from roadpipe.physics import assess, road, vehicle
-from roadpipe.applications import experiment
+from roadpipe.estimators import narx
 from roadpipe.estimators import kalman, linear
 
 TAPS_M = [[-15.0, -2.0, 2.0], [-2.0, 10.0, 0.5], [10.0, 30.0, 2.0]]
@@ -34,7 +34,7 @@ def main():
         x, z = road.synthesize_profile(512.0, DX, road.gd_n0("C"), seed)
         sims.append(vehicle.simulate(x, z, SPEED, truck))
     ch = "accel_sprung_mps2"
-    offs = experiment.lookahead_offsets(TAPS_M, DX)
+    offs = narx.lookahead_offsets(TAPS_M, DX)
     inputs = [s[ch][:, None] for s in sims[:2]]
     targets = [s["road_front_m"] for s in sims[:2]]
     t_fit, _ = median_time(lambda: linear.fit_linear([ch], offs, inputs, targets, DX))

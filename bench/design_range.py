@@ -18,7 +18,8 @@ import numpy as np
 import yaml
 
 from roadpipe.physics import assess, vehicle
-from roadpipe.applications import experiment, generalisation
+from roadpipe.applications import generalisation
+from roadpipe.estimators import narx
 from roadpipe.estimators import linear
 
 
@@ -73,7 +74,7 @@ def main():
     print(f"simulated {args.train} + {args.val} drives in {time.time() - t0:.1f} s")
     varying = va["varying_speed"].values.astype(bool)
     for names, basis, tname in DESIGNS:
-        offs = experiment.lookahead_offsets(TAPS[tname], dx)
+        offs = narx.lookahead_offsets(TAPS[tname], dx)
         t1 = time.time()
         ins = [channels(tr, r, basis, names) for r in range(tr.sizes["record"])]
         tg = [tr["road_front_m"].values[r] for r in range(tr.sizes["record"])]

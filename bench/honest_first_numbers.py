@@ -12,12 +12,12 @@ import argparse
 import time
 from pathlib import Path
 
-import numpy as np
 import torch
 import yaml
 
 from roadpipe.physics import assess, vehicle
 from roadpipe.applications import experiment
+from roadpipe.applications import simulation
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -35,12 +35,12 @@ def main():
     training = dict(cfg["training"])
     if args.epochs:
         training["epochs"] = args.epochs
-    roads = experiment.training_roads("C", cfg["train_bounds"], cfg["classes"]["C"]["train_seed"], cfg["road"])
-    drives = experiment.drive(roads, "bound", cfg["speeds_kmh"], truck, cfg["simulation"])
+    roads = simulation.training_roads("C", cfg["train_bounds"], cfg["classes"]["C"]["train_seed"], cfg["road"])
+    drives = simulation.drive(roads, "bound", cfg["speeds_kmh"], truck, cfg["simulation"])
     spec = {"iso_classes": ["C"], "bound": "mean", "speeds_kmh": [20, 50, 80], "repetitions": 1,
             "seed": args.test_seed}
-    test_roads = experiment.scenario_roads("classes", spec, cfg["road"])
-    test = experiment.drive(test_roads, "road_case", spec["speeds_kmh"], truck, cfg["simulation"])
+    test_roads = simulation.scenario_roads("classes", spec, cfg["road"])
+    test = simulation.drive(test_roads, "road_case", spec["speeds_kmh"], truck, cfg["simulation"])
 
     models = {}
     if args.models:
@@ -55,13 +55,13 @@ def main():
 
 def train_here(models, roads, drives, cfg, training):
     t0 = time.perf_counter()
-    models["narx"], rec = experiment.train_network("narx", roads, drives, cfg["networks"]["narx"], training)
+    models["narx"], rec = training.train_network("narx", roads, drives, cfg["networks"]["narx"], training)
     print(f"narx: {rec.attrs['n_weights']} weights, {rec.attrs['epochs']} epochs ({rec.attrs['stop_reason']}), "
           f"gamma {rec.attrs['gamma']:.0f}, {time.perf_counter() - t0:.0f} s")
     per_speed = {}
     t0 = time.perf_counter()
     for speed in cfg["speeds_kmh"]:
-        per_speed[float(speed)], rec = experiment.train_network(
+        per_speed[float(speed)], rec = training.train_network(
             "lookahead", roads, drives, cfg["networks"]["lookahead"], training, [speed])
     print(f"lookahead: {len(per_speed)} networks of {rec.attrs['n_weights']} weights, {time.perf_counter() - t0:.0f} s")
     models["lookahead"] = per_speed

@@ -9,6 +9,8 @@ from pathlib import Path
 
 from roadpipe.physics import assess, road, vehicle
 from roadpipe.applications import experiment
+from roadpipe.applications import simulation
+from roadpipe.estimators import narx
 from roadpipe.estimators import select
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -17,19 +19,19 @@ SMALL_ROAD = {**CFG["road"], "length_m": 128.0}
 
 
 def test_training_roads_follow_their_bounds_and_seed():
-    a = experiment.training_roads("C", ["lower", "upper"], 11, SMALL_ROAD)
-    b = experiment.training_roads("C", ["lower", "upper"], 11, SMALL_ROAD)
+    a = simulation.training_roads("C", ["lower", "upper"], 11, SMALL_ROAD)
+    b = simulation.training_roads("C", ["lower", "upper"], 11, SMALL_ROAD)
     np.testing.assert_array_equal(a["elevation_m"].values, b["elevation_m"].values)
     var = a["elevation_m"].var("distance_m").values
     # same phases would give exactly 4x; independent streams give roughly 4x (upper/lower = 4)
     assert 1.0 < var[1] / var[0] < 16.0
-    c = experiment.training_roads("C", ["lower", "upper"], 12, SMALL_ROAD)
+    c = simulation.training_roads("C", ["lower", "upper"], 12, SMALL_ROAD)
     assert not np.allclose(a["elevation_m"].values, c["elevation_m"].values)
 
 
 def test_damage_scenarios_share_the_base_road():
     spec = {**CFG["scenarios"]["damage"], "repetitions": 1}
-    ds = experiment.scenario_roads("damage", spec, SMALL_ROAD, CFG["damage_scenarios"])
+    ds = simulation.scenario_roads("damage", spec, SMALL_ROAD, CFG["damage_scenarios"])
     assert list(ds["defect"].values) == ["dam1", "dam2", "dam3", "dam4"]
     diff = ds["elevation_m"].values[3] - ds["elevation_m"].values[0]
     x = ds["distance_m"].values
@@ -39,8 +41,8 @@ def test_damage_scenarios_share_the_base_road():
 
 def test_sensor_noise_has_the_requested_ratio_and_band():
     spec = {"iso_class": "A", "bound": "mean", "speeds_kmh": [50], "repetitions": 1, "seed": 1}
-    roads = experiment.scenario_roads("noise", spec, SMALL_ROAD)
-    ds = experiment.drive(roads, "road_case", [50], vehicle.load_parameters(CFG["vehicle"]),
+    roads = simulation.scenario_roads("noise", spec, SMALL_ROAD)
+    ds = simulation.drive(roads, "road_case", [50], vehicle.load_parameters(CFG["vehicle"]),
                           CFG["simulation"],
                           noise_to_signal=[0.0, 0.3], noise_seed=4)
     clean, noisy = ds["accel_sprung_mps2"].values
@@ -58,10 +60,10 @@ def test_speed_weights_blend_between_grid_speeds():
 
 
 def test_lookahead_offsets_from_blocks():
-    offs = experiment.lookahead_offsets([[-1.0, 0.0, 0.5], [0.0, 2.0, 1.0]], 0.25)
+    offs = narx.lookahead_offsets([[-1.0, 0.0, 0.5], [0.0, 2.0, 1.0]], 0.25)
     assert offs == [-4, -2, 0, 4, 8]
     with pytest.raises(ValueError):
-        experiment.lookahead_offsets([[0.0, 1.0, 0.0]], 0.25)
+        narx.lookahead_offsets([[0.0, 1.0, 0.0]], 0.25)
 
 
 def test_psd_consistency_picks_the_network_whose_output_matches_its_class():
@@ -122,7 +124,7 @@ def kalman_drives():
     sim = {"internal_rate_hz": 1000.0, "antialias": "zero_phase", "extraneous_forces": False,
            "force_seed": 0}
     params = vehicle.load_parameters(CFG["vehicle"])
-    return roads, experiment.drive(roads, "road_case", [40.0], params, sim,
+    return roads, simulation.drive(roads, "road_case", [40.0], params, sim,
                                    payload_fractions=(0.0, 0.3)), params
 
 

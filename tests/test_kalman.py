@@ -20,6 +20,7 @@ import xarray as xr
 
 from roadpipe.physics import assess, road, vehicle
 from roadpipe.applications import experiment
+from roadpipe.applications import simulation
 from roadpipe.estimators import kalman
 from roadpipe.reconstruction import records
 from roadpipe.estimators.kalman import KalmanSmoother, discrete_model, kalman_smooth, road_process
@@ -381,7 +382,7 @@ def _responses(params, seed, payloads):
                        coords={"distance_m": x})
     sim = {"internal_rate_hz": 2000.0, "antialias": "zero_phase", "extraneous_forces": False,
            "force_seed": 0}
-    return experiment.drive(roads, "road_case", [20.0, 50.0], params, sim,
+    return simulation.drive(roads, "road_case", [20.0, 50.0], params, sim,
                             payload_fractions=payloads), z
 
 

@@ -9,7 +9,8 @@ import pytest
 import xarray as xr
 
 from roadpipe.physics import assess, road, vehicle
-from roadpipe.applications import experiment
+from roadpipe.applications import simulation
+from roadpipe.estimators import narx
 from roadpipe.estimators import linear
 from roadpipe.estimators.linear import LinearInverse, fit_linear, load_any, load_linear, save_linear
 
@@ -191,10 +192,10 @@ def test_reconstructs_a_fresh_simulated_road_in_the_observable_band():
     params = vehicle.load_parameters()
     sim = {"internal_rate_hz": 2000.0, "antialias": True, "extraneous_forces": False,
            "force_seed": 0}
-    train = experiment.drive(_roads([1, 2]), "bound", [50.0], params, sim)
-    test = experiment.drive(_roads([3]), "bound", [50.0], params, sim)
+    train = simulation.drive(_roads([1, 2]), "bound", [50.0], params, sim)
+    test = simulation.drive(_roads([3]), "bound", [50.0], params, sim)
     ch = ["accel_sprung_mps2"]
-    offs = experiment.lookahead_offsets(TAPS_M, 0.25)
+    offs = narx.lookahead_offsets(TAPS_M, 0.25)
     inputs = [train[ch[0]].isel(record=r).values[:, None] for r in range(2)]
     targets = [train["road_front_m"].isel(record=r).values for r in range(2)]
     model, rec = fit_linear(ch, offs, inputs, targets, 0.25)

@@ -7,13 +7,14 @@ import pytest
 import torch
 
 from roadpipe.estimators import narx
+
 from roadpipe.estimators.narx import (TappedDelayNetwork, delay_design, fit, load_model, narx_network,
                            save_model)
 
 
 def _lookahead(channels, offsets, n_hidden=20):
     """An untrained look-ahead network on tap `offsets` [samples], positive = ahead (as
-    roadpipe.applications.experiment.network_from_config builds them)."""
+    roadpipe.applications.training.network_from_config builds them)."""
     return TappedDelayNetwork("lookahead", tuple(channels), tuple(-k for k in offsets), (),
                               n_hidden=n_hidden)
 

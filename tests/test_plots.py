@@ -17,7 +17,9 @@ import xarray as xr
 import yaml
 from matplotlib.figure import Figure
 
-from roadpipe.applications import experiment, plots, tables
+from roadpipe.applications import plots, tables
+
+from roadpipe.estimators import narx
 from roadpipe.physics import vehicle
 from roadpipe.physics.assess import welch_psd
 from roadpipe.physics.road import ISO_CLASSES, gd_n0, synthesize_profile
@@ -255,7 +257,7 @@ def test_fig04_protocols():
     assert "true profile (paper's protocol; not available on measured data)" in texts
     assert plots.OPEN_LOOP_NOTE in texts
     # the configured taps, as the network builds them
-    offsets = experiment.lookahead_offsets(net["lookahead"]["taps_m"], cfg["road"]["dx_m"])
+    offsets = narx.lookahead_offsets(net["lookahead"]["taps_m"], cfg["road"]["dx_m"])
     ruler = _fig04_ruler(fig)
     x = np.array([seg[0, 0] for seg in ruler.collections[0].get_segments()])
     np.testing.assert_allclose(np.sort(x), np.asarray(offsets) * cfg["road"]["dx_m"])

@@ -35,20 +35,21 @@ def build_models(models_dir: Path, lookahead=LOOKAHEAD, narx_cfg=NARX, training=
     """A small model set in the workflow's layout, with its manifest."""
     import torch
 
-    from roadpipe.applications import experiment
+    from roadpipe.applications import simulation
+    from roadpipe.applications import training as train
     from roadpipe.estimators import narx
     from roadpipe.physics import vehicle
 
     torch.set_num_threads(1)
     params = vehicle.load_parameters()
     for i, cls in enumerate(CLASSES):
-        roads = experiment.training_roads(cls, ["lower", "upper"], 2000 + i, ROAD_CFG)
-        resp = experiment.drive(roads, "bound", list(SPEEDS), params, SIM_CFG)
+        roads = simulation.training_roads(cls, ["lower", "upper"], 2000 + i, ROAD_CFG)
+        resp = simulation.drive(roads, "bound", list(SPEEDS), params, SIM_CFG)
         for s in SPEEDS:
-            model, _ = experiment.train_network("lookahead", roads, resp, lookahead, training, [s])
+            model, _ = train.train_network("lookahead", roads, resp, lookahead, training, [s])
             (models_dir / "lookahead").mkdir(parents=True, exist_ok=True)
             narx.save_model(model, models_dir / "lookahead" / f"{cls}_{s}kmh.npz")
-        model, _ = experiment.train_network("narx", roads, resp, narx_cfg,
+        model, _ = train.train_network("narx", roads, resp, narx_cfg,
                                             {**training, "epochs": 20}, None)
         (models_dir / "narx").mkdir(parents=True, exist_ok=True)
         narx.save_model(model, models_dir / "narx" / f"{cls}.npz")

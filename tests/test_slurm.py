@@ -403,7 +403,6 @@ def _compare_csv(a: Path, b: Path):
 
 def _compare_json(a: Path, b: Path):
     """Two JSON files equal but for volatile keys, numbers to rtol 1e-9."""
-    import json
 
     def same(x, y, where):
         if isinstance(x, dict):

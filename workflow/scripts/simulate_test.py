@@ -1,5 +1,6 @@
 """The truck over one scenario's test roads: speeds, payloads, sensor noise (rule test_responses)."""
-from roadpipe.applications import experiment, generalisation
+from roadpipe.applications import generalisation
+from roadpipe.applications import simulation
 from roadpipe import io
 from roadpipe.applications.scripting import run
 
@@ -10,7 +11,7 @@ def main(inputs, outputs, params, threads):
     if roads.attrs["scenario"] == "generalisation":
         ds = generalisation.drives(roads, spec, params.vehicle, params.simulation)
     else:
-        ds = experiment.drive(
+        ds = simulation.drive(
             roads,
             "road_case",
             spec["speeds_kmh"],

@@ -1,7 +1,8 @@
 """Train one network on a class's drives (rules train_network and train_table4)."""
 import torch
 
-from roadpipe.applications import experiment
+
+from roadpipe.applications import training
 from roadpipe import io
 from roadpipe.estimators import narx
 from roadpipe.applications.scripting import run
@@ -11,7 +12,7 @@ def main(inputs, outputs, params, threads):
     torch.set_num_threads(threads)
     roads = io.read_netcdf(inputs.roads, kind="training_roads")
     responses = io.read_netcdf(inputs.responses, kind="vehicle_responses")
-    model, record = experiment.train_network(params.family, roads, responses, params.network,
+    model, record = training.train_network(params.family, roads, responses, params.network,
                                              params.training, params.speeds_kmh)
     record.attrs["combo"] = getattr(params, "combo", "")
     print(f"{params.family} {params.iso_class}: {model.n_weights} weights, stop {record.attrs['stop_reason']}, "

@@ -1,7 +1,8 @@
 """One class's per-speed networks: one model per grid speed (rule train_per_speed)."""
 import torch
 
-from roadpipe.applications import experiment
+
+from roadpipe.applications import training
 from roadpipe import io
 from roadpipe.applications.scripting import run
 
@@ -11,13 +12,13 @@ def main(inputs, outputs, params, threads):
     roads = io.read_netcdf(inputs.roads, kind="training_roads")
     responses = io.read_netcdf(inputs.responses, kind="vehicle_responses")
     for speed, model_path, record_path in zip(params.speeds_kmh, outputs.models, outputs.records):
-        model, record = experiment.train_network(params.family, roads, responses, params.network,
+        model, record = training.train_network(params.family, roads, responses, params.network,
                                                  params.training, [speed])
         summary = ", ".join(f"{k} {record.attrs[k]}" for k in ("stop_reason", "gamma", "ridge_lambda", "r_train",
                                                                 "duration_s") if k in record.attrs)
         print(f"{params.family} {params.iso_class} {speed:g} km/h: {model.n_weights} weights, {summary}")
         with io.atomic_path(model_path) as tmp:
-            experiment.save_model(model, tmp)
+            training.save_model(model, tmp)
         io.write_netcdf(record, record_path)
 
 

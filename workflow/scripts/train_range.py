@@ -1,5 +1,5 @@
 """One range reconstructor: fit on the training drives, score on the validation drives (rule train_range)."""
-from roadpipe.applications import experiment
+from roadpipe.applications import training
 from roadpipe import io
 from roadpipe.applications.scripting import run
 
@@ -7,7 +7,7 @@ from roadpipe.applications.scripting import run
 def main(inputs, outputs, params, threads):
     train = io.read_netcdf(inputs.train, kind="vehicle_responses")
     validation = io.read_netcdf(inputs.validation, kind="vehicle_responses")
-    model, record = experiment.train_range(params.kind, train, validation, params.spec, params.assessment)
+    model, record = training.train_range(params.kind, train, validation, params.spec, params.assessment)
     with io.atomic_path(outputs.model) as tmp:
         model.save(tmp)
     io.write_netcdf(record, outputs.record)

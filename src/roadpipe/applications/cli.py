@@ -293,9 +293,8 @@ def _vehicle_params(path):
 
 
 def cmd_simulate(args) -> int:
-    from roadpipe.applications import experiment
+    from roadpipe.applications import simulation
     from roadpipe import io
-    from roadpipe.physics import vehicle
 
     out = _output_path(args.out)
     ds_road = _read_input_profile(args, "road")
@@ -307,7 +306,7 @@ def cmd_simulate(args) -> int:
         "extraneous_forces": args.extraneous_forces,
         "force_seed": args.seed,
     }
-    ds = experiment.drive(
+    ds = simulation.drive(
         roads, "road_case", [args.speed_kmh], params, sim_cfg,
         payload_fractions=[args.payload_fraction], noise_to_signal=[args.noise_to_signal],
         noise_seed=args.seed,

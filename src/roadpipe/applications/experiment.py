@@ -17,277 +17,13 @@ import json
 import time
 
 import numpy as np
-import scipy.signal
 import xarray as xr
 
-from roadpipe.physics import road as _road
-from roadpipe.physics import vehicle
-from roadpipe.io import annotate, parameters_of, provenance_attrs
-
-def _seed(*parts: int) -> np.random.Generator:
-    """A generator from several integers (seed, case index, ...), independent streams."""
-    return np.random.default_rng(np.random.SeedSequence([int(p) for p in parts]))
-
-
-def _profile(road_cfg: dict, iso_class: str, bound: str, rng) -> tuple[np.ndarray, np.ndarray]:
-    psd = road_cfg["psd"]
-    return _road.synthesize_profile(
-        road_cfg["length_m"],
-        road_cfg["dx_m"],
-        _road.gd_n0(iso_class, bound),
-        rng,
-        band_cpm=tuple(psd["band_cpm"]),
-        n0_cpm=psd["n0_cpm"],
-        waviness=psd["waviness"],
-        waviness_high=psd["waviness_high"],
-    )
-
-
-def training_roads(iso_class: str, bounds: list[str], seed: int, road_cfg: dict) -> xr.Dataset:
-    """The training roads of one class: one profile per PSD bound (paper Section 5.1).
-
-    Bound ``i`` uses the random stream ``SeedSequence([seed, i])``.
-    """
-    profiles = []
-    for i, bound in enumerate(bounds):
-        x, z = _profile(road_cfg, iso_class, bound, _seed(seed, i))
-        profiles.append(z)
-    ds = xr.Dataset(
-        {"elevation_m": (("bound", "distance_m"), np.array(profiles))},
-        coords={
-            "distance_m": x,
-            "bound": ("bound", list(bounds)),
-            "gd_n0_m3": ("bound", [_road.gd_n0(iso_class, b) for b in bounds]),
-        },
-        attrs=provenance_attrs(
-            "training_roads", {"road": road_cfg}, iso_class=iso_class, seed=seed
-        ),
-    )
-    ds["bound"].attrs.update(units="1", long_name="ISO 8608 class bound of the PSD")
-    ds["gd_n0_m3"].attrs.update(units="m^3", long_name="Gd(n0) of the target PSD")
-    return annotate(ds)
-
-
-def scenario_roads(name: str, spec: dict, road_cfg: dict, damage_cfg: dict | None = None) -> xr.Dataset:
-    """The held-out test roads of one scenario (fresh seeds), dimension ``road_case``.
-
-    Scenarios (config ``scenarios``): ``classes`` (each of ``iso_classes`` x ``repetitions``,
-    Section 5.1), ``pothole`` (Eq. 12 added, Section 5.2), ``damage`` (each damage scenario
-    of ``damage_cfg`` added to the same base road, Section 5.3), ``noise`` and ``payload``
-    (one base road per repetition; noise and payload are applied in :func:`drive`).
-    Case ``i`` uses the random stream ``SeedSequence([spec["seed"], i])``.
-    """
-    classes = spec.get("iso_classes") or [spec["iso_class"]]
-    cases = []  # (iso_class, repetition, defect label, sections or None)
-    for cls in classes:
-        for rep in range(spec["repetitions"]):
-            if name == "damage":
-                for dam in sorted(damage_cfg or {}):
-                    cases.append((cls, rep, dam))
-            else:
-                cases.append((cls, rep, "pothole" if "pothole" in spec else "none"))
-    profiles, base_seed = [], int(spec["seed"])
-    x = None
-    for cls, rep, defect in cases:
-        # the base road depends on (class, repetition) only: damage scenarios share it
-        stream = classes.index(cls) * 10_000 + rep
-        x, z = _profile(road_cfg, cls, spec["bound"], _seed(base_seed, stream))
-        if defect == "pothole":
-            z = z + _road.pothole(x, **spec["pothole"])
-        elif defect != "none":
-            z = z + _road.damage(x, damage_cfg[defect])
-        profiles.append(z)
-    defects = []
-    for cls, rep, defect in cases:
-        if defect == "pothole":
-            p = spec["pothole"]
-            defects.append([{"kind": "pothole", "centre_m": p["start_m"] + p["width_m"] / 2,
-                             "width_m": p["width_m"]}])
-        elif defect != "none":
-            defects.append([{"kind": "patch", "start_m": sec["start_m"],
-                             "end_m": sec["start_m"] + sec["length_m"]} for sec in damage_cfg[defect]])
-        else:
-            defects.append([])
-    ds = xr.Dataset(
-        {"elevation_m": (("road_case", "distance_m"), np.array(profiles))},
-        coords={
-            "distance_m": x,
-            "road_case": np.arange(len(cases)),
-            "iso_class": ("road_case", [c[0] for c in cases]),
-            "repetition": ("road_case", [c[1] for c in cases]),
-            "defect": ("road_case", [c[2] for c in cases]),
-        },
-        attrs=provenance_attrs(
-            "test_roads",
-            {"spec": spec, "road": road_cfg, "damage": damage_cfg or {}},
-            scenario=name,
-            bound=spec["bound"],
-            defects_json=json.dumps(defects),
-        ),
-    )
-    ds["road_case"].attrs.update(units="1", long_name="test road index")
-    ds["iso_class"].attrs.update(units="1", long_name="ISO 8608 class of the test road's PSD")
-    ds["repetition"].attrs.update(units="1", long_name="repetition (fresh seed)")
-    ds["defect"].attrs.update(units="1", long_name="defect added to the road")
-    return annotate(ds)
+from roadpipe.applications import simulation
+from roadpipe.io import annotate, provenance_attrs
 
 
 # ----------------------------------------------------------------------------- driving
-def band_limited_noise(rng, n: int, fs_hz: float, band_hz, rms: float) -> np.ndarray:
-    """Gaussian white noise band-passed to ``band_hz`` [Hz] and scaled to ``rms``.
-
-    The upper edge is capped at 0.45 of the sampling rate (the logger cannot record above its
-    Nyquist rate: at 20 km/h and 0.25 m spacing the record is sampled at 22.2 Hz, so the
-    paper's 1-25 Hz band becomes 1-10 Hz there).
-    """
-    lo, hi = float(band_hz[0]), min(float(band_hz[1]), 0.45 * fs_hz)
-    white = rng.standard_normal(n)
-    if lo < hi:
-        sos = scipy.signal.butter(4, [lo, hi], btype="bandpass", fs=fs_hz, output="sos")
-        white = scipy.signal.sosfiltfilt(sos, white)
-    return white * (rms / max(np.std(white), 1e-300))
-
-
-def drive(
-    roads: xr.Dataset,
-    case_dim: str,
-    speeds_kmh,
-    vehicle_cfg: dict,
-    simulation_cfg: dict,
-    payload_fractions=(0.0,),
-    noise_to_signal=(0.0,),
-    noise_band_hz=(1.0, 25.0),
-    noise_seed: int = 0,
-) -> xr.Dataset:
-    """The truck driven over every road of ``roads`` at every speed, payload and noise level.
-
-    Parameters
-    ----------
-    roads : xarray.Dataset
-        ``elevation_m`` with dims ``(case_dim, "distance_m")``.
-    case_dim : str
-        ``"bound"`` (training roads) or ``"road_case"`` (test roads).
-    speeds_kmh : sequence of float
-        Constant speeds [km/h].
-    vehicle_cfg, simulation_cfg : dict
-        Config ``vehicle`` (parameters, :func:`roadpipe.physics.vehicle.validate_parameters`) and
-        ``simulation`` (``internal_rate_hz``, ``antialias``, ``extraneous_forces``,
-        ``force_seed``).
-    payload_fractions : sequence of float
-        Payload added to the sprung mass as a fraction of the unladen GVW (Section 5.6).
-    noise_to_signal : sequence of float
-        Sensor noise (band-limited white, ``noise_band_hz``) added to every acceleration
-        channel with rms = ratio x the channel's rms (Section 5.5; the paper calls the ratio
-        "SNR"). Each record's noise has its own stream ``SeedSequence([noise_seed, record])``.
-
-    Returns
-    -------
-    xarray.Dataset
-        Dimension ``record`` with coordinates ``case`` (index into ``case_dim``),
-        ``speed_kmh``, ``payload_fraction``, ``noise_to_signal``; every acceleration channel
-        (``accel_sprung_mps2`` ...) and the road under each wheel, all on ``distance_m``
-        (every record is sampled at the road's spacing whatever the speed).
-    """
-    vehicle.validate_parameters(vehicle_cfg)
-    x = roads["distance_m"].values
-    records, meta = [], []
-    attrs0 = None
-    for pay in payload_fractions:
-        truck = vehicle.assemble_lpp(vehicle_cfg, payload_fraction=float(pay))
-        for case in range(roads.sizes[case_dim]):
-            z = roads["elevation_m"].isel({case_dim: case}).values
-            for speed in speeds_kmh:
-                sim = vehicle.simulate(
-                    x, z, float(speed), truck,
-                    internal_rate_hz=simulation_cfg["internal_rate_hz"],
-                    antialias=simulation_cfg["antialias"],
-                    extraneous_forces=simulation_cfg["extraneous_forces"],
-                    seed=simulation_cfg["force_seed"] + case,
-                )
-                attrs0 = attrs0 or sim["attrs"]
-                for nsr in noise_to_signal:
-                    rec = {k: v for k, v in sim.items() if k.startswith("accel_") or k.startswith("road_")}
-                    if nsr > 0:
-                        rng = _seed(noise_seed, len(records))
-                        fs = sim["attrs"]["output_rate_hz"]
-                        for k in list(rec):
-                            if k.startswith("accel_"):
-                                rms = float(np.std(rec[k])) * float(nsr)
-                                rec[k] = rec[k] + band_limited_noise(rng, x.size, fs, noise_band_hz, rms)
-                    records.append(rec)
-                    meta.append((case, float(speed), float(pay), float(nsr)))
-    names = list(records[0])
-    ds = xr.Dataset(
-        {k: (("record", "distance_m"), np.array([r[k] for r in records])) for k in names},
-        coords={
-            "distance_m": x,
-            "record": np.arange(len(records)),
-            "case": ("record", [m[0] for m in meta]),
-            "speed_kmh": ("record", [m[1] for m in meta]),
-            "payload_fraction": ("record", [m[2] for m in meta]),
-            "noise_to_signal": ("record", [m[3] for m in meta]),
-        },
-        attrs=provenance_attrs(
-            "vehicle_responses",
-            {"vehicle": vehicle_cfg, "simulation": simulation_cfg,
-             "noise_band_hz": list(noise_band_hz)},
-            case_dim=case_dim,
-            noise_seed=noise_seed,
-            antialias_group_delay_s=attrs0.get("antialias_group_delay_s"),
-            internal_rate_hz_at_first_speed=attrs0["internal_rate_hz"],
-        ),
-    )
-    for k in names:
-        ds[k].attrs.update(units=attrs0["units"][k], long_name=attrs0["long_names"][k])
-    ds["record"].attrs.update(units="1", long_name="drive index")
-    ds["case"].attrs.update(units="1", long_name=f"index along {case_dim} of the road driven")
-    ds["payload_fraction"].attrs.update(units="1", long_name="payload as a fraction of unladen GVW")
-    ds["noise_to_signal"].attrs.update(units="1", long_name="sensor noise rms over signal rms")
-    return annotate(ds)
-
-
-def step_responses(vehicle_cfg: dict, speed_kmh: float, step_m: float = 0.1,
-                   duration_s: float = 10.0) -> xr.Dataset:
-    """Quarter-car (QC) and pitch-plane (LPP) responses to a road step, and the LPP modes (Fig. 5).
-
-    Variables are prefixed ``qc_`` and ``lpp_``; ``time_s`` is shared. The LPP's modes are
-    in ``mode_*`` variables on dimension ``mode``.
-    """
-    vehicle.validate_parameters(vehicle_cfg)
-    models = {
-        "qc": vehicle.assemble_quarter_car(vehicle_cfg),
-        "lpp": vehicle.assemble_lpp(vehicle_cfg),
-    }
-    data, time = {}, None
-    for prefix, model in models.items():
-        out = vehicle.step_response(model, step_m=step_m, speed_kmh=speed_kmh, duration_s=duration_s)
-        time = out.pop("time_s")
-        out.pop("attrs")
-        for key, values in out.items():
-            unit = "rad" if key.endswith("_rad") else "m"
-            data[f"{prefix}_{key}"] = ("time_s", values, {"units": unit, "long_name": f"{prefix.upper()} {key}"})
-    m = vehicle.modes(models["lpp"])
-    data["mode_natural_hz"] = ("mode", m["natural_hz"], {"units": "Hz", "long_name": "natural frequency"})
-    data["mode_damped_hz"] = ("mode", m["damped_hz"], {"units": "Hz", "long_name": "damped natural frequency"})
-    data["mode_damping_ratio"] = ("mode", m["damping_ratio"], {"units": "1", "long_name": "damping ratio"})
-    data["undamped_mode_hz"] = ("undamped_mode", m["undamped"]["frequency_hz"], {"units": "Hz", "long_name": "undamped natural frequency (eig(K, M))"})
-    q = vehicle.modes(models["qc"])
-    data["qc_mode_natural_hz"] = ("qc_mode", q["natural_hz"], {"units": "Hz", "long_name": "quarter-car natural frequency"})
-    ds = xr.Dataset(
-        data,
-        coords={
-            "time_s": time,
-            "mode": ("mode", list(m["label"])),
-            "undamped_mode": ("undamped_mode", list(m["undamped"]["label"])),
-            "qc_mode": ("qc_mode", list(q["label"])),
-        },
-        attrs=provenance_attrs("step_response", {"vehicle": vehicle_cfg}, speed_kmh=speed_kmh, step_m=step_m),
-    )
-    ds["mode"].attrs.update(units="1", long_name="mode label (dominant DOF)")
-    ds["undamped_mode"].attrs.update(units="1", long_name="undamped mode label (dominant DOF)")
-    ds["qc_mode"].attrs.update(units="1", long_name="quarter-car mode label")
-    ds["time_s"].attrs.update(units="s", long_name="time since the front wheel met the step")
-    return annotate(ds)
 
 
 # ----------------------------------------------------------------------------- networks
@@ -301,113 +37,6 @@ FAMILY_PROTOCOLS = {
     "kalman": ("kalman", "kalman_true_vehicle", "kalman_selfcal"),
     "range_linear": ("range_linear",),
 }
-
-
-def lookahead_offsets(taps_m, dx_m: float) -> list[int]:
-    """Tap offsets [samples] of a look-ahead network from ``[[from_m, to_m, step_m], ...]``.
-
-    Positive offsets are ahead of the reconstructed point (future samples). Each block
-    contributes ``from_m, from_m + step_m, ...`` up to ``to_m`` inclusive; duplicates merge
-    and 0 is always included.
-    """
-    offs = {0}
-    for start, stop, step in taps_m:
-        if step <= 0 or stop < start:
-            raise ValueError(f"taps_m block {[start, stop, step]}: need step > 0 and to >= from")
-        k = np.arange(round(start / dx_m), round(stop / dx_m) + 1, max(1, round(step / dx_m)))
-        offs.update(int(v) for v in k)
-    return sorted(offs)
-
-
-def network_from_config(family: str, network_cfg: dict, dx_m: float, metadata: dict | None = None):
-    """An untrained network of ``family`` (``narx`` or ``lookahead``) from its config block."""
-    from roadpipe.estimators import narx
-
-    if family == "narx":
-        return narx.narx_network(
-            network_cfg["channels"],
-            input_delays=int(network_cfg["input_delays"]),
-            feedback_delays=int(network_cfg["feedback_delays"]),
-            n_hidden=int(network_cfg["hidden"]),
-            dx_m=dx_m,
-            metadata=metadata,
-        )
-    if family == "lookahead":
-        offsets = lookahead_offsets(network_cfg["taps_m"], dx_m)
-        return narx.TappedDelayNetwork(
-            "lookahead", tuple(network_cfg["channels"]), tuple(-k for k in offsets), (),
-            n_hidden=int(network_cfg["hidden"]), dx_m=dx_m,
-            metadata=dict(metadata or {}, taps_m=network_cfg["taps_m"]),
-        )
-    raise ValueError(f"unknown network family {family!r}: expected 'narx' or 'lookahead'")
-
-
-def _channels(responses: xr.Dataset, channels, record: int) -> np.ndarray:
-    missing = [c for c in channels if c not in responses]
-    if missing:
-        raise ValueError(f"responses lack channel(s) {', '.join(missing)}")
-    return np.column_stack([responses[c].isel(record=record).values for c in channels])
-
-
-def train_network(family: str, roads: xr.Dataset, responses: xr.Dataset, network_cfg: dict,
-                  training_cfg: dict, speeds_kmh=None):
-    """Train one class network on the class's drives (bounds x speeds).
-
-    Each drive is one record (no delay line spans two drives); the target is the road under
-    the front wheel at the logged samples. ``speeds_kmh`` restricts the drives to those
-    speeds (the per-speed families); None uses every speed (the paper's NARX).
-    Returns ``(model, record)``: the trained :class:`roadpipe.estimators.narx.TappedDelayNetwork`
-    (metadata: class, speeds, vehicle and training config) and the trainbr training record
-    with Table 4's summary in its attributes.
-    """
-    from roadpipe import io as _io
-    from roadpipe.estimators import narx
-
-    dx = _io.uniform_spacing(responses["distance_m"].values)
-    speeds = responses["speed_kmh"].values
-    records = [r for r in range(responses.sizes["record"])
-               if speeds_kmh is None or any(abs(speeds[r] - s) < 1e-9 for s in speeds_kmh)]
-    if not records:
-        raise ValueError(f"no training drive at speed(s) {speeds_kmh} km/h")
-    inputs = [_channels(responses, network_cfg["channels"], r) for r in records]
-    targets = [responses["road_front_m"].isel(record=r).values for r in records]
-    meta = {
-        "family": family,
-        "iso_class": roads.attrs.get("iso_class"),
-        "speeds_kmh": sorted(set(float(speeds[r]) for r in records)),
-        "bounds": [str(b) for b in roads["bound"].values],
-        "network": network_cfg,
-        "training": training_cfg,
-        "responses_parameters": _io.parameters_of(responses),
-        "roads_parameters": _io.parameters_of(roads),
-    }
-    if family == "linear":
-        from roadpipe.estimators import linear
-
-        offsets = lookahead_offsets(network_cfg["taps_m"], dx)
-        model, rec = linear.fit_linear(network_cfg["channels"], offsets, inputs, targets, dx,
-                                       ridge=network_cfg["ridge"], metadata=meta)
-        rec.attrs.update(family=family, iso_class=str(meta["iso_class"]),
-                         channels=json.dumps(list(network_cfg["channels"])), kind="training_record")
-        return model, rec
-    model = network_from_config(family, network_cfg, dx, meta)
-    options = {k: training_cfg[k] for k in ("epochs", "mu", "mu_dec", "mu_inc", "mu_max", "min_grad")}
-    options["epochs"] = int(network_cfg.get("epochs", options["epochs"]))
-    model, result = narx.fit(model, inputs, targets, seed=int(training_cfg["seed"]), **options)
-    rec = result.record
-    rec.attrs.update(
-        family=family,
-        iso_class=str(meta["iso_class"]),
-        channels=json.dumps(list(network_cfg["channels"])),
-        delays=int(network_cfg.get("input_delays", 0)),
-        gamma=float(rec.attrs["gamma_final"]),
-        r_train=float(rec.attrs["pearson_r_train"]),
-        ssw_percent=float(100.0 * rec.attrs["ssw"] / max(rec.attrs["ssw"] + rec.attrs["sse"], 1e-300)),
-        epochs=int(rec.sizes["epoch"] - 1),
-        kind="training_record",
-        roadpipe_version=model.metadata.get("roadpipe_version", ""),
-    )
-    return model, rec
 
 
 def speed_weights(speed_kmh: float, grid_kmh) -> list[tuple[float, float]]:
@@ -486,7 +115,7 @@ def reconstruct(family: str, responses: xr.Dataset, models: dict) -> xr.Dataset:
     for j, cls in enumerate(classes):
         for r in range(n_rec):
             def inputs_of(model, r=r):
-                return _channels(responses, model.channels, r)
+                return simulation.response_channels(responses, model.channels, r)
 
             for i, protocol in enumerate(protocols):
                 true = truth[r] if protocol == "open_loop" else None
@@ -515,44 +144,6 @@ def reconstruct(family: str, responses: xr.Dataset, models: dict) -> xr.Dataset:
     ds["protocol"].attrs.update(units="1", long_name="reconstruction protocol")
     ds["network"].attrs.update(units="1", long_name="ISO class the network was trained on")
     return annotate(ds)
-
-
-def train_range(kind: str, train: xr.Dataset, validation: xr.Dataset, spec: dict,
-                assessment_cfg: dict):
-    """Fit one range reconstructor (:mod:`roadpipe.reconstruction.reconstructors`) on the training drives and
-    score it on the validation drives (band R and |IRI error| per drive in the record).
-
-    Returns ``(model, record)``; the record's attributes hold the validation medians
-    (``val_r_band_median``, ``val_r_band_p10``, ``val_iri_error_pct_median``,
-    ``val_iri_error_pct_p90``), the numbers the design was tuned on.
-    """
-    from roadpipe.physics import assess
-    from roadpipe.reconstruction import reconstructors
-
-    recs = reconstructors.records_from_responses(train, with_payload=True)
-    targets = [train["road_front_m"].values[r] for r in range(train.sizes["record"])]
-    model, record = reconstructors.fit(kind, recs, targets, spec)
-    model.metadata.update(training_parameters=parameters_of(train), spec=spec)
-    band = tuple(assessment_cfg["observable_band_m"])
-    rs, errs = [], []
-    dx = model.dx_m
-    for r, rec in enumerate(reconstructors.records_from_responses(validation)):
-        est, true = rec_and_truth(model.reconstruct(rec), validation["road_front_m"].values[r])
-        rs.append(assess.pearson_r(assess.bandpass(est, dx, band), assess.bandpass(true, dx, band)))
-        t_iri = assess.iri(true, dx)
-        errs.append(100.0 * abs(assess.iri(est, dx) - t_iri) / t_iri)
-    rs, errs = np.array(rs), np.array(errs)
-    record = record.assign(
-        val_r_band=("val_record", rs, {"units": "1", "long_name": "validation drive: R, observable band"}),
-        val_iri_error_pct=("val_record", errs, {"units": "%", "long_name": "validation drive: |IRI error|"}),
-    )
-    record = record.assign_coords(val_record=("val_record", np.arange(rs.size),
-                                              {"units": "1", "long_name": "validation drive index"}))
-    record.attrs.update(val_r_band_median=float(np.median(rs)), val_r_band_p10=float(np.percentile(rs, 10)),
-                        val_iri_error_pct_median=float(np.median(errs)),
-                        val_iri_error_pct_p90=float(np.percentile(errs, 90)),
-                        spec_json=json.dumps(spec, sort_keys=True))
-    return model, annotate(record)
 
 
 def rec_and_truth(est: np.ndarray, true: np.ndarray):
@@ -745,7 +336,7 @@ def reconstruct_kalman(responses: xr.Dataset, vehicle_cfg: dict, kalman_cfg: dic
     for r in range(n_rec):
         payload = float(responses["payload_fraction"].values[r])
         for i, protocol in enumerate(protocols):
-            u = _channels(responses, channels, r)
+            u = simulation.response_channels(responses, channels, r)
             t0 = time.perf_counter()
             if protocol == "kalman_selfcal":
                 out = selfcal_drive(u, _speed_of(responses, r), dx, nominal, channels, seed=r,
@@ -851,24 +442,12 @@ def kalman_iri_calibration(responses: xr.Dataset, vehicle_cfg: dict, kalman_cfg:
     channels = tuple(kalman_cfg["channels"])
     true, med, lo, hi = [], [], [], []
     for r in range(responses.sizes["record"]):
-        out = selfcal_drive(_channels(responses, channels, r), _speed_of(responses, r), dx, nominal,
+        out = selfcal_drive(simulation.response_channels(responses, channels, r), _speed_of(responses, r), dx, nominal,
                             channels, seed=r, level=level, segment_m=kalman_cfg.get("selfcal_segment_m"))
         true.append(iri(responses["road_front_m"].values[r], dx))
         m, a, b = out["iri"]
         med.append(m), lo.append(a), hi.append(b)
     return conformal_iri_calibration(true, med, lo, hi, level)
-
-
-def save_model(model, path) -> None:
-    """Write a trained model (network or linear inverse) in its own loadable-without-code format."""
-    if getattr(model, "kind", None) == "linear":
-        from roadpipe.estimators import linear
-
-        linear.save_linear(model, path)
-    else:
-        from roadpipe.estimators import narx
-
-        narx.save_model(model, path)
 
 
 def load_models(paths) -> dict:

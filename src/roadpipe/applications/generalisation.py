@@ -34,6 +34,7 @@ import numpy as np
 import xarray as xr
 
 from roadpipe.physics import road as _road
+
 from roadpipe.io import annotate, provenance_attrs
 
 SPEED_PROFILES = ("constant", "sinusoid", "ramps", "stop_and_go")
@@ -223,7 +224,7 @@ def roads(spec: dict, road_cfg: dict) -> xr.Dataset:
 def drives(roads_ds: xr.Dataset, spec: dict, vehicle_cfg: dict, simulation_cfg: dict) -> xr.Dataset:
     """Every generalisation drive simulated in time, logged, noised and put on the road grid.
 
-    Returns the same layout as :func:`roadpipe.applications.experiment.drive` (dimension ``record``, one per
+    Returns the same layout as :func:`roadpipe.applications.simulation.drive` (dimension ``record``, one per
     road case; channels on ``distance_m``) plus ``speed_at_distance_kmh`` and the coordinates
     ``speed_profile``, ``speed_min_kmh``, ``speed_max_kmh``, ``varying_speed``.
     """

@@ -35,6 +35,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import FancyArrowPatch, FancyBboxPatch
 
 from roadpipe.io import atomic_path
+
 from roadpipe.estimators.select import selection_for
 from roadpipe.physics.road import ISO_CLASSES, ISO_N0_CPM, class_bounds_table, displacement_psd
 
@@ -419,7 +420,7 @@ def fig04_protocols(narx: Mapping | None = None, lookahead: Mapping | None = Non
     ``open_loop`` is the paper's series-parallel NARX (true profile z_r(t-1..t-d) in the
     feedback taps), ``closed_loop`` the same network fed its own estimates, ``lookahead``
     roadpipe's feed-forward network with taps over past and future accelerations. Panel (c)
-    carries a ruler with one tick per look-ahead tap (``experiment.lookahead_offsets``),
+    carries a ruler with one tick per look-ahead tap (``narx.lookahead_offsets``),
     its x-range the configured taps' extent.
 
     Parameters
@@ -433,7 +434,7 @@ def fig04_protocols(narx: Mapping | None = None, lookahead: Mapping | None = Non
     dx_m : float
         Sample spacing [m] (config ``road.dx_m``) that turns ``taps_m`` into samples.
     """
-    from roadpipe.applications.experiment import lookahead_offsets
+    from roadpipe.estimators.narx import lookahead_offsets
 
     narx = dict(narx or {})
     la = dict(lookahead or {"taps_m": FIG04_DEFAULT_TAPS_M})

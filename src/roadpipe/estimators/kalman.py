@@ -99,7 +99,7 @@ Extraneous forces (engine, tyre non-uniformity) are not modelled: they appear as
 Measurements: the chosen acceleration channels, white noise of variance
 ``R_c = noise_to_signal^2 var_c / (1 + noise_to_signal^2)``, ``var_c`` the record's channel
 variance (``noise_to_signal`` = noise rms / clean-signal rms, as in
-:func:`roadpipe.applications.experiment.drive`), or ``measurement_var_m2ps4`` given. Samples with NaN are
+:func:`roadpipe.applications.simulation.drive`), or ``measurement_var_m2ps4`` given. Samples with NaN are
 missing data (no update).
 
 Road level: ``gd_n0_m3=None`` (default) sets Gd(n0) per record by moment matching: the
@@ -160,6 +160,7 @@ import scipy.linalg
 import scipy.signal
 
 from roadpipe.physics import vehicle as _vehicle
+
 
 __all__ = ["KalmanSmoother", "DiscreteRoadModel", "road_process", "antialias_state_space",
            "discrete_model", "kalman_smooth", "tv_gains", "tv_smooth", "tv_smoothed_var",

@@ -6,7 +6,7 @@ Model
 ``z_r(t) = b + sum_c sum_d w_{c,d} u_c(t - d)`` for every channel ``c`` of :attr:`channels`
 and every delay ``d`` of :attr:`input_delays` [samples]. The delay convention is that of
 :class:`roadpipe.estimators.narx.TappedDelayNetwork`: tap ``u(t - d)``, negative ``d`` = future sample.
-:func:`fit_linear` takes *offsets* ``k`` as :func:`roadpipe.applications.experiment.lookahead_offsets`
+:func:`fit_linear` takes *offsets* ``k`` as :func:`roadpipe.applications.narx.lookahead_offsets`
 returns them (positive = ahead) and stores ``d = -k``, so the same ``taps_m`` config gives
 the same window as the ``lookahead`` network. It is data-driven like the networks: no
 vehicle model is used.
@@ -266,7 +266,7 @@ def fit_linear(channels, offsets, inputs, targets, dx_m: float, ridge="gcv",
     channels : sequence of str
         Channel names, in the column order of every ``inputs[i]``.
     offsets : sequence of int
-        Tap offsets [samples], positive = ahead (:func:`roadpipe.applications.experiment.lookahead_offsets`);
+        Tap offsets [samples], positive = ahead (:func:`roadpipe.applications.narx.lookahead_offsets`);
         stored as ``input_delays = -offsets``.
     inputs : list of array_like, each (T_i, n_channels)
         Training records [channel units]; a single 2-D array is taken as one record.

@@ -567,3 +567,19 @@ def load_model(path) -> TappedDelayNetwork:
                          f"{header['n_weights']}, configuration needs {model.n_weights}")
     model.weights = w.copy()
     return model
+
+
+def lookahead_offsets(taps_m, dx_m: float) -> list[int]:
+    """Tap offsets [samples] of a look-ahead network from ``[[from_m, to_m, step_m], ...]``.
+
+    Positive offsets are ahead of the reconstructed point (future samples). Each block
+    contributes ``from_m, from_m + step_m, ...`` up to ``to_m`` inclusive; duplicates merge
+    and 0 is always included.
+    """
+    offs = {0}
+    for start, stop, step in taps_m:
+        if step <= 0 or stop < start:
+            raise ValueError(f"taps_m block {[start, stop, step]}: need step > 0 and to >= from")
+        k = np.arange(round(start / dx_m), round(stop / dx_m) + 1, max(1, round(step / dx_m)))
+        offs.update(int(v) for v in k)
+    return sorted(offs)

@@ -178,7 +178,7 @@ class RangeLinear(Reconstructor):
     channels : tuple of str
         Acceleration channels [m/s^2].
     offsets : tuple of int
-        Tap offsets [samples], positive = ahead (``experiment.lookahead_offsets``).
+        Tap offsets [samples], positive = ahead (``narx.lookahead_offsets``).
     dx_m : float
         Station spacing [m].
     centre_kmh, scale_kmh : float
@@ -241,13 +241,12 @@ class RangeLinear(Reconstructor):
         ``amplitude_correction``: fit per-band gains on the training drives
         (:func:`amplitude_gains`) and apply them to every reconstruction.
         """
-        from roadpipe.applications import experiment
-        from roadpipe.estimators import linear
+        from roadpipe.estimators import linear, narx
 
         if not records:
             raise ValueError("no training records")
         dx = records[0].dx_m
-        offsets = experiment.lookahead_offsets(taps_m, dx)
+        offsets = narx.lookahead_offsets(taps_m, dx)
         model = cls(channels=tuple(channels), offsets=tuple(offsets), dx_m=dx,
                     centre_kmh=float(speed_basis["centre_kmh"]), scale_kmh=float(speed_basis["scale_kmh"]),
                     degree=int(speed_basis["degree"]), metadata=dict(metadata or {}))
@@ -524,14 +523,13 @@ class RangeNetwork(Reconstructor):
         workflow's ``training`` block such as ``epochs``/``seed`` are ignored: this block's
         own ``epochs``/``seed`` rule).
         """
-        from roadpipe.applications import experiment
         from roadpipe.estimators import narx
 
         if not records:
             raise ValueError("no training records")
         basis = {"centre_kmh": 50.0, "scale_kmh": 30.0, "degree": 3, **dict(speed_basis or {})}
         dx = records[0].dx_m
-        offsets = experiment.lookahead_offsets(taps_m, dx)
+        offsets = narx.lookahead_offsets(taps_m, dx)
         model = cls(channels=tuple(channels), speed_input=str(speed_input), dx_m=dx,
                     centre_kmh=float(basis["centre_kmh"]), scale_kmh=float(basis["scale_kmh"]),
                     degree=int(basis["degree"]) if speed_input == "basis" else 1,
