@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: all test install bench clean-results
+.PHONY: all test test-fast install bench clean-results
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -25,6 +25,11 @@ all: $(STAMP)
 ## make test: install, then run the test suite (unit tests and the small-config workflow)
 test: $(STAMP)
 	PATH=$(abspath $(BIN)):$$PATH $(BIN)/python -m pytest
+
+## make test-fast: the unit tests only (no slow, workflow or Slurm tests), for the edit loop;
+## under 3 min on 2 cores. CI runs `make test`, which includes everything.
+test-fast: $(STAMP)
+	PATH=$(abspath $(BIN)):$$PATH $(BIN)/python -m pytest -m "not slow and not workflow and not slurm"
 
 bench: $(STAMP)
 	for b in bench/bench_*.py; do PATH=$(abspath $(BIN)):$$PATH $(BIN)/python $$b || exit 1; done
