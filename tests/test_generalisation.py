@@ -5,6 +5,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import scipy.stats
 import yaml
 
 from roadpipe.physics import defects, road, vehicle
@@ -34,9 +35,25 @@ def test_default_set_meets_the_issue():
     # roughness is spread inside each class, not at its mean
     spread = np.log(np.array([d["gd_n0_m3"] / road.gd_n0(d["iso_class"], "mean") for d in drives]))
     assert np.std(spread) > 0.25
-    constant = [d["speed"]["v_kmh"] for d in drives if d["speed_profile"] == "constant"]
-    assert min(abs(v - g) for v in constant for g in CONFIG["speeds_kmh"]) > 0.0
-    assert 20.0 <= min(constant) and max(constant) <= 80.0
+    # Guards that the constant speeds are drawn uniformly over the configured range, i.e. off
+    # the training grid by construction, not snapped to, clustered at or confined near the grid
+    # speeds (asserting "no speed equals a grid speed" of a continuous draw could never fail).
+    # Measured on the default set: 66 constant drives, 20.18-79.67 km/h, KS p = 0.32, largest
+    # gap 3.9 km/h, 7 of 66 within 1 km/h of a grid speed.
+    constant = np.array([d["speed"]["v_kmh"] for d in drives if d["speed_profile"] == "constant"])
+    lo_v, hi_v = map(float, CONFIG["scenarios"]["generalisation"]["speed_range_kmh"])
+    assert constant.size >= 40 and lo_v <= constant.min() and constant.max() <= hi_v
+    # uniform on [lo_v, hi_v]: Kolmogorov-Smirnov at the 1 % level (a draw from the grid
+    # speeds or from a sub-range has D > 0.2, p < 1e-3 at n = 66)
+    assert scipy.stats.kstest(constant, scipy.stats.uniform(lo_v, hi_v - lo_v).cdf).pvalue > 0.01
+    # the range is covered: no gap (range ends included) over 10 km/h; for 66 uniform draws
+    # on 60 km/h P(largest gap > 10) ~ 67 (5/6)^66 = 4e-4
+    assert np.diff(np.sort(np.r_[lo_v, constant, hi_v])).max() < 10.0
+    # no clustering at the grid: the +-1 km/h windows of the grid speeds inside the range
+    # hold 6 km/h of the 60, expected 6.6 of 66 drives (binomial sd 2.4); at most 16 (+4 sd)
+    grid = np.array(CONFIG["speeds_kmh"], dtype=float)
+    near = np.abs(constant[:, None] - grid[None, :]).min(axis=1) < 1.0
+    assert near.sum() <= 16, near.sum()
     assert sum(d["defect"]["kind"] == "pothole" for d in drives) >= 20
 
 
