@@ -19,7 +19,6 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_v, "1")        # one core, as the target is stated
 
 import argparse
-import copy
 import time
 from pathlib import Path
 
@@ -27,7 +26,7 @@ import numpy as np
 import yaml
 
 from roadpipe.physics import assess, vehicle
-from roadpipe.applications import experiment, generalisation
+from roadpipe.applications import experiment, generalisation, specs
 from roadpipe.estimators.kalman import KalmanSmoother
 
 
@@ -40,10 +39,10 @@ def main():
     exact = vehicle.load_parameters(cfg["vehicle"])
     nom_cfg = cfg["baselines"]["kalman"]["nominal"]
     nominal = vehicle.nominal_parameters(exact, nom_cfg["uncertainty"], nom_cfg["seed"])
-    spec = copy.deepcopy(cfg["scenarios"]["generalisation"])
-    spec.update(drives=max(36, 3 * args.drives), seed=9505)
-    roads = generalisation.roads(spec, cfg["road"])
-    resp = generalisation.drives(roads, spec, exact, cfg["simulation"])
+    spec = specs.GeneralisationSpec.from_config(cfg["scenarios"]["generalisation"]).replace(
+        drives=max(36, 3 * args.drives), seed=9505)
+    roads = generalisation.roads(spec, specs.RoadSpec.from_config(cfg["road"]))
+    resp = generalisation.drives(roads, spec, exact, specs.SimulationSpec.from_config(cfg["simulation"]))
     kinds = resp["speed_profile"].values.astype(str)
     const = [r for r in range(len(kinds)) if kinds[r] == "constant"][: args.drives // 2]
     vary = [r for r in range(len(kinds)) if kinds[r] != "constant"][: args.drives - len(const)]

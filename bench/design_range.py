@@ -11,24 +11,23 @@ quoted in config/README.md come from this script:
 (The 40-drive rows of config/README.md's table: ``--train 40``.)
 """
 import argparse
-import copy
 import time
 
 import numpy as np
 import yaml
 
 from roadpipe.physics import assess, vehicle
-from roadpipe.applications import generalisation
+from roadpipe.applications import generalisation, specs
 from roadpipe.estimators import narx
 from roadpipe.estimators import linear
 
 
 def drives(cfg, n, seed, speed_range=(15.0, 85.0)):
-    spec = copy.deepcopy(cfg["scenarios"]["generalisation"])
-    spec.update(drives=n, seed=seed, speed_range_kmh=list(speed_range))
-    roads = generalisation.roads(spec, cfg["road"])
+    spec = specs.GeneralisationSpec.from_config(cfg["scenarios"]["generalisation"]).replace(
+        drives=n, seed=seed, speed_range_kmh=tuple(float(v) for v in speed_range))
+    roads = generalisation.roads(spec, specs.RoadSpec.from_config(cfg["road"]))
     resp = generalisation.drives(roads, spec, vehicle.load_parameters(cfg["vehicle"]),
-                                 cfg["simulation"])
+                                 specs.SimulationSpec.from_config(cfg["simulation"]))
     return roads, resp
 
 

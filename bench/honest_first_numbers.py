@@ -17,7 +17,7 @@ import yaml
 
 from roadpipe.physics import assess, vehicle
 from roadpipe.applications import experiment
-from roadpipe.applications import simulation
+from roadpipe.applications import simulation, specs, training
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -32,15 +32,17 @@ def main():
     torch.set_num_threads(1)
     cfg = yaml.safe_load((ROOT / "config/config.yaml").read_text())
     truck = vehicle.load_parameters(cfg["vehicle"])
-    training = dict(cfg["training"])
+    train_spec = specs.TrainingSpec.from_config(cfg["training"])
     if args.epochs:
-        training["epochs"] = args.epochs
-    roads = simulation.training_roads("C", cfg["train_bounds"], cfg["classes"]["C"]["train_seed"], cfg["road"])
-    drives = simulation.drive(roads, "bound", cfg["speeds_kmh"], truck, cfg["simulation"])
-    spec = {"iso_classes": ["C"], "bound": "mean", "speeds_kmh": [20, 50, 80], "repetitions": 1,
-            "seed": args.test_seed}
-    test_roads = simulation.scenario_roads("classes", spec, cfg["road"])
-    test = simulation.drive(test_roads, "road_case", spec["speeds_kmh"], truck, cfg["simulation"])
+        train_spec = train_spec.replace(epochs=args.epochs)
+    road = specs.RoadSpec.from_config(cfg["road"])
+    sim = specs.SimulationSpec.from_config(cfg["simulation"])
+    roads = simulation.training_roads("C", cfg["train_bounds"], cfg["classes"]["C"]["train_seed"], road)
+    drives = simulation.drive(roads, "bound", cfg["speeds_kmh"], truck, sim)
+    spec = specs.ScenarioSpec.from_config({"iso_classes": ["C"], "bound": "mean", "speeds_kmh": [20, 50, 80],
+                                           "repetitions": 1, "seed": args.test_seed})
+    test_roads = simulation.scenario_roads("classes", spec, road)
+    test = simulation.drive(test_roads, "road_case", spec.speeds_kmh, truck, sim)
 
     models = {}
     if args.models:
@@ -49,20 +51,22 @@ def main():
         models["lookahead"] = experiment.load_models(sorted((folder / "lookahead").glob("C_*kmh.npz")))["C"]
         print(f"models from {folder}")
     else:
-        train_here(models, roads, drives, cfg, training)
+        train_here(models, roads, drives, cfg, train_spec)
     report(models, test, cfg)
 
 
-def train_here(models, roads, drives, cfg, training):
+def train_here(models, roads, drives, cfg, train_spec):
     t0 = time.perf_counter()
-    models["narx"], rec = training.train_network("narx", roads, drives, cfg["networks"]["narx"], training)
+    narx_spec = specs.network_spec("narx", cfg["networks"]["narx"])
+    lookahead_spec = specs.network_spec("lookahead", cfg["networks"]["lookahead"])
+    models["narx"], rec = training.train_network("narx", roads, drives, narx_spec, train_spec)
     print(f"narx: {rec.attrs['n_weights']} weights, {rec.attrs['epochs']} epochs ({rec.attrs['stop_reason']}), "
           f"gamma {rec.attrs['gamma']:.0f}, {time.perf_counter() - t0:.0f} s")
     per_speed = {}
     t0 = time.perf_counter()
     for speed in cfg["speeds_kmh"]:
         per_speed[float(speed)], rec = training.train_network(
-            "lookahead", roads, drives, cfg["networks"]["lookahead"], training, [speed])
+            "lookahead", roads, drives, lookahead_spec, train_spec, [float(speed)])
     print(f"lookahead: {len(per_speed)} networks of {rec.attrs['n_weights']} weights, {time.perf_counter() - t0:.0f} s")
     models["lookahead"] = per_speed
 

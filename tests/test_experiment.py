@@ -9,13 +9,13 @@ from pathlib import Path
 
 from roadpipe.physics import assess, road, vehicle
 from roadpipe.applications import experiment
-from roadpipe.applications import simulation
+from roadpipe.applications import simulation, specs
 from roadpipe.estimators import narx
 from roadpipe.estimators import select
 
 ROOT = Path(__file__).resolve().parents[1]
 CFG = yaml.safe_load((ROOT / "config/config.yaml").read_text())
-SMALL_ROAD = {**CFG["road"], "length_m": 128.0}
+SMALL_ROAD = specs.RoadSpec.from_config(CFG["road"]).replace(length_m=128.0)
 
 
 def test_training_roads_follow_their_bounds_and_seed():
@@ -30,8 +30,9 @@ def test_training_roads_follow_their_bounds_and_seed():
 
 
 def test_damage_scenarios_share_the_base_road():
-    spec = {**CFG["scenarios"]["damage"], "repetitions": 1}
-    ds = simulation.scenario_roads("damage", spec, SMALL_ROAD, CFG["damage_scenarios"])
+    spec = specs.ScenarioSpec.from_config(CFG["scenarios"]["damage"]).replace(repetitions=1)
+    damage = specs.DamageScenariosSpec.from_config(CFG["damage_scenarios"])
+    ds = simulation.scenario_roads("damage", spec, SMALL_ROAD, damage)
     assert list(ds["defect"].values) == ["dam1", "dam2", "dam3", "dam4"]
     diff = ds["elevation_m"].values[3] - ds["elevation_m"].values[0]
     x = ds["distance_m"].values
@@ -40,10 +41,11 @@ def test_damage_scenarios_share_the_base_road():
 
 
 def test_sensor_noise_has_the_requested_ratio_and_band():
-    spec = {"iso_class": "A", "bound": "mean", "speeds_kmh": [50], "repetitions": 1, "seed": 1}
+    spec = specs.ScenarioSpec.from_config({"iso_class": "A", "bound": "mean", "speeds_kmh": [50],
+                                           "repetitions": 1, "seed": 1})
     roads = simulation.scenario_roads("noise", spec, SMALL_ROAD)
     ds = simulation.drive(roads, "road_case", [50], vehicle.load_parameters(CFG["vehicle"]),
-                          CFG["simulation"],
+                          specs.SimulationSpec.from_config(CFG["simulation"]),
                           noise_to_signal=[0.0, 0.3], noise_seed=4)
     clean, noisy = ds["accel_sprung_mps2"].values
     ratio = np.std(noisy - clean) / np.std(clean)
@@ -121,8 +123,8 @@ def kalman_drives():
     x, z = road.synthesize_profile(256.0, 0.25, road.gd_n0("C"), 5)
     roads = xr.Dataset({"elevation_m": (("road_case", "distance_m"), z[None])},
                        coords={"distance_m": x})
-    sim = {"internal_rate_hz": 1000.0, "antialias": "zero_phase", "extraneous_forces": False,
-           "force_seed": 0}
+    sim = specs.SimulationSpec(internal_rate_hz=1000.0, antialias="zero_phase", extraneous_forces=False,
+                               force_seed=0)
     params = vehicle.load_parameters(CFG["vehicle"])
     return roads, simulation.drive(roads, "road_case", [40.0], params, sim,
                                    payload_fractions=(0.0, 0.3)), params

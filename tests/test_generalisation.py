@@ -9,17 +9,17 @@ import scipy.stats
 import yaml
 
 from roadpipe.physics import defects, road, vehicle
-from roadpipe.applications import experiment, generalisation
+from roadpipe.applications import experiment, generalisation, specs
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = yaml.safe_load((ROOT / "config" / "config.yaml").read_text())
-SPEC = CONFIG["scenarios"]["generalisation"]
+SPEC = specs.GeneralisationSpec.from_config(CONFIG["scenarios"]["generalisation"])
 
 
 def _small(**over):
-    spec = dict(SPEC, **over)
-    road_cfg = dict(CONFIG["road"], length_m=160.0)
-    return spec, road_cfg
+    spec = specs.GeneralisationSpec.from_config(dict(CONFIG["scenarios"]["generalisation"], **over))
+    road = specs.RoadSpec.from_config(CONFIG["road"]).replace(length_m=160.0)
+    return spec, road
 
 
 def test_default_set_meets_the_issue():
@@ -64,7 +64,7 @@ def test_speed_profiles_positive_and_reaching_their_ranges():
         v = generalisation.speed_profile(x, d["speed"], d["speed_profile"])
         assert np.all(v > 0)
         if d["speed_profile"] == "stop_and_go":
-            assert v.min() == pytest.approx(SPEC["min_speed_kmh"], abs=0.5)
+            assert v.min() == pytest.approx(SPEC.min_speed_kmh, abs=0.5)
         if d["speed_profile"] == "sinusoid":
             assert 29.0 < v.min() < 45.0 or 55.0 < v.max() < 71.0
 
@@ -72,11 +72,11 @@ def test_speed_profiles_positive_and_reaching_their_ranges():
 def test_draws_are_seeded_and_disjoint_from_training():
     a = generalisation.draw_drives(SPEC, 512.0)
     assert a == generalisation.draw_drives(SPEC, 512.0)
-    b = generalisation.draw_drives(dict(SPEC, seed=SPEC["seed"] + 1), 512.0)
+    b = generalisation.draw_drives(SPEC.replace(seed=SPEC.seed + 1), 512.0)
     assert a[0]["gd_n0_m3"] != b[0]["gd_n0_m3"]
     seeds = {CONFIG["classes"][c]["train_seed"] for c in CONFIG["classes"]}
     seeds |= {v["seed"] for k, v in CONFIG["scenarios"].items() if k != "generalisation"}
-    assert SPEC["seed"] not in seeds
+    assert SPEC.seed not in seeds
 
 
 def test_drives_logged_in_time_come_back_on_the_road_grid():
@@ -84,7 +84,7 @@ def test_drives_logged_in_time_come_back_on_the_road_grid():
                             speed_profiles={"constant": 1, "stop_and_go": 1})
     roads = generalisation.roads(spec, road_cfg)
     drives = generalisation.drives(roads, spec, vehicle.load_parameters(CONFIG["vehicle"]),
-                                   CONFIG["simulation"])
+                                   specs.SimulationSpec.from_config(CONFIG["simulation"]))
     assert drives.sizes["distance_m"] == roads.sizes["distance_m"]
     np.testing.assert_array_equal(drives["road_front_m"].values, roads["elevation_m"].values)
     assert np.all(np.isfinite(drives["accel_sprung_mps2"].values))

@@ -9,7 +9,7 @@ import pytest
 import xarray as xr
 
 from roadpipe.physics import assess, road, vehicle
-from roadpipe.applications import simulation
+from roadpipe.applications import simulation, specs
 from roadpipe.estimators import narx
 from roadpipe.estimators import linear
 from roadpipe.estimators.linear import LinearInverse, fit_linear, load_any, load_linear, save_linear
@@ -190,8 +190,8 @@ def test_reconstructs_a_fresh_simulated_road_in_the_observable_band():
     records (R then falls below 0.6).
     """
     params = vehicle.load_parameters()
-    sim = {"internal_rate_hz": 2000.0, "antialias": True, "extraneous_forces": False,
-           "force_seed": 0}
+    sim = specs.SimulationSpec(internal_rate_hz=2000.0, antialias=True, extraneous_forces=False,
+                               force_seed=0)
     train = simulation.drive(_roads([1, 2]), "bound", [50.0], params, sim)
     test = simulation.drive(_roads([3]), "bound", [50.0], params, sim)
     ch = ["accel_sprung_mps2"]

@@ -58,7 +58,7 @@ rule train_range:
     params:
         kind="{kind}",
         spec=lambda w: plain(config["range_models"][w.kind]),
-        assessment=plain(config["assessment"]),
+        observable_band_m=plain(config["assessment"]["observable_band_m"]),
         code=script_code("train_range.py"),
     threads: config["training"]["threads"]
     log:

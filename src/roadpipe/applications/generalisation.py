@@ -29,13 +29,15 @@ scenarios ``[seed, case]``, so no stream is shared.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
 import numpy as np
 import xarray as xr
 
-from roadpipe.physics import road as _road
-
+from roadpipe.applications.specs import (GeneralisationSpec, RoadSpec, SimulationSpec, SpeedProfilesSpec,
+                                         _as_spec)
 from roadpipe.io import annotate, provenance_attrs
+from roadpipe.physics import road as _road
 
 SPEED_PROFILES = ("constant", "sinusoid", "ramps", "stop_and_go")
 STREAMS = {"draw": 1, "road": 2, "noise": 3}
@@ -47,27 +49,44 @@ def _rng(seed: int, purpose: str, i: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([int(seed), STREAMS[purpose], int(i)]))
 
 
-def _profile_kinds(weights: dict, n: int) -> list[str]:
+def _spec(spec) -> tuple[GeneralisationSpec, dict]:
+    """``spec`` as a :class:`GeneralisationSpec` and the dict its provenance records.
+
+    A mapping is still accepted for the callers that pass one (the survey's drive specs,
+    :func:`roadpipe.applications.survey.drive_spec`, which carry keys of their own, e.g.
+    ``include_calibration_drives``): the spec is built from the keys it knows and the
+    provenance records the mapping as given, as before specs.
+    """
+    if isinstance(spec, GeneralisationSpec):
+        return spec, spec.to_dict()
+    if isinstance(spec, Mapping):
+        known = GeneralisationSpec.keys()
+        return GeneralisationSpec.from_config({k: v for k, v in spec.items() if k in known}), dict(spec)
+    raise TypeError(f"expected a GeneralisationSpec (or its config block), got {type(spec).__name__}")
+
+
+def _profile_kinds(weights: SpeedProfilesSpec, n: int) -> list[str]:
     """Speed-profile kind of each drive: the weighted pattern cycled (deterministic shares)."""
-    pattern = [k for k in SPEED_PROFILES for _ in range(int(weights.get(k, 0)))]
+    pattern = [k for k in SPEED_PROFILES for _ in range(weights.weight(k))]
     if not pattern:
         raise ValueError("scenarios.generalisation.speed_profiles: every weight is 0")
     return [pattern[i % len(pattern)] for i in range(n)]
 
 
-def draw_drives(spec: dict, length_m: float) -> list[dict]:
+def draw_drives(spec: GeneralisationSpec, length_m: float) -> list[dict]:
     """The drawn conditions of every drive (plain dicts; stored with the roads).
 
     Class ``iso_classes[i % k]``; speed kind cycles with ``i // k`` so every class meets every
     kind. See the module docstring for the distributions.
     """
-    classes = list(spec["iso_classes"])
-    n = int(spec["drives"])
-    kinds = _profile_kinds(spec["speed_profiles"], n)
-    lo_v, hi_v = map(float, spec["speed_range_kmh"])
+    spec, _ = _spec(spec)
+    classes = list(spec.iso_classes)
+    n = spec.drives
+    kinds = _profile_kinds(spec.speed_profiles, n)
+    lo_v, hi_v = spec.speed_range_kmh
     drives = []
     for i in range(n):
-        rng = _rng(spec["seed"], "draw", i)
+        rng = _rng(spec.seed, "draw", i)
         cls = classes[i % len(classes)]
         kind = kinds[i // len(classes)]
         g_lo, g_hi = _road.gd_n0(cls, "lower"), _road.gd_n0(cls, "upper")
@@ -75,8 +94,8 @@ def draw_drives(spec: dict, length_m: float) -> list[dict]:
             "iso_class": cls,
             "gd_n0_m3": float(math.exp(rng.uniform(math.log(g_lo), math.log(g_hi)))),
             "speed_profile": kind,
-            "payload_fraction": float(rng.uniform(*spec["payload_range"])),
-            "noise_to_signal": float(rng.uniform(*spec["noise_range"])),
+            "payload_fraction": float(rng.uniform(*spec.payload_range)),
+            "noise_to_signal": float(rng.uniform(*spec.noise_range)),
         }
         if kind == "constant":
             d["speed"] = {"v_kmh": float(rng.uniform(lo_v, hi_v))}
@@ -94,14 +113,14 @@ def draw_drives(spec: dict, length_m: float) -> list[dict]:
             stops = int(rng.integers(1, 3))
             d["speed"] = {"cruise_kmh": float(rng.uniform(30.0, 60.0)),
                           "slow_m": sorted(float(s) for s in rng.uniform(0.15, 0.85, stops) * length_m),
-                          "slow_length_m": 80.0, "min_kmh": float(spec["min_speed_kmh"])}
+                          "slow_length_m": 80.0, "min_kmh": spec.min_speed_kmh}
         u = rng.uniform()
-        p_pot, p_patch = float(spec["defects"]["pothole"]), float(spec["defects"]["patch"])
+        p_pot, p_patch = spec.defects.pothole, spec.defects.patch
         margin = 40.0
         if u < p_pot:
             d["defect"] = {"kind": "pothole", "start_m": float(rng.uniform(margin, length_m - margin)),
-                           "width_m": float(rng.uniform(*spec["pothole_width_m"])),
-                           "amplitude_m": -float(rng.uniform(*spec["pothole_depth_m"]))}
+                           "width_m": float(rng.uniform(*spec.pothole_width_m)),
+                           "amplitude_m": -float(rng.uniform(*spec.pothole_depth_m))}
         elif u < p_pot + p_patch:
             d["defect"] = {"kind": "patch", "start_m": float(rng.uniform(margin, length_m - margin - 20.0)),
                            "length_m": float(rng.uniform(5.0, 20.0)),
@@ -135,12 +154,14 @@ def speed_profile(distance_m, speed: dict, kind: str) -> np.ndarray:
     return v
 
 
-def _road_of(d: dict, spec: dict, road_cfg: dict, i: int, length_m: float):
-    psd = road_cfg["psd"]
+def _road_of(d: dict, spec: GeneralisationSpec, road: RoadSpec, i: int, length_m: float):
+    """The road of drawn drive ``d`` (index ``i``), ``length_m`` long (config mappings are
+    still accepted for ``spec`` and ``road``, as the survey passes them)."""
+    spec, _ = _spec(spec)
+    road = _as_spec(road, RoadSpec)
     x, z = _road.synthesize_profile(
-        length_m, road_cfg["dx_m"], d["gd_n0_m3"], _rng(spec["seed"], "road", i),
-        band_cpm=tuple(psd["band_cpm"]), n0_cpm=psd["n0_cpm"], waviness=psd["waviness"],
-        waviness_high=psd["waviness_high"], amplitudes=spec["amplitudes"])
+        length_m, road.dx_m, d["gd_n0_m3"], _rng(spec.seed, "road", i),
+        amplitudes=spec.amplitudes, **road.psd.synthesis_options())
     defect = d["defect"]
     if defect["kind"] == "pothole":
         z = z + _road.pothole(x, start_m=defect["start_m"], width_m=defect["width_m"],
@@ -161,22 +182,25 @@ def _defect_list(defect: dict) -> list[dict]:
     return []
 
 
-def roads(spec: dict, road_cfg: dict) -> xr.Dataset:
+def roads(spec: GeneralisationSpec, road: RoadSpec) -> xr.Dataset:
     """The generalisation roads, dimension ``road_case`` (one road per drive).
 
     Each road is synthesised ``RUN_OUT_M`` longer than ``road.length_m`` (the drive needs the
     run-out) and stored at ``road.length_m``; the full-length elevations are in
     ``elevation_runout_m``. The drawn conditions of every drive are in the attribute
-    ``drives_json`` and in per-case coordinates.
+    ``drives_json`` and in per-case coordinates. ``spec``: config ``scenarios.generalisation``
+    (or the range drives drawn like it); ``road``: config ``road``.
     """
     import json
 
-    length = float(road_cfg["length_m"])
+    spec, spec_record = _spec(spec)
+    road = _as_spec(road, RoadSpec)
+    length = road.length_m
     drives = draw_drives(spec, length)
-    n_keep = int(round(length / road_cfg["dx_m"])) + 1
+    n_keep = int(round(length / road.dx_m)) + 1
     full, x_full = [], None
     for i, d in enumerate(drives):
-        x_full, z = _road_of(d, spec, road_cfg, i, length + RUN_OUT_M)
+        x_full, z = _road_of(d, spec, road, i, length + RUN_OUT_M)
         full.append(z)
     full = np.array(full)
     x = x_full[:n_keep]
@@ -200,7 +224,7 @@ def roads(spec: dict, road_cfg: dict) -> xr.Dataset:
             "defect_width_m": ("road_case", [float(f.get("width_m", f.get("length_m", np.nan))) for f in defect]),
             "defect_amplitude_m": ("road_case", dval("amplitude_m")),
         },
-        attrs=provenance_attrs("test_roads", {"spec": spec, "road": road_cfg}, scenario="generalisation",
+        attrs=provenance_attrs("test_roads", {"spec": spec_record, "road": road.to_dict()}, scenario="generalisation",
                                bound="drawn", drives_json=json.dumps(drives),
                                defects_json=json.dumps([_defect_list(f) for f in defect])),
     )
@@ -221,9 +245,12 @@ def roads(spec: dict, road_cfg: dict) -> xr.Dataset:
     return annotate(ds)
 
 
-def drives(roads_ds: xr.Dataset, spec: dict, vehicle_cfg: dict, simulation_cfg: dict) -> xr.Dataset:
+def drives(roads_ds: xr.Dataset, spec: GeneralisationSpec, vehicle_cfg: dict,
+           sim: SimulationSpec) -> xr.Dataset:
     """Every generalisation drive simulated in time, logged, noised and put on the road grid.
 
+    ``spec``: the spec the roads were drawn with; ``vehicle_cfg``: the vehicle's parameters;
+    ``sim``: config ``simulation`` (its ``internal_rate_hz`` and ``antialias``).
     Returns the same layout as :func:`roadpipe.applications.simulation.drive` (dimension ``record``, one per
     road case; channels on ``distance_m``) plus ``speed_at_distance_kmh`` and the coordinates
     ``speed_profile``, ``speed_min_kmh``, ``speed_max_kmh``, ``varying_speed``.
@@ -233,30 +260,32 @@ def drives(roads_ds: xr.Dataset, spec: dict, vehicle_cfg: dict, simulation_cfg: 
     from roadpipe.reconstruction import records
     from roadpipe.physics import vehicle
 
+    spec, spec_record = _spec(spec)
+    sim = _as_spec(sim, SimulationSpec)
     vehicle.validate_parameters(vehicle_cfg)
     drawn = json.loads(roads_ds.attrs["drives_json"])
     x = roads_ds["distance_m"].values
     x_full = roads_ds["distance_runout_m"].values
     dx = float(x[1] - x[0])
-    log_rate = float(spec["log_rate_hz"])
+    log_rate = spec.log_rate_hz
     channels_out, meta, speeds_at_x = [], [], []
     attrs0 = None
     for i, d in enumerate(drawn):
         truck = vehicle.assemble_lpp(vehicle_cfg, payload_fraction=d["payload_fraction"])
         v_x = speed_profile(x_full, d["speed"], d["speed_profile"])
         z_full = roads_ds["elevation_runout_m"].isel(road_case=i).values
-        sim = vehicle.simulate_drive(x_full, z_full, truck, v_x, log_rate_hz=log_rate,
-                                     internal_rate_hz=simulation_cfg["internal_rate_hz"],
-                                     antialias=simulation_cfg["antialias"])
-        attrs0 = attrs0 or sim["attrs"]
-        rng = _rng(spec["seed"], "noise", i)
-        accel = {k: v for k, v in sim.items() if k.startswith("accel_")}
+        out = vehicle.simulate_drive(x_full, z_full, truck, v_x, log_rate_hz=log_rate,
+                                     internal_rate_hz=sim.internal_rate_hz,
+                                     antialias=sim.antialias)
+        attrs0 = attrs0 or out["attrs"]
+        rng = _rng(spec.seed, "noise", i)
+        accel = {k: v for k, v in out.items() if k.startswith("accel_")}
         for k in sorted(accel):
             rms = float(np.std(accel[k])) * d["noise_to_signal"]
             accel[k] = accel[k] + rng.standard_normal(accel[k].size) * rms
         # the logger's view: position from the logged speed, then the command's resampling
-        pos = records.distance_from_speed(sim["time_s"], sim["speed_kmh"], start_m=float(sim["distance_m"][0]))
-        logged = dict(accel, speed_kmh=sim["speed_kmh"])
+        pos = records.distance_from_speed(out["time_s"], out["speed_kmh"], start_m=float(out["distance_m"][0]))
+        logged = dict(accel, speed_kmh=out["speed_kmh"])
         grid, on_grid, _ = records.to_distance_grid(pos, logged, dx, start_m=float(x[0]))
         v_on = on_grid.pop("speed_kmh")[:x.size]
         n = x.size
@@ -266,7 +295,7 @@ def drives(roads_ds: xr.Dataset, spec: dict, vehicle_cfg: dict, simulation_cfg: 
         rec["road_front_m"] = roads_ds["elevation_m"].isel(road_case=i).values
         rec["road_rear_m"] = np.interp(x - truck.wheelbase_m, x_full, z_full, left=z_full[0])
         channels_out.append(rec)
-        t_total = float(sim["time_s"][-1] - sim["time_s"][0])
+        t_total = float(out["time_s"][-1] - out["time_s"][0])
         speeds_at_x.append(v_on)
         mean_v = 3.6 * float(pos[-1] - pos[0]) / t_total
         meta.append((i, mean_v, d["payload_fraction"], d["noise_to_signal"], d["speed_profile"],
@@ -288,7 +317,7 @@ def drives(roads_ds: xr.Dataset, spec: dict, vehicle_cfg: dict, simulation_cfg: 
         },
         attrs=provenance_attrs(
             "vehicle_responses",
-            {"vehicle": vehicle_cfg, "simulation": simulation_cfg, "spec": spec},
+            {"vehicle": vehicle_cfg, "simulation": sim.to_dict(), "spec": spec_record},
             case_dim="road_case", scenario="generalisation", log_rate_hz=log_rate,
             logged="in time at log_rate_hz; positions from the logged speed; resampled by "
                    "roadpipe.reconstruction.records.to_distance_grid (as roadpipe reconstruct)",

@@ -1,6 +1,6 @@
 """The paper's experiment, simulated: training and test roads, drives of the truck over them,
-step responses. Config subtrees in, :class:`xarray.Dataset` out, ready for
-:func:`roadpipe.io.write_netcdf`.
+step responses. Typed config (:mod:`roadpipe.applications.specs`) and plain numbers in,
+:class:`xarray.Dataset` out, ready for :func:`roadpipe.io.write_netcdf`.
 
 Dimensions used throughout:
 
@@ -18,6 +18,8 @@ import numpy as np
 import scipy.signal
 import xarray as xr
 
+from roadpipe.applications.specs import (DamageScenariosSpec, RoadSpec, ScenarioSpec, SimulationSpec,
+                                         _as_spec)
 from roadpipe.io import annotate, provenance_attrs
 from roadpipe.physics import road as _road
 from roadpipe.physics import vehicle
@@ -28,28 +30,21 @@ def _seed(*parts: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([int(p) for p in parts]))
 
 
-def _profile(road_cfg: dict, iso_class: str, bound: str, rng) -> tuple[np.ndarray, np.ndarray]:
-    psd = road_cfg["psd"]
-    return _road.synthesize_profile(
-        road_cfg["length_m"],
-        road_cfg["dx_m"],
-        _road.gd_n0(iso_class, bound),
-        rng,
-        band_cpm=tuple(psd["band_cpm"]),
-        n0_cpm=psd["n0_cpm"],
-        waviness=psd["waviness"],
-        waviness_high=psd["waviness_high"],
-    )
+def _profile(road: RoadSpec, iso_class: str, bound: str, rng) -> tuple[np.ndarray, np.ndarray]:
+    return _road.synthesize_profile(road.length_m, road.dx_m, _road.gd_n0(iso_class, bound), rng,
+                                    **road.psd.synthesis_options())
 
 
-def training_roads(iso_class: str, bounds: list[str], seed: int, road_cfg: dict) -> xr.Dataset:
+def training_roads(iso_class: str, bounds: list[str], seed: int, road: RoadSpec) -> xr.Dataset:
     """The training roads of one class: one profile per PSD bound (paper Section 5.1).
 
-    Bound ``i`` uses the random stream ``SeedSequence([seed, i])``.
+    Bound ``i`` uses the random stream ``SeedSequence([seed, i])``. ``road``: config ``road``
+    (a config mapping is still accepted and checked by :meth:`RoadSpec.from_config`).
     """
+    road = _as_spec(road, RoadSpec)
     profiles = []
     for i, bound in enumerate(bounds):
-        x, z = _profile(road_cfg, iso_class, bound, _seed(seed, i))
+        x, z = _profile(road, iso_class, bound, _seed(seed, i))
         profiles.append(z)
     ds = xr.Dataset(
         {"elevation_m": (("bound", "distance_m"), np.array(profiles))},
@@ -59,7 +54,7 @@ def training_roads(iso_class: str, bounds: list[str], seed: int, road_cfg: dict)
             "gd_n0_m3": ("bound", [_road.gd_n0(iso_class, b) for b in bounds]),
         },
         attrs=provenance_attrs(
-            "training_roads", {"road": road_cfg}, iso_class=iso_class, seed=seed
+            "training_roads", {"road": road.to_dict()}, iso_class=iso_class, seed=seed
         ),
     )
     ds["bound"].attrs.update(units="1", long_name="ISO 8608 class bound of the PSD")
@@ -67,44 +62,50 @@ def training_roads(iso_class: str, bounds: list[str], seed: int, road_cfg: dict)
     return annotate(ds)
 
 
-def scenario_roads(name: str, spec: dict, road_cfg: dict, damage_cfg: dict | None = None) -> xr.Dataset:
+def scenario_roads(name: str, spec: ScenarioSpec, road: RoadSpec,
+                   damage: DamageScenariosSpec | None = None) -> xr.Dataset:
     """The held-out test roads of one scenario (fresh seeds), dimension ``road_case``.
 
     Scenarios (config ``scenarios``): ``classes`` (each of ``iso_classes`` x ``repetitions``,
     Section 5.1), ``pothole`` (Eq. 12 added, Section 5.2), ``damage`` (each damage scenario
-    of ``damage_cfg`` added to the same base road, Section 5.3), ``noise`` and ``payload``
+    of ``damage`` added to the same base road, Section 5.3), ``noise`` and ``payload``
     (one base road per repetition; noise and payload are applied in :func:`drive`).
-    Case ``i`` uses the random stream ``SeedSequence([spec["seed"], i])``.
+    Case ``i`` uses the random stream ``SeedSequence([spec.seed, i])``. Config mappings are
+    still accepted for ``spec``, ``road`` and ``damage`` (checked by their ``from_config``).
     """
-    classes = spec.get("iso_classes") or [spec["iso_class"]]
+    spec = _as_spec(spec, ScenarioSpec, f"scenarios.{name}")
+    road = _as_spec(road, RoadSpec)
+    damage = _as_spec(damage or {}, DamageScenariosSpec)
+    classes = list(spec.classes)
     cases = []  # (iso_class, repetition, defect label, sections or None)
     for cls in classes:
-        for rep in range(spec["repetitions"]):
+        for rep in range(spec.repetitions):
             if name == "damage":
-                for dam in sorted(damage_cfg or {}):
+                for dam in damage.names:
                     cases.append((cls, rep, dam))
             else:
-                cases.append((cls, rep, "pothole" if "pothole" in spec else "none"))
-    profiles, base_seed = [], int(spec["seed"])
+                cases.append((cls, rep, "pothole" if spec.pothole is not None else "none"))
+    profiles, base_seed = [], int(spec.seed)
     x = None
+    pothole = spec.pothole
     for cls, rep, defect in cases:
         # the base road depends on (class, repetition) only: damage scenarios share it
         stream = classes.index(cls) * 10_000 + rep
-        x, z = _profile(road_cfg, cls, spec["bound"], _seed(base_seed, stream))
+        x, z = _profile(road, cls, spec.bound, _seed(base_seed, stream))
         if defect == "pothole":
-            z = z + _road.pothole(x, **spec["pothole"])
+            z = z + _road.pothole(x, start_m=pothole.start_m, width_m=pothole.width_m,
+                                  amplitude_m=pothole.amplitude_m)
         elif defect != "none":
-            z = z + _road.damage(x, damage_cfg[defect])
+            z = z + _road.damage(x, [sec.to_dict() for sec in damage.sections(defect)])
         profiles.append(z)
     defects = []
     for cls, rep, defect in cases:
         if defect == "pothole":
-            p = spec["pothole"]
-            defects.append([{"kind": "pothole", "centre_m": p["start_m"] + p["width_m"] / 2,
-                             "width_m": p["width_m"]}])
+            defects.append([{"kind": "pothole", "centre_m": pothole.start_m + pothole.width_m / 2,
+                             "width_m": pothole.width_m}])
         elif defect != "none":
-            defects.append([{"kind": "patch", "start_m": sec["start_m"],
-                             "end_m": sec["start_m"] + sec["length_m"]} for sec in damage_cfg[defect]])
+            defects.append([{"kind": "patch", "start_m": sec.start_m,
+                             "end_m": sec.start_m + sec.length_m} for sec in damage.sections(defect)])
         else:
             defects.append([])
     ds = xr.Dataset(
@@ -118,9 +119,9 @@ def scenario_roads(name: str, spec: dict, road_cfg: dict, damage_cfg: dict | Non
         },
         attrs=provenance_attrs(
             "test_roads",
-            {"spec": spec, "road": road_cfg, "damage": damage_cfg or {}},
+            {"spec": spec.to_dict(), "road": road.to_dict(), "damage": damage.to_dict()},
             scenario=name,
-            bound=spec["bound"],
+            bound=spec.bound,
             defects_json=json.dumps(defects),
         ),
     )
@@ -151,7 +152,7 @@ def drive(
     case_dim: str,
     speeds_kmh,
     vehicle_cfg: dict,
-    simulation_cfg: dict,
+    sim: SimulationSpec,
     payload_fractions=(0.0,),
     noise_to_signal=(0.0,),
     noise_band_hz=(1.0, 25.0),
@@ -167,10 +168,12 @@ def drive(
         ``"bound"`` (training roads) or ``"road_case"`` (test roads).
     speeds_kmh : sequence of float
         Constant speeds [km/h].
-    vehicle_cfg, simulation_cfg : dict
-        Config ``vehicle`` (parameters, :func:`roadpipe.physics.vehicle.validate_parameters`) and
-        ``simulation`` (``internal_rate_hz``, ``antialias``, ``extraneous_forces``,
-        ``force_seed``).
+    vehicle_cfg : dict
+        The vehicle's parameters (:func:`roadpipe.physics.vehicle.validate_parameters`).
+    sim : SimulationSpec
+        Config ``simulation`` (``internal_rate_hz``, ``antialias``, ``extraneous_forces``,
+        ``force_seed``; a config mapping is still accepted, checked by
+        :meth:`SimulationSpec.from_config`).
     payload_fractions : sequence of float
         Payload added to the sprung mass as a fraction of the unladen GVW (Section 5.6).
     noise_to_signal : sequence of float
@@ -186,6 +189,9 @@ def drive(
         (``accel_sprung_mps2`` ...) and the road under each wheel, all on ``distance_m``
         (every record is sampled at the road's spacing whatever the speed).
     """
+    sim = _as_spec(sim, SimulationSpec)
+    if sim.extraneous_forces is None or sim.force_seed is None:
+        raise ValueError("config simulation: drive() needs 'extraneous_forces' and 'force_seed'")
     vehicle.validate_parameters(vehicle_cfg)
     x = roads["distance_m"].values
     records, meta = [], []
@@ -195,19 +201,19 @@ def drive(
         for case in range(roads.sizes[case_dim]):
             z = roads["elevation_m"].isel({case_dim: case}).values
             for speed in speeds_kmh:
-                sim = vehicle.simulate(
+                out = vehicle.simulate(
                     x, z, float(speed), truck,
-                    internal_rate_hz=simulation_cfg["internal_rate_hz"],
-                    antialias=simulation_cfg["antialias"],
-                    extraneous_forces=simulation_cfg["extraneous_forces"],
-                    seed=simulation_cfg["force_seed"] + case,
+                    internal_rate_hz=sim.internal_rate_hz,
+                    antialias=sim.antialias,
+                    extraneous_forces=sim.extraneous_forces,
+                    seed=sim.force_seed + case,
                 )
-                attrs0 = attrs0 or sim["attrs"]
+                attrs0 = attrs0 or out["attrs"]
                 for nsr in noise_to_signal:
-                    rec = {k: v for k, v in sim.items() if k.startswith("accel_") or k.startswith("road_")}
+                    rec = {k: v for k, v in out.items() if k.startswith("accel_") or k.startswith("road_")}
                     if nsr > 0:
                         rng = _seed(noise_seed, len(records))
-                        fs = sim["attrs"]["output_rate_hz"]
+                        fs = out["attrs"]["output_rate_hz"]
                         for k in list(rec):
                             if k.startswith("accel_"):
                                 rms = float(np.std(rec[k])) * float(nsr)
@@ -227,7 +233,7 @@ def drive(
         },
         attrs=provenance_attrs(
             "vehicle_responses",
-            {"vehicle": vehicle_cfg, "simulation": simulation_cfg,
+            {"vehicle": vehicle_cfg, "simulation": sim.to_dict(),
              "noise_band_hz": list(noise_band_hz)},
             case_dim=case_dim,
             noise_seed=noise_seed,

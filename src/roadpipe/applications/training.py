@@ -10,83 +10,107 @@ import xarray as xr
 
 from roadpipe import io as _io
 from roadpipe.applications import experiment, simulation
+from roadpipe.applications.specs import (NETWORK_SPECS, LinearSpec, LookaheadSpec, NarxSpec, RangeLinearSpec,
+                                         TrainingSpec, _as_spec, network_spec, range_model_spec)
 from roadpipe.estimators import narx
 from roadpipe.io import annotate, parameters_of
 from roadpipe.physics import assess
 from roadpipe.reconstruction import reconstructors
 
 
-def network_from_config(family: str, network_cfg: dict, dx_m: float, metadata: dict | None = None):
-    """An untrained network of ``family`` (``narx`` or ``lookahead``) from its config block."""
+def network_from_config(family: str, network: NarxSpec | LookaheadSpec, dx_m: float,
+                        metadata: dict | None = None):
+    """An untrained network of ``family`` (``narx`` or ``lookahead``) from its spec
+    (:class:`~roadpipe.applications.specs.NarxSpec`, :class:`~roadpipe.applications.specs.LookaheadSpec`)."""
 
+    if family not in ("narx", "lookahead"):
+        raise ValueError(f"unknown network family {family!r}: expected 'narx' or 'lookahead'")
+    network = _network_spec(family, network)
     if family == "narx":
         return narx.narx_network(
-            network_cfg["channels"],
-            input_delays=int(network_cfg["input_delays"]),
-            feedback_delays=int(network_cfg["feedback_delays"]),
-            n_hidden=int(network_cfg["hidden"]),
+            network.channels,
+            input_delays=network.input_delays,
+            feedback_delays=network.feedback_delays,
+            n_hidden=network.hidden,
             dx_m=dx_m,
             metadata=metadata,
         )
-    if family == "lookahead":
-        offsets = narx.lookahead_offsets(network_cfg["taps_m"], dx_m)
-        return narx.TappedDelayNetwork(
-            "lookahead", tuple(network_cfg["channels"]), tuple(-k for k in offsets), (),
-            n_hidden=int(network_cfg["hidden"]), dx_m=dx_m,
-            metadata=dict(metadata or {}, taps_m=network_cfg["taps_m"]),
-        )
-    raise ValueError(f"unknown network family {family!r}: expected 'narx' or 'lookahead'")
+    offsets = narx.lookahead_offsets(network.taps_m, dx_m)
+    return narx.TappedDelayNetwork(
+        "lookahead", tuple(network.channels), tuple(-k for k in offsets), (),
+        n_hidden=network.hidden, dx_m=dx_m,
+        metadata=dict(metadata or {}, taps_m=network.to_dict()["taps_m"]),
+    )
 
 
-def train_network(family: str, roads: xr.Dataset, responses: xr.Dataset, network_cfg: dict,
-                  training_cfg: dict, speeds_kmh=None):
+def _network_spec(family: str, network):
+    """``network`` as the spec of ``family``'s block; a config mapping (a caller not yet
+    passing specs) is checked by its ``from_config``; a spec of another family is refused."""
+    if family not in NETWORK_SPECS:
+        raise ValueError(f"unknown network family {family!r}: expected one of {', '.join(NETWORK_SPECS)}")
+    if not isinstance(network, NETWORK_SPECS[family]):
+        if not isinstance(network, (NarxSpec, LookaheadSpec, LinearSpec)):
+            return network_spec(family, network)
+        raise ValueError(f"family {family!r} needs a {NETWORK_SPECS[family].__name__}, "
+                         f"got a {type(network).__name__}")
+    return network
+
+
+def train_network(family: str, roads: xr.Dataset, responses: xr.Dataset,
+                  network: NarxSpec | LookaheadSpec | LinearSpec, training: TrainingSpec,
+                  speeds_kmh=None):
     """Train one class network on the class's drives (bounds x speeds).
 
     Each drive is one record (no delay line spans two drives); the target is the road under
     the front wheel at the logged samples. ``speeds_kmh`` restricts the drives to those
     speeds (the per-speed families); None uses every speed (the paper's NARX).
+    ``network``: the family's spec (``networks.narx``, ``networks.lookahead``,
+    ``baselines.linear``); ``training``: config ``training`` (config mappings are still
+    accepted, checked by their ``from_config``).
     Returns ``(model, record)``: the trained :class:`roadpipe.estimators.narx.TappedDelayNetwork`
     (metadata: class, speeds, vehicle and training config) and the trainbr training record
     with Table 4's summary in its attributes.
     """
 
+    network = _network_spec(family, network)
+    training = _as_spec(training, TrainingSpec)
     dx = _io.uniform_spacing(responses["distance_m"].values)
     speeds = responses["speed_kmh"].values
     records = [r for r in range(responses.sizes["record"])
                if speeds_kmh is None or any(abs(speeds[r] - s) < 1e-9 for s in speeds_kmh)]
     if not records:
         raise ValueError(f"no training drive at speed(s) {speeds_kmh} km/h")
-    inputs = [simulation.response_channels(responses, network_cfg["channels"], r) for r in records]
+    inputs = [simulation.response_channels(responses, network.channels, r) for r in records]
     targets = [responses["road_front_m"].isel(record=r).values for r in records]
     meta = {
         "family": family,
         "iso_class": roads.attrs.get("iso_class"),
         "speeds_kmh": sorted(set(float(speeds[r]) for r in records)),
         "bounds": [str(b) for b in roads["bound"].values],
-        "network": network_cfg,
-        "training": training_cfg,
+        "network": network.to_dict(),
+        "training": training.to_dict(),
         "responses_parameters": _io.parameters_of(responses),
         "roads_parameters": _io.parameters_of(roads),
     }
     if family == "linear":
         from roadpipe.estimators import linear
 
-        offsets = narx.lookahead_offsets(network_cfg["taps_m"], dx)
-        model, rec = linear.fit_linear(network_cfg["channels"], offsets, inputs, targets, dx,
-                                       ridge=network_cfg["ridge"], metadata=meta)
+        offsets = narx.lookahead_offsets(network.taps_m, dx)
+        model, rec = linear.fit_linear(list(network.channels), offsets, inputs, targets, dx,
+                                       ridge=network.ridge, metadata=meta)
         rec.attrs.update(family=family, iso_class=str(meta["iso_class"]),
-                         channels=json.dumps(list(network_cfg["channels"])), kind="training_record")
+                         channels=json.dumps(list(network.channels)), kind="training_record")
         return model, rec
-    model = network_from_config(family, network_cfg, dx, meta)
-    options = {k: training_cfg[k] for k in ("epochs", "mu", "mu_dec", "mu_inc", "mu_max", "min_grad")}
-    options["epochs"] = int(network_cfg.get("epochs", options["epochs"]))
-    model, result = narx.fit(model, inputs, targets, seed=int(training_cfg["seed"]), **options)
+    model = network_from_config(family, network, dx, meta)
+    epochs = network.epochs if isinstance(network, LookaheadSpec) else None
+    options = training.trainbr_options(epochs=epochs)
+    model, result = narx.fit(model, inputs, targets, seed=training.seed, **options)
     rec = result.record
     rec.attrs.update(
         family=family,
         iso_class=str(meta["iso_class"]),
-        channels=json.dumps(list(network_cfg["channels"])),
-        delays=int(network_cfg.get("input_delays", 0)),
+        channels=json.dumps(list(network.channels)),
+        delays=network.input_delays if isinstance(network, NarxSpec) else 0,
         gamma=float(rec.attrs["gamma_final"]),
         r_train=float(rec.attrs["pearson_r_train"]),
         ssw_percent=float(100.0 * rec.attrs["ssw"] / max(rec.attrs["ssw"] + rec.attrs["sse"], 1e-300)),
@@ -97,21 +121,28 @@ def train_network(family: str, roads: xr.Dataset, responses: xr.Dataset, network
     return model, rec
 
 
-def train_range(kind: str, train: xr.Dataset, validation: xr.Dataset, spec: dict,
-                assessment_cfg: dict):
+def train_range(kind: str, train: xr.Dataset, validation: xr.Dataset, spec: RangeLinearSpec,
+                observable_band_m):
     """Fit one range reconstructor (:mod:`roadpipe.reconstruction.reconstructors`) on the training drives and
     score it on the validation drives (band R and |IRI error| per drive in the record).
+
+    ``spec``: config ``range_models.<kind>`` (a config mapping is still accepted, checked by
+    :func:`~roadpipe.applications.specs.range_model_spec`); ``observable_band_m``: config
+    ``assessment.observable_band_m``, the wavelength band [m] of the validation R.
 
     Returns ``(model, record)``; the record's attributes hold the validation medians
     (``val_r_band_median``, ``val_r_band_p10``, ``val_iri_error_pct_median``,
     ``val_iri_error_pct_p90``), the numbers the design was tuned on.
     """
 
+    if not isinstance(spec, RangeLinearSpec):
+        spec = range_model_spec(kind, spec)
+    spec_dict = spec.to_dict()
     recs = reconstructors.records_from_responses(train, with_payload=True)
     targets = [train["road_front_m"].values[r] for r in range(train.sizes["record"])]
-    model, record = reconstructors.fit(kind, recs, targets, spec)
-    model.metadata.update(training_parameters=parameters_of(train), spec=spec)
-    band = tuple(assessment_cfg["observable_band_m"])
+    model, record = reconstructors.fit(kind, recs, targets, spec_dict)
+    model.metadata.update(training_parameters=parameters_of(train), spec=spec_dict)
+    band = tuple(float(b) for b in observable_band_m)
     rs, errs = [], []
     dx = model.dx_m
     for r, rec in enumerate(reconstructors.records_from_responses(validation)):
@@ -129,7 +160,7 @@ def train_range(kind: str, train: xr.Dataset, validation: xr.Dataset, spec: dict
     record.attrs.update(val_r_band_median=float(np.median(rs)), val_r_band_p10=float(np.percentile(rs, 10)),
                         val_iri_error_pct_median=float(np.median(errs)),
                         val_iri_error_pct_p90=float(np.percentile(errs, 90)),
-                        spec_json=json.dumps(spec, sort_keys=True))
+                        spec_json=json.dumps(spec_dict, sort_keys=True))
     return model, annotate(record)
 
 

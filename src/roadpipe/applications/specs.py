@@ -1,0 +1,543 @@
+"""Typed configuration of the simulation and training side: small frozen dataclasses, built
+once from the validated config (``workflow/schemas/config.schema.yaml``) at a script's
+boundary and passed to :mod:`roadpipe.applications.simulation`,
+:mod:`~roadpipe.applications.training` and :mod:`~roadpipe.applications.generalisation`.
+
+Every spec has
+
+- ``Spec.from_config(mapping, block=None)``: the config block as the YAML gives it. A key the
+  spec does not know is refused with one line naming the key and the block
+  (``ValueError: config road.psd: unknown key 'n00' (known: n0_cpm, waviness, ...)``), as is
+  a missing required key or a value of the wrong type; numbers become ``float`` (``int``
+  where the schema says integer), lists become tuples.
+- ``spec.to_dict()``: the block back as plain JSON-able dicts and lists (the provenance
+  recorded in netCDF ``parameters_json`` and model metadata): the same keys and values as the
+  config block (an optional key absent from the config is absent here too; a number the
+  schema calls ``number`` comes back as a float, e.g. ``speeds_kmh: [50]`` as ``[50.0]``).
+
+Specs are immutable and hashable (nested specs and tuples only), so two equal configs give
+equal specs. Which spec is which config block:
+
+=========================  ================================================================
+:class:`RoadSpec`          ``road`` (its ``psd`` a :class:`PsdSpec`)
+:class:`SimulationSpec`    ``simulation``
+:class:`ScenarioSpec`      ``scenarios.<classes|pothole|damage|noise|payload>``
+:class:`DamageScenariosSpec` ``damage_scenarios`` (sections :class:`SectionSpec`)
+:class:`GeneralisationSpec` ``scenarios.generalisation`` (and the range drives drawn like it)
+:class:`NarxSpec`          ``networks.narx`` (and each Table 4 combination)
+:class:`LookaheadSpec`     ``networks.lookahead``
+:class:`LinearSpec`        ``baselines.linear``
+:class:`TrainingSpec`      ``training``
+:class:`RangeLinearSpec`   ``range_models.range_linear``
+:class:`RangeModelsSpec`   ``range_models``
+=========================  ================================================================
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import numbers
+from dataclasses import dataclass, field, fields
+from typing import Any, Callable, ClassVar, Mapping
+
+__all__ = [
+    "PsdSpec", "RoadSpec", "SimulationSpec", "PotholeSpec", "ScenarioSpec", "SectionSpec",
+    "DamageScenariosSpec", "SpeedProfilesSpec", "DefectRatesSpec", "GeneralisationSpec",
+    "NarxSpec", "LookaheadSpec", "LinearSpec", "TrainingSpec", "SpeedBasisSpec",
+    "RangeLinearSpec", "DriveSetSpec", "RangeModelsSpec", "NETWORK_SPECS", "RANGE_MODEL_SPECS",
+    "network_spec", "range_model_spec", "scenario_spec",
+]
+
+
+# ----------------------------------------------------------------------------- converters
+# Each converter takes (value, where) and returns the typed value or raises ValueError with
+# one line "config <where>: ..." (where = the key's dotted path).
+def _fail(where: str, expected: str, value) -> ValueError:
+    return ValueError(f"config {where}: expected {expected}, got {value!r}")
+
+
+def _number(value, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise _fail(where, "a number", value)
+    return float(value)
+
+
+def _integer(value, where: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise _fail(where, "an integer", value)
+    return int(value)
+
+
+def _string(value, where: str) -> str:
+    if not isinstance(value, str):
+        raise _fail(where, "a string", value)
+    return value
+
+
+def _boolean(value, where: str) -> bool:
+    if not isinstance(value, bool):
+        raise _fail(where, "true or false", value)
+    return value
+
+
+def _nullable(conv: Callable) -> Callable:
+    def convert(value, where):
+        return None if value is None else conv(value, where)
+    return convert
+
+
+def _seq(value, where: str, length: int | None = None) -> list:
+    if isinstance(value, (str, bytes, Mapping)) or not hasattr(value, "__iter__"):
+        raise _fail(where, "a list", value)
+    items = list(value)
+    if length is not None and len(items) != length:
+        raise _fail(where, f"a list of {length}", value)
+    return items
+
+
+def _tuple_of(conv: Callable, length: int | None = None) -> Callable:
+    def convert(value, where):
+        return tuple(conv(v, f"{where}[{i}]") for i, v in enumerate(_seq(value, where, length)))
+    return convert
+
+
+_numbers = _tuple_of(_number)
+_pair = _tuple_of(_number, 2)
+_strings = _tuple_of(_string)
+_taps = _tuple_of(_tuple_of(_number, 3))
+
+
+def _antialias(value, where: str):
+    """``zero_phase`` / ``causal`` / ``none`` (the config), or a bool (the CLI, old callers):
+    :func:`roadpipe.physics.vehicle.simulate` takes either."""
+    if isinstance(value, (bool, str)):
+        return value
+    raise _fail(where, "a string or true/false", value)
+
+
+def _ridge(value, where: str):
+    """``"gcv"`` or a relative ridge > 0."""
+    if value == "gcv":
+        return value
+    return _number(value, where)
+
+
+def _nested(spec_cls) -> Callable:
+    def convert(value, where):
+        return spec_cls.from_config(value, block=where)
+    return convert
+
+
+def _required(conv: Callable):
+    return field(metadata={"conv": conv})
+
+
+def _optional(conv: Callable):
+    return field(default=None, metadata={"conv": conv, "optional": True})
+
+
+def _plain(value):
+    """A spec value as JSON-able plain data (tuples -> lists, specs -> dicts)."""
+    if isinstance(value, _Spec):
+        return value.to_dict()
+    if isinstance(value, tuple):
+        return [_plain(v) for v in value]
+    return value
+
+
+def _check_mapping(mapping, block: str) -> None:
+    if not isinstance(mapping, Mapping):
+        raise ValueError(f"config {block}: expected a mapping of keys, got {type(mapping).__name__}")
+
+
+def _check_keys(mapping: Mapping, block: str, known) -> None:
+    for key in mapping:
+        if key not in known:
+            raise ValueError(f"config {block}: unknown key {key!r} (known: {', '.join(known)})")
+
+
+# ----------------------------------------------------------------------------- base
+class _Spec:
+    """A config block's typed form: one dataclass field per config key (same name).
+
+    Fields made with ``_required(conv)`` must be in the block; ``_optional(conv)`` ones may be
+    absent (None, and then absent from :meth:`to_dict` too).
+    """
+
+    #: The block's dotted path in the config (error messages; ``block=`` overrides it).
+    BLOCK: ClassVar[str] = ""
+
+    @classmethod
+    def keys(cls) -> tuple[str, ...]:
+        """The config keys this spec knows, in the schema's order."""
+        return tuple(f.name for f in fields(cls))
+
+    @classmethod
+    def from_config(cls, mapping: Mapping, block: str | None = None):
+        """The spec of one config block; ValueError (one line naming the key and the block)
+        on an unknown key, a missing required key or a value of the wrong type."""
+        block = block or cls.BLOCK
+        _check_mapping(mapping, block)
+        _check_keys(mapping, block, cls.keys())
+        values = {}
+        for f in fields(cls):
+            if f.name not in mapping:
+                if f.metadata.get("optional"):
+                    continue
+                raise ValueError(f"config {block}: missing key {f.name!r}")
+            values[f.name] = f.metadata["conv"](mapping[f.name], f"{block}.{f.name}")
+        spec = cls(**values)
+        spec._check(block)
+        return spec
+
+    def _check(self, block: str) -> None:
+        """Checks across keys (overridden where a block has them)."""
+
+    def to_dict(self) -> dict:
+        """The block as plain dicts/lists: the keys the config gave, in schema order."""
+        out = {}
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if value is None and f.metadata.get("optional"):
+                continue
+            out[f.name] = _plain(value)
+        return out
+
+    def replace(self, **changes):
+        """A copy with some keys changed (``dataclasses.replace``)."""
+        return dataclasses.replace(self, **changes)
+
+
+# ----------------------------------------------------------------------------- roads
+@dataclass(frozen=True, kw_only=True)
+class PsdSpec(_Spec):
+    """``road.psd``: the ISO 8608 displacement PSD the roads are synthesised from."""
+
+    BLOCK: ClassVar[str] = "road.psd"
+    n0_cpm: float = _required(_number)
+    waviness: float = _required(_number)
+    waviness_high: float | None = _required(_nullable(_number))
+    band_cpm: tuple[float, float] = _required(_pair)
+
+    def synthesis_options(self) -> dict:
+        """Keyword arguments of :func:`roadpipe.physics.road.synthesize_profile`."""
+        return {"band_cpm": self.band_cpm, "n0_cpm": self.n0_cpm, "waviness": self.waviness,
+                "waviness_high": self.waviness_high}
+
+
+@dataclass(frozen=True, kw_only=True)
+class RoadSpec(_Spec):
+    """``road``: length and spacing of every synthesised road, and its PSD."""
+
+    BLOCK: ClassVar[str] = "road"
+    length_m: float = _required(_number)
+    dx_m: float = _required(_number)
+    psd: PsdSpec = _required(_nested(PsdSpec))
+
+
+# ----------------------------------------------------------------------------- simulation
+@dataclass(frozen=True, kw_only=True)
+class SimulationSpec(_Spec):
+    """``simulation``: how the truck is integrated and sampled.
+
+    ``extraneous_forces`` and ``force_seed`` are required by the workflow's schema and by
+    :func:`roadpipe.applications.simulation.drive`; the drives logged in time
+    (:func:`roadpipe.applications.generalisation.drives`, the survey) do not use them.
+    """
+
+    BLOCK: ClassVar[str] = "simulation"
+    internal_rate_hz: float = _required(_number)
+    antialias: str | bool = _required(_antialias)
+    extraneous_forces: bool | None = _optional(_boolean)
+    force_seed: int | None = _optional(_integer)
+
+
+# ----------------------------------------------------------------------------- scenarios
+@dataclass(frozen=True, kw_only=True)
+class PotholeSpec(_Spec):
+    """``scenarios.<name>.pothole``: the paper's Eq. 12 pothole."""
+
+    BLOCK: ClassVar[str] = "scenarios.pothole.pothole"
+    start_m: float = _required(_number)
+    width_m: float = _required(_number)
+    amplitude_m: float = _required(_number)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ScenarioSpec(_Spec):
+    """``scenarios.<name>`` of the paper's scenarios (classes, pothole, damage, noise, payload)."""
+
+    BLOCK: ClassVar[str] = "scenarios"
+    iso_class: str | None = _optional(_string)
+    iso_classes: tuple[str, ...] | None = _optional(_strings)
+    bound: str = _required(_string)
+    speeds_kmh: tuple[float, ...] = _required(_numbers)
+    repetitions: int = _required(_integer)
+    seed: int = _required(_integer)
+    pothole: PotholeSpec | None = _optional(_nested(PotholeSpec))
+    noise_band_hz: tuple[float, float] | None = _optional(_pair)
+    noise_to_signal: tuple[float, ...] | None = _optional(_numbers)
+    payload_fraction: tuple[float, ...] | None = _optional(_numbers)
+
+    def _check(self, block):
+        if (self.iso_class is None) == (self.iso_classes is None):
+            raise ValueError(f"config {block}: give exactly one of 'iso_class' and 'iso_classes'")
+
+    @property
+    def classes(self) -> tuple[str, ...]:
+        """The ISO classes of the scenario's roads (``iso_classes``, or ``iso_class`` alone)."""
+        return self.iso_classes or (self.iso_class,)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SectionSpec(_Spec):
+    """One section of ``damage_scenarios.<name>``: sinusoidal deterioration over a stretch."""
+
+    BLOCK: ClassVar[str] = "damage_scenarios.<name>[i]"
+    start_m: float = _required(_number)
+    length_m: float = _required(_number)
+    wavelength_m: float = _required(_number)
+    amplitude_m: float = _required(_number)
+
+
+@dataclass(frozen=True, kw_only=True)
+class DamageScenariosSpec(_Spec):
+    """``damage_scenarios``: each damage scenario's sections, by name (names are free)."""
+
+    BLOCK: ClassVar[str] = "damage_scenarios"
+    scenarios: tuple[tuple[str, tuple[SectionSpec, ...]], ...] = ()
+
+    @classmethod
+    def keys(cls):
+        return ()
+
+    @classmethod
+    def from_config(cls, mapping: Mapping, block: str | None = None):
+        block = block or cls.BLOCK
+        _check_mapping(mapping, block)
+        out = []
+        for name in sorted(mapping):
+            where = f"{block}.{name}"
+            sections = tuple(SectionSpec.from_config(s, block=f"{where}[{i}]")
+                             for i, s in enumerate(_seq(mapping[name], where)))
+            out.append((_string(name, where), sections))
+        return cls(scenarios=tuple(out))
+
+    def to_dict(self) -> dict:
+        return {name: [s.to_dict() for s in sections] for name, sections in self.scenarios}
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The damage scenarios' names, sorted."""
+        return tuple(name for name, _ in self.scenarios)
+
+    def sections(self, name: str) -> tuple[SectionSpec, ...]:
+        for key, sections in self.scenarios:
+            if key == name:
+                return sections
+        raise KeyError(f"no damage scenario {name!r} (known: {', '.join(self.names)})")
+
+    def __bool__(self) -> bool:
+        return bool(self.scenarios)
+
+
+# ----------------------------------------------------------------------------- generalisation
+@dataclass(frozen=True, kw_only=True)
+class SpeedProfilesSpec(_Spec):
+    """``scenarios.generalisation.speed_profiles``: weight of each speed-profile kind."""
+
+    BLOCK: ClassVar[str] = "scenarios.generalisation.speed_profiles"
+    constant: int | None = _optional(_integer)
+    sinusoid: int | None = _optional(_integer)
+    ramps: int | None = _optional(_integer)
+    stop_and_go: int | None = _optional(_integer)
+
+    def weight(self, kind: str) -> int:
+        """The kind's weight (0 when the config does not name it)."""
+        return int(getattr(self, kind) or 0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class DefectRatesSpec(_Spec):
+    """``scenarios.generalisation.defects``: share of drives with a pothole / damaged patch."""
+
+    BLOCK: ClassVar[str] = "scenarios.generalisation.defects"
+    pothole: float = _required(_number)
+    patch: float = _required(_number)
+
+
+@dataclass(frozen=True, kw_only=True)
+class GeneralisationSpec(_Spec):
+    """``scenarios.generalisation``: the drawn drives unlike the training grid (issue 10); the
+    range drives (``range_models``) are drawn from the same block on their own seed, drive
+    count and speed range (:meth:`RangeModelsSpec.drive_spec`)."""
+
+    BLOCK: ClassVar[str] = "scenarios.generalisation"
+    drives: int = _required(_integer)
+    seed: int = _required(_integer)
+    iso_classes: tuple[str, ...] = _required(_strings)
+    amplitudes: str = _required(_string)
+    speed_range_kmh: tuple[float, float] = _required(_pair)
+    speed_profiles: SpeedProfilesSpec = _required(_nested(SpeedProfilesSpec))
+    min_speed_kmh: float = _required(_number)
+    log_rate_hz: float = _required(_number)
+    payload_range: tuple[float, float] = _required(_pair)
+    noise_range: tuple[float, float] = _required(_pair)
+    defects: DefectRatesSpec = _required(_nested(DefectRatesSpec))
+    pothole_width_m: tuple[float, float] = _required(_pair)
+    pothole_depth_m: tuple[float, float] = _required(_pair)
+
+
+def scenario_spec(name: str, mapping: Mapping):
+    """The spec of ``scenarios.<name>``: a :class:`GeneralisationSpec` for ``generalisation``,
+    else a :class:`ScenarioSpec`."""
+    if name == "generalisation":
+        return GeneralisationSpec.from_config(mapping)
+    return ScenarioSpec.from_config(mapping, block=f"scenarios.{name}")
+
+
+# ----------------------------------------------------------------------------- networks
+@dataclass(frozen=True, kw_only=True)
+class NarxSpec(_Spec):
+    """``networks.narx``: the paper's NARX network (a Table 4 row: its channels and delays)."""
+
+    BLOCK: ClassVar[str] = "networks.narx"
+    FAMILY: ClassVar[str] = "narx"
+    channels: tuple[str, ...] = _required(_strings)
+    input_delays: int = _required(_integer)
+    feedback_delays: int = _required(_integer)
+    hidden: int = _required(_integer)
+
+
+@dataclass(frozen=True, kw_only=True)
+class LookaheadSpec(_Spec):
+    """``networks.lookahead``: past and future inputs, no output feedback; ``epochs``
+    overrides ``training.epochs``."""
+
+    BLOCK: ClassVar[str] = "networks.lookahead"
+    FAMILY: ClassVar[str] = "lookahead"
+    epochs: int | None = _optional(_integer)
+    channels: tuple[str, ...] = _required(_strings)
+    taps_m: tuple[tuple[float, float, float], ...] = _required(_taps)
+    hidden: int = _required(_integer)
+
+
+@dataclass(frozen=True, kw_only=True)
+class LinearSpec(_Spec):
+    """``baselines.linear``: the non-causal FIR inverse fitted by ridge regression."""
+
+    BLOCK: ClassVar[str] = "baselines.linear"
+    FAMILY: ClassVar[str] = "linear"
+    channels: tuple[str, ...] = _required(_strings)
+    taps_m: tuple[tuple[float, float, float], ...] = _required(_taps)
+    ridge: str | float = _required(_ridge)
+
+
+#: family -> spec class of its config block (:func:`roadpipe.applications.training.train_network`).
+NETWORK_SPECS: dict[str, type] = {"narx": NarxSpec, "lookahead": LookaheadSpec, "linear": LinearSpec}
+
+
+def network_spec(family: str, mapping: Mapping, block: str | None = None):
+    """The spec of a trained family's config block (``networks.<family>`` / ``baselines.linear``)."""
+    if family not in NETWORK_SPECS:
+        raise ValueError(f"unknown network family {family!r}: expected one of {', '.join(NETWORK_SPECS)}")
+    return NETWORK_SPECS[family].from_config(mapping, block=block)
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrainingSpec(_Spec):
+    """``training``: Bayesian-regularised Levenberg-Marquardt (trainbr) options and threads."""
+
+    BLOCK: ClassVar[str] = "training"
+    epochs: int = _required(_integer)
+    mu: float = _required(_number)
+    mu_dec: float = _required(_number)
+    mu_inc: float = _required(_number)
+    mu_max: float = _required(_number)
+    min_grad: float = _required(_number)
+    seed: int = _required(_integer)
+    threads: int = _required(_integer)
+
+    def trainbr_options(self, epochs: int | None = None) -> dict:
+        """Keyword arguments of :func:`roadpipe.estimators.trainbr.trainbr` (``epochs``
+        overridden when given)."""
+        return {"epochs": int(self.epochs if epochs is None else epochs), "mu": self.mu,
+                "mu_dec": self.mu_dec, "mu_inc": self.mu_inc, "mu_max": self.mu_max,
+                "min_grad": self.min_grad}
+
+
+# ----------------------------------------------------------------------------- range models
+@dataclass(frozen=True, kw_only=True)
+class SpeedBasisSpec(_Spec):
+    """``range_models.range_linear.speed_basis``: the weights' polynomial in speed."""
+
+    BLOCK: ClassVar[str] = "range_models.range_linear.speed_basis"
+    centre_kmh: float = _required(_number)
+    scale_kmh: float = _required(_number)
+    degree: int = _required(_integer)
+
+
+@dataclass(frozen=True, kw_only=True)
+class RangeLinearSpec(_Spec):
+    """``range_models.range_linear``: the speed-varying FIR
+    (:class:`roadpipe.reconstruction.reconstructors.RangeLinear`); :meth:`to_dict` is what
+    :func:`roadpipe.reconstruction.reconstructors.fit` takes."""
+
+    BLOCK: ClassVar[str] = "range_models.range_linear"
+    KIND: ClassVar[str] = "range_linear"
+    channels: tuple[str, ...] = _required(_strings)
+    taps_m: tuple[tuple[float, float, float], ...] = _required(_taps)
+    speed_basis: SpeedBasisSpec = _required(_nested(SpeedBasisSpec))
+    ridge: str | float = _required(_ridge)
+    amplitude_correction: bool | None = _optional(_boolean)
+    payload_basis: bool | None = _optional(_boolean)
+
+
+#: range model kind -> spec class of its config block (``range_models.<kind>``).
+RANGE_MODEL_SPECS: dict[str, type] = {"range_linear": RangeLinearSpec}
+
+
+def range_model_spec(kind: str, mapping: Mapping):
+    """The spec of ``range_models.<kind>``."""
+    if kind not in RANGE_MODEL_SPECS:
+        raise ValueError(f"unknown range model {kind!r}: expected one of {', '.join(RANGE_MODEL_SPECS)}")
+    return RANGE_MODEL_SPECS[kind].from_config(mapping, block=f"range_models.{kind}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class DriveSetSpec(_Spec):
+    """``range_models.train`` / ``.validation``: how many drives, on which seed."""
+
+    BLOCK: ClassVar[str] = "range_models.train"
+    drives: int = _required(_integer)
+    seed: int = _required(_integer)
+
+
+@dataclass(frozen=True, kw_only=True)
+class RangeModelsSpec(_Spec):
+    """``range_models``: the range drives (drawn like ``scenarios.generalisation``) and the
+    range models trained on them."""
+
+    BLOCK: ClassVar[str] = "range_models"
+    train: DriveSetSpec = _required(_nested(DriveSetSpec))
+    validation: DriveSetSpec = _required(_nested(DriveSetSpec))
+    speed_range_kmh: tuple[float, float] = _required(_pair)
+    range_linear: RangeLinearSpec = _required(_nested(RangeLinearSpec))
+
+    def drive_spec(self, split: str, generalisation: GeneralisationSpec) -> GeneralisationSpec:
+        """The drive settings of ``split`` (``train``/``validation``): the generalisation
+        block on the split's own drive count and seed and the range's speeds (as the
+        workflow's ``range_drive_spec``)."""
+        drives = {"train": self.train, "validation": self.validation}[split]
+        return generalisation.replace(drives=drives.drives, seed=drives.seed,
+                                      speed_range_kmh=self.speed_range_kmh)
+
+
+def _as_spec(value: Any, spec_cls, block: str | None = None):
+    """``value`` if it already is a ``spec_cls``; a mapping (a caller that still passes the
+    config dict) is checked and converted by ``spec_cls.from_config``."""
+    if isinstance(value, spec_cls):
+        return value
+    if isinstance(value, Mapping):
+        return spec_cls.from_config(value, block=block)
+    raise TypeError(f"expected a {spec_cls.__name__} (or its config block), got {type(value).__name__}")
