@@ -95,8 +95,6 @@ def test_specs_convert_types(extra):
     assert isinstance(look.taps_m, tuple) and all(isinstance(t, tuple) and len(t) == 3 for t in look.taps_m)
     training = specs.TrainingSpec.from_config(cfg["training"])
     assert type(training.epochs) is int and type(training.mu_max) is float
-    assert training.trainbr_options(epochs=3)["epochs"] == 3
-    assert training.trainbr_options()["epochs"] == cfg["training"]["epochs"]
     rm = specs.RangeModelsSpec.from_config(cfg["range_models"])
     gen = specs.GeneralisationSpec.from_config(cfg["scenarios"]["generalisation"])
     for split in ("train", "validation"):

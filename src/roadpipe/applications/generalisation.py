@@ -35,7 +35,7 @@ import numpy as np
 import xarray as xr
 
 from roadpipe.applications.specs import (GeneralisationSpec, RoadSpec, SimulationSpec, SpeedProfilesSpec,
-                                         _as_spec)
+                                         as_spec)
 from roadpipe.io import annotate, provenance_attrs
 from roadpipe.physics import road as _road
 
@@ -158,10 +158,12 @@ def _road_of(d: dict, spec: GeneralisationSpec, road: RoadSpec, i: int, length_m
     """The road of drawn drive ``d`` (index ``i``), ``length_m`` long (config mappings are
     still accepted for ``spec`` and ``road``, as the survey passes them)."""
     spec, _ = _spec(spec)
-    road = _as_spec(road, RoadSpec)
+    road = as_spec(road, RoadSpec)
+    psd = road.psd
     x, z = _road.synthesize_profile(
         length_m, road.dx_m, d["gd_n0_m3"], _rng(spec.seed, "road", i),
-        amplitudes=spec.amplitudes, **road.psd.synthesis_options())
+        band_cpm=psd.band_cpm, n0_cpm=psd.n0_cpm, waviness=psd.waviness,
+        waviness_high=psd.waviness_high, amplitudes=spec.amplitudes)
     defect = d["defect"]
     if defect["kind"] == "pothole":
         z = z + _road.pothole(x, start_m=defect["start_m"], width_m=defect["width_m"],
@@ -194,7 +196,7 @@ def roads(spec: GeneralisationSpec, road: RoadSpec) -> xr.Dataset:
     import json
 
     spec, spec_record = _spec(spec)
-    road = _as_spec(road, RoadSpec)
+    road = as_spec(road, RoadSpec)
     length = road.length_m
     drives = draw_drives(spec, length)
     n_keep = int(round(length / road.dx_m)) + 1
@@ -261,7 +263,7 @@ def drives(roads_ds: xr.Dataset, spec: GeneralisationSpec, vehicle_cfg: dict,
     from roadpipe.physics import vehicle
 
     spec, spec_record = _spec(spec)
-    sim = _as_spec(sim, SimulationSpec)
+    sim = as_spec(sim, SimulationSpec)
     vehicle.validate_parameters(vehicle_cfg)
     drawn = json.loads(roads_ds.attrs["drives_json"])
     x = roads_ds["distance_m"].values

@@ -19,7 +19,7 @@ import scipy.signal
 import xarray as xr
 
 from roadpipe.applications.specs import (DamageScenariosSpec, RoadSpec, ScenarioSpec, SimulationSpec,
-                                         _as_spec)
+                                         as_spec)
 from roadpipe.io import annotate, provenance_attrs
 from roadpipe.physics import road as _road
 from roadpipe.physics import vehicle
@@ -30,21 +30,19 @@ def _seed(*parts: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([int(p) for p in parts]))
 
 
-def _profile(road: RoadSpec, iso_class: str, bound: str, rng) -> tuple[np.ndarray, np.ndarray]:
-    return _road.synthesize_profile(road.length_m, road.dx_m, _road.gd_n0(iso_class, bound), rng,
-                                    **road.psd.synthesis_options())
-
-
 def training_roads(iso_class: str, bounds: list[str], seed: int, road: RoadSpec) -> xr.Dataset:
     """The training roads of one class: one profile per PSD bound (paper Section 5.1).
 
     Bound ``i`` uses the random stream ``SeedSequence([seed, i])``. ``road``: config ``road``
     (a config mapping is still accepted and checked by :meth:`RoadSpec.from_config`).
     """
-    road = _as_spec(road, RoadSpec)
+    road = as_spec(road, RoadSpec)
+    psd = road.psd
     profiles = []
     for i, bound in enumerate(bounds):
-        x, z = _profile(road, iso_class, bound, _seed(seed, i))
+        x, z = _road.synthesize_profile(
+            road.length_m, road.dx_m, _road.gd_n0(iso_class, bound), _seed(seed, i),
+            band_cpm=psd.band_cpm, n0_cpm=psd.n0_cpm, waviness=psd.waviness, waviness_high=psd.waviness_high)
         profiles.append(z)
     ds = xr.Dataset(
         {"elevation_m": (("bound", "distance_m"), np.array(profiles))},
@@ -73,9 +71,9 @@ def scenario_roads(name: str, spec: ScenarioSpec, road: RoadSpec,
     Case ``i`` uses the random stream ``SeedSequence([spec.seed, i])``. Config mappings are
     still accepted for ``spec``, ``road`` and ``damage`` (checked by their ``from_config``).
     """
-    spec = _as_spec(spec, ScenarioSpec, f"scenarios.{name}")
-    road = _as_spec(road, RoadSpec)
-    damage = _as_spec(damage or {}, DamageScenariosSpec)
+    spec = as_spec(spec, ScenarioSpec, f"scenarios.{name}")
+    road = as_spec(road, RoadSpec)
+    damage = as_spec(damage or {}, DamageScenariosSpec)
     classes = list(spec.classes)
     cases = []  # (iso_class, repetition, defect label, sections or None)
     for cls in classes:
@@ -87,11 +85,13 @@ def scenario_roads(name: str, spec: ScenarioSpec, road: RoadSpec,
                 cases.append((cls, rep, "pothole" if spec.pothole is not None else "none"))
     profiles, base_seed = [], int(spec.seed)
     x = None
-    pothole = spec.pothole
+    psd, pothole = road.psd, spec.pothole
     for cls, rep, defect in cases:
         # the base road depends on (class, repetition) only: damage scenarios share it
         stream = classes.index(cls) * 10_000 + rep
-        x, z = _profile(road, cls, spec.bound, _seed(base_seed, stream))
+        x, z = _road.synthesize_profile(
+            road.length_m, road.dx_m, _road.gd_n0(cls, spec.bound), _seed(base_seed, stream),
+            band_cpm=psd.band_cpm, n0_cpm=psd.n0_cpm, waviness=psd.waviness, waviness_high=psd.waviness_high)
         if defect == "pothole":
             z = z + _road.pothole(x, start_m=pothole.start_m, width_m=pothole.width_m,
                                   amplitude_m=pothole.amplitude_m)
@@ -189,7 +189,7 @@ def drive(
         (``accel_sprung_mps2`` ...) and the road under each wheel, all on ``distance_m``
         (every record is sampled at the road's spacing whatever the speed).
     """
-    sim = _as_spec(sim, SimulationSpec)
+    sim = as_spec(sim, SimulationSpec)
     if sim.extraneous_forces is None or sim.force_seed is None:
         raise ValueError("config simulation: drive() needs 'extraneous_forces' and 'force_seed'")
     vehicle.validate_parameters(vehicle_cfg)

@@ -45,7 +45,7 @@ __all__ = [
     "DamageScenariosSpec", "SpeedProfilesSpec", "DefectRatesSpec", "GeneralisationSpec",
     "NarxSpec", "LookaheadSpec", "LinearSpec", "TrainingSpec", "SpeedBasisSpec",
     "RangeLinearSpec", "DriveSetSpec", "RangeModelsSpec", "NETWORK_SPECS", "RANGE_MODEL_SPECS",
-    "network_spec", "range_model_spec", "scenario_spec",
+    "network_spec", "range_model_spec", "scenario_spec", "as_spec",
 ]
 
 
@@ -218,11 +218,6 @@ class PsdSpec(_Spec):
     waviness: float = _required(_number)
     waviness_high: float | None = _required(_nullable(_number))
     band_cpm: tuple[float, float] = _required(_pair)
-
-    def synthesis_options(self) -> dict:
-        """Keyword arguments of :func:`roadpipe.physics.road.synthesize_profile`."""
-        return {"band_cpm": self.band_cpm, "n0_cpm": self.n0_cpm, "waviness": self.waviness,
-                "waviness_high": self.waviness_high}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -458,13 +453,6 @@ class TrainingSpec(_Spec):
     seed: int = _required(_integer)
     threads: int = _required(_integer)
 
-    def trainbr_options(self, epochs: int | None = None) -> dict:
-        """Keyword arguments of :func:`roadpipe.estimators.trainbr.trainbr` (``epochs``
-        overridden when given)."""
-        return {"epochs": int(self.epochs if epochs is None else epochs), "mu": self.mu,
-                "mu_dec": self.mu_dec, "mu_inc": self.mu_inc, "mu_max": self.mu_max,
-                "min_grad": self.min_grad}
-
 
 # ----------------------------------------------------------------------------- range models
 @dataclass(frozen=True, kw_only=True)
@@ -533,9 +521,13 @@ class RangeModelsSpec(_Spec):
                                       speed_range_kmh=self.speed_range_kmh)
 
 
-def _as_spec(value: Any, spec_cls, block: str | None = None):
-    """``value`` if it already is a ``spec_cls``; a mapping (a caller that still passes the
-    config dict) is checked and converted by ``spec_cls.from_config``."""
+def as_spec(value: Any, spec_cls, block: str | None = None):
+    """``value`` if it already is a ``spec_cls``; a mapping is checked and converted by
+    ``spec_cls.from_config`` (unknown keys refused as at a script's top).
+
+    For the callers that still pass config dicts (the ``roadpipe simulate`` command, the
+    survey, some tests); the workflow's scripts build their specs themselves.
+    """
     if isinstance(value, spec_cls):
         return value
     if isinstance(value, Mapping):

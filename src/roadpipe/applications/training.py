@@ -11,7 +11,7 @@ import xarray as xr
 from roadpipe import io as _io
 from roadpipe.applications import experiment, simulation
 from roadpipe.applications.specs import (NETWORK_SPECS, LinearSpec, LookaheadSpec, NarxSpec, RangeLinearSpec,
-                                         TrainingSpec, _as_spec, network_spec, range_model_spec)
+                                         TrainingSpec, as_spec, network_spec, range_model_spec)
 from roadpipe.estimators import narx
 from roadpipe.io import annotate, parameters_of
 from roadpipe.physics import assess
@@ -73,7 +73,7 @@ def train_network(family: str, roads: xr.Dataset, responses: xr.Dataset,
     """
 
     network = _network_spec(family, network)
-    training = _as_spec(training, TrainingSpec)
+    training = as_spec(training, TrainingSpec)
     dx = _io.uniform_spacing(responses["distance_m"].values)
     speeds = responses["speed_kmh"].values
     records = [r for r in range(responses.sizes["record"])
@@ -102,9 +102,12 @@ def train_network(family: str, roads: xr.Dataset, responses: xr.Dataset,
                          channels=json.dumps(list(network.channels)), kind="training_record")
         return model, rec
     model = network_from_config(family, network, dx, meta)
-    epochs = network.epochs if isinstance(network, LookaheadSpec) else None
-    options = training.trainbr_options(epochs=epochs)
-    model, result = narx.fit(model, inputs, targets, seed=training.seed, **options)
+    epochs = training.epochs
+    if isinstance(network, LookaheadSpec) and network.epochs is not None:
+        epochs = network.epochs          # networks.lookahead.epochs overrides training.epochs
+    model, result = narx.fit(model, inputs, targets, seed=training.seed, epochs=epochs, mu=training.mu,
+                             mu_dec=training.mu_dec, mu_inc=training.mu_inc, mu_max=training.mu_max,
+                             min_grad=training.min_grad)
     rec = result.record
     rec.attrs.update(
         family=family,
