@@ -122,7 +122,9 @@ def _timed(owner, name: str, label: str) -> None:
 def instrument() -> None:
     from matplotlib.figure import Figure
 
-    from roadpipe.reconstruction import logger, reconstruct
+    from roadpipe.reconstruction import logger
+
+    from roadpipe.applications import reconstruct
     from roadpipe.applications import survey
 
     from roadpipe import io
@@ -205,7 +207,7 @@ def prepare(cfg_path: str, tmp: Path, n_files: int, drives: int) -> None:
 
 def survey_pass(files, out_root: Path, models: Path, cfg: dict, *, clear_cache=False,
                 remove=False, checkpoints=(), label="") -> dict:
-    from roadpipe.reconstruction import reconstruct
+    from roadpipe.reconstruction import store
     from roadpipe.applications import survey
 
     cpu, km, done, per_file = 0.0, 0.0, 0, []
@@ -214,7 +216,7 @@ def survey_pass(files, out_root: Path, models: Path, cfg: dict, *, clear_cache=F
     for k, path in enumerate(files, 1):
         out = out_root / f"{k:05d}_{path.stem}"
         if clear_cache:
-            reconstruct.clear_model_cache()
+            store.clear_model_cache()
         t0 = time.process_time()
         summary = survey.process_drive(path, out, models, cfg)
         per_file.append(time.process_time() - t0)

@@ -2,7 +2,7 @@
 
 For classes A-F at 20/50/80 km/h on fresh seeds: simulate the truck, write the accelerations
 as a user's CSV (no true-road columns), run the command's library entry point
-(`roadpipe.reconstruction.reconstruct.run`) with each protocol, and compare with the true road: R in the
+(`roadpipe.applications.reconstruct.run`) with each protocol, and compare with the true road: R in the
 observable band (1-50 m), |IRI error|, ISO class hit. Needs the workflow's models
 (`make all` → results/models).
 
@@ -17,7 +17,7 @@ import numpy as np
 
 from roadpipe.physics import assess, road, vehicle
 from roadpipe import io
-from roadpipe.reconstruction import reconstruct
+from roadpipe.applications import reconstruct
 
 ROUTES = [("network", "lookahead"), ("network", "closed_loop"), ("linear", "linear")]
 

@@ -4,7 +4,7 @@ Draws drives like the generalisation set (seed 9404: disjoint from training, val
 the workflow's test sets), simulates each in time with `vehicle.simulate_drive`, and writes what
 a GPS + IMU logger gives: ``time_s`` at 200 Hz, the accelerations, and ``speed_kmh`` only every
 40th row (a 5 Hz GPS; the other cells empty). Then runs the command's entry point
-(`roadpipe.reconstruction.reconstruct.run`) on each file with every route and compares with the true road over
+(`roadpipe.applications.reconstruct.run`) on each file with every route and compares with the true road over
 the reconstructed span: band R (1-50 m), |IRI error| %, ISO class hit. Needs the workflow's
 models (`make all` -> results/models).
 
@@ -21,7 +21,7 @@ import yaml
 from roadpipe.physics import assess, vehicle
 from roadpipe.applications import generalisation
 from roadpipe import io
-from roadpipe.reconstruction import reconstruct
+from roadpipe.applications import reconstruct
 
 ROUTES = [("range", "range_linear"), ("network", "lookahead"), ("linear", "linear")]
 

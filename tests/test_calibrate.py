@@ -98,11 +98,9 @@ def test_calibrated_file_round_trips_and_is_registered(run, tmp_path):
 
 
 def test_reconstruct_reads_the_registered_vehicle(run, tmp_path):
-    """The kalman route's reader (roadpipe.reconstruction.reconstruct.kalman_vehicle) takes the file the
+    """The kalman route's reader (roadpipe.reconstruction.store.kalman_vehicle) takes the file the
     manifest lists, with payload 0 (the payload is in the file's body)."""
-    reconstruct = pytest.importorskip("roadpipe.reconstruction.reconstruct")
-    if not hasattr(reconstruct, "kalman_vehicle"):
-        pytest.skip("reconstruct.kalman_vehicle not there yet")
+    from roadpipe.reconstruction import store as reconstruct
     *_, cal = run
     path = selfcal.save_calibrated_vehicle(cal.vehicle_parameters(NOMINAL),
                                            tmp_path / "vehicle" / "calibrated.yaml", {})

@@ -240,12 +240,13 @@ def test_irregular_refusals_stay(tmp_path, capsys):
 def test_reconstruct_writes_profile_erd_on_request(tmp_path):
     """write_outputs (what `reconstruct --profile-format erd` calls) adds profile.erd, the
     same profile as profile.csv; without it the five files are unchanged."""
-    from roadpipe.reconstruction import reconstruct
+    from roadpipe.applications import outputs
+    from roadpipe.reconstruction import pipeline
 
     x, z = _erpug("medium")
     x, z = x[::5], z[::5]                                        # 0.25 m
     assessment = {"classify_band_cpm": [0.05, 1.0], "welch_nperseg": 256}
-    result = reconstruct.assess_profile(x, z, 0.25, 20.0, assessment)
+    result = pipeline.assess_profile(x, z, 0.25, 20.0, assessment)
     summary = {"source": {"input_file": "accel.csv", "input_sha256": "0" * 64},
                "model": {"models_dir": "m", "manifest_sha256": "0" * 64, "family": "range",
                          "class": "all"},
@@ -253,11 +254,11 @@ def test_reconstruct_writes_profile_erd_on_request(tmp_path):
                "iso_class": result["iso_class"], "gd_n0_m3": result["gd_n0_m3"],
                "iri_m_per_km": result["iri_m_per_km"], "selection": {"confidence": None},
                "speed": {"min_kmh": 50.0, "max_kmh": 50.0}}
-    reconstruct.write_outputs(tmp_path / "a", x, z, result, summary, profile_format="erd")
-    reconstruct.write_outputs(tmp_path / "b", x, z, result, summary)
+    outputs.write_outputs(tmp_path / "a", x, z, result, summary, profile_format="erd")
+    outputs.write_outputs(tmp_path / "b", x, z, result, summary)
     assert sorted(p.name for p in (tmp_path / "a").iterdir()) == sorted(
-        [*reconstruct.OUTPUT_FILES, "profile.erd"])
-    assert sorted(p.name for p in (tmp_path / "b").iterdir()) == sorted(reconstruct.OUTPUT_FILES)
+        [*outputs.OUTPUT_FILES, "profile.erd"])
+    assert sorted(p.name for p in (tmp_path / "b").iterdir()) == sorted(outputs.OUTPUT_FILES)
     erd = io.read_profile(tmp_path / "a" / "profile.erd")
     csv = io.read_profile(tmp_path / "a" / "profile.csv")
     # profile.csv's 9 significant digits: the same values, not the full-precision array

@@ -738,7 +738,7 @@ def test_conformal_bad_values_raise(key, index, value):
 
 def test_conformal_non_finite_interval_raises():
     """An infinite posterior bound would give an infinite factor, which
-    roadpipe.reconstruction.reconstruct.kalman_iri_calibration_of refuses when it reads the file."""
+    roadpipe.reconstruction.store.kalman_iri_calibration_of refuses when it reads the file."""
     args = {k: list(v) for k, v in _GOOD.items()}
     args["low"][0] = args["high"][0] = float("inf")
     with pytest.raises(ValueError):

@@ -7,7 +7,7 @@ lat/lon at 1 Hz along a straight road north.
 import numpy as np
 import pytest
 
-from roadpipe.reconstruction import logger, reconstruct
+from roadpipe.reconstruction import logger, readers
 from roadpipe.io import InputError
 
 G = logger.STANDARD_GRAVITY
@@ -197,7 +197,7 @@ def test_gps_gap_too_long(tmp_path):
         logger.read_logger(path, MAPPING)
     message = one_line(exc, path)
     assert "speed_kmh (column 'gps_speed') has a gap of 3 s from t = 30 s to 33 s" in message
-    assert f"{reconstruct.MAX_SPEED_GAP_S:g} s bridged" in message
+    assert f"{readers.MAX_SPEED_GAP_S:g} s bridged" in message
 
 
 def test_ambiguous_speed_units(tmp_path):
@@ -264,7 +264,7 @@ def test_netcdf_input(tmp_path):
 def test_to_csv_round_trip(logger_file, tmp_path):
     rec = logger.read_logger(logger_file, MAPPING)
     out = rec.to_csv(tmp_path / "normalised.csv")
-    back = reconstruct.read_record(out, list(logger.ACCEL_NAMES), per_sample_speed=True)
+    back = readers.read_record(out, list(logger.ACCEL_NAMES), per_sample_speed=True)
     assert back.source["distance_from"].startswith("time_s x speed")
     np.testing.assert_allclose(back.distance_m, rec.distance_m, atol=1e-3)
     np.testing.assert_allclose(back.sample_speed_kmh, rec.speed_kmh, rtol=1e-8)
@@ -282,8 +282,8 @@ def test_record_from_logger_is_read_record_of_to_csv(logger_file, tmp_path):
     normalised CSV, up to that file's 9-10 digits; its source carries the reader's notes."""
     rec = logger.read_logger(logger_file, MAPPING)
     chans = list(logger.ACCEL_NAMES)
-    via_file = reconstruct.read_record(rec.to_csv(tmp_path / "n.csv"), chans, per_sample_speed=True)
-    direct = reconstruct.record_from_logger(rec, chans, per_sample_speed=True)
+    via_file = readers.read_record(rec.to_csv(tmp_path / "n.csv"), chans, per_sample_speed=True)
+    direct = readers.record_from_logger(rec, chans, per_sample_speed=True)
     np.testing.assert_allclose(direct.distance_m, via_file.distance_m, rtol=0, atol=1e-6)
     np.testing.assert_allclose(direct.sample_speed_kmh, via_file.sample_speed_kmh, rtol=1e-8)
     for name in chans:
@@ -294,7 +294,7 @@ def test_record_from_logger_is_read_record_of_to_csv(logger_file, tmp_path):
     assert direct.source["input_sha256"] == rec.source["sha256"]
     assert direct.source["logger_notes"] == rec.notes
     with pytest.raises(InputError, match="no accel_front_axle_mps2 in the logger record"):
-        reconstruct.record_from_logger(
+        readers.record_from_logger(
             logger.read_logger(logger_file, {k: v for k, v in MAPPING.items()
                                              if k != "accel_front_axle_mps2"}), chans)
 

@@ -15,7 +15,8 @@ import pytest
 
 from roadpipe.applications import cli
 from roadpipe import io
-from roadpipe.reconstruction import reconstruct
+from roadpipe.applications import outputs, reconstruct
+from roadpipe.reconstruction import methods, store
 
 CLASSES = ("A", "C", "E")
 SPEEDS = (20, 30, 50, 80)
@@ -53,7 +54,7 @@ def build_models(models_dir: Path, lookahead=LOOKAHEAD, narx_cfg=NARX, training=
                                             {**training, "epochs": 20}, None)
         (models_dir / "narx").mkdir(parents=True, exist_ok=True)
         narx.save_model(model, models_dir / "narx" / f"{cls}.npz")
-    reconstruct.write_manifest(models_dir, ASSESSMENT)
+    store.write_manifest(models_dir, ASSESSMENT)
     return models_dir
 
 
@@ -120,7 +121,7 @@ def assert_nothing_written(out: Path):
 # ----------------------------------------------------------------------------- manifest
 def test_manifest_lists_every_model_with_hash(models):
     m = json.loads((models / "MANIFEST.json").read_text())
-    assert m["manifest_format"] == reconstruct.MANIFEST_FORMAT
+    assert m["manifest_format"] == store.MANIFEST_FORMAT
     assert m["dx_m"] == 0.25
     assert m["assessment"]["classify_band_cpm"] == [0.05, 1.0]
     assert m["assessment"]["welch_nperseg"] == 256
@@ -129,13 +130,13 @@ def test_manifest_lists_every_model_with_hash(models):
     assert la["channels"] == ["accel_sprung_mps2"] and la["per_speed"]
     assert len(la["files"]) == len(CLASSES) * len(SPEEDS)
     entry = la["files"]["lookahead/C_30kmh.npz"]
-    assert entry["sha256"] == reconstruct._sha256_file(models / "lookahead" / "C_30kmh.npz")
+    assert entry["sha256"] == io.sha256_file(models / "lookahead" / "C_30kmh.npz")
     assert entry["window_samples"] == [40, 80]  # taps -10 m .. +20 m at 0.25 m
     assert entry["input_max"][0] > entry["input_min"][0]
     narx = m["families"]["narx"]
     assert not narx["per_speed"] and narx["speeds_kmh"] == [float(s) for s in SPEEDS]
     assert narx["protocols"] == ["closed_loop", "open_loop"]
-    ms = reconstruct.load_model_set(models, "lookahead")
+    ms = store.load_model_set(models, "lookahead")
     assert sorted(ms.models) == list(CLASSES) and sorted(ms.models["A"]) == [float(s) for s in SPEEDS]
 
 
@@ -277,7 +278,7 @@ def test_open_loop_refused(models, record, tmp_path, capsys):
 
 def test_time_based_and_resampled_records(models, record, user_columns, tmp_path, capsys):
     """time_s x --speed-kmh gives the distance-based result; a finer record is resampled."""
-    from roadpipe.reconstruction import reconstruct as rc
+    from roadpipe.applications import reconstruct as rc
 
     acc, _ = record
     ref = rc.run(acc, tmp_path / "ref", models_dir=models, method="network")
@@ -334,7 +335,7 @@ def test_end_to_end_on_a_road_never_seen(models, record, tmp_path):
                         *NET, "--models", str(models), "--out", str(out)], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert "reconstructing with the class" in r.stderr  # progress on stderr
-    assert sorted(p.name for p in out.iterdir()) == sorted(reconstruct.OUTPUT_FILES)
+    assert sorted(p.name for p in out.iterdir()) == sorted(outputs.OUTPUT_FILES)
     s = json.loads((out / "summary.json").read_text())
     for key in ("iso_class", "gd_n0_m3", "iri_m_per_km", "segments_iri_m_per_km", "segment_m",
                 "protocol", "model", "selection", "speed_kmh", "samples", "warnings"):
@@ -473,7 +474,7 @@ def build_range_models(models_dir: Path) -> Path:
         speed_basis={"centre_kmh": 50.0, "scale_kmh": 30.0, "degree": 3})
     (models_dir / "range_linear").mkdir(parents=True, exist_ok=True)
     model.save(models_dir / "range_linear" / "ALL.npz")
-    reconstruct.write_manifest(models_dir, ASSESSMENT)
+    store.write_manifest(models_dir, ASSESSMENT)
     return models_dir
 
 
@@ -710,7 +711,7 @@ def test_kalman_route_interval_classes_and_std(kalman_run):
     from roadpipe.physics import assess
 
     path, cols, (x, z), out, s = kalman_run
-    assert sorted(p.name for p in out.iterdir()) == sorted(reconstruct.OUTPUT_FILES)
+    assert sorted(p.name for p in out.iterdir()) == sorted(outputs.OUTPUT_FILES)
     assert s["method"] == "kalman" and s["protocol"] == "kalman_selfcal"
     assert s["channels"] == list(KALMAN_CHANNELS)
     assert "nominal vehicle" in s["model"]["vehicle"]["source"]
@@ -751,7 +752,7 @@ def test_kalman_without_selfcal_and_calibrated_vehicle(kalman_run, tmp_path):
     path = kalman_run[0]
     models = tmp_path / "models"
     (models / "vehicle").mkdir(parents=True)
-    yaml_file = models / reconstruct.CALIBRATED_VEHICLE
+    yaml_file = models / store.CALIBRATED_VEHICLE
     shutil.copy(Path(reconstruct.__file__).parents[1] / "data" / "haul_truck.yaml", yaml_file)
     out = tmp_path / "unlisted"
     assert cli.main(["reconstruct", "--quiet", str(path), "--method", "kalman", "--no-selfcal",
@@ -761,9 +762,9 @@ def test_kalman_without_selfcal_and_calibrated_vehicle(kalman_run, tmp_path):
     assert s["model"]["payload_fraction"] == 0.0
     assert any("not listed" in w for w in s["warnings"]), s["warnings"]
     assert s["iri_interval_m_per_km"]["n_samples"] == 20
-    (models / reconstruct.MANIFEST_NAME).write_text(json.dumps(
-        {"vehicle": {"file": reconstruct.CALIBRATED_VEHICLE,
-                     "sha256": reconstruct._sha256_file(yaml_file), "payload_fraction": 0.25}}))
+    (models / store.MANIFEST_NAME).write_text(json.dumps(
+        {"vehicle": {"file": store.CALIBRATED_VEHICLE,
+                     "sha256": io.sha256_file(yaml_file), "payload_fraction": 0.25}}))
     out = tmp_path / "listed"
     assert cli.main(["reconstruct", "--quiet", str(path), "--protocol", "kalman",
                      "--samples", "20", "--models", str(models), "--out", str(out)]) == 0
@@ -800,7 +801,7 @@ def test_kalman_bad_input(kalman_run, tmp_path, capsys):
     from roadpipe.estimators import selfcal
 
     # too short to identify anything: fewer than 2 self-calibration segments
-    need = reconstruct.MIN_SELFCAL_SEGMENTS * selfcal.SEGMENT_M
+    need = methods.MIN_SELFCAL_SEGMENTS * selfcal.SEGMENT_M
     keep = cols["time_s"] <= 0.8 * need / (40.0 / 3.6)
     short = _table(tmp_path / "short.csv", {k: v[keep] for k, v in cols.items()})
     status, err = fails(capsys, short, *base)
@@ -839,12 +840,12 @@ def test_kalman_without_iri_calibration_says_the_interval_is_the_posteriors(kalm
     iv = s["iri_interval_m_per_km"]
     assert iv["kind"].startswith("posterior")
     assert "posterior_low" not in iv and "calibration" not in iv
-    said = [w for w in s["warnings"] if reconstruct.KALMAN_IRI_CALIBRATION in w]
+    said = [w for w in s["warnings"] if store.KALMAN_IRI_CALIBRATION in w]
     assert len(said) == 1 and "posterior" in said[0], s["warnings"]
 
 
 def _models_with_iri_calibration(models: Path, text: str) -> Path:
-    file = models / reconstruct.KALMAN_IRI_CALIBRATION
+    file = models / store.KALMAN_IRI_CALIBRATION
     file.parent.mkdir(parents=True, exist_ok=True)
     file.write_text(text)
     return file
@@ -878,7 +879,7 @@ def test_kalman_applies_the_iri_calibration_of_the_models_dir(kalman_run, tmp_pa
     assert len(segs) == len(ref_segs)
     for g, r in zip(segs, ref_segs):                 # the segments' intervals: the posterior's
         assert g == pytest.approx(r, rel=1e-9)
-    assert not any(reconstruct.KALMAN_IRI_CALIBRATION in w for w in s["warnings"]), s["warnings"]
+    assert not any(store.KALMAN_IRI_CALIBRATION in w for w in s["warnings"]), s["warnings"]
 
 
 @pytest.mark.parametrize("text", [
@@ -894,7 +895,7 @@ def test_kalman_malformed_iri_calibration_is_an_input_error(kalman_run, tmp_path
     assert_nothing_written(out)
     # reading the directory alone says the same
     with pytest.raises(io.InputError, match="iri_calibration.json"):
-        reconstruct.kalman_iri_calibration_of(tmp_path / "models")
+        store.kalman_iri_calibration_of(tmp_path / "models")
 
 
 def test_kalman_iri_calibration_with_the_factor_alone(kalman_run, tmp_path, capsys):
@@ -906,7 +907,7 @@ def test_kalman_iri_calibration_with_the_factor_alone(kalman_run, tmp_path, caps
     models = tmp_path / "models"
     _models_with_iri_calibration(models, json.dumps({"widening_factor": 1.2}))
     with pytest.raises(InputError, match="n_drives"):
-        reconstruct.kalman_iri_calibration_of(models)
+        store.kalman_iri_calibration_of(models)
     out = tmp_path / "out"
     status = cli.main(["reconstruct", "--quiet", str(kalman_run[0]), "--method", "kalman",
                        "--samples", "10", "--models", str(models), "--out", str(out)])
@@ -937,7 +938,7 @@ def test_range_model_trained_on_every_class_accepts_a_smooth_road(tmp_path):
     models = tmp_path / "models"
     (models / "range_linear").mkdir(parents=True)
     model.save(models / "range_linear" / "ALL.npz")
-    reconstruct.write_manifest(models, ASSESSMENT)
+    store.write_manifest(models, ASSESSMENT)
     manifest = json.loads((models / "MANIFEST.json").read_text())
     entry = manifest["families"]["range_linear"]["files"]["range_linear/ALL.npz"]
     assert entry["input_half_range_min"][0] < (entry["input_max"][0] - entry["input_min"][0]) / 2 / 4

@@ -13,7 +13,8 @@ import pytest
 
 from roadpipe.applications import cli
 from roadpipe import io
-from roadpipe.reconstruction import reconstruct
+from roadpipe.applications import outputs
+from roadpipe.reconstruction import store
 
 CHANNELS = ("accel_sprung_mps2", "accel_front_axle_mps2")
 ASSESSMENT = {"classify_band_cpm": [0.05, 1.0], "welch_nperseg": 256, "iri_segment_m": 20.0,
@@ -43,7 +44,7 @@ def setup(tmp_path_factory):
     models = tmp / "models"
     (models / "range_linear").mkdir(parents=True)
     model.save(models / "range_linear" / "ALL.npz")
-    reconstruct.write_manifest(models, ASSESSMENT)
+    store.write_manifest(models, ASSESSMENT)
 
     inputs = tmp / "in"
     inputs.mkdir()
@@ -63,7 +64,7 @@ def _main(capsys, *args):
 
 def _complete(folder):
     names = sorted(p.name for p in folder.iterdir())
-    assert names == sorted(reconstruct.OUTPUT_FILES), names   # no temporaries left either
+    assert names == sorted(outputs.OUTPUT_FILES), names   # no temporaries left either
 
 
 def test_several_files_one_folder_each_same_as_one_by_one(setup, tmp_path, capsys):
@@ -135,14 +136,14 @@ def test_same_stem_twice_is_refused_before_any_work(setup, tmp_path, capsys):
 def test_models_loaded_once_per_batch(setup, tmp_path, capsys, monkeypatch):
     models, inputs = setup
     calls = []
-    real = reconstruct.load_model_set
+    real = store.load_model_set
 
     def counting(models_dir, family):
         calls.append((str(models_dir), family))
         return real(models_dir, family)
 
-    monkeypatch.setattr(reconstruct, "load_model_set", counting)
-    reconstruct.clear_model_cache()
+    monkeypatch.setattr(store, "load_model_set", counting)
+    store.clear_model_cache()
     status, _ = _main(capsys, inputs / "*.csv", "--models", models, "--out", tmp_path / "out")
     assert status == 0 and calls == [(str(models), "range_linear")]
     # a model file replaced after it was cached is read and checked again: refused by SHA-256
@@ -156,7 +157,7 @@ def test_models_loaded_once_per_batch(setup, tmp_path, capsys, monkeypatch):
     target.write_bytes(bytes(data))
     status, cap = _main(capsys, inputs / "drive_a.csv", "--models", copy, "--out", tmp_path / "o2")
     assert status == 2 and "SHA-256" in cap.err and len(calls) == 3
-    reconstruct.clear_model_cache()
+    store.clear_model_cache()
 
 
 def test_no_figures_writes_the_data_files_only_and_the_same_data(setup, tmp_path, capsys):

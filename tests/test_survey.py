@@ -84,7 +84,7 @@ def test_table_and_geojson(tiny):
 def test_calibrated_vehicle_in_manifest(tiny):
     """The models directory lists the vehicle calibrated on the known road; it is not the
     nominal one (the calibration moved it) and not the example's true car either."""
-    from roadpipe.reconstruction import reconstruct
+    from roadpipe.reconstruction import store
     from roadpipe.applications import survey
     from roadpipe.physics import vehicle
 
@@ -94,7 +94,7 @@ def test_calibrated_vehicle_in_manifest(tiny):
     manifest = json.loads((models / "MANIFEST.json").read_text())
     assert manifest["vehicle"]["file"] == "vehicle/calibrated.yaml"
     assert "range_linear" in manifest["families"]          # both survive the manifest rewrite
-    params, _, info, warnings = reconstruct.kalman_vehicle(models_dir=models)
+    params, _, info, warnings = store.kalman_vehicle(models_dir=models)
     assert info["source"] == "calibrated vehicle of the models directory" and not warnings
     nominal = vehicle.load_parameters(cfg["vehicle"])
     true = survey.true_vehicle(cfg)

@@ -10,7 +10,8 @@ import yaml
 
 from roadpipe.physics import assess
 from roadpipe import io
-from roadpipe.reconstruction import reconstruct, reconstructors
+from roadpipe.reconstruction import reconstructors, store
+from roadpipe.applications import reconstruct
 from roadpipe.applications import survey
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -162,7 +163,7 @@ def test_models_directory_serves_reconstruct_and_kalman_asks_for_a_vehicle(tiny)
                         segment_m=100.0, allow_extrapolation=True, figures=False)
     assert s["model"]["family"] == "range_linear" and 0.1 < s["iri_m_per_km"] < 20
     with pytest.raises(io.InputError) as exc:
-        reconstruct.kalman_vehicle(models_dir=tmp / "models")
+        store.kalman_vehicle(models_dir=tmp / "models")
     assert "trained without a vehicle model" in str(exc.value) and "--vehicle" in str(exc.value)
-    params, _, info, _ = reconstruct.kalman_vehicle("passenger_car", models_dir=tmp / "models")
+    params, _, info, _ = store.kalman_vehicle("passenger_car", models_dir=tmp / "models")
     assert info["source"] == "--vehicle"

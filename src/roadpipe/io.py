@@ -19,6 +19,7 @@ the file and the problem.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import math
 import os
@@ -432,3 +433,12 @@ def write_profile(ds: xr.Dataset, path: str | os.PathLike, variable: str = "elev
             path, {"distance_m": ds["distance_m"].values, "elevation_m": ds[variable].values}
         )
     raise InputError(f"{path}: unknown output format {path.suffix!r}; use .nc, .csv or .erd")
+
+
+def sha256_file(path) -> str:
+    """SHA-256 (hex) of a file's bytes, read in 1 MiB blocks."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()

@@ -27,6 +27,10 @@ from pathlib import Path
 import numpy as np
 
 from roadpipe import __version__
+from roadpipe.applications.reconstruct import expand_inputs, run, run_many
+from roadpipe.reconstruction.methods import DEFAULT_PROTOCOLS, DEFAULT_SAMPLES, ROUTES
+from roadpipe.reconstruction.readers import MAX_SPEED_GAP_S
+from roadpipe.reconstruction.store import CALIBRATED_VEHICLE, DEFAULT_KALMAN_VEHICLE
 
 
 class CommandError(Exception):
@@ -453,8 +457,6 @@ _EXTRA_COMMANDS: list = []
 
 
 def _register_reconstruct(sub):
-    from roadpipe.reconstruction.reconstruct import add_subcommand  # stdlib + numpy only at import time
-
     add_subcommand(sub)
 
 
@@ -515,6 +517,157 @@ def main(argv: list[str] | None = None) -> int:
         message = str(exc).strip().splitlines()[0] if str(exc).strip() else exc.__class__.__name__
         print(f"roadpipe {args.command}: error: {message}", file=sys.stderr)
         return 2
+
+
+
+
+# ----------------------------------------------------------------------------- reconstruct
+def _result_line(summary: dict, out) -> str:
+    """The command's one-line result on stdout."""
+    sel = summary["selection"]
+    if summary["model"]["family"] == "kalman":
+        iv, p = summary["iri_interval_m_per_km"], summary["class_probabilities"]
+        return (f"ISO 8608 class {summary['iso_class']} (probability "
+                f"{p[summary['iso_class']]:.2f}), IRI {iv['median']:.2f} m/km "
+                f"({100 * iv['level']:.0f} % interval {iv['low']:.2f}-{iv['high']:.2f}) over "
+                f"{summary['samples']} samples; {summary['protocol']}, payload "
+                f"{summary['model']['payload_fraction']:.3f} GVW; "
+                f"{len(summary['defects'])} depression(s) -> {out}")
+    if sel["confidence"] is None:
+        how = (f"{summary['model']['family']}, one model for every class, speed "
+               f"{summary['speed']['min_kmh']:.3g}-{summary['speed']['max_kmh']:.3g} km/h "
+               "at every sample")
+    else:
+        how = (f"class {summary['model']['class']} network (confidence "
+               f"{sel['confidence']:.2f})")
+    return (f"ISO 8608 class {summary['iso_class']} (Gd(n0) = {summary['gd_n0_m3']:.3g} m^3), "
+            f"IRI {summary['iri_m_per_km']:.2f} m/km over {summary['samples']} samples; "
+            f"{summary['protocol']}, {how}; "
+            f"{len(summary['defects'])} depression(s) -> {out}")
+
+
+def _run_kwargs(args) -> dict:
+    return dict(speed_kmh=args.speed_kmh, models_dir=args.models, method=args.method,
+                protocol=args.protocol, segment_m=args.segment_m,
+                allow_extrapolation=args.allow_extrapolation,
+                sensor_delay_s=args.sensor_delay_s, profile_format=args.profile_format,
+                vehicle=args.vehicle, selfcal=not args.no_selfcal, samples=args.samples,
+                seed=args.seed, figures=not args.no_figures)
+
+
+def _cmd(args) -> int:
+    paths, batch = expand_inputs(args.input)
+    if batch:
+        return _cmd_many(args, paths)
+    progress = None if args.quiet else (lambda msg: print(f"roadpipe reconstruct: {msg}",
+                                                          file=sys.stderr, flush=True))
+    summary = run(paths[0], args.out, progress=progress, **_run_kwargs(args))
+    if not args.quiet:
+        for w in summary["warnings"]:
+            print(f"roadpipe reconstruct: warning: {w}", file=sys.stderr)
+        print(_result_line(summary, args.out))
+    return 0
+
+
+def _cmd_many(args, paths) -> int:
+    """Several files (or a pattern): one folder each under --out, one load, a progress bar."""
+    from tqdm import tqdm
+
+    def report(item):
+        if item["error"] is not None:
+            tqdm.write(f"roadpipe reconstruct: error: {item['error']}", file=sys.stderr)
+        elif not args.quiet:
+            for w in item["summary"]["warnings"]:
+                tqdm.write(f"roadpipe reconstruct: warning: {item['input']}: {w}", file=sys.stderr)
+            tqdm.write(_result_line(item["summary"], item["out"]), file=sys.stdout)
+
+    results = run_many(paths, args.out, on_result=report, progress_bar=not args.quiet,
+                       **_run_kwargs(args))
+    refused = sum(r["error"] is not None for r in results)
+    if refused:
+        print(f"roadpipe reconstruct: error: {refused} of {len(results)} files refused",
+              file=sys.stderr)
+        return 2
+    if not args.quiet:
+        print(f"roadpipe reconstruct: {len(results)} files -> {Path(args.out)}/<file stem>/",
+              file=sys.stderr)
+    return 0
+
+
+def add_subcommand(sub) -> None:
+    """Register ``roadpipe reconstruct`` on the CLI's subparsers (``cli._EXTRA_COMMANDS``)."""
+    from roadpipe.applications.cli import positive_arg
+
+    p = sub.add_parser(
+        "reconstruct",
+        help="road profile, ISO 8608 class and IRI from an acceleration record",
+        description="Reconstruct the road profile from a vehicle's accelerations with the "
+                    "workflow's trained models; write profile.csv, profile.nc, summary.json, "
+                    "profile.png and psd.png to OUTDIR (all or nothing). One input file: "
+                    "OUTDIR is its folder. Several files or a glob pattern (quoted, e.g. "
+                    "'logs/*.csv', or expanded by the shell): the models are loaded once, a "
+                    "progress bar runs on a terminal, and each file goes to OUTDIR/<file "
+                    "stem>/; a refused file gets one error line naming it and no folder, the "
+                    "others go on, and the command ends with 'N of M files refused' and exit "
+                    "status 2.")
+    p.add_argument("input", nargs="+",
+                   help="CSV with a header (or .nc): distance_m or time_s, and the "
+                        "acceleration columns as `roadpipe simulate` writes them "
+                        "[m/s^2]; time_s with a speed_kmh column (empty on rows without "
+                        f"a GPS value, gaps up to {MAX_SPEED_GAP_S:g} s bridged) is a "
+                        "time-logged drive. Several files, or glob patterns (*, ?, [..], "
+                        "** recursive) expanded here when the shell did not")
+    p.add_argument("--speed-kmh", type=positive_arg("--speed-kmh"),
+                   help="constant speed [km/h]; default: a speed_kmh column, or distance_m/time_s")
+    p.add_argument("--models", default="results/models",
+                   help="models directory with MANIFEST.json (default: results/models, relative "
+                        "to the current directory)")
+    p.add_argument("--method", choices=list(DEFAULT_PROTOCOLS), default=None,
+                   help="model kind (default: range, one model for every speed and class, with "
+                        "the speed at every sample; network and linear are per class and "
+                        "grid speed; kalman is model-based, needs no trained models, "
+                        "self-calibrates the vehicle on the record and gives IRI intervals and "
+                        "class probabilities; a --protocol alone implies its method)")
+    p.add_argument("--protocol", choices=sorted({p_ for _, p_ in ROUTES} | {"open_loop"}),
+                   default=None,
+                   help="default per method: " + ", ".join(
+                       f"{m} -> {p_}" for m, p_ in DEFAULT_PROTOCOLS.items())
+                   + "; --method network also runs closed_loop; open_loop is refused (needs "
+                     "the true profile)")
+    p.add_argument("--segment-m", type=positive_arg("--segment-m"), default=20.0,
+                   help="IRI segment length [m] (default 20)")
+    p.add_argument("--sensor-delay-s", type=float, default=0.0,
+                   help="known delay of the logger's accelerations [s], >= 0 (default 0): a "
+                        "sample logged at t is taken as the vehicle at t - delay, i.e. moved "
+                        "back by delay x speed")
+    p.add_argument("--allow-extrapolation", action="store_true",
+                   help="outside the trained speed range use the nearest trained speed (range "
+                        "models: clip the speed at the samples outside), and accept amplitudes "
+                        "outside the trained range, with a warning")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.add_argument("--no-figures", action="store_true",
+                   help="write profile.csv, profile.nc and summary.json only (no profile.png, "
+                        "psd.png: ~3/4 of the time of a survey drive)")
+    p.add_argument("--profile-format", choices=["csv", "erd"], default="csv",
+                   help="erd: also write the profile as profile.erd (text ERD, metres, for "
+                        "ProVAL & co.); profile.csv stays (default csv)")
+    p.add_argument("--vehicle", default=None,
+                   help="--method kalman: the vehicle, a packaged name or a YAML file (default: "
+                        f"the models directory's {CALIBRATED_VEHICLE} when MANIFEST.json lists "
+                        f"it, else the packaged {DEFAULT_KALMAN_VEHICLE})")
+    p.add_argument("--no-selfcal", action="store_true",
+                   help="--method kalman: do not estimate payload and vehicle factors from the "
+                        "record (= --protocol kalman)")
+    p.add_argument("--samples", type=int, default=DEFAULT_SAMPLES,
+                   help=f"--method kalman: posterior draws for the IRI interval and the class "
+                        f"probabilities (default {DEFAULT_SAMPLES})")
+    p.add_argument("--seed", type=int, default=0,
+                   help="--method kalman: seed of the posterior draws (default 0)")
+    p.add_argument("--out", required=True,
+                   help="output directory: one input file -> its outputs in OUT itself; "
+                        "several files or a pattern -> OUT/<file stem>/ for each (two files "
+                        "of the same stem are refused)")
+    p.set_defaults(func=_cmd)
 
 
 if __name__ == "__main__":  # pragma: no cover

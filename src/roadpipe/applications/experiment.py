@@ -232,7 +232,7 @@ def selfcal_drive(u, speed_kmh, dx_m: float, nominal: dict, channels, *, seed: i
                   segment_m: float | None = None) -> dict:
     """``kalman_selfcal`` on one drive: :func:`roadpipe.estimators.selfcal.self_calibrate` from the nominal
     vehicle, the smoother with the calibrated vehicle (measurement noise
-    :func:`roadpipe.reconstruction.reconstruct.kalman_measurement_variance`, as ``roadpipe reconstruct
+    :func:`roadpipe.reconstruction.methods.kalman_measurement_variance`, as ``roadpipe reconstruct
     --method kalman``), ``draws`` posterior profiles and their IRI interval
     (:func:`roadpipe.estimators.kalman.iri_interval`).
 
@@ -241,7 +241,7 @@ def selfcal_drive(u, speed_kmh, dx_m: float, nominal: dict, channels, *, seed: i
     likelihood's segment length (default :data:`roadpipe.estimators.selfcal.SEGMENT_M`).
     """
     from roadpipe.estimators import kalman, selfcal
-    from roadpipe.reconstruction.reconstruct import kalman_measurement_variance
+    from roadpipe.reconstruction.methods import kalman_measurement_variance
 
     t0 = time.perf_counter()
     cal = selfcal.self_calibrate(u, speed_kmh, dx_m, nominal, channels,

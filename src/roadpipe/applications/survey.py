@@ -17,7 +17,7 @@ drawn. The pieces, each reusing the library:
   (:func:`roadpipe.applications.generalisation.roads` / :func:`~roadpipe.applications.generalisation.drives`);
 - :func:`fit_range_model` -- one :class:`roadpipe.reconstruction.reconstructors.RangeLinear` fitted on them,
   saved as ``<models>/range_linear/ALL.npz`` with ``MANIFEST.json``
-  (:func:`roadpipe.reconstruction.reconstruct.write_manifest`), the calibrated vehicle then listed in it
+  (:func:`roadpipe.reconstruction.store.write_manifest`), the calibrated vehicle then listed in it
   (:func:`register_calibrated_vehicle`), so ``roadpipe reconstruct --models`` uses both;
 - :func:`example_files` / :func:`example_logger_file` -- the example survey's "logger files",
   simulated from the true car in time (:func:`roadpipe.physics.vehicle.simulate_drive`) and written as
@@ -26,7 +26,7 @@ drawn. The pieces, each reusing the library:
   between fixes (and a few lost fixes), ``lat``/``lon`` along a synthetic route, the logger's
   own column names (the config's ``logger.mapping``);
 - :func:`process_drive` -- one logger file as it comes: :func:`roadpipe.reconstruction.logger.read_logger` ->
-  :meth:`~roadpipe.reconstruction.logger.LoggerRecord.to_csv` -> :func:`roadpipe.reconstruction.reconstruct.run` (profile.csv,
+  :meth:`~roadpipe.reconstruction.logger.LoggerRecord.to_csv` -> :func:`roadpipe.applications.reconstruct.run` (profile.csv,
   summary.json, ...) -> ``segments.csv`` (IRI per segment, its ISO class, lat/lon of its ends,
   homogeneous section from :func:`roadpipe.physics.indices.homogeneous_sections`) -> :func:`drive_exports`
   (``profile.erd`` for ProVAL with ``profile_format: erd``; ``localized.csv``, the
@@ -108,13 +108,13 @@ def save_range_model(model, models_dir, assessment: dict) -> Path:
     """Save a fitted :class:`roadpipe.reconstruction.reconstructors.RangeLinear` as the models directory's one
     range model (``range_linear/ALL.npz``, atomically) and rewrite its ``MANIFEST.json``."""
     from roadpipe import io
-    from roadpipe.reconstruction import reconstruct
+    from roadpipe.reconstruction import store
 
     path = Path(models_dir, "range_linear", "ALL.npz")
     path.parent.mkdir(parents=True, exist_ok=True)
     with io.atomic_path(path) as tmp:
         model.save(tmp)
-    reconstruct.write_manifest(models_dir, assessment)
+    store.write_manifest(models_dir, assessment)
     return path
 
 
@@ -132,7 +132,7 @@ def fit_range_model(responses, cfg: dict, models_dir, calibration: dict | None =
     ``calibration`` (the summary of :func:`calibrate`, whose vehicle file lies in
     ``models_dir/vehicle/calibrated.yaml``): the calibrated vehicle the training drives were
     simulated with is then listed in the manifest (:func:`register_calibrated_vehicle`) AFTER
-    :func:`roadpipe.reconstruction.reconstruct.write_manifest`, which rewrites the manifest and would drop it.
+    :func:`roadpipe.reconstruction.store.write_manifest`, which rewrites the manifest and would drop it.
     """
     from roadpipe import io
     from roadpipe.reconstruction import reconstructors
@@ -469,7 +469,7 @@ def calibrate(cfg: dict, nominal_params: dict, logger_path, profile_path, vehicl
     (:func:`roadpipe.reconstruction.logger.read_logger` with the config's ``logger`` block, then
     :meth:`~roadpipe.reconstruction.logger.LoggerRecord.to_csv` to ``normalised_path`` (default: beside
     ``vehicle_path``) and
-    :func:`roadpipe.reconstruction.reconstruct.read_record` with the speed per sample), the measured profile
+    :func:`roadpipe.reconstruction.readers.read_record` with the speed per sample), the measured profile
     by :func:`roadpipe.io.read_csv_columns`; then, as ``roadpipe calibrate``
     (:func:`roadpipe.estimators.selfcal.calibrate_command`):
     :func:`roadpipe.estimators.selfcal.calibrate_on_known_road` from ``nominal_params`` (the config's
@@ -480,7 +480,7 @@ def calibrate(cfg: dict, nominal_params: dict, logger_path, profile_path, vehicl
     payload folded into the body, to be used at payload 0) is written by
     :func:`roadpipe.estimators.selfcal.save_calibrated_vehicle` with its provenance. It is NOT registered
     in a manifest here: :func:`fit_range_model` writes the models directory's manifest and then
-    registers it (:func:`roadpipe.reconstruction.reconstruct.write_manifest` rewrites the whole manifest).
+    registers it (:func:`roadpipe.reconstruction.store.write_manifest` rewrites the whole manifest).
 
     ``summary_path`` (JSON): the calibration's factors, standard errors, offset, rms residuals
     (after the fit and with the nominal vehicle) [m/s^2] and relative to the record's rms,
@@ -599,10 +599,10 @@ def read_calibration_record(cfg: dict, logger_path, normalised_path):
     """The calibration logger file read as every survey file is: ``(logger record, distance
     record, channels)`` -- :func:`roadpipe.reconstruction.logger.read_logger` with the config's ``logger``
     block, :meth:`~roadpipe.reconstruction.logger.LoggerRecord.to_csv` to ``normalised_path``, then
-    :func:`roadpipe.reconstruction.reconstruct.read_record` (speed per sample) on the channels of
+    :func:`roadpipe.reconstruction.readers.read_record` (speed per sample) on the channels of
     ``range_linear.channels`` the file has (InputError, one line, when it has none)."""
     from roadpipe import io
-    from roadpipe.reconstruction import logger, reconstruct
+    from roadpipe.reconstruction import logger, readers
 
     lg = cfg["logger"]
     rec0 = logger.read_logger(logger_path, lg["mapping"], accel_units=lg["accel_units"],
@@ -613,7 +613,7 @@ def read_calibration_record(cfg: dict, logger_path, normalised_path):
                             "to calibrate on")
     Path(normalised_path).parent.mkdir(parents=True, exist_ok=True)
     norm = rec0.to_csv(normalised_path)
-    return rec0, reconstruct.read_record(norm, channels, per_sample_speed=True), channels
+    return rec0, readers.read_record(norm, channels, per_sample_speed=True), channels
 
 
 def read_measured_profile(profile_path) -> dict:
@@ -630,13 +630,13 @@ def calibration_grid(cfg: dict, logger_path, normalised_path) -> tuple:
     """A calibration logger file on the ``road.dx_m`` grid, as
     :func:`calibration_training_drive` puts it there: ``(x, channels, speed_kmh, note,
     channel names)``."""
-    from roadpipe.reconstruction import reconstruct
+    from roadpipe.reconstruction import readers
 
     _, rec, channels = read_calibration_record(cfg, logger_path, normalised_path)
     dx = float(cfg["road"]["dx_m"])
     speed = (rec.sample_speed_kmh if rec.sample_speed_kmh is not None
              else np.full(rec.distance_m.size, float(rec.speed_kmh)))
-    x, chans, note = reconstruct.resample(rec.distance_m, {**rec.channels, "speed_kmh": speed}, dx)
+    x, chans, note = readers.resample(rec.distance_m, {**rec.channels, "speed_kmh": speed}, dx)
     v = np.maximum(chans.pop("speed_kmh"), 0.1)
     return x, chans, v, note, channels
 
@@ -648,7 +648,7 @@ def calibration_training_drive(cfg: dict, logger_path, profile_path, offset_m: f
 
     The record is read as :func:`calibrate` reads it (:func:`read_calibration_record`) and put
     on the ``road.dx_m`` grid as ``roadpipe reconstruct`` puts every survey record on the
-    model's grid (:func:`roadpipe.reconstruction.reconstruct.resample`, the speed resampled with the
+    model's grid (:func:`roadpipe.reconstruction.readers.resample`, the speed resampled with the
     accelerations; zero-phase anti-alias as the simulated training drives). Its target is the
     measured profile at the record's stations shifted by the calibration's fitted
     ``offset_m`` (the record's sample at x is the vehicle at x + offset_m of the profile's
@@ -695,12 +695,12 @@ def _largest_correlation(cal) -> dict | None:
 
 def register_calibrated_vehicle(models_dir, calibration: dict) -> dict:
     """List the calibrated vehicle in ``<models_dir>/MANIFEST.json`` (after
-    :func:`roadpipe.reconstruction.reconstruct.write_manifest`, which rewrites it):
+    :func:`roadpipe.reconstruction.store.write_manifest`, which rewrites it):
     :func:`roadpipe.estimators.selfcal.register_vehicle` with the calibration's nominal vehicle, record and
     profile hashes, factors, standard errors, offset and relative residuals, as ``roadpipe
     calibrate`` lists them (several runs: each run's under ``runs``); ``roadpipe reconstruct
     --method kalman --models <dir>`` then starts from it
-    (:func:`roadpipe.reconstruction.reconstruct.kalman_vehicle`)."""
+    (:func:`roadpipe.reconstruction.store.kalman_vehicle`)."""
     from roadpipe.estimators import selfcal
 
     path = Path(models_dir, selfcal.CALIBRATED_VEHICLE_FILE)
@@ -767,7 +767,7 @@ def check_calibration_set(cfg: dict) -> None:
     speed within the calibration runs' span (:func:`example_speed_span`,
     :func:`calibration_speed_span`). A user's survey files are checked drive by drive when they
     are reconstructed: a speed outside the calibration drives' range is refused, or clipped with
-    a warning under ``allow_extrapolation`` (:func:`roadpipe.reconstruction.reconstruct.check_speed_range`).
+    a warning under ``allow_extrapolation`` (:func:`roadpipe.reconstruction.methods.check_speed_range`).
     A named vehicle: any number of calibration drives (each calibrated on its own, the factors
     combined as one vehicle at one load: :func:`calibrate`), so the example's
     ``calibration.runs`` must share one ``payload_fraction`` (a user's files are the user's to
@@ -904,7 +904,7 @@ def fit_calibration_model(cfg: dict, calibration_set, models_dir, summary_path=N
     whose ``vehicle`` entry says there is no vehicle model (:data:`NO_VEHICLE_ENTRY`; ``roadpipe
     reconstruct --method kalman --models`` then asks for ``--vehicle``). Its trained speed range
     is the drives' (per sample): a survey drive outside it is refused or clipped
-    (:func:`roadpipe.reconstruction.reconstruct.check_speed_range`).
+    (:func:`roadpipe.reconstruction.methods.check_speed_range`).
 
     Offsets. Without a vehicle model the along-road misregistration of a record and its profile
     cannot be fitted as :func:`calibrate` fits it; it is fitted from the data instead, leave one
@@ -932,7 +932,7 @@ def fit_calibration_model(cfg: dict, calibration_set, models_dir, summary_path=N
 
     from roadpipe import io
     from roadpipe.reconstruction import reconstructors
-    from roadpipe.reconstruction.reconstruct import _sha256_file
+    from roadpipe.io import sha256_file as _sha256_file
 
     entries = list(calibration_set)
     if len(entries) < MIN_UNKNOWN_CALIBRATION_DRIVES:
@@ -1021,7 +1021,7 @@ def fit_calibration_model(cfg: dict, calibration_set, models_dir, summary_path=N
 
 
 #: The models manifest's ``vehicle`` entry of a ``vehicle: unknown`` survey (no file: nothing
-#: to start the Kalman route from; :func:`roadpipe.reconstruction.reconstruct.kalman_vehicle` refuses it).
+#: to start the Kalman route from; :func:`roadpipe.reconstruction.store.kalman_vehicle` refuses it).
 NO_VEHICLE_ENTRY = {"model": UNKNOWN_VEHICLE,
                     "note": "trained on calibration drives alone (survey vehicle: unknown): no "
                             "vehicle model; --method kalman needs --vehicle"}
@@ -1029,7 +1029,7 @@ NO_VEHICLE_ENTRY = {"model": UNKNOWN_VEHICLE,
 
 def mark_no_vehicle(models_dir) -> dict:
     """Set ``<models_dir>/MANIFEST.json``'s ``vehicle`` to :data:`NO_VEHICLE_ENTRY` (after
-    :func:`roadpipe.reconstruction.reconstruct.write_manifest`, which rewrites the manifest)."""
+    :func:`roadpipe.reconstruction.store.write_manifest`, which rewrites the manifest)."""
     from roadpipe import io
     from roadpipe.estimators import selfcal
 
@@ -1122,7 +1122,7 @@ def process_drive(logger_path, out_dir, models_dir, cfg: dict) -> dict:
     profile.erd and localized.csv).
 
     The logger record goes to the reconstruction in memory
-    (:func:`roadpipe.reconstruction.reconstruct.record_from_logger`; its notes land in summary.json's
+    (:func:`roadpipe.reconstruction.readers.record_from_logger`; its notes land in summary.json's
     ``source.logger_notes``): the normalised.csv round trip was ~40 % of a drive's CPU time
     (bench/bench_survey.py), so it is written only on request — for re-running
     ``roadpipe reconstruct`` on one drive by hand.
@@ -1133,7 +1133,8 @@ def process_drive(logger_path, out_dir, models_dir, cfg: dict) -> dict:
     file read_logger or the reconstruction refuses. The returned summary also has
     ``segment_rows`` and ``record_duration_s`` (the logger record's time span [s]).
     """
-    from roadpipe.reconstruction import logger, reconstruct
+    from roadpipe.reconstruction import logger
+    from roadpipe.applications import reconstruct
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

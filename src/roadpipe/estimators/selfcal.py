@@ -1539,7 +1539,7 @@ def register_vehicle(models_dir, path, info: dict | None = None):
     ``<models_dir>/.MANIFEST.json.lock``, written atomically by :func:`roadpipe.io.write_json`).
     Without a manifest one is started with ``manifest_format`` and ``roadpipe_version`` (of
     :mod:`roadpipe.reconstruction.reconstruct`) and the vehicle only; note that
-    :func:`roadpipe.reconstruction.reconstruct.write_manifest` rewrites the whole manifest (register again
+    :func:`roadpipe.reconstruction.store.write_manifest` rewrites the whole manifest (register again
     after it). ``path`` must lie inside ``models_dir``.
 
     Returns
@@ -1572,8 +1572,8 @@ def register_vehicle(models_dir, path, info: dict | None = None):
         try:
             manifest = read_manifest(models_dir)
             if manifest is None:
-                from roadpipe.reconstruction import reconstruct
-                manifest = {"manifest_format": reconstruct.MANIFEST_FORMAT,
+                from roadpipe.reconstruction import store
+                manifest = {"manifest_format": store.MANIFEST_FORMAT,
                             "roadpipe_version": __version__}
             manifest[MANIFEST_VEHICLE_KEY] = entry
             io.write_json(manifest_path, manifest)
@@ -1630,7 +1630,7 @@ def calibrate_command(args, read_profile, command_error, print_json) -> int:
     import sys
     from pathlib import Path
 
-    from roadpipe.reconstruction import reconstruct
+    from roadpipe.reconstruction import readers
 
     models = Path(args.models)
     if models.exists() and not models.is_dir():
@@ -1649,7 +1649,7 @@ def calibrate_command(args, read_profile, command_error, print_json) -> int:
             raise command_error(f"{args.record}: no acceleration column to fit (looked for "
                                 f"{', '.join(CALIBRATE_DEFAULT_CHANNELS)}; found "
                                 f"{', '.join(found) or 'none'}); name them with --channels")
-    rec = reconstruct.read_record(args.record, channels, speed_kmh=args.speed_kmh,
+    rec = readers.read_record(args.record, channels, speed_kmh=args.speed_kmh,
                                   per_sample_speed=True)
     speed = rec.sample_speed_kmh if rec.sample_speed_kmh is not None else rec.speed_kmh
     cal = calibrate_on_known_road(px, pz, rec.channels, rec.distance_m, speed, params,

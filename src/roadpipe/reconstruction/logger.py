@@ -6,7 +6,7 @@ IMU (empty cells on the rows without a fix), perhaps ``lat``/``lon``. :func:`rea
 reads such a file (CSV or netCDF), decides what it holds by the rules below, says in
 ``notes`` what it decided, and returns a :class:`LoggerRecord` in roadpipe's units
 (time [s], speed [km/h], accelerations [m/s^2] without gravity, distance [m]).
-:meth:`LoggerRecord.to_csv` writes the layout :func:`roadpipe.reconstruction.reconstruct.read_record`
+:meth:`LoggerRecord.to_csv` writes the layout :func:`roadpipe.reconstruction.readers.read_record`
 reads, so ``roadpipe reconstruct`` consumes a normalised logger file unchanged.
 
 Formats
@@ -67,9 +67,9 @@ Speed units (``speed_units``: "auto", "kmh", "mps"), the first rule that applies
 4. without a reference, the maximum: above :data:`MAX_SPEED_MPS` (40; 144 km/h as m/s) the
    column is km/h; at or below it **refused** (30 km/h and 30 m/s are both road speeds).
 
-Speed gaps: :func:`roadpipe.reconstruction.reconstruct.fill_speed_gaps` (linear in time between GPS
+Speed gaps: :func:`roadpipe.reconstruction.readers.fill_speed_gaps` (linear in time between GPS
 values, the nearest value held at the ends; a gap longer than
-:data:`roadpipe.reconstruction.reconstruct.MAX_SPEED_GAP_S` is an error). A stop (speed 0) is allowed; a
+:data:`roadpipe.reconstruction.readers.MAX_SPEED_GAP_S` is an error). A stop (speed 0) is allowed; a
 negative speed is an error. Without a speed column the speed is the gradient of
 ``distance_m`` over time. ``lat``/``lon``: a fix is a row with both; the rows between
 fixes are interpolated linearly in time, those before the first or after the last fix stay
@@ -624,12 +624,12 @@ def read_logger(path, mapping=None, *, accel_units: str = "auto", speed_units: s
     roadpipe.io.InputError
         One line naming the file and the problem: missing file or mapped column, non-numeric
         or non-finite cells, time not strictly increasing, a GPS speed gap longer than
-        :data:`roadpipe.reconstruction.reconstruct.MAX_SPEED_GAP_S`, negative speed, ambiguous units or
+        :data:`roadpipe.reconstruction.readers.MAX_SPEED_GAP_S`, negative speed, ambiguous units or
         gravity level (unless forced), lat/lon out of range.
     """
     from roadpipe.reconstruction import records
     from roadpipe.io import InputError
-    from roadpipe.reconstruction.reconstruct import fill_speed_gaps
+    from roadpipe.reconstruction.readers import fill_speed_gaps
 
     for arg, value, choices in (("accel_units", accel_units, ACCEL_UNIT_CHOICES),
                                 ("speed_units", speed_units, SPEED_UNIT_CHOICES),

@@ -108,7 +108,7 @@ class Reconstructor(ABC):
     def load(cls, path) -> "Reconstructor":
         """Read a model written by :meth:`save` (checks kind, version and SHA-256)."""
 
-    # attributes the models manifest reads (``roadpipe.reconstruction.reconstruct.write_manifest``); the
+    # attributes the models manifest reads (``roadpipe.reconstruction.store.write_manifest``); the
     # training range of each channel is kept in ``metadata``
     @property
     def input_min(self):
@@ -208,7 +208,7 @@ class RangeLinear(Reconstructor):
     #: pi = (p_hat - 0.25) / 0.25 multiplies a second copy of the features, or None.
     payload: PayloadProxy | None = None
 
-    # attributes the models manifest reads (``roadpipe.reconstruction.reconstruct.write_manifest``)
+    # attributes the models manifest reads (``roadpipe.reconstruction.store.write_manifest``)
     @property
     def input_delays(self) -> tuple:
         return tuple(-int(k) for k in self.offsets)
@@ -483,7 +483,7 @@ class RangeNetwork(Reconstructor):
             raise ValueError("degree must be >= 0")
         self.degree = int(self.degree)
 
-    # attributes the models manifest reads (``roadpipe.reconstruction.reconstruct.write_manifest``)
+    # attributes the models manifest reads (``roadpipe.reconstruction.store.write_manifest``)
     @property
     def offsets(self) -> tuple:
         return tuple(-int(d) for d in self.net.input_delays) if self.net is not None else ()

@@ -18,8 +18,8 @@ Steps, each a pure function:
    fine uniform grid, zero-phase low-pass at 0.4 / dx cycles/m, sampling of the grid
    ``start + k dx``.
 
-``roadpipe reconstruct`` (:func:`roadpipe.reconstruction.reconstruct.read_record`,
-:func:`roadpipe.reconstruction.reconstruct.resample`) and the generalisation test set both call these.
+``roadpipe reconstruct`` (:func:`roadpipe.reconstruction.readers.read_record`,
+:func:`roadpipe.reconstruction.readers.resample`) and the generalisation test set both call these.
 Imports: numpy at import time; scipy and :mod:`roadpipe.physics.vehicle` inside the functions.
 """
 

@@ -1,0 +1,501 @@
+"""Every record a user gives becomes one :class:`Record`: CSV and netCDF readers, logger
+records, the speed at every sample (GPS gaps bridged), the stationing and the one
+resampling onto the models' grid (:func:`resample`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+import numpy as np
+from roadpipe.io import InputError, sha256_file
+
+
+#: Longest stretch [s] of a time-logged record without a speed value (a GPS beside a faster
+#: IMU logs speed on some rows only, and loses its fix in tunnels or under trees) that
+#: :func:`read_record` bridges by linear interpolation in time. Measured from the last fix
+#: before the gap to the first after it (from the record's start / to its end for a gap there,
+#: where the nearest fix is held). 2 s at 50 km/h is 28 m of assumed constant acceleration.
+MAX_SPEED_GAP_S = 2.0
+
+
+#: Relative speed variation above which a variable-speed record gets a warning.
+SPEED_VARIATION_WARN = 0.10
+
+
+
+
+@dataclass
+class Record:
+    """An acceleration record in the distance domain.
+
+    Attributes
+    ----------
+    distance_m : ndarray
+        Front-axle position [m], non-decreasing (not necessarily uniform; repeated at a
+        stop of a time-logged drive). The true travelled distance: the input's stationing
+        (``distance_m``), or the integral of the speed over ``time_s`` from the first
+        ``distance_m`` value (0 without one); ``source["stationing"]`` says which.
+    channels : dict of str to ndarray
+        Accelerations [m/s^2] at ``distance_m``.
+    speed_kmh : float
+        The drive's (mean) speed [km/h].
+    source : dict
+        Input file, its SHA-256, position column, where the speed came from.
+    warnings : list of str
+    sample_speed_kmh : ndarray or None
+        Speed [km/h] at every sample of ``distance_m`` (>= 0; 0 at a stop): the speed column
+        at each sample (gaps bridged in time, :data:`MAX_SPEED_GAP_S`), or the constant
+        speed. The range families reconstruct with it sample by sample.
+    """
+
+    distance_m: np.ndarray
+    channels: dict
+    speed_kmh: float
+    source: dict
+    warnings: list = field(default_factory=list)
+    sample_speed_kmh: np.ndarray | None = None
+
+
+def _csv_header(path: Path) -> list[str]:
+    for line in path.read_text(errors="replace").splitlines():
+        if line.strip() and not line.lstrip().startswith("#"):
+            return [h.strip() for h in line.split(",")]
+    return []
+
+
+def _suggest(missing: str, found) -> str:
+    import difflib
+
+    close = difflib.get_close_matches(missing, list(found), n=1, cutoff=0.6)
+    return f" (is {close[0]!r} meant to be {missing}?)" if close else ""
+
+
+def _read_csv_column_with_gaps(path: Path, name: str) -> np.ndarray:
+    """One numeric CSV column in which empty and ``nan`` cells are allowed (NaN); the rows
+    as :func:`roadpipe.io.read_csv_columns` counts them (``#`` and blank lines skipped, its
+    line numbers in messages). Other non-numbers and +-inf are an InputError."""
+    from roadpipe.io import InputError
+
+    lines = [ln for ln in path.read_text(errors="replace").splitlines()
+             if ln.strip() and not ln.lstrip().startswith("#")]
+    header = [h.strip() for h in lines[0].split(",")]
+    i = header.index(name)
+    out = np.empty(len(lines) - 1)
+    for row, line in enumerate(lines[1:], start=2):
+        cells = line.split(",")
+        cell = cells[i].strip() if i < len(cells) else ""
+        if cell == "" or cell.lower() == "nan":
+            out[row - 2] = np.nan
+            continue
+        try:
+            out[row - 2] = float(cell)
+        except ValueError:
+            raise InputError(f"{path}: line {row}, column {name}: {cell!r} is not a number") from None
+        if not math.isfinite(out[row - 2]):
+            raise InputError(f"{path}: line {row}, column {name}: {cell!r} is not finite "
+                             "(leave the cell empty where there is no value)")
+    return out
+
+
+#: Columns that may be empty or NaN on some rows (bridged by :func:`read_record`).
+_GAPPY_COLUMNS = ("speed_kmh",)
+
+
+def _increasing(values) -> bool:
+    return bool((np.diff(values) > 0).all())
+
+
+def _read_columns(path: Path, channels, extra=("speed_kmh",), *,
+                  prefer_time: bool = False) -> tuple[dict, str]:
+    """Numeric columns of a CSV or netCDF record, validated; and the position column used.
+
+    Every column must be complete (no empty, NaN or inf value) except those of
+    :data:`_GAPPY_COLUMNS` (``speed_kmh``), which may be empty or NaN on some rows. The
+    position column is ``distance_m`` when present, else ``time_s``; with ``prefer_time``
+    (no ``--speed-kmh``) a strictly increasing ``time_s`` beside a ``speed_kmh`` column is
+    the position (a time-logged record: its ``distance_m``, if any, gives only the
+    stationing offset and need not increase). The position must increase strictly.
+    """
+    from roadpipe import io
+
+    if not path.is_file():
+        raise io.InputError(f"{path}: no such file")
+    if path.suffix == ".nc":
+        ds = io.read_netcdf(path)
+        found = [str(v) for v in ds.variables]
+        raw = {k: np.asarray(ds[k].values, dtype=float) for k in found
+               if ds[k].ndim == 1 and np.issubdtype(ds[k].dtype, np.number)}
+    else:
+        if path.stat().st_size == 0 or not _csv_header(path):
+            raise io.InputError(f"{path}: empty file")
+        found = _csv_header(path)
+        raw = None
+    if "distance_m" not in found and "time_s" not in found:
+        raise io.InputError(f"{path}: no position column: need distance_m, or time_s with "
+                            f"--speed-kmh or a speed_kmh column; found {', '.join(found) or 'none'}")
+    for c in channels:
+        if c not in found:
+            raise io.InputError(f"{path}: missing column {c} (needed by the models){_suggest(c, found)}; "
+                                f"found {', '.join(found)}")
+    positions = [c for c in ("distance_m", "time_s") if c in found]
+    wanted = positions[:1] + list(channels)
+    optional = [c for c in (*positions[1:], *extra) if c not in wanted and c in found]
+    if raw is None:
+        gappy = [c for c in optional if c in _GAPPY_COLUMNS]
+        cols = io.read_csv_columns(path, wanted, [c for c in optional if c not in gappy])
+        for c in gappy:
+            cols[c] = _read_csv_column_with_gaps(path, c)
+        where = lambda i: f"line {i + 2}"  # noqa: E731  (io.read_csv_columns' numbering)
+    else:
+        cols = {c: raw[c] for c in wanted + optional if c in raw}
+        missing = [c for c in wanted if c not in cols]
+        if missing:
+            raise io.InputError(f"{path}: variable(s) {', '.join(missing)} are not 1-D numeric")
+        for c, v in cols.items():
+            bad = np.isinf(v) if c in _GAPPY_COLUMNS else ~np.isfinite(v)
+            if bad.any():
+                raise io.InputError(f"{path}: {c} has {int(bad.sum())} "
+                                    f"{'inf' if c in _GAPPY_COLUMNS else 'NaN/inf'} value(s), "
+                                    f"first at index {int(np.argmax(bad))}")
+        where = lambda i: f"index {i}"  # noqa: E731
+    return cols, _position_column(path, cols, positions[0], prefer_time, where)
+
+
+def _position_column(path, cols: dict, first: str, prefer_time: bool, where) -> str:
+    """The position column of a record's columns (rule of :func:`_read_columns`), checked to
+    increase strictly; ``first`` is the one present of ``distance_m``, ``time_s`` in that order."""
+    from roadpipe import io
+
+    if (prefer_time and "time_s" in cols and "speed_kmh" in cols
+            and _increasing(cols["time_s"])):
+        position = "time_s"
+    else:
+        position = first
+    if cols[position].size < 2:
+        raise io.InputError(f"{path}: only {cols[position].size} sample(s)")
+    steps = np.diff(cols[position])
+    if (steps <= 0).any():
+        raise io.InputError(f"{path}: column {position} does not increase strictly "
+                            f"({where(int(np.argmax(steps <= 0)) + 1)})")
+    return position
+
+
+def _sensor_delay(value) -> float:
+    """``--sensor-delay-s`` checked by :func:`roadpipe.reconstruction.records.check_delay`, as an InputError."""
+    from roadpipe.reconstruction import records
+
+    try:
+        return records.check_delay(value)
+    except ValueError as exc:
+        raise InputError(f"--sensor-delay-s: {exc}") from None
+
+
+def fill_speed_gaps(path, time_s, speed_kmh) -> tuple[np.ndarray, dict | None]:
+    """Bridge the rows without a speed (NaN) of a time-logged record.
+
+    A GPS logs the speed at 1-10 Hz beside a 100-1000 Hz IMU, so most rows may have none,
+    and it loses its fix under trees or in a tunnel. Between two values the speed is
+    interpolated linearly in time; before the first (after the last) value the nearest is
+    held. A gap is measured from the last value before it to the first after it (from the
+    record's start / to its end at the ends); one longer than :data:`MAX_SPEED_GAP_S` is an
+    InputError naming its time and length (and how many such gaps there are).
+
+    Returns
+    -------
+    (speed_kmh, note)
+        The speed at every row [km/h]; ``note`` (for ``source["speed_gaps"]``) says how many
+        rows had a value and the longest gap, None when no row lacked one.
+    """
+    from roadpipe.io import InputError
+
+    t = np.asarray(time_s, dtype=float)
+    v = np.asarray(speed_kmh, dtype=float)
+    ok = np.isfinite(v)
+    if ok.all():
+        return v, None
+    idx = np.flatnonzero(ok)
+    if idx.size == 0:
+        raise InputError(f"{path}: speed_kmh has no value on any row")
+    inner = np.flatnonzero(np.diff(idx) > 1)   # gaps in time order: start, between, end
+    head, tail = int(idx[0] > 0), int(idx[-1] < t.size - 1)
+    g_from = np.concatenate([t[:1]] * head + [t[idx[inner]]] + [t[idx[-1:]]] * tail)
+    g_to = np.concatenate([t[idx[:1]]] * head + [t[idx[inner + 1]]] + [t[-1:]] * tail)
+    where = (["at the start of the record"] * head + ["between speed values"] * inner.size
+             + ["at the end of the record"] * tail)
+    lengths = g_to - g_from
+    long = np.flatnonzero(lengths > MAX_SPEED_GAP_S * (1 + 1e-9))
+    if long.size:
+        a, b, where = g_from[long[0]], g_to[long[0]], where[long[0]]
+        more = f" ({long.size} such gaps, the longest {lengths[long].max():.3g} s)" if long.size > 1 else ""
+        raise InputError(
+            f"{path}: speed_kmh has a gap of {b - a:.3g} s from t = {a:.6g} s to {b:.6g} s "
+            f"({where}){more}, longer than the {MAX_SPEED_GAP_S:g} s bridged by interpolation "
+            "(MAX_SPEED_GAP_S); cut the record there or supply the speed")
+    filled = np.interp(t, t[idx], v[idx])
+    step = np.median(np.diff(t[idx])) if idx.size > 1 else math.nan
+    note = (f"speed_kmh given on {idx.size} of {t.size} rows (median {step:.3g} s apart), "
+            f"interpolated linearly in time between them; longest gap {lengths.max():.3g} s "
+            f"(at most {MAX_SPEED_GAP_S:g} s is bridged)")
+    return filled, note
+
+
+def read_record(path, channels, speed_kmh: float | None = None,
+                sensor_delay_s: float = 0.0, *, per_sample_speed: bool = False) -> Record:
+    """Read an acceleration record and put it in the distance domain.
+
+    Position (all through :mod:`roadpipe.reconstruction.records`, the code the generalisation set uses),
+    always the true travelled distance of the front axle:
+
+    - **time-logged** (a strictly increasing ``time_s`` and a ``speed_kmh`` column, no
+      ``--speed-kmh``): the trapezoidal integral of the speed over time
+      (:func:`roadpipe.reconstruction.records.distance_from_speed`), starting at the input's stationing
+      (the first value of a ``distance_m`` column, whose other values are not used) or at 0
+      without one. A stop (speed 0) gives repeated positions that :func:`resample` merges.
+    - else ``distance_m`` when present (the input's stationing);
+    - else ``time_s`` x the constant ``--speed-kmh``, from 0.
+
+    ``source["distance_from"]`` and ``source["stationing"]`` say which.
+
+    Speed at every sample (``Record.sample_speed_kmh``; the range families use it sample by
+    sample): the ``speed_kmh`` column at each sample, the constant ``--speed-kmh``, or
+    ``distance_m / time_s`` differentiated (``numpy.gradient``). The drive's (mean) speed
+    ``Record.speed_kmh`` is ``--speed-kmh``, else the time mean of the column for a time-logged
+    record (distance over time), the harmonic mean for a distance-logged one, else distance /
+    time. For the per-speed families (``per_sample_speed`` False), a speed that varies by more
+    than 10 % around its mean gets a warning (those models assume a constant speed and are
+    applied at the mean); with ``per_sample_speed`` the varying speed is handled, no warning.
+
+    Speed gaps: in a time-logged record ``speed_kmh`` may be empty (or NaN) on rows without a
+    GPS fix (a 1-10 Hz GPS beside a 100-1000 Hz IMU). :func:`fill_speed_gaps` interpolates it
+    linearly in time across gaps up to :data:`MAX_SPEED_GAP_S` (2 s), holding the nearest value
+    at the record's ends; a longer gap is an InputError naming its time and length. Without a
+    usable ``time_s`` the speed column must be complete. The accelerations (and
+    ``distance_m``, ``time_s``) must always be complete.
+
+    A known logger delay ``sensor_delay_s`` (accelerations logged at t describe the vehicle
+    at t - delay, :func:`roadpipe.reconstruction.records.apply_sensor_delay`) moves every sample back: with
+    ``time_s`` the corrected times are mapped through the drive's track
+    (:func:`roadpipe.reconstruction.records.positions_at`, the speed per sample likewise taken at the
+    corrected times); a ``distance_m`` record without (a strictly increasing) ``time_s``
+    moves back by delay x speed (the ``speed_kmh`` column per sample, else the constant
+    speed). It is recorded in ``source`` (``sensor_delay_s``, and a ``sensor_delay_note``
+    when > 0), not as a warning.
+
+    Parameters
+    ----------
+    path : path-like
+        CSV with a header (``#`` lines ignored) or netCDF (``.nc``).
+    channels : sequence of str
+        Acceleration columns the models need [m/s^2].
+    speed_kmh : float, optional
+        Constant speed [km/h] (``--speed-kmh``); overrides a ``speed_kmh`` column.
+    sensor_delay_s : float
+        The logger's known delay [s], >= 0 (``--sensor-delay-s``; default 0).
+    per_sample_speed : bool
+        The models take the speed at every sample (range families): no constant-speed warning.
+
+    Raises
+    ------
+    roadpipe.io.InputError
+        Missing/empty file, missing columns, non-numeric or NaN/inf values, non-increasing
+        position, missing or negative speed (0 only in a time-logged record), a speed gap
+        longer than :data:`MAX_SPEED_GAP_S`, a negative or NaN delay. NaN/inf gaps in the
+        accelerations are not bridged: the tap windows would read invented data.
+    """
+    path = Path(path)
+    delay = _sensor_delay(sensor_delay_s)
+    cols, position = _read_columns(path, channels, prefer_time=speed_kmh is None)
+    source = {"input_file": str(path), "input_sha256": sha256_file(path),
+              "position_column": position}
+    return _record_from_columns(path, cols, channels, source, speed_kmh, delay, per_sample_speed)
+
+
+def record_from_logger(logged, channels, speed_kmh: float | None = None,
+                       sensor_delay_s: float = 0.0, *, per_sample_speed: bool = False) -> Record:
+    """:func:`read_record` of a logger record already read by
+    :func:`roadpipe.reconstruction.logger.read_logger`, without the file round trip.
+
+    The same :class:`Record` as ``read_record`` of the file
+    :meth:`~roadpipe.reconstruction.logger.LoggerRecord.to_csv` writes (that CSV, read back, differs only by
+    its 9-10 significant digits): its columns ``time_s``, ``speed_kmh`` (gaps already
+    bridged), the accelerations and ``distance_m``, taken as time-logged unless ``speed_kmh``
+    is given. ``source`` names the logger file and its SHA-256, and carries the logger
+    reader's notes (``logger_notes``: units, gravity, gaps, rate) and decisions (``logger``).
+
+    Raises
+    ------
+    roadpipe.io.InputError
+        A channel the models need is not in the record; otherwise as :func:`read_record`.
+    """
+    from roadpipe.io import InputError
+
+    path = Path(logged.source.get("file", "<logger record>"))
+    delay = _sensor_delay(sensor_delay_s)
+    missing = [c for c in channels if c not in logged.channels]
+    if missing:
+        raise InputError(f"{path}: no {' or '.join(missing)} in the logger record (needed by the "
+                         f"models); it has {', '.join(logged.channels) or 'no acceleration'} "
+                         "(map the file's column with the logger mapping)")
+    cols = {"time_s": np.asarray(logged.time_s, dtype=float),
+            "speed_kmh": np.asarray(logged.speed_kmh, dtype=float),
+            **{c: np.asarray(logged.channels[c], dtype=float) for c in channels},
+            "distance_m": np.asarray(logged.distance_m, dtype=float)}
+    position = _position_column(path, cols, "distance_m", speed_kmh is None,
+                                lambda i: f"sample {i}")
+    source = {"input_file": str(path), "input_sha256": logged.source.get("sha256"),
+              "position_column": position, "logger_notes": list(logged.notes),
+              "logger": {k: v for k, v in logged.source.items() if k not in ("file", "sha256")}}
+    return _record_from_columns(path, cols, channels, source, speed_kmh, delay, per_sample_speed)
+
+
+def _record_from_columns(path: Path, cols: dict, channels, source: dict, speed_kmh, delay: float,
+                         per_sample_speed: bool) -> Record:
+    """The body of :func:`read_record` once the columns are read: position, speed, delay."""
+    from roadpipe.reconstruction import records
+    from roadpipe.io import InputError
+
+    warnings = []
+    position = source["position_column"]
+    t = cols.get("time_s")
+    timed = t is not None and bool((np.diff(t) > 0).all())  # a usable time track
+    v_col = cols.get("speed_kmh")
+    if speed_kmh is not None and v_col is not None:
+        mean = float(np.nanmean(v_col)) if np.isfinite(v_col).any() else math.nan
+        if not abs(mean - speed_kmh) <= 0.05 * speed_kmh:
+            warnings.append(f"--speed-kmh {speed_kmh:g} used; the speed_kmh column "
+                            f"(mean {mean:.3g} km/h) was ignored")
+        v_col = None
+    if v_col is not None and not np.isfinite(v_col).all():
+        if not timed:
+            bad = ~np.isfinite(v_col)
+            raise InputError(f"{path}: speed_kmh has {int(bad.sum())} empty/NaN value(s), first "
+                             f"at sample {int(np.argmax(bad))}; gaps in the speed are bridged only "
+                             "in a time-logged record (a strictly increasing time_s column)")
+        v_col, gap_note = fill_speed_gaps(path, t, v_col)
+        source["speed_gaps"] = gap_note
+    time_logged = v_col is not None and timed
+    if v_col is not None:
+        # a time-logged drive may stop; a distance-sampled one cannot (positions increase)
+        bad = v_col < 0 if time_logged else v_col <= 0
+        if bad.any():
+            raise InputError(f"{path}: speed_kmh must be {'>= 0' if time_logged else '> 0'} "
+                             f"(first bad value at sample {int(np.argmax(bad))})")
+    if time_logged:
+        if "distance_m" in cols:
+            start = float(cols["distance_m"][0])
+            source["stationing"] = (f"offset {start:g} m: the first value of the input's "
+                                    "distance_m column; distances from the integrated speed")
+        else:
+            start = 0.0
+            source["stationing"] = "from 0 m at the first sample (no distance_m column)"
+        x = records.distance_from_speed(t, v_col, start_m=start)
+        speed = 3.6 * (x[-1] - x[0]) / (t[-1] - t[0])
+        v_samples = v_col
+        source["speed_from"] = "speed_kmh column (time mean)"
+        source["distance_from"] = "time_s x speed (integral of speed_kmh over time_s)"
+        track = (t, x)
+    elif position == "distance_m":
+        x = cols["distance_m"]
+        if speed_kmh is not None:
+            speed, source["speed_from"] = float(speed_kmh), "--speed-kmh"
+            v_samples = np.full(x.size, speed)
+        elif v_col is not None:
+            speed = float(1.0 / np.mean(1.0 / v_col))  # distance-sampled: harmonic mean
+            v_samples = v_col
+            source["speed_from"] = "speed_kmh column (mean)"
+        elif t is not None:
+            if not timed:
+                raise InputError(f"{path}: column time_s does not increase strictly")
+            speed = 3.6 * (x[-1] - x[0]) / (t[-1] - t[0])
+            v_samples = 3.6 * np.gradient(x, t)
+            source["speed_from"] = "distance_m / time_s"
+        else:
+            raise InputError(f"{path}: no speed: pass --speed-kmh or add a speed_kmh column")
+        source["distance_from"] = "distance_m"
+        source["stationing"] = "the input's distance_m column"
+        track = (t, x) if timed else None
+    else:
+        if speed_kmh is None:
+            raise InputError(f"{path}: time_s needs a speed: pass --speed-kmh or add a "
+                             "speed_kmh column")
+        x = records.distance_from_speed(t, speed_kmh)
+        speed, source["speed_from"] = float(speed_kmh), "--speed-kmh"
+        v_samples = np.full(x.size, speed)
+        source["distance_from"] = "time_s x speed"
+        source["stationing"] = "from 0 m at the first sample (no distance_m column)"
+        track = (t, x)
+    if not (math.isfinite(speed) and speed > 0):
+        raise InputError(f"{path}: speed {speed:g} km/h is not > 0")
+    source["sensor_delay_s"] = delay
+    if delay > 0:
+        if track is not None:  # where the drive was at the corrected times
+            corrected = records.apply_sensor_delay(track[0], delay)
+            x = records.positions_at(*track, corrected)
+            v_samples = np.interp(corrected, track[0], v_samples)
+            how = "applied to time_s before the mapping to distance"
+        else:
+            v = v_samples / 3.6  # [m/s], per sample
+            x = x - delay * v
+            how = "applied as delay x speed to distance_m"
+            if (np.diff(x) <= 0).any():
+                raise InputError(f"{path}: --sensor-delay-s {delay:g} x speed_kmh makes "
+                                 f"distance_m non-increasing (sample "
+                                 f"{int(np.argmax(np.diff(x) <= 0)) + 1}); add a time_s column")
+        source["sensor_delay_note"] = (
+            f"known logger delay {delay:g} s {how}: samples moved back by "
+            f"{delay * speed / 3.6:.3g} m at the mean speed {speed:.3g} km/h")
+    spread = float(np.max(np.abs(v_samples - speed)) / speed)
+    if spread > SPEED_VARIATION_WARN and not per_sample_speed:
+        warnings.append(f"speed varies by up to {100 * spread:.0f} % around its mean "
+                        f"{speed:.3g} km/h; the models assume a constant speed and were "
+                        "applied at the mean")
+    source["speed_kmh"] = speed
+    return Record(np.asarray(x, dtype=float), {c: cols[c] for c in channels}, speed, source,
+                  warnings, np.asarray(v_samples, dtype=float))
+
+
+def resample(distance_m, channels: dict, dx_m: float,
+             linear: tuple = ("speed_kmh",)) -> tuple[np.ndarray, dict, str | None]:
+    """Put a record on the models' uniform spacing ``dx_m``: :func:`roadpipe.reconstruction.records.to_distance_grid`.
+
+    Zero phase, consistent with the training data: a record finer than ``dx_m`` is
+    interpolated to a fine uniform grid, low-passed by the training logger's 8th-order
+    Butterworth at 0.4 / dx cycles/m forwards and backwards (no delay, as
+    ``vehicle.simulate(antialias="zero_phase")`` samples the training responses) and sampled
+    at ``x0 + k dx`` (x0 the first position); a coarser record is interpolated only; samples
+    at one position (a stop) are averaged. A record already at ``dx_m`` is returned as it is.
+    The channels of ``linear`` that the record has (by default the speed, ``speed_kmh``) are
+    interpolated linearly, neither splined nor filtered (``to_distance_grid``'s item 5).
+
+    Returns
+    -------
+    (distance_m, channels, note)
+        ``note`` says what was done (None when nothing was).
+
+    Raises
+    ------
+    roadpipe.io.InputError
+        The record cannot be put on the grid (message of ``to_distance_grid``).
+    """
+    from roadpipe.reconstruction import records
+
+    try:
+        return records.to_distance_grid(distance_m, channels, dx_m, antialias="zero_phase",
+                                        linear=tuple(k for k in linear if k in channels))
+    except ValueError as exc:
+        raise InputError(f"resampling to {dx_m:g} m: {exc}") from None
+
+
+def _record_names(path: Path) -> list[str]:
+    """The column (CSV) or variable (netCDF) names of a record."""
+    from roadpipe import io
+
+    if not path.is_file():
+        raise io.InputError(f"{path}: no such file")
+    if path.suffix == ".nc":
+        return [str(v) for v in io.read_netcdf(path).variables]
+    if path.stat().st_size == 0:
+        raise io.InputError(f"{path}: empty file")
+    return _csv_header(path)
