@@ -25,7 +25,7 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 
 from roadpipe.physics import assess, road, vehicle
-from roadpipe.reconstruction import records
+from roadpipe.physics import sampling
 from roadpipe.estimators.kalman import KalmanSmoother  # noqa: E402
 
 DX = 0.25
@@ -38,8 +38,8 @@ def drive():
     speed = 50.0 + 20.0 * np.sin(2 * np.pi * x / 256.0)
     d = vehicle.simulate_drive(x, z, vehicle.assemble_lpp(params), speed, log_rate_hz=200.0,
                                antialias="zero_phase")
-    grid, ch, _ = records.to_distance_grid(
-        records.distance_from_speed(d["time_s"], d["speed_kmh"]),
+    grid, ch, _ = sampling.to_distance_grid(
+        sampling.distance_from_speed(d["time_s"], d["speed_kmh"]),
         {"a": d["accel_sprung_mps2"], "v": d["speed_kmh"]}, DX, start_m=0.0)
     return params, ch["a"], ch["v"], np.interp(grid, x, z)
 

@@ -17,6 +17,7 @@ import numpy as np
 
 from roadpipe.physics import assess, road, vehicle
 from roadpipe import io
+from roadpipe.physics import formats
 from roadpipe.applications import reconstruct
 
 ROUTES = [("network", "lookahead"), ("network", "closed_loop"), ("linear", "linear")]
@@ -44,7 +45,7 @@ def main():
                         out = tmp / f"out_{method}_{protocol}"
                         summary = reconstruct.run(csv, out, speed_kmh=speed, models_dir=args.models,
                                                   method=method, protocol=protocol)
-                        prof = io.read_profile(out / "profile.csv")
+                        prof = formats.read_profile(out / "profile.csv")
                         xs = prof["distance_m"].values
                         est = prof["elevation_m"].values
                         true = np.interp(xs, x, z)

@@ -21,6 +21,7 @@ import yaml
 from roadpipe.physics import assess, vehicle
 from roadpipe.applications import generalisation
 from roadpipe import io
+from roadpipe.physics import formats
 from roadpipe.applications import reconstruct
 
 ROUTES = [("range", "range_linear"), ("network", "lookahead"), ("linear", "linear")]
@@ -73,7 +74,7 @@ def main():
                 except io.InputError as exc:
                     print(f"drive {i} {method}: refused: {exc}")
                     continue
-                prof = io.read_profile(out / "profile.csv")
+                prof = formats.read_profile(out / "profile.csv")
                 xs, est = prof["distance_m"].values, prof["elevation_m"].values
                 true = np.interp(xs, x_full, z_full)
                 r = assess.pearson_r(assess.bandpass(est, 0.25), assess.bandpass(true, 0.25))

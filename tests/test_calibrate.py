@@ -9,6 +9,7 @@ from roadpipe.applications import cli
 from roadpipe import io
 from roadpipe.physics import road, vehicle
 from roadpipe.estimators import selfcal
+from roadpipe.reconstruction import store
 
 EXACT = vehicle.load_parameters()
 #: the vehicle the user believes in: every mass/stiffness/damping off by up to 10 %
@@ -75,14 +76,14 @@ def test_calibrated_file_round_trips_and_is_registered(run, tmp_path):
     models.mkdir()
     io.write_json(models / "MANIFEST.json", {"manifest_format": 1, "families": {"x": {"a": 1}}})
     params = cal.vehicle_parameters(NOMINAL)
-    path = selfcal.save_calibrated_vehicle(params, models / "vehicle" / "calibrated.yaml",
+    path = store.save_calibrated_vehicle(params, models / "vehicle" / "calibrated.yaml",
                                            {"record": "run.csv", "factors": cal.factors})
     text = path.read_text()
     assert text.startswith("# Calibrated vehicle: written by roadpipe")
     assert "# record: \"run.csv\"" in text
     loaded = vehicle.load_parameters(path)
     assert loaded == params
-    entry = selfcal.register_vehicle(models, path)
+    entry = store.register_vehicle(models, path)
     manifest = json.loads((models / "MANIFEST.json").read_text())
     assert manifest["families"] == {"x": {"a": 1}} and manifest["manifest_format"] == 1
     assert manifest["vehicle"] == entry
@@ -102,9 +103,9 @@ def test_reconstruct_reads_the_registered_vehicle(run, tmp_path):
     manifest lists, with payload 0 (the payload is in the file's body)."""
     from roadpipe.reconstruction import store as reconstruct
     *_, cal = run
-    path = selfcal.save_calibrated_vehicle(cal.vehicle_parameters(NOMINAL),
+    path = store.save_calibrated_vehicle(cal.vehicle_parameters(NOMINAL),
                                            tmp_path / "vehicle" / "calibrated.yaml", {})
-    selfcal.register_vehicle(tmp_path, path)
+    store.register_vehicle(tmp_path, path)
     params, payload, info, warnings = reconstruct.kalman_vehicle(None, tmp_path)
     assert params == vehicle.load_parameters(path) and payload == 0.0 and warnings == []
 

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from roadpipe.physics import assess, road, vehicle
 from roadpipe.applications import experiment
+from roadpipe.reconstruction import methods
 from roadpipe.applications import simulation, specs
 from roadpipe.estimators import narx
 from roadpipe.estimators import select
@@ -54,11 +55,11 @@ def test_sensor_noise_has_the_requested_ratio_and_band():
 
 
 def test_speed_weights_blend_between_grid_speeds():
-    assert experiment.speed_weights(50, [20, 30, 50, 80]) == [(50.0, 1.0)]
-    (lo, wl), (hi, wh) = experiment.speed_weights(40, [20, 30, 50, 80])
+    assert methods.speed_weights(50, [20, 30, 50, 80]) == [(50.0, 1.0)]
+    (lo, wl), (hi, wh) = methods.speed_weights(40, [20, 30, 50, 80])
     assert (lo, hi) == (30.0, 50.0) and wl == pytest.approx(0.5) and wh == pytest.approx(0.5)
     with pytest.raises(ValueError, match="outside the trained range"):
-        experiment.speed_weights(90, [20, 30, 50, 80])
+        methods.speed_weights(90, [20, 30, 50, 80])
 
 
 def test_lookahead_offsets_from_blocks():

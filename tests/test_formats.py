@@ -95,7 +95,7 @@ def test_road_out_erd_and_cli_reads_it(tmp_path, capsys):
     assert cli.main(common + ["--out", str(erd)]) == 0
     assert cli.main(common + ["--out", str(csv)]) == 0
     assert erd.read_text().startswith("ERDFILEV2.00\n")
-    a, b = io.read_profile(erd), io.read_profile(csv)
+    a, b = formats.read_profile(erd), formats.read_profile(csv)
     np.testing.assert_allclose(a["elevation_m"].values, b["elevation_m"].values, rtol=0, atol=1e-9)
     capsys.readouterr()
     assert cli.main(["iri", str(erd)]) == 0
@@ -128,7 +128,7 @@ def test_cli_iri_of_erpug_erd_in_mm_matches_reference(tmp_path, capsys):
         out = json.loads(captured.out)
         assert "mm x 0.001 -> m" in captured.err                # the conversion is stated
         np.testing.assert_allclose(out["segments_iri_m_per_km"], ref[:, col], rtol=0, atol=0.01)
-    ds = io.read_profile(path)
+    ds = formats.read_profile(path)
     assert {"low", "medium"} <= set(ds.data_vars)               # every track as a variable
 
 
@@ -259,8 +259,8 @@ def test_reconstruct_writes_profile_erd_on_request(tmp_path):
     assert sorted(p.name for p in (tmp_path / "a").iterdir()) == sorted(
         [*outputs.OUTPUT_FILES, "profile.erd"])
     assert sorted(p.name for p in (tmp_path / "b").iterdir()) == sorted(outputs.OUTPUT_FILES)
-    erd = io.read_profile(tmp_path / "a" / "profile.erd")
-    csv = io.read_profile(tmp_path / "a" / "profile.csv")
+    erd = formats.read_profile(tmp_path / "a" / "profile.erd")
+    csv = formats.read_profile(tmp_path / "a" / "profile.csv")
     # profile.csv's 9 significant digits: the same values, not the full-precision array
     np.testing.assert_array_equal(erd["elevation_m"].values, csv["elevation_m"].values)
     np.testing.assert_allclose(erd["elevation_m"].values, z, rtol=1e-8, atol=0)

@@ -8,6 +8,7 @@ import pytest
 from roadpipe.physics import assess, indices, road
 from roadpipe.applications import cli
 from roadpipe import io
+from roadpipe.physics import formats
 
 DX = 0.25
 MILE_TENTH = 160.9344
@@ -258,7 +259,7 @@ def test_cli_one_track_output_unchanged(tmp_path, capsys):
     path, x, zl, _ = _two_track_csv(tmp_path)
     assert cli.main(["iri", str(path), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    ref = assess.iri(io.read_profile(path)["elevation_m"].values, DX, segment_m=20.0)
+    ref = assess.iri(formats.read_profile(path)["elevation_m"].values, DX, segment_m=20.0)
     assert set(out) == {"iri_m_per_km", "segments_iri_m_per_km", "segment_end_m", "segment_m"}
     assert out["iri_m_per_km"] == pytest.approx(ref["iri_m_per_km"])
 

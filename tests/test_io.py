@@ -8,6 +8,7 @@ import pytest
 import xarray as xr
 
 from roadpipe import io
+from roadpipe.physics import formats
 
 
 def test_netcdf_round_trip_keeps_values_units_and_parameters(tmp_path):
@@ -113,8 +114,8 @@ def test_csv_errors_name_the_problem(tmp_path, text, message):
 def test_csv_round_trip(tmp_path):
     x = np.arange(40) * 0.25
     z = 1e-3 * np.cos(x)
-    io.write_profile(io.profile_dataset(x, z), tmp_path / "p.csv")
-    back = io.read_profile(tmp_path / "p.csv")
+    formats.write_profile(io.profile_dataset(x, z), tmp_path / "p.csv")
+    back = formats.read_profile(tmp_path / "p.csv")
     np.testing.assert_allclose(back["elevation_m"].values, z, rtol=1e-8)
     assert io.uniform_spacing(back["distance_m"].values) == pytest.approx(0.25)
 
@@ -123,7 +124,7 @@ def test_read_profile_refuses_uneven_spacing(tmp_path):
     x = np.r_[np.arange(10) * 0.25, 5.0]
     io.write_csv_columns(tmp_path / "p.csv", {"distance_m": x, "elevation_m": np.zeros_like(x)})
     with pytest.raises(io.InputError, match="not uniformly spaced"):
-        io.read_profile(tmp_path / "p.csv")
+        formats.read_profile(tmp_path / "p.csv")
 
 
 def test_write_csv_columns_is_savetxt_text(tmp_path):

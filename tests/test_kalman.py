@@ -22,7 +22,7 @@ from roadpipe.physics import assess, road, vehicle
 from roadpipe.applications import experiment
 from roadpipe.applications import simulation
 from roadpipe.estimators import kalman
-from roadpipe.reconstruction import records
+from roadpipe.physics import sampling
 from roadpipe.estimators.kalman import KalmanSmoother, discrete_model, kalman_smooth, road_process
 
 DX = 0.25
@@ -509,8 +509,8 @@ def _varying_drive(params, seed, length_m=520.0):
     speed = 50.0 + 20.0 * np.sin(2 * np.pi * x / 260.0 + seed)
     truck = vehicle.assemble_lpp(params)
     d = vehicle.simulate_drive(x, z, truck, speed, log_rate_hz=200.0, antialias="zero_phase")
-    dist = records.distance_from_speed(d["time_s"], d["speed_kmh"])
-    grid, ch, _ = records.to_distance_grid(
+    dist = sampling.distance_from_speed(d["time_s"], d["speed_kmh"])
+    grid, ch, _ = sampling.to_distance_grid(
         dist, {"a": d["accel_sprung_mps2"], "v": d["speed_kmh"]}, DX, start_m=0.0)
     return ch["a"], ch["v"], np.interp(grid, x, z)
 
@@ -570,8 +570,8 @@ def test_posterior_samples_match_smoothed_moments(params, class_c_road):
     speed = np.linspace(35.0, 55.0, x.size)
     truck = vehicle.assemble_lpp(params)
     d = vehicle.simulate_drive(x, z, truck, speed, log_rate_hz=200.0, antialias="zero_phase")
-    grid, ch, _ = records.to_distance_grid(
-        records.distance_from_speed(d["time_s"], d["speed_kmh"]),
+    grid, ch, _ = sampling.to_distance_grid(
+        sampling.distance_from_speed(d["time_s"], d["speed_kmh"]),
         {"a": d["accel_sprung_mps2"], "v": d["speed_kmh"]}, DX, start_m=0.0)
     u = ch["a"].copy()
     u[400:408] = np.nan

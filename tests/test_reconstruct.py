@@ -647,9 +647,9 @@ def test_stationing_offset_of_a_distance_column(range_models, varying, tmp_path)
     the offset only: the profile is the integrated-speed one moved by its first value."""
     path, cols, _ = varying
     ref = reconstruct.run(path, tmp_path / "ref", models_dir=range_models)
-    from roadpipe.reconstruction import records
+    from roadpipe.physics import sampling
 
-    odo = 1000.0 + np.floor(records.distance_from_speed(cols["time_s"], cols["speed_kmh"]))
+    odo = 1000.0 + np.floor(sampling.distance_from_speed(cols["time_s"], cols["speed_kmh"]))
     got = reconstruct.run(_table(tmp_path / "odo.csv", {"distance_m": odo, **cols}), tmp_path / "odo",
                           models_dir=range_models)
     assert "offset 1000 m" in got["source"]["stationing"]

@@ -1,8 +1,8 @@
-"""roadpipe.reconstruction.records: time-logged records onto the models' distance grid, zero phase."""
+"""roadpipe.physics.sampling: time-logged records onto the models' distance grid, zero phase."""
 import numpy as np
 import pytest
 
-from roadpipe.reconstruction import records
+from roadpipe.physics import sampling
 from roadpipe.physics import road
 from roadpipe.physics import vehicle as V
 
@@ -35,17 +35,17 @@ def _varying_drive(duration_s=60.0):
 def test_distance_from_speed_trapezoid_and_stop():
     t = np.array([0.0, 1.0, 2.0, 3.0, 4.0])
     v = np.array([36.0, 36.0, 0.0, 0.0, 72.0])  # 10 m/s, a stop, 20 m/s
-    x = records.distance_from_speed(t, v, start_m=5.0)
+    x = sampling.distance_from_speed(t, v, start_m=5.0)
     np.testing.assert_allclose(x, [5.0, 15.0, 20.0, 20.0, 30.0])
-    np.testing.assert_allclose(records.distance_from_speed(t, 36.0), 10.0 * t)
+    np.testing.assert_allclose(sampling.distance_from_speed(t, 36.0), 10.0 * t)
 
 
 def test_sensor_delay_sign():
     t = np.arange(5) * 0.1
-    np.testing.assert_allclose(records.apply_sensor_delay(t, 0.05), t - 0.05)
+    np.testing.assert_allclose(sampling.apply_sensor_delay(t, 0.05), t - 0.05)
     # the drive's position at the corrected times: back by delay x speed, also before the start
-    x = records.distance_from_speed(t, 36.0)
-    np.testing.assert_allclose(records.positions_at(t, x, records.apply_sensor_delay(t, 0.05)),
+    x = sampling.distance_from_speed(t, 36.0)
+    np.testing.assert_allclose(sampling.positions_at(t, x, sampling.apply_sensor_delay(t, 0.05)),
                                x - 0.5, atol=1e-12)
 
 
@@ -59,9 +59,9 @@ def test_sinusoid_logged_in_time_comes_back_without_delay(n_cpm):
     interpolation (measured within 7e-5). The causal filter, for contrast, lags by ~2 samples.
     """
     t, v = _varying_drive()
-    x = records.distance_from_speed(t, v)
+    x = sampling.distance_from_speed(t, v)
     a = np.sin(2 * np.pi * n_cpm * x)
-    grid, out, note = records.to_distance_grid(x, {"a": a}, DX, start_m=0.0)
+    grid, out, note = sampling.to_distance_grid(x, {"a": a}, DX, start_m=0.0)
     np.testing.assert_allclose(np.diff(grid), DX)
     assert grid[0] == 0.0 and grid[-1] <= x[-1]
     amp, delay = _fit(grid, out["a"], n_cpm)
@@ -69,7 +69,7 @@ def test_sinusoid_logged_in_time_comes_back_without_delay(n_cpm):
     assert abs(amp - _gain(n_cpm)) < 1e-3, amp
     assert "zero-phase" in note and "0.05 m" in note  # fine grid dx/5 (median step 0.056 m)
     if n_cpm == 0.2:  # wavelength 5 m: the causal delay is unambiguous
-        _, out_c, note_c = records.to_distance_grid(x, {"a": a}, DX, start_m=0.0,
+        _, out_c, note_c = sampling.to_distance_grid(x, {"a": a}, DX, start_m=0.0,
                                                     antialias="causal")
         _, delay_c = _fit(grid, out_c["a"], n_cpm)
         assert 0.4 < delay_c < 0.6 and "causal" in note_c, delay_c
@@ -92,15 +92,15 @@ def test_time_logged_simulation_matches_distance_sampled_one():
     fine = V.simulate(xf, zf, speed, lpp, antialias="zero_phase")
     assert fine["attrs"]["output_rate_hz"] == pytest.approx(LOG_HZ)
     names = ["accel_sprung_mps2", "accel_front_axle_mps2", "accel_torso_mps2"]
-    pos = records.distance_from_speed(fine["time_s"], np.full(xf.size, speed))
-    grid, out, _ = records.to_distance_grid(pos, {k: fine[k] for k in names}, DX, start_m=0.0)
+    pos = sampling.distance_from_speed(fine["time_s"], np.full(xf.size, speed))
+    grid, out, _ = sampling.to_distance_grid(pos, {k: fine[k] for k in names}, DX, start_m=0.0)
     np.testing.assert_allclose(grid, xc[:grid.size], atol=1e-9)
     keep = (grid > 20.0) & (grid < grid[-1] - 20.0)  # away from the filters' end effects
     for k in names:
         ref = coarse[k][:grid.size][keep]
         err = np.sqrt(np.mean((out[k][keep] - ref) ** 2) / np.mean(ref ** 2))
         assert err < 0.01, (k, err)
-    _, causal, _ = records.to_distance_grid(pos, {k: fine[k] for k in names}, DX, start_m=0.0,
+    _, causal, _ = sampling.to_distance_grid(pos, {k: fine[k] for k in names}, DX, start_m=0.0,
                                             antialias="causal")
     ref = coarse["accel_sprung_mps2"][:grid.size][keep]
     err = np.sqrt(np.mean((causal["accel_sprung_mps2"][keep] - ref) ** 2) / np.mean(ref ** 2))
@@ -120,10 +120,10 @@ def test_simulate_drive_log_matches_distance_sampled_one():
     xc, zc = road.synthesize_profile(256.0, DX, road.gd_n0("C"), 11)
     coarse = V.simulate(xc, zc, 40.0, lpp, antialias="zero_phase")
     log = V.simulate_drive(xc, zc, lpp, 40.0, log_rate_hz=LOG_HZ, antialias="zero_phase")
-    pos = records.distance_from_speed(log["time_s"], log["speed_kmh"])
+    pos = sampling.distance_from_speed(log["time_s"], log["speed_kmh"])
     np.testing.assert_allclose(pos, log["distance_m"], atol=1e-6)
     names = ["accel_sprung_mps2", "accel_front_axle_mps2", "accel_torso_mps2"]
-    grid, out, _ = records.to_distance_grid(pos, {k: log[k] for k in names}, DX, start_m=0.0)
+    grid, out, _ = sampling.to_distance_grid(pos, {k: log[k] for k in names}, DX, start_m=0.0)
     keep = (grid > 20.0) & (grid < grid[-1] - 20.0)
     for k in names:
         ref = coarse[k][:grid.size][keep]
@@ -131,7 +131,7 @@ def test_simulate_drive_log_matches_distance_sampled_one():
         assert err < 0.01, (k, err)
     v = 40.0 * (1 + 0.3 * np.sin(2 * np.pi * xc / xc[-1]))
     log = V.simulate_drive(xc, zc, lpp, v, log_rate_hz=LOG_HZ, antialias="zero_phase")
-    pos = records.distance_from_speed(log["time_s"], log["speed_kmh"])
+    pos = sampling.distance_from_speed(log["time_s"], log["speed_kmh"])
     np.testing.assert_allclose(pos, log["distance_m"], atol=1e-4)
 
 
@@ -142,48 +142,48 @@ def test_stops_are_merged():
     v = np.full(t.size, 30.0)
     v[(t > 10) & (t < 13)] = 0.0
     v[(t > 25) & (t < 28)] = 0.0
-    x = records.distance_from_speed(t, v)
+    x = sampling.distance_from_speed(t, v)
     assert (np.diff(x) == 0).sum() > 1000
     n = 0.2
     a = np.sin(2 * np.pi * n * x)
-    grid, out, note = records.to_distance_grid(x, {"a": a}, DX)
+    grid, out, note = sampling.to_distance_grid(x, {"a": a}, DX)
     assert note.startswith("merged") and "stops" in note and "averaging" in note
     amp, delay = _fit(grid, out["a"], n)
     assert abs(delay) < 1e-3 and abs(amp - _gain(n)) < 1e-3, (amp, delay)
     # the stop's samples are averaged: a record constant in time at the stop gives its mean
     wobble = a + np.where(v == 0, np.sin(2 * np.pi * 5.0 * t), 0.0)  # idling vibration
-    _, out2, _ = records.to_distance_grid(x, {"a": wobble}, DX)
+    _, out2, _ = sampling.to_distance_grid(x, {"a": wobble}, DX)
     assert np.max(np.abs(out2["a"] - out["a"])) < 0.05
 
 
 def test_on_grid_unchanged_and_coarse_interpolated():
     x = 0.5 + DX * np.arange(400)
     a = np.sin(2 * np.pi * 0.1 * x)
-    grid, out, note = records.to_distance_grid(x, {"a": a}, DX)
+    grid, out, note = sampling.to_distance_grid(x, {"a": a}, DX)
     assert note is None and np.array_equal(grid, x) and np.array_equal(out["a"], a)
-    grid, out, note = records.to_distance_grid(x + 0.1, {"a": a}, DX, start_m=0.0)  # off grid
+    grid, out, note = sampling.to_distance_grid(x + 0.1, {"a": a}, DX, start_m=0.0)  # off grid
     assert grid[0] == 0.75 and "interpolation only" in note
     np.testing.assert_allclose(out["a"], np.interp(grid, x + 0.1, a))
     xc = 0.5 * np.arange(200)
-    grid, out, note = records.to_distance_grid(xc, {"a": np.sin(2 * np.pi * 0.1 * xc)}, DX)
+    grid, out, note = sampling.to_distance_grid(xc, {"a": np.sin(2 * np.pi * 0.1 * xc)}, DX)
     assert grid.size == 2 * 199 + 1 and "interpolation only" in note and "1 m" in note
 
 
 @pytest.mark.parametrize("call, message", [
-    (lambda: records.distance_from_speed([0, 1, 1], [10, 10, 10]), "increase strictly"),
-    (lambda: records.distance_from_speed([0, 1, 2], [10, -1, 10]), ">= 0"),
-    (lambda: records.distance_from_speed([0, 1, 2], [10, np.nan, 10]), "NaN"),
-    (lambda: records.distance_from_speed([0, 1, 2], [10, 10]), "samples"),
-    (lambda: records.distance_from_speed([0.0], [10.0]), "at least 2"),
-    (lambda: records.apply_sensor_delay([0, 1], -0.1), ">= 0"),
-    (lambda: records.apply_sensor_delay([0, 1], np.nan), ">= 0"),
-    (lambda: records.to_distance_grid([0, 1, 0.5], {"a": [0, 0, 0]}, DX), "decreases"),
-    (lambda: records.to_distance_grid([0, 1, 2], {"a": [0, 0]}, DX), "samples"),
-    (lambda: records.to_distance_grid([0, 1, 2], {"a": [0, np.inf, 0]}, DX), "NaN/inf"),
-    (lambda: records.to_distance_grid([0, 1, 2], {"a": [0, 0, 0]}, 0.0), "dx_m"),
-    (lambda: records.to_distance_grid([0, 1, 2], {"a": [0, 0, 0]}, DX, antialias="x"), "antialias"),
-    (lambda: records.to_distance_grid([1, 1, 1], {"a": [0, 0, 0]}, DX), "2 distinct"),
-    (lambda: records.to_distance_grid([0.1, 0.2], {"a": [0, 0]}, DX, start_m=0.0), "no grid point"),
+    (lambda: sampling.distance_from_speed([0, 1, 1], [10, 10, 10]), "increase strictly"),
+    (lambda: sampling.distance_from_speed([0, 1, 2], [10, -1, 10]), ">= 0"),
+    (lambda: sampling.distance_from_speed([0, 1, 2], [10, np.nan, 10]), "NaN"),
+    (lambda: sampling.distance_from_speed([0, 1, 2], [10, 10]), "samples"),
+    (lambda: sampling.distance_from_speed([0.0], [10.0]), "at least 2"),
+    (lambda: sampling.apply_sensor_delay([0, 1], -0.1), ">= 0"),
+    (lambda: sampling.apply_sensor_delay([0, 1], np.nan), ">= 0"),
+    (lambda: sampling.to_distance_grid([0, 1, 0.5], {"a": [0, 0, 0]}, DX), "decreases"),
+    (lambda: sampling.to_distance_grid([0, 1, 2], {"a": [0, 0]}, DX), "samples"),
+    (lambda: sampling.to_distance_grid([0, 1, 2], {"a": [0, np.inf, 0]}, DX), "NaN/inf"),
+    (lambda: sampling.to_distance_grid([0, 1, 2], {"a": [0, 0, 0]}, 0.0), "dx_m"),
+    (lambda: sampling.to_distance_grid([0, 1, 2], {"a": [0, 0, 0]}, DX, antialias="x"), "antialias"),
+    (lambda: sampling.to_distance_grid([1, 1, 1], {"a": [0, 0, 0]}, DX), "2 distinct"),
+    (lambda: sampling.to_distance_grid([0.1, 0.2], {"a": [0, 0]}, DX, start_m=0.0), "no grid point"),
 ])
 def test_bad_inputs_raise_one_clear_valueerror(call, message):
     with pytest.raises(ValueError, match=message) as exc:
@@ -198,12 +198,12 @@ def test_linear_channels_skip_the_spline_and_filter():
     v = np.interp(x, [0.0, 49.9, 50.0, 50.1, 100.0], [40.0, 5.0, 0.0, 5.0, 40.0])
     v[1001:1021] = 0.0                                   # stopped at 50 m
     a = np.sin(2 * np.pi * x / 3.0)
-    g0, c0, _ = records.to_distance_grid(x, {"a": a, "speed_kmh": v}, 0.25)
-    g1, c1, note = records.to_distance_grid(x, {"a": a, "speed_kmh": v}, 0.25, linear=("speed_kmh",))
+    g0, c0, _ = sampling.to_distance_grid(x, {"a": a, "speed_kmh": v}, 0.25)
+    g1, c1, note = sampling.to_distance_grid(x, {"a": a, "speed_kmh": v}, 0.25, linear=("speed_kmh",))
     assert np.array_equal(g0, g1) and list(c1) == ["a", "speed_kmh"]
-    assert np.array_equal(c1["a"], records.to_distance_grid(x, {"a": a}, 0.25)[1]["a"])
-    xu, merged, _ = records._merge_repeats(x, {"speed_kmh": v})
+    assert np.array_equal(c1["a"], sampling.to_distance_grid(x, {"a": a}, 0.25)[1]["a"])
+    xu, merged, _ = sampling._merge_repeats(x, {"speed_kmh": v})
     assert np.array_equal(c1["speed_kmh"], np.interp(g1, xu, merged["speed_kmh"]))
     assert c1["speed_kmh"].min() >= 0.0 and "speed_kmh linearly" in note
     with pytest.raises(ValueError, match="linear names channel"):
-        records.to_distance_grid(x, {"a": a}, 0.25, linear=("speed",))
+        sampling.to_distance_grid(x, {"a": a}, 0.25, linear=("speed",))

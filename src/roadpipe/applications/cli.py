@@ -61,6 +61,7 @@ def _print_json(obj) -> None:
 # ----------------------------------------------------------------------------- road
 def cmd_road(args) -> int:
     from roadpipe import io
+    from roadpipe.physics import formats
     from roadpipe.physics import road
 
     gd = road.gd_n0(args.iso_class, args.bound)
@@ -77,7 +78,7 @@ def cmd_road(args) -> int:
         "pothole_at_m": args.pothole_at_m,
     }
     attrs = io.provenance_attrs("road_profile", params, seed=args.seed, gd_n0_m3=gd)
-    io.write_profile(io.profile_dataset(x, z, attrs), _output_path(args.out, erd=True))
+    formats.write_profile(io.profile_dataset(x, z, attrs), _output_path(args.out, erd=True))
     return 0
 
 
@@ -105,11 +106,11 @@ def _add_profile_input_options(p) -> None:
 
 
 def _read_input_profile(args, name: str, allow_irregular: bool = False):
-    """The profile named by ``args.<name>`` (roadpipe.io.read_profile); notes on stderr."""
-    from roadpipe import io
+    """The profile named by ``args.<name>`` (roadpipe.physics.formats.read_profile); notes on stderr."""
+    from roadpipe.physics import formats
 
     path = getattr(args, name)
-    ds = io.read_profile(path, track=getattr(args, "track", None),
+    ds = formats.read_profile(path, track=getattr(args, "track", None),
                          offset_m=getattr(args, "offset_m", 0.0), allow_irregular=allow_irregular)
     for key in ("units_conversion", "resampling"):
         note = ds.attrs.get(key)
@@ -172,7 +173,7 @@ def _track(args, ds, column: str):
         return cols[column]
     if str(ds.attrs.get("resampling", "none")).startswith("none"):
         raise CommandError(f"{args.profile}: column {column} is not on the profile's stations")
-    # irregular stationing resampled linearly (io.read_profile): the same for this column
+    # irregular stationing resampled linearly (formats.read_profile): the same for this column
     return np.interp(x, cols["distance_m"], cols[column])
 
 
@@ -500,9 +501,9 @@ def _register_calibrate(sub):
 
 
 def cmd_calibrate(args) -> int:
-    from roadpipe.estimators import selfcal
+    from roadpipe.applications import calibrate
 
-    return selfcal.calibrate_command(args, _read_input_profile, CommandError, _print_json)
+    return calibrate.calibrate_command(args, _read_input_profile, CommandError, _print_json)
 
 
 _EXTRA_COMMANDS.append(_register_calibrate)

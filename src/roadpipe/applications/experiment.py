@@ -20,6 +20,7 @@ import numpy as np
 import xarray as xr
 
 from roadpipe.applications import simulation
+from roadpipe.reconstruction import methods
 from roadpipe.io import annotate, provenance_attrs
 
 
@@ -37,57 +38,6 @@ FAMILY_PROTOCOLS = {
     "kalman": ("kalman", "kalman_true_vehicle", "kalman_selfcal"),
     "range_linear": ("range_linear",),
 }
-
-
-def speed_weights(speed_kmh: float, grid_kmh) -> list[tuple[float, float]]:
-    """Weights of the grid speeds bracketing ``speed_kmh``: ``[(grid speed, weight), ...]``.
-
-    A drive at a grid speed uses that speed's model alone; between two grid speeds the two
-    reconstructions are blended linearly in speed. Outside the grid: ``ValueError``.
-    """
-    grid = sorted(float(g) for g in grid_kmh)
-    v = float(speed_kmh)
-    for g in grid:
-        if abs(g - v) < 1e-9:
-            return [(g, 1.0)]
-    if v < grid[0] or v > grid[-1]:
-        raise ValueError(f"speed {v:g} km/h is outside the trained range {grid[0]:g}-{grid[-1]:g} km/h")
-    hi = next(g for g in grid if g > v)
-    lo = max(g for g in grid if g < v)
-    w = (v - lo) / (hi - lo)
-    return [(lo, 1.0 - w), (hi, w)]
-
-
-def predict_record(models, inputs_of, speed_kmh: float, protocol: str, true_profile=None,
-                   extrapolate: bool = False) -> np.ndarray:
-    """One class's reconstruction of one drive.
-
-    Parameters
-    ----------
-    models : model or dict
-        One model for all speeds (NARX), or ``{grid speed: model}`` (per-speed families).
-    inputs_of : callable
-        ``inputs_of(model) -> ndarray (T, n_channels)``: the drive's channels that model uses.
-    protocol : str
-        ``open_loop`` needs ``true_profile`` (the paper's protocol), the others refuse it.
-    extrapolate : bool
-        Per-speed families outside their speed grid: use the nearest grid speed instead of
-        raising ``ValueError``.
-    """
-    if not isinstance(models, dict):
-        return models.predict(inputs_of(models), protocol, true_profile)
-    try:
-        weights = speed_weights(speed_kmh, models)
-    except ValueError:
-        if not extrapolate:
-            raise
-        nearest = min(models, key=lambda g: abs(float(g) - float(speed_kmh)))
-        weights = [(nearest, 1.0)]
-    out = 0.0
-    for grid_speed, w in weights:
-        model = models[grid_speed]
-        out = out + w * model.predict(inputs_of(model), protocol, true_profile)
-    return out
 
 
 def reconstruct(family: str, responses: xr.Dataset, models: dict) -> xr.Dataset:
@@ -120,7 +70,7 @@ def reconstruct(family: str, responses: xr.Dataset, models: dict) -> xr.Dataset:
             for i, protocol in enumerate(protocols):
                 true = truth[r] if protocol == "open_loop" else None
                 t0 = time.perf_counter()
-                est[i, j, r] = predict_record(models[cls], inputs_of, speeds[r], protocol, true,
+                est[i, j, r] = methods.predict_record(models[cls], inputs_of, speeds[r], protocol, true,
                                               extrapolate=True)
                 seconds[i] += time.perf_counter() - t0
     metadata = {}

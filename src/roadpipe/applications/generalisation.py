@@ -16,7 +16,7 @@ like that. Each drive here draws, from its own seeded stream,
 The truck (:func:`roadpipe.physics.vehicle.simulate_drive`) is driven in time and logged in time at
 ``log_rate_hz``, as a GPS + IMU logger records; white sensor noise is added to every channel at
 the log rate. Each log is then put on the road's distance grid by the same function
-``roadpipe reconstruct`` uses (:func:`roadpipe.reconstruction.records.to_distance_grid`, positions from the
+``roadpipe reconstruct`` uses (:func:`roadpipe.physics.sampling.to_distance_grid`, positions from the
 logged speed), so the methods see a drive exactly as the command would. The record's
 ``speed_kmh`` is the drive's mean speed (distance / time), which is what a constant-speed
 method is given; the speed at every station is kept in ``speed_at_distance_kmh``.
@@ -259,7 +259,7 @@ def drives(roads_ds: xr.Dataset, spec: GeneralisationSpec, vehicle_cfg: dict,
     """
     import json
 
-    from roadpipe.reconstruction import records
+    from roadpipe.physics import sampling
     from roadpipe.physics import vehicle
 
     spec, spec_record = _spec(spec)
@@ -286,9 +286,9 @@ def drives(roads_ds: xr.Dataset, spec: GeneralisationSpec, vehicle_cfg: dict,
             rms = float(np.std(accel[k])) * d["noise_to_signal"]
             accel[k] = accel[k] + rng.standard_normal(accel[k].size) * rms
         # the logger's view: position from the logged speed, then the command's resampling
-        pos = records.distance_from_speed(out["time_s"], out["speed_kmh"], start_m=float(out["distance_m"][0]))
+        pos = sampling.distance_from_speed(out["time_s"], out["speed_kmh"], start_m=float(out["distance_m"][0]))
         logged = dict(accel, speed_kmh=out["speed_kmh"])
-        grid, on_grid, _ = records.to_distance_grid(pos, logged, dx, start_m=float(x[0]))
+        grid, on_grid, _ = sampling.to_distance_grid(pos, logged, dx, start_m=float(x[0]))
         v_on = on_grid.pop("speed_kmh")[:x.size]
         n = x.size
         if grid.size < n:
@@ -322,7 +322,7 @@ def drives(roads_ds: xr.Dataset, spec: GeneralisationSpec, vehicle_cfg: dict,
             {"vehicle": vehicle_cfg, "simulation": sim.to_dict(), "spec": spec_record},
             case_dim="road_case", scenario="generalisation", log_rate_hz=log_rate,
             logged="in time at log_rate_hz; positions from the logged speed; resampled by "
-                   "roadpipe.reconstruction.records.to_distance_grid (as roadpipe reconstruct)",
+                   "roadpipe.physics.sampling.to_distance_grid (as roadpipe reconstruct)",
             sensor_noise="white, rms = noise_to_signal x channel rms, at the log rate",
             antialias=str(attrs0.get("antialias")),
         ),

@@ -59,6 +59,7 @@ from pathlib import Path
 import numpy as np
 
 from roadpipe.reconstruction.logger import STANDARD_GRAVITY
+from roadpipe.reconstruction import store
 
 #: Columns of the survey table (one row per segment), in order.
 TABLE_COLUMNS = ("drive", "segment", "start_m", "end_m", "start_lat", "start_lon", "end_lat",
@@ -471,14 +472,14 @@ def calibrate(cfg: dict, nominal_params: dict, logger_path, profile_path, vehicl
     ``vehicle_path``) and
     :func:`roadpipe.reconstruction.readers.read_record` with the speed per sample), the measured profile
     by :func:`roadpipe.io.read_csv_columns`; then, as ``roadpipe calibrate``
-    (:func:`roadpipe.estimators.selfcal.calibrate_command`):
+    (:func:`roadpipe.applications.calibrate.calibrate_command`):
     :func:`roadpipe.estimators.selfcal.calibrate_on_known_road` from ``nominal_params`` (the config's
     ``vehicle``) on the channels of ``range_linear.channels`` the record has, with the along-road
     offset fitted (``calibration.max_offset_m``); a factor on its bound refuses the calibration
     (InputError, nothing written) unless ``calibration.allow_bounds``; the calibrated vehicle
     (:meth:`~roadpipe.estimators.selfcal.KnownRoadCalibration.vehicle_parameters`: the calibration run's
     payload folded into the body, to be used at payload 0) is written by
-    :func:`roadpipe.estimators.selfcal.save_calibrated_vehicle` with its provenance. It is NOT registered
+    :func:`roadpipe.reconstruction.store.save_calibrated_vehicle` with its provenance. It is NOT registered
     in a manifest here: :func:`fit_range_model` writes the models directory's manifest and then
     registers it (:func:`roadpipe.reconstruction.store.write_manifest` rewrites the whole manifest).
 
@@ -575,7 +576,7 @@ def calibrate(cfg: dict, nominal_params: dict, logger_path, profile_path, vehicl
         "anchor": "front unsprung mass held at nominal (the overall mass scale is not "
                   "identifiable from accelerations)",
         "warnings": warnings})
-    path = selfcal.save_calibrated_vehicle(calibrated, vehicle_path, provenance)
+    path = store.save_calibrated_vehicle(calibrated, vehicle_path, provenance)
     head = {"vehicle_file": str(path),
             "vehicle_sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
             "nominal_vehicle": str(cfg["vehicle"])}
@@ -618,10 +619,10 @@ def read_calibration_record(cfg: dict, logger_path, normalised_path):
 
 def read_measured_profile(profile_path) -> dict:
     """The calibration stretch's measured profile (CSV, ERD, OpenCRG, netCDF;
-    :func:`roadpipe.io.read_profile`) as ``{"distance_m", "elevation_m"}``."""
-    from roadpipe import io
+    :func:`roadpipe.physics.formats.read_profile`) as ``{"distance_m", "elevation_m"}``."""
+    from roadpipe.physics import formats
 
-    ds = io.read_profile(profile_path, allow_irregular=True)
+    ds = formats.read_profile(profile_path, allow_irregular=True)
     return {"distance_m": np.asarray(ds["distance_m"].values, float),
             "elevation_m": np.asarray(ds["elevation_m"].values, float)}
 
@@ -696,14 +697,13 @@ def _largest_correlation(cal) -> dict | None:
 def register_calibrated_vehicle(models_dir, calibration: dict) -> dict:
     """List the calibrated vehicle in ``<models_dir>/MANIFEST.json`` (after
     :func:`roadpipe.reconstruction.store.write_manifest`, which rewrites it):
-    :func:`roadpipe.estimators.selfcal.register_vehicle` with the calibration's nominal vehicle, record and
+    :func:`roadpipe.reconstruction.store.register_vehicle` with the calibration's nominal vehicle, record and
     profile hashes, factors, standard errors, offset and relative residuals, as ``roadpipe
     calibrate`` lists them (several runs: each run's under ``runs``); ``roadpipe reconstruct
     --method kalman --models <dir>`` then starts from it
     (:func:`roadpipe.reconstruction.store.kalman_vehicle`)."""
-    from roadpipe.estimators import selfcal
 
-    path = Path(models_dir, selfcal.CALIBRATED_VEHICLE_FILE)
+    path = Path(models_dir, store.CALIBRATED_VEHICLE_FILE)
     info = {k: calibration[k] for k in ("nominal_vehicle", "factors", "std_error")}
     runs = calibration_runs_of(calibration)
     per_run = ("record_sha256", "profile_sha256", "offset_m", "relative_rms_residual")
@@ -711,7 +711,7 @@ def register_calibrated_vehicle(models_dir, calibration: dict) -> dict:
         info["runs"] = [{k: r[k] for k in per_run} for r in runs]
     else:
         info.update({k: calibration[k] for k in per_run})
-    return selfcal.register_vehicle(models_dir, path, info=info)
+    return store.register_vehicle(models_dir, path, info=info)
 
 
 
@@ -1031,9 +1031,8 @@ def mark_no_vehicle(models_dir) -> dict:
     """Set ``<models_dir>/MANIFEST.json``'s ``vehicle`` to :data:`NO_VEHICLE_ENTRY` (after
     :func:`roadpipe.reconstruction.store.write_manifest`, which rewrites the manifest)."""
     from roadpipe import io
-    from roadpipe.estimators import selfcal
 
-    manifest = selfcal.read_manifest(models_dir)
+    manifest = store.read_manifest(models_dir)
     manifest["vehicle"] = dict(NO_VEHICLE_ENTRY)
     io.write_json(Path(models_dir, "MANIFEST.json"), manifest)
     return manifest

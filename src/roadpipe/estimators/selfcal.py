@@ -966,7 +966,7 @@ class KnownRoadCalibration:
 
 
 def _finite_vector(name, values) -> np.ndarray:
-    from roadpipe.reconstruction.records import finite_vector
+    from roadpipe.physics.sampling import finite_vector
 
     return finite_vector(name, values)
 
@@ -1035,7 +1035,7 @@ def calibrate_on_known_road(profile_x_m, profile_z_m, record_channels: dict, rec
     ------
     1. The record's channels go onto the uniform comparison grid ``x_r0 + k dx`` (``x_r0`` the
        record's first position, ``dx`` the coarser of the profile's and the record's spacing)
-       by :func:`roadpipe.reconstruction.records.to_distance_grid` (zero phase: the logger model of the
+       by :func:`roadpipe.physics.sampling.to_distance_grid` (zero phase: the logger model of the
        training data; a record already uniform at ``dx`` is used as it is, even off the
        profile's stations); a non-uniform profile is interpolated linearly to its mean spacing.
     2. For trial factors the vehicle (:func:`axle_scaled_parameters`, payload by
@@ -1106,7 +1106,7 @@ def calibrate_on_known_road(profile_x_m, profile_z_m, record_channels: dict, rec
         NaN/inf values, channels of another length, a speed <= 0, profile and record that do
         not overlap or overlap by less than ``min_overlap_m``, an unknown channel or factor.
     """
-    from roadpipe.reconstruction import records
+    from roadpipe.physics import sampling
 
     t_start = time.perf_counter()
     factors = list(factors)
@@ -1195,7 +1195,7 @@ def calibrate_on_known_road(profile_x_m, profile_z_m, record_channels: dict, rec
         notes.append(f"compared on the record's spacing {dx:.4g} m (the profile's is {dx_p:.4g} m)")
     # the record's own grid (from its first sample): a record at dx is then used as it is,
     # the simulation is moved onto it by the band-limited shift (no interpolation of the data)
-    gx, meas, note = records.to_distance_grid(rx, rch, dx, start_m=float(rx[0]),
+    gx, meas, note = sampling.to_distance_grid(rx, rch, dx, start_m=float(rx[0]),
                                               antialias="zero_phase")
     if note:
         notes.append(f"record: {note}")
@@ -1234,7 +1234,7 @@ def calibrate_on_known_road(profile_x_m, profile_z_m, record_channels: dict, rec
             ox, ot = out["distance_m"], out["time_s"]
             och = {c: out[c] for c in channels}
         if abs(dx - (ox[1] - ox[0])) > 1e-9 * dx or not constant:
-            gsx, och, _ = records.to_distance_grid(ox, och, dx, start_m=float(px[0]),
+            gsx, och, _ = sampling.to_distance_grid(ox, och, dx, start_m=float(px[0]),
                                                    antialias="zero_phase")
             ot = np.interp(gsx, ox, ot)
             ox = gsx
@@ -1389,9 +1389,6 @@ def calibrate_on_known_road(profile_x_m, profile_z_m, record_channels: dict, rec
 
 
 # ----------------------------------------------------------------------------- saving
-#: Where :func:`register_vehicle` lists the calibrated vehicle in a models directory, and the
-#: file's conventional place there.
-MANIFEST_VEHICLE_KEY = "vehicle"
 #: Runs whose factor disagrees beyond this chi-square tail probability (given their standard
 #: errors) are warned: at 1e-3 the three 2 km runs of the example's car at 40, 60 and 80 km/h
 #: (largest chi2 7.4 on 2 dof, p 0.025, pitch inertia) pass.
@@ -1464,236 +1461,6 @@ def combine_known_road_calibrations(cals) -> dict:
             "runs": n, "warnings": warnings}
 
 
-CALIBRATED_VEHICLE_FILE = "vehicle/calibrated.yaml"
-
-
-def _yaml_scalar(v):
-    if isinstance(v, (np.floating, np.integer)):
-        return v.item()
-    return v
-
-
-def _plain(obj):
-    if isinstance(obj, dict):
-        return {str(k): _plain(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple, np.ndarray)):
-        return [_plain(v) for v in list(obj)]
-    return _yaml_scalar(obj)
-
-
-def save_calibrated_vehicle(params: dict, path, provenance: dict):
-    """Write a calibrated vehicle as YAML of the layout of ``data/haul_truck.yaml``.
-
-    ``params`` is a complete parameter dict (e.g. :meth:`KnownRoadCalibration.vehicle_parameters`:
-    the payload folded into the body, so the file is the laden truck at payload 0); it is
-    validated (:func:`roadpipe.physics.vehicle.validate_parameters`) before anything is written. The
-    file starts with a comment block saying what made it: roadpipe's version, the UTC time and
-    one ``# key: value`` line per ``provenance`` entry (values as one-line JSON). Written
-    atomically (:func:`roadpipe.io.atomic_path`); loadable by
-    :func:`roadpipe.physics.vehicle.load_parameters` (a path ending in ``.yaml``).
-
-    Returns
-    -------
-    pathlib.Path
-    """
-    import datetime
-    import json
-    from pathlib import Path
-
-    import yaml
-
-    from roadpipe import __version__, io
-
-    path = Path(path)
-    if path.suffix not in (".yaml", ".yml"):
-        raise ValueError(f"{path}: a vehicle file must end in .yaml or .yml")
-    params = _plain(copy.deepcopy(params))
-    _vehicle.validate_parameters(params)
-    stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
-    lines = [f"# Calibrated vehicle: written by roadpipe {__version__} "
-             f"(roadpipe.estimators.selfcal.save_calibrated_vehicle) at {stamp}.",
-             "# Layout of roadpipe/data/haul_truck.yaml; load with "
-             "roadpipe.physics.vehicle.load_parameters(path).",
-             "# The payload of the calibration run is in body.sprung_mass_kg and "
-             "pitch_inertia_kgm2 (use it at payload_fraction 0)."]
-    for key, value in (provenance or {}).items():
-        text = json.dumps(io._jsonable(value), sort_keys=False, default=str)
-        lines.append(f"# {key}: {text}".replace("\n", " "))
-    class _Dumper(yaml.SafeDumper):          # mappings in block style, lists in flow style
-        pass
-
-    _Dumper.add_representer(list, lambda d, v: d.represent_sequence(
-        "tag:yaml.org,2002:seq", v, flow_style=True))
-    body = yaml.dump(params, Dumper=_Dumper, sort_keys=False, default_flow_style=False, width=100)
-    with io.atomic_path(path) as tmp:
-        tmp.write_text("\n".join(lines) + "\n" + body)
-    return path
-
-
-def register_vehicle(models_dir, path, info: dict | None = None):
-    """List the calibrated vehicle ``path`` in ``<models_dir>/MANIFEST.json``.
-
-    Sets the top-level key ``"vehicle"`` to ``{"file": <path relative to models_dir, e.g.
-    "vehicle/calibrated.yaml">, "sha256": <of the file>, "bytes": ..., **info}``, keeping every
-    other key of the manifest (read-modify-write under an exclusive lock on
-    ``<models_dir>/.MANIFEST.json.lock``, written atomically by :func:`roadpipe.io.write_json`).
-    Without a manifest one is started with ``manifest_format`` and ``roadpipe_version`` (of
-    :mod:`roadpipe.reconstruction.reconstruct`) and the vehicle only; note that
-    :func:`roadpipe.reconstruction.store.write_manifest` rewrites the whole manifest (register again
-    after it). ``path`` must lie inside ``models_dir``.
-
-    Returns
-    -------
-    dict
-        The ``"vehicle"`` entry written.
-    """
-    import fcntl
-    import hashlib
-    import json
-    from pathlib import Path
-
-    from roadpipe import __version__, io
-
-    models_dir = Path(models_dir)
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"{path}: no such vehicle file")
-    try:
-        rel = path.resolve().relative_to(models_dir.resolve())
-    except ValueError:
-        raise ValueError(f"{path}: not inside the models directory {models_dir}") from None
-    digest = hashlib.sha256(path.read_bytes()).hexdigest()
-    entry = {"file": rel.as_posix(), "sha256": digest, "bytes": path.stat().st_size,
-             **dict(info or {})}
-    manifest_path = models_dir / "MANIFEST.json"
-    lock_path = models_dir / ".MANIFEST.json.lock"
-    with open(lock_path, "a") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
-        try:
-            manifest = read_manifest(models_dir)
-            if manifest is None:
-                from roadpipe.reconstruction import store
-                manifest = {"manifest_format": store.MANIFEST_FORMAT,
-                            "roadpipe_version": __version__}
-            manifest[MANIFEST_VEHICLE_KEY] = entry
-            io.write_json(manifest_path, manifest)
-        finally:
-            fcntl.flock(lock, fcntl.LOCK_UN)
-    return json.loads(json.dumps(entry))
-
-
-def read_manifest(models_dir):
-    """``<models_dir>/MANIFEST.json`` as a dict, None when there is none; ValueError when it
-    is not a JSON object."""
-    import json
-    from pathlib import Path
-
-    p = Path(models_dir) / "MANIFEST.json"
-    if not p.exists():
-        return None
-    try:
-        manifest = json.loads(p.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise ValueError(f"{p}: not a readable JSON manifest ({exc})") from None
-    if not isinstance(manifest, dict):
-        raise ValueError(f"{p}: the manifest is not a JSON object")
-    return manifest
-
-
 # ----------------------------------------------------------------------------- command
-#: Channels ``roadpipe calibrate`` fits by default, those of them the record has.
-CALIBRATE_DEFAULT_CHANNELS = ("accel_sprung_mps2", "accel_pitch_radps2",
-                              "accel_front_axle_mps2", "accel_rear_axle_mps2")
 
 
-def _record_columns(path) -> list:
-    from pathlib import Path
-
-    from roadpipe import io
-
-    path = Path(path)
-    if not path.is_file():
-        raise io.InputError(f"{path}: no such file")
-    if path.suffix == ".nc":
-        return [str(v) for v in io.read_netcdf(path).variables]
-    for line in path.read_text(errors="replace").splitlines():
-        if line.strip() and not line.lstrip().startswith("#"):
-            return [h.strip() for h in line.split(",")]
-    raise io.InputError(f"{path}: empty file")
-
-
-def calibrate_command(args, read_profile, command_error, print_json) -> int:
-    """``roadpipe calibrate`` (registered in :mod:`roadpipe.applications.cli`): every check before anything
-    is written; then ``<models>/vehicle/calibrated.yaml`` (:func:`save_calibrated_vehicle`) and
-    its manifest entry (:func:`register_vehicle`)."""
-    import hashlib
-    import sys
-    from pathlib import Path
-
-    from roadpipe.reconstruction import readers
-
-    models = Path(args.models)
-    if models.exists() and not models.is_dir():
-        raise command_error(f"{models}: --models must be a directory")
-    read_manifest(models)                                     # unreadable manifest: refuse now
-    params = _vehicle.load_parameters(args.vehicle)
-    ds = read_profile(args, "profile", allow_irregular=True)
-    px = np.asarray(ds["distance_m"].values, float)
-    pz = np.asarray(ds["elevation_m"].values, float)
-    found = _record_columns(args.record)
-    if args.channels:
-        channels = [c.strip() for c in args.channels.split(",") if c.strip()]
-    else:
-        channels = [c for c in CALIBRATE_DEFAULT_CHANNELS if c in found]
-        if not channels:
-            raise command_error(f"{args.record}: no acceleration column to fit (looked for "
-                                f"{', '.join(CALIBRATE_DEFAULT_CHANNELS)}; found "
-                                f"{', '.join(found) or 'none'}); name them with --channels")
-    rec = readers.read_record(args.record, channels, speed_kmh=args.speed_kmh,
-                                  per_sample_speed=True)
-    speed = rec.sample_speed_kmh if rec.sample_speed_kmh is not None else rec.speed_kmh
-    cal = calibrate_on_known_road(px, pz, rec.channels, rec.distance_m, speed, params,
-                                  fit_offset=not args.no_offset, max_offset_m=args.max_offset_m)
-    on_bound = [w for w in cal.warnings if "sits on its bound" in w]
-    if on_bound and not args.allow_bounds:
-        raise command_error(f"{on_bound[0]} (outside the physical range the calibration "
-                            "accepts); nothing written (--allow-bounds writes it anyway)")
-    calibrated = cal.vehicle_parameters(params)
-    calibrated["name"] = f"{params.get('name', 'vehicle')}_calibrated"
-    profile_sha = hashlib.sha256(Path(args.profile).read_bytes()).hexdigest()
-    provenance = {
-        "command": "roadpipe calibrate",
-        "record": rec.source.get("input_file"), "record_sha256": rec.source.get("input_sha256"),
-        "profile": str(args.profile), "profile_sha256": profile_sha,
-        "nominal_vehicle": args.vehicle or _vehicle.DEFAULT_VEHICLE,
-        "channels": cal.channels, "speed_kmh": cal.speed_kmh,
-        "stretch_m": list(cal.stretch_m), "factors": cal.factors, "std_error": cal.std_error,
-        "offset_m": cal.offset_m, "rms_residual_mps2": cal.rms_residual,
-        "relative_rms_residual": cal.relative_rms_residual,
-        "anchor": "front unsprung mass held at nominal (the overall mass scale is not "
-                  "identifiable from accelerations)",
-        "warnings": cal.warnings,
-    }
-    path = save_calibrated_vehicle(calibrated, models / CALIBRATED_VEHICLE_FILE, provenance)
-    register_vehicle(models, path, info={
-        "nominal_vehicle": provenance["nominal_vehicle"], "record_sha256": provenance["record_sha256"],
-        "profile_sha256": profile_sha, "factors": cal.factors, "std_error": cal.std_error,
-        "offset_m": cal.offset_m, "relative_rms_residual": cal.relative_rms_residual})
-    for w in rec.warnings + cal.warnings:
-        print(f"roadpipe calibrate: warning: {w}", file=sys.stderr)
-    if args.json:
-        print_json({**cal.as_dict(), "file": str(path)})
-        return 0
-    print(f"calibrated on {cal.stretch_m[0]:.2f}-{cal.stretch_m[1]:.2f} m ({cal.samples} samples "
-          f"at {cal.dx_m:g} m, {cal.speed_kmh:.3g} km/h), {cal.evaluations} simulations, "
-          f"{cal.seconds:.1f} s")
-    for name, value in cal.factors.items():
-        print(f"  {name:28s} {value:8.4f} +- {cal.std_error[name]:.4f}")
-    if np.isfinite(cal.offset_std_m):
-        print(f"  {'offset_m':28s} {cal.offset_m:8.4f} +- {cal.offset_std_m:.4f}")
-    for c in cal.channels:
-        print(f"  rms residual {c}: {cal.rms_residual[c]:.4g} m/s^2 "
-              f"({100 * cal.relative_rms_residual[c]:.2f} % of the record's rms; nominal "
-              f"vehicle {cal.nominal_rms_residual[c]:.4g})")
-    print(f"-> {path} (listed in {models / 'MANIFEST.json'})")
-    return 0

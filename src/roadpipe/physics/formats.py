@@ -51,6 +51,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import xarray as xr
+
+from roadpipe.io import (InputError, atomic_path, profile_dataset, provenance_attrs,
+                         read_csv_columns, read_netcdf, uniform_spacing, write_csv_columns,
+                         write_netcdf)
 
 #: Length units recognised in headers -> metres per unit.
 LENGTH_UNITS: dict[str, float] = {
@@ -70,7 +75,6 @@ SUFFIXES = (".erd", ".crg")
 
 
 def _input_error(msg: str):
-    from roadpipe.io import InputError
 
     return InputError(msg)
 
@@ -234,7 +238,6 @@ def read_erd(path) -> TrackProfile:
 
 def _clean_spacing(distance_m) -> tuple[float, float]:
     """(x0, dx) of a uniform stationing, rounded to 12 significant digits (idempotent)."""
-    from roadpipe.io import uniform_spacing
 
     x = np.asarray(distance_m, dtype=float)
     dx = float(f"{uniform_spacing(x):.12g}")
@@ -287,7 +290,6 @@ def format_erd(distance_m, tracks, labels=None, title: str = "", digits: int | N
 def write_erd(path, distance_m, tracks, labels=None, title: str = "",
               digits: int | None = None) -> Path:
     """Write :func:`format_erd` to ``path`` atomically."""
-    from roadpipe.io import atomic_path
 
     text = format_erd(distance_m, tracks, labels, title, digits)
     with atomic_path(path) as tmp:
@@ -377,3 +379,82 @@ def resample_uniform(distance_m, elevation_m) -> tuple[np.ndarray, np.ndarray, s
             f"{steps.max():.4g} m) resampled by linear interpolation to {n} uniform samples "
             f"at the mean spacing {dx:.6g} m")
     return grid, zi, note
+
+
+def read_profile(path: str | os.PathLike, *, track=None, offset_m: float = 0.0,
+                 allow_irregular: bool = False) -> xr.Dataset:
+    """Read a road profile from ``.nc``, ``.csv`` (``distance_m,elevation_m``), ``.erd`` or ``.crg``.
+
+    ``.erd`` and ``.crg`` go through :mod:`roadpipe.physics.formats`: ``track`` picks the ERD channel
+    (wheel track; 1-based number or SHORTNAM label, default the first) and ``offset_m`` the
+    lateral position of the OpenCRG long section [m, + left of the reference line]. With
+    several ERD channels every channel is also a variable named by its SHORTNAM label
+    (``ch1``, ``ch2``, ... without labels), so ``roadpipe iri --right LABEL`` finds it.
+
+    The profile must be finite and strictly increasing in distance (duplicate or
+    decreasing stations are refused). It must be uniformly spaced unless
+    ``allow_irregular``: then irregular stationing is resampled by linear interpolation
+    to the mean spacing (:func:`roadpipe.physics.formats.resample_uniform`) and the attribute
+    ``resampling`` says so.
+    """
+    path = Path(path)
+    tracks = None
+    if path.suffix.lower() in SUFFIXES:
+        reader = read_erd if path.suffix.lower() == ".erd" else (
+            lambda p: read_crg(p, offset_m=offset_m))
+        tp = reader(path)
+        distance = tp.distance_m
+        elevation, label = tp.select(track)
+        attrs = provenance_attrs("road_profile", source=str(path))
+        attrs.update({k: v for k, v in tp.attrs.items() if k != "source"})
+        attrs["track"] = label
+        if len(tp.tracks) > 1:
+            tracks = (tp.labels, np.vstack(tp.tracks))
+    elif path.suffix == ".nc":
+        ds = read_netcdf(path)
+        if "elevation_m" not in ds:
+            raise InputError(f"{path}: no variable elevation_m")
+        distance, elevation = ds["distance_m"].values, ds["elevation_m"].values
+        if not np.all(np.isfinite(elevation)):
+            raise InputError(f"{path}: elevation_m has NaN/inf values")
+        if (np.diff(distance) <= 0).any():
+            raise InputError(f"{path}: distance_m does not increase strictly")
+        attrs = dict(ds.attrs)
+    else:
+        cols = read_csv_columns(path, ["distance_m", "elevation_m"], position="distance_m")
+        distance, elevation = cols["distance_m"], cols["elevation_m"]
+        attrs = provenance_attrs("road_profile", source=str(path))
+    if distance.size < 8:
+        raise InputError(f"{path}: only {distance.size} samples; a profile needs at least 8")
+    try:
+        uniform_spacing(distance)
+    except ValueError as exc:
+        if not allow_irregular:
+            raise InputError(f"{path}: {exc}") from None
+        distance, elevation, note = resample_uniform(distance, elevation)
+        attrs["resampling"] = note
+    ds = profile_dataset(distance, elevation, attrs)
+    if tracks is not None:          # every ERD channel also as a variable named by its label
+        labels, block = tracks
+        for label, z in zip(labels, block):
+            if label not in ds.variables:
+                ds[label] = ("distance_m", np.asarray(z, dtype=float),
+                             {"units": "m", "long_name": f"road profile elevation, track {label}"})
+    return ds
+
+
+def write_profile(ds: xr.Dataset, path: str | os.PathLike, variable: str = "elevation_m") -> Path:
+    """Write a profile dataset as ``.nc`` (everything), ``.csv`` (``distance_m,elevation_m``)
+    or ``.erd`` (text ERD, one channel, metres: :func:`roadpipe.physics.formats.write_erd`)."""
+    path = Path(path)
+    if path.suffix.lower() == ".erd":
+        title = f"roadpipe {ds.attrs.get('kind', 'profile')} ({variable})"
+        return write_erd(path, ds["distance_m"].values, [ds[variable].values],
+                                 labels=[variable.removesuffix("_m")], title=title)
+    if path.suffix == ".nc":
+        return write_netcdf(ds, path)
+    if path.suffix == ".csv":
+        return write_csv_columns(
+            path, {"distance_m": ds["distance_m"].values, "elevation_m": ds[variable].values}
+        )
+    raise InputError(f"{path}: unknown output format {path.suffix!r}; use .nc, .csv or .erd")

@@ -74,7 +74,7 @@ negative speed is an error. Without a speed column the speed is the gradient of
 ``distance_m`` over time. ``lat``/``lon``: a fix is a row with both; the rows between
 fixes are interpolated linearly in time, those before the first or after the last fix stay
 NaN. Distance: the ``distance_m`` column when there is one (non-decreasing), else the
-speed integrated by :func:`roadpipe.reconstruction.records.distance_from_speed` from 0.
+speed integrated by :func:`roadpipe.physics.sampling.distance_from_speed` from 0.
 
 Every refusal is one :class:`roadpipe.io.InputError` line naming the file and the problem.
 
@@ -518,7 +518,7 @@ def _track_length(lat: np.ndarray, lon: np.ndarray) -> float:
 def _speed_units(path, t, v_raw_filled, v_max, declared: str | None, forced: str,
                  distance, fixes, notes: list) -> str:
     """'kmh' or 'mps' for the speed column (rules in the module docstring)."""
-    from roadpipe.reconstruction import records
+    from roadpipe.physics import sampling
 
     if forced != "auto":
         notes.append(f"speed taken as {'km/h' if forced == 'kmh' else 'm/s'} "
@@ -542,7 +542,7 @@ def _speed_units(path, t, v_raw_filled, v_max, declared: str | None, forced: str
             ref = (length, int(idx[0]), int(idx[-1]), "the GPS track (lat/lon fixes)")
     if ref is not None:
         length, i0, i1, what = ref
-        as_kmh = float(np.ptp(records.distance_from_speed(t[i0:i1 + 1], v_raw_filled[i0:i1 + 1])))
+        as_kmh = float(np.ptp(sampling.distance_from_speed(t[i0:i1 + 1], v_raw_filled[i0:i1 + 1])))
         ratios = {"kmh": as_kmh / length, "mps": 3.6 * as_kmh / length}
         unit = min(ratios, key=lambda u: abs(math.log(max(ratios[u], 1e-300))))
         if abs(ratios[unit] - 1) > SPEED_REFERENCE_TOLERANCE:
@@ -627,7 +627,7 @@ def read_logger(path, mapping=None, *, accel_units: str = "auto", speed_units: s
         :data:`roadpipe.reconstruction.readers.MAX_SPEED_GAP_S`, negative speed, ambiguous units or
         gravity level (unless forced), lat/lon out of range.
     """
-    from roadpipe.reconstruction import records
+    from roadpipe.physics import sampling
     from roadpipe.io import InputError
     from roadpipe.reconstruction.readers import fill_speed_gaps
 
@@ -725,12 +725,12 @@ def read_logger(path, mapping=None, *, accel_units: str = "auto", speed_units: s
         distance_from = f"column {used['distance_m']!r}"
     else:
         try:
-            x = records.distance_from_speed(t, speed)
+            x = sampling.distance_from_speed(t, speed)
         except ValueError as exc:
             raise _error(path, f"distance from speed: {exc}") from None
         notes.append(f"distance_m integrated from the speed over time (trapezoidal, "
                      f"{x[-1] - x[0]:.6g} m in total)")
-        distance_from = "integral of speed_kmh over time_s (records.distance_from_speed)"
+        distance_from = "integral of speed_kmh over time_s (sampling.distance_from_speed)"
     source = {"file": str(path), "sha256": _sha256(path), "format": fmt, "mapping": used,
               "rate_hz": rate, "accel_units": a_unit, "speed_units": s_unit,
               "gravity": gravity_done, "distance_from": distance_from}

@@ -49,7 +49,6 @@ SCALE_TOLERANCE = 2.0
 
 def _models_at(model_set: ModelSet, speed_kmh: float, extrapolate: bool):
     """Grid speeds (with blend weights) used at ``speed_kmh``; warnings; raises outside range."""
-    from roadpipe.applications import experiment
     from roadpipe.io import InputError
 
     grid = model_set.speeds_kmh
@@ -58,7 +57,7 @@ def _models_at(model_set: ModelSet, speed_kmh: float, extrapolate: bool):
     lo, hi = min(grid), max(grid)
     if lo - 1e-9 <= speed_kmh <= hi + 1e-9:
         if model_set.per_speed:
-            return experiment.speed_weights(speed_kmh, grid), []
+            return speed_weights(speed_kmh, grid), []
         return None, []
     if not extrapolate:
         raise InputError(f"speed {speed_kmh:.3g} km/h is outside the range the {model_set.family} "
@@ -148,7 +147,7 @@ def reconstruct_all(model_set: ModelSet, channels: dict, speed_kmh: float, proto
     """Every class network's reconstruction of the record ``{class: elevation [m]}``.
 
     Per-speed families blend the grid speeds of ``weights`` (``[(speed, weight), ...]``, see
-    :func:`roadpipe.applications.experiment.speed_weights`); NaN where a network's window is incomplete.
+    :func:`roadpipe.reconstruction.methods.speed_weights`); NaN where a network's window is incomplete.
     """
     out = {}
     for i, cls in enumerate(model_set.classes):
@@ -294,3 +293,54 @@ def _check_offsets(channels: dict) -> None:
                    "the model expects dynamic (zero-mean) accelerations in m/s^2")
             raise InputError(f"{c}: mean {mean:.3g} is {abs(mean) / std:.0f} x its standard "
                              f"deviation; {why}")
+
+
+def speed_weights(speed_kmh: float, grid_kmh) -> list[tuple[float, float]]:
+    """Weights of the grid speeds bracketing ``speed_kmh``: ``[(grid speed, weight), ...]``.
+
+    A drive at a grid speed uses that speed's model alone; between two grid speeds the two
+    reconstructions are blended linearly in speed. Outside the grid: ``ValueError``.
+    """
+    grid = sorted(float(g) for g in grid_kmh)
+    v = float(speed_kmh)
+    for g in grid:
+        if abs(g - v) < 1e-9:
+            return [(g, 1.0)]
+    if v < grid[0] or v > grid[-1]:
+        raise ValueError(f"speed {v:g} km/h is outside the trained range {grid[0]:g}-{grid[-1]:g} km/h")
+    hi = next(g for g in grid if g > v)
+    lo = max(g for g in grid if g < v)
+    w = (v - lo) / (hi - lo)
+    return [(lo, 1.0 - w), (hi, w)]
+
+
+def predict_record(models, inputs_of, speed_kmh: float, protocol: str, true_profile=None,
+                   extrapolate: bool = False) -> np.ndarray:
+    """One class's reconstruction of one drive.
+
+    Parameters
+    ----------
+    models : model or dict
+        One model for all speeds (NARX), or ``{grid speed: model}`` (per-speed families).
+    inputs_of : callable
+        ``inputs_of(model) -> ndarray (T, n_channels)``: the drive's channels that model uses.
+    protocol : str
+        ``open_loop`` needs ``true_profile`` (the paper's protocol), the others refuse it.
+    extrapolate : bool
+        Per-speed families outside their speed grid: use the nearest grid speed instead of
+        raising ``ValueError``.
+    """
+    if not isinstance(models, dict):
+        return models.predict(inputs_of(models), protocol, true_profile)
+    try:
+        weights = speed_weights(speed_kmh, models)
+    except ValueError:
+        if not extrapolate:
+            raise
+        nearest = min(models, key=lambda g: abs(float(g) - float(speed_kmh)))
+        weights = [(nearest, 1.0)]
+    out = 0.0
+    for grid_speed, w in weights:
+        model = models[grid_speed]
+        out = out + w * model.predict(inputs_of(model), protocol, true_profile)
+    return out

@@ -183,11 +183,11 @@ def _position_column(path, cols: dict, first: str, prefer_time: bool, where) -> 
 
 
 def _sensor_delay(value) -> float:
-    """``--sensor-delay-s`` checked by :func:`roadpipe.reconstruction.records.check_delay`, as an InputError."""
-    from roadpipe.reconstruction import records
+    """``--sensor-delay-s`` checked by :func:`roadpipe.physics.sampling.check_delay`, as an InputError."""
+    from roadpipe.physics import sampling
 
     try:
-        return records.check_delay(value)
+        return sampling.check_delay(value)
     except ValueError as exc:
         raise InputError(f"--sensor-delay-s: {exc}") from None
 
@@ -245,12 +245,12 @@ def read_record(path, channels, speed_kmh: float | None = None,
                 sensor_delay_s: float = 0.0, *, per_sample_speed: bool = False) -> Record:
     """Read an acceleration record and put it in the distance domain.
 
-    Position (all through :mod:`roadpipe.reconstruction.records`, the code the generalisation set uses),
+    Position (all through :mod:`roadpipe.physics.sampling`, the code the generalisation set uses),
     always the true travelled distance of the front axle:
 
     - **time-logged** (a strictly increasing ``time_s`` and a ``speed_kmh`` column, no
       ``--speed-kmh``): the trapezoidal integral of the speed over time
-      (:func:`roadpipe.reconstruction.records.distance_from_speed`), starting at the input's stationing
+      (:func:`roadpipe.physics.sampling.distance_from_speed`), starting at the input's stationing
       (the first value of a ``distance_m`` column, whose other values are not used) or at 0
       without one. A stop (speed 0) gives repeated positions that :func:`resample` merges.
     - else ``distance_m`` when present (the input's stationing);
@@ -275,9 +275,9 @@ def read_record(path, channels, speed_kmh: float | None = None,
     ``distance_m``, ``time_s``) must always be complete.
 
     A known logger delay ``sensor_delay_s`` (accelerations logged at t describe the vehicle
-    at t - delay, :func:`roadpipe.reconstruction.records.apply_sensor_delay`) moves every sample back: with
+    at t - delay, :func:`roadpipe.physics.sampling.apply_sensor_delay`) moves every sample back: with
     ``time_s`` the corrected times are mapped through the drive's track
-    (:func:`roadpipe.reconstruction.records.positions_at`, the speed per sample likewise taken at the
+    (:func:`roadpipe.physics.sampling.positions_at`, the speed per sample likewise taken at the
     corrected times); a ``distance_m`` record without (a strictly increasing) ``time_s``
     moves back by delay x speed (the ``speed_kmh`` column per sample, else the constant
     speed). It is recorded in ``source`` (``sensor_delay_s``, and a ``sensor_delay_note``
@@ -353,7 +353,7 @@ def record_from_logger(logged, channels, speed_kmh: float | None = None,
 def _record_from_columns(path: Path, cols: dict, channels, source: dict, speed_kmh, delay: float,
                          per_sample_speed: bool) -> Record:
     """The body of :func:`read_record` once the columns are read: position, speed, delay."""
-    from roadpipe.reconstruction import records
+    from roadpipe.physics import sampling
     from roadpipe.io import InputError
 
     warnings = []
@@ -390,7 +390,7 @@ def _record_from_columns(path: Path, cols: dict, channels, source: dict, speed_k
         else:
             start = 0.0
             source["stationing"] = "from 0 m at the first sample (no distance_m column)"
-        x = records.distance_from_speed(t, v_col, start_m=start)
+        x = sampling.distance_from_speed(t, v_col, start_m=start)
         speed = 3.6 * (x[-1] - x[0]) / (t[-1] - t[0])
         v_samples = v_col
         source["speed_from"] = "speed_kmh column (time mean)"
@@ -420,7 +420,7 @@ def _record_from_columns(path: Path, cols: dict, channels, source: dict, speed_k
         if speed_kmh is None:
             raise InputError(f"{path}: time_s needs a speed: pass --speed-kmh or add a "
                              "speed_kmh column")
-        x = records.distance_from_speed(t, speed_kmh)
+        x = sampling.distance_from_speed(t, speed_kmh)
         speed, source["speed_from"] = float(speed_kmh), "--speed-kmh"
         v_samples = np.full(x.size, speed)
         source["distance_from"] = "time_s x speed"
@@ -431,8 +431,8 @@ def _record_from_columns(path: Path, cols: dict, channels, source: dict, speed_k
     source["sensor_delay_s"] = delay
     if delay > 0:
         if track is not None:  # where the drive was at the corrected times
-            corrected = records.apply_sensor_delay(track[0], delay)
-            x = records.positions_at(*track, corrected)
+            corrected = sampling.apply_sensor_delay(track[0], delay)
+            x = sampling.positions_at(*track, corrected)
             v_samples = np.interp(corrected, track[0], v_samples)
             how = "applied to time_s before the mapping to distance"
         else:
@@ -458,7 +458,7 @@ def _record_from_columns(path: Path, cols: dict, channels, source: dict, speed_k
 
 def resample(distance_m, channels: dict, dx_m: float,
              linear: tuple = ("speed_kmh",)) -> tuple[np.ndarray, dict, str | None]:
-    """Put a record on the models' uniform spacing ``dx_m``: :func:`roadpipe.reconstruction.records.to_distance_grid`.
+    """Put a record on the models' uniform spacing ``dx_m``: :func:`roadpipe.physics.sampling.to_distance_grid`.
 
     Zero phase, consistent with the training data: a record finer than ``dx_m`` is
     interpolated to a fine uniform grid, low-passed by the training logger's 8th-order
@@ -479,10 +479,10 @@ def resample(distance_m, channels: dict, dx_m: float,
     roadpipe.io.InputError
         The record cannot be put on the grid (message of ``to_distance_grid``).
     """
-    from roadpipe.reconstruction import records
+    from roadpipe.physics import sampling
 
     try:
-        return records.to_distance_grid(distance_m, channels, dx_m, antialias="zero_phase",
+        return sampling.to_distance_grid(distance_m, channels, dx_m, antialias="zero_phase",
                                         linear=tuple(k for k in linear if k in channels))
     except ValueError as exc:
         raise InputError(f"resampling to {dx_m:g} m: {exc}") from None

@@ -5,6 +5,9 @@ the calibrated vehicle it may list and the Kalman route's IRI calibration.
 
 from __future__ import annotations
 
+import copy
+import datetime
+
 import functools
 import hashlib
 import importlib
@@ -13,6 +16,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 import numpy as np
+from roadpipe.physics import vehicle as _vehicle
 from roadpipe.io import InputError, sha256_file
 
 
@@ -496,3 +500,143 @@ def cached_model_set(models_dir, family: str) -> ModelSet:
 def clear_model_cache() -> None:
     """Forget the model sets :func:`cached_model_set` keeps."""
     _load_model_set_cached.cache_clear()
+
+
+#: Where :func:`register_vehicle` lists the calibrated vehicle in a models directory, and the
+#: file's conventional place there.
+MANIFEST_VEHICLE_KEY = "vehicle"
+
+
+CALIBRATED_VEHICLE_FILE = "vehicle/calibrated.yaml"
+
+
+def _yaml_scalar(v):
+    if isinstance(v, (np.floating, np.integer)):
+        return v.item()
+    return v
+
+
+def _plain(obj):
+    if isinstance(obj, dict):
+        return {str(k): _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple, np.ndarray)):
+        return [_plain(v) for v in list(obj)]
+    return _yaml_scalar(obj)
+
+
+def save_calibrated_vehicle(params: dict, path, provenance: dict):
+    """Write a calibrated vehicle as YAML of the layout of ``data/haul_truck.yaml``.
+
+    ``params`` is a complete parameter dict (e.g. :meth:`KnownRoadCalibration.vehicle_parameters`:
+    the payload folded into the body, so the file is the laden truck at payload 0); it is
+    validated (:func:`roadpipe.physics.vehicle.validate_parameters`) before anything is written. The
+    file starts with a comment block saying what made it: roadpipe's version, the UTC time and
+    one ``# key: value`` line per ``provenance`` entry (values as one-line JSON). Written
+    atomically (:func:`roadpipe.io.atomic_path`); loadable by
+    :func:`roadpipe.physics.vehicle.load_parameters` (a path ending in ``.yaml``).
+
+    Returns
+    -------
+    pathlib.Path
+    """
+    import json
+    from pathlib import Path
+
+    import yaml
+
+    from roadpipe import __version__, io
+
+    path = Path(path)
+    if path.suffix not in (".yaml", ".yml"):
+        raise ValueError(f"{path}: a vehicle file must end in .yaml or .yml")
+    params = _plain(copy.deepcopy(params))
+    _vehicle.validate_parameters(params)
+    stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+    lines = [f"# Calibrated vehicle: written by roadpipe {__version__} "
+             f"(roadpipe.reconstruction.store.save_calibrated_vehicle) at {stamp}.",
+             "# Layout of roadpipe/data/haul_truck.yaml; load with "
+             "roadpipe.physics.vehicle.load_parameters(path).",
+             "# The payload of the calibration run is in body.sprung_mass_kg and "
+             "pitch_inertia_kgm2 (use it at payload_fraction 0)."]
+    for key, value in (provenance or {}).items():
+        text = json.dumps(io._jsonable(value), sort_keys=False, default=str)
+        lines.append(f"# {key}: {text}".replace("\n", " "))
+    class _Dumper(yaml.SafeDumper):          # mappings in block style, lists in flow style
+        pass
+
+    _Dumper.add_representer(list, lambda d, v: d.represent_sequence(
+        "tag:yaml.org,2002:seq", v, flow_style=True))
+    body = yaml.dump(params, Dumper=_Dumper, sort_keys=False, default_flow_style=False, width=100)
+    with io.atomic_path(path) as tmp:
+        tmp.write_text("\n".join(lines) + "\n" + body)
+    return path
+
+
+def register_vehicle(models_dir, path, info: dict | None = None):
+    """List the calibrated vehicle ``path`` in ``<models_dir>/MANIFEST.json``.
+
+    Sets the top-level key ``"vehicle"`` to ``{"file": <path relative to models_dir, e.g.
+    "vehicle/calibrated.yaml">, "sha256": <of the file>, "bytes": ..., **info}``, keeping every
+    other key of the manifest (read-modify-write under an exclusive lock on
+    ``<models_dir>/.MANIFEST.json.lock``, written atomically by :func:`roadpipe.io.write_json`).
+    Without a manifest one is started with ``manifest_format`` and ``roadpipe_version`` (of
+    :mod:`roadpipe.reconstruction.reconstruct`) and the vehicle only; note that
+    :func:`roadpipe.reconstruction.store.write_manifest` rewrites the whole manifest (register again
+    after it). ``path`` must lie inside ``models_dir``.
+
+    Returns
+    -------
+    dict
+        The ``"vehicle"`` entry written.
+    """
+    import fcntl
+    import hashlib
+    import json
+    from pathlib import Path
+
+    from roadpipe import __version__, io
+
+    models_dir = Path(models_dir)
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{path}: no such vehicle file")
+    try:
+        rel = path.resolve().relative_to(models_dir.resolve())
+    except ValueError:
+        raise ValueError(f"{path}: not inside the models directory {models_dir}") from None
+    digest = hashlib.sha256(path.read_bytes()).hexdigest()
+    entry = {"file": rel.as_posix(), "sha256": digest, "bytes": path.stat().st_size,
+             **dict(info or {})}
+    manifest_path = models_dir / "MANIFEST.json"
+    lock_path = models_dir / ".MANIFEST.json.lock"
+    with open(lock_path, "a") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            manifest = read_manifest(models_dir)
+            if manifest is None:
+                from roadpipe.reconstruction import store
+                manifest = {"manifest_format": store.MANIFEST_FORMAT,
+                            "roadpipe_version": __version__}
+            manifest[MANIFEST_VEHICLE_KEY] = entry
+            io.write_json(manifest_path, manifest)
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+    return json.loads(json.dumps(entry))
+
+
+def read_manifest(models_dir):
+    """``<models_dir>/MANIFEST.json`` as a dict, None when there is none; ValueError when it
+    is not a JSON object."""
+    import json
+    from pathlib import Path
+
+    p = Path(models_dir) / "MANIFEST.json"
+    if not p.exists():
+        return None
+    try:
+        manifest = json.loads(p.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{p}: not a readable JSON manifest ({exc})") from None
+    if not isinstance(manifest, dict):
+        raise ValueError(f"{p}: the manifest is not a JSON object")
+    return manifest

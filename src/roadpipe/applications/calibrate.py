@@ -1,0 +1,104 @@
+"""``roadpipe calibrate``: a vehicle calibrated on a profiled stretch of road
+(:func:`roadpipe.estimators.selfcal.calibrate_on_known_road`), written as a vehicle file and
+registered in a models directory (:mod:`roadpipe.reconstruction.store`)."""
+
+from __future__ import annotations
+
+import hashlib
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from roadpipe import io
+from roadpipe.estimators import selfcal
+from roadpipe.physics import vehicle as _vehicle
+from roadpipe.reconstruction import readers, store
+
+
+#: Channels ``roadpipe calibrate`` fits by default, those of them the record has.
+CALIBRATE_DEFAULT_CHANNELS = ("accel_sprung_mps2", "accel_pitch_radps2",
+                              "accel_front_axle_mps2", "accel_rear_axle_mps2")
+
+
+def _record_columns(path) -> list:
+    path = Path(path)
+    if not path.is_file():
+        raise io.InputError(f"{path}: no such file")
+    if path.suffix == ".nc":
+        return [str(v) for v in io.read_netcdf(path).variables]
+    for line in path.read_text(errors="replace").splitlines():
+        if line.strip() and not line.lstrip().startswith("#"):
+            return [h.strip() for h in line.split(",")]
+    raise io.InputError(f"{path}: empty file")
+
+
+def calibrate_command(args, read_profile, command_error, print_json) -> int:
+    """``roadpipe calibrate`` (registered in :mod:`roadpipe.applications.cli`): every check before anything
+    is written; then ``<models>/vehicle/calibrated.yaml`` (:func:`save_calibrated_vehicle`) and
+    its manifest entry (:func:`register_vehicle`)."""
+    models = Path(args.models)
+    if models.exists() and not models.is_dir():
+        raise command_error(f"{models}: --models must be a directory")
+    store.read_manifest(models)                                     # unreadable manifest: refuse now
+    params = _vehicle.load_parameters(args.vehicle)
+    ds = read_profile(args, "profile", allow_irregular=True)
+    px = np.asarray(ds["distance_m"].values, float)
+    pz = np.asarray(ds["elevation_m"].values, float)
+    found = _record_columns(args.record)
+    if args.channels:
+        channels = [c.strip() for c in args.channels.split(",") if c.strip()]
+    else:
+        channels = [c for c in CALIBRATE_DEFAULT_CHANNELS if c in found]
+        if not channels:
+            raise command_error(f"{args.record}: no acceleration column to fit (looked for "
+                                f"{', '.join(CALIBRATE_DEFAULT_CHANNELS)}; found "
+                                f"{', '.join(found) or 'none'}); name them with --channels")
+    rec = readers.read_record(args.record, channels, speed_kmh=args.speed_kmh,
+                                  per_sample_speed=True)
+    speed = rec.sample_speed_kmh if rec.sample_speed_kmh is not None else rec.speed_kmh
+    cal = selfcal.calibrate_on_known_road(px, pz, rec.channels, rec.distance_m, speed, params,
+                                  fit_offset=not args.no_offset, max_offset_m=args.max_offset_m)
+    on_bound = [w for w in cal.warnings if "sits on its bound" in w]
+    if on_bound and not args.allow_bounds:
+        raise command_error(f"{on_bound[0]} (outside the physical range the calibration "
+                            "accepts); nothing written (--allow-bounds writes it anyway)")
+    calibrated = cal.vehicle_parameters(params)
+    calibrated["name"] = f"{params.get('name', 'vehicle')}_calibrated"
+    profile_sha = hashlib.sha256(Path(args.profile).read_bytes()).hexdigest()
+    provenance = {
+        "command": "roadpipe calibrate",
+        "record": rec.source.get("input_file"), "record_sha256": rec.source.get("input_sha256"),
+        "profile": str(args.profile), "profile_sha256": profile_sha,
+        "nominal_vehicle": args.vehicle or _vehicle.DEFAULT_VEHICLE,
+        "channels": cal.channels, "speed_kmh": cal.speed_kmh,
+        "stretch_m": list(cal.stretch_m), "factors": cal.factors, "std_error": cal.std_error,
+        "offset_m": cal.offset_m, "rms_residual_mps2": cal.rms_residual,
+        "relative_rms_residual": cal.relative_rms_residual,
+        "anchor": "front unsprung mass held at nominal (the overall mass scale is not "
+                  "identifiable from accelerations)",
+        "warnings": cal.warnings,
+    }
+    path = store.save_calibrated_vehicle(calibrated, models / store.CALIBRATED_VEHICLE_FILE, provenance)
+    store.register_vehicle(models, path, info={
+        "nominal_vehicle": provenance["nominal_vehicle"], "record_sha256": provenance["record_sha256"],
+        "profile_sha256": profile_sha, "factors": cal.factors, "std_error": cal.std_error,
+        "offset_m": cal.offset_m, "relative_rms_residual": cal.relative_rms_residual})
+    for w in rec.warnings + cal.warnings:
+        print(f"roadpipe calibrate: warning: {w}", file=sys.stderr)
+    if args.json:
+        print_json({**cal.as_dict(), "file": str(path)})
+        return 0
+    print(f"calibrated on {cal.stretch_m[0]:.2f}-{cal.stretch_m[1]:.2f} m ({cal.samples} samples "
+          f"at {cal.dx_m:g} m, {cal.speed_kmh:.3g} km/h), {cal.evaluations} simulations, "
+          f"{cal.seconds:.1f} s")
+    for name, value in cal.factors.items():
+        print(f"  {name:28s} {value:8.4f} +- {cal.std_error[name]:.4f}")
+    if np.isfinite(cal.offset_std_m):
+        print(f"  {'offset_m':28s} {cal.offset_m:8.4f} +- {cal.offset_std_m:.4f}")
+    for c in cal.channels:
+        print(f"  rms residual {c}: {cal.rms_residual[c]:.4g} m/s^2 "
+              f"({100 * cal.relative_rms_residual[c]:.2f} % of the record's rms; nominal "
+              f"vehicle {cal.nominal_rms_residual[c]:.4g})")
+    print(f"-> {path} (listed in {models / 'MANIFEST.json'})")
+    return 0
