@@ -20,6 +20,7 @@ import numpy as np  # noqa: E402
 import yaml  # noqa: E402
 
 from roadpipe.reconstruction import reconstructors
+from roadpipe.reconstruction import readers
 from roadpipe.physics import road, vehicle
 
 
@@ -33,7 +34,7 @@ def _model(models: Path, cfg: dict):
     for i, v in enumerate(np.random.default_rng(0).uniform(20, 80, 12)):
         x, z = road.synthesize_profile(512.0, 0.25, road.gd_n0("C"), 500 + i)
         sim = vehicle.simulate(x, z, v, truck)
-        recs.append(reconstructors.DriveRecord(x, {c: sim[c] for c in spec["channels"]}, v))
+        recs.append(readers.DriveRecord(x, {c: sim[c] for c in spec["channels"]}, v))
         targets.append(z)
     model, _ = reconstructors.RangeLinear.fit(recs, targets, **spec)
     return model, "fitted here on 12 drives"
@@ -49,7 +50,7 @@ def main():
     x, z = road.synthesize_profile(length, model.dx_m, road.gd_n0("C"), 77)
     speed = 50.0 + 20.0 * np.sin(2 * np.pi * x / 700.0)
     rng = np.random.default_rng(1)
-    rec = reconstructors.DriveRecord(x, {c: rng.standard_normal(x.size) for c in model.channels}, speed)
+    rec = readers.DriveRecord(x, {c: rng.standard_normal(x.size) for c in model.channels}, speed)
     times = []
     for _ in range(7):
         t0 = time.perf_counter()

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from roadpipe.reconstruction import reconstructors
+from roadpipe.reconstruction import readers
 from roadpipe.physics import road, vehicle
 
 TAPS = [[-6.0, 8.0, 1.0]]
@@ -15,7 +16,7 @@ def _drive(seed, speed_kmh, length=128.0):
     x, z = road.synthesize_profile(length, 0.25, road.gd_n0("C"), seed)
     sim = vehicle.simulate(x, z, speed_kmh, TRUCK, antialias="zero_phase")
     v = np.full(x.size, speed_kmh) if np.ndim(speed_kmh) == 0 else speed_kmh
-    rec = reconstructors.DriveRecord(x, {c: sim[c] for c in CHANNELS}, v)
+    rec = readers.DriveRecord(x, {c: sim[c] for c in CHANNELS}, v)
     return rec, sim["road_front_m"]
 
 
@@ -76,7 +77,7 @@ def test_a_linear_model_file_is_not_a_network(training, tmp_path):
 def test_the_speed_input_changes_the_output(training, speed_input):
     model, _ = _fit(training, speed_input)
     test, _ = _drive(12, 40.0)
-    other = reconstructors.DriveRecord(test.distance_m, test.channels, np.full(test.distance_m.size, 70.0))
+    other = readers.DriveRecord(test.distance_m, test.channels, np.full(test.distance_m.size, 70.0))
     a, b = model.reconstruct(test), model.reconstruct(other)
     ok = np.isfinite(a)
     assert np.all(np.isfinite(b[ok]))
@@ -88,7 +89,7 @@ def test_bad_options_are_refused(training):
         _fit(training, "both")
     model, _ = _fit(training, "channel")
     test, _ = _drive(13, 40.0)
-    coarse = reconstructors.DriveRecord(test.distance_m[::2], {c: a[::2] for c, a in test.channels.items()},
+    coarse = readers.DriveRecord(test.distance_m[::2], {c: a[::2] for c, a in test.channels.items()},
                                         test.speed_kmh[::2])
     with pytest.raises(ValueError, match="spacing"):
         model.reconstruct(coarse)

@@ -16,7 +16,7 @@ import pytest
 from roadpipe.applications import cli
 from roadpipe import io
 from roadpipe.applications import outputs, reconstruct
-from roadpipe.reconstruction import methods, store
+from roadpipe.reconstruction import methods, readers, store
 
 CLASSES = ("A", "C", "E")
 SPEEDS = (20, 30, 50, 80)
@@ -27,7 +27,7 @@ LOOKAHEAD = {"channels": ["accel_sprung_mps2"], "taps_m": [[-10, -2, 2], [-2, 8,
              "hidden": 4}
 NARX = {"channels": ["accel_sprung_mps2"], "input_delays": 6, "feedback_delays": 6, "hidden": 4}
 TRAINING = {"epochs": 40, "mu": 0.005, "mu_dec": 0.1, "mu_inc": 10.0, "mu_max": 1e10,
-            "min_grad": 1e-7, "seed": 7}
+            "min_grad": 1e-7, "seed": 7, "threads": 1}
 ASSESSMENT = {"classify_band_cpm": [0.05, 1.0], "welch_nperseg": 256, "iri_segment_m": 20.0,
               "observable_band_m": [1.0, 50.0]}
 
@@ -455,6 +455,7 @@ RANGE_BAND_R_FLOOR = 0.88
 
 def build_range_models(models_dir: Path) -> Path:
     from roadpipe.reconstruction import reconstructors
+    from roadpipe.reconstruction import readers
     from roadpipe.physics import road, vehicle
 
     truck = vehicle.assemble_lpp()
@@ -467,7 +468,7 @@ def build_range_models(models_dir: Path) -> Path:
         sim = vehicle.simulate(x, z, v, truck, antialias="zero_phase")
         chans = {c: sim[c] + 0.02 * np.std(sim[c]) * noise.standard_normal(x.size)
                  for c in RANGE_CHANNELS}
-        recs.append(reconstructors.DriveRecord(x, chans, np.full(x.size, v)))
+        recs.append(readers.DriveRecord(x, chans, np.full(x.size, v)))
         targets.append(sim["road_front_m"])
     model, _ = reconstructors.RangeLinear.fit(
         recs, targets, channels=list(RANGE_CHANNELS), taps_m=RANGE_TAPS,
@@ -931,7 +932,7 @@ def test_range_model_trained_on_every_class_accepts_a_smooth_road(tmp_path):
     for i, (cls, v) in enumerate([(c, v) for c in "BD" for v in (30.0, 45.0, 60.0, 75.0)] * 2):
         x, z = road.synthesize_profile(512.0, 0.25, road.gd_n0(cls), 300 + i)
         sim = vehicle.simulate(x, z, v, truck, antialias="zero_phase")
-        recs.append(reconstructors.DriveRecord(x, {c: sim[c] for c in RANGE_CHANNELS}, v))
+        recs.append(readers.DriveRecord(x, {c: sim[c] for c in RANGE_CHANNELS}, v))
         targets.append(sim["road_front_m"])
     model, _ = reconstructors.RangeLinear.fit(recs, targets, channels=list(RANGE_CHANNELS), taps_m=RANGE_TAPS,
                                               speed_basis={"centre_kmh": 50.0, "scale_kmh": 30.0, "degree": 2})

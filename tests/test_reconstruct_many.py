@@ -25,6 +25,7 @@ NAMES = ("drive_a", "drive_b", "drive_c")
 @pytest.fixture(scope="module")
 def setup(tmp_path_factory):
     from roadpipe.reconstruction import reconstructors
+    from roadpipe.reconstruction import readers
     from roadpipe.physics import road, vehicle
 
     tmp = tmp_path_factory.mktemp("many")
@@ -36,7 +37,7 @@ def setup(tmp_path_factory):
         sim = vehicle.simulate(x, z, v, truck, antialias="zero_phase")
         chans = {c: sim[c] + 0.02 * np.std(sim[c]) * noise.standard_normal(x.size)
                  for c in CHANNELS}
-        recs.append(reconstructors.DriveRecord(x, chans, np.full(x.size, v)))
+        recs.append(readers.DriveRecord(x, chans, np.full(x.size, v)))
         targets.append(sim["road_front_m"])
     model, _ = reconstructors.RangeLinear.fit(
         recs, targets, channels=list(CHANNELS), taps_m=[[-6.0, 8.0, 0.5]],

@@ -5,6 +5,7 @@ import pytest
 
 from roadpipe.physics import assess, road, vehicle
 from roadpipe.reconstruction import reconstructors
+from roadpipe.reconstruction import readers
 
 TAPS = [[-6.0, 8.0, 0.25]]
 TRUCK = vehicle.assemble_lpp()
@@ -13,7 +14,7 @@ TRUCK = vehicle.assemble_lpp()
 def _drive(seed, speed_kmh, length=256.0):
     x, z = road.synthesize_profile(length, 0.25, road.gd_n0("C"), seed)
     sim = vehicle.simulate(x, z, speed_kmh, TRUCK, antialias="zero_phase")
-    rec = reconstructors.DriveRecord(x, {"accel_sprung_mps2": sim["accel_sprung_mps2"],
+    rec = readers.DriveRecord(x, {"accel_sprung_mps2": sim["accel_sprung_mps2"],
                                          "accel_front_axle_mps2": sim["accel_front_axle_mps2"]},
                                      np.full(x.size, speed_kmh))
     return rec, sim["road_front_m"]
@@ -41,10 +42,10 @@ def _fit(training, degree, channels=("accel_sprung_mps2", "accel_front_axle_mps2
 def test_record_checks_its_speed_and_lengths():
     x = np.arange(10) * 0.25
     with pytest.raises(ValueError, match="speed_kmh"):
-        reconstructors.DriveRecord(x, {"a": np.zeros(10)}, np.r_[np.ones(9), 0.0])
+        readers.DriveRecord(x, {"a": np.zeros(10)}, np.r_[np.ones(9), 0.0])
     with pytest.raises(ValueError, match="channel a"):
-        reconstructors.DriveRecord(x, {"a": np.zeros(9)}, 50.0)
-    rec = reconstructors.DriveRecord(x, {"a": np.zeros(10)}, 50.0)
+        readers.DriveRecord(x, {"a": np.zeros(9)}, 50.0)
+    rec = readers.DriveRecord(x, {"a": np.zeros(10)}, 50.0)
     assert rec.speed_kmh.shape == (10,) and rec.dx_m == pytest.approx(0.25)
     with pytest.raises(ValueError, match="lacks channel"):
         rec.inputs(["b"])
@@ -83,7 +84,7 @@ def test_file_round_trip_and_tamper_detection(training, tmp_path):
 def test_reconstruct_refuses_another_spacing(training):
     model, _ = _fit(training, 1, channels=("accel_sprung_mps2",))
     x = np.arange(400) * 0.5
-    rec = reconstructors.DriveRecord(x, {"accel_sprung_mps2": np.zeros(400)}, 50.0)
+    rec = readers.DriveRecord(x, {"accel_sprung_mps2": np.zeros(400)}, 50.0)
     with pytest.raises(ValueError, match="spacing"):
         model.reconstruct(rec)
 
@@ -129,10 +130,10 @@ def test_payload_proxy_reads_the_payload_from_the_accelerations():
     recs = []
     for i, (p, v) in enumerate([(p, v) for p in (0.0, 0.15, 0.3, 0.45) for v in (30.0, 50.0, 70.0)]):
         sim = vehicle.simulate(x, z, v, vehicle.assemble_lpp(payload_fraction=p), antialias="zero_phase")
-        recs.append(reconstructors.DriveRecord(
+        recs.append(readers.DriveRecord(
             x, {c: sim[c] for c in ("accel_sprung_mps2", "accel_front_axle_mps2")}, v, payload_fraction=p))
     proxy = reconstructors.PayloadProxy.fit(recs[::2])
     errors = [abs(proxy.estimate(r) - r.payload_fraction) for r in recs[1::2]]
     assert max(errors) < 0.08, errors
     with pytest.raises(ValueError, match="payload of every training drive"):
-        reconstructors.PayloadProxy.fit([reconstructors.DriveRecord(x, recs[0].channels, 50.0)])
+        reconstructors.PayloadProxy.fit([readers.DriveRecord(x, recs[0].channels, 50.0)])

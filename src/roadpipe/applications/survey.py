@@ -59,7 +59,7 @@ from pathlib import Path
 import numpy as np
 
 from roadpipe.reconstruction.logger import STANDARD_GRAVITY
-from roadpipe.reconstruction import store
+from roadpipe.reconstruction import readers, store
 
 #: Columns of the survey table (one row per segment), in order.
 TABLE_COLUMNS = ("drive", "segment", "start_m", "end_m", "start_lat", "start_lon", "end_lat",
@@ -662,7 +662,6 @@ def calibration_training_drive(cfg: dict, logger_path, profile_path, offset_m: f
     its slowest speed). ``grid``: the record already read (:func:`calibration_grid`), to
     retarget it at another offset without reading the file again."""
     from roadpipe import io
-    from roadpipe.reconstruction import reconstructors
 
     x, chans, v, note, channels = grid or calibration_grid(cfg, logger_path, normalised_path)
     prof = read_measured_profile(profile_path)
@@ -673,7 +672,7 @@ def calibration_training_drive(cfg: dict, logger_path, profile_path, offset_m: f
         raise io.InputError(f"{logger_path}: the record does not overlap the measured profile "
                             f"{profile_path} (offset {offset_m:+.3f} m)")
     target = np.interp(pos[keep], px, pz)
-    drive = reconstructors.DriveRecord(x[keep], {c: chans[c][keep] for c in channels}, v[keep],
+    drive = readers.DriveRecord(x[keep], {c: chans[c][keep] for c in channels}, v[keep],
                                        payload_fraction=0.0)
     info = {"logger": str(logger_path), "profile": str(profile_path),
             "offset_m": float(offset_m), "stations": int(keep.sum()),

@@ -1,46 +1,31 @@
-"""The reconstruction methods: which ``--method``/``--protocol`` runs which model family,
-the checks a record must pass for a method (units, speed range) and the Kalman route's
-settings and measurement noise.
+"""The reconstruction methods: one registry (:data:`REGISTRY`), one object per method that
+turns a record on the grid into a :class:`Reconstruction`, and the checks a record must pass
+for a method (units, speed range, the Kalman route's speed and length).
+
+Every list of methods elsewhere is read from :data:`REGISTRY`: the workflow's families and
+protocols, the command's ``--method``/``--protocol`` choices, the report's labels and the
+figures' styles. Adding a method is one class here (or in its own module) and one
+:class:`Method` line.
+
+A method's object follows scikit-learn's estimator shape: built from what it needs (a model
+set of :mod:`roadpipe.reconstruction.store`, a vehicle), then ``reconstruct(record)`` needs
+nothing but the record. The workflow and ``roadpipe reconstruct`` build the same objects with
+the same settings (:func:`build`) and call them through :func:`roadpipe.reconstruction.pipeline.reconstruct_record`.
 """
 
 from __future__ import annotations
 
 import math
+import time
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from typing import Mapping
+
 import numpy as np
+
+from roadpipe.io import InputError
+from roadpipe.reconstruction.readers import DriveRecord
 from roadpipe.reconstruction.store import ModelSet
-
-
-#: (method, protocol) -> model family. ``open_loop`` is never here: it needs the true profile.
-ROUTES = {
-    ("range", "range_linear"): "range_linear",
-    ("network", "lookahead"): "lookahead",
-    ("network", "closed_loop"): "narx",
-    ("linear", "linear"): "linear",
-    ("kalman", "kalman_selfcal"): "kalman",
-    ("kalman", "kalman"): "kalman",
-}
-
-
-#: ``--method`` when none is given: one range model for every speed and class (issue 11).
-DEFAULT_METHOD = "range"
-
-
-#: ``--protocol`` when none is given, per method.
-DEFAULT_PROTOCOLS = {"range": "range_linear", "network": "lookahead", "linear": "linear",
-                     "kalman": "kalman_selfcal"}
-
-
-#: Families that need no trained models: model-based (the vehicle's parameters instead;
-#: :func:`run_kalman`). ``kalman_selfcal`` estimates the vehicle factors from the record,
-#: ``kalman`` (``--no-selfcal``) smooths with the nominal vehicle as it is.
-MODEL_FREE_FAMILIES = frozenset({"kalman"})
-
-
-#: Families of :mod:`roadpipe.reconstruction.reconstructors`: ONE model for every speed, payload and class
-#: (no class selection), applied with the speed at every sample of the record
-#: (:class:`roadpipe.reconstruction.reconstructors.DriveRecord`). The other families are per class (and per
-#: grid speed) and assume a constant speed.
-RANGE_FAMILIES = frozenset({"range_linear"})
 
 
 #: Amplitude tolerance of the unit check (see :func:`check_units`).
@@ -143,11 +128,12 @@ def check_units(channels: dict, model_set: ModelSet, speeds=None, allow: bool = 
 
 
 def reconstruct_all(model_set: ModelSet, channels: dict, speed_kmh: float, protocol: str,
-                    weights=None, progress=None) -> dict:
+                    weights=None, progress=None, true_profile=None) -> dict:
     """Every class network's reconstruction of the record ``{class: elevation [m]}``.
 
     Per-speed families blend the grid speeds of ``weights`` (``[(speed, weight), ...]``, see
-    :func:`roadpipe.reconstruction.methods.speed_weights`); NaN where a network's window is incomplete.
+    :func:`speed_weights`); NaN where a network's window is incomplete. ``true_profile`` only
+    for ``open_loop`` (the paper's protocol).
     """
     out = {}
     for i, cls in enumerate(model_set.classes):
@@ -159,7 +145,7 @@ def reconstruct_all(model_set: ModelSet, channels: dict, speed_kmh: float, proto
         for speed, w in pairs:
             model = entry[speed] if isinstance(entry, dict) else entry
             u = np.column_stack([channels[c] for c in model.channels])
-            z = z + w * model.predict(u, protocol)
+            z = z + w * model.predict(u, protocol, true_profile)
         out[cls] = np.asarray(z, dtype=float)
     return out
 
@@ -344,3 +330,542 @@ def predict_record(models, inputs_of, speed_kmh: float, protocol: str, true_prof
         model = models[grid_speed]
         out = out + w * model.predict(inputs_of(model), protocol, true_profile)
     return out
+
+
+# ----------------------------------------------------------------------------- the registry
+@dataclass(frozen=True)
+class Method:
+    """One reconstruction method as the rest of the project sees it.
+
+    Attributes
+    ----------
+    name : str
+        The protocol its results carry (``summary.json``'s ``protocol``, the datasets'
+        ``protocol`` coordinate).
+    family : str
+        The model family: a folder of the models directory and a workflow family (the
+        workflow's rule ``reconstruct`` runs every method of a family in one job).
+    command : str or None
+        The ``roadpipe reconstruct --method`` that runs it; None: not offered to users (it
+        reads the truth, or is a bound).
+    label : str
+        The report's one-line description.
+    style : mapping
+        matplotlib line style of the figures.
+    needs_models : bool
+        Trained model files of ``family`` (False: model-based, a vehicle instead).
+    layout : {"per_class", "per_speed", "range", "vehicle", "none"}
+        How its models are organised: one per class (the paper's NARX), one per class and grid
+        speed (blended between speeds), one for every class and speed, a vehicle model, none.
+    reads_true_profile : bool
+        Fed the TRUE profile: a protocol for reproducing the paper or a trap's baseline, never
+        a reconstruction (``open_loop``, ``persistence``).
+    true_vehicle : bool
+        Uses the simulator's exact vehicle and each drive's true payload: a bound, not a result.
+    default : bool
+        The ``--protocol`` its ``--method`` takes when none is given.
+    """
+
+    name: str
+    family: str
+    command: str | None
+    label: str
+    style: Mapping = field(default_factory=dict)
+    needs_models: bool = True
+    layout: str = "per_class"
+    reads_true_profile: bool = False
+    true_vehicle: bool = False
+    default: bool = False
+
+    @property
+    def honest(self) -> bool:
+        """What a user with accelerations alone could run."""
+        return not (self.reads_true_profile or self.true_vehicle)
+
+
+#: Every method, in the report's order. The one list of the project.
+REGISTRY: tuple[Method, ...] = (
+    Method("persistence", "persistence", None,
+           "persistence (TRUE profile one sample late: the trap's baseline)",
+           {"color": "0.5", "linestyle": ":"}, needs_models=False, layout="none",
+           reads_true_profile=True),
+    Method("open_loop", "narx", None,
+           "open_loop (paper's protocol: TRUE profile fed back; reproduction only)",
+           {"color": "tab:red", "linestyle": "--"}, reads_true_profile=True),
+    Method("closed_loop", "narx", "network",
+           "closed_loop (own estimates fed back; selection from accelerations only)",
+           {"color": "tab:blue", "linestyle": "-."}),
+    Method("lookahead", "lookahead", "network",
+           "lookahead (past and future accelerations, no feedback; per class and speed)",
+           {"color": "tab:green", "linestyle": "-"}, layout="per_speed", default=True),
+    Method("linear", "linear", "linear",
+           "linear (ridge FIR on past and future accelerations; per class and speed)",
+           {"color": "tab:orange", "linestyle": "-"}, layout="per_speed", default=True),
+    Method("kalman", "kalman", "kalman",
+           "kalman (Kalman/RTS smoother, nominal vehicle, payload unknown)",
+           {"color": "tab:purple", "linestyle": "-"}, needs_models=False, layout="vehicle"),
+    Method("kalman_true_vehicle", "kalman", None,
+           "kalman_true_vehicle (exact vehicle and true payload: a BOUND, not a result)",
+           {"color": "tab:brown", "linestyle": ":"}, needs_models=False, layout="vehicle",
+           true_vehicle=True),
+    Method("kalman_selfcal", "kalman", "kalman",
+           "kalman_selfcal (nominal vehicle, payload and factors estimated from each record)",
+           {"color": "tab:pink", "linestyle": (0, (5, 2))}, needs_models=False, layout="vehicle",
+           default=True),
+    Method("range_linear", "range_linear", "range",
+           "range_linear (one speed-varying FIR for every speed, payload and class)",
+           {"color": "tab:cyan", "linestyle": "-"}, layout="range", default=True),
+)
+
+#: ``--method`` when none is given: one range model for every speed and class.
+DEFAULT_METHOD = "range"
+
+
+def method(name: str) -> Method:
+    """The registry's entry of a protocol name; ``KeyError`` naming the known ones."""
+    for m in REGISTRY:
+        if m.name == name:
+            return m
+    raise KeyError(f"unknown method {name!r}; known: {', '.join(m.name for m in REGISTRY)}")
+
+
+#: Model families, in the registry's order.
+FAMILIES: tuple[str, ...] = tuple(dict.fromkeys(m.family for m in REGISTRY))
+#: Protocols each family runs, in the registry's order.
+FAMILY_PROTOCOLS: dict[str, tuple[str, ...]] = {
+    f: tuple(m.name for m in REGISTRY if m.family == f) for f in FAMILIES}
+#: (``--method``, ``--protocol``) -> model family: what the command offers.
+ROUTES: dict[tuple[str, str], str] = {(m.command, m.name): m.family for m in REGISTRY if m.command}
+#: ``--protocol`` when none is given, per ``--method``.
+DEFAULT_PROTOCOLS: dict[str, str] = {m.command: m.name for m in REGISTRY if m.command and m.default}
+#: Families without trained model files.
+MODEL_FREE_FAMILIES = frozenset(m.family for m in REGISTRY if not m.needs_models)
+#: Families of ONE model for every speed, payload and class, applied with the speed at every
+#: sample (:class:`roadpipe.reconstruction.readers.DriveRecord`).
+RANGE_FAMILIES = frozenset(m.family for m in REGISTRY if m.layout == "range")
+#: Families with one model per class and grid speed.
+PER_SPEED_FAMILIES = frozenset(m.family for m in REGISTRY if m.layout == "per_speed")
+#: Honest methods: what a user with accelerations alone could run.
+HONEST = tuple(m.name for m in REGISTRY if m.honest)
+
+
+# ----------------------------------------------------------------------------- reconstructions
+@dataclass
+class Reconstruction:
+    """What a method makes of one record.
+
+    Attributes
+    ----------
+    protocol : str
+    elevation_m : ndarray
+        The profile under the front wheel at the record's stations [m] (the posterior mean for
+        the Kalman route); NaN where the method's window is incomplete.
+    elevation_std_m : ndarray or None
+        Its posterior standard deviation [m] (Kalman route).
+    candidates : dict
+        Per-class methods: every class network's profile (``{class: ndarray}``).
+    network : str
+        The model used: the chosen class (per-class methods), ``"ALL"`` (range), or
+        ``"vehicle_model"`` (Kalman).
+    selection, model, speed : dict
+        How the class was chosen; the model's provenance; the speed as the method used it.
+    iri : dict or None
+        An IRI the method reports instead of the mean profile's (the posterior draws' median
+        and interval, overall and per segment, Kalman route): keys ``iri_m_per_km``, ``low``,
+        ``high``, ``level``, ``kind``, ``segments`` (list of dicts) and ``segment_end_m``.
+    class_probabilities : dict or None
+    calibration : dict or None
+        The self-calibration's factors, standard errors, road, noise and cost (summary.json's
+        ``calibration``).
+    payload_fraction : float
+        The payload the method read from the record or started from [fraction of unladen GVW]
+        (NaN: none).
+    warnings : list of str
+    seconds : float
+    """
+
+    protocol: str
+    elevation_m: np.ndarray
+    network: str
+    elevation_std_m: np.ndarray | None = None
+    candidates: dict = field(default_factory=dict)
+    selection: dict = field(default_factory=dict)
+    model: dict = field(default_factory=dict)
+    speed: dict = field(default_factory=dict)
+    iri: dict | None = None
+    class_probabilities: dict | None = None
+    calibration: dict | None = None
+    payload_fraction: float = float("nan")
+    warnings: list = field(default_factory=list)
+    seconds: float = 0.0
+
+
+class Reconstructor(ABC):
+    """A method ready to reconstruct: ``reconstruct(record)`` needs nothing but the record
+    (and, for a method that reads the truth, the true profile)."""
+
+    #: The registry's entry.
+    method: Method
+
+    @property
+    def channels(self) -> tuple:
+        """Acceleration channels it reads, in order."""
+        return tuple(self._channels)
+
+    def check_channels(self, record: DriveRecord) -> None:
+        missing = [c for c in self.channels if c not in record.channels]
+        if missing:
+            raise InputError(f"{self.method.name} needs channel(s) {', '.join(missing)}; the record "
+                             f"has {', '.join(record.channels) or 'none'}")
+
+    @abstractmethod
+    def reconstruct(self, record: DriveRecord, true_profile=None) -> Reconstruction:
+        """The record's :class:`Reconstruction`."""
+
+
+def _mean_speed(record: DriveRecord) -> float:
+    return float(record.nominal_speed_kmh if record.nominal_speed_kmh is not None
+                 else np.mean(record.speed_kmh))
+
+
+class Persistence(Reconstructor):
+    """The trap's baseline: ``z_hat(x_k) = z(x_{k-1})``, the TRUE profile one sample late."""
+
+    def __init__(self):
+        self.method = method("persistence")
+        self._channels = ()
+
+    def reconstruct(self, record, true_profile=None) -> Reconstruction:
+        if true_profile is None:
+            raise InputError("persistence is the TRUE profile one sample late: it needs the true "
+                             "profile (a baseline of the paper's protocol, not a reconstruction)")
+        z = np.full(record.distance_m.size, np.nan)
+        z[1:] = np.asarray(true_profile, float)[:-1]
+        return Reconstruction(self.method.name, z, "true_profile",
+                              selection={"method": "none", "class": None},
+                              model={"family": "persistence"})
+
+
+class ClassNetworks(Reconstructor):
+    """The per-class families (the paper's NARX under ``open_loop``/``closed_loop``, the
+    look-ahead networks, the linear inverse): every class network reconstructs the record at its
+    mean speed (per-speed families blend the two grid speeds bracketing it,
+    :func:`speed_weights`), and the class is chosen from the accelerations alone
+    (:func:`roadpipe.estimators.select.select_psd_consistency`).
+
+    ``allow_extrapolation``: a mean speed outside the grid uses the nearest grid speed, and
+    the unit check's scale rule warns instead of refusing (``--allow-extrapolation``).
+    """
+
+    def __init__(self, name: str, model_set: ModelSet, allow_extrapolation: bool = False):
+        self.method = method(name)
+        if self.method.layout not in ("per_class", "per_speed"):
+            raise ValueError(f"{name} is not a per-class method")
+        if model_set.family != self.method.family:
+            raise ValueError(f"{name} runs {self.method.family} models, not {model_set.family}")
+        self.model_set = model_set
+        self.allow_extrapolation = bool(allow_extrapolation)
+        self._channels = tuple(model_set.channels)
+
+    def reconstruct(self, record, true_profile=None) -> Reconstruction:
+        from roadpipe.estimators import select
+
+        t0 = time.perf_counter()
+        ms, name = self.model_set, self.method.name
+        if self.method.reads_true_profile and true_profile is None:
+            raise InputError(f"protocol {name} is refused: it feeds the TRUE road profile back "
+                             "into the network (the paper's protocol, for reproducing the paper "
+                             "only); a measured record has none. Use lookahead or closed_loop")
+        self.check_channels(record)
+        speed = _mean_speed(record)
+        weights, warnings = _models_at(ms, speed, self.allow_extrapolation)
+        grid_speeds = [s for s, _ in weights] if weights else None
+        chans = {c: record.channels[c] for c in self.channels}
+        warnings = list(warnings) + check_units(chans, ms, grid_speeds, self.allow_extrapolation)
+        truth = true_profile if self.method.reads_true_profile else None
+        estimates = reconstruct_all(ms, chans, speed, name, weights, true_profile=truth)
+        assessment = ms.assessment
+        chosen, confidence, distances = select.select_psd_consistency(
+            estimates, record.dx_m, tuple(assessment["classify_band_cpm"]),
+            int(assessment["welch_nperseg"]))
+        entries = [e for e in ms.entries(grid_speeds) if e["iso_class"] == chosen]
+        files = sorted(k for k, e in ms.info["files"].items() if e in entries)
+        v = record.speed_kmh
+        return Reconstruction(
+            name, estimates[chosen], chosen, candidates=estimates,
+            selection={"method": "psd_consistency", "class": chosen, "confidence": confidence,
+                       "distances": {c: float(d) for c, d in distances.items()}},
+            model={"family": ms.family, "class": chosen,
+                   "speeds_kmh": [{"speed_kmh": s, "weight": wt} for s, wt in (weights or [])],
+                   "files": files, "trained_on": [e["trained_on"] for e in entries],
+                   **ms.provenance()},
+            speed={"per_sample": False, "min_kmh": float(np.min(v)), "max_kmh": float(np.max(v)),
+                   "mean_kmh": speed, "applied_at_kmh": speed},
+            warnings=warnings, seconds=time.perf_counter() - t0)
+
+
+class RangeModel(Reconstructor):
+    """One model for every class and speed (:mod:`roadpipe.reconstruction.reconstructors`),
+    applied with the speed at every sample after :func:`check_speed_range` and
+    :func:`check_units`; its payload proxy, when it has one, reads the payload."""
+
+    def __init__(self, name: str, model_set: ModelSet, allow_extrapolation: bool = False):
+        self.method = method(name)
+        if model_set.family != self.method.family:
+            raise ValueError(f"{name} runs {self.method.family} models, not {model_set.family}")
+        self.model_set = model_set
+        (self.chosen, self.model), = model_set.models.items()
+        self.allow_extrapolation = bool(allow_extrapolation)
+        self._channels = tuple(self.model.channels)
+
+    def reconstruct(self, record, true_profile=None) -> Reconstruction:
+        t0 = time.perf_counter()
+        self.check_channels(record)
+        ms, name = self.model_set, self.method.name
+        v_used, warnings, speed_info = check_speed_range(
+            record.speed_kmh, self.model.info()["speed_range_kmh"], ms.family, self.allow_extrapolation)
+        chans = {c: record.channels[c] for c in self.channels}
+        warnings = list(warnings) + check_units(chans, ms, None, self.allow_extrapolation)
+        drive = DriveRecord(record.distance_m, chans, v_used)
+        z = np.asarray(self.model.reconstruct(drive), dtype=float)
+        proxy = getattr(self.model, "payload", None)
+        entries = ms.entries(None)
+        return Reconstruction(
+            name, z, "ALL",
+            selection={"method": "none: one model for every class", "class": self.chosen,
+                       "confidence": None, "distances": {}},
+            model={"family": ms.family, "class": self.chosen, "speeds_kmh": [],
+                   "files": sorted(ms.info["files"]), "trained_on": [e["trained_on"] for e in entries],
+                   **ms.provenance(),
+                   "speed_range_kmh": list(self.model.info()["speed_range_kmh"])},
+            speed=speed_info,
+            payload_fraction=float(proxy.estimate(drive)) if proxy is not None else float("nan"),
+            warnings=warnings, seconds=time.perf_counter() - t0)
+
+
+@dataclass(frozen=True)
+class KalmanSettings:
+    """Settings of the Kalman route, the same for the command and the workflow.
+
+    Attributes
+    ----------
+    samples : int
+        Posterior draws for the IRI interval and the class probabilities (``--samples``).
+    seed : int
+        Seed of the draws (``--seed``).
+    iri_level : float
+        Central probability of the IRI interval.
+    noise_to_signal : float
+        ``kalman`` (no self-calibration): the sensor noise rms the smoother assumes, relative
+        to each channel's rms (``--noise-to-signal``).
+    noise_floor : float
+        ``kalman_selfcal``: floor of the estimated noise rms, relative to each channel's rms
+        (:func:`kalman_measurement_variance`).
+    selfcal_segment_m : float
+        Segment length of the self-calibration's likelihood [m] (``--selfcal-segment-m``).
+    corner_cpm : float
+        The road prior's corner wave number [cycles/m].
+    segment_m : float
+        Segment of the per-segment IRI interval [m] (``--segment-m``).
+    """
+
+    samples: int = 100
+    seed: int = 0
+    iri_level: float = 0.9
+    noise_to_signal: float = 0.01
+    noise_floor: float = 0.05
+    selfcal_segment_m: float = 128.0
+    corner_cpm: float = 0.005
+    segment_m: float = 20.0
+
+    def __post_init__(self):
+        if int(self.samples) < 2:
+            raise InputError(f"--samples must be >= 2, got {self.samples}")
+        for name in ("noise_to_signal", "noise_floor", "selfcal_segment_m", "corner_cpm", "segment_m"):
+            v = float(getattr(self, name))
+            if not (math.isfinite(v) and v > 0):
+                raise InputError(f"kalman setting {name} must be finite and > 0, got {v!r}")
+        if not 0 < float(self.iri_level) < 1:
+            raise InputError(f"kalman setting iri_level must lie in (0, 1), got {self.iri_level!r}")
+
+
+class KalmanRoute(Reconstructor):
+    """Model-based: Kalman filter and RTS smoother on the vehicle the user believes in
+    (:class:`roadpipe.estimators.kalman.KalmanSmoother`).
+
+    * ``kalman`` — the vehicle as given, payload ``payload_fraction``, sensor noise
+      ``settings.noise_to_signal`` x each channel's rms.
+    * ``kalman_selfcal`` — payload, suspension and tyre factors, road level and noise per
+      channel estimated from the record first (:func:`roadpipe.estimators.selfcal.self_calibrate`);
+      noise :func:`kalman_measurement_variance`.
+    * ``kalman_true_vehicle`` — the simulator's exact vehicle and the record's TRUE payload
+      (``record.payload_fraction``): a bound, not a result.
+
+    Each smooths at the speed of every station (a constant-speed record with the steady-state
+    gain), draws ``settings.samples`` profiles from the posterior and reports their IRI
+    (median and interval, overall and per segment) and ISO class probabilities: the mean
+    profile is shrunk where the data say little, so its own IRI is biased low. With
+    ``conformal`` (:func:`roadpipe.estimators.kalman.conformal_iri_calibration`), the
+    overall interval is widened by its factor.
+
+    The anti-alias filter the smoother models is the one the record went through
+    (``record.antialias``).
+    """
+
+    def __init__(self, name: str, vehicle_params: dict, payload_fraction: float = 0.0,
+                 settings: KalmanSettings = KalmanSettings(), conformal: dict | None = None,
+                 vehicle_info: dict | None = None, channels=KALMAN_CHANNELS):
+        self.method = method(name)
+        if self.method.family != "kalman":
+            raise ValueError(f"{name} is not a Kalman method")
+        self.vehicle_params = vehicle_params
+        self.payload0 = float(payload_fraction)
+        self.settings = settings
+        self.conformal = conformal if name == "kalman_selfcal" else None
+        self.vehicle_info = dict(vehicle_info or {})
+        self._channels = tuple(channels)
+
+    def channels_of(self, record) -> list[str]:
+        """The channels of :data:`KALMAN_CHANNELS` the record has (both when present)."""
+        used = [c for c in self._channels if c in record.channels]
+        if not used:
+            raise InputError(f"no acceleration channel the Kalman route uses: need "
+                             f"{' and/or '.join(self._channels)}; found "
+                             f"{', '.join(record.channels) or 'none'}")
+        return used
+
+    def check_record(self, record: DriveRecord) -> list[str]:
+        """Moving at every station, long enough to calibrate, zero-mean channels."""
+        from roadpipe.estimators import selfcal  # noqa: F401  (the segment length's default)
+
+        x, v, dx = record.distance_m, record.speed_kmh, record.dx_m
+        seg = float(self.settings.selfcal_segment_m)
+        need_m = MIN_SELFCAL_SEGMENTS * seg
+        if (x.size - 1) * dx < need_m - 1e-9 or x.size < MIN_SELFCAL_SEGMENTS * round(seg / dx):
+            raise InputError(
+                f"record is {(x.size - 1) * dx:g} m; the Kalman route needs at least {need_m:g} m "
+                f"({MIN_SELFCAL_SEGMENTS} segments of {seg:g} m) to identify the vehicle and the "
+                "road level")
+        slow = v < KALMAN_MIN_SPEED_KMH
+        if slow.any():
+            i = int(np.argmax(slow))
+            raise InputError(
+                f"the speed is {v[i]:.3g} km/h at {x[i]:.6g} m ({int(slow.sum())} station(s) below "
+                f"{KALMAN_MIN_SPEED_KMH:g} km/h: a stop); the time-domain model needs the vehicle "
+                "moving: cut the record there")
+        used = self.channels_of(record)
+        _check_offsets({c: record.channels[c] for c in used})
+        return used
+
+    def reconstruct(self, record, true_profile=None) -> Reconstruction:
+        from roadpipe.estimators import kalman, selfcal
+        from roadpipe.physics import vehicle as _vehicle
+
+        t0 = time.perf_counter()
+        name, st = self.method.name, self.settings
+        used = self.check_record(record)
+        dx = record.dx_m
+        chans = {c: record.channels[c] for c in used}
+        u = np.column_stack([chans[c] for c in used])
+        v = record.speed_kmh
+        speed = float(v[0]) if np.all(v == v[0]) else v      # constant: the steady-state gain
+        warnings, calibration = [], None
+        if name == "kalman_selfcal":
+            try:
+                cal = selfcal.self_calibrate(u, speed, dx, self.vehicle_params, used,
+                                             segment_m=float(st.selfcal_segment_m))
+            except ValueError as exc:
+                raise InputError(f"self-calibration: {str(exc).splitlines()[0]}") from None
+            payload = cal.payload_fraction
+            params = cal.vehicle_parameters(self.vehicle_params)
+            Rd, notes = kalman_measurement_variance(cal.noise_psd, chans, v, dx, st.noise_floor)
+            warnings += [f"self-calibration: {w}" for w in cal.warnings]
+            calibration = {
+                "method": "roadpipe.estimators.selfcal.self_calibrate (Whittle likelihood)",
+                "factors": cal.factors, "std_error": cal.std_error,
+                "road": {"gd_n0_m3": cal.gd_n0_m3, "waviness": cal.waviness},
+                "noise_psd_per_hz": cal.noise_psd, "nll": cal.nll,
+                "evaluations": cal.evaluations, "seconds": cal.seconds,
+                "seconds_per_evaluation": cal.seconds_per_evaluation, "warnings": cal.warnings,
+                "bounds": {p: list(selfcal.factor_bounds(p)) for p in selfcal.PARAMETERS},
+                "segment_m": float(st.selfcal_segment_m), "noise_floor_notes": notes}
+        elif name == "kalman_true_vehicle":
+            if record.payload_fraction is None:
+                raise InputError("kalman_true_vehicle is a bound: it needs the drive's true payload")
+            payload, params = float(record.payload_fraction), self.vehicle_params
+            Rd = [(st.noise_to_signal * float(np.std(chans[c]))) ** 2 for c in used]
+        else:
+            payload, params = self.payload0, self.vehicle_params
+            Rd = [(st.noise_to_signal * float(np.std(chans[c]))) ** 2 for c in used]
+        try:
+            ks = kalman.KalmanSmoother(params, payload_fraction=payload, channels=tuple(used),
+                                       measurement_var_m2ps4=Rd, corner_cpm=st.corner_cpm,
+                                       antialias=record.antialias)
+            mean, std = ks.predict(u, speed, dx, return_std=True)
+            info = dict(ks.last_info)
+            draws = ks.posterior_samples(u, speed, dx, int(st.samples), seed=int(st.seed))
+        except ValueError as exc:
+            raise InputError(f"Kalman smoother: {str(exc).splitlines()[0]}") from None
+        iv = kalman.iri_interval(draws, dx, segment_m=st.segment_m, level=st.iri_level)
+        probs = kalman.class_probabilities(draws, dx)
+        most = max(probs, key=lambda c: probs[c])
+        x0 = float(record.distance_m[0])
+        interval = {"iri_m_per_km": iv["iri_m_per_km"], "low": iv["iri_low_m_per_km"],
+                    "high": iv["iri_high_m_per_km"], "level": st.iri_level,
+                    "n_samples": int(st.samples),
+                    "kind": "posterior (the smoother's draws; model error not included)",
+                    "segment_end_m": [x0 + float(e) for e in iv["segment_end_m"]],
+                    "segments": [{"end_m": x0 + float(e), "median": float(m), "low": float(lo),
+                                  "high": float(hi)} for e, m, lo, hi in zip(
+                        iv["segment_end_m"], iv["segments_iri_m_per_km"],
+                        iv["segments_low_m_per_km"], iv["segments_high_m_per_km"])]}
+        if self.conformal is not None:
+            lo_c, hi_c = kalman.calibrated_iri_interval(iv["iri_m_per_km"], iv["iri_low_m_per_km"],
+                                                        iv["iri_high_m_per_km"], self.conformal)
+            interval.update(
+                low=lo_c, high=hi_c, posterior_low=iv["iri_low_m_per_km"],
+                posterior_high=iv["iri_high_m_per_km"],
+                kind=(f"posterior widened by x{self.conformal['widening_factor']:.4g} (conformal, "
+                      f"{self.conformal['n_drives']} validation drives); the segments' intervals "
+                      "are the posterior's"),
+                calibration={k: self.conformal[k] for k in ("method", "level", "n_drives",
+                                                            "widening_factor", "guaranteed")})
+        gvw = _vehicle.gross_vehicle_mass(self.vehicle_params)
+        return Reconstruction(
+            name, mean, "vehicle_model", elevation_std_m=std,
+            selection={"method": "none: model-based (Kalman/RTS smoother)", "class": most,
+                       "confidence": None, "distances": {}},
+            model={"family": "kalman", "class": None, "speeds_kmh": [], "files": [],
+                   "vehicle": self.vehicle_info, "payload_fraction": payload,
+                   "nominal_payload_fraction": self.payload0, "channels": used,
+                   "antialias": record.antialias,
+                   "measurement_var_m2ps4": dict(zip(used, map(float, Rd))),
+                   "gd_n0_m3_prior": info.get("gd_n0_m3"),
+                   "road_prior": f"ISO 8608 w = 2, moment-matched level, corner {st.corner_cpm:g} "
+                                 "cycles/m (roadpipe.estimators.kalman)",
+                   "seed": int(st.seed), "unladen_gvw_kg": gvw},
+            speed={"per_sample": True, "min_kmh": float(v.min()), "max_kmh": float(v.max()),
+                   "mean_kmh": float(v.mean())},
+            iri=interval, class_probabilities=probs, calibration=calibration,
+            payload_fraction=float(payload), warnings=warnings,
+            seconds=time.perf_counter() - t0)
+
+
+def build(name: str, *, model_set: ModelSet | None = None, vehicle_params: dict | None = None,
+          payload_fraction: float = 0.0, vehicle_info: dict | None = None,
+          allow_extrapolation: bool = False, kalman_settings: KalmanSettings = KalmanSettings(),
+          conformal: dict | None = None) -> Reconstructor:
+    """The :class:`Reconstructor` of the registry's method ``name``: what the command and
+    the workflow both call, with the same settings."""
+    m = method(name)
+    if m.layout == "none":
+        return Persistence()
+    if m.layout == "vehicle":
+        if vehicle_params is None:
+            raise ValueError(f"{name} needs the vehicle's parameters")
+        return KalmanRoute(name, vehicle_params, payload_fraction, kalman_settings, conformal,
+                           vehicle_info)
+    if model_set is None:
+        raise ValueError(f"{name} needs the {m.family} model set")
+    cls = RangeModel if m.layout == "range" else ClassNetworks
+    return cls(name, model_set, allow_extrapolation)

@@ -8,7 +8,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Mapping, Sequence
+
 import numpy as np
+
 from roadpipe.io import InputError, sha256_file
 
 
@@ -499,3 +502,66 @@ def _record_names(path: Path) -> list[str]:
     if path.stat().st_size == 0:
         raise io.InputError(f"{path}: empty file")
     return _csv_header(path)
+
+
+@dataclass(frozen=True)
+class DriveRecord:
+    """One drive as a reconstructor sees it.
+
+    Attributes
+    ----------
+    distance_m : ndarray (T,)
+        Uniform stations of the front axle [m].
+    channels : mapping of str -> ndarray (T,)
+        Accelerations at those stations [m/s^2] (names as ``roadpipe simulate`` writes them).
+    speed_kmh : ndarray (T,)
+        Speed when the front axle was at each station [km/h], >= 0 (0: a stop, merged into one
+        station by the resampling; each method refuses it or clips the speed it uses).
+    payload_fraction : float, optional
+        The drive's true payload [fraction of unladen GVW] — known for simulated drives only:
+        it trains :class:`roadpipe.reconstruction.reconstructors.PayloadProxy` and feeds the
+        ``kalman_true_vehicle`` bound; never used by an honest method.
+    nominal_speed_kmh : float, optional
+        The drive's speed as its source states it (a constant speed, or the mean of the logged
+        speed before resampling) [km/h]; None: the mean of ``speed_kmh``. The per-class
+        methods apply their networks at it.
+    antialias : {"zero_phase", "causal", "none"}
+        The filter the accelerations went through on their way to the grid: ``zero_phase``
+        for every record :func:`resample` puts on the grid, the simulation's for a workflow
+        dataset. The Kalman route models it.
+    source : dict
+        Where the record came from (file, hashes, stationing, speed), for provenance.
+    """
+
+    distance_m: np.ndarray
+    channels: Mapping[str, np.ndarray]
+    speed_kmh: np.ndarray
+    payload_fraction: float | None = None
+    nominal_speed_kmh: float | None = None
+    antialias: str = "zero_phase"
+    source: Mapping = field(default_factory=dict)
+
+    def __post_init__(self):
+        x = np.asarray(self.distance_m, float)
+        v = np.broadcast_to(np.asarray(self.speed_kmh, float), x.shape).copy()
+        if x.ndim != 1 or x.size < 2:
+            raise ValueError("distance_m must be 1-D with at least 2 stations")
+        for k, a in self.channels.items():
+            if np.shape(a) != x.shape:
+                raise ValueError(f"channel {k} has {np.size(a)} samples, distance_m has {x.size}")
+        if not np.all(np.isfinite(v)) or np.any(v < 0):
+            raise ValueError("speed_kmh must be finite and >= 0 at every sample")
+        object.__setattr__(self, "distance_m", x)
+        object.__setattr__(self, "speed_kmh", v)
+        object.__setattr__(self, "channels", {k: np.asarray(a, float) for k, a in self.channels.items()})
+
+    @property
+    def dx_m(self) -> float:
+        return float((self.distance_m[-1] - self.distance_m[0]) / (self.distance_m.size - 1))
+
+    def inputs(self, channels: Sequence[str]) -> np.ndarray:
+        """The named channels as columns (T, C); ``ValueError`` naming a missing one."""
+        missing = [c for c in channels if c not in self.channels]
+        if missing:
+            raise ValueError(f"record lacks channel(s) {', '.join(missing)}")
+        return np.column_stack([self.channels[c] for c in channels])

@@ -34,57 +34,10 @@ from typing import ClassVar, Mapping, Sequence
 import numpy as np
 
 from roadpipe.physics.filters import butter_sos, sosfiltfilt
+from roadpipe.reconstruction.readers import DriveRecord
 
-__all__ = ["DriveRecord", "Reconstructor", "RangeLinear", "RangeNetwork", "REGISTRY", "load", "fit",
+__all__ = ["Reconstructor", "RangeLinear", "RangeNetwork", "REGISTRY", "load", "fit",
            "records_from_responses"]
-
-
-@dataclass(frozen=True)
-class DriveRecord:
-    """One drive as a reconstructor sees it.
-
-    Attributes
-    ----------
-    distance_m : ndarray (T,)
-        Uniform stations of the front axle [m].
-    channels : mapping of str -> ndarray (T,)
-        Accelerations at those stations [m/s^2] (names as ``roadpipe simulate`` writes them).
-    speed_kmh : ndarray (T,)
-        Speed when the front axle was at each station [km/h], > 0.
-    payload_fraction : float, optional
-        The drive's true payload [fraction of unladen GVW] — known for TRAINING drives only
-        (it trains :class:`PayloadProxy`); never used to reconstruct.
-    """
-
-    distance_m: np.ndarray
-    channels: Mapping[str, np.ndarray]
-    speed_kmh: np.ndarray
-    payload_fraction: float | None = None
-
-    def __post_init__(self):
-        x = np.asarray(self.distance_m, float)
-        v = np.broadcast_to(np.asarray(self.speed_kmh, float), x.shape).copy()
-        if x.ndim != 1 or x.size < 2:
-            raise ValueError("distance_m must be 1-D with at least 2 stations")
-        for k, a in self.channels.items():
-            if np.shape(a) != x.shape:
-                raise ValueError(f"channel {k} has {np.size(a)} samples, distance_m has {x.size}")
-        if not np.all(np.isfinite(v)) or np.any(v <= 0):
-            raise ValueError("speed_kmh must be finite and > 0 at every sample")
-        object.__setattr__(self, "distance_m", x)
-        object.__setattr__(self, "speed_kmh", v)
-        object.__setattr__(self, "channels", {k: np.asarray(a, float) for k, a in self.channels.items()})
-
-    @property
-    def dx_m(self) -> float:
-        return float((self.distance_m[-1] - self.distance_m[0]) / (self.distance_m.size - 1))
-
-    def inputs(self, channels: Sequence[str]) -> np.ndarray:
-        """The named channels as columns (T, C); ``ValueError`` naming a missing one."""
-        missing = [c for c in channels if c not in self.channels]
-        if missing:
-            raise ValueError(f"record lacks channel(s) {', '.join(missing)}")
-        return np.column_stack([self.channels[c] for c in channels])
 
 
 class Reconstructor(ABC):

@@ -248,6 +248,11 @@ class ModelSet:
         w = [e["window_samples"] for e in self.info["files"].values()]
         return max(p for p, _ in w), max(f for _, f in w)
 
+    def provenance(self) -> dict:
+        """Where the models came from, for a summary: directory, manifest hash, version."""
+        return {"models_dir": str(self.models_dir), "manifest_sha256": self.manifest_sha256,
+                "roadpipe_version": self.manifest["roadpipe_version"]}
+
     def entries(self, speeds=None) -> list[dict]:
         """Manifest entries of the models at the given grid speeds (all when None)."""
         out = []
