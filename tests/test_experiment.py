@@ -94,7 +94,8 @@ def test_persistence_is_the_truth_one_sample_late():
     resp = xr.Dataset({"road_front_m": (("record", "distance_m"), z)},
                       coords={"distance_m": np.arange(6) * 0.25, "record": [0],
                               "speed_kmh": ("record", [50.0])})
-    est = experiment.reconstruct_persistence(resp)["elevation_est_m"].values[0, 0, 0]
+    recs = experiment.workflow_reconstructors("persistence", ["persistence"])
+    est = experiment.reconstruct_scenario("persistence", resp, recs)["elevation_est_m"].values[0, 0, 0]
     assert np.isnan(est[0]) and np.array_equal(est[1:], z[0, :-1])
 
 
@@ -109,12 +110,24 @@ def test_profile_metrics_on_the_truth_are_perfect():
 
 # ----------------------------------------------------------------------------- kalman_selfcal
 KALMAN_CFG = {"channels": ["accel_sprung_mps2", "accel_front_axle_mps2"], "noise_to_signal": 0.01,
-              "nominal": {"uncertainty": 0.10, "seed": 11}, "selfcal_segment_m": 64.0,
-              "selfcal_scenarios": ["classes"]}
+              "nominal": {"uncertainty": 0.10, "seed": 11}, "selfcal_segment_m": 64.0}
+KALMAN_PROTOCOLS = ("kalman", "kalman_true_vehicle", "kalman_selfcal")
+
+
+def reconstruct_kalman(resp, params, cfg, selfcal=False, iri_calibration=None):
+    """The workflow's kalman job: the family's methods through the command's pipeline."""
+    protocols = KALMAN_PROTOCOLS if selfcal else KALMAN_PROTOCOLS[:2]
+    recs = experiment.workflow_reconstructors("kalman", protocols, vehicle_cfg=params,
+                                              kalman_cfg=cfg, iri_calibration=iri_calibration)
+    return experiment.reconstruct_scenario("kalman", resp, recs, true_vehicle=params)
 #: Widening factor of the hand-made calibration passed to reconstruct_kalman.
 WIDEN = 1.3
 SELFCAL_VARS = ("payload_est", "iri_low_m_per_km", "iri_high_m_per_km", "iri_cal_low_m_per_km",
                 "iri_cal_high_m_per_km")
+#: Of these, what only the self-calibrated method has: every Kalman method reports the
+#: posterior interval of its draws (as the command does), only kalman_selfcal reads the payload
+#: and has a conformal calibration.
+SELFCAL_ONLY = ("payload_est", "iri_cal_low_m_per_km", "iri_cal_high_m_per_km")
 
 
 @pytest.fixture(scope="module")
@@ -147,8 +160,10 @@ def kalman_selfcal_run(kalman_drives):
 
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(selfcal, "self_calibrate", spy)
-        ds = experiment.reconstruct_kalman(resp, params, KALMAN_CFG, selfcal=True,
-                                           iri_calibration={"widening_factor": WIDEN, "n_drives": 30})
+        ds = reconstruct_kalman(resp, params, KALMAN_CFG, selfcal=True,
+                                iri_calibration={"widening_factor": WIDEN, "n_drives": 30,
+                                                 "level": 0.9, "guaranteed": True,
+                                                 "method": "test"})
     return ds, seen
 
 
@@ -165,7 +180,8 @@ def test_reconstruct_kalman_selfcal_protocol_and_variables(kalman_drives, kalman
         assert ds[k].dims == ("protocol", "record"), k
         v = ds[k].values
         assert np.isfinite(v[protocols.index("kalman_selfcal")]).all(), k
-        assert np.isnan(v[protocols.index("kalman")]).all() and np.isnan(v[protocols.index("kalman_true_vehicle")]).all(), k
+        others = v[[protocols.index("kalman"), protocols.index("kalman_true_vehicle")]]
+        assert (np.isnan(others) if k in SELFCAL_ONLY else np.isfinite(others)).all(), k
     assert ds["selfcal_factor"].dims == ("record", "selfcal_parameter")
     sc = ds.sel(protocol="kalman_selfcal")
     np.testing.assert_array_equal(sc["payload_est"].values,
@@ -173,16 +189,15 @@ def test_reconstruct_kalman_selfcal_protocol_and_variables(kalman_drives, kalman
     # the payload read from each record: 256 m, both channels (measured 0.014 and 0.309)
     assert np.abs(sc["payload_est"].values - resp["payload_fraction"].values).max() <= 0.05
     lo, hi = sc["iri_low_m_per_km"].values, sc["iri_high_m_per_km"].values
-    med = ds["selfcal_iri_median_m_per_km"].values
+    med = sc["iri_reported_m_per_km"].values
     assert (lo <= med).all() and (med <= hi).all()
     # the calibrated interval: the posterior's widened by the factor, containing it
     cl, ch = sc["iri_cal_low_m_per_km"].values, sc["iri_cal_high_m_per_km"].values
     assert (cl < lo).all() and (hi < ch).all()
     np.testing.assert_allclose(cl, lo / WIDEN, rtol=1e-12)
     np.testing.assert_allclose(ch, hi * WIDEN, rtol=1e-12)
-    assert json.loads(ds.attrs["iri_calibration"])["widening_factor"] == WIDEN
     assert set(json.loads(ds.attrs["seconds_per_record"])) == set(protocols)
-    assert (ds["selfcal_evaluations"].values > 0).all()
+    assert (ds["refusal"].values == "").all()
     # the profile itself is a reconstruction of the road
     z = roads["elevation_m"].values[0]
     for r in range(resp.sizes["record"]):
@@ -199,7 +214,7 @@ def test_assessment_carries_the_selfcal_variables(kalman_drives, kalman_selfcal_
 
     roads, resp, params = kalman_drives
     ds, _ = kalman_selfcal_run
-    plain = experiment.reconstruct_kalman(resp, params, KALMAN_CFG)   # no selfcal variables
+    plain = reconstruct_kalman(resp, params, KALMAN_CFG)   # no selfcal variables
     a = experiment.assess_scenario(roads, resp, [plain, ds], CFG["assessment"])
     protocols = list(a["protocol"].values)
     assert protocols == ["kalman", "kalman_true_vehicle"] * 2 + ["kalman_selfcal"]
@@ -207,33 +222,33 @@ def test_assessment_carries_the_selfcal_variables(kalman_drives, kalman_selfcal_
     for k, (units, _) in experiment.CARRIED_PER_RECORD.items():
         assert a[k].dims == ("protocol", "record") and a[k].attrs["units"] == units, k
         np.testing.assert_array_equal(a[k].values[-1], ds[k].sel(protocol="kalman_selfcal").values)
-        assert np.isnan(a[k].values[:-1]).all(), k
+        if k in SELFCAL_ONLY:
+            assert np.isnan(a[k].values[:-1]).all(), k
     post = report.interval_coverage(a, "kalman_selfcal", "post")
     cal = report.interval_coverage(a, "kalman_selfcal", "cal")
     assert post["drives"] == cal["drives"] == 2
     assert cal["width_pct_median"] > post["width_pct_median"]
     assert cal["coverage_pct"] >= post["coverage_pct"]
-    assert report.interval_coverage(a, "kalman", "post") == {}
+    assert report.interval_coverage(a.isel(protocol=[0]), "kalman", "cal") == {}   # none for it
+    assert report.interval_coverage(a.isel(protocol=[0]), "kalman", "post")["drives"] == 2
 
 
 def test_reconstruct_kalman_selfcal_without_calibration(kalman_drives):
     roads, resp, params = kalman_drives
-    ds = experiment.reconstruct_kalman(resp.isel(record=[1]), params, KALMAN_CFG, selfcal=True)
+    ds = reconstruct_kalman(resp.isel(record=[1]), params, KALMAN_CFG, selfcal=True)
     sc = ds.sel(protocol="kalman_selfcal")
     assert np.isfinite(sc["iri_low_m_per_km"].values).all()
     assert np.isnan(sc["iri_cal_low_m_per_km"].values).all()
     assert np.isnan(sc["iri_cal_high_m_per_km"].values).all()
-    assert json.loads(ds.attrs["iri_calibration"]) == {}
 
 
 def test_reconstruct_kalman_without_selfcal(kalman_drives):
     roads, resp, params = kalman_drives
-    ds = experiment.reconstruct_kalman(resp, params, KALMAN_CFG)
+    ds = reconstruct_kalman(resp, params, KALMAN_CFG)
     assert tuple(ds["protocol"].values) == ("kalman", "kalman_true_vehicle")
-    for k in SELFCAL_VARS + ("selfcal_factor", "selfcal_iri_median_m_per_km"):
-        assert k not in ds, k
-    assert "selfcal_parameter" not in ds.coords
-    assert ds.attrs["kalman_selfcal_note"] == "not run"
+    for k in SELFCAL_ONLY:
+        assert np.isnan(ds[k].sel(protocol="kalman").values).all(), k
+    assert "selfcal_factor" not in ds and "selfcal_parameter" not in ds.coords
     assert set(json.loads(ds.attrs["seconds_per_record"])) == {"kalman", "kalman_true_vehicle"}
 
 
@@ -242,7 +257,9 @@ def test_kalman_iri_calibration_on_validation_drives(kalman_drives, kalman_selfc
     intervals, Q the largest score (n = 2 < 9: not guaranteed)."""
     roads, resp, params = kalman_drives
     ds, _ = kalman_selfcal_run
-    cal = experiment.kalman_iri_calibration(resp, params, KALMAN_CFG)
+    (sc_method,) = experiment.workflow_reconstructors(
+        "kalman", ["kalman_selfcal"], vehicle_cfg=params, kalman_cfg=KALMAN_CFG).values()
+    cal = experiment.kalman_iri_calibration(resp, sc_method)
     assert cal["n_drives"] == 2 and cal["level"] == 0.9 and cal["guaranteed"] is False
     sc = ds.sel(protocol="kalman_selfcal")
     lo, hi = sc["iri_low_m_per_km"].values, sc["iri_high_m_per_km"].values

@@ -398,14 +398,16 @@ def test_reconstruct_kalman_nominal_vs_true_vehicle(params):
     resp, z = _responses(params, 3, (0.0, 0.3))
     cfg = {"channels": ["accel_sprung_mps2"], "noise_to_signal": 0.01,
            "nominal": {"uncertainty": 0.10, "seed": 11}}
-    ds = experiment.reconstruct_kalman(resp, params, cfg)
+    recs = experiment.workflow_reconstructors("kalman", ["kalman", "kalman_true_vehicle"],
+                                              vehicle_cfg=params, kalman_cfg=cfg)
+    ds = experiment.reconstruct_scenario("kalman", resp, recs, true_vehicle=params)
     assert list(ds["protocol"].values) == ["kalman", "kalman_true_vehicle"]
-    assert "BOUND" in ds.attrs["kalman_true_vehicle_note"]
-    assert ds.attrs["antialias_modelled"] == "zero_phase"      # read from the responses
-    factors = json.loads(ds.attrs["nominal_factors"])
-    assert factors["body.sprung_mass_kg"] == pytest.approx(
-        vehicle.nominal_parameters(params, 0.10, 11)["body"]["sprung_mass_kg"] / 65790.0)
-    assert len(factors) == 10 + 5                 # LPP body/axles + quarter car
+    assert "BOUND" in json.loads(ds.attrs["protocol_notes"])["kalman_true_vehicle"]
+    prov = json.loads(ds.attrs["parameters_json"])["methods"]
+    assert {prov[p]["antialias"] for p in prov} == {"zero_phase"}      # read from the responses
+    nominal = prov["kalman"]["vehicle_parameters"]
+    assert nominal == vehicle.nominal_parameters(params, 0.10, 11)
+    assert prov["kalman_true_vehicle"]["vehicle_parameters"] == params
     r = {(p, rec): _r_band(ds["elevation_est_m"].sel(protocol=p).values[0, rec], z)
          for p in ("kalman", "kalman_true_vehicle") for rec in range(resp.sizes["record"])}
     for rec in range(resp.sizes["record"]):

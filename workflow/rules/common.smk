@@ -3,6 +3,7 @@ import json
 from pathlib import Path
 
 from roadpipe.physics.vehicle import load_parameters
+from roadpipe.reconstruction import methods as _methods
 from roadpipe.applications.workflow_support import code_hash
 
 RESULTS = config["results_dir"]
@@ -11,14 +12,16 @@ SRC = Path(workflow.basedir) / "src" / "roadpipe"
 SCRIPTS = Path(workflow.basedir) / "workflow" / "scripts"
 CLASSES = list(config["train_classes"])
 COMBOS = list(config["table4"]["rows"])
-#: Reconstructors over the whole operating range (roadpipe.reconstruction.reconstructors).
-RANGE_FAMILIES = ["range_linear"] if "range_models" in config else []
-FAMILIES = ["persistence", "narx", "lookahead", "linear", "kalman"] + RANGE_FAMILIES
+#: The methods and their families come from one registry (roadpipe.reconstruction.methods);
+#: the range families run only when the config has range_models.
+FAMILIES = [f for f in _methods.FAMILIES
+            if f not in _methods.RANGE_FAMILIES or "range_models" in config]
+RANGE_FAMILIES = [f for f in FAMILIES if f in _methods.RANGE_FAMILIES]
 #: Families without trained model files: the trap's baseline and the model-based smoother.
-MODEL_FREE_FAMILIES = ["persistence", "kalman"]
+MODEL_FREE_FAMILIES = [f for f in FAMILIES if f in _methods.MODEL_FREE_FAMILIES]
 #: Families with one model per class and grid speed (reconstruction blends the two speeds
 #: bracketing a drive's speed); "narx" has one model per class for all speeds (the paper's).
-PER_SPEED_FAMILIES = ["lookahead", "linear"]
+PER_SPEED_FAMILIES = [f for f in FAMILIES if f in _methods.PER_SPEED_FAMILIES]
 SCENARIOS = sorted(config["scenarios"])
 
 
@@ -108,6 +111,24 @@ def kalman_selfcal(family, scenario):
     """Whether the kalman family also runs kalman_selfcal on this scenario
     (baselines.kalman.selfcal_scenarios)."""
     return family == "kalman" and scenario in config["baselines"]["kalman"].get("selfcal_scenarios", [])
+
+
+def family_protocols(family, scenario):
+    """The methods a family runs on a scenario (the registry's; kalman_selfcal only on the
+    scenarios of baselines.kalman.selfcal_scenarios)."""
+    return [p for p in _methods.FAMILY_PROTOCOLS[family]
+            if p != "kalman_selfcal" or kalman_selfcal(family, scenario)]
+
+
+def kalman_config():
+    """baselines.kalman without the workflow-only selfcal_scenarios (which stays in the rules:
+    editing it reruns only the kalman jobs of the scenarios it adds or drops)."""
+    return plain({k: v for k, v in config["baselines"]["kalman"].items() if k != "selfcal_scenarios"})
+
+
+#: What the class selection reads of the assessment config (as the models' manifest gives it
+#: to the command).
+SELECTION_ASSESSMENT = plain({k: config["assessment"][k] for k in ("classify_band_cpm", "welch_nperseg")})
 
 
 def model_files(family):

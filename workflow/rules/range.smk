@@ -80,7 +80,7 @@ rule kalman_iri_calibration:
         KALMAN_IRI_CALIBRATION,
     params:
         vehicle=VEHICLE,
-        method=lambda w: plain(method_config("kalman")),
+        kalman=kalman_config(),
         code=script_code("kalman_iri_calibration.py"),
     threads: 1
     log:

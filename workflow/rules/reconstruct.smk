@@ -2,7 +2,8 @@
 
 
 rule reconstruct:
-    """Profiles reconstructed by each class network, under each protocol of the family."""
+    """The family's methods on the scenario's drives, by the pipeline the command runs
+    (every class network's profile for the per-class methods)."""
     input:
         responses=res("responses", "test", "{scenario}.nc"),
         models=lambda w: model_files(w.family),
@@ -14,9 +15,10 @@ rule reconstruct:
         family="|".join(FAMILIES),
     params:
         family="{family}",
+        protocols=lambda w: family_protocols(w.family, w.scenario),
+        assessment=lambda w: SELECTION_ASSESSMENT if w.family not in MODEL_FREE_FAMILIES else {},
         vehicle=lambda w: VEHICLE if w.family == "kalman" else {},
-        method=lambda w: plain(method_config(w.family)) if w.family == "kalman" else {},
-        selfcal=lambda w: kalman_selfcal(w.family, w.scenario),
+        kalman=lambda w: kalman_config() if w.family == "kalman" else {},
         code=script_code("reconstruct.py"),
     threads: 1
     log:

@@ -2,14 +2,17 @@
 (rule kalman_iri_calibration)."""
 import json
 
-from roadpipe.applications import experiment
 from roadpipe import io
+from roadpipe.applications import experiment
 from roadpipe.applications.scripting import run
 
 
 def main(inputs, outputs, params, threads):
     validation = io.read_netcdf(inputs.validation, kind="vehicle_responses")
-    cal = experiment.kalman_iri_calibration(validation, params.vehicle, params.method)
+    (reconstructor,) = experiment.workflow_reconstructors(
+        "kalman", ["kalman_selfcal"], vehicle_cfg=dict(params.vehicle),
+        kalman_cfg=dict(params.kalman)).values()
+    cal = experiment.kalman_iri_calibration(validation, reconstructor)
     cal["validation"] = "range_models.validation drives (rule kalman_iri_calibration)"
     with io.atomic_path(outputs[0]) as tmp:
         with open(tmp, "w") as f:

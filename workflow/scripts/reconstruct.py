@@ -1,7 +1,9 @@
-"""Every class network (or the model-based smoother) of a family on one scenario's drives
-(rule reconstruct)."""
-from roadpipe.applications import experiment
+"""One family's methods on one scenario's drives, through the pipeline `roadpipe reconstruct`
+runs (rule reconstruct)."""
+import json
+
 from roadpipe import io
+from roadpipe.applications import experiment
 from roadpipe.applications.scripting import run
 
 
@@ -11,22 +13,16 @@ def main(inputs, outputs, params, threads):
 
         torch.set_num_threads(threads)
     responses = io.read_netcdf(inputs.responses, kind="vehicle_responses")
-    if params.family == "persistence":
-        ds = experiment.reconstruct_persistence(responses)
-    elif params.family.startswith("range_"):
-        from roadpipe.reconstruction import reconstructors
-
-        ds = experiment.reconstruct_range(params.family, responses, reconstructors.load(inputs.models[0]))
-    elif params.family == "kalman":
-        cal = None
-        if len(inputs.iri_calibration):
-            import json
-
-            cal = json.loads(open(inputs.iri_calibration[0]).read())
-        ds = experiment.reconstruct_kalman(responses, params.vehicle, params.method,
-                                           selfcal=bool(params.selfcal), iri_calibration=cal)
-    else:
-        ds = experiment.reconstruct(params.family, responses, experiment.load_models(inputs.models))
+    cal = None
+    if len(inputs.iri_calibration):
+        with open(inputs.iri_calibration[0]) as f:
+            cal = json.load(f)
+    reconstructors = experiment.workflow_reconstructors(
+        params.family, params.protocols, model_files=list(inputs.models),
+        assessment=dict(params.assessment), vehicle_cfg=dict(params.vehicle) or None,
+        kalman_cfg=dict(params.kalman), iri_calibration=cal)
+    ds = experiment.reconstruct_scenario(params.family, responses, reconstructors,
+                                         true_vehicle=dict(params.vehicle) or None)
     io.write_netcdf(ds, outputs[0])
 
 

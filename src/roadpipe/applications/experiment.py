@@ -13,410 +13,295 @@ Dimensions used throughout:
 
 from __future__ import annotations
 
+import dataclasses
 import json
-import time
 
 import numpy as np
 import xarray as xr
 
-from roadpipe.applications import simulation
-from roadpipe.reconstruction import methods
-from roadpipe.io import annotate, provenance_attrs
+from roadpipe.reconstruction import methods, pipeline
+from roadpipe.reconstruction.readers import DriveRecord
+from roadpipe.io import InputError, annotate, parameters_of, provenance_attrs, uniform_spacing
 
 
 # ----------------------------------------------------------------------------- driving
 
 
 # ----------------------------------------------------------------------------- networks
-#: The protocols each network family is run under (``open_loop`` is the paper's: it feeds
-#: the TRUE profile back and is for reproducing the paper only).
-FAMILY_PROTOCOLS = {
-    "persistence": ("persistence",),
-    "narx": ("open_loop", "closed_loop"),
-    "lookahead": ("lookahead",),
-    "linear": ("linear",),
-    "kalman": ("kalman", "kalman_true_vehicle", "kalman_selfcal"),
-    "range_linear": ("range_linear",),
-}
 
 
-def reconstruct(family: str, responses: xr.Dataset, models: dict) -> xr.Dataset:
-    """Every class network of ``family`` applied to every drive of a scenario.
+#: Posterior draws per drive and the central probability of the IRI interval of the Kalman
+#: route: the command's defaults (:class:`roadpipe.reconstruction.methods.KalmanSettings`).
+KALMAN_SETTINGS = methods.KalmanSettings()
 
-    ``models`` maps class -> model (NARX) or class -> {grid speed: model}; per-speed families
-    blend the two grid speeds bracketing a drive's (mean) speed and use the nearest grid speed
-    outside the grid. ``open_loop``
-    (narx family) is given the TRUE profile in its feedback taps: the paper's protocol, for
-    reproducing the paper only; ``closed_loop`` and ``lookahead`` see the accelerations alone.
+
+def drive_records(responses: xr.Dataset) -> list[DriveRecord]:
+    """Every drive of a workflow responses dataset as the record the pipeline takes.
+
+    The accelerations (every ``accel_*`` variable) on the dataset's stations; the speed at
+    every station (``speed_at_distance_kmh`` where the drive varies its speed, else its
+    constant ``speed_kmh``, which is also its stated speed); the anti-alias filter the
+    simulation recorded (``simulation.antialias``); the drive's TRUE payload, which only the
+    ``kalman_true_vehicle`` bound reads.
+    """
+    x = responses["distance_m"].values
+    names = [k for k in responses.data_vars if str(k).startswith("accel_")]
+    antialias = parameters_of(responses).get("simulation", {}).get("antialias") or "zero_phase"
+    varying = (responses["varying_speed"].values if "varying_speed" in responses.coords
+               else np.zeros(responses.sizes["record"], bool))
+    out = []
+    for r in range(responses.sizes["record"]):
+        speed = float(responses["speed_kmh"].values[r])
+        v = (responses["speed_at_distance_kmh"].values[r]
+             if "speed_at_distance_kmh" in responses and bool(varying[r]) else np.full(x.size, speed))
+        pay = (float(responses["payload_fraction"].values[r])
+               if "payload_fraction" in responses.coords or "payload_fraction" in responses else None)
+        out.append(DriveRecord(x, {k: responses[k].values[r] for k in names}, v,
+                               payload_fraction=pay, nominal_speed_kmh=speed,
+                               antialias=str(antialias),
+                               source={"dataset": responses.attrs.get("kind", "vehicle_responses"),
+                                       "record": r}))
+    return out
+
+
+#: Keys of the workflow's ``baselines.kalman`` the Kalman route takes (besides the
+#: workflow-only ``selfcal_scenarios``, which stays in the rules).
+KALMAN_CONFIG_KEYS = ("channels", "nominal", "noise_to_signal", "corner_cpm", "selfcal_segment_m")
+
+
+def kalman_settings(kalman_cfg: dict) -> tuple[methods.KalmanSettings, tuple, dict]:
+    """The Kalman route's settings from config ``baselines.kalman``: ``(settings, channels,
+    nominal)``, ``nominal`` the keyword arguments of
+    :func:`roadpipe.physics.vehicle.nominal_parameters` (default ``uncertainty`` 0.10, ``seed``
+    11). Every other setting is the command's default; an unknown key is a ValueError naming
+    it."""
+    unknown = sorted(set(kalman_cfg) - set(KALMAN_CONFIG_KEYS))
+    if unknown:
+        raise ValueError(f"config baselines.kalman: unknown key(s) {', '.join(map(repr, unknown))} "
+                         f"(known: {', '.join(KALMAN_CONFIG_KEYS)}, selfcal_scenarios)")
+    given = {k: float(kalman_cfg[k]) for k in ("noise_to_signal", "corner_cpm", "selfcal_segment_m")
+             if k in kalman_cfg}
+    settings = dataclasses.replace(KALMAN_SETTINGS, **given)
+    channels = tuple(kalman_cfg.get("channels", methods.KALMAN_CHANNELS))
+    nominal = dict(kalman_cfg.get("nominal", {"uncertainty": 0.10, "seed": 11}))
+    return settings, channels, nominal
+
+
+def workflow_reconstructors(family: str, protocols, *, model_files=(), assessment: dict | None = None,
+                            vehicle_cfg: dict | None = None, kalman_cfg: dict | None = None,
+                            iri_calibration: dict | None = None) -> dict:
+    """``{protocol: Reconstructor}`` of one family as the workflow runs it, built by
+    :func:`roadpipe.reconstruction.methods.build` as the command builds it.
+
+    * Trained families: the model files (:func:`roadpipe.reconstruction.store.model_set_from_files`,
+      ``assessment``: the class selection's band and Welch segments), with
+      ``allow_extrapolation`` (the survey's default): a drive outside the trained range is
+      reconstructed with the speed clipped (per-class: the nearest grid speed), with a warning.
+    * ``kalman`` and ``kalman_selfcal``: the NOMINAL vehicle a user believes in
+      (:func:`roadpipe.physics.vehicle.nominal_parameters` of ``vehicle_cfg`` with
+      ``baselines.kalman.nominal``: every mass, inertia, stiffness and damping off by a seeded
+      factor), unladen; ``kalman_selfcal`` with the conformal ``iri_calibration`` when given.
+    * ``kalman_true_vehicle``: the simulator's exact vehicle (``vehicle_cfg``) — a bound.
+    """
+    from roadpipe.physics import vehicle
+    from roadpipe.reconstruction import store
+
+    protocols = list(protocols)
+    if family in methods.MODEL_FREE_FAMILIES and family != "kalman":
+        return {p: methods.build(p) for p in protocols}
+    if family != "kalman":
+        ms = store.model_set_from_files(family, model_files, assessment)
+        return {p: methods.build(p, model_set=ms, allow_extrapolation=True) for p in protocols}
+    settings, channels, nominal_cfg = kalman_settings(kalman_cfg or {})
+    nominal = vehicle.nominal_parameters(vehicle_cfg, **nominal_cfg)
+    out = {}
+    for p in protocols:
+        exact = methods.method(p).true_vehicle
+        info = ({"source": "the simulator's exact vehicle (a bound)"} if exact else
+                {"source": "nominal vehicle (data sheet x U(1 - u, 1 + u) per parameter)",
+                 **{f"nominal_{k}": v for k, v in nominal_cfg.items()}})
+        out[p] = methods.KalmanRoute(p, vehicle_cfg if exact else nominal, 0.0, settings,
+                                     iri_calibration if p == "kalman_selfcal" else None,
+                                     info, channels)
+    return out
+
+
+def reconstruct_scenario(family: str, responses: xr.Dataset, reconstructors: dict,
+                         true_vehicle: dict | None = None) -> xr.Dataset:
+    """The methods of one family on every drive of a scenario, through the pipeline the
+    command runs (:func:`roadpipe.reconstruction.pipeline.reconstruct_record`).
+
+    Parameters
+    ----------
+    family : str
+        A family of :data:`roadpipe.reconstruction.methods.FAMILIES`.
+    responses : xarray.Dataset
+        :func:`roadpipe.applications.simulation.drive` output.
+    reconstructors : dict
+        ``{protocol: Reconstructor}`` (:func:`roadpipe.reconstruction.methods.build`), in the
+        registry's order; each drive's posterior draws are seeded with the drive's index
+        (:meth:`~roadpipe.reconstruction.methods.Reconstructor.with_seed`). Only the
+        methods that read the truth (``open_loop``, ``persistence``) are given the true
+        profile.
+    true_vehicle : dict, optional
+        The simulator's exact vehicle: the estimated sprung mass is scored against it.
 
     Returns
     -------
     xarray.Dataset
-        ``elevation_est_m(protocol, network, record, distance_m)``; the record coordinates
-        of ``responses``; NaN where a network's window is incomplete.
+        ``elevation_est_m(protocol, network, record, distance_m)``: every class network's
+        profile for the per-class methods (``network`` = the classes), else one entry (``ALL``,
+        ``vehicle_model`` or ``true_profile``); NaN where a window is incomplete. Per protocol
+        and record: ``chosen_network`` (the class the method chose from the accelerations),
+        ``iri_reported_m_per_km`` (the IRI the method reports when it is not the profile's:
+        the Kalman route's posterior median; NaN: the profile's), ``payload_est``, the IRI
+        interval (``iri_low/high``, conformal ``iri_cal_low/high``), ``sprung_mass_error``,
+        ``warnings``; ``selfcal_factor(record, selfcal_parameter)``.
     """
-    protocols = FAMILY_PROTOCOLS[family]
-    classes = sorted(models)
-    truth = responses["road_front_m"].values
-    speeds = responses["speed_kmh"].values
-    n_rec = responses.sizes["record"]
-    est = np.full((len(protocols), len(classes), n_rec, responses.sizes["distance_m"]), np.nan)
-    seconds = np.zeros(len(protocols))
-    for j, cls in enumerate(classes):
-        for r in range(n_rec):
-            def inputs_of(model, r=r):
-                return simulation.response_channels(responses, model.channels, r)
+    from roadpipe.estimators import selfcal
+    from roadpipe.physics import vehicle
 
-            for i, protocol in enumerate(protocols):
-                true = truth[r] if protocol == "open_loop" else None
-                t0 = time.perf_counter()
-                est[i, j, r] = methods.predict_record(models[cls], inputs_of, speeds[r], protocol, true,
-                                              extrapolate=True)
-                seconds[i] += time.perf_counter() - t0
-    metadata = {}
-    for cls in classes:
-        entry = models[cls]
-        metadata[cls] = ({f"{g:g}": m.metadata for g, m in entry.items()} if isinstance(entry, dict)
-                         else entry.metadata)
+    protocols = list(reconstructors)
+    unknown = [p for p in protocols if p not in methods.FAMILY_PROTOCOLS[family]]
+    if unknown:
+        raise ValueError(f"{family} does not run {', '.join(unknown)}")
+    records = drive_records(responses)
+    truth = responses["road_front_m"].values
+    n_rec, n_x = len(records), responses.sizes["distance_m"]
+    results = {p: [] for p in protocols}
+    refusals = np.full((len(protocols), n_rec), "", dtype=object)
+    seconds = dict.fromkeys(protocols, 0.0)
+    for i, (p, rec_obj) in enumerate(reconstructors.items()):
+        for r, record in enumerate(records):
+            truth_r = truth[r] if rec_obj.method.reads_true_profile else None
+            try:
+                rc = pipeline.reconstruct_record(record, rec_obj.with_seed(r), true_profile=truth_r)
+            except InputError as exc:    # refused as the command refuses it: scored as missing
+                refusals[i, r] = str(exc).splitlines()[0]
+                rc = None
+            results[p].append(rc)
+            seconds[p] += rc.seconds if rc is not None else 0.0
+    networks = list(reconstructors[protocols[0]].networks)
+    first = {p: next((rc for rc in results[p] if rc is not None), None) for p in protocols}
+    est = np.full((len(protocols), len(networks), n_rec, n_x), np.nan)
+    per = {k: np.full((len(protocols), n_rec), np.nan) for k in (
+        "iri_reported_m_per_km", "payload_est", "sprung_mass_error", "iri_low_m_per_km",
+        "iri_high_m_per_km", "iri_cal_low_m_per_km", "iri_cal_high_m_per_km", "warnings")}
+    chosen = np.full((len(protocols), n_rec), "", dtype=object)
+    names = list(selfcal.PARAMETERS)
+    factors = np.full((n_rec, len(names)), np.nan)
+    for i, p in enumerate(protocols):
+        for r, rc in enumerate(results[p]):
+            if rc is None:
+                continue
+            profiles = rc.candidates or {rc.network: rc.elevation_m}
+            for j, net in enumerate(networks):
+                est[i, j, r] = profiles[net]
+            chosen[i, r] = rc.network
+            per["payload_est"][i, r] = rc.payload_fraction if p == "kalman_selfcal" or p.startswith("range") else np.nan
+            per["warnings"][i, r] = len(rc.warnings)
+            if rc.iri is not None:
+                per["iri_reported_m_per_km"][i, r] = rc.iri["iri_m_per_km"]
+                lo, hi = rc.iri.get("posterior_low", rc.iri["low"]), rc.iri.get("posterior_high", rc.iri["high"])
+                per["iri_low_m_per_km"][i, r], per["iri_high_m_per_km"][i, r] = lo, hi
+                if "calibration" in rc.iri:
+                    per["iri_cal_low_m_per_km"][i, r] = rc.iri["low"]
+                    per["iri_cal_high_m_per_km"][i, r] = rc.iri["high"]
+            if rc.calibration is not None:
+                factors[r] = [rc.calibration["factors"][k] for k in names]
+                if true_vehicle is not None:
+                    nominal = reconstructors[p].vehicle_params
+                    gvw = vehicle.gross_vehicle_mass(true_vehicle)
+                    per["sprung_mass_error"][i, r] = (
+                        float(nominal["body"]["sprung_mass_kg"])
+                        + rc.payload_fraction * vehicle.gross_vehicle_mass(nominal)
+                        - float(true_vehicle["body"]["sprung_mass_kg"])
+                        - float(records[r].payload_fraction) * gvw) / gvw
+    level = f"{100 * KALMAN_SETTINGS.iri_level:g} %"
+    long = {
+        "iri_reported_m_per_km": ("m/km", "IRI the method reports when it is not the profile's "
+                                  "(posterior draws' median; NaN: the profile's)"),
+        "payload_est": ("1", "payload / unladen GVW the method read from the record (NaN: none)"),
+        "sprung_mass_error": ("1", "(nominal body + estimated payload) - (true body + true "
+                              "payload), per unladen GVW: the mass the accelerations determine "
+                              "(NaN: none)"),
+        "iri_low_m_per_km": ("m/km", f"lower end of the posterior {level} IRI interval (NaN: none)"),
+        "iri_high_m_per_km": ("m/km", f"upper end of the posterior {level} IRI interval (NaN: none)"),
+        "iri_cal_low_m_per_km": ("m/km", f"lower end of the conformally calibrated {level} IRI "
+                                 "interval (NaN: none)"),
+        "iri_cal_high_m_per_km": ("m/km", f"upper end of the conformally calibrated {level} IRI "
+                                  "interval (NaN: none)"),
+        "warnings": ("1", "warnings the method gave for the record"),
+    }
+    data = {"elevation_est_m": (("protocol", "network", "record", "distance_m"), est,
+                                {"units": "m", "long_name": "reconstructed road profile"}),
+            "chosen_network": (("protocol", "record"), chosen.astype(str),
+                               {"units": "1", "long_name": "model the method chose from the accelerations"}),
+            "refusal": (("protocol", "record"), refusals.astype(str),
+                        {"units": "1", "long_name": "why the method refused the record, as the "
+                         "command would ('': reconstructed)"})}
+    data.update({k: (("protocol", "record"), v, {"units": long[k][0], "long_name": long[k][1]})
+                 for k, v in per.items()})
     coords = {k: v for k, v in responses.coords.items() if "record" in v.dims or k == "distance_m"}
+    if np.isfinite(factors).any():
+        data["selfcal_factor"] = (("record", "selfcal_parameter"), factors,
+                                  {"units": "1", "long_name": "kalman_selfcal: estimated payload "
+                                   "fraction (of unladen GVW) and factors on the nominal vehicle"})
+        coords["selfcal_parameter"] = ("selfcal_parameter", names,
+                                       {"units": "1", "long_name": "self-calibrated parameter"})
+    notes = {p: methods.method(p).label for p in protocols}
     ds = xr.Dataset(
-        {"elevation_est_m": (("protocol", "network", "record", "distance_m"), est,
-                             {"units": "m", "long_name": "reconstructed road profile"})},
-        coords={**coords, "protocol": list(protocols), "network": classes},
+        data,
+        coords={**coords, "protocol": protocols, "network": networks},
         attrs=provenance_attrs(
-            "reconstructions",
-            {"models": metadata},
-            seconds_per_record=json.dumps(dict(zip(protocols, (seconds / max(n_rec, 1)).tolist()))),
+            "reconstructions", {"methods": {p: _provenance(first[p], reconstructors[p])
+                                            for p in protocols}},
             family=family,
-            open_loop_note="open_loop used the true profile in the feedback taps (paper's protocol)",
-        ),
+            seconds_per_record=json.dumps({p: seconds[p] / max(n_rec, 1) for p in protocols}),
+            protocol_notes=json.dumps(notes),
+            open_loop_note="open_loop used the true profile in the feedback taps (paper's protocol)"),
     )
     ds["protocol"].attrs.update(units="1", long_name="reconstruction protocol")
-    ds["network"].attrs.update(units="1", long_name="ISO class the network was trained on")
+    ds["network"].attrs.update(units="1", long_name="model used (per-class methods: the class it "
+                               "was trained on)")
     return annotate(ds)
+
+
+def _provenance(rc, reconstructor) -> dict:
+    """A method's model provenance for a dataset's attributes (JSON-able)."""
+    info = {k: v for k, v in (rc.model if rc is not None else {}).items() if k not in ("class", "files", "trained_on",
+                                                            "measurement_var_m2ps4", "gd_n0_m3_prior")}
+    settings = getattr(reconstructor, "settings", None)
+    if settings is not None:
+        info["settings"] = dataclasses.asdict(settings)
+    params = getattr(reconstructor, "vehicle_params", None)
+    if params is not None:
+        info["vehicle_parameters"] = params
+    return info
+
+
+def kalman_iri_calibration(responses: xr.Dataset, reconstructor,
+                           level: float = KALMAN_SETTINGS.iri_level) -> dict:
+    """The conformal calibration of ``kalman_selfcal``'s IRI interval on validation drives
+    (:func:`roadpipe.estimators.kalman.conformal_iri_calibration`): the method's posterior
+    interval (``reconstructor``, built without a calibration) on every drive of ``responses``
+    (drives disjoint from every test set), against the IRI of its true front-wheel profile."""
+    from roadpipe.estimators.kalman import conformal_iri_calibration
+    from roadpipe.physics.assess import iri
+
+    dx = uniform_spacing(responses["distance_m"].values)
+    true, med, lo, hi = [], [], [], []
+    for r, record in enumerate(drive_records(responses)):
+        rc = pipeline.reconstruct_record(record, reconstructor.with_seed(r))
+        true.append(iri(responses["road_front_m"].values[r], dx))
+        med.append(rc.iri["iri_m_per_km"]), lo.append(rc.iri["low"]), hi.append(rc.iri["high"])
+    return conformal_iri_calibration(true, med, lo, hi, level)
 
 
 def rec_and_truth(est: np.ndarray, true: np.ndarray):
     """The finite span of an estimate and the same span of the truth."""
     span = _finite_span(est)
     return est[span], true[span]
-
-
-def reconstruct_range(family: str, responses: xr.Dataset, model) -> xr.Dataset:
-    """A range reconstructor on every drive, with the speed at every sample
-    (``speed_at_distance_kmh`` where the drive varies its speed). Same layout as
-    :func:`reconstruct`, one ``network`` entry ``"ALL"``."""
-    from roadpipe.reconstruction import reconstructors
-
-    protocols = FAMILY_PROTOCOLS[family]
-    est = np.full((1, 1) + (responses.sizes["record"], responses.sizes["distance_m"]), np.nan)
-    payload_est = np.full((1, responses.sizes["record"]), np.nan)
-    proxy = getattr(model, "payload", None)
-    t0 = time.perf_counter()
-    for r, rec in enumerate(reconstructors.records_from_responses(responses)):
-        est[0, 0, r] = model.reconstruct(rec)
-        if proxy is not None:
-            payload_est[0, r] = proxy.estimate(rec)
-    seconds = (time.perf_counter() - t0) / max(responses.sizes["record"], 1)
-    coords = {k: v for k, v in responses.coords.items() if "record" in v.dims or k == "distance_m"}
-    ds = xr.Dataset(
-        {"elevation_est_m": (("protocol", "network", "record", "distance_m"), est,
-                             {"units": "m", "long_name": "reconstructed road profile"}),
-         "payload_est": (("protocol", "record"), payload_est,
-                         {"units": "1", "long_name": "payload / unladen GVW read from the record "
-                                                     "(reconstructors.PayloadProxy; NaN: none)"})},
-        coords={**coords, "protocol": list(protocols), "network": ["ALL"]},
-        attrs=provenance_attrs("reconstructions", {"model": model.info()}, family=family,
-                               seconds_per_record=json.dumps({protocols[0]: seconds})),
-    )
-    ds["protocol"].attrs.update(units="1", long_name="reconstruction protocol")
-    ds["network"].attrs.update(units="1", long_name="model used (one for every class and speed)")
-    return annotate(ds)
-
-
-def reconstruct_persistence(responses: xr.Dataset) -> xr.Dataset:
-    """The trap's baseline: ``z_hat(x_k) = z(x_{k-1})``, the TRUE profile one sample late.
-
-    It sees no acceleration at all. The paper's series-parallel NARX (``open_loop``) is fed
-    the same true past profile and scores like this one (DESIGN: the trap); beside it in
-    every table, it shows what such a correlation is worth. Same layout as
-    :func:`reconstruct`, with one ``network`` entry ``"true_profile"``.
-    """
-    truth = responses["road_front_m"].values
-    est = np.full((1, 1) + truth.shape, np.nan)
-    t0 = time.perf_counter()
-    est[0, 0, :, 1:] = truth[:, :-1]
-    seconds = (time.perf_counter() - t0) / max(truth.shape[0], 1)
-    coords = {k: v for k, v in responses.coords.items() if "record" in v.dims or k == "distance_m"}
-    ds = xr.Dataset(
-        {"elevation_est_m": (("protocol", "network", "record", "distance_m"), est,
-                             {"units": "m", "long_name": "true profile delayed by one sample"})},
-        coords={**coords, "protocol": ["persistence"], "network": ["true_profile"]},
-        attrs=provenance_attrs("reconstructions", {}, family="persistence",
-                               seconds_per_record=json.dumps({"persistence": seconds}),
-                               persistence_note="persistence is the TRUE profile one sample late "
-                                                "(baseline of the paper's open_loop protocol)"),
-    )
-    ds["protocol"].attrs.update(units="1", long_name="reconstruction protocol")
-    ds["network"].attrs.update(units="1", long_name="model used")
-    return annotate(ds)
-
-
-def _speed_of(responses: xr.Dataset, r: int):
-    """Speed of drive ``r`` for a model-based method: per station [km/h] where the drive varies
-    its speed (``varying_speed`` and ``speed_at_distance_kmh``, the logged speed resampled),
-    else the constant ``speed_kmh``."""
-    if "speed_at_distance_kmh" in responses and "varying_speed" in responses.coords \
-            and bool(responses["varying_speed"].values[r]):
-        return responses["speed_at_distance_kmh"].values[r]
-    return float(responses["speed_kmh"].values[r])
-
-
-#: Posterior draws per drive for the IRI interval of ``kalman_selfcal`` and its level.
-SELFCAL_DRAWS = 100
-SELFCAL_IRI_LEVEL = 0.9
-
-
-def selfcal_drive(u, speed_kmh, dx_m: float, nominal: dict, channels, *, seed: int,
-                  draws: int = SELFCAL_DRAWS, level: float = SELFCAL_IRI_LEVEL,
-                  segment_m: float | None = None) -> dict:
-    """``kalman_selfcal`` on one drive: :func:`roadpipe.estimators.selfcal.self_calibrate` from the nominal
-    vehicle, the smoother with the calibrated vehicle (measurement noise
-    :func:`roadpipe.reconstruction.methods.kalman_measurement_variance`, as ``roadpipe reconstruct
-    --method kalman``), ``draws`` posterior profiles and their IRI interval
-    (:func:`roadpipe.estimators.kalman.iri_interval`).
-
-    Returns a dict: ``mean`` (profile [m]), ``calibration`` (:class:`roadpipe.estimators.selfcal.Calibration`),
-    ``iri`` (median, low, high [m/km] of the draws), ``seconds``. ``segment_m``: the
-    likelihood's segment length (default :data:`roadpipe.estimators.selfcal.SEGMENT_M`).
-    """
-    from roadpipe.estimators import kalman, selfcal
-    from roadpipe.reconstruction.methods import kalman_measurement_variance
-
-    t0 = time.perf_counter()
-    cal = selfcal.self_calibrate(u, speed_kmh, dx_m, nominal, channels,
-                                 segment_m=segment_m or selfcal.SEGMENT_M)
-    Rd, _ = kalman_measurement_variance(cal.noise_psd, {c: u[:, i] for i, c in enumerate(channels)},
-                                        speed_kmh, dx_m)
-    ks = kalman.KalmanSmoother(cal.vehicle_parameters(nominal), payload_fraction=cal.payload_fraction,
-                               channels=tuple(channels), measurement_var_m2ps4=Rd, antialias="zero_phase")
-    mean = ks.predict(u, speed_kmh, dx_m)
-    iv = kalman.iri_interval(ks.posterior_samples(u, speed_kmh, dx_m, draws, seed=seed), dx_m, level=level)
-    return {"mean": mean, "calibration": cal, "seconds": time.perf_counter() - t0,
-            "iri": (iv["iri_m_per_km"], iv["iri_low_m_per_km"], iv["iri_high_m_per_km"])}
-
-
-def reconstruct_kalman(responses: xr.Dataset, vehicle_cfg: dict, kalman_cfg: dict, *,
-                       selfcal: bool = False, iri_calibration: dict | None = None) -> xr.Dataset:
-    """The model-based baseline: Kalman filter + RTS smoother on the 8-DOF truck.
-
-    Protocols (DESIGN: no inverse crime):
-
-    * ``kalman`` -- the honest use without estimation: the NOMINAL truck a user believes in,
-      :func:`roadpipe.physics.vehicle.nominal_parameters` of `vehicle_cfg` (every mass, inertia,
-      stiffness and damping off by a seeded factor in [1 - u, 1 + u]), unladen (the
-      payload is unknown to it).
-    * ``kalman_selfcal`` (when ``selfcal``) -- the same nominal truck, its payload and
-      factors estimated from each record (:func:`selfcal_drive`); also per drive the
-      estimated payload and factors and the IRI 90 % interval of the posterior draws, and,
-      given ``iri_calibration`` (:func:`roadpipe.estimators.kalman.conformal_iri_calibration` of
-      validation drives), the calibrated interval.
-    * ``kalman_true_vehicle`` -- a BOUND, not a result: the simulator's exact truck
-      carrying each drive's true payload (an inverse crime), labelled so in the attrs.
-
-    None sees the road. A drive at varying speed is smoothed with the speed at every
-    station (the time-varying filter of :meth:`roadpipe.estimators.kalman.KalmanSmoother.predict`), a
-    constant-speed drive with the steady-state gain. The anti-alias filter the smoother models is the one the data
-    went through (a user knows the logger): ``kalman_cfg["antialias"]`` if given, else the
-    responses' recorded ``simulation.antialias``, else the smoother's default.
-
-    Parameters
-    ----------
-    responses : xarray.Dataset
-        :func:`drive` output (accelerations on ``distance_m``, ``speed_kmh`` [km/h] and
-        ``payload_fraction`` [-] per record).
-    vehicle_cfg : dict
-        Vehicle parameters (``vehicle.load_parameters`` of config ``vehicle``): the
-        simulator's exact truck.
-    kalman_cfg : dict
-        Config ``baselines.kalman``: ``channels``; ``nominal`` (``uncertainty`` [-], ``seed``;
-        default ``{"uncertainty": 0.10, "seed": 11}``); ``selfcal_scenarios`` (read by the
-        workflow), ``selfcal_segment_m``; every other key is passed to :class:`roadpipe.estimators.kalman.KalmanSmoother`
-        (``noise_to_signal``, ``corner_cpm`` ...).
-
-    Returns
-    -------
-    xarray.Dataset
-        Same layout as :func:`reconstruct` with a single ``network`` entry
-        ``"vehicle_model"``; attrs record the nominal factors drawn (``nominal_factors``,
-        JSON ``{"block.key": factor}``) and the filter modelled.
-    """
-    from roadpipe import io as _io
-    from roadpipe.estimators import selfcal as _selfcal
-    from roadpipe.physics import vehicle as _vehicle
-    from roadpipe.estimators.kalman import KalmanSmoother, calibrated_iri_interval
-
-    dx = _io.uniform_spacing(responses["distance_m"].values)
-    protocols = FAMILY_PROTOCOLS["kalman"] if selfcal else FAMILY_PROTOCOLS["kalman"][:2]
-    n_rec = responses.sizes["record"]
-    est = np.full((len(protocols), 1, n_rec, responses.sizes["distance_m"]), np.nan)
-    nominal_cfg = dict(kalman_cfg.get("nominal", {"uncertainty": 0.10, "seed": 11}))
-    nominal = _vehicle.nominal_parameters(vehicle_cfg, **nominal_cfg)
-    # the factors drawn, for provenance: nominal / exact of every changed number
-    factors = {}
-    for blk, node in vehicle_cfg.items():
-        if isinstance(node, dict):
-            for key, val in node.items():
-                if isinstance(val, (int, float)) and not isinstance(val, bool) and val != 0:
-                    f = float(nominal[blk][key]) / float(val)
-                    if f != 1.0:
-                        factors[f"{blk}.{key}"] = f
-    options = {k: v for k, v in kalman_cfg.items() if k not in ("channels", "nominal", "selfcal_scenarios", "selfcal_segment_m")}
-    if "antialias" not in options:
-        recorded = _io.parameters_of(responses).get("simulation", {}).get("antialias")
-        if recorded is not None:
-            options["antialias"] = recorded
-    channels = tuple(kalman_cfg["channels"])
-    smoothers: dict = {}
-    seconds = np.zeros(len(protocols))
-    names = list(_selfcal.PARAMETERS)
-    sc = {k: np.full(n_rec, np.nan) for k in ("iri_median", "iri_low", "iri_high", "cal_low", "cal_high",
-                                               "seconds", "evaluations", "warnings")}
-    sc_factors = np.full((n_rec, len(names)), np.nan)
-    for r in range(n_rec):
-        payload = float(responses["payload_fraction"].values[r])
-        for i, protocol in enumerate(protocols):
-            u = simulation.response_channels(responses, channels, r)
-            t0 = time.perf_counter()
-            if protocol == "kalman_selfcal":
-                out = selfcal_drive(u, _speed_of(responses, r), dx, nominal, channels, seed=r,
-                                    segment_m=kalman_cfg.get("selfcal_segment_m"))
-                est[i, 0, r] = out["mean"]
-                cal = out["calibration"]
-                sc_factors[r] = [cal.factors[p] for p in names]
-                sc["iri_median"][r], sc["iri_low"][r], sc["iri_high"][r] = out["iri"]
-                if iri_calibration is not None:
-                    sc["cal_low"][r], sc["cal_high"][r] = calibrated_iri_interval(
-                        out["iri"][0], out["iri"][1], out["iri"][2], iri_calibration)
-                sc["evaluations"][r] = cal.evaluations
-                sc["warnings"][r] = len(cal.warnings)
-                sc["seconds"][r] = out["seconds"]
-            else:
-                # kalman: nominal truck, payload unknown; kalman_true_vehicle: exact truck, true payload
-                key = (protocol, 0.0 if protocol == "kalman" else payload)
-                if key not in smoothers:
-                    params = nominal if protocol == "kalman" else vehicle_cfg
-                    smoothers[key] = KalmanSmoother(params, payload_fraction=key[1],
-                                                    channels=channels, **options)
-                est[i, 0, r] = smoothers[key].predict(u, _speed_of(responses, r), dx)
-            seconds[i] += time.perf_counter() - t0
-    antialias = next(iter(smoothers.values())).antialias if smoothers else options.get("antialias")
-    coords = {k: v for k, v in responses.coords.items() if "record" in v.dims or k == "distance_m"}
-    data = {"elevation_est_m": (("protocol", "network", "record", "distance_m"), est,
-                                {"units": "m", "long_name": "reconstructed road profile"})}
-    if selfcal:
-        level = f"{100 * SELFCAL_IRI_LEVEL:g} %"
-        i_sc = protocols.index("kalman_selfcal")
-
-        def per_protocol(values):
-            out = np.full((len(protocols), n_rec), np.nan)
-            out[i_sc] = values
-            return out
-
-        data.update(
-            payload_est=(("protocol", "record"), per_protocol(sc_factors[:, names.index("payload_fraction")]),
-                         {"units": "1", "long_name": "payload / unladen GVW the method read from the record (NaN: none)"}),
-            sprung_mass_error=(("protocol", "record"), per_protocol(
-                (float(nominal["body"]["sprung_mass_kg"])
-                 + sc_factors[:, names.index("payload_fraction")] * _vehicle.gross_vehicle_mass(nominal)
-                 - float(vehicle_cfg["body"]["sprung_mass_kg"])
-                 - responses["payload_fraction"].values * _vehicle.gross_vehicle_mass(vehicle_cfg))
-                / _vehicle.gross_vehicle_mass(vehicle_cfg)),
-                {"units": "1", "long_name": "(nominal body + estimated payload) - (true body + true payload), "
-                 "per unladen GVW: the mass the accelerations determine (NaN: none)"}),
-            iri_low_m_per_km=(("protocol", "record"), per_protocol(sc["iri_low"]),
-                              {"units": "m/km", "long_name": f"lower end of the posterior {level} IRI interval (NaN: none)"}),
-            iri_high_m_per_km=(("protocol", "record"), per_protocol(sc["iri_high"]),
-                               {"units": "m/km", "long_name": f"upper end of the posterior {level} IRI interval (NaN: none)"}),
-            iri_cal_low_m_per_km=(("protocol", "record"), per_protocol(sc["cal_low"]),
-                                  {"units": "m/km", "long_name": f"lower end of the conformally calibrated {level} IRI interval (NaN: none)"}),
-            iri_cal_high_m_per_km=(("protocol", "record"), per_protocol(sc["cal_high"]),
-                                   {"units": "m/km", "long_name": f"upper end of the conformally calibrated {level} IRI interval (NaN: none)"}),
-            selfcal_factor=(("record", "selfcal_parameter"), sc_factors,
-                            {"units": "1", "long_name": "kalman_selfcal: estimated payload fraction "
-                             "(of unladen GVW) and factors on the nominal vehicle"}),
-            selfcal_iri_median_m_per_km=("record", sc["iri_median"], {"units": "m/km", "long_name": "kalman_selfcal: median IRI of the posterior draws"}),
-            seconds_per_selfcal=("record", sc["seconds"], {"units": "s", "long_name": "kalman_selfcal: self-calibration, smoothing and posterior draws"}),
-            selfcal_evaluations=("record", sc["evaluations"], {"units": "1", "long_name": "kalman_selfcal: likelihood evaluations"}),
-            selfcal_warnings=("record", sc["warnings"], {"units": "1", "long_name": "kalman_selfcal: warnings (bound, flat likelihood)"}),
-        )
-        coords["selfcal_parameter"] = names
-    ds = xr.Dataset(
-        data,
-        coords={**coords, "protocol": list(protocols), "network": ["vehicle_model"]},
-        attrs=provenance_attrs("reconstructions", {"vehicle": vehicle_cfg, "kalman": kalman_cfg},
-                               family="kalman",
-                               nominal_uncertainty=float(nominal_cfg.get("uncertainty", 0.10)),
-                               nominal_seed=int(nominal_cfg.get("seed", 0)),
-                               nominal_factors=json.dumps(factors, sort_keys=True),
-                               antialias_modelled=str(antialias),
-                               kalman_note="nominal vehicle (data sheet +-10 %), unladen: payload unknown",
-                               kalman_selfcal_note=("nominal vehicle, payload and factors estimated "
-                                                    "from each record (roadpipe.estimators.selfcal)") if selfcal else "not run",
-                               iri_calibration=json.dumps(iri_calibration or {}),
-                               kalman_true_vehicle_note=("BOUND, not a result: the simulator's exact "
-                                                         "vehicle and each drive's true payload "
-                                                         "(inverse crime)"),
-                               seconds_per_record=json.dumps(dict(zip(protocols, (seconds / max(n_rec, 1)).tolist())))),
-    )
-    ds["protocol"].attrs.update(units="1", long_name="reconstruction protocol")
-    ds["network"].attrs.update(units="1", long_name="model used")
-    if selfcal:
-        ds["selfcal_parameter"].attrs.update(units="1", long_name="self-calibrated parameter")
-    return annotate(ds)
-
-
-def kalman_iri_calibration(responses: xr.Dataset, vehicle_cfg: dict, kalman_cfg: dict,
-                           level: float = SELFCAL_IRI_LEVEL) -> dict:
-    """The conformal calibration of ``kalman_selfcal``'s IRI interval on validation drives
-    (:func:`roadpipe.estimators.kalman.conformal_iri_calibration`): :func:`selfcal_drive` on every drive
-    of ``responses`` (drives disjoint from every test set), against the IRI of its true
-    front-wheel profile."""
-    from roadpipe import io as _io
-    from roadpipe.physics import vehicle as _vehicle
-    from roadpipe.physics.assess import iri
-    from roadpipe.estimators.kalman import conformal_iri_calibration
-
-    dx = _io.uniform_spacing(responses["distance_m"].values)
-    nominal = _vehicle.nominal_parameters(vehicle_cfg, **dict(kalman_cfg.get("nominal", {"uncertainty": 0.10, "seed": 11})))
-    channels = tuple(kalman_cfg["channels"])
-    true, med, lo, hi = [], [], [], []
-    for r in range(responses.sizes["record"]):
-        out = selfcal_drive(simulation.response_channels(responses, channels, r), _speed_of(responses, r), dx, nominal,
-                            channels, seed=r, level=level, segment_m=kalman_cfg.get("selfcal_segment_m"))
-        true.append(iri(responses["road_front_m"].values[r], dx))
-        m, a, b = out["iri"]
-        med.append(m), lo.append(a), hi.append(b)
-    return conformal_iri_calibration(true, med, lo, hi, level)
-
-
-def load_models(paths) -> dict:
-    """Model files -> ``{class: model}`` or ``{class: {grid speed: model}}`` by file name
-    (``C.npz``; ``C_20kmh.npz``)."""
-    from pathlib import Path
-
-    from roadpipe.estimators import linear
-
-    out: dict = {}
-    for p in paths:
-        stem = Path(p).stem
-        model = linear.load_any(p)
-        if "_" in stem:
-            cls, speed = stem.split("_", 1)
-            out.setdefault(cls, {})[float(speed.removesuffix("kmh"))] = model
-        else:
-            out[stem] = model
-    return out
 
 
 # ----------------------------------------------------------------------------- assessment
@@ -501,8 +386,12 @@ def assess_scenario(roads: xr.Dataset, responses: xr.Dataset, reconstructions: l
                     assessment_cfg: dict, pothole: dict | None = None) -> xr.Dataset:
     """Metrics of every drive under every protocol, with two ways of choosing the class network.
 
-    ``psd_consistency`` uses the accelerations only (:mod:`roadpipe.estimators.select`); ``oracle`` is
-    the paper's choice (minimum error against the TRUE profile) and is labelled as such.
+    ``psd_consistency`` uses the accelerations only (:mod:`roadpipe.estimators.select`): the
+    class the pipeline chose (``chosen_network``), as the command chooses it; ``oracle`` is
+    the paper's choice (minimum error against the TRUE profile) and is labelled as such. The
+    IRI of a method that reports its own (the Kalman route's posterior median,
+    ``iri_reported_m_per_km``) is that IRI, as the command reports it; a drive the method
+    refused (``refusal``) has no metrics (NaN).
     ``open_loop`` rows used the true profile in the network's feedback taps (the paper's
     protocol). Defects are found by the command's detector over the whole record and scored
     against the roads' ``defects_json`` (:func:`defect_metrics`); ``pothole`` is kept in the
@@ -544,14 +433,24 @@ def assess_scenario(roads: xr.Dataset, responses: xr.Dataset, reconstructions: l
                     carried[k][p_index] = rc[k].sel(protocol=protocol).values
             block = rc["elevation_est_m"].sel(protocol=protocol)
             classes = block["network"].values.tolist()
+            made = {k: (rc[k].sel(protocol=protocol).values if k in rc else None)
+                    for k in ("chosen_network", "iri_reported_m_per_km", "refusal")}
             for r in range(n_rec):
+                if made["refusal"] is not None and made["refusal"][r]:
+                    continue                 # refused as the command refuses it: no metrics
                 estimates = {c: block.sel(network=c).isel(record=r).values for c in classes}
                 honest, conf, _ = select.select_psd_consistency(estimates, dx, band_cpm, nperseg)
+                if made["chosen_network"] is not None:
+                    honest = str(made["chosen_network"][r])   # the pipeline's choice (the same rule)
                 confidence[p_index, r] = conf
                 chosen = {"psd_consistency": honest, "oracle": select.select_oracle(estimates, truth[r])}
                 for s, sel in enumerate(selections):
                     est = estimates[chosen[sel]]
                     m = profile_metrics(est, truth[r], dx, assessment_cfg)
+                    reported = (made["iri_reported_m_per_km"][r]
+                                if made["iri_reported_m_per_km"] is not None else np.nan)
+                    if np.isfinite(reported) and chosen[sel] == honest:
+                        m["iri_est_m_per_km"] = float(reported)   # what the command reports
                     network[p_index, s, r] = chosen[sel]
                     class_est[p_index, s, r] = m.pop("class_est")
                     psd = m.pop("psd_est_m3")

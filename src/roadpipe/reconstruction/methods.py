@@ -15,6 +15,8 @@ the same settings (:func:`build`) and call them through :func:`roadpipe.reconstr
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import math
 import time
 from abc import ABC, abstractmethod
@@ -506,6 +508,9 @@ class Reconstructor(ABC):
 
     #: The registry's entry.
     method: Method
+    #: The models it reconstructs with, as the ``network`` coordinate of a workflow dataset:
+    #: the classes of a per-class method, else one name.
+    networks: tuple = ()
 
     @property
     def channels(self) -> tuple:
@@ -522,6 +527,11 @@ class Reconstructor(ABC):
     def reconstruct(self, record: DriveRecord, true_profile=None) -> Reconstruction:
         """The record's :class:`Reconstruction`."""
 
+    def with_seed(self, seed: int) -> "Reconstructor":
+        """The same method with its random draws seeded by ``seed`` (itself when it draws
+        nothing): the workflow seeds each drive with its index, as ``--seed`` does."""
+        return self
+
 
 def _mean_speed(record: DriveRecord) -> float:
     return float(record.nominal_speed_kmh if record.nominal_speed_kmh is not None
@@ -534,6 +544,7 @@ class Persistence(Reconstructor):
     def __init__(self):
         self.method = method("persistence")
         self._channels = ()
+        self.networks = ("true_profile",)
 
     def reconstruct(self, record, true_profile=None) -> Reconstruction:
         if true_profile is None:
@@ -566,6 +577,7 @@ class ClassNetworks(Reconstructor):
         self.model_set = model_set
         self.allow_extrapolation = bool(allow_extrapolation)
         self._channels = tuple(model_set.channels)
+        self.networks = tuple(model_set.classes)
 
     def reconstruct(self, record, true_profile=None) -> Reconstruction:
         from roadpipe.estimators import select
@@ -617,6 +629,7 @@ class RangeModel(Reconstructor):
         (self.chosen, self.model), = model_set.models.items()
         self.allow_extrapolation = bool(allow_extrapolation)
         self._channels = tuple(self.model.channels)
+        self.networks = ("ALL",)
 
     def reconstruct(self, record, true_profile=None) -> Reconstruction:
         t0 = time.perf_counter()
@@ -694,7 +707,7 @@ class KalmanRoute(Reconstructor):
     (:class:`roadpipe.estimators.kalman.KalmanSmoother`).
 
     * ``kalman`` — the vehicle as given, payload ``payload_fraction``, sensor noise
-      ``settings.noise_to_signal`` x each channel's rms.
+      ``settings.noise_to_signal`` of each channel's rms (the smoother's own rule).
     * ``kalman_selfcal`` — payload, suspension and tyre factors, road level and noise per
       channel estimated from the record first (:func:`roadpipe.estimators.selfcal.self_calibrate`);
       noise :func:`kalman_measurement_variance`.
@@ -724,6 +737,14 @@ class KalmanRoute(Reconstructor):
         self.conformal = conformal if name == "kalman_selfcal" else None
         self.vehicle_info = dict(vehicle_info or {})
         self._channels = tuple(channels)
+        self.networks = ("vehicle_model",)
+
+    def with_seed(self, seed: int) -> "KalmanRoute":
+        if int(seed) == int(self.settings.seed):
+            return self
+        other = copy.copy(self)
+        other.settings = dataclasses.replace(self.settings, seed=int(seed))
+        return other
 
     def channels_of(self, record) -> list[str]:
         """The channels of :data:`KALMAN_CHANNELS` the record has (both when present)."""
@@ -792,17 +813,21 @@ class KalmanRoute(Reconstructor):
         elif name == "kalman_true_vehicle":
             if record.payload_fraction is None:
                 raise InputError("kalman_true_vehicle is a bound: it needs the drive's true payload")
-            payload, params = float(record.payload_fraction), self.vehicle_params
-            Rd = [(st.noise_to_signal * float(np.std(chans[c]))) ** 2 for c in used]
+            payload, params, Rd = float(record.payload_fraction), self.vehicle_params, None
         else:
-            payload, params = self.payload0, self.vehicle_params
-            Rd = [(st.noise_to_signal * float(np.std(chans[c]))) ** 2 for c in used]
+            payload, params, Rd = self.payload0, self.vehicle_params, None
         try:
             ks = kalman.KalmanSmoother(params, payload_fraction=payload, channels=tuple(used),
-                                       measurement_var_m2ps4=Rd, corner_cpm=st.corner_cpm,
-                                       antialias=record.antialias)
-            mean, std = ks.predict(u, speed, dx, return_std=True)
-            info = dict(ks.last_info)
+                                       measurement_var_m2ps4=Rd, noise_to_signal=st.noise_to_signal,
+                                       corner_cpm=st.corner_cpm, antialias=record.antialias)
+            if np.ndim(speed) == 0:   # the steady-state gain for the mean, the full filter for std
+                mean = ks.predict(u, speed, dx)
+                info = dict(ks.last_info)
+                std = ks.predict(u, speed, dx, return_std=True)[1]
+            else:
+                mean, std = ks.predict(u, speed, dx, return_std=True)
+                info = dict(getattr(ks, "last_info", {}) or {})
+            Rd = info.get("measurement_var_m2ps4", Rd)
             draws = ks.posterior_samples(u, speed, dx, int(st.samples), seed=int(st.seed))
         except ValueError as exc:
             raise InputError(f"Kalman smoother: {str(exc).splitlines()[0]}") from None
@@ -839,7 +864,7 @@ class KalmanRoute(Reconstructor):
                    "vehicle": self.vehicle_info, "payload_fraction": payload,
                    "nominal_payload_fraction": self.payload0, "channels": used,
                    "antialias": record.antialias,
-                   "measurement_var_m2ps4": dict(zip(used, map(float, Rd))),
+                   "measurement_var_m2ps4": dict(zip(used, map(float, Rd or []))),
                    "gd_n0_m3_prior": info.get("gd_n0_m3"),
                    "road_prior": f"ISO 8608 w = 2, moment-matched level, corner {st.corner_cpm:g} "
                                  "cycles/m (roadpipe.estimators.kalman)",

@@ -78,6 +78,103 @@ def _parse_stem(stem: str) -> tuple[str, float | None]:
     return cls, float(speed.removesuffix("kmh"))
 
 
+def describe_family(family: str, files) -> tuple[dict, float]:
+    """The manifest entry of one family's model files (layout in :func:`write_manifest`),
+    each file loaded to read its channels, spacing, tap window and training input range, and
+    hashed; and the models' common spacing [m]."""
+    load = _loader(family)
+    folder = Path(files[0]).parent
+    dxs = set()
+    entries, classes, speeds, channels, protocols = {}, set(), set(), [], set()
+    per_speed = None
+    for path in files:
+        cls, speed = _parse_stem(path.stem)
+        if per_speed is None:
+            per_speed = speed is not None
+        elif per_speed != (speed is not None):
+            raise ValueError(f"{folder}: mixes per-class and per-speed model files")
+        model = load(path)
+        dxs.add(round(float(model.dx_m), 12))
+        meta = dict(getattr(model, "metadata", {}) or {})
+        roads = meta.get("roads_parameters", {}).get("road", {})
+        lo = np.asarray(model.input_min, dtype=float).tolist()
+        hi = np.asarray(model.input_max, dtype=float).tolist()
+        entries[f"{family}/{path.name}"] = {
+            "sha256": sha256_file(path),
+            "bytes": path.stat().st_size,
+            "iso_class": cls,
+            "speed_kmh": speed,
+            "channels": list(model.channels),
+            "window_samples": list(_window(model)),
+            "input_min": lo,
+            "input_max": hi,
+            # one model for every class: the smoothest training drive's half-range per
+            # channel, so that the scale rule of check_units does not take a smooth road
+            # for a record in g (absent for per-class models: their range is the class's)
+            "input_half_range_min": meta.get("input_half_range_min"),
+            "trained_on": {
+                "iso_class": meta.get("iso_class", cls),
+                "bounds": meta.get("bounds"),
+                "speeds_kmh": meta.get("speeds_kmh", [speed] if speed is not None else None),
+                "road_length_m": roads.get("length_m"),
+            },
+        }
+        classes.add(cls)
+        if speed is not None:
+            speeds.add(speed)
+        for s in meta.get("speeds_kmh") or []:
+            if speed is None:
+                speeds.add(float(s))
+        channels += [c for c in model.channels if c not in channels]
+        protocols.update(getattr(model, "protocols", ()) or ())
+    entry = {
+        "per_speed": bool(per_speed),
+        "classes": sorted(classes),
+        "speeds_kmh": sorted(speeds),
+        "channels": channels,
+        "protocols": sorted(protocols),
+        "files": entries,
+    }
+    if len(dxs) != 1:
+        raise ValueError(f"{folder}: models disagree on the sample spacing: {sorted(dxs)} m")
+    return entry, dxs.pop()
+
+
+def model_set_from_files(family: str, files, assessment: dict | None = None) -> "ModelSet":
+    """A :class:`ModelSet` of model files given by path (the workflow's rule inputs), described
+    exactly as :func:`write_manifest` describes them and loaded as :func:`load_model_set` loads
+    them, without a manifest file: the workflow reconstructs with the objects the command
+    loads from the models directory."""
+    from roadpipe import __version__
+    from roadpipe.estimators import narx
+
+    files = [Path(f) for f in files]
+    entry, dx = describe_family(family, files)
+    manifest = {"manifest_format": MANIFEST_FORMAT, "roadpipe_version": __version__,
+                "model_format_version": narx.FORMAT_VERSION, "dx_m": dx,
+                "assessment": {**ASSESSMENT_DEFAULTS, **dict(assessment or {})},
+                "families": {family: entry}}
+    by_name = {f"{family}/{f.name}": f for f in files}
+    return ModelSet(family, _load_models(family, entry["files"], by_name.get), manifest,
+                    files[0].parent.parent, "")
+
+
+def _load_models(family: str, entries: dict, path_of) -> dict:
+    """``{class: model}`` or ``{class: {grid speed: model}}`` of a family's manifest entries."""
+    load = _loader(family)
+    models: dict = {}
+    for rel, entry in entries.items():
+        try:
+            model = load(path_of(rel))
+        except ValueError as exc:
+            raise InputError(str(exc).splitlines()[0]) from None
+        if entry["speed_kmh"] is None:
+            models[entry["iso_class"]] = model
+        else:
+            models.setdefault(entry["iso_class"], {})[float(entry["speed_kmh"])] = model
+    return models
+
+
 def write_manifest(models_dir, assessment_cfg: dict | None = None) -> Path:
     """Write ``MANIFEST.json`` describing every model file under ``models_dir``.
 
@@ -128,57 +225,8 @@ def write_manifest(models_dir, assessment_cfg: dict | None = None) -> Path:
         files = sorted(p for p in folder.glob("*.npz")) if folder.is_dir() else []
         if not files:
             continue
-        load = _loader(family)
-        entries, classes, speeds, channels, protocols = {}, set(), set(), [], set()
-        per_speed = None
-        for path in files:
-            cls, speed = _parse_stem(path.stem)
-            if per_speed is None:
-                per_speed = speed is not None
-            elif per_speed != (speed is not None):
-                raise ValueError(f"{folder}: mixes per-class and per-speed model files")
-            model = load(path)
-            dxs.add(round(float(model.dx_m), 12))
-            meta = dict(getattr(model, "metadata", {}) or {})
-            roads = meta.get("roads_parameters", {}).get("road", {})
-            lo = np.asarray(model.input_min, dtype=float).tolist()
-            hi = np.asarray(model.input_max, dtype=float).tolist()
-            entries[f"{family}/{path.name}"] = {
-                "sha256": sha256_file(path),
-                "bytes": path.stat().st_size,
-                "iso_class": cls,
-                "speed_kmh": speed,
-                "channels": list(model.channels),
-                "window_samples": list(_window(model)),
-                "input_min": lo,
-                "input_max": hi,
-                # one model for every class: the smoothest training drive's half-range per
-                # channel, so that the scale rule of check_units does not take a smooth road
-                # for a record in g (absent for per-class models: their range is the class's)
-                "input_half_range_min": meta.get("input_half_range_min"),
-                "trained_on": {
-                    "iso_class": meta.get("iso_class", cls),
-                    "bounds": meta.get("bounds"),
-                    "speeds_kmh": meta.get("speeds_kmh", [speed] if speed is not None else None),
-                    "road_length_m": roads.get("length_m"),
-                },
-            }
-            classes.add(cls)
-            if speed is not None:
-                speeds.add(speed)
-            for s in meta.get("speeds_kmh") or []:
-                if speed is None:
-                    speeds.add(float(s))
-            channels += [c for c in model.channels if c not in channels]
-            protocols.update(getattr(model, "protocols", ()) or ())
-        families[family] = {
-            "per_speed": bool(per_speed),
-            "classes": sorted(classes),
-            "speeds_kmh": sorted(speeds),
-            "channels": channels,
-            "protocols": sorted(protocols),
-            "files": entries,
-        }
+        families[family], dx = describe_family(family, files)
+        dxs.add(dx)
     if not families:
         raise io.InputError(f"{models_dir}: no model files in any of "
                             f"{', '.join(f'{f}/' for f in FAMILY_LOADERS)}")
@@ -299,8 +347,6 @@ def load_model_set(models_dir, family: str) -> ModelSet:
     if family not in families:
         raise InputError(f"{models_dir}: no {family} models in {MANIFEST_NAME} "
                          f"(it lists {', '.join(sorted(families)) or 'none'}); {hint}")
-    load = _loader(family)
-    models: dict = {}
     for rel, entry in families[family]["files"].items():
         file = models_dir / rel
         if not file.is_file():
@@ -308,14 +354,7 @@ def load_model_set(models_dir, family: str) -> ModelSet:
         if sha256_file(file) != entry["sha256"]:
             raise InputError(f"{file}: SHA-256 differs from {MANIFEST_NAME} (file altered or "
                              f"replaced since the manifest was written); {hint}")
-        try:
-            model = load(file)
-        except ValueError as exc:
-            raise InputError(str(exc).splitlines()[0]) from None
-        if entry["speed_kmh"] is None:
-            models[entry["iso_class"]] = model
-        else:
-            models.setdefault(entry["iso_class"], {})[float(entry["speed_kmh"])] = model
+    models = _load_models(family, families[family]["files"], lambda rel: models_dir / rel)
     return ModelSet(family, models, manifest, models_dir, sha256_file(path))
 
 
