@@ -4,7 +4,7 @@ likelihood evaluations, payload error, and what the calibrated model buys the sm
 Seed 9505 (disjoint from every workflow set); 512 m drives, half at constant speed and half
 at varying speed (sinusoid, ramps, stop-and-go). For each drive, from the NOMINAL truck
 (config baselines.kalman.nominal: ±10 % on every parameter, seed 11) on the two default
-channels: `roadpipe.applications.experiment.selfcal_drive` (self-calibration, smoother, 100 posterior
+channels: `roadpipe.reconstruction.methods.KalmanRoute` (kalman_selfcal: self-calibration, smoother, 100 posterior
 draws — what `kalman_selfcal` and `roadpipe reconstruct --method kalman` run), timed as a
 whole and by part; the payload error (estimated minus true, unladen-GVW fractions) and the
 sprung-mass error (nominal body + estimated payload against the true body + payload: what the
@@ -20,13 +20,16 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import argparse
 import time
+from types import SimpleNamespace
 from pathlib import Path
 
 import numpy as np
 import yaml
 
 from roadpipe.physics import assess, vehicle
-from roadpipe.applications import experiment, generalisation, specs
+from roadpipe.applications import generalisation, specs
+from roadpipe.reconstruction import methods
+from roadpipe.reconstruction.readers import DriveRecord
 from roadpipe.estimators.kalman import KalmanSmoother
 
 
@@ -48,14 +51,19 @@ def main():
     vary = [r for r in range(len(kinds)) if kinds[r] != "constant"][: args.drives - len(const)]
     channels = ("accel_sprung_mps2", "accel_front_axle_mps2")
     gvw = vehicle.gross_vehicle_mass(exact)
+    selfcal_method = methods.KalmanRoute("kalman_selfcal", nominal, 0.0, methods.KalmanSettings(),
+                                         None, {}, channels)
     rows = []
     for r in const + vary:
         u = np.column_stack([resp[c].values[r] for c in channels])
         v = resp["speed_at_distance_kmh"].values[r]
         t0 = time.perf_counter()
-        out = experiment.selfcal_drive(u, v, 0.25, nominal, channels, seed=r)
+        x = resp["distance_m"].values
+        rc = selfcal_method.with_seed(r).reconstruct(
+            DriveRecord(x, {c: resp[c].values[r] for c in channels}, v))
         total = time.perf_counter() - t0
-        cal = out["calibration"]
+        cal = SimpleNamespace(payload_fraction=rc.payload_fraction, **rc.calibration)
+        out = {"mean": rc.elevation_m}
         pay = float(resp["payload_fraction"].values[r])
         ms_est = nominal["body"]["sprung_mass_kg"] + cal.payload_fraction * vehicle.gross_vehicle_mass(nominal)
         ms_true = exact["body"]["sprung_mass_kg"] + pay * gvw

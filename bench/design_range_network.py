@@ -30,6 +30,7 @@ import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import design_range  # noqa: E402  (same drives and metrics)
+import range_network  # noqa: E402  (the network studied)
 
 from roadpipe.estimators import narx
 from roadpipe.reconstruction import reconstructors
@@ -123,7 +124,7 @@ def main():
         for seed in args.seeds:
             with _Snapshots(args.epochs) as snap:
                 t1 = time.time()
-                model, rec = reconstructors.RangeNetwork.fit(
+                model, rec = range_network.RangeNetwork.fit(
                     recs, targets, channels=list(BOTH), taps_m=TAPS[taps], speed_input=speed_input,
                     hidden=int(hidden), epochs=max(args.epochs), seed=seed, speed_basis=BASIS,
                     training={"threads": args.threads, "callback": snap.callback})

@@ -17,6 +17,7 @@ import yaml
 
 from roadpipe.physics import assess, vehicle
 from roadpipe.applications import experiment
+from roadpipe.reconstruction import methods, store
 from roadpipe.applications import simulation, specs, training
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -47,8 +48,9 @@ def main():
     models = {}
     if args.models:
         folder = Path(args.models)
-        models["narx"] = experiment.load_models([folder / "narx" / "C.npz"])["C"]
-        models["lookahead"] = experiment.load_models(sorted((folder / "lookahead").glob("C_*kmh.npz")))["C"]
+        models["narx"] = store.model_set_from_files("narx", [folder / "narx" / "C.npz"]).models["C"]
+        models["lookahead"] = store.model_set_from_files(
+            "lookahead", sorted((folder / "lookahead").glob("C_*kmh.npz"))).models["C"]
         print(f"models from {folder}")
     else:
         train_here(models, roads, drives, cfg, train_spec)
@@ -75,13 +77,17 @@ def report(models, test, cfg):
     dx = cfg["road"]["dx_m"]
     band = tuple(cfg["assessment"]["observable_band_m"])
     print(f"\n{'protocol':12s} {'km/h':>5s} {'R raw':>6s} {'err raw%':>9s} {'R band':>7s} {'err band%':>10s} {'IRI true':>9s} {'IRI est':>8s}")
-    for family, protocols in experiment.FAMILY_PROTOCOLS.items():
+    for family, protocols in methods.FAMILY_PROTOCOLS.items():
         if family not in models:
             continue
-        rc = experiment.reconstruct(family, test, {"C": models[family]})
         for protocol in protocols:
             for r in range(test.sizes["record"]):
-                est = rc["elevation_est_m"].sel(protocol=protocol, network="C").isel(record=r).values
+                def inputs_of(model, r=r):
+                    return simulation.response_channels(test, model.channels, r)
+
+                truth = test["road_front_m"].values[r] if protocol == "open_loop" else None
+                est = methods.predict_record(models[family], inputs_of, float(test["speed_kmh"].values[r]),
+                                             protocol, truth, extrapolate=True)
                 m = experiment.profile_metrics(est, test["road_front_m"].values[r], dx, cfg["assessment"])
                 true_iri = assess.iri(test["road_front_m"].values[r], dx)
                 print(f"{protocol:12s} {test['speed_kmh'].values[r]:5.0f} {m['r_raw']:6.3f} {m['error_raw_pct']:9.1f} "

@@ -27,7 +27,7 @@ def test_figure_closure_includes_plots_road_and_assess():
 def test_table_closure_is_only_what_it_imports():
     # a negative control: the closure is not simply "every module"
     assert _stems(SCRIPTS / "table.py") == {
-        "__init__", "io", "physics/__init__", "physics/formats", "physics/vehicle",
+        "__init__", "io", "physics/__init__", "physics/vehicle",
         "applications/__init__", "applications/scripting", "applications/tables"}
 
 

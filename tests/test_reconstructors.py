@@ -42,7 +42,7 @@ def _fit(training, degree, channels=("accel_sprung_mps2", "accel_front_axle_mps2
 def test_record_checks_its_speed_and_lengths():
     x = np.arange(10) * 0.25
     with pytest.raises(ValueError, match="speed_kmh"):
-        readers.DriveRecord(x, {"a": np.zeros(10)}, np.r_[np.ones(9), 0.0])
+        readers.DriveRecord(x, {"a": np.zeros(10)}, np.r_[np.ones(9), -1.0])
     with pytest.raises(ValueError, match="channel a"):
         readers.DriveRecord(x, {"a": np.zeros(9)}, 50.0)
     rec = readers.DriveRecord(x, {"a": np.zeros(10)}, 50.0)

@@ -28,7 +28,7 @@ import numpy as np
 
 from roadpipe import __version__
 from roadpipe.applications.reconstruct import expand_inputs, run, run_many
-from roadpipe.reconstruction.methods import DEFAULT_PROTOCOLS, DEFAULT_SAMPLES, ROUTES
+from roadpipe.reconstruction.methods import DEFAULT_PROTOCOLS, ROUTES, KalmanSettings
 from roadpipe.reconstruction.readers import MAX_SPEED_GAP_S
 from roadpipe.reconstruction.store import CALIBRATED_VEHICLE, DEFAULT_KALMAN_VEHICLE
 
@@ -553,7 +553,8 @@ def _run_kwargs(args) -> dict:
                 allow_extrapolation=args.allow_extrapolation,
                 sensor_delay_s=args.sensor_delay_s, profile_format=args.profile_format,
                 vehicle=args.vehicle, selfcal=not args.no_selfcal, samples=args.samples,
-                seed=args.seed, figures=not args.no_figures)
+                seed=args.seed, figures=not args.no_figures,
+                noise_to_signal=args.noise_to_signal, selfcal_segment_m=args.selfcal_segment_m)
 
 
 def _cmd(args) -> int:
@@ -659,11 +660,19 @@ def add_subcommand(sub) -> None:
     p.add_argument("--no-selfcal", action="store_true",
                    help="--method kalman: do not estimate payload and vehicle factors from the "
                         "record (= --protocol kalman)")
-    p.add_argument("--samples", type=int, default=DEFAULT_SAMPLES,
+    p.add_argument("--samples", type=int, default=KalmanSettings.samples,
                    help=f"--method kalman: posterior draws for the IRI interval and the class "
-                        f"probabilities (default {DEFAULT_SAMPLES})")
+                        f"probabilities (default {KalmanSettings.samples})")
     p.add_argument("--seed", type=int, default=0,
                    help="--method kalman: seed of the posterior draws (default 0)")
+    p.add_argument("--noise-to-signal", type=positive_arg("--noise-to-signal"),
+                   default=KalmanSettings.noise_to_signal,
+                   help="--method kalman --no-selfcal: sensor noise rms the smoother assumes, "
+                        f"relative to each channel's rms (default {KalmanSettings.noise_to_signal:g})")
+    p.add_argument("--selfcal-segment-m", type=positive_arg("--selfcal-segment-m"),
+                   default=KalmanSettings.selfcal_segment_m,
+                   help="--method kalman: segment length of the self-calibration's likelihood "
+                        f"[m] (default {KalmanSettings.selfcal_segment_m:g}; the record needs two)")
     p.add_argument("--out", required=True,
                    help="output directory: one input file -> its outputs in OUT itself; "
                         "several files or a pattern -> OUT/<file stem>/ for each (two files "

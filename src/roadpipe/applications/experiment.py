@@ -40,7 +40,10 @@ def drive_records(responses: xr.Dataset) -> list[DriveRecord]:
 
     The accelerations (every ``accel_*`` variable) on the dataset's stations; the speed at
     every station (``speed_at_distance_kmh`` where the drive varies its speed, else its
-    constant ``speed_kmh``, which is also its stated speed); the anti-alias filter the
+    constant ``speed_kmh``); its stated speed, at which the per-class methods apply their
+    networks: the constant speed, or the harmonic mean of the speed at the stations (the mean
+    speed in time, as :func:`roadpipe.reconstruction.readers.read_record` states a
+    distance-sampled speed column: the same drive exported as a CSV gets the same); the anti-alias filter the
     simulation recorded (``simulation.antialias``); the drive's TRUE payload, which only the
     ``kalman_true_vehicle`` bound reads.
     """
@@ -52,8 +55,10 @@ def drive_records(responses: xr.Dataset) -> list[DriveRecord]:
     out = []
     for r in range(responses.sizes["record"]):
         speed = float(responses["speed_kmh"].values[r])
-        v = (responses["speed_at_distance_kmh"].values[r]
-             if "speed_at_distance_kmh" in responses and bool(varying[r]) else np.full(x.size, speed))
+        v = np.full(x.size, speed)
+        if "speed_at_distance_kmh" in responses and bool(varying[r]):
+            v = responses["speed_at_distance_kmh"].values[r]
+            speed = float(1.0 / np.mean(1.0 / v))   # the reader's rule for a distance-sampled speed
         pay = (float(responses["payload_fraction"].values[r])
                if "payload_fraction" in responses.coords or "payload_fraction" in responses else None)
         out.append(DriveRecord(x, {k: responses[k].values[r] for k in names}, v,
@@ -188,6 +193,7 @@ def reconstruct_scenario(family: str, responses: xr.Dataset, reconstructors: dic
         "iri_reported_m_per_km", "payload_est", "sprung_mass_error", "iri_low_m_per_km",
         "iri_high_m_per_km", "iri_cal_low_m_per_km", "iri_cal_high_m_per_km", "warnings")}
     chosen = np.full((len(protocols), n_rec), "", dtype=object)
+    class_reported = np.full((len(protocols), n_rec), "", dtype=object)
     names = list(selfcal.PARAMETERS)
     factors = np.full((n_rec, len(names)), np.nan)
     for i, p in enumerate(protocols):
@@ -202,6 +208,7 @@ def reconstruct_scenario(family: str, responses: xr.Dataset, reconstructors: dic
             per["warnings"][i, r] = len(rc.warnings)
             if rc.iri is not None:
                 per["iri_reported_m_per_km"][i, r] = rc.iri["iri_m_per_km"]
+                class_reported[i, r] = rc.selection["class"]
                 lo, hi = rc.iri.get("posterior_low", rc.iri["low"]), rc.iri.get("posterior_high", rc.iri["high"])
                 per["iri_low_m_per_km"][i, r], per["iri_high_m_per_km"][i, r] = lo, hi
                 if "calibration" in rc.iri:
@@ -237,6 +244,10 @@ def reconstruct_scenario(family: str, responses: xr.Dataset, reconstructors: dic
                                 {"units": "m", "long_name": "reconstructed road profile"}),
             "chosen_network": (("protocol", "record"), chosen.astype(str),
                                {"units": "1", "long_name": "model the method chose from the accelerations"}),
+            "class_reported": (("protocol", "record"), class_reported.astype(str),
+                               {"units": "1", "long_name": "ISO class the method reports when it "
+                                "is not the profile's (the posterior draws' most probable; '': "
+                                "the profile's)"}),
             "refusal": (("protocol", "record"), refusals.astype(str),
                         {"units": "1", "long_name": "why the method refused the record, as the "
                          "command would ('': reconstructed)"})}
@@ -390,7 +401,8 @@ def assess_scenario(roads: xr.Dataset, responses: xr.Dataset, reconstructions: l
     class the pipeline chose (``chosen_network``), as the command chooses it; ``oracle`` is
     the paper's choice (minimum error against the TRUE profile) and is labelled as such. The
     IRI of a method that reports its own (the Kalman route's posterior median,
-    ``iri_reported_m_per_km``) is that IRI, as the command reports it; a drive the method
+    ``iri_reported_m_per_km``, ``class_reported``) is that IRI and class, as the command
+    reports them; a drive the method
     refused (``refusal``) has no metrics (NaN).
     ``open_loop`` rows used the true profile in the network's feedback taps (the paper's
     protocol). Defects are found by the command's detector over the whole record and scored
@@ -434,7 +446,7 @@ def assess_scenario(roads: xr.Dataset, responses: xr.Dataset, reconstructions: l
             block = rc["elevation_est_m"].sel(protocol=protocol)
             classes = block["network"].values.tolist()
             made = {k: (rc[k].sel(protocol=protocol).values if k in rc else None)
-                    for k in ("chosen_network", "iri_reported_m_per_km", "refusal")}
+                    for k in ("chosen_network", "iri_reported_m_per_km", "class_reported", "refusal")}
             for r in range(n_rec):
                 if made["refusal"] is not None and made["refusal"][r]:
                     continue                 # refused as the command refuses it: no metrics
@@ -451,6 +463,7 @@ def assess_scenario(roads: xr.Dataset, responses: xr.Dataset, reconstructions: l
                                 if made["iri_reported_m_per_km"] is not None else np.nan)
                     if np.isfinite(reported) and chosen[sel] == honest:
                         m["iri_est_m_per_km"] = float(reported)   # what the command reports
+                        m["class_est"] = str(made["class_reported"][r]) or m["class_est"]
                     network[p_index, s, r] = chosen[sel]
                     class_est[p_index, s, r] = m.pop("class_est")
                     psd = m.pop("psd_est_m3")

@@ -34,6 +34,7 @@ import scipy.signal
 from matplotlib.figure import Figure
 from matplotlib.patches import FancyArrowPatch, FancyBboxPatch
 
+from roadpipe.reconstruction import methods
 from roadpipe.io import atomic_path
 
 from roadpipe.estimators.select import selection_for
@@ -70,18 +71,8 @@ N_LABEL = "Spatial frequency n [cycles/m]"
 DIST_LABEL = "Distance [m]"
 ELEV_LABEL = "Elevation [m]"
 
-_PROTOCOL_STYLE = {
-    "open_loop": {"color": "tab:red", "linestyle": ":"},
-    "closed_loop": {"color": "tab:blue", "linestyle": "-."},
-    "lookahead": {"color": "tab:green", "linestyle": "--"},
-    "persistence": {"color": "tab:gray", "linestyle": (0, (1, 2))},
-    "linear": {"color": "tab:purple", "linestyle": (0, (5, 1, 1, 1))},
-    "kalman": {"color": "tab:orange", "linestyle": (0, (3, 1))},
-    "kalman_true_vehicle": {"color": "tab:brown", "linestyle": (0, (3, 1, 1, 1, 1, 1))},
-    "kalman_selfcal": {"color": "tab:pink", "linestyle": (0, (5, 2))},
-    "range_linear": {"color": "tab:cyan", "linestyle": "-"},
-    "range_lookahead": {"color": "tab:olive", "linestyle": "-"},
-}
+#: Each method's line style, from the registry of methods.
+_PROTOCOL_STYLE = {m.name: dict(m.style) for m in methods.REGISTRY}
 _EXTRA_COLORS = ["tab:purple", "tab:orange", "tab:brown", "tab:pink", "tab:olive", "tab:cyan"]
 _TRUE_STYLE = {"color": "black", "linestyle": "-", "linewidth": 0.7, "zorder": 3}
 
@@ -99,7 +90,7 @@ def _protocols(ds) -> list[str]:
 
 
 #: Protocols of one model for every class: no class selection to name.
-_SINGLE_MODEL = ("kalman", "kalman_true_vehicle", "kalman_selfcal", "range_linear", "range_lookahead")
+_SINGLE_MODEL = tuple(m.name for m in methods.REGISTRY if m.layout in ("range", "vehicle"))
 
 
 def _plabel(protocol: str) -> str:

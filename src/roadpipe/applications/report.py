@@ -13,6 +13,7 @@ import json
 import numpy as np
 import xarray as xr
 
+from roadpipe.reconstruction import methods
 from roadpipe.estimators.select import selection_for
 
 #: The paper's headline numbers (Ngwangwa et al. 2010, Section 5), as quoted in its text.
@@ -26,21 +27,11 @@ PAPER = {
     "payload": {"error_pct": 20.0, "r_pct_min": 94.0, "iri_m_per_km": 22.66},
 }
 
-PROTOCOL_NOTE = {
-    "persistence": "persistence (TRUE profile one sample late: the trap's baseline, no accelerations)",
-    "open_loop": "open_loop (paper's protocol: TRUE profile in the feedback taps; oracle selection)",
-    "closed_loop": "closed_loop (own estimates fed back; selection from accelerations only)",
-    "lookahead": "lookahead (past and future accelerations; selection from accelerations only)",
-    "linear": "linear (ridge FIR inverse, same window as lookahead)",
-    "range_linear": "range_linear (one speed-varying FIR for every speed, payload and class)",
-    "kalman": "kalman (8-DOF model + RTS smoother, nominal truck ±10 %, payload unknown)",
-    "kalman_true_vehicle": "kalman_true_vehicle (smoother given the exact truck and payload: a bound)",
-    "kalman_selfcal": "kalman_selfcal (nominal truck, payload and factors estimated from each record)",
-}
-
-#: Protocols a user can run on measured data with what roadpipe trains (no true profile,
-#: no knowledge beyond the nominal vehicle).
-HONEST = ("closed_loop", "lookahead", "linear", "kalman", "kalman_selfcal", "range_linear")
+#: Each method's one-line description and the honest ones (what a user can run on measured
+#: data with what roadpipe trains: no true profile, no knowledge beyond the nominal vehicle),
+#: from the registry of methods.
+PROTOCOL_NOTE = {m.name: m.label for m in methods.REGISTRY}
+HONEST = methods.HONEST
 
 
 def _fmt(v, digits=1):

@@ -388,30 +388,30 @@ class Method:
 #: Every method, in the report's order. The one list of the project.
 REGISTRY: tuple[Method, ...] = (
     Method("persistence", "persistence", None,
-           "persistence (TRUE profile one sample late: the trap's baseline)",
-           {"color": "0.5", "linestyle": ":"}, needs_models=False, layout="none",
+           "persistence (TRUE profile one sample late: the trap's baseline, no accelerations)",
+           {"color": "tab:gray", "linestyle": (0, (1, 2))}, needs_models=False, layout="none",
            reads_true_profile=True),
     Method("open_loop", "narx", None,
-           "open_loop (paper's protocol: TRUE profile fed back; reproduction only)",
-           {"color": "tab:red", "linestyle": "--"}, reads_true_profile=True),
+           "open_loop (paper's protocol: TRUE profile in the feedback taps; oracle selection)",
+           {"color": "tab:red", "linestyle": ":"}, reads_true_profile=True),
     Method("closed_loop", "narx", "network",
            "closed_loop (own estimates fed back; selection from accelerations only)",
            {"color": "tab:blue", "linestyle": "-."}),
     Method("lookahead", "lookahead", "network",
-           "lookahead (past and future accelerations, no feedback; per class and speed)",
-           {"color": "tab:green", "linestyle": "-"}, layout="per_speed", default=True),
+           "lookahead (past and future accelerations; selection from accelerations only)",
+           {"color": "tab:green", "linestyle": "--"}, layout="per_speed", default=True),
     Method("linear", "linear", "linear",
-           "linear (ridge FIR on past and future accelerations; per class and speed)",
-           {"color": "tab:orange", "linestyle": "-"}, layout="per_speed", default=True),
+           "linear (ridge FIR inverse, same window as lookahead)",
+           {"color": "tab:purple", "linestyle": (0, (5, 1, 1, 1))}, layout="per_speed", default=True),
     Method("kalman", "kalman", "kalman",
-           "kalman (Kalman/RTS smoother, nominal vehicle, payload unknown)",
-           {"color": "tab:purple", "linestyle": "-"}, needs_models=False, layout="vehicle"),
+           "kalman (8-DOF model + RTS smoother, nominal truck ±10 %, payload unknown)",
+           {"color": "tab:orange", "linestyle": (0, (3, 1))}, needs_models=False, layout="vehicle"),
     Method("kalman_true_vehicle", "kalman", None,
-           "kalman_true_vehicle (exact vehicle and true payload: a BOUND, not a result)",
-           {"color": "tab:brown", "linestyle": ":"}, needs_models=False, layout="vehicle",
+           "kalman_true_vehicle (smoother given the exact truck and payload: a bound)",
+           {"color": "tab:brown", "linestyle": (0, (3, 1, 1, 1, 1, 1))}, needs_models=False, layout="vehicle",
            true_vehicle=True),
     Method("kalman_selfcal", "kalman", "kalman",
-           "kalman_selfcal (nominal vehicle, payload and factors estimated from each record)",
+           "kalman_selfcal (nominal truck, payload and factors estimated from each record)",
            {"color": "tab:pink", "linestyle": (0, (5, 2))}, needs_models=False, layout="vehicle",
            default=True),
     Method("range_linear", "range_linear", "range",
@@ -682,11 +682,11 @@ class KalmanSettings:
         Segment of the per-segment IRI interval [m] (``--segment-m``).
     """
 
-    samples: int = 100
+    samples: int = DEFAULT_SAMPLES
     seed: int = 0
-    iri_level: float = 0.9
+    iri_level: float = IRI_LEVEL
     noise_to_signal: float = 0.01
-    noise_floor: float = 0.05
+    noise_floor: float = NOISE_FLOOR
     selfcal_segment_m: float = 128.0
     corner_cpm: float = 0.005
     segment_m: float = 20.0
