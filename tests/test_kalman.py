@@ -402,7 +402,7 @@ def test_reconstruct_kalman_nominal_vs_true_vehicle(params):
                                               vehicle_cfg=params, kalman_cfg=cfg)
     ds = experiment.reconstruct_scenario("kalman", resp, recs, true_vehicle=params)
     assert list(ds["protocol"].values) == ["kalman", "kalman_true_vehicle"]
-    assert "BOUND" in json.loads(ds.attrs["protocol_notes"])["kalman_true_vehicle"]
+    assert "a bound" in json.loads(ds.attrs["protocol_notes"])["kalman_true_vehicle"]
     prov = json.loads(ds.attrs["parameters_json"])["methods"]
     assert {prov[p]["antialias"] for p in prov} == {"zero_phase"}      # read from the responses
     nominal = prov["kalman"]["vehicle_parameters"]

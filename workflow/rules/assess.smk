@@ -10,8 +10,8 @@ rule assess:
     output:
         res("assessments", "{scenario}.nc"),
     params:
-        assessment=plain(config["assessment"]),
-        pothole=lambda w: plain(config["scenarios"][w.scenario].get("pothole", {})),
+        assessment=plain({k: config["assessment"][k] for k in
+                          ("observable_band_m", "classify_band_cpm", "welch_nperseg")}),
         code=script_code("assess.py"),
     log:
         log_("assess_{scenario}"),

@@ -203,7 +203,9 @@ FIGURE_INPUTS = {
 # The config a figure draws on besides its input files.
 FIGURE_CONTEXT = {
     "fig03": lambda: {"psd": config["road"]["psd"]},
-    "fig04": lambda: {"narx": config["networks"]["narx"], "lookahead": config["networks"]["lookahead"],
+    "fig04": lambda: {"narx": {k: config["networks"]["narx"][k] for k in
+                               ("channels", "input_delays", "feedback_delays", "hidden")},
+                      "lookahead": {k: config["networks"]["lookahead"][k] for k in ("channels", "taps_m")},
                       "dx_m": config["road"]["dx_m"]},
 }
 

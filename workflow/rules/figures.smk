@@ -17,7 +17,8 @@ rule figure:
         fig="fig[0-9]+",
     params:
         figure="{fig}",
-        protocols=config["figures"]["protocols"],
+        protocols=lambda w: (config["figures"]["protocols"]
+                             if any("assessments" in f for f in FIGURE_INPUTS[w.fig]) else []),
         style=lambda w: _figure_style(w.fig),
         context=lambda w: plain(FIGURE_CONTEXT.get(w.fig, dict)()),
         code=script_code("figure.py"),
@@ -47,9 +48,10 @@ rule table:
         table="table[0-9]",
     params:
         table="{table}",
-        vehicle=VEHICLE,
-        combos=plain({row: config["table4"]["combos"][row] for row in COMBOS}),
-        rows=COMBOS,
+        vehicle=lambda w: VEHICLE if w.table != "table4" else {},
+        combos=lambda w: (plain({row: config["table4"]["combos"][row] for row in COMBOS})
+                          if w.table == "table4" else {}),
+        rows=lambda w: COMBOS if w.table == "table4" else [],
         code=script_code("table.py"),
     log:
         log_("table_{table}"),
@@ -71,7 +73,6 @@ rule report_md:
     output:
         res("REPORT.md"),
     params:
-        assessment=plain(config["assessment"]),
         code=script_code("report.py"),
     log:
         log_("report"),

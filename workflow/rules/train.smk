@@ -95,7 +95,7 @@ rule models_manifest:
         res("models", "MANIFEST.json"),
     params:
         models_dir=res("models"),
-        assessment=plain(config["assessment"]),
+        assessment=SELECTION_ASSESSMENT,
         code=script_code("models_manifest.py"),
     log:
         log_("models_manifest"),

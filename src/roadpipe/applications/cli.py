@@ -31,6 +31,15 @@ from roadpipe.applications.reconstruct import expand_inputs, run, run_many
 from roadpipe.reconstruction.methods import DEFAULT_PROTOCOLS, ROUTES, KalmanSettings
 from roadpipe.reconstruction.readers import MAX_SPEED_GAP_S
 from roadpipe.reconstruction.store import CALIBRATED_VEHICLE, DEFAULT_KALMAN_VEHICLE
+from roadpipe import io
+from roadpipe.applications import calibrate
+from roadpipe.applications import simulation
+from roadpipe.io import _jsonable
+from roadpipe.physics import assess
+from roadpipe.physics import formats
+from roadpipe.physics import indices
+from roadpipe.physics import road
+from roadpipe.physics import vehicle
 
 
 class CommandError(Exception):
@@ -53,17 +62,11 @@ def positive_arg(name):
 
 
 def _print_json(obj) -> None:
-    from roadpipe.io import _jsonable
-
     print(json.dumps(_jsonable(obj), indent=2))
 
 
 # ----------------------------------------------------------------------------- road
 def cmd_road(args) -> int:
-    from roadpipe import io
-    from roadpipe.physics import formats
-    from roadpipe.physics import road
-
     gd = road.gd_n0(args.iso_class, args.bound)
     band = tuple(args.band_cpm) if args.band_cpm else road.DEFAULT_BAND_CPM
     x, z = road.synthesize_profile(args.length_m, args.dx_m, gd, args.seed, band_cpm=band)
@@ -107,8 +110,6 @@ def _add_profile_input_options(p) -> None:
 
 def _read_input_profile(args, name: str, allow_irregular: bool = False):
     """The profile named by ``args.<name>`` (roadpipe.physics.formats.read_profile); notes on stderr."""
-    from roadpipe.physics import formats
-
     path = getattr(args, name)
     ds = formats.read_profile(path, track=getattr(args, "track", None),
                          offset_m=getattr(args, "offset_m", 0.0), allow_irregular=allow_irregular)
@@ -121,9 +122,6 @@ def _read_input_profile(args, name: str, allow_irregular: bool = False):
 
 # ----------------------------------------------------------------------------- iri / classify
 def cmd_iri(args) -> int:
-    from roadpipe.physics import assess
-    from roadpipe import io
-
     ds = _read_input_profile(args, "profile", allow_irregular=True)
     dx = io.uniform_spacing(ds["distance_m"].values)
     z = ds["elevation_m"].values
@@ -158,8 +156,6 @@ def _wants_indices(args) -> bool:
 
 def _track(args, ds, column: str):
     """Elevation [m] of ``column``: a variable of the profile dataset, else a CSV column."""
-    from roadpipe import io
-
     if column in ds:
         return np.asarray(ds[column].values, dtype=float)
     path = Path(args.profile)
@@ -184,9 +180,6 @@ def _cmd_iri_indices(args, ds, dx) -> int:
     last partial segment reported unless --partial drop); the one-track output without
     these options is assess.iri's, unchanged.
     """
-    from roadpipe.physics import indices
-    from roadpipe import io
-
     x = ds["distance_m"].values
     left = _track(args, ds, args.left) if args.left else ds["elevation_m"].values
     right = _track(args, ds, args.right) if args.right else None
@@ -277,9 +270,6 @@ def _cmd_iri_indices(args, ds, dx) -> int:
 
 
 def cmd_classify(args) -> int:
-    from roadpipe.physics import assess
-    from roadpipe import io
-
     ds = _read_input_profile(args, "profile", allow_irregular=True)
     dx = io.uniform_spacing(ds["distance_m"].values)
     result = assess.classify_profile(ds["elevation_m"].values, dx)
@@ -292,15 +282,10 @@ def cmd_classify(args) -> int:
 
 # ----------------------------------------------------------------------------- simulate / vehicle
 def _vehicle_params(path):
-    from roadpipe.physics import vehicle
-
     return vehicle.load_parameters(path)     # ValueError naming `path` when it is not usable
 
 
 def cmd_simulate(args) -> int:
-    from roadpipe.applications import simulation
-    from roadpipe import io
-
     out = _output_path(args.out)
     ds_road = _read_input_profile(args, "road")
     params = _vehicle_params(args.vehicle)
@@ -332,8 +317,6 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_vehicle(args) -> int:
-    from roadpipe.physics import vehicle
-
     params = _vehicle_params(args.vehicle)
     truck = vehicle.assemble_lpp(params, payload_fraction=args.payload_fraction)
     m = vehicle.modes(truck)
@@ -501,8 +484,6 @@ def _register_calibrate(sub):
 
 
 def cmd_calibrate(args) -> int:
-    from roadpipe.applications import calibrate
-
     return calibrate.calibrate_command(args, _read_input_profile, CommandError, _print_json)
 
 

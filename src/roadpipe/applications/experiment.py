@@ -22,6 +22,14 @@ import xarray as xr
 from roadpipe.reconstruction import methods, pipeline
 from roadpipe.reconstruction.readers import DriveRecord
 from roadpipe.io import InputError, annotate, parameters_of, provenance_attrs, uniform_spacing
+from roadpipe.estimators import select
+from roadpipe.estimators import selfcal
+from roadpipe.estimators.kalman import conformal_iri_calibration
+from roadpipe.physics import assess
+from roadpipe.physics import defects
+from roadpipe.physics import vehicle
+from roadpipe.physics.assess import iri
+from roadpipe.reconstruction import store
 
 
 # ----------------------------------------------------------------------------- driving
@@ -108,9 +116,6 @@ def workflow_reconstructors(family: str, protocols, *, model_files=(), assessmen
       factor), unladen; ``kalman_selfcal`` with the conformal ``iri_calibration`` when given.
     * ``kalman_true_vehicle``: the simulator's exact vehicle (``vehicle_cfg``) — a bound.
     """
-    from roadpipe.physics import vehicle
-    from roadpipe.reconstruction import store
-
     protocols = list(protocols)
     if family in methods.MODEL_FREE_FAMILIES and family != "kalman":
         return {p: methods.build(p) for p in protocols}
@@ -163,9 +168,6 @@ def reconstruct_scenario(family: str, responses: xr.Dataset, reconstructors: dic
         interval (``iri_low/high``, conformal ``iri_cal_low/high``), ``sprung_mass_error``,
         ``warnings``; ``selfcal_factor(record, selfcal_parameter)``.
     """
-    from roadpipe.estimators import selfcal
-    from roadpipe.physics import vehicle
-
     protocols = list(reconstructors)
     unknown = [p for p in protocols if p not in methods.FAMILY_PROTOCOLS[family]]
     if unknown:
@@ -297,9 +299,6 @@ def kalman_iri_calibration(responses: xr.Dataset, reconstructor,
     (:func:`roadpipe.estimators.kalman.conformal_iri_calibration`): the method's posterior
     interval (``reconstructor``, built without a calibration) on every drive of ``responses``
     (drives disjoint from every test set), against the IRI of its true front-wheel profile."""
-    from roadpipe.estimators.kalman import conformal_iri_calibration
-    from roadpipe.physics.assess import iri
-
     dx = uniform_spacing(responses["distance_m"].values)
     true, med, lo, hi = [], [], [], []
     for r, record in enumerate(drive_records(responses)):
@@ -309,21 +308,7 @@ def kalman_iri_calibration(responses: xr.Dataset, reconstructor,
     return conformal_iri_calibration(true, med, lo, hi, level)
 
 
-def rec_and_truth(est: np.ndarray, true: np.ndarray):
-    """The finite span of an estimate and the same span of the truth."""
-    span = _finite_span(est)
-    return est[span], true[span]
-
-
 # ----------------------------------------------------------------------------- assessment
-def _finite_span(z: np.ndarray) -> slice:
-    """The contiguous span of finite samples (a network's window leaves NaN at the ends)."""
-    ok = np.flatnonzero(np.isfinite(z))
-    if ok.size == 0:
-        return slice(0, 0)
-    return slice(int(ok[0]), int(ok[-1]) + 1)
-
-
 def true_defects(roads: xr.Dataset, case: int) -> tuple[list, list]:
     """``(potholes, patches)`` of one test road from its ``defects_json`` attribute:
     ``[(centre_m, width_m)]`` and ``[(start_m, end_m)]`` (see :mod:`roadpipe.physics.defects`)."""
@@ -341,8 +326,6 @@ def defect_metrics(est: np.ndarray, distance_m: np.ndarray, dx_m: float, pothole
     command's detector, over the whole record, from the reconstruction alone), scored against
     the true defects: location error of the first pothole [m] (NaN if missed or none), missed
     potholes and false detections (counts)."""
-    from roadpipe.physics import defects
-
     found = defects.detect_depressions(distance_m, est, dx_m)
     score = defects.score_detections([d["position_m"] for d in found], potholes, patches)
     errors = score["location_error_m"]
@@ -358,9 +341,7 @@ def profile_metrics(est: np.ndarray, true: np.ndarray, dx_m: float, assessment_c
     true IRI, ``iri_true_span_m_per_km``). The band-passed
     comparison filters both profiles over that span with the same zero-phase filter.
     """
-    from roadpipe.physics import assess
-
-    span = _finite_span(est)
+    span = pipeline.finite_span(est)
     e, t = est[span], true[span]
     out = {"r_raw": np.nan, "error_raw_pct": np.nan, "r_band": np.nan, "error_band_pct": np.nan,
            "iri_est_m_per_km": np.nan, "iri_true_span_m_per_km": np.nan, "gd_n0_est_m3": np.nan,
@@ -394,7 +375,7 @@ CARRIED_PER_RECORD = {
 
 
 def assess_scenario(roads: xr.Dataset, responses: xr.Dataset, reconstructions: list[xr.Dataset],
-                    assessment_cfg: dict, pothole: dict | None = None) -> xr.Dataset:
+                    assessment_cfg: dict) -> xr.Dataset:
     """Metrics of every drive under every protocol, with two ways of choosing the class network.
 
     ``psd_consistency`` uses the accelerations only (:mod:`roadpipe.estimators.select`): the
@@ -406,12 +387,9 @@ def assess_scenario(roads: xr.Dataset, responses: xr.Dataset, reconstructions: l
     refused (``refusal``) has no metrics (NaN).
     ``open_loop`` rows used the true profile in the network's feedback taps (the paper's
     protocol). Defects are found by the command's detector over the whole record and scored
-    against the roads' ``defects_json`` (:func:`defect_metrics`); ``pothole`` is kept in the
-    provenance only.
+    against the roads' ``defects_json`` (:func:`defect_metrics`), which the roads' own
+    provenance describes.
     """
-    from roadpipe.physics import assess
-    from roadpipe.estimators import select
-
     dx = float(roads["distance_m"].values[1] - roads["distance_m"].values[0])
     x = roads["distance_m"].values
     truth = responses["road_front_m"].values
@@ -519,7 +497,7 @@ def assess_scenario(roads: xr.Dataset, responses: xr.Dataset, reconstructions: l
         coords={**coords, "protocol": protocols, "selection": selections, "n_cpm": n_cpm},
         attrs=provenance_attrs(
             "assessment",
-            {"assessment": assessment_cfg, "pothole": pothole or {}},
+            {"assessment": assessment_cfg},
             scenario=roads.attrs.get("scenario", ""),
             observable_band_m=list(assessment_cfg["observable_band_m"]),
             open_loop_note="open_loop used the true profile in the feedback taps (paper's protocol)",

@@ -38,6 +38,8 @@ from roadpipe.applications.specs import (GeneralisationSpec, RoadSpec, Simulatio
                                          as_spec)
 from roadpipe.io import annotate, provenance_attrs
 from roadpipe.physics import road as _road
+from roadpipe.physics import sampling
+from roadpipe.physics import vehicle
 
 SPEED_PROFILES = ("constant", "sinusoid", "ramps", "stop_and_go")
 STREAMS = {"draw": 1, "road": 2, "noise": 3}
@@ -258,9 +260,6 @@ def drives(roads_ds: xr.Dataset, spec: GeneralisationSpec, vehicle_cfg: dict,
     ``speed_profile``, ``speed_min_kmh``, ``speed_max_kmh``, ``varying_speed``.
     """
     import json
-
-    from roadpipe.physics import sampling
-    from roadpipe.physics import vehicle
 
     spec, spec_record = _spec(spec)
     sim = as_spec(sim, SimulationSpec)

@@ -7,6 +7,8 @@ from __future__ import annotations
 from pathlib import Path
 import numpy as np
 from roadpipe.reconstruction.methods import IRI_LEVEL
+from roadpipe import io
+from roadpipe.physics.road import ISO_N0_CPM, displacement_psd
 
 
 OUTPUT_FILES = ("profile.csv", "profile.nc", "summary.json", "profile.png", "psd.png")
@@ -61,7 +63,6 @@ def psd_figure(result: dict, title: str):
     from matplotlib.figure import Figure
 
     from roadpipe.applications.plots import iso_chart
-    from roadpipe.physics.road import ISO_N0_CPM, displacement_psd
 
     fig = Figure(figsize=(6.0, 4.6), layout="constrained")
     ax = fig.subplots()
@@ -82,8 +83,6 @@ def psd_figure(result: dict, title: str):
 
 def _profile_netcdf(x, z, columns: dict, summary: dict):
     """profile.nc's dataset: the profile.csv columns with units and the summary as provenance."""
-    from roadpipe import io
-
     src = summary["source"]
     attrs = io.provenance_attrs(
         "reconstructed_profile",
@@ -124,8 +123,6 @@ def write_outputs(out_dir, x, z, result: dict, summary: dict, speed_kmh=None,
     when given; ``profile.nc`` the same as variables. The Kalman route's profile.png draws the
     +-2 sigma band and the per-segment IRI intervals (``summary["segments_iri_interval_m_per_km"]``).
     """
-    from roadpipe import io
-
     out_dir = Path(out_dir)
     columns = {"distance_m": x, "elevation_m": z}
     if elevation_std is not None:

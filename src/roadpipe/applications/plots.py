@@ -39,6 +39,8 @@ from roadpipe.io import atomic_path
 
 from roadpipe.estimators.select import selection_for
 from roadpipe.physics.road import ISO_CLASSES, ISO_N0_CPM, class_bounds_table, displacement_psd
+from roadpipe.applications.report import _iri_true
+from roadpipe.applications.report import drive_metrics
 
 __all__ = [
     "OPEN_LOOP_NOTE",
@@ -1025,8 +1027,6 @@ def comparison_figure(rows, scenario: str = "", width_in: float = 7.0) -> Figure
 def generalisation_r_figure(ds, by: str = "speed_kmh", width_in: float = 7.0) -> Figure:
     """Band-limited R of every drive against its mean speed (``by="speed_kmh"``) or payload
     (``by="payload_fraction"``), one panel per method; varying-speed drives hollow."""
-    from roadpipe.applications.report import drive_metrics
-
     protocols = ds["protocol"].values.tolist()
     ncols = min(4, len(protocols))
     nrows = int(np.ceil(len(protocols) / ncols))
@@ -1059,8 +1059,6 @@ def generalisation_r_figure(ds, by: str = "speed_kmh", width_in: float = 7.0) ->
 
 def generalisation_iri_figure(ds, width_in: float = 7.0) -> Figure:
     """IRI estimated against true (same span), log-log, per method, with 1:1 and ±10 % lines."""
-    from roadpipe.applications.report import _iri_true, selection_for
-
     protocols = ds["protocol"].values.tolist()
     ncols = min(4, len(protocols))
     nrows = int(np.ceil(len(protocols) / ncols))

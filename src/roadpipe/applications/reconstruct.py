@@ -270,8 +270,6 @@ def expand_inputs(inputs) -> tuple[list[Path], bool]:
     """
     import glob
 
-    from roadpipe.io import InputError
-
     paths, seen, pattern = [], set(), False
     for arg in map(str, inputs):
         if glob.has_magic(arg) and not Path(arg).exists():
@@ -291,8 +289,6 @@ def expand_inputs(inputs) -> tuple[list[Path], bool]:
 
 def batch_folders(paths, out_dir) -> list[Path]:
     """``out_dir/<file stem>`` of each path; two files of the same stem are refused (one line)."""
-    from roadpipe.io import InputError
-
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise InputError(f"{out_dir}: exists and is not a directory")
@@ -331,8 +327,6 @@ def run_many(paths, out_dir, *, on_result=None, progress_bar: bool = False, **kw
     import time
 
     from tqdm import tqdm
-
-    from roadpipe.io import InputError
 
     paths = [Path(p) for p in paths]
     folders = batch_folders(paths, out_dir)

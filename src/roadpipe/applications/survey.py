@@ -60,6 +60,19 @@ import numpy as np
 
 from roadpipe.reconstruction.logger import STANDARD_GRAVITY
 from roadpipe.reconstruction import readers, store
+from roadpipe import io
+from roadpipe.applications import generalisation
+from roadpipe.applications import reconstruct
+from roadpipe.estimators import selfcal
+from roadpipe.io import InputError
+from roadpipe.io import sha256_file as _sha256_file
+from roadpipe.physics import assess
+from roadpipe.physics import indices
+from roadpipe.physics import formats
+from roadpipe.physics import road
+from roadpipe.physics import vehicle
+from roadpipe.reconstruction import logger
+from roadpipe.reconstruction import reconstructors
 
 #: Columns of the survey table (one row per segment), in order.
 TABLE_COLUMNS = ("drive", "segment", "start_m", "end_m", "start_lat", "start_lon", "end_lat",
@@ -96,8 +109,6 @@ def training_responses(cfg: dict, vehicle_cfg: dict):
     training drives' payloads (``drive_conditions.payload_range``, fractions of its own gross
     mass), never the example's true car.
     """
-    from roadpipe.applications import generalisation
-
     spec = drive_spec(cfg, "training")
     roads = generalisation.roads(spec, road_cfg(cfg, "training"))
     ds = generalisation.drives(roads, spec, vehicle_cfg, cfg["simulation"])
@@ -108,9 +119,6 @@ def training_responses(cfg: dict, vehicle_cfg: dict):
 def save_range_model(model, models_dir, assessment: dict) -> Path:
     """Save a fitted :class:`roadpipe.reconstruction.reconstructors.RangeLinear` as the models directory's one
     range model (``range_linear/ALL.npz``, atomically) and rewrite its ``MANIFEST.json``."""
-    from roadpipe import io
-    from roadpipe.reconstruction import store
-
     path = Path(models_dir, "range_linear", "ALL.npz")
     path.parent.mkdir(parents=True, exist_ok=True)
     with io.atomic_path(path) as tmp:
@@ -135,9 +143,6 @@ def fit_range_model(responses, cfg: dict, models_dir, calibration: dict | None =
     simulated with is then listed in the manifest (:func:`register_calibrated_vehicle`) AFTER
     :func:`roadpipe.reconstruction.store.write_manifest`, which rewrites the manifest and would drop it.
     """
-    from roadpipe import io
-    from roadpipe.reconstruction import reconstructors
-
     recs = reconstructors.records_from_responses(responses, with_payload=True)
     targets = [responses["road_front_m"].values[r] for r in range(responses.sizes["record"])]
     n_sim = len(recs)
@@ -172,8 +177,6 @@ def true_vehicle(cfg: dict) -> dict:
     sheet) the example's data sheet is ``example.true_vehicle.vehicle`` instead, which only the
     example's simulation sees.
     """
-    from roadpipe.physics import vehicle
-
     tv = cfg["example"]["true_vehicle"]
     sheet = tv.get("vehicle", cfg["vehicle"])
     if sheet == UNKNOWN_VEHICLE:
@@ -301,8 +304,6 @@ def simulate_logger_columns(cfg: dict, vehicle_cfg: dict, x_m, z_m, speed_kmh_at
 
     Column names are the config's ``logger.mapping`` (roadpipe names where it maps none).
     """
-    from roadpipe.physics import vehicle
-
     x = np.asarray(x_m, dtype=float)
     car = vehicle.assemble_lpp(vehicle_cfg, payload_fraction=float(payload_fraction))
     log_rate = float(cfg["drive_conditions"]["log_rate_hz"])
@@ -338,8 +339,6 @@ def simulate_logger_columns(cfg: dict, vehicle_cfg: dict, x_m, z_m, speed_kmh_at
 def write_logger_file(path, columns: dict) -> Path:
     """Write ``{column: list of str}`` as the example logger's CSV (header row, no comments),
     atomically."""
-    from roadpipe import io
-
     path = Path(path)
     with io.atomic_path(path) as tmp:
         with open(tmp, "w", encoding="utf-8", newline="") as fh:
@@ -365,9 +364,6 @@ def example_logger_file(cfg: dict, vehicle_cfg: dict, i: int, path, truth_path=N
     row :data:`MALFORMED_ROW`. ``truth_path``: the road's profile over ``length_m``
     (``distance_m, elevation_m``), for the accuracy check only.
     """
-    from roadpipe.applications import generalisation
-    from roadpipe import io
-
     files = example_files(cfg)
     f = files[int(i)]
     spec = drive_spec(cfg, "example")
@@ -425,10 +421,6 @@ def calibration_files(cfg: dict, vehicle_cfg: dict, logger_path, profile_path,
     both are driven alike). ``vehicle_cfg``: the car that drives (:func:`true_vehicle`).
     Returns the drawn conditions.
     """
-    from roadpipe.applications import generalisation
-    from roadpipe import io
-    from roadpipe.physics import road
-
     c = cfg["calibration"]
     runs = calibration_runs(cfg)
     r = runs[int(run)]
@@ -499,9 +491,6 @@ def calibrate(cfg: dict, nominal_params: dict, logger_path, profile_path, vehicl
     1.0875 (the scale of the held mass) within 1.92 % for every fitted quantity.
     """
     import hashlib
-
-    from roadpipe import io
-    from roadpipe.estimators import selfcal
 
     def as_list(v):
         return [v] if v is None or isinstance(v, (str, os.PathLike)) else list(v)
@@ -602,9 +591,6 @@ def read_calibration_record(cfg: dict, logger_path, normalised_path):
     block, :meth:`~roadpipe.reconstruction.logger.LoggerRecord.to_csv` to ``normalised_path``, then
     :func:`roadpipe.reconstruction.readers.read_record` (speed per sample) on the channels of
     ``range_linear.channels`` the file has (InputError, one line, when it has none)."""
-    from roadpipe import io
-    from roadpipe.reconstruction import logger, readers
-
     lg = cfg["logger"]
     rec0 = logger.read_logger(logger_path, lg["mapping"], accel_units=lg["accel_units"],
                               speed_units=lg["speed_units"], gravity=lg["gravity"])
@@ -620,8 +606,6 @@ def read_calibration_record(cfg: dict, logger_path, normalised_path):
 def read_measured_profile(profile_path) -> dict:
     """The calibration stretch's measured profile (CSV, ERD, OpenCRG, netCDF;
     :func:`roadpipe.physics.formats.read_profile`) as ``{"distance_m", "elevation_m"}``."""
-    from roadpipe.physics import formats
-
     ds = formats.read_profile(profile_path, allow_irregular=True)
     return {"distance_m": np.asarray(ds["distance_m"].values, float),
             "elevation_m": np.asarray(ds["elevation_m"].values, float)}
@@ -631,8 +615,6 @@ def calibration_grid(cfg: dict, logger_path, normalised_path) -> tuple:
     """A calibration logger file on the ``road.dx_m`` grid, as
     :func:`calibration_training_drive` puts it there: ``(x, channels, speed_kmh, note,
     channel names)``."""
-    from roadpipe.reconstruction import readers
-
     _, rec, channels = read_calibration_record(cfg, logger_path, normalised_path)
     dx = float(cfg["road"]["dx_m"])
     speed = (rec.sample_speed_kmh if rec.sample_speed_kmh is not None
@@ -661,8 +643,6 @@ def calibration_training_drive(cfg: dict, logger_path, profile_path, offset_m: f
     0.1 km/h (a DriveRecord needs a speed > 0; the range model's speed basis sees the stop as
     its slowest speed). ``grid``: the record already read (:func:`calibration_grid`), to
     retarget it at another offset without reading the file again."""
-    from roadpipe import io
-
     x, chans, v, note, channels = grid or calibration_grid(cfg, logger_path, normalised_path)
     prof = read_measured_profile(profile_path)
     pos = x + float(offset_m)
@@ -744,8 +724,6 @@ def example_speed_span(cfg: dict) -> tuple[float, float]:
     profiles (:func:`roadpipe.applications.generalisation.draw_drives`, as :func:`example_logger_file`
     draws them; 1 m steps over each drive with its run-out). Wider than
     ``example.speed_range_kmh``: the sinusoid and stop-and-go profiles have their own speeds."""
-    from roadpipe.applications import generalisation
-
     spec = drive_spec(cfg, "example")
     spec["drives"] = len(example_files(cfg))
     length = float(cfg["example"]["length_m"])
@@ -850,8 +828,6 @@ def profile_lag_m(estimate, distance_m, profile_x, profile_z, dx: float, band_m,
     Both band-passed to ``band_m`` (the observable waveband); the band R is evaluated every
     dx/5 over the stations whose shifted positions stay inside the profile for every d, and its
     peak refined by a parabola through the three best points."""
-    from roadpipe.physics import assess
-
     z = np.asarray(estimate, float)
     x = np.asarray(distance_m, float)
     ok = np.isfinite(z)
@@ -874,8 +850,6 @@ def profile_lag_m(estimate, distance_m, profile_x, profile_z, dx: float, band_m,
 
 def _held_out_check(model, drive, target, dx: float, cfg: dict) -> dict:
     """Band R and per-segment IRI error of ``model`` on a drive it was not trained on."""
-    from roadpipe.physics import assess
-
     z = np.asarray(model.reconstruct(drive), float)
     ok = np.isfinite(z)
     z, t = z[ok], np.asarray(target, float)[ok]
@@ -928,10 +902,6 @@ def fit_calibration_model(cfg: dict, calibration_set, models_dir, summary_path=N
     Returns the summary (``summary_path``: JSON).
     """
     import tempfile
-
-    from roadpipe import io
-    from roadpipe.reconstruction import reconstructors
-    from roadpipe.io import sha256_file as _sha256_file
 
     entries = list(calibration_set)
     if len(entries) < MIN_UNKNOWN_CALIBRATION_DRIVES:
@@ -1029,8 +999,6 @@ NO_VEHICLE_ENTRY = {"model": UNKNOWN_VEHICLE,
 def mark_no_vehicle(models_dir) -> dict:
     """Set ``<models_dir>/MANIFEST.json``'s ``vehicle`` to :data:`NO_VEHICLE_ENTRY` (after
     :func:`roadpipe.reconstruction.store.write_manifest`, which rewrites the manifest)."""
-    from roadpipe import io
-
     manifest = store.read_manifest(models_dir)
     manifest["vehicle"] = dict(NO_VEHICLE_ENTRY)
     io.write_json(Path(models_dir, "MANIFEST.json"), manifest)
@@ -1039,8 +1007,6 @@ def mark_no_vehicle(models_dir) -> dict:
 
 def _segment_rows(name: str, summary: dict, profile: dict, rec, cfg: dict) -> list[dict]:
     """Rows of segments.csv; ``profile`` the reconstruction's ``distance_m``/``elevation_m``."""
-    from roadpipe.physics import assess, indices
-
     x, z = np.asarray(profile["distance_m"]), np.asarray(profile["elevation_m"])
     dx = float(np.median(np.diff(x)))
     # roadpipe.physics.indices' segment convention, as `roadpipe iri --segment-m` with its index
@@ -1091,8 +1057,6 @@ def _segment_rows(name: str, summary: dict, profile: dict, rec, cfg: dict) -> li
 def write_table(path, rows, columns, cell=None) -> Path:
     """Rows (dicts) as a CSV with the header ``columns``, atomically; ``cell(value)`` formats
     each value (default: None -> empty, others as they are; missing keys empty)."""
-    from roadpipe import io
-
     cell = cell or (lambda v: "" if v is None else v)
     with io.atomic_path(path) as tmp:
         with open(tmp, "w", encoding="utf-8", newline="") as fh:
@@ -1131,9 +1095,6 @@ def process_drive(logger_path, out_dir, models_dir, cfg: dict) -> dict:
     file read_logger or the reconstruction refuses. The returned summary also has
     ``segment_rows`` and ``record_duration_s`` (the logger record's time span [s]).
     """
-    from roadpipe.reconstruction import logger
-    from roadpipe.applications import reconstruct
-
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     figures = bool(cfg.get("drive_figures", False))
@@ -1201,9 +1162,6 @@ def run_drive(logger_path, out_dir, models_dir, cfg: dict) -> dict:
     """
     import time
 
-    from roadpipe import io
-    from roadpipe.io import InputError
-
     out_dir = Path(out_dir)
     start = time.perf_counter()
     try:
@@ -1238,8 +1196,6 @@ def survey_table(status_files, table_csv, geojson, drives_csv=None) -> dict:
     ``ok``/``refused``, the refusal's one-line reason, km reconstructed, segments). Returns
     ``{"segments", "drives", "ok", "refused"}`` counts.
     """
-    from roadpipe import io
-
     statuses = [json.loads(Path(f).read_text()) for f in status_files]
     rows, drive_rows = [], []
     for f, st in zip(status_files, statuses):
@@ -1318,9 +1274,6 @@ def localized_rows(name: str, x_m, z_m, rec, base_m: float, threshold_m_per_km: 
     holds the peak (segments from the first station at multiples of ``segment_m``), and
     ``area_m_per_km_m``, the area above the threshold [m/km x m].
     """
-    from roadpipe.physics import indices
-    from roadpipe import io
-
     x, z = np.asarray(x_m, dtype=float), np.asarray(z_m, dtype=float)
     dx = io.uniform_spacing(x)
     res = indices.localized_roughness(z, dx, float(threshold_m_per_km), base_m=float(base_m),
@@ -1363,9 +1316,6 @@ def drive_exports(name: str, out_dir, rec, cfg: dict, profile: dict | None = Non
     ``rec``: the drive's :class:`roadpipe.reconstruction.logger.LoggerRecord` (its lat/lon). Returns
     ``{"erd": written or not, "exceedances": rows of localized.csv}``.
     """
-    from roadpipe.physics import formats
-    from roadpipe import io
-
     out_dir = Path(out_dir)
     p = profile or io.read_csv_columns(out_dir / "profile.csv", ["distance_m", "elevation_m"])
     x, z = np.asarray(p["distance_m"], float), np.asarray(p["elevation_m"], float)
@@ -1389,8 +1339,6 @@ def localized_table(status_files, out_csv, summary_json, localized: dict) -> dic
     ``summary_json``: the ``localized`` settings, drives ok and with an exceedance, the count
     of exceedances, their total length [m] and share of the km reconstructed [%], the
     highest peak (drive, chainage). Returns the summary."""
-    from roadpipe import io
-
     rows, km, ok, with_any = [], 0.0, 0, 0
     for f in status_files:
         st = json.loads(Path(f).read_text())
@@ -1530,8 +1478,6 @@ def repeatability(table_csv, out_csv, summary_json, tolerance_m: float) -> dict:
     """Segments of the survey table (:func:`survey_table`) covered by two drives ->
     ``out_csv`` (:func:`repeated_segments`) and ``summary_json``
     (:func:`repeatability_summary`); returns the summary."""
-    from roadpipe import io
-
     pairs = repeated_segments(_read_rows(table_csv), tolerance_m)
     write_table(out_csv, pairs, REPEATABILITY_COLUMNS)
     summary = repeatability_summary(pairs, tolerance_m)
@@ -1568,9 +1514,6 @@ def drive_accuracy(profile_csv, summary_json, truth_csv, cfg: dict) -> tuple[dic
       as segments.csv; the last, partial segment included as the table reports it) and
       ``iri_error_percent`` = 100 (estimate - true) / true.
     """
-    from roadpipe.physics import assess, indices
-    from roadpipe import io
-
     p = io.read_csv_columns(profile_csv, ["distance_m", "elevation_m"])
     t = io.read_csv_columns(truth_csv, ["distance_m", "elevation_m"])
     x, z = np.asarray(p["distance_m"], float), np.asarray(p["elevation_m"], float)
@@ -1612,8 +1555,6 @@ def calibration_check(nominal: dict, calibrated: dict, true: dict, factors) -> d
     imposed) and each ratio's deviation from the median [%]; beside them true / nominal, the
     data sheet's error the calibration had to find.
     """
-    from roadpipe.estimators import selfcal
-
     rows = {}
     keys = [("body", "sprung_mass_kg")] + [
         (blk, k) for blk in ("body", "front_axle", "rear_axle") for k in true[blk]
@@ -1661,9 +1602,6 @@ def accuracy(status_files, truth_files, cfg: dict, out_csv, out_md, out_json,
     calibration against the true car (:func:`calibration_check`). ``segments_csv``: every
     segment's true and estimated IRI.
     """
-    from roadpipe import io
-    from roadpipe.physics import vehicle
-
     kinds = {f["name"]: f["kind"] for f in example_files(cfg)}
     rows, segs = [], []
     for sf, tf in zip(status_files, truth_files):
@@ -1752,7 +1690,6 @@ def survey_figures(table_csv, outputs: dict, dpi: float = 150) -> dict:
     """The survey's figures from its segment table: ``outputs = {name: png path}`` for names
     of :data:`roadpipe.applications.plots.SURVEY_FIGURES` (IRI along each drive, IRI per ISO class, the
     lat/lon map coloured by IRI), each written atomically; returns the paths."""
-    from roadpipe import io
     from roadpipe.applications import plots
 
     rows = _read_rows(table_csv)

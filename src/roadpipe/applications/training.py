@@ -9,13 +9,13 @@ import numpy as np
 import xarray as xr
 
 from roadpipe import io as _io
-from roadpipe.applications import experiment, simulation
+from roadpipe.applications import simulation
 from roadpipe.applications.specs import (NETWORK_SPECS, LinearSpec, LookaheadSpec, NarxSpec, RangeLinearSpec,
                                          TrainingSpec, as_spec, network_spec, range_model_spec)
 from roadpipe.estimators import narx
 from roadpipe.io import annotate, parameters_of
 from roadpipe.physics import assess
-from roadpipe.reconstruction import reconstructors
+from roadpipe.reconstruction import pipeline, reconstructors
 
 
 def network_from_config(family: str, network: NarxSpec | LookaheadSpec, dx_m: float,
@@ -149,7 +149,7 @@ def train_range(kind: str, train: xr.Dataset, validation: xr.Dataset, spec: Rang
     rs, errs = [], []
     dx = model.dx_m
     for r, rec in enumerate(reconstructors.records_from_responses(validation)):
-        est, true = experiment.rec_and_truth(model.reconstruct(rec), validation["road_front_m"].values[r])
+        est, true = _rec_and_truth(model.reconstruct(rec), validation["road_front_m"].values[r])
         rs.append(assess.pearson_r(assess.bandpass(est, dx, band), assess.bandpass(true, dx, band)))
         t_iri = assess.iri(true, dx)
         errs.append(100.0 * abs(assess.iri(est, dx) - t_iri) / t_iri)
@@ -177,3 +177,9 @@ def save_model(model, path) -> None:
         from roadpipe.estimators import narx
 
         narx.save_model(model, path)
+
+
+def _rec_and_truth(est: np.ndarray, true: np.ndarray):
+    """The finite span of an estimate and the same span of the truth."""
+    span = pipeline.finite_span(est)
+    return est[span], true[span]

@@ -160,6 +160,8 @@ import scipy.linalg
 import scipy.signal
 
 from roadpipe.physics import vehicle as _vehicle
+from roadpipe.physics import assess
+from roadpipe.physics.road import ISO_CLASSES
 
 
 __all__ = ["KalmanSmoother", "DiscreteRoadModel", "road_process", "antialias_state_space",
@@ -1206,8 +1208,6 @@ def _iri_batch(z, dx_m, segment_m=None, speed_kmh=80.0):
     """:func:`roadpipe.physics.assess.iri` of every row of ``z`` at once: assess's own Golden Car run
     on all rows together (one matrix exponential for the batch instead of one per profile).
     Returns (whole (n,), segments (n, n_seg) or None, ends)."""
-    from roadpipe.physics import assess
-
     rs = assess._rectified_slope(np.atleast_2d(np.asarray(z, float)), dx_m, speed_kmh)
     whole = 1000.0 * rs.mean(axis=1)
     if segment_m is None:
@@ -1268,9 +1268,6 @@ def class_probabilities(samples, dx_m: float, band_cpm=None, nperseg: int = 256)
     dict
         ``{class letter: share}`` for every class A..H (shares sum to 1).
     """
-    from roadpipe.physics import assess
-    from roadpipe.physics.road import ISO_CLASSES
-
     z = _check_samples(samples, dx_m)
     band = assess.DEFAULT_FIT_BAND_CPM if band_cpm is None else band_cpm
     classes = [assess.classify_profile(zi, dx_m, band_cpm=band, nperseg=nperseg)["iso_class"]

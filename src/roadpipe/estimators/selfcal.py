@@ -74,6 +74,8 @@ import scipy.fft
 import scipy.optimize
 
 from roadpipe.physics import vehicle as _vehicle
+from roadpipe.physics import sampling
+from roadpipe.physics.sampling import finite_vector
 
 #: Vehicle parameters estimated, in the order of the optimiser's vector.
 PARAMETERS = ("payload_fraction", "front_suspension_stiffness", "rear_suspension_stiffness",
@@ -966,8 +968,6 @@ class KnownRoadCalibration:
 
 
 def _finite_vector(name, values) -> np.ndarray:
-    from roadpipe.physics.sampling import finite_vector
-
     return finite_vector(name, values)
 
 
@@ -1106,8 +1106,6 @@ def calibrate_on_known_road(profile_x_m, profile_z_m, record_channels: dict, rec
         NaN/inf values, channels of another length, a speed <= 0, profile and record that do
         not overlap or overlap by less than ``min_overlap_m``, an unknown channel or factor.
     """
-    from roadpipe.physics import sampling
-
     t_start = time.perf_counter()
     factors = list(factors)
     if not factors:

@@ -30,6 +30,7 @@ import math
 import numpy as np
 
 from roadpipe.physics.filters import butter_sos, sosfiltfilt
+from roadpipe.physics import vehicle
 
 #: Anti-alias modes of :func:`to_distance_grid`.
 ANTIALIAS_MODES = ("zero_phase", "causal")
@@ -248,8 +249,6 @@ def to_distance_grid(distance_m, channels: dict, dx_m: float, *, start_m: float 
     """
     import scipy.interpolate
     import scipy.signal
-
-    from roadpipe.physics import vehicle
 
     x = _vector("distance_m", distance_m)
     chans = {k: _vector(k, a) for k, a in channels.items()}

@@ -90,6 +90,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from roadpipe.io import InputError
+from roadpipe.io import atomic_path
+from roadpipe.physics import sampling
+from roadpipe.reconstruction.readers import fill_speed_gaps
 
 #: Standard gravity [m/s^2] (the g of a record in g).
 STANDARD_GRAVITY = 9.80665
@@ -175,8 +179,6 @@ class LoggerRecord:
         such a file as time-logged: its distance is the integral of ``speed_kmh`` from the
         first ``distance_m`` value (equal to ``distance_m`` unless that came from the file).
         """
-        from roadpipe.io import atomic_path
-
         cols = {"time_s": self.time_s, "speed_kmh": self.speed_kmh, **self.channels,
                 "distance_m": self.distance_m}
         fmts = ["%.12g", "%.9g", *["%.9g"] * len(self.channels), "%.10g"]
@@ -197,8 +199,6 @@ class LoggerRecord:
 
 # ----------------------------------------------------------------------------- reading
 def _error(path, message: str):
-    from roadpipe.io import InputError
-
     return InputError(f"{path}: {' '.join(str(message).split())}")
 
 
@@ -221,8 +221,6 @@ def _resolve(path: Path, found: list[str], mapping: dict) -> dict[str, str]:
 
 
 def _check_mapping(mapping) -> dict:
-    from roadpipe.io import InputError
-
     mapping = dict(mapping or {})
     bad = [k for k in mapping if k not in NAMES]
     if bad:
@@ -518,8 +516,6 @@ def _track_length(lat: np.ndarray, lon: np.ndarray) -> float:
 def _speed_units(path, t, v_raw_filled, v_max, declared: str | None, forced: str,
                  distance, fixes, notes: list) -> str:
     """'kmh' or 'mps' for the speed column (rules in the module docstring)."""
-    from roadpipe.physics import sampling
-
     if forced != "auto":
         notes.append(f"speed taken as {'km/h' if forced == 'kmh' else 'm/s'} "
                      f"(speed_units={forced!r} given)")
@@ -627,10 +623,6 @@ def read_logger(path, mapping=None, *, accel_units: str = "auto", speed_units: s
         :data:`roadpipe.reconstruction.readers.MAX_SPEED_GAP_S`, negative speed, ambiguous units or
         gravity level (unless forced), lat/lon out of range.
     """
-    from roadpipe.physics import sampling
-    from roadpipe.io import InputError
-    from roadpipe.reconstruction.readers import fill_speed_gaps
-
     for arg, value, choices in (("accel_units", accel_units, ACCEL_UNIT_CHOICES),
                                 ("speed_units", speed_units, SPEED_UNIT_CHOICES),
                                 ("gravity", gravity, GRAVITY_CHOICES)):

@@ -28,6 +28,9 @@ import numpy as np
 from roadpipe.io import InputError
 from roadpipe.reconstruction.readers import DriveRecord
 from roadpipe.reconstruction.store import ModelSet
+from roadpipe.estimators import kalman, selfcal
+from roadpipe.estimators import select
+from roadpipe.physics import vehicle as _vehicle
 
 
 #: Amplitude tolerance of the unit check (see :func:`check_units`).
@@ -36,8 +39,6 @@ SCALE_TOLERANCE = 2.0
 
 def _models_at(model_set: ModelSet, speed_kmh: float, extrapolate: bool):
     """Grid speeds (with blend weights) used at ``speed_kmh``; warnings; raises outside range."""
-    from roadpipe.io import InputError
-
     grid = model_set.speeds_kmh
     if not grid:
         return None, []
@@ -85,8 +86,6 @@ def check_units(channels: dict, model_set: ModelSet, speeds=None, allow: bool = 
     list of str
         Warnings (also: the record's peak beyond the whole training range).
     """
-    from roadpipe.io import InputError
-
     warnings = []
     entries = model_set.entries(speeds)
     for c, a in channels.items():
@@ -167,8 +166,6 @@ def check_speed_range(speed_kmh, trained_kmh, family: str, allow: bool = False):
     (speed_used_kmh, warnings, info)
         ``info`` for the summary: min/max seen, trained range, share outside, clipped.
     """
-    from roadpipe.io import InputError
-
     v = np.asarray(speed_kmh, dtype=float)
     lo, hi = (float(s) for s in trained_kmh)
     outside = (v < lo - 1e-9) | (v > hi + 1e-9)
@@ -269,8 +266,6 @@ def kalman_measurement_variance(noise_psd, channels: dict, speed_kmh, dx_m: floa
 def _check_offsets(channels: dict) -> None:
     """Zero-mean dynamic accelerations (the first rule of :func:`check_units`; the Kalman
     route has no training range to check the scale against)."""
-    from roadpipe.io import InputError
-
     for c, a in channels.items():
         mean, std = float(np.mean(a)), float(np.std(a))
         if std <= 0:
@@ -580,8 +575,6 @@ class ClassNetworks(Reconstructor):
         self.networks = tuple(model_set.classes)
 
     def reconstruct(self, record, true_profile=None) -> Reconstruction:
-        from roadpipe.estimators import select
-
         t0 = time.perf_counter()
         ms, name = self.model_set, self.method.name
         if self.method.reads_true_profile and true_profile is None:
@@ -757,8 +750,6 @@ class KalmanRoute(Reconstructor):
 
     def check_record(self, record: DriveRecord) -> list[str]:
         """Moving at every station, long enough to calibrate, zero-mean channels."""
-        from roadpipe.estimators import selfcal  # noqa: F401  (the segment length's default)
-
         x, v, dx = record.distance_m, record.speed_kmh, record.dx_m
         seg = float(self.settings.selfcal_segment_m)
         need_m = MIN_SELFCAL_SEGMENTS * seg
@@ -779,9 +770,6 @@ class KalmanRoute(Reconstructor):
         return used
 
     def reconstruct(self, record, true_profile=None) -> Reconstruction:
-        from roadpipe.estimators import kalman, selfcal
-        from roadpipe.physics import vehicle as _vehicle
-
         t0 = time.perf_counter()
         name, st = self.method.name, self.settings
         used = self.check_record(record)

@@ -13,6 +13,8 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from roadpipe.io import InputError, sha256_file
+from roadpipe import io
+from roadpipe.physics import sampling
 
 
 #: Longest stretch [s] of a time-logged record without a speed value (a GPS beside a faster
@@ -79,8 +81,6 @@ def _read_csv_column_with_gaps(path: Path, name: str) -> np.ndarray:
     """One numeric CSV column in which empty and ``nan`` cells are allowed (NaN); the rows
     as :func:`roadpipe.io.read_csv_columns` counts them (``#`` and blank lines skipped, its
     line numbers in messages). Other non-numbers and +-inf are an InputError."""
-    from roadpipe.io import InputError
-
     lines = [ln for ln in path.read_text(errors="replace").splitlines()
              if ln.strip() and not ln.lstrip().startswith("#")]
     header = [h.strip() for h in lines[0].split(",")]
@@ -121,8 +121,6 @@ def _read_columns(path: Path, channels, extra=("speed_kmh",), *,
     the position (a time-logged record: its ``distance_m``, if any, gives only the
     stationing offset and need not increase). The position must increase strictly.
     """
-    from roadpipe import io
-
     if not path.is_file():
         raise io.InputError(f"{path}: no such file")
     if path.suffix == ".nc":
@@ -169,8 +167,6 @@ def _read_columns(path: Path, channels, extra=("speed_kmh",), *,
 def _position_column(path, cols: dict, first: str, prefer_time: bool, where) -> str:
     """The position column of a record's columns (rule of :func:`_read_columns`), checked to
     increase strictly; ``first`` is the one present of ``distance_m``, ``time_s`` in that order."""
-    from roadpipe import io
-
     if (prefer_time and "time_s" in cols and "speed_kmh" in cols
             and _increasing(cols["time_s"])):
         position = "time_s"
@@ -187,8 +183,6 @@ def _position_column(path, cols: dict, first: str, prefer_time: bool, where) -> 
 
 def _sensor_delay(value) -> float:
     """``--sensor-delay-s`` checked by :func:`roadpipe.physics.sampling.check_delay`, as an InputError."""
-    from roadpipe.physics import sampling
-
     try:
         return sampling.check_delay(value)
     except ValueError as exc:
@@ -211,8 +205,6 @@ def fill_speed_gaps(path, time_s, speed_kmh) -> tuple[np.ndarray, dict | None]:
         The speed at every row [km/h]; ``note`` (for ``source["speed_gaps"]``) says how many
         rows had a value and the longest gap, None when no row lacked one.
     """
-    from roadpipe.io import InputError
-
     t = np.asarray(time_s, dtype=float)
     v = np.asarray(speed_kmh, dtype=float)
     ok = np.isfinite(v)
@@ -332,8 +324,6 @@ def record_from_logger(logged, channels, speed_kmh: float | None = None,
     roadpipe.io.InputError
         A channel the models need is not in the record; otherwise as :func:`read_record`.
     """
-    from roadpipe.io import InputError
-
     path = Path(logged.source.get("file", "<logger record>"))
     delay = _sensor_delay(sensor_delay_s)
     missing = [c for c in channels if c not in logged.channels]
@@ -356,9 +346,6 @@ def record_from_logger(logged, channels, speed_kmh: float | None = None,
 def _record_from_columns(path: Path, cols: dict, channels, source: dict, speed_kmh, delay: float,
                          per_sample_speed: bool) -> Record:
     """The body of :func:`read_record` once the columns are read: position, speed, delay."""
-    from roadpipe.physics import sampling
-    from roadpipe.io import InputError
-
     warnings = []
     position = source["position_column"]
     t = cols.get("time_s")
@@ -482,8 +469,6 @@ def resample(distance_m, channels: dict, dx_m: float,
     roadpipe.io.InputError
         The record cannot be put on the grid (message of ``to_distance_grid``).
     """
-    from roadpipe.physics import sampling
-
     try:
         return sampling.to_distance_grid(distance_m, channels, dx_m, antialias="zero_phase",
                                         linear=tuple(k for k in linear if k in channels))
@@ -493,8 +478,6 @@ def resample(distance_m, channels: dict, dx_m: float,
 
 def _record_names(path: Path) -> list[str]:
     """The column (CSV) or variable (netCDF) names of a record."""
-    from roadpipe import io
-
     if not path.is_file():
         raise io.InputError(f"{path}: no such file")
     if path.suffix == ".nc":

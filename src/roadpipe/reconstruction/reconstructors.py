@@ -35,6 +35,7 @@ import numpy as np
 
 from roadpipe.physics.filters import butter_sos, sosfiltfilt
 from roadpipe.reconstruction.readers import DriveRecord
+from roadpipe.physics import assess
 
 __all__ = ["Reconstructor", "RangeLinear", "KINDS", "load", "fit",
            "records_from_responses"]
@@ -289,8 +290,6 @@ def amplitude_gains(estimates, truths, dx_m: float, edges=AMPLITUDE_BANDS_CPM) -
     gain of band b is ``sqrt(sum PSD_true / sum PSD_est)`` over the training drives (Welch,
     each drive weighted alike), 1 outside ``edges``.
     """
-    from roadpipe.physics import assess
-
     num = np.zeros(len(edges) - 1)
     den = np.zeros(len(edges) - 1)
     for e, t in zip(estimates, truths):

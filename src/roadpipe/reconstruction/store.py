@@ -18,6 +18,9 @@ from pathlib import Path
 import numpy as np
 from roadpipe.physics import vehicle as _vehicle
 from roadpipe.io import InputError, sha256_file
+from roadpipe import __version__
+from roadpipe import io
+from roadpipe.physics import vehicle as vmod
 
 
 #: File name of the manifest in a models directory.
@@ -145,7 +148,6 @@ def model_set_from_files(family: str, files, assessment: dict | None = None) -> 
     exactly as :func:`write_manifest` describes them and loaded as :func:`load_model_set` loads
     them, without a manifest file: the workflow reconstructs with the objects the command
     loads from the models directory."""
-    from roadpipe import __version__
     from roadpipe.estimators import narx
 
     files = [Path(f) for f in files]
@@ -212,7 +214,6 @@ def write_manifest(models_dir, assessment_cfg: dict | None = None) -> Path:
     pathlib.Path
         The manifest written (atomically).
     """
-    from roadpipe import __version__, io
     from roadpipe.estimators import narx
 
     models_dir = Path(models_dir)
@@ -322,9 +323,6 @@ def load_model_set(models_dir, family: str) -> ModelSet:
         a listed file is missing, or its SHA-256 differs from the manifest (tampered or
         replaced); a file fails :func:`roadpipe.estimators.narx.load_model`'s own checks.
     """
-    from roadpipe import __version__
-    from roadpipe.io import InputError
-
     models_dir = Path(models_dir)
     hint = "run `make all` first, or pass --models DIR"
     if not models_dir.is_dir():
@@ -376,8 +374,6 @@ KALMAN_IRI_CALIBRATION = "kalman/iri_calibration.json"
 def kalman_iri_calibration_of(models_dir) -> dict | None:
     """The conformal IRI calibration of ``models_dir`` (:data:`KALMAN_IRI_CALIBRATION`,
     :func:`roadpipe.estimators.kalman.conformal_iri_calibration`), or None when there is none."""
-    from roadpipe.io import InputError
-
     if models_dir is None:
         return None
     path = Path(models_dir) / KALMAN_IRI_CALIBRATION
@@ -444,9 +440,6 @@ def kalman_vehicle(vehicle=None, models_dir=None) -> tuple[dict, float, dict, li
     whose manifest says it was trained without a vehicle model (``vehicle: unknown`` survey) is
     an InputError without ``--vehicle``: the packaged default would be a guess.
     """
-    from roadpipe.physics import vehicle as vmod
-    from roadpipe.io import InputError
-
     warnings = []
     if vehicle is not None:
         try:
@@ -588,8 +581,6 @@ def save_calibrated_vehicle(params: dict, path, provenance: dict):
 
     import yaml
 
-    from roadpipe import __version__, io
-
     path = Path(path)
     if path.suffix not in (".yaml", ".yml"):
         raise ValueError(f"{path}: a vehicle file must end in .yaml or .yml")
@@ -637,8 +628,6 @@ def register_vehicle(models_dir, path, info: dict | None = None):
     import hashlib
     import json
     from pathlib import Path
-
-    from roadpipe import __version__, io
 
     models_dir = Path(models_dir)
     path = Path(path)
