@@ -8,9 +8,9 @@ What it does, all in a temporary directory (removed at the end unless ``--keep``
 1. models: the car's range model from ``config/survey.yaml`` with fewer training drives
    (``--training-drives``, default 24 of 500 m; the config's ``range_linear`` spec unchanged,
    so the model reconstructs at the cost of the real one) via ``survey.training_responses``
-   + ``survey.fit_range_model``;
+   + ``survey_model.fit_range_model``;
 2. logger files: ``max(--files, --big)`` (default 1000) distinct files of the example survey x
-   ``example.length_m`` (1 km) by ``survey.example_logger_file`` (the car as the config names
+   ``example.length_m`` (1 km) by ``survey_example.example_logger_file`` (the car as the config names
    it; each file its own road, speed profile, payload and noise), generated on two processes;
 3. (a) the first ``--files`` (50) through ``survey.process_drive`` (read_logger -> the record
    in memory -> reconstruct.run: profile.csv, summary.json -> segments.csv, profile.erd,
@@ -169,19 +169,19 @@ def machine_reference_ms(repeats: int = 7) -> float:
 
 
 def make_models(cfg: dict, vehicle_cfg: dict, models: Path, drives: int) -> float:
-    from roadpipe.applications import survey
+    from roadpipe.applications import survey, survey_model
 
     t0 = time.perf_counter()
     cfg = yaml.safe_load(yaml.safe_dump(cfg))
     cfg["training"].update(drives=drives)
     resp = survey.training_responses(cfg, vehicle_cfg)
-    survey.fit_range_model(resp, cfg, models)
+    survey_model.fit_range_model(resp, cfg, models)
     return time.perf_counter() - t0
 
 
 def prepare(cfg_path: str, tmp: Path, n_files: int, drives: int) -> None:
     """Models and logger files (run in a child process: training's memory is not the survey's)."""
-    from roadpipe.applications import survey
+    from roadpipe.applications import survey_example
     from roadpipe.physics import vehicle
 
     cfg = yaml.safe_load(Path(cfg_path).read_text())
@@ -195,12 +195,12 @@ def prepare(cfg_path: str, tmp: Path, n_files: int, drives: int) -> None:
     gen_cfg = yaml.safe_load(yaml.safe_dump(cfg))
     gen_cfg["example"]["files"] = max(n_files, int(cfg["example"]["files"]))
     with multiprocessing.get_context("fork").Pool(2) as pool:   # the machine's two cores
-        files = pool.starmap(survey.example_logger_file,
+        files = pool.starmap(survey_example.example_logger_file,
                              [(gen_cfg, vehicle_cfg, i, logs / f"drive_{i:04d}.csv")
                               for i in range(n_files)], chunksize=8)
     size = sum(f.stat().st_size for f in files) / 2**20
     print(f"logger files: {len(files)} distinct drives x "
-          f"{float(cfg['example']['length_m']) / 1000:g} km by survey.example_logger_file "
+          f"{float(cfg['example']['length_m']) / 1000:g} km by survey_example.example_logger_file "
           f"(each its own road, speed profile, payload, noise), {size:.0f} MB, "
           f"{time.perf_counter() - t0:.1f} s wall on 2 processes (not counted below)", flush=True)
 

@@ -165,7 +165,7 @@ drive_conditions:
 # constant speed_kmh with payload_fraction and noise_to_signal, along its own route.
 # Several runs over the stretch: runs: [{speed_kmh: [40.0]}, {speed_kmh: [80.0]}, ...] (each a
 # speed profile's knots, optional payload_fraction / noise_to_signal; example/calibration/run_<k>.csv),
-# each calibrated on its own and the factors combined (roadpipe.applications.survey.calibrate).
+# each calibrated on its own and the factors combined (roadpipe.applications.survey_model.calibrate).
 calibration:
   length_m: 2000.0
   iso_class: B
@@ -201,7 +201,7 @@ training:
   speed_range_kmh: [30.0, 100.0]
   # The calibration drive itself (the real logger record over the measured stretch) as one more
   # training drive: put on the road.dx_m grid as every survey record is, its target the measured
-  # profile shifted by the calibration's fitted offset_m (roadpipe.applications.survey.calibration_training_drive;
+  # profile shifted by the calibration's fitted offset_m (roadpipe.applications.survey_model.calibration_training_drive;
   # the model's metadata training_drives lists it). false: the simulated drives alone.
   # Measured (default example, 600 segments): with it median band R 0.9752, |IRI error| median
   # 2.04 %, p90 5.39 %; without 0.9755, 2.01 %, 5.40 % -- no change: 2 km of one steady speed

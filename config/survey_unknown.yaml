@@ -16,7 +16,7 @@
 results_dir: results/survey_unknown
 
 # No vehicle model: no known-road calibration, no simulated training drives. The range model
-# is trained on the calibration drives alone (roadpipe.applications.survey.fit_calibration_model), each a
+# is trained on the calibration drives alone (roadpipe.applications.survey_model.fit_calibration_model), each a
 # logger file + the measured profile of its stretch; at least 3 of them, at speeds spanning the
 # survey's (checked when the workflow starts; survey.check_calibration_set).
 vehicle: unknown

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from roadpipe.applications import survey_example, survey_model
 
 pytestmark = pytest.mark.workflow
 ROOT = Path(__file__).resolve().parents[1]
@@ -63,12 +64,12 @@ def test_table_and_geojson(tiny):
         short = float(r["end_m"]) - float(r["start_m"]) < 100.0 - 1e-6
         assert r["partial"] == str(short) and (last or not short), r
     # segment ends where the car was: the example's route at the chainage (exact GPS)
-    from roadpipe.applications import survey
+    from roadpipe.applications import survey_example
     cfg = yaml.safe_load(path.read_text())
     first = [r for r in rows if r["drive"] == "drive_000"]
     for r in first:
         for end in ("start", "end"):
-            lat, lon = survey._route(cfg["example"]["route"], float(r[f"{end}_m"]))
+            lat, lon = survey_example._route(cfg["example"]["route"], float(r[f"{end}_m"]))
             north = (float(r[f"{end}_lat"]) - lat) * 111195.0
             east = (float(r[f"{end}_lon"]) - lon) * 111195.0 * math.cos(math.radians(lat))
             assert math.hypot(north, east) < 1.0, (r, end)
@@ -85,7 +86,6 @@ def test_calibrated_vehicle_in_manifest(tiny):
     """The models directory lists the vehicle calibrated on the known road; it is not the
     nominal one (the calibration moved it) and not the example's true car either."""
     from roadpipe.reconstruction import store
-    from roadpipe.applications import survey
     from roadpipe.physics import vehicle
 
     _, path, res, _ = tiny
@@ -97,7 +97,7 @@ def test_calibrated_vehicle_in_manifest(tiny):
     params, _, info, warnings = store.kalman_vehicle(models_dir=models)
     assert info["source"] == "calibrated vehicle of the models directory" and not warnings
     nominal = vehicle.load_parameters(cfg["vehicle"])
-    true = survey.true_vehicle(cfg)
+    true = survey_example.true_vehicle(cfg)
     for blk, key in (("front_axle", "suspension_stiffness_npm"), ("rear_axle", "unsprung_mass_kg"),
                      ("front_axle", "tyre_stiffness_npm")):
         assert abs(params[blk][key] / nominal[blk][key] - 1) > 0.01, (blk, key)
@@ -120,7 +120,6 @@ def test_calibration_drive_in_training_set(tiny, tmp_path):
     import numpy as np
 
     from roadpipe.reconstruction import reconstructors
-    from roadpipe.applications import survey
 
     _, path, res, _ = tiny
     cfg = yaml.safe_load(path.read_text())
@@ -132,10 +131,10 @@ def test_calibration_drive_in_training_set(tiny, tmp_path):
     logger, profile = (res / "example" / "calibration" / f"{n}.csv" for n in ("logger", "profile"))
     assert info["logger"] == str(logger) and info["offset_m"] == cal["offset_m"]
     assert 0.9 * cfg["calibration"]["length_m"] < info["length_m"] <= cfg["calibration"]["length_m"]
-    drive, target, again = survey.calibration_training_drive(cfg, logger, profile, 0.75,
+    drive, target, again = survey_model.calibration_training_drive(cfg, logger, profile, 0.75,
                                                              tmp_path / "norm.csv")
     assert abs(drive.dx_m - cfg["road"]["dx_m"]) < 1e-9 and drive.payload_fraction == 0.0
-    prof = survey.read_measured_profile(profile)
+    prof = survey_model.read_measured_profile(profile)
     assert np.allclose(target, np.interp(drive.distance_m + 0.75, prof["distance_m"],
                                          prof["elevation_m"]))
     assert drive.distance_m[-1] + 0.75 <= prof["distance_m"][-1] + 1e-9
@@ -247,6 +246,11 @@ def test_figures_accuracy_and_report(tiny):
         assert float(acc[d]["median_abs_iri_error_percent"]) < 30, acc[d]
     s = json.loads((res / "survey" / "accuracy.json").read_text())
     assert s["ok"] == len(GOOD) and s["segments"] == 3 * len(GOOD)
+    # CI-scale floor (the per-drive > 0.5 above misses a real regression): measured band R
+    # 0.793 / 0.949 / 0.980 / 0.925 (drive_000 and its repeat drive_003 are the smooth class A
+    # road), median 0.937; floor = median - 2 robust standard errors of the median,
+    # 1.2533 x 1.4826 MAD / sqrt(4) = 0.025 (MAD 0.027), so a drop of 0.1 fails.
+    assert s["median_band_r"] >= 0.886, s["median_band_r"]
     cal = s["calibration_vs_true_car"]                    # calibrated = true x one scale
     assert cal["max_abs_deviation_percent"] < 5.0, cal
     assert "median band R" in (res / "survey" / "accuracy.md").read_text()

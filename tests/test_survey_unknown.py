@@ -1,5 +1,5 @@
 """vehicle: unknown in the survey (issue 13): the range model trained on calibration drives
-alone (roadpipe.applications.survey.fit_calibration_model), its refusals, and its models directory."""
+alone (roadpipe.applications.survey_model.fit_calibration_model), its refusals, and its models directory."""
 import copy
 import json
 from pathlib import Path
@@ -13,6 +13,8 @@ from roadpipe import io
 from roadpipe.reconstruction import reconstructors, store
 from roadpipe.applications import reconstruct
 from roadpipe.applications import survey
+from roadpipe.applications import survey_example
+from roadpipe.applications import survey_model
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -38,7 +40,7 @@ def test_shipped_example_passes_and_short_sets_are_refused():
     from snakemake.utils import validate
 
     validate(copy.deepcopy(CFG), str(ROOT / "workflow" / "schemas" / "survey.schema.yaml"))
-    survey.check_calibration_set(CFG)
+    survey_model.check_calibration_set(CFG)
     lo, hi = survey.example_speed_span(CFG)
     assert 29.9 < lo and hi < 95.0                              # measured 30.0-86.5
     for change, says in (
@@ -49,18 +51,18 @@ def test_shipped_example_passes_and_short_sets_are_refused():
             ({"calibration": {"runs": [{"speed_kmh": [40.0]}, {"speed_kmh": [60.0]},
                                        {"speed_kmh": [95.0]}]}}, "outside the calibration.runs' 40-95")):
         with pytest.raises(ValueError) as exc:
-            survey.check_calibration_set(_merge(CFG, change))
+            survey_model.check_calibration_set(_merge(CFG, change))
         msg = str(exc.value)
         assert says in msg and "\n" not in msg and msg.startswith("survey config: "), msg
     with pytest.raises(ValueError, match="at least 3 calibration drives; got 2"):
-        survey.fit_calibration_model(CFG, [{"logger": "a", "profile": "b"}] * 2, "unused")
+        survey_model.fit_calibration_model(CFG, [{"logger": "a", "profile": "b"}] * 2, "unused")
     named = _merge(CFG, {"vehicle": "passenger_car", "range_linear": {"payload_basis": True}})
-    survey.check_calibration_set(named)                       # runs and payload basis: fine
+    survey_model.check_calibration_set(named)                       # runs and payload basis: fine
     loads = _merge(named, {"calibration": {"runs": [{"speed_kmh": [40.0]},
                                                     {"speed_kmh": [60.0], "payload_fraction": 0.3}]}})
     with pytest.raises(ValueError, match=r"payload_fraction differ \(0, 0.3\); drive them at one load"):
-        survey.check_calibration_set(loads)
-    assert len(survey.example_calibration_set(named, "r")) == len(CFG["calibration"]["runs"])
+        survey_model.check_calibration_set(loads)
+    assert len(survey_example.example_calibration_set(named, "r")) == len(CFG["calibration"]["runs"])
 
 
 #: misregistration of one calibration run's profile [m] (the leave-one-out alignment finds it)
@@ -90,10 +92,10 @@ def tiny(tmp_path_factory):
     at 50->75 km/h; all as logger files. The model trained on the first three runs alone."""
     tmp = tmp_path_factory.mktemp("unknown")
     cfg = _tiny_cfg()
-    car = survey.true_vehicle(cfg)
+    car = survey_example.true_vehicle(cfg)
     runs = []
     for k in range(4):
-        survey.calibration_files(cfg, car, tmp / f"run_{k}.csv", tmp / "profile.csv", run=k)
+        survey_example.calibration_files(cfg, car, tmp / f"run_{k}.csv", tmp / "profile.csv", run=k)
         runs.append({"logger": str(tmp / f"run_{k}.csv"), "profile": str(tmp / "profile.csv")})
     prof = io.read_csv_columns(tmp / "profile.csv", ["distance_m", "elevation_m"])
     io.write_csv_columns(tmp / "profile_shifted.csv", {"distance_m": prof["distance_m"] + SHIFT,
@@ -101,14 +103,14 @@ def tiny(tmp_path_factory):
     runs[2]["profile"] = str(tmp / "profile_shifted.csv")
     other = _merge(cfg, {"calibration": {"seed": cfg["calibration"]["seed"] + 1,
                                          "runs": [{"speed_kmh": [50.0, 75.0]}]}})
-    survey.calibration_files(other, car, tmp / "held_out.csv", tmp / "held_out_profile.csv")
-    summary = survey.fit_calibration_model(cfg, runs[:3], tmp / "models",
+    survey_example.calibration_files(other, car, tmp / "held_out.csv", tmp / "held_out_profile.csv")
+    summary = survey_model.fit_calibration_model(cfg, runs[:3], tmp / "models",
                                            tmp / "calibration.json", tmp)
     return tmp, cfg, runs, summary
 
 
 def _band_r(model, cfg, tmp, logger, profile):
-    drive, target, _ = survey.calibration_training_drive(cfg, logger, profile, 0.0,
+    drive, target, _ = survey_model.calibration_training_drive(cfg, logger, profile, 0.0,
                                                          tmp / "norm_check.csv")
     z = np.asarray(model.reconstruct(drive), float)
     ok = np.isfinite(z)
@@ -131,7 +133,7 @@ def test_calibration_drives_alone_reconstruct_a_new_road(tiny):
     assert model.speed_range_kmh[0] == pytest.approx(40.0, abs=0.5)
     assert model.speed_range_kmh[1] == pytest.approx(80.0, abs=0.5)
     r = _band_r(model, cfg, tmp, tmp / "held_out.csv", tmp / "held_out_profile.csv")
-    d0, t0, _ = survey.calibration_training_drive(cfg, runs[3]["logger"], runs[3]["profile"],
+    d0, t0, _ = survey_model.calibration_training_drive(cfg, runs[3]["logger"], runs[3]["profile"],
                                                   0.0, tmp / "norm_one.csv")
     spec = {**cfg["range_linear"], "payload_basis": False}
     one, _ = reconstructors.RangeLinear.fit([d0], [t0], **spec)

@@ -4,6 +4,8 @@ import json
 from pathlib import Path
 
 from roadpipe.applications import survey as _survey
+from roadpipe.applications import survey_example as _survey_example
+from roadpipe.applications import survey_model as _survey_model
 from roadpipe.physics.vehicle import load_parameters
 from roadpipe.applications.workflow_support import code_hash
 
@@ -20,12 +22,12 @@ if config["calibration"]["seed"] in (config["example"]["seed"], config["training
     raise ValueError("survey config: calibration.seed must differ from example.seed and training.seed")
 # vehicle: unknown (no vehicle model): the range model is trained on the calibration drives
 # alone (rule survey_model_unknown); too few of them, or too narrow a speed span, is refused here
-_survey.check_calibration_set(config)
-SURVEY_UNKNOWN = _survey.is_unknown_vehicle(config)
+_survey_model.check_calibration_set(config)
+SURVEY_UNKNOWN = _survey_model.is_unknown_vehicle(config)
 # The user's own files (config survey_files / calibration_files; roadpipe.applications.survey): None = the
 # simulated example. A drive is named by its file's stem.
 SURVEY_USER = _survey.user_survey_files(config)
-SURVEY_USER_CAL = _survey.user_calibration_set(config)
+SURVEY_USER_CAL = _survey_model.user_calibration_set(config)
 try:
     # the NOMINAL (data-sheet) vehicle the user believes in: calibration starts from it
     SURVEY_VEHICLE = None if SURVEY_UNKNOWN else json.loads(json.dumps(
@@ -34,7 +36,7 @@ try:
     # calibration run; only the example's simulation rules see it (vehicle: unknown with the
     # user's survey and calibration files simulates nothing and needs no example data sheet)
     SURVEY_TRUE_VEHICLE = None if (SURVEY_UNKNOWN and SURVEY_USER and config.get(
-        "calibration_files")) else json.loads(json.dumps(_survey.true_vehicle(config), sort_keys=True))
+        "calibration_files")) else json.loads(json.dumps(_survey_example.true_vehicle(config), sort_keys=True))
 except ValueError as _exc:
     raise ValueError(f"survey config: {_exc}") from None
 SURVEY_EXAMPLE = _survey.example_files(config)
@@ -66,8 +68,8 @@ def sbench(name):
 
 
 # The calibration drives: the user's (calibration_files) or the example's simulated runs over
-# its known stretch (one run, or calibration.runs; roadpipe.applications.survey.example_calibration_set).
-SURVEY_EXAMPLE_CAL = _survey.example_calibration_set(config, SURVEY)
+# its known stretch (one run, or calibration.runs; roadpipe.applications.survey_example.example_calibration_set).
+SURVEY_EXAMPLE_CAL = _survey_example.example_calibration_set(config, SURVEY)
 SURVEY_CAL_SET = SURVEY_USER_CAL or SURVEY_EXAMPLE_CAL
 SURVEY_CAL_LOGGERS = [e["logger"] for e in SURVEY_CAL_SET]
 SURVEY_CAL_PROFILES = [e["profile"] for e in SURVEY_CAL_SET]
@@ -102,7 +104,7 @@ def survey_outputs():
 
 
 rule survey_calibration_logs:
-    """The example's calibration drives (config calibration; roadpipe.applications.survey.calibration_files):
+    """The example's calibration drives (config calibration; roadpipe.applications.survey_example.calibration_files):
     the "profilometer" profile of a known road and one logger file of the TRUE car per run over
     it (same writer as the survey files): one run at calibration.speed_kmh, or calibration.runs."""
     output:
@@ -123,7 +125,7 @@ rule survey_calibration_logs:
 rule survey_calibrate:
     """The NOMINAL vehicle calibrated on the known road (roadpipe.estimators.selfcal.calibrate_on_known_road,
     as roadpipe calibrate; several runs: each on its own, the factors combined,
-    roadpipe.applications.survey.calibrate) -> models/vehicle/calibrated.yaml + survey/calibration.json
+    roadpipe.applications.survey_model.calibrate) -> models/vehicle/calibrated.yaml + survey/calibration.json
     (factors, residuals, warnings). The manifest lists it once survey_model has written the
     manifest."""
     input:
@@ -200,7 +202,7 @@ if SURVEY_UNKNOWN:
 
     rule survey_model_unknown:
         """RangeLinear trained on the calibration drives alone, offsets and a held-out check
-        leave one out (roadpipe.applications.survey.fit_calibration_model) -> models/range_linear/ALL.npz +
+        leave one out (roadpipe.applications.survey_model.fit_calibration_model) -> models/range_linear/ALL.npz +
         MANIFEST.json ("vehicle": {"model": "unknown"}: no vehicle) + survey/calibration.json."""
         input:
             loggers=SURVEY_CAL_LOGGERS,
@@ -378,7 +380,7 @@ if not SURVEY_USER:
     rule survey_accuracy:
         """The example against its simulated truth: per drive band R (1-50 m) and |IRI error| per
         segment, medians and 90th percentiles against the survey's accuracy targets, and the calibrated
-        vehicle against the true car (roadpipe.applications.survey.accuracy). Example only: a real survey has no
+        vehicle against the true car (roadpipe.applications.survey_example.accuracy). Example only: a real survey has no
         truth files."""
         input:
             statuses=expand(sres("drives", "{drive}", "status.json"), drive=SURVEY_FILES),

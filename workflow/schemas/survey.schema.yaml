@@ -123,7 +123,7 @@ properties:
       allow_bounds: {type: boolean, default: false}
       factors: {type: array, items: {type: string}, minItems: 1}
       route: {$ref: "#/definitions/route"}
-      # several runs over the stretch (roadpipe.applications.survey.calibration_runs): vehicle: unknown's
+      # several runs over the stretch (roadpipe.applications.survey_model.calibration_runs): vehicle: unknown's
       # training drives, or a named vehicle's calibration runs (combined; one payload_fraction)
       runs:
         type: array

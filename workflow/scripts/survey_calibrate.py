@@ -2,14 +2,14 @@
 models/vehicle/calibrated.yaml and survey/calibration.json (rule survey_calibrate)."""
 from pathlib import Path
 
-from roadpipe.applications import survey
+from roadpipe.applications import survey_model
 from roadpipe.applications.scripting import run
 
 
 def main(inputs, outputs, params, threads):
-    s = survey.calibrate(params.cfg, params.vehicle, list(inputs.loggers), list(inputs.profiles),
+    s = survey_model.calibrate(params.cfg, params.vehicle, list(inputs.loggers), list(inputs.profiles),
                          outputs.vehicle, outputs.summary, list(outputs.normalised))
-    runs = survey.calibration_runs_of(s)
+    runs = survey_model.calibration_runs_of(s)
     if len(runs) > 1:
         print(f"{len(runs)} calibration runs, factors combined (inverse-variance weighted):")
     for name, value in s["factors"].items():

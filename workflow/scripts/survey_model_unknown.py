@@ -1,16 +1,16 @@
 """vehicle: unknown: the range model trained on the calibration drives alone, with the
-leave-one-out offsets and check (rule survey_model_unknown; roadpipe.applications.survey.fit_calibration_model)."""
+leave-one-out offsets and check (rule survey_model_unknown; roadpipe.applications.survey_model.fit_calibration_model)."""
 import tempfile
 from pathlib import Path
 
-from roadpipe.applications import survey
+from roadpipe.applications import survey_model
 from roadpipe.applications.scripting import run
 
 
 def main(inputs, outputs, params, threads):
     entries = [{"logger": lg, "profile": pr} for lg, pr in zip(inputs.loggers, inputs.profiles)]
     with tempfile.TemporaryDirectory() as tmp:
-        s = survey.fit_calibration_model(params.cfg, entries, Path(outputs.manifest).parent,
+        s = survey_model.fit_calibration_model(params.cfg, entries, Path(outputs.manifest).parent,
                                          outputs.summary, tmp)
     for d in s["drives"]:
         h = d["held_out"]
