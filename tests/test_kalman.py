@@ -419,6 +419,33 @@ def test_reconstruct_kalman_nominal_vs_true_vehicle(params):
             assert r["kalman", rec] < true_vehicle - 0.01, (speed, r["kalman", rec], true_vehicle)
 
 
+def test_nominal_vs_true_vehicle_negative_control(params):
+    """Negative control of the bound's margin (above and tests/test_workflow.py's
+    test_exact_truck_bound_beats_the_nominal_truck_drive_by_drive): the same road (seed 3),
+    unladen, but the accelerations simulated by the NOMINAL truck (seed 11). Now ``kalman``
+    has the exact model and ``kalman_true_vehicle`` (the data sheet) is the one 10 % off, so
+    the gap must flip: guards that the bound wins because of the truck it is given and of
+    nothing else (channels, noise level, seeds, filter: a protocol favoured by any of those
+    would keep winning here). Measured band R kalman 0.9989 / 0.9988 vs kalman_true_vehicle
+    0.9778 / 0.9561 (20 / 50 km/h): the mirror of the unladen 0.017 / 0.058 above; the same
+    0.01 margin, at 50 km/h only (each record costs ~2.5 s through the pipeline)."""
+    nominal = vehicle.nominal_parameters(params, 0.10, 11)
+    resp, z = _responses(nominal, 3, (0.0,))
+    resp = resp.isel(record=np.flatnonzero(resp["speed_kmh"].values == 50.0))
+    assert resp.sizes["record"] == 1
+    cfg = {"channels": ["accel_sprung_mps2"], "noise_to_signal": 0.01,
+           "nominal": {"uncertainty": 0.10, "seed": 11}}
+    recs = experiment.workflow_reconstructors("kalman", ["kalman", "kalman_true_vehicle"],
+                                              vehicle_cfg=params, kalman_cfg=cfg)
+    ds = experiment.reconstruct_scenario("kalman", resp, recs, true_vehicle=params)
+    for rec in range(resp.sizes["record"]):
+        r = {p: _r_band(ds["elevation_est_m"].sel(protocol=p).values[0, rec], z)
+             for p in ("kalman", "kalman_true_vehicle")}
+        speed = float(resp["speed_kmh"].values[rec])
+        assert r["kalman"] > 0.99, (speed, r)     # its own truck: as good as the bound was above
+        assert r["kalman_true_vehicle"] < r["kalman"] - 0.01, (speed, r)
+
+
 # ---------------------------------------------------------------- varying speed (issue 12)
 @pytest.mark.parametrize("antialias", ["zero_phase", "causal"])
 @pytest.mark.parametrize("dx, speed", [(0.25, 30.0), (0.25, 67.3), (0.3, 45.0)])

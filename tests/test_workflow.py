@@ -166,13 +166,155 @@ def test_open_loop_ignores_the_accelerations(ci_run):
 
 def test_closed_loop_collapses_and_the_model_based_bound_does_not(ci_run):
     """Honest numbers on the generalisation drives: the paper's network run on its own
-    estimates collapses (measured median band R 0.16 on CI), the smoother given the exact
-    vehicle stays high (0.87), the nominal-vehicle smoother sits below its bound (0.62)."""
+    estimates collapses (measured median band R 0.159 on CI), the smoother given the exact
+    vehicle stays high (0.9986). The bound against the nominal-vehicle smoother (0.757):
+    test_exact_truck_bound_beats_the_nominal_truck_drive_by_drive."""
     _, results, _ = ci_run
     ds = _assessment(results, "generalisation")
     assert _r(ds, "closed_loop", "r_band") < 0.5
     assert _r(ds, "kalman_true_vehicle", "r_band") > 0.75
-    assert _r(ds, "kalman", "r_band") < _r(ds, "kalman_true_vehicle", "r_band")
+
+
+def _per_drive(ds, protocol, var="r_band"):
+    from roadpipe.estimators.select import selection_for
+
+    return ds[var].sel(protocol=protocol, selection=selection_for(protocol)).values
+
+
+def test_exact_truck_bound_beats_the_nominal_truck_drive_by_drive(ci_run):
+    """Guards that ``kalman_true_vehicle`` is given the simulator's exact truck with each
+    drive's payload and ``kalman`` the nominal (+-10 %, seed 11), unladen truck: paired on the
+    same drives with stated margins (it replaces "median kalman < median bound", which holds
+    for almost any two different smoothers). Its negative control, the same two protocols on
+    drives of the NOMINAL truck (the gap must flip): test_kalman.py's
+    test_nominal_vs_true_vehicle_negative_control.
+
+    Measured on the 12 CI drives: bound 0.9895-0.9998; gap (bound - kalman) 0.036 on the one
+    near-unladen drive (payload 0.027: only the nominal factors differ), 0.106-0.600 on the 11
+    drives with payload >= 0.1 GVW, median 0.238 (robust se of the median 0.040)."""
+    import numpy as np
+
+    _, results, _ = ci_run
+    ds = _assessment(results, "generalisation")
+    bound, nominal = _per_drive(ds, "kalman_true_vehicle"), _per_drive(ds, "kalman")
+    payload = ds["payload_fraction"].values
+    gap = bound - nominal
+    assert bound.size == nominal.size == 12 and np.isfinite(gap).all()
+    # the bound itself: >= 0.98 on every drive (measured min 0.9895; the nominal truck's 0.40-0.96)
+    assert bound.min() >= 0.98, bound
+    # every drive: the bound wins by >= 0.01, the unladen margin test_kalman.py holds on its road
+    # (measured there 0.017 / 0.058; here 0.036 on the near-unladen drive)
+    assert gap.min() >= 0.01, gap
+    # the laden drives (>= 0.1 GVW: the unladen nominal truck is also wrong by the payload):
+    # >= 0.05 each (measured min 0.106, half of it kept)
+    laden = payload >= 0.1
+    assert laden.sum() >= 6 and gap[laden].min() >= 0.05, (payload, gap)
+    # median gap >= 0.158 = measured 0.238 - 2 robust standard errors of the median (0.040)
+    assert np.median(gap) >= 0.158, gap
+
+
+def _ci_config(configs):
+    """config/config.yaml with the run's config files merged over it as Snakemake merges
+    them (dicts merge, everything else is replaced)."""
+    def merge(a, b):
+        out = dict(a)
+        for k, v in b.items():
+            out[k] = merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+        return out
+
+    cfg = yaml.safe_load((ROOT / "config" / "config.yaml").read_text())
+    for c in configs:
+        cfg = merge(cfg, yaml.safe_load(Path(c).read_text()) or {})
+    return cfg
+
+
+def test_conformal_iri_interval_is_calibrated_on_held_out_drives(ci_run):
+    """Guards kalman_selfcal's conformally calibrated IRI interval end to end, where a check
+    of the interval against itself widened by a constant passes for any factor: (1) the
+    factor in models/kalman/iri_calibration.json is the ceil((n + 1) 0.9)-th smallest
+    nonconformity score of the n validation drives, recomputed here from their posterior
+    intervals without conformal_iri_calibration; (2) that factor is the one applied on the
+    generalisation drives; (3) it holds its level there (drives the calibration never saw).
+
+    Measured: n = 9, posterior coverage 0 of 9, factor 1.3255 (log 0.2818, the largest score:
+    ceil(10 x 0.9) = 9); on the 12 generalisation drives the posterior interval covers 1, the
+    calibrated one 12 (median width 57.7 % of the IRI)."""
+    import json
+    import math
+
+    import numpy as np
+
+    from roadpipe import io
+    from roadpipe.applications import experiment
+    from roadpipe.physics import assess, vehicle
+    from roadpipe.reconstruction import pipeline
+
+    _, results, configs = ci_run
+    cfg = _ci_config(configs)
+    cal = json.loads((results / "models" / "kalman" / "iri_calibration.json").read_text())
+    validation = io.read_netcdf(results / "responses" / "range" / "validation.nc",
+                                kind="vehicle_responses")
+    n = validation.sizes["record"]
+    assert cal["n_drives"] == n == cfg["range_models"]["validation"]["drives"] == 9
+    assert cal["level"] == 0.9 and cal["guaranteed"] is True
+    # held out: the validation drives are drawn on their own seed, not the generalisation set's
+    assert cfg["range_models"]["validation"]["seed"] != cfg["scenarios"]["generalisation"]["seed"]
+
+    # (1) the scores of the validation drives, as the rule reconstructs them (drive r seeded r)
+    kalman_cfg = {k: v for k, v in cfg["baselines"]["kalman"].items() if k != "selfcal_scenarios"}
+    (method,) = experiment.workflow_reconstructors(
+        "kalman", ["kalman_selfcal"], vehicle_cfg=vehicle.load_parameters(cfg["vehicle"]),
+        kalman_cfg=kalman_cfg).values()
+    dx = float(validation["distance_m"].values[1] - validation["distance_m"].values[0])
+    scores, inside = [], []
+    for r, record in enumerate(experiment.drive_records(validation)):
+        iv = pipeline.reconstruct_record(record, method.with_seed(r)).iri
+        y = float(assess.iri(validation["road_front_m"].values[r], dx))
+        scores.append(max(math.log(iv["low"] / y), math.log(y / iv["high"])))
+        inside.append(iv["low"] <= y <= iv["high"])
+    k = math.ceil((n + 1) * 0.9)
+    q = sorted(scores)[k - 1]
+    assert cal["widening_log"] == pytest.approx(q, rel=1e-9, abs=1e-12), (cal, sorted(scores))
+    assert cal["widening_factor"] == pytest.approx(math.exp(q), rel=1e-9)
+    assert cal["posterior_coverage"] == pytest.approx(np.mean(inside))
+
+    # (2) applied on the generalisation drives: [min(low / f, median), max(high f, median)]
+    ds = _assessment(results, "generalisation")
+    f = cal["widening_factor"]
+    sc = ds.sel(protocol="kalman_selfcal")
+    lo, hi = sc["iri_low_m_per_km"].values, sc["iri_high_m_per_km"].values
+    cl, ch = sc["iri_cal_low_m_per_km"].values, sc["iri_cal_high_m_per_km"].values
+    med = _per_drive(ds, "kalman_selfcal", "iri_est_m_per_km")
+    np.testing.assert_allclose(cl, np.minimum(lo / f, med), rtol=1e-9)
+    np.testing.assert_allclose(ch, np.maximum(hi * f, med), rtol=1e-9)
+
+    # (3) coverage on the held-out drives against the nominal 90 %. With n = 9 validation
+    # drives the coverage given one calibration is Beta(9, 1) (mean 0.9, not concentrated),
+    # so the hits of 12 exchangeable drives are beta-binomial(12, 9, 1): P(<= 6) = 1.7 %,
+    # P(<= 7) = 3.9 %. Floor: >= 7 of 12 (measured 12; the posterior interval alone 1).
+    y = ds["iri_true_m_per_km"].values
+    hits = int(np.sum((cl <= y) & (y <= ch)))
+    assert y.size == 12 and hits >= 7, (hits, cl, y, ch)
+
+
+def test_kalman_selfcal_floors_on_the_ci_drives(ci_run):
+    """CI-scale floors of kalman_selfcal on the 12 generalisation drives (the interval's
+    coverage: test_conformal_iri_interval_is_calibrated_on_held_out_drives). Each is the
+    measured median minus (or, for an error, plus) 2 robust standard errors of the median,
+    1.2533 x 1.4826 MAD / sqrt(12), from the spread across the drives.
+
+    Measured band R per drive 0.838-0.997, median 0.9908 (MAD 0.0055, se 0.0030); |IRI
+    error| 0.46-13.7 %, median 4.78 % (MAD 1.84 %, se 0.99 %)."""
+    import numpy as np
+
+    _, results, _ = ci_run
+    ds = _assessment(results, "generalisation")
+    r = _per_drive(ds, "kalman_selfcal")
+    assert r.size == 12 and np.isfinite(r).all()
+    assert np.median(r) >= 0.984, r                    # 0.9908 - 2 x 0.0030
+    y = ds["iri_true_m_per_km"].values
+    err = 100 * np.abs(_per_drive(ds, "kalman_selfcal", "iri_est_m_per_km") - y) / y
+    assert np.median(err) <= 6.75, err                 # 4.78 + 2 x 0.99
 
 
 def test_one_range_model_beats_the_per_speed_models_off_the_grid(ci_run):
