@@ -751,13 +751,17 @@ class KalmanRoute(Reconstructor):
     def check_record(self, record: DriveRecord) -> list[str]:
         """Moving at every station, long enough to calibrate, zero-mean channels."""
         x, v, dx = record.distance_m, record.speed_kmh, record.dx_m
-        seg = float(self.settings.selfcal_segment_m)
-        need_m = MIN_SELFCAL_SEGMENTS * seg
-        if (x.size - 1) * dx < need_m - 1e-9 or x.size < MIN_SELFCAL_SEGMENTS * round(seg / dx):
-            raise InputError(
-                f"record is {(x.size - 1) * dx:g} m; the Kalman route needs at least {need_m:g} m "
-                f"({MIN_SELFCAL_SEGMENTS} segments of {seg:g} m) to identify the vehicle and the "
-                "road level")
+        if self.method.name == "kalman_selfcal":
+            seg = float(self.settings.selfcal_segment_m)
+            need_m = MIN_SELFCAL_SEGMENTS * seg
+            if (x.size - 1) * dx < need_m - 1e-9 or x.size < MIN_SELFCAL_SEGMENTS * round(seg / dx):
+                raise InputError(
+                    f"record is {(x.size - 1) * dx:g} m; kalman_selfcal needs at least {need_m:g} m "
+                    f"({MIN_SELFCAL_SEGMENTS} segments of {seg:g} m) to identify the vehicle and "
+                    "the road level (--selfcal-segment-m, or --no-selfcal)")
+        elif (x.size - 1) * dx < self.settings.segment_m - 1e-9:
+            raise InputError(f"record is {(x.size - 1) * dx:g} m; the Kalman route needs at least "
+                             f"one IRI segment ({self.settings.segment_m:g} m)")
         slow = v < KALMAN_MIN_SPEED_KMH
         if slow.any():
             i = int(np.argmax(slow))
