@@ -33,6 +33,7 @@ def run():
     return x, z, sim, meas, cal
 
 
+@pytest.mark.slow
 def test_fitted_truck_matches_the_record_to_the_noise(run):
     """Measured: relative rms residual 0.0198 (sprung) / 0.0199 (front axle) for 2 % noise;
     the nominal truck (payload 0, no offset) leaves 0.83 / 2.95 m/s^2. 171 simulations, 4.4 s."""
@@ -48,6 +49,7 @@ def test_fitted_truck_matches_the_record_to_the_noise(run):
     assert cal.se_inflation < 1.2                         # white residuals: measured 1.0
 
 
+@pytest.mark.slow
 def test_payload_and_factors_are_recovered(run):
     """Payload: measured 0.330 for 0.3; the error is the anchor's (the nominal front unsprung
     mass is 5 % low, so every mass comes out 5.5 % high): the calibrated sprung mass is
@@ -70,6 +72,7 @@ def test_payload_and_factors_are_recovered(run):
         assert 0 < se < 0.01, n
 
 
+@pytest.mark.slow
 def test_calibrated_file_round_trips_and_is_registered(run, tmp_path):
     x, z, sim, meas, cal = run
     models = tmp_path / "models"
@@ -98,6 +101,7 @@ def test_calibrated_file_round_trips_and_is_registered(run, tmp_path):
         assert rel < 0.005, (c, rel)                      # measured 0.0011 / 0.0007
 
 
+@pytest.mark.slow
 def test_reconstruct_reads_the_registered_vehicle(run, tmp_path):
     """The kalman route's reader (roadpipe.reconstruction.store.kalman_vehicle) takes the file the
     manifest lists, with payload 0 (the payload is in the file's body)."""

@@ -14,6 +14,7 @@ def run(*args):
                           capture_output=True, text=True)
 
 
+@pytest.mark.slow
 def test_road_iri_classify_round_trip(tmp_path):
     road = tmp_path / "road.csv"
     assert cli.main(["road", "--iso-class", "D", "--seed", "3", "--out", str(road)]) == 0
@@ -59,6 +60,7 @@ def test_vehicle_json_lists_modes():
     assert len(modes) >= 8 and all(m > 0 for m in modes)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "args, message",
     [

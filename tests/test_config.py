@@ -29,6 +29,7 @@ def test_config_vehicle_names_the_packaged_default():
     assert vehicle.validate_parameters(params) == vehicle.load_parameters()
 
 
+@pytest.mark.slow
 def test_an_unknown_vehicle_fails_at_parse_time_naming_it(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("vehicle: no_such_truck\n")

@@ -167,6 +167,7 @@ def kalman_selfcal_run(kalman_drives):
     return ds, seen
 
 
+@pytest.mark.slow
 def test_reconstruct_kalman_selfcal_protocol_and_variables(kalman_drives, kalman_selfcal_run):
     roads, resp, params = kalman_drives
     ds, seen = kalman_selfcal_run
@@ -207,6 +208,7 @@ def test_reconstruct_kalman_selfcal_protocol_and_variables(kalman_drives, kalman
                                 assess.bandpass(z, 0.25, (1.0, 50.0))) > 0.9
 
 
+@pytest.mark.slow
 def test_assessment_carries_the_selfcal_variables(kalman_drives, kalman_selfcal_run):
     """assess_scenario copies CARRIED_PER_RECORD per protocol, with their units; report's
     interval coverage reads them."""
@@ -252,6 +254,7 @@ def test_reconstruct_kalman_without_selfcal(kalman_drives):
     assert set(json.loads(ds.attrs["seconds_per_record"])) == {"kalman", "kalman_true_vehicle"}
 
 
+@pytest.mark.slow
 def test_kalman_iri_calibration_on_validation_drives(kalman_drives, kalman_selfcal_run):
     """The same drives, seeds and segments as reconstruct_kalman: the same posterior
     intervals, Q the largest score (n = 2 < 9: not guaranteed)."""

@@ -386,6 +386,7 @@ def _responses(params, seed, payloads):
                             payload_fractions=payloads), z
 
 
+@pytest.mark.slow
 def test_reconstruct_kalman_nominal_vs_true_vehicle(params):
     """Workflow protocols on one road (seed 3), 20 and 50 km/h, unladen and +0.3 GVW.
 
@@ -650,6 +651,7 @@ def test_iri_interval_and_class_probabilities():
     assert sorted(v for v in p.values() if v) == pytest.approx([1 / 3, 2 / 3])
 
 
+@pytest.mark.slow
 def test_iri_interval_coverage_exact_model(params):
     """With the exact model the 90 % IRI interval covers the true IRI in ~90 % of drives.
 

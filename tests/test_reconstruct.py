@@ -325,6 +325,7 @@ E2E_CLASS_TOL = 1
 E2E_IRI_RATIO = (0.5, 6.0)
 
 
+@pytest.mark.slow
 def test_end_to_end_on_a_road_never_seen(models, record, tmp_path):
     from roadpipe.physics import assess
     from roadpipe.physics.road import ISO_CLASSES
@@ -366,6 +367,7 @@ def test_end_to_end_on_a_road_never_seen(models, record, tmp_path):
     assert s["defects"][0] is not None and abs(s["defects"][0]["position_m"] - 121.0) <= 3.0
 
 
+@pytest.mark.slow
 def test_sensor_delay_moves_the_output_back_by_delay_x_speed(models, record, user_columns,
                                                              tmp_path):
     """--sensor-delay-s 0.1 at 40 km/h: every output sample 1.111 m earlier, same profile, for a

@@ -68,6 +68,7 @@ def _complete(folder):
     assert names == sorted(outputs.OUTPUT_FILES), names   # no temporaries left either
 
 
+@pytest.mark.slow
 def test_several_files_one_folder_each_same_as_one_by_one(setup, tmp_path, capsys):
     models, inputs = setup
     files = [inputs / f"{n}.csv" for n in NAMES]

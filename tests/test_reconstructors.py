@@ -51,6 +51,7 @@ def test_record_checks_its_speed_and_lengths():
         rec.inputs(["b"])
 
 
+@pytest.mark.slow
 def test_weights_that_vary_with_speed_beat_one_fir_off_the_training_speeds(training):
     """Measured: one FIR for all speeds 0.19 / 0.76 / 0.75 band R at 27 / 58 / 73 km/h, cubic
     speed-varying weights 0.93 / 0.93 / 0.94 (16 training drives at 20-80 km/h)."""
