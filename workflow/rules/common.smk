@@ -3,7 +3,7 @@ import json
 from pathlib import Path
 
 from roadpipe.physics.vehicle import load_parameters
-from roadpipe.reconstruction import methods as _methods
+from roadpipe.reconstruction import registry as _methods
 from roadpipe.applications.workflow_support import code_hash
 
 RESULTS = config["results_dir"]
@@ -12,7 +12,7 @@ SRC = Path(workflow.basedir) / "src" / "roadpipe"
 SCRIPTS = Path(workflow.basedir) / "workflow" / "scripts"
 CLASSES = list(config["train_classes"])
 COMBOS = list(config["table4"]["rows"])
-#: The methods and their families come from one registry (roadpipe.reconstruction.methods);
+#: The methods and their families come from one registry (roadpipe.reconstruction.registry);
 #: the range families run only when the config has range_models.
 FAMILIES = [f for f in _methods.FAMILIES
             if f not in _methods.RANGE_FAMILIES or "range_models" in config]

@@ -21,12 +21,15 @@ import math
 import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from typing import Mapping
 
 import numpy as np
 
 from roadpipe.io import InputError
 from roadpipe.reconstruction.readers import DriveRecord
+from roadpipe.reconstruction.registry import (DEFAULT_METHOD, DEFAULT_PROTOCOLS, FAMILIES,  # noqa: F401
+                                             FAMILY_PROTOCOLS, HONEST, MODEL_FREE_FAMILIES,
+                                             PER_SPEED_FAMILIES, RANGE_FAMILIES, REGISTRY, ROUTES,
+                                             Method, method)
 from roadpipe.reconstruction.store import ModelSet
 from roadpipe.estimators import kalman, selfcal
 from roadpipe.estimators import select
@@ -327,123 +330,6 @@ def predict_record(models, inputs_of, speed_kmh: float, protocol: str, true_prof
         model = models[grid_speed]
         out = out + w * model.predict(inputs_of(model), protocol, true_profile)
     return out
-
-
-# ----------------------------------------------------------------------------- the registry
-@dataclass(frozen=True)
-class Method:
-    """One reconstruction method as the rest of the project sees it.
-
-    Attributes
-    ----------
-    name : str
-        The protocol its results carry (``summary.json``'s ``protocol``, the datasets'
-        ``protocol`` coordinate).
-    family : str
-        The model family: a folder of the models directory and a workflow family (the
-        workflow's rule ``reconstruct`` runs every method of a family in one job).
-    command : str or None
-        The ``roadpipe reconstruct --method`` that runs it; None: not offered to users (it
-        reads the truth, or is a bound).
-    label : str
-        The report's one-line description.
-    style : mapping
-        matplotlib line style of the figures.
-    needs_models : bool
-        Trained model files of ``family`` (False: model-based, a vehicle instead).
-    layout : {"per_class", "per_speed", "range", "vehicle", "none"}
-        How its models are organised: one per class (the paper's NARX), one per class and grid
-        speed (blended between speeds), one for every class and speed, a vehicle model, none.
-    reads_true_profile : bool
-        Fed the TRUE profile: a protocol for reproducing the paper or a trap's baseline, never
-        a reconstruction (``open_loop``, ``persistence``).
-    true_vehicle : bool
-        Uses the simulator's exact vehicle and each drive's true payload: a bound, not a result.
-    default : bool
-        The ``--protocol`` its ``--method`` takes when none is given.
-    """
-
-    name: str
-    family: str
-    command: str | None
-    label: str
-    style: Mapping = field(default_factory=dict)
-    needs_models: bool = True
-    layout: str = "per_class"
-    reads_true_profile: bool = False
-    true_vehicle: bool = False
-    default: bool = False
-
-    @property
-    def honest(self) -> bool:
-        """What a user with accelerations alone could run."""
-        return not (self.reads_true_profile or self.true_vehicle)
-
-
-#: Every method, in the report's order. The one list of the project.
-REGISTRY: tuple[Method, ...] = (
-    Method("persistence", "persistence", None,
-           "persistence (TRUE profile one sample late: the trap's baseline, no accelerations)",
-           {"color": "tab:gray", "linestyle": (0, (1, 2))}, needs_models=False, layout="none",
-           reads_true_profile=True),
-    Method("open_loop", "narx", None,
-           "open_loop (paper's protocol: TRUE profile in the feedback taps; oracle selection)",
-           {"color": "tab:red", "linestyle": ":"}, reads_true_profile=True),
-    Method("closed_loop", "narx", "network",
-           "closed_loop (own estimates fed back; selection from accelerations only)",
-           {"color": "tab:blue", "linestyle": "-."}),
-    Method("lookahead", "lookahead", "network",
-           "lookahead (past and future accelerations; selection from accelerations only)",
-           {"color": "tab:green", "linestyle": "--"}, layout="per_speed", default=True),
-    Method("linear", "linear", "linear",
-           "linear (ridge FIR inverse, same window as lookahead)",
-           {"color": "tab:purple", "linestyle": (0, (5, 1, 1, 1))}, layout="per_speed", default=True),
-    Method("kalman", "kalman", "kalman",
-           "kalman (8-DOF model + RTS smoother, nominal truck ±10 %, payload unknown)",
-           {"color": "tab:orange", "linestyle": (0, (3, 1))}, needs_models=False, layout="vehicle"),
-    Method("kalman_true_vehicle", "kalman", None,
-           "kalman_true_vehicle (smoother given the exact truck and payload: a bound)",
-           {"color": "tab:brown", "linestyle": (0, (3, 1, 1, 1, 1, 1))}, needs_models=False, layout="vehicle",
-           true_vehicle=True),
-    Method("kalman_selfcal", "kalman", "kalman",
-           "kalman_selfcal (nominal truck, payload and factors estimated from each record)",
-           {"color": "tab:pink", "linestyle": (0, (5, 2))}, needs_models=False, layout="vehicle",
-           default=True),
-    Method("range_linear", "range_linear", "range",
-           "range_linear (one speed-varying FIR for every speed, payload and class)",
-           {"color": "tab:cyan", "linestyle": "-"}, layout="range", default=True),
-)
-
-#: ``--method`` when none is given: one range model for every speed and class.
-DEFAULT_METHOD = "range"
-
-
-def method(name: str) -> Method:
-    """The registry's entry of a protocol name; ``KeyError`` naming the known ones."""
-    for m in REGISTRY:
-        if m.name == name:
-            return m
-    raise KeyError(f"unknown method {name!r}; known: {', '.join(m.name for m in REGISTRY)}")
-
-
-#: Model families, in the registry's order.
-FAMILIES: tuple[str, ...] = tuple(dict.fromkeys(m.family for m in REGISTRY))
-#: Protocols each family runs, in the registry's order.
-FAMILY_PROTOCOLS: dict[str, tuple[str, ...]] = {
-    f: tuple(m.name for m in REGISTRY if m.family == f) for f in FAMILIES}
-#: (``--method``, ``--protocol``) -> model family: what the command offers.
-ROUTES: dict[tuple[str, str], str] = {(m.command, m.name): m.family for m in REGISTRY if m.command}
-#: ``--protocol`` when none is given, per ``--method``.
-DEFAULT_PROTOCOLS: dict[str, str] = {m.command: m.name for m in REGISTRY if m.command and m.default}
-#: Families without trained model files.
-MODEL_FREE_FAMILIES = frozenset(m.family for m in REGISTRY if not m.needs_models)
-#: Families of ONE model for every speed, payload and class, applied with the speed at every
-#: sample (:class:`roadpipe.reconstruction.readers.DriveRecord`).
-RANGE_FAMILIES = frozenset(m.family for m in REGISTRY if m.layout == "range")
-#: Families with one model per class and grid speed.
-PER_SPEED_FAMILIES = frozenset(m.family for m in REGISTRY if m.layout == "per_speed")
-#: Honest methods: what a user with accelerations alone could run.
-HONEST = tuple(m.name for m in REGISTRY if m.honest)
 
 
 # ----------------------------------------------------------------------------- reconstructions

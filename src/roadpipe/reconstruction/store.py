@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 import numpy as np
 from roadpipe.physics import vehicle as _vehicle
+from roadpipe.reconstruction.registry import FAMILY_LOADERS
 from roadpipe.io import InputError, sha256_file
 from roadpipe import __version__
 from roadpipe import io
@@ -32,21 +33,9 @@ MANIFEST_NAME = "MANIFEST.json"
 MANIFEST_FORMAT = 1
 
 
-#: Family folders :func:`write_manifest` scans, and the loader of each (``module:function``;
-#: ``roadpipe.estimators.linear`` may not exist yet — its folder is then refused with a message).
-FAMILY_LOADERS = {
-    "narx": "roadpipe.estimators.narx:load_model",
-    "lookahead": "roadpipe.estimators.narx:load_model",
-    "linear": "roadpipe.estimators.linear:load_any",
-    "range_linear": "roadpipe.reconstruction.reconstructors:load",
-}
-
-
 #: Assessment settings stored in the manifest (the workflow's ``assessment`` config keys) and
 #: their defaults (``classify_band_cpm`` 0.05-1.0 cycles/m, Welch segments of 256 samples).
 ASSESSMENT_DEFAULTS = {"classify_band_cpm": [0.05, 1.0], "welch_nperseg": 256}
-
-
 
 
 def _major_minor(version: str) -> tuple[str, ...]:
