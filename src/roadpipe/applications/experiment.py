@@ -141,6 +141,9 @@ def reconstruct_scenario(family: str, responses: xr.Dataset, reconstructors: dic
     """The methods of one family on every drive of a scenario, through the pipeline the
     command runs (:func:`roadpipe.reconstruction.pipeline.reconstruct_record`).
 
+    One function because one loop over (method, drive) and the dataset it fills; the per-drive
+    work is the pipeline's.
+
     Parameters
     ----------
     family : str
@@ -377,6 +380,9 @@ CARRIED_PER_RECORD = {
 def assess_scenario(roads: xr.Dataset, responses: xr.Dataset, reconstructions: list[xr.Dataset],
                     assessment_cfg: dict) -> xr.Dataset:
     """Metrics of every drive under every protocol, with two ways of choosing the class network.
+
+    One function because every metric of one (protocol, selection, drive) cell is filled in the
+    same pass over the reconstructions, and the dataset's layout is stated once.
 
     ``psd_consistency`` uses the accelerations only (:mod:`roadpipe.estimators.select`): the
     class the pipeline chose (``chosen_network``), as the command chooses it; ``oracle`` is

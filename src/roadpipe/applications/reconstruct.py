@@ -65,6 +65,9 @@ def run(input_path, out_dir, *, speed_kmh=None, models_dir="results/models",
         selfcal_segment_m: float = KalmanSettings.selfcal_segment_m) -> dict:
     """The whole command: returns the summary dict; writes the five files of OUTDIR or none.
 
+    One function because the command's steps in order (method, model or vehicle, record, grid,
+    pipeline, outputs), each a call; splitting it would scatter the order only it knows.
+
     Steps: :func:`resolve_method`; the method's :class:`roadpipe.reconstruction.methods.Reconstructor`
     (:func:`roadpipe.reconstruction.methods.build`) from the model set of ``models_dir``
     (:func:`roadpipe.reconstruction.store.cached_model_set`: loaded and checked once per

@@ -178,7 +178,11 @@ def selection_accuracy(ds: xr.Dataset) -> dict:
 
 
 def build_report(assessments: dict, table4_md: str, modes: xr.Dataset) -> str:
-    """The Markdown text of REPORT.md."""
+    """The Markdown text of REPORT.md.
+
+    One function because REPORT.md's sections in their order; each section's numbers come from
+    a function of its own.
+    """
     lines = [
         "# roadpipe — the paper's numbers beside ours",
         "",

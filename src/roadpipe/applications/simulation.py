@@ -160,6 +160,9 @@ def drive(
 ) -> xr.Dataset:
     """The truck driven over every road of ``roads`` at every speed, payload and noise level.
 
+    One function because the loops over road cases, speeds and payloads share one simulated
+    truck per payload and one dataset.
+
     Parameters
     ----------
     roads : xarray.Dataset

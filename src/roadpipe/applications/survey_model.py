@@ -78,6 +78,9 @@ def calibrate(cfg: dict, nominal_params: dict, logger_path, profile_path, vehicl
               summary_path=None, normalised_path=None) -> dict:
     """Calibrate the nominal vehicle on the calibration stretch -> the calibrated vehicle YAML.
 
+    One function because one calibration run's checks, fit and provenance, whose order matters
+    (refuse before anything is written).
+
     ``logger_path``/``profile_path``: one calibration run and its measured profile, or a list
     of each (several runs, same vehicle and load: other speeds, other days, other stretches).
     Each run is calibrated on its own as below (its own offset; refused as a whole when one
@@ -450,6 +453,9 @@ def _held_out_check(model, drive, target, dx: float, cfg: dict) -> dict:
 def fit_calibration_model(cfg: dict, calibration_set, models_dir, summary_path=None,
                           workdir=None) -> dict:
     """``vehicle: unknown``: the range model trained on the calibration drives alone.
+
+    One function because the leave-one-out alignment rounds and the final fit share the drives'
+    grids and offsets.
 
     No vehicle model, so no model-based calibration and no simulated drives: each calibration
     drive (``calibration_set``: ``[{logger, profile}]``) becomes one training drive as

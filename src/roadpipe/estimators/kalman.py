@@ -535,6 +535,9 @@ def kalman_smooth(F, Q, H, R, x0, P0, y, rows=None, return_var=False, freeze_tol
                   P_steady=None):
     """Kalman filter forward and modified Bryson-Frazier (RTS) smoother backward.
 
+    One function because the forward filter and the backward pass share every intermediate
+    covariance; split, they would be stored twice.
+
     ``s[k+1] = F s[k] + w[k]`` (cov Q), ``y[k] = H s[k] + v[k]`` (cov R diagonal or full),
     prior ``s[0] ~ N(x0, P0)``. NaN entries of ``y`` are missing (no update from them).
 

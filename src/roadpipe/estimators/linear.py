@@ -261,6 +261,9 @@ def fit_linear(channels, offsets, inputs, targets, dx_m: float, ridge="gcv",
                metadata: dict | None = None):
     """Fit a :class:`LinearInverse` by ridge regression on a list of training records.
 
+    One function because the two passes over the records build one set of normal equations and
+    the GCV curve from it.
+
     Parameters
     ----------
     channels : sequence of str

@@ -1031,6 +1031,9 @@ def calibrate_on_known_road(profile_x_m, profile_z_m, record_channels: dict, rec
                             max_nfev: int = 60) -> KnownRoadCalibration:
     """Fit payload and vehicle factors to a calibration record over a measured road profile.
 
+    One function because the checks, the record's grid, the alignment, the Gauss-Newton fit and
+    the diagnostics all use the same aligned arrays; its helpers hold the separable parts.
+
     Method
     ------
     1. The record's channels go onto the uniform comparison grid ``x_r0 + k dx`` (``x_r0`` the

@@ -575,6 +575,11 @@ def trainbr(
 
 def _trainbr(problem, w0, epochs, mu, mu_dec, mu_inc, mu_max, min_grad, stall_window,
              stall_tol, max_time_s, alpha0, beta0, callback, backend="torch") -> TrainBRResult:
+    """The body of :func:`trainbr` (arguments as there).
+
+    One function because it is the Levenberg-Marquardt iteration with its Bayesian
+    regularisation update: one loop whose state is the algorithm's.
+    """
     t_start = time.perf_counter()
     w = torch.as_tensor(w0, dtype=DTYPE).clone().reshape(-1)
     n_w = int(w.shape[0])

@@ -129,7 +129,11 @@ def _erd_keywords(lines: list[str]) -> dict[str, str]:
 
 
 def read_erd(path) -> TrackProfile:
-    """Read a text ERD file: every channel a wheel-track profile, in metres."""
+    """Read a text ERD file: every channel a wheel-track profile, in metres.
+
+    One function because the ERD header and data blocks are parsed in one pass that names the
+    line of any error.
+    """
     path = Path(path)
     if not path.is_file():
         raise _input_error(f"{path}: no such file")

@@ -190,6 +190,9 @@ def to_distance_grid(distance_m, channels: dict, dx_m: float, *, start_m: float 
                      linear: tuple = ()) -> tuple[np.ndarray, dict, str | None]:
     """Put a record sampled at non-decreasing positions on the uniform grid ``start + k dx``.
 
+    One function because the resampling's steps (merge stops, interpolate, filter, sample)
+    share the fine grid; it is the one implementation every path calls.
+
     1. Samples at the same position (a stop) are merged: their channels are averaged.
     2. The grid is every ``start_m + k dx_m`` (k integer, possibly negative) within
        [first position, last position]; no point outside the record is invented.

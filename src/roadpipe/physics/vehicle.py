@@ -989,6 +989,9 @@ def simulate(distance_m, elevation_m, speed_kmh, vehicle, *, internal_rate_hz=No
     """Drive `vehicle` over a road profile at constant speed and log its response like a
     data logger: exact fine-step simulation, anti-alias low-pass, sampling at the road spacing.
 
+    One function because the exact discretisation, the internal-rate integration, the anti-
+    alias filter and the outputs share the state-space matrices.
+
     Parameters
     ----------
     distance_m : array_like, shape (N,)
@@ -1152,6 +1155,8 @@ def simulate_drive(distance_m, elevation_m, vehicle, speed_kmh, *, log_rate_hz=2
                    force_levels=None, seed=None):
     """Drive `vehicle` over a road at varying speed and log its response in time, as a
     GPS + IMU logger records it.
+
+    One function because as simulate, in time at varying speed: the same matrices, one pass.
 
     In time the truck is time-invariant; speed enters only through the front axle's position
     x(t). The time to reach a station is ``t(x) = int dx / v(x)`` with v linear in distance

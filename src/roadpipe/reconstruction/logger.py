@@ -596,6 +596,9 @@ def read_logger(path, mapping=None, *, accel_units: str = "auto", speed_units: s
                 gravity: str = "auto") -> LoggerRecord:
     """Read a logger file as it comes (CSV or netCDF) and normalise it.
 
+    One function because one pass over a logger file's columns, deciding units and gaps from
+    the data; each message names the line.
+
     Parameters
     ----------
     path : path-like

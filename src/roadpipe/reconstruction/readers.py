@@ -345,7 +345,11 @@ def record_from_logger(logged, channels, speed_kmh: float | None = None,
 
 def _record_from_columns(path: Path, cols: dict, channels, source: dict, speed_kmh, delay: float,
                          per_sample_speed: bool) -> Record:
-    """The body of :func:`read_record` once the columns are read: position, speed, delay."""
+    """The body of :func:`read_record` once the columns are read: position, speed, delay.
+
+    One function because the stationing, the speed and the delay of one record are decided
+    together from its columns.
+    """
     warnings = []
     position = source["position_column"]
     t = cols.get("time_s")
