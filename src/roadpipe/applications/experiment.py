@@ -285,8 +285,11 @@ def reconstruct_scenario(family: str, responses: xr.Dataset, reconstructors: dic
 
 def _provenance(rc, reconstructor) -> dict:
     """A method's model provenance for a dataset's attributes (JSON-able)."""
-    info = {k: v for k, v in (rc.model if rc is not None else {}).items() if k not in ("class", "files", "trained_on",
-                                                            "measurement_var_m2ps4", "gd_n0_m3_prior")}
+    # per-drive values and the results directory's path stay out: the same models in another
+    # results directory (a Slurm run beside a local one) make the same dataset
+    drop = ("class", "files", "trained_on", "measurement_var_m2ps4", "gd_n0_m3_prior", "models_dir",
+            "manifest_sha256")
+    info = {k: v for k, v in (rc.model if rc is not None else {}).items() if k not in drop}
     settings = getattr(reconstructor, "settings", None)
     if settings is not None:
         info["settings"] = dataclasses.asdict(settings)
