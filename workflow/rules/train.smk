@@ -94,7 +94,6 @@ rule models_manifest:
     output:
         res("models", "MANIFEST.json"),
     params:
-        models_dir=res("models"),
         assessment=SELECTION_ASSESSMENT,
         code=script_code("models_manifest.py"),
     log:

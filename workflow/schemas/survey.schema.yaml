@@ -1,5 +1,5 @@
 $schema: "https://json-schema.org/draft/2020-12/schema"
-description: roadpipe survey config (config/survey.yaml; issue 13)
+description: roadpipe survey config (config/survey.yaml)
 type: object
 definitions:
   range2:

@@ -145,7 +145,7 @@ def cmd_iri(args) -> int:
     return 0
 
 
-# Options of `iri` beyond one track's IRI (issue 14, indices): see _cmd_iri_indices.
+# Options of `iri` beyond one track's IRI (roughness indices): see _cmd_iri_indices.
 _INDEX_OPTIONS = ("right", "left", "segment_mile", "localized_base_m", "threshold_m_per_km",
                   "sections", "localized_csv")
 

@@ -995,7 +995,7 @@ def fig17_payload_psds(ds, *, width_in: float = 7.0) -> Figure:
 
 
 def comparison_figure(rows, scenario: str = "", width_in: float = 7.0) -> Figure:
-    """All methods side by side on one scenario's held-out drives (issue 6).
+    """All methods side by side on one scenario's held-out drives.
 
     ``rows`` as from :func:`roadpipe.applications.report.comparison_rows`: band-limited R and error,
     IRI error, ISO class hit rate and pothole location error per protocol.

@@ -363,7 +363,7 @@ class DefectRatesSpec(_Spec):
 
 @dataclass(frozen=True, kw_only=True)
 class GeneralisationSpec(_Spec):
-    """``scenarios.generalisation``: the drawn drives unlike the training grid (issue 10); the
+    """``scenarios.generalisation``: the drawn drives unlike the training grid; the
     range drives (``range_models``) are drawn from the same block on their own seed, drive
     count and speed range (:meth:`RangeModelsSpec.drive_spec`)."""
 

@@ -1,4 +1,4 @@
-"""Your own vehicle and your own roads: the survey workflow of issue 13 (``workflow/Snakefile.survey``).
+"""Your own vehicle and your own roads: the survey workflow (``workflow/Snakefile.survey``).
 
 A survey config (``config/survey.yaml``) names a vehicle as its data sheet gives it (the
 NOMINAL vehicle the user believes in: a packaged parameter file such as ``passenger_car``, or a
@@ -336,7 +336,7 @@ def drive_batches(drives, per_job=DRIVES_PER_JOB) -> dict[str, list[str]]:
     """The survey's drives in order, in batches of ``per_job``: ``{"survey_drive_<k>": [drive,
     ...]}``, k = 0, 1, ... (four digits), the last batch shorter.
 
-    Decision (issue 13, "Scale"): a drive's own job spends ~3 CPU-s starting Python and
+    Decision (throughput): a drive's own job spends ~3 CPU-s starting Python and
     importing numpy/scipy/roadpipe and loading the model for ~0.05 CPU-s of work on a 1 km
     file (bench/bench_survey.py), so one process reconstructs ``per_job`` files in turn
     (:func:`run_drive` each: a refused file is still its own result). 10 keeps a batch's job
@@ -354,7 +354,7 @@ def run_drive(logger_path, out_dir, models_dir, cfg: dict) -> dict:
     """:func:`process_drive` with a refused file recorded instead of raised; writes and returns
     ``out_dir/status.json``.
 
-    Decision (issue 13, "a bad file fails its own job ... and the survey table lists failed
+    Decision ("a bad file fails its own job ... and the survey table lists failed
     files and why"): a logger file that :func:`roadpipe.reconstruction.logger.read_logger` or the
     reconstruction refuses is a RESULT of the survey, not a failure of the workflow. Its status
     is ``{"file", "status": "refused", "reason"}`` (``reason`` the one-line
@@ -437,7 +437,7 @@ def survey_table(status_files, table_csv, geojson, drives_csv=None) -> dict:
 
 
 # ----------------------------------------------------------------------------- ERD, localized
-#: A drive's files beside reconstruct's, written by :func:`drive_exports` (issue 14): the
+#: A drive's files beside reconstruct's, written by :func:`drive_exports`: the
 #: reconstructed profile in text ERD for ProVAL & co. (config ``profile_format: erd``) and the
 #: localized-roughness exceedances (config ``localized``).
 ERD_FILE = "profile.erd"
@@ -505,7 +505,7 @@ def localized_config(cfg: dict) -> dict:
 
 
 def drive_exports(name: str, out_dir, rec, cfg: dict, profile: dict | None = None) -> dict:
-    """One reconstructed drive in the pavement tools' format and index (issue 14): ``profile.erd``
+    """One reconstructed drive in the pavement tools' format and index: ``profile.erd``
     and ``localized.csv`` beside its ``out_dir/profile.csv``; ``profile`` the reconstruction's
     ``distance_m``/``elevation_m`` in memory (:func:`process_drive`), else read from profile.csv.
 
@@ -692,7 +692,7 @@ def repeatability(table_csv, out_csv, summary_json, tolerance_m: float) -> dict:
 
 
 # ----------------------------------------------------------------------------- accuracy
-#: The issue's targets (issue 13): median band R over the drives, and the 90th percentile of
+#: The survey's accuracy targets: median band R over the drives, and the 90th percentile of
 #: |IRI error| per segment [%] over every segment of every drive.
 TARGET_MEDIAN_BAND_R = 0.95
 TARGET_P90_IRI_ERROR_PERCENT = 15.0

@@ -804,7 +804,7 @@ def _standard_errors(information, theta, bounds, k) -> np.ndarray:
 
 
 # ======================================================================================
-# Calibration from a known road (issue 12, "Calibration from a known road")
+# Calibration from a known road
 # ======================================================================================
 #
 # A calibration run over a stretch whose profile a profilometer measured: the vehicle is

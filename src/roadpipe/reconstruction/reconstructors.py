@@ -7,7 +7,7 @@ the SHA-256 of the weights), and says what it was trained for (:meth:`Reconstruc
 workflow (``rule train_range``, ``experiment``) and ``roadpipe reconstruct`` use the same objects
 through :data:`REGISTRY` and :func:`load`.
 
-How speed enters (issue 11; measurements in config/README.md, "range_models"). In time the truck
+How speed enters (measurements in config/README.md, "range_models"). In time the truck
 is time-invariant; speed enters through the map distance -> time (wavenumber n excites
 f = n v) and the axle delay wheelbase / v. A distance-domain FIR inverse is therefore a
 different operator at every speed. :class:`RangeLinear` makes its taps' weights polynomials in
