@@ -98,7 +98,7 @@ def test_atomic_writes_honour_umask(tmp_path, set_umask, mask, mode):
         ("", "empty file"),
         ("distance_m,height\n0,1\n", "missing column"),
         ("distance_m,elevation_m\n", "no data rows"),
-        ("distance_m,elevation_m\n0,1\n0.25,abc\n", "line 3, column elevation_m"),
+        ("distance_m,elevation_m\n0,1\n0.25,abc\n", "line 3, column 'elevation_m'"),
         ("distance_m,elevation_m\n0,1\n0.25,nan\n", "NaN/inf"),
         ("distance_m,elevation_m\n0,1\n0.5,1\n0.25,1\n", "does not increase"),
         ("distance_m,elevation_m\n0,1\n0.25\n", "fields"),

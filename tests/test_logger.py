@@ -99,7 +99,7 @@ def test_logger_file_normalised(logger_file):
 
 
 def test_own_names_mps2_with_gravity_and_a_stop(tmp_path):
-    """Unmapped names by their own name; m/s^2 with gravity; km/h by its maximum; a stop."""
+    """Unmapped names by their own name; m/s^2 with gravity; km/h by its name; a stop."""
     t, _, _, body, _ = truth(30.0, 100.0)
     v_kmh = np.clip(60.0 * np.abs(np.cos(np.pi * t / 30.0)), 0, None)
     v_kmh[(t > 14.0) & (t < 16.0)] = 0.0  # a stop
@@ -111,32 +111,66 @@ def test_own_names_mps2_with_gravity_and_a_stop(tmp_path):
     assert (np.diff(rec.distance_m) >= 0).all()
     text = " | ".join(rec.notes)
     assert "m/s^2" in text and "~ 9.81 m/s^2" in text
-    assert "speed assumed in km/h: its maximum 60" in text
+    assert "speed in km/h: the column's name speed_kmh" in text
     assert "stands still" in text
     assert rec.lat is None and rec.lon is None
 
 
+def test_own_names_declare_units_the_data_may_contradict(tmp_path):
+    """A column under roadpipe's own name declares its unit: g data under accel_*_mps2, or
+    milliseconds under time_s, are refused with the evidence and the option that overrides."""
+    t, _, _, body, _ = truth(10.0, 200.0)
+    g_data = write_csv(tmp_path / "g.csv", {"time_s": t, "accel_sprung_mps2": 1 + body / G,
+                                            "speed_kmh": np.full(t.size, 50.0)})
+    with pytest.raises(InputError, match="named in m/s\\^2 but looks like g: mean 1 ~ 1 g"):
+        logger.read_logger(g_data)
+    assert logger.read_logger(g_data, accel_units="g").source["accel_units"] == "g"
+    ms = write_csv(tmp_path / "ms.csv", {"time_s": 1000 * t, "accel_sprung_mps2": body,
+                                         "speed_kmh": np.full(t.size, 50.0)})
+    with pytest.raises(InputError, match="200 Hz as ms: in ms\\?"):
+        logger.read_logger(ms)
+    rec = logger.read_logger(ms, accel_units="mps2", time_units="ms")
+    np.testing.assert_allclose(rec.time_s, t, rtol=1e-12)
+    # mapped from a name that declares nothing: the data decide, with a note
+    mapped = write_csv(tmp_path / "mapped.csv", {"t_ms": 1000 * t, "accel_sprung_mps2": body,
+                                                 "speed_kmh": np.full(t.size, 50.0)})
+    rec = logger.read_logger(mapped, {"time_s": "t_ms"}, accel_units="mps2")
+    np.testing.assert_allclose(rec.time_s, t, rtol=1e-12)
+    assert any("time in ms" in n for n in rec.notes)
+
+
+def test_a_hole_in_time_is_a_hole(tmp_path):
+    """30 s without samples is named as a hole with its time, not blamed on units."""
+    t, _, _, body, _ = truth(60.0, 200.0)
+    keep = (t < 20.0) | (t > 50.0)
+    path = write_csv(tmp_path / "hole.csv", {"time_s": t[keep], "accel_sprung_mps2": body[keep],
+                                             "speed_kmh": np.full(keep.sum(), 50.0)})
+    with pytest.raises(InputError, match="jumps by 30.01 s from 19.995 to 50.005 .*samples are missing"):
+        logger.read_logger(path, accel_units="mps2")
+
+
 def test_forced_units_and_gravity(tmp_path):
     t, _, _, body, _ = truth(10.0, 200.0)
-    path = write_csv(tmp_path / "nograv.csv", {"time_s": t, "accel_sprung_mps2": body / G,
-                                              "speed_kmh": np.full(t.size, 20.0)})
+    path = write_csv(tmp_path / "nograv.csv", {"time_s": t, "az": body / G,
+                                              "v": np.full(t.size, 20.0)})
+    m = {"accel_sprung_mps2": "az", "speed_kmh": "v"}   # names that declare no unit
     with pytest.raises(InputError, match="cannot tell g from m/s"):
-        logger.read_logger(path)
-    rec = logger.read_logger(path, accel_units="g", speed_units="mps")
+        logger.read_logger(path, m)
+    rec = logger.read_logger(path, m, accel_units="g", speed_units="mps")
     assert np.max(np.abs(rec.channels["accel_sprung_mps2"] - body)) < 1e-6  # unchanged: no gravity
     np.testing.assert_allclose(rec.speed_kmh, 72.0)
-    kept = logger.read_logger(path, accel_units="g", speed_units="kmh", gravity="keep")
+    kept = logger.read_logger(path, m, accel_units="g", speed_units="kmh", gravity="keep")
     assert "gravity='keep'" in " ".join(kept.notes)
-    removed = logger.read_logger(path, accel_units="g", speed_units="kmh", gravity="remove")
+    removed = logger.read_logger(path, m, accel_units="g", speed_units="kmh", gravity="remove")
     assert abs(removed.channels["accel_sprung_mps2"].mean()) < 1e-12
 
 
 def test_rate_outside_range_is_a_warning(tmp_path):
     t, v, _, body, _ = truth(20.0, 20.0)
-    path = write_csv(tmp_path / "slow.csv", {"time_s": t, "accel_sprung_mps2": 1 + body / G,
+    path = write_csv(tmp_path / "slow.csv", {"time_s": t, "az": 1 + body / G,
                                             "speed_kmh": 3.6 * v})
     with pytest.warns(logger.LoggerWarning, match="20 Hz is outside 50-1000 Hz"):
-        rec = logger.read_logger(path)
+        rec = logger.read_logger(path, {"accel_sprung_mps2": "az"})
     assert "outside 50-1000 Hz (warning)" in rec.notes[0]
 
 
@@ -202,22 +236,28 @@ def test_gps_gap_too_long(tmp_path):
 
 def test_ambiguous_speed_units(tmp_path):
     t, v, _, body, _ = truth(20.0, 100.0)
-    path = write_csv(tmp_path / "speed.csv", {"time_s": t, "accel_sprung_mps2": 1 + body / G,
-                                             "speed_kmh": v})  # m/s, no reference
+    path = write_csv(tmp_path / "speed.csv", {"time_s": t, "az": 1 + body / G,
+                                             "v": v})  # m/s, no reference
+    m = {"accel_sprung_mps2": "az", "speed_kmh": "v"}
     with pytest.raises(InputError) as exc:
-        logger.read_logger(path)
+        logger.read_logger(path, m)
     assert "cannot tell whether the speed column is in km/h or m/s" in one_line(exc, path)
+    # a column named speed_kmh is km/h by its name; with a reference the data must agree
+    own = write_csv(tmp_path / "own.csv", {"time_s": t, "az": 1 + body / G, "speed_kmh": v,
+                                           "distance_m": truth(20.0, 100.0)[2]})
+    with pytest.raises(InputError, match="column speed_kmh is named in km/h .* in m/s"):
+        logger.read_logger(own, {"accel_sprung_mps2": "az"})
     # with a distance column the integral decides
-    path2 = write_csv(tmp_path / "speed2.csv", {"time_s": t, "accel_sprung_mps2": 1 + body / G,
-                                               "speed_kmh": v, "odo": truth(20.0, 100.0)[2]})
-    rec = logger.read_logger(path2, {"distance_m": "odo"})
+    path2 = write_csv(tmp_path / "speed2.csv", {"time_s": t, "az": 1 + body / G,
+                                               "v": v, "odo": truth(20.0, 100.0)[2]})
+    rec = logger.read_logger(path2, {**m, "distance_m": "odo"})
     assert rec.source["speed_units"] == "mps" and "distance_m column" in " ".join(rec.notes)
     np.testing.assert_allclose(rec.distance_m, truth(20.0, 100.0)[2], atol=1e-6)
     # a distance that matches neither reading is refused
-    path3 = write_csv(tmp_path / "speed3.csv", {"time_s": t, "accel_sprung_mps2": 1 + body / G,
-                                               "speed_kmh": v, "odo": 2 * truth(20.0, 100.0)[2]})
+    path3 = write_csv(tmp_path / "speed3.csv", {"time_s": t, "az": 1 + body / G,
+                                               "v": v, "odo": 2 * truth(20.0, 100.0)[2]})
     with pytest.raises(InputError, match="neither within 25 %"):
-        logger.read_logger(path3, {"distance_m": "odo"})
+        logger.read_logger(path3, {**m, "distance_m": "odo"})
 
 
 def test_ambiguous_gravity_level(tmp_path):
@@ -300,18 +340,23 @@ def test_record_from_logger_is_read_record_of_to_csv(logger_file, tmp_path):
 
 
 def test_fast_csv_path_equals_the_row_loop(logger_file, monkeypatch):
-    """The Arrow path reads exactly what the row loop reads (both round decimal text to the
-    nearest double); a file it does not take clean goes to the row loop, which names the bad
-    line."""
-    fast = logger._read_csv_fast(logger_file, MAPPING)
+    """The Arrow path of :func:`roadpipe.io.read_table` reads exactly what its row loop reads
+    (both round decimal text to the nearest double); a file it does not take clean goes to
+    the row loop, which names the bad line."""
+    from roadpipe import io
+
+    cols = list(MAPPING.values())
+    gappy = [MAPPING[n] for n in logger.GAPPY if n in MAPPING]
+    text = io._csv_text(logger_file)
+    header = io._header_cells(next(ln for ln in text.splitlines()
+                                   if ln.strip() and not ln.startswith("#")))
+    fast = io._csv_fast(logger_file, text, header, cols, gappy, None)
     assert fast is not None   # comment line, gaps, quotes-free: the fast path takes it
-    monkeypatch.setattr(logger, "_read_csv_fast", lambda *a: None)
-    slow = logger._read_csv(logger_file, MAPPING)
-    assert fast[1] == slow[1] and fast[4] == slow[4]
-    for name in slow[0]:
-        np.testing.assert_array_equal(fast[0][name], slow[0][name])
-    assert fast[3](5) == slow[3](5) == "line 8"   # comment + header: data row 5 on line 8
-    monkeypatch.undo()
+    slow = io._csv_rows(logger_file, text, header, cols, gappy, None)
+    for name in cols:
+        np.testing.assert_array_equal(fast[0][name], slow[name])
+    table = io.read_table(logger_file, cols, gappy)
+    assert table.where(5) == "line 8"   # comment + header: data row 5 on line 8
     lines = logger_file.read_text().splitlines()
     for bad, why in ((lines[10] + ",1", "has 7 fields, the header 6"),
                      (lines[10].replace(lines[10].split(",")[1], "inf", 1), "is not finite"),
@@ -319,7 +364,8 @@ def test_fast_csv_path_equals_the_row_loop(logger_file, monkeypatch):
                      (lines[10] + " # note", "is not a number")):
         text = "\n".join(lines[:10] + [bad] + lines[11:]) + "\n"
         logger_file.write_text(text)
-        assert logger._read_csv_fast(logger_file, MAPPING) is None
+        assert io._csv_fast(logger_file, io._csv_text(logger_file), header, cols, gappy,
+                            None) is None
         with pytest.raises(InputError, match=f"line 11, .*{why}|line 11 {why}"):
             logger.read_logger(logger_file, MAPPING)
 

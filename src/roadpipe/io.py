@@ -24,6 +24,7 @@ import json
 import math
 import os
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 from collections.abc import Iterable, Iterator, Mapping
 
@@ -214,6 +215,286 @@ def atomic_outputs(paths: Iterable[str | os.PathLike]) -> Iterator[list[Path]]:
             _publish(tmp, target)
 
 
+# --------------------------------------------------------------------------- tables
+#: Byte-order marks a spreadsheet may put before a CSV header (UTF-8, UTF-16 LE/BE).
+BOMS = (b"\xef\xbb\xbf",)
+#: Cells read as "no value" in a column that may have gaps.
+EMPTY_CELLS = frozenset({"", "nan"})
+
+
+@dataclass
+class Table:
+    """Numeric columns of a CSV or netCDF file, as :func:`read_table` read them.
+
+    Attributes
+    ----------
+    path : Path
+    names : list of str
+        Every column (CSV header) or variable (netCDF) name in the file, in file order.
+    columns : dict of str to ndarray (float64)
+        The columns asked for that the file has, keyed by the file's own names; NaN only in
+        the columns allowed gaps.
+    units : dict of str to str
+        The ``units`` attribute of a netCDF variable asked for (CSV: none).
+    format : str
+        ``"CSV"``, ``"netCDF4/HDF5"`` or ``"netCDF3"``.
+    rows : ndarray of int or None
+        The file's line number (1-based) of each CSV data row; None for netCDF.
+    """
+
+    path: Path
+    names: list
+    columns: dict
+    units: dict
+    format: str
+    rows: np.ndarray | None = None
+
+    def where(self, k: int) -> str:
+        """Where sample ``k`` is in the file: ``line N`` (CSV) or ``index k`` (netCDF)."""
+        return f"index {k}" if self.rows is None else f"line {int(self.rows[k])}"
+
+
+def _label(name: str, labels: Mapping[str, str] | None) -> str:
+    role = labels.get(name) if labels is not None else None
+    return f"{name!r}" + (f" ({role})" if role and role != name else "")
+
+
+def _netcdf_engine(path: Path) -> str | None:
+    """``h5netcdf`` or ``scipy`` by the file's first bytes (HDF5 or classic netCDF), else None."""
+    with open(path, "rb") as fh:
+        head = fh.read(8)
+    if head.startswith(b"\x89HDF"):
+        return "h5netcdf"
+    if head.startswith(b"CDF"):
+        return "scipy"
+    return None
+
+
+def _header_cells(line: str) -> list[str]:
+    return [h.strip().strip('"').strip() for h in line.split(",")]
+
+
+def _check_duplicates(path: Path, header: list[str], wanted) -> None:
+    """Refuse a column the caller reads that appears more than once in the header."""
+    for name in wanted:
+        at = [i + 1 for i, h in enumerate(header) if h == name]
+        if len(at) > 1:
+            raise InputError(f"{path}: column {name!r} appears {len(at)} times in the header "
+                             f"(fields {', '.join(map(str, at))}); rename or drop the copies")
+
+
+def _csv_text(path: Path) -> str:
+    """The file's text, a leading byte-order mark removed; an InputError for non-text bytes."""
+    raw = path.read_bytes()
+    for bom in BOMS:
+        if raw.startswith(bom):
+            raw = raw[len(bom):]
+    if raw.startswith((b"\xff\xfe", b"\xfe\xff")):
+        raise InputError(f"{path}: UTF-16 text; save the CSV as UTF-8")
+    if b"\x00" in raw:
+        raise InputError(f"{path}: not a text CSV file (NUL bytes; a binary file?)")
+    return raw.decode("utf-8", errors="replace")
+
+
+def _csv_fast(path: Path, text: str, header: list[str], wanted: list[str], gappy,
+              labels) -> tuple[dict, None] | None:
+    """The columns through Apache Arrow's CSV reader (``pyarrow.csv``, one thread), or None
+    when the file is not plainly clean (the row loop of :func:`read_table` then reads it or
+    names the bad line).
+
+    Clean: every row has the header's number of fields (Arrow checks), every cell of a wanted
+    column a number, "nan" or empty, empty/NaN only in ``gappy`` columns, nothing infinite,
+    no ``#`` except at the start of a comment line. Arrow converts decimal text to the nearest
+    double, as Python's ``float`` (the row loop) does. Arrow, not pandas' C parser: 2.8
+    against 13 ms CPU for a 10 000-row file.
+    """
+    import pyarrow
+    import pyarrow.csv
+
+    if "#" in text:   # drop the comment lines; a '#' inside a data line: the row loop
+        text = "\n".join(ln for ln in text.split("\n") if not ln.lstrip().startswith("#"))
+        if "#" in text:
+            return None
+    start = 0
+    while True:   # the header: the first non-blank line
+        end = text.find("\n", start)
+        line = text[start:] if end < 0 else text[start:end]
+        if line.strip() or end < 0:
+            break
+        start = end + 1
+    body = text[start:].encode()
+    names = [f"c{i}" for i in range(len(header))]   # the file's own names may be anything
+    want = {name: names[header.index(name)] for name in wanted}
+    try:
+        table = pyarrow.csv.read_csv(
+            pyarrow.BufferReader(body),
+            read_options=pyarrow.csv.ReadOptions(use_threads=False, skip_rows=1,
+                                                 column_names=names),
+            parse_options=pyarrow.csv.ParseOptions(delimiter=",", quote_char=False),
+            convert_options=pyarrow.csv.ConvertOptions(
+                include_columns=sorted(set(want.values())),
+                column_types={c: pyarrow.float64() for c in set(want.values())},
+                null_values=["", "nan", "NaN", "NAN", "Nan"], strings_can_be_null=False))
+    except (pyarrow.ArrowInvalid, pyarrow.ArrowTypeError):
+        return None
+    if table.num_rows < 1:
+        return None
+    values = {}
+    for name, c in want.items():
+        a = np.ascontiguousarray(table.column(c).to_numpy(zero_copy_only=False), dtype=float)
+        if np.isinf(a).any() or (name not in gappy and np.isnan(a).any()):
+            return None
+        values[name] = a
+    return values, None
+
+
+def _csv_rows(path: Path, text: str, header: list[str], wanted: list[str], gappy,
+              labels) -> dict:
+    """The row loop: reads what the fast path does not take, or names the first bad cell."""
+    rows = [(i, ln) for i, ln in enumerate(text.splitlines(), start=1)
+            if ln.strip() and not ln.lstrip().startswith("#")]
+    index = {name: header.index(name) for name in wanted}
+    values = {name: np.empty(len(rows) - 1) for name in wanted}
+    for r, (lineno, line) in enumerate(rows[1:]):
+        cells = line.split(",")
+        if len(cells) != len(header):
+            raise InputError(f"{path}: line {lineno} has {len(cells)} fields, the header "
+                             f"{len(header)}")
+        for name, i in index.items():
+            cell = cells[i].strip().strip('"').strip()
+            if cell.lower() in EMPTY_CELLS:
+                if name in gappy:
+                    values[name][r] = np.nan
+                    continue
+                what = "empty cell" if cell == "" else f"{cell!r}: NaN/inf not allowed"
+                only = f"; only {', '.join(gappy)} may have gaps" if gappy else ""
+                raise InputError(f"{path}: line {lineno}, column {_label(name, labels)}: "
+                                 f"{what}{only}")
+            try:
+                v = float(cell)
+            except ValueError:
+                raise InputError(f"{path}: line {lineno}, column {_label(name, labels)}: "
+                                 f"{cell!r} is not a number") from None
+            if not math.isfinite(v):
+                raise InputError(f"{path}: line {lineno}, column {_label(name, labels)}: "
+                                 f"{cell!r} is not finite (NaN/inf not allowed; leave a gap "
+                                 "empty where gaps are allowed)")
+            values[name][r] = v
+    return values
+
+
+def _read_csv_table(path: Path, wanted, gappy, labels) -> Table:
+    text = _csv_text(path)
+    lines = [(i, ln) for i, ln in enumerate(text.splitlines(), start=1)
+             if ln.strip() and not ln.lstrip().startswith("#")]
+    if not lines:
+        raise InputError(f"{path}: empty file (no header row)")
+    header = _header_cells(lines[0][1])
+    names = [c for c in (wanted(header) if callable(wanted) else wanted) if c in header]
+    _check_duplicates(path, header, names)
+    if len(lines) < 2:
+        raise InputError(f"{path}: header but no data rows")
+    fast = _csv_fast(path, text, header, names, gappy, labels)
+    values = fast[0] if fast is not None else _csv_rows(path, text, header, names, gappy, labels)
+    return Table(path, header, values, {}, "CSV", np.array([i for i, _ in lines[1:]]))
+
+
+def _read_netcdf_table(path: Path, engine: str, wanted, gappy, labels) -> Table:
+    import xarray as xr
+
+    try:
+        with xr.open_dataset(path, engine=engine) as ds:
+            ds = ds.load()
+    except Exception as exc:  # noqa: BLE001 - any reader failure is bad input
+        raise InputError(f"{path}: not a readable netCDF file ({exc.__class__.__name__})") from None
+    found = [str(v) for v in ds.variables]
+    names = [c for c in (wanted(found) if callable(wanted) else wanted) if c in found]
+    dims = {name: ds[name].dims for name in names}
+    not_1d = [f"{_label(n, labels)} {tuple(map(str, d))}" for n, d in dims.items() if len(d) != 1]
+    if not_1d:
+        raise InputError(f"{path}: variable(s) {', '.join(not_1d)} are not 1-D")
+    if len(set(dims.values())) > 1:
+        raise InputError(f"{path}: variables on different dimensions: "
+                         + ", ".join(f"{_label(n, labels)} {d[0]}" for n, d in dims.items()))
+    values, units = {}, {}
+    for name in names:
+        var = ds[name]
+        a = var.values
+        if np.issubdtype(a.dtype, np.datetime64):
+            a = (a - a[0]) / np.timedelta64(1, "ns") * 1e-9
+        elif np.issubdtype(a.dtype, np.timedelta64):
+            a = a / np.timedelta64(1, "ns") * 1e-9
+        elif not (np.issubdtype(a.dtype, np.number) or a.dtype == bool):
+            raise InputError(f"{path}: variable {_label(name, labels)} is not numeric "
+                             f"(dtype {a.dtype})")
+        a = np.asarray(a, dtype=float)
+        bad = np.isinf(a) if name in gappy else ~np.isfinite(a)
+        if bad.any():
+            only = f"; only {', '.join(gappy)} may have gaps" if gappy else ""
+            raise InputError(f"{path}: variable {_label(name, labels)} has {int(bad.sum())} "
+                             f"{'inf' if name in gappy else 'NaN/inf'} value(s), first at "
+                             f"index {int(np.argmax(bad))}{only}")
+        values[name] = a
+        declared = var.attrs.get("units", var.encoding.get("units"))
+        if isinstance(declared, str):
+            units[name] = declared
+    fmt = "netCDF4/HDF5" if engine == "h5netcdf" else "netCDF3"
+    return Table(path, found, values, units, fmt, None)
+
+
+def read_table(path: str | os.PathLike, wanted, gappy: Iterable[str] = (),
+               labels: Mapping[str, str] | None = None) -> Table:
+    """Read numeric columns of a CSV or netCDF file: the one table reader of every record.
+
+    Parameters
+    ----------
+    path : path-like
+        A CSV file with a header row (``#`` comment lines and blank lines ignored; a UTF-8
+        byte-order mark removed; cells may be quoted) or a netCDF file (HDF5-based netCDF4 or
+        classic netCDF3, told apart by the file's first bytes, whatever its suffix).
+    wanted : iterable of str, or callable
+        The file's column names to read, or a function of the file's names returning them
+        (to resolve a mapping against the header). Names the file lacks are not returned:
+        the caller decides what is required.
+    gappy : iterable of str
+        Columns that may be empty or ``nan`` on some rows (NaN in the result); +-inf is
+        refused everywhere.
+    labels : mapping, optional
+        ``{file column: roadpipe name}`` for the messages.
+
+    Returns
+    -------
+    Table
+
+    Raises
+    ------
+    InputError
+        One line naming the file: missing or empty file, a header without rows, a wanted
+        column twice in the header, a row with another number of fields, a non-numeric,
+        empty or non-finite cell (its line and column), UTF-16 or binary content; for netCDF
+        an unreadable file, variables that are not 1-D, on different dimensions or not
+        numeric. A netCDF datetime or timedelta variable is read as seconds (a datetime from
+        its first value).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: no such file")
+    if path.stat().st_size == 0:
+        raise InputError(f"{path}: empty file")
+    if not hasattr(gappy, "__contains__"):
+        gappy = tuple(gappy)
+    engine = _netcdf_engine(path)
+    if engine:
+        return _read_netcdf_table(path, engine, wanted, gappy, labels)
+    return _read_csv_table(path, wanted, gappy, labels)
+
+
+def table_names(path: str | os.PathLike) -> list[str]:
+    """The column (CSV header) or variable (netCDF) names of a file, as :func:`read_table`
+    sees them (byte-order mark removed)."""
+    return read_table(path, ()).names
+
+
 # --------------------------------------------------------------------------- CSV
 def read_csv_columns(
     path: str | os.PathLike,
@@ -222,12 +503,12 @@ def read_csv_columns(
     *,
     position: str | None = None,
 ) -> dict[str, np.ndarray]:
-    """Read numeric columns from a CSV file with a header, validating them.
+    """Read numeric columns from a CSV file with a header, validating them (:func:`read_table`).
 
     Parameters
     ----------
     path : path-like
-        CSV file; the first line is the header.
+        CSV file; the first line that is not blank or a ``#`` comment is the header.
     required, optional : iterable of str
         Column names that must / may be present. Other columns are ignored.
     position : str, optional
@@ -241,54 +522,25 @@ def read_csv_columns(
     Raises
     ------
     InputError
-        Missing or empty file, missing columns (the message lists the columns found),
-        non-numeric cells (row and column named), NaN/inf values (first row named),
-        a position column that does not strictly increase.
+        As :func:`read_table` (every cell finite), missing columns (the message lists the
+        columns found), a position column that does not strictly increase.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{path}: no such file")
-    text = path.read_text(errors="replace")
-    lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
-    if not lines:
-        raise InputError(f"{path}: empty file")
-    header = [h.strip() for h in lines[0].split(",")]
     required, optional = list(required), list(optional)
-    missing = [c for c in required if c not in header]
+    table = read_table(path, required + optional)
+    missing = [c for c in required if c not in table.columns]
     if missing:
-        raise InputError(
-            f"{path}: missing column(s) {', '.join(missing)}; found {', '.join(header) or 'none'}"
-        )
-    if len(lines) < 2:
-        raise InputError(f"{path}: header but no data rows")
-    wanted = [c for c in required + optional if c in header]
-    index = {c: header.index(c) for c in wanted}
-    values = {c: np.empty(len(lines) - 1) for c in wanted}
-    for row, line in enumerate(lines[1:], start=2):
-        cells = line.split(",")
-        if len(cells) != len(header):
-            raise InputError(f"{path}: line {row} has {len(cells)} fields, header has {len(header)}")
-        for c in wanted:
-            cell = cells[index[c]].strip()
-            try:
-                values[c][row - 2] = float(cell)
-            except ValueError:
-                raise InputError(f"{path}: line {row}, column {c}: {cell!r} is not a number") from None
-    for c, v in values.items():
-        bad = ~np.isfinite(v)
-        if bad.any():
-            first = int(np.argmax(bad)) + 2
-            raise InputError(
-                f"{path}: column {c} has {int(bad.sum())} NaN/inf value(s), first at line {first}"
-            )
+        raise InputError(f"{table.path}: missing column(s) {', '.join(missing)}; found "
+                         f"{', '.join(table.names) or 'none'}")
+    values = table.columns
     if position is not None:
         if position not in values:
-            raise InputError(f"{path}: missing column {position}")
+            raise InputError(f"{table.path}: missing column {position}")
         steps = np.diff(values[position])
         if (steps <= 0).any():
-            first = int(np.argmax(steps <= 0)) + 3
-            raise InputError(f"{path}: column {position} does not increase strictly (line {first})")
-    return values
+            k = int(np.argmax(steps <= 0)) + 1
+            raise InputError(f"{table.path}: column {position} does not increase strictly "
+                             f"({table.where(k)})")
+    return {c: values[c] for c in required + optional if c in values}
 
 
 def write_csv_columns(path: str | os.PathLike, columns: Mapping[str, np.ndarray], fmt: str = "%.9g") -> Path:

@@ -90,46 +90,24 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from roadpipe import io
 from roadpipe.io import InputError
 from roadpipe.io import atomic_path
 from roadpipe.physics import sampling
+from roadpipe.reconstruction import units
 from roadpipe.reconstruction.readers import fill_speed_gaps
+from roadpipe.reconstruction.units import (  # noqa: F401  (the rules' constants, re-exported)
+    ACCEL_NAMES, ACCEL_UNIT_CHOICES, EARTH_RADIUS_M, G_UNITS, GRAVITY_BAND_G, GRAVITY_BAND_MPS2,
+    GRAVITY_CHOICES, KMH_UNITS, MAX_SPEED_MPS, MIN_REFERENCE_M, MPS2_UNITS, MPS_UNITS,
+    NO_GRAVITY_MPS2, PLAUSIBLE_RMS_MPS2, SPEED_REFERENCE_TOLERANCE, SPEED_UNIT_CHOICES,
+    STANDARD_GRAVITY, TIME_UNIT_CHOICES)
 
-#: Standard gravity [m/s^2] (the g of a record in g).
-STANDARD_GRAVITY = 9.80665
-#: Accelerometer channels (vertical accelerations) a logger record may hold.
-ACCEL_NAMES = ("accel_sprung_mps2", "accel_front_axle_mps2")
 #: roadpipe names a mapping may map (file columns are looked up by these when not mapped).
 NAMES = ("time_s", "speed_kmh", *ACCEL_NAMES, "lat", "lon", "distance_m")
 #: Columns that may be empty or NaN on some rows (no GPS fix there).
 GAPPY = ("speed_kmh", "lat", "lon")
 #: IMU sampling rates outside this range [Hz] get a warning.
 RATE_RANGE_HZ = (50.0, 1000.0)
-#: |mean| of a channel in g that means gravity is included.
-GRAVITY_BAND_G = (0.8, 1.2)
-#: |mean| of a channel in m/s^2 that means gravity is included.
-GRAVITY_BAND_MPS2 = (7.8, 11.8)
-#: |mean| [m/s^2] below which a channel has no gravity level (gravity="auto").
-NO_GRAVITY_MPS2 = 1.0
-#: Plausible rms [m/s^2] of a channel's dynamic part (magnitude rule of the unit check).
-PLAUSIBLE_RMS_MPS2 = {"accel_sprung_mps2": (0.05, 5.0), "accel_front_axle_mps2": (0.3, 50.0)}
-#: A speed column that never exceeds this [its own units] cannot be told km/h from m/s
-#: by its maximum.
-MAX_SPEED_MPS = 40.0
-#: Shortest reference distance [m] the speed unit check trusts.
-MIN_REFERENCE_M = 50.0
-#: Relative agreement the speed integral needs with the reference distance.
-SPEED_REFERENCE_TOLERANCE = 0.25
-#: Mean Earth radius [m] (IUGG) for the GPS track length.
-EARTH_RADIUS_M = 6371008.8
-#: Recognised ``units`` attributes (lower case, spaces removed).
-G_UNITS = frozenset({"g", "g0", "gn", "g_n", "g_0"})
-MPS2_UNITS = frozenset({"m/s2", "m/s^2", "m/s**2", "ms-2", "m.s-2", "ms^-2", "mps2"})
-KMH_UNITS = frozenset({"km/h", "kmh", "kph", "kmh-1", "km.h-1", "km/hr"})
-MPS_UNITS = frozenset({"m/s", "ms-1", "m.s-1", "mps", "ms^-1"})
-ACCEL_UNIT_CHOICES = ("auto", "g", "mps2")
-SPEED_UNIT_CHOICES = ("auto", "kmh", "mps")
-GRAVITY_CHOICES = ("auto", "remove", "keep")
 
 
 class LoggerWarning(UserWarning):
@@ -202,14 +180,6 @@ def _error(path, message: str):
     return InputError(f"{path}: {' '.join(str(message).split())}")
 
 
-def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
 def _resolve(path: Path, found: list[str], mapping: dict) -> dict[str, str]:
     """roadpipe name -> file column, for the names present; errors for missing mapped ones."""
     missing = [f"{col!r} (for {name})" for name, col in mapping.items() if col not in found]
@@ -218,6 +188,23 @@ def _resolve(path: Path, found: list[str], mapping: dict) -> dict[str, str]:
                            f"found {', '.join(found) or 'none'}")
     used = {name: mapping.get(name, name) for name in NAMES}
     return {name: col for name, col in used.items() if col in found}
+
+
+def _read_table(path: Path, wanted, used: dict) -> "io.Table":
+    """:func:`roadpipe.io.read_table` of a logger file: the gappy columns are those mapped
+    from :data:`GAPPY`, messages name the roadpipe name beside the file's column."""
+    class _Gappy:   # resolved once the header is known (``used`` is filled by ``wanted``)
+        def __contains__(self, col):
+            return any(used.get(n) == col for n in GAPPY)
+
+        def __iter__(self):
+            return iter([used[n] for n in GAPPY if n in used])
+
+    class _Labels(dict):
+        def get(self, col, default=None):
+            return next((n for n, c in used.items() if c == col), default)
+
+    return io.read_table(path, wanted, gappy=_Gappy(), labels=_Labels())
 
 
 def _check_mapping(mapping) -> dict:
@@ -231,334 +218,6 @@ def _check_mapping(mapping) -> dict:
         raise InputError(f"logger mapping: the column for {', '.join(nonstr)} must be a "
                          "non-empty string")
     return {k: v.strip() for k, v in mapping.items()}
-
-
-def _data_line_numbers(text: str) -> np.ndarray:
-    """The file's line numbers (1-based) of the data rows: after the header, skipping blank
-    and ``#`` lines (what :func:`_read_csv` reads)."""
-    rows = [i for i, ln in enumerate(text.splitlines(), start=1)
-            if ln.strip() and not ln.lstrip().startswith("#")]
-    return np.array(rows[1:])
-
-
-def _read_csv_fast(path: Path, mapping: dict):
-    """:func:`_read_csv`'s result through Apache Arrow's CSV reader (``pyarrow.csv``, one
-    thread), or None when the file is not plainly clean (then the row loop reads it and names
-    the bad line).
-
-    Clean: every row has the header's number of fields (Arrow checks), every cell
-    of a used column a number, "nan" or empty, empty/NaN only in :data:`GAPPY` columns,
-    nothing infinite, no ``#`` except at the start of a comment line, no repeated column name.
-    Arrow converts decimal text to the nearest double (as Python's ``float``, which the row
-    loop uses). Arrow, not pandas' C parser: 2.8 against 13 ms CPU for a 10 000-row file
-    (bench/bench_survey.py's files), the largest single share of a survey drive.
-    """
-    import pyarrow
-    import pyarrow.csv
-
-    raw = path.read_bytes()
-    if b"#" in raw:   # drop the comment lines; a '#' inside a data line: the row loop
-        kept = [ln for ln in raw.split(b"\n") if not ln.lstrip().startswith(b"#")]
-        raw = b"\n".join(kept)
-        if b"#" in raw:
-            return None
-    start = 0
-    while True:   # the header: the first non-blank line
-        end = raw.find(b"\n", start)
-        line = raw[start:] if end < 0 else raw[start:end]
-        if line.strip() or end < 0:
-            break
-        start = end + 1
-    try:
-        header = [h.strip().strip('"').strip() for h in line.decode().split(",")]
-    except UnicodeDecodeError:
-        return None
-    if not line.strip() or len(set(header)) != len(header):
-        return None
-    used = _resolve(path, header, mapping)
-    body = raw[start:]
-    names = [f"c{i}" for i in range(len(header))]   # the file's own names may be anything
-    want = {name: names[header.index(col)] for name, col in used.items()}
-    try:
-        table = pyarrow.csv.read_csv(
-            pyarrow.BufferReader(body),
-            read_options=pyarrow.csv.ReadOptions(use_threads=False, skip_rows=1,
-                                                 column_names=names),
-            parse_options=pyarrow.csv.ParseOptions(delimiter=",", quote_char=False),
-            convert_options=pyarrow.csv.ConvertOptions(
-                include_columns=sorted(set(want.values())),
-                column_types={c: pyarrow.float64() for c in set(want.values())},
-                null_values=["", "nan", "NaN", "NAN", "Nan"], strings_can_be_null=False))
-    except (pyarrow.ArrowInvalid, pyarrow.ArrowTypeError):   # the row loop says what
-        return None
-    if table.num_rows < 1:   # Arrow itself refuses a row with another number of fields
-        return None
-    values = {}
-    for name, c in want.items():
-        a = np.ascontiguousarray(table.column(c).to_numpy(), dtype=float)
-        if np.isinf(a).any() or (name not in GAPPY and np.isnan(a).any()):
-            return None
-        values[name] = a
-    text = None
-
-    def where(k):
-        nonlocal text
-        if text is None:
-            text = path.read_text(errors="replace")
-        return f"line {_data_line_numbers(text)[k]}"
-
-    return values, used, {}, where, header
-
-
-def _read_csv(path: Path, mapping: dict):
-    """(values, used mapping, declared units, position labels) of a CSV logger file.
-
-    :func:`_read_csv_fast` first; the row loop below for a file it does not take, which
-    either reads it (blank-looking rows, quoted cells) or refuses the first bad cell by line.
-    """
-    fast = _read_csv_fast(path, mapping)
-    if fast is not None:
-        return fast
-    text = path.read_text(errors="replace")
-    rows = [(i, ln) for i, ln in enumerate(text.splitlines(), start=1)
-            if ln.strip() and not ln.lstrip().startswith("#")]
-    if not rows:
-        raise _error(path, "empty file (no header row)")
-    header = [h.strip().strip('"').strip() for h in rows[0][1].split(",")]
-    used = _resolve(path, header, mapping)
-    if len(rows) < 2:
-        raise _error(path, "header but no data rows")
-    index = {name: header.index(col) for name, col in used.items()}
-    values = {name: np.empty(len(rows) - 1) for name in used}
-    lines = np.array([i for i, _ in rows[1:]])
-    for r, (lineno, line) in enumerate(rows[1:]):
-        cells = line.split(",")
-        if len(cells) != len(header):
-            raise _error(path, f"line {lineno} has {len(cells)} fields, the header {len(header)}")
-        for name, i in index.items():
-            cell = cells[i].strip().strip('"').strip()
-            if cell == "" or cell.lower() == "nan":
-                if name in GAPPY:
-                    values[name][r] = np.nan
-                    continue
-                raise _error(path, f"line {lineno}, column {used[name]!r} ({name}): "
-                                   f"{'empty cell' if cell == '' else 'nan'}; only "
-                                   f"{', '.join(GAPPY)} may have gaps")
-            try:
-                v = float(cell)
-            except ValueError:
-                raise _error(path, f"line {lineno}, column {used[name]!r} ({name}): "
-                                   f"{cell!r} is not a number") from None
-            if not math.isfinite(v):
-                raise _error(path, f"line {lineno}, column {used[name]!r} ({name}): "
-                                   f"{cell!r} is not finite")
-            values[name][r] = v
-    return values, used, {}, (lambda k: f"line {lines[k]}"), header
-
-
-def _is_netcdf(path: Path) -> str | None:
-    with open(path, "rb") as fh:
-        head = fh.read(8)
-    if head.startswith(b"\x89HDF"):
-        return "h5netcdf"
-    if head.startswith(b"CDF"):
-        return "scipy"
-    return None
-
-
-def _read_netcdf(path: Path, mapping: dict, engine: str):
-    import xarray as xr
-
-    try:
-        with xr.open_dataset(path, engine=engine) as ds:
-            ds = ds.load()
-    except Exception as exc:  # noqa: BLE001 - any reader failure is bad input
-        raise _error(path, f"not a readable netCDF file ({exc.__class__.__name__})") from None
-    found = [str(v) for v in ds.variables]
-    used = _resolve(path, found, mapping)
-    dims = {name: ds[col].dims for name, col in used.items()}
-    not_1d = [f"{used[n]!r} {d}" for n, d in dims.items() if len(d) != 1]
-    if not_1d:
-        raise _error(path, f"variable(s) {', '.join(not_1d)} are not 1-D")
-    if len({d for d in dims.values()}) > 1:
-        raise _error(path, "variables on different dimensions: "
-                           + ", ".join(f"{used[n]!r} {d[0]}" for n, d in dims.items()))
-    values, declared = {}, {}
-    for name, col in used.items():
-        var = ds[col]
-        a = var.values
-        if name == "time_s" and np.issubdtype(a.dtype, np.datetime64):
-            a = (a - a[0]) / np.timedelta64(1, "ns") * 1e-9
-        elif np.issubdtype(a.dtype, np.timedelta64):
-            a = a / np.timedelta64(1, "ns") * 1e-9
-        elif not (np.issubdtype(a.dtype, np.number) or a.dtype == bool):
-            raise _error(path, f"variable {col!r} ({name}) is not numeric (dtype {a.dtype})")
-        a = np.asarray(a, dtype=float)
-        bad = np.isinf(a) if name in GAPPY else ~np.isfinite(a)
-        if bad.any():
-            raise _error(path, f"variable {col!r} ({name}) has {int(bad.sum())} "
-                               f"{'inf' if name in GAPPY else 'NaN/inf'} value(s), first at "
-                               f"index {int(np.argmax(bad))}; only {', '.join(GAPPY)} may have gaps")
-        values[name] = a
-        units = var.attrs.get("units", var.encoding.get("units"))
-        if isinstance(units, str) and name not in ("time_s",):
-            declared[name] = units
-    return values, used, declared, (lambda k: f"index {k}"), found
-
-
-def _unit_key(units: str) -> str:
-    return units.strip().lower().replace(" ", "")
-
-
-# ----------------------------------------------------------------------------- decisions
-def _accel_units(path, raw: dict, declared: dict, forced: str, notes: list) -> str:
-    """'g' or 'mps2' for all accelerometer channels (rules in the module docstring)."""
-    if forced != "auto":
-        notes.append(f"accelerations taken as {'g' if forced == 'g' else 'm/s^2'} "
-                     f"(accel_units={forced!r} given)")
-        return forced
-    said = {}
-    for name in raw:
-        if name in declared:
-            key = _unit_key(declared[name])
-            if key in G_UNITS:
-                said[name] = "g"
-            elif key in MPS2_UNITS:
-                said[name] = "mps2"
-            else:
-                notes.append(f"{name}: units attribute {declared[name]!r} not recognised, ignored")
-    if said:
-        if len(set(said.values())) > 1:
-            raise _error(path, "accelerometer units attributes disagree ("
-                               + ", ".join(f"{n} {declared[n]!r}" for n in said)
-                               + "); pass accel_units")
-        unit = next(iter(said.values()))
-        notes.append(f"accelerations in {'g' if unit == 'g' else 'm/s^2'}: the file's units "
-                     f"attribute ({', '.join(f'{n} {declared[n]!r}' for n in said)})")
-        return unit
-    verdicts, why = {}, {}
-    for name, a in raw.items():
-        m = float(np.mean(a))
-        if GRAVITY_BAND_G[0] <= abs(m) <= GRAVITY_BAND_G[1]:
-            verdicts[name], why[name] = "g", f"mean {m:.4g} ~ 1 g (gravity level)"
-        elif GRAVITY_BAND_MPS2[0] <= abs(m) <= GRAVITY_BAND_MPS2[1]:
-            verdicts[name], why[name] = "mps2", f"mean {m:.4g} ~ 9.81 m/s^2 (gravity level)"
-    ambiguous = []
-    for name, a in raw.items():
-        if name in verdicts:
-            continue
-        r = float(np.std(a))
-        lo, hi = PLAUSIBLE_RMS_MPS2[name]
-        ok = [u for u, f in (("mps2", 1.0), ("g", STANDARD_GRAVITY)) if lo <= r * f <= hi]
-        if len(ok) == 1:
-            verdicts[name] = ok[0]
-            why[name] = (f"no gravity level (mean {np.mean(a):.3g}); rms {r:.3g} is plausible "
-                         f"only as {'g' if ok[0] == 'g' else 'm/s^2'} (range {lo:g}-{hi:g} m/s^2)")
-        else:
-            what = ("plausible both as m/s^2 and as g" if ok else "plausible neither as m/s^2 "
-                    "nor as g")
-            ambiguous.append(f"{name} has no gravity level (mean {np.mean(a):.3g}) and its rms "
-                             f"{r:.3g} is {what} (dynamic range {lo:g}-{hi:g} m/s^2)")
-    units = set(verdicts.values())
-    if len(units) > 1:
-        raise _error(path, "accelerometer channels disagree on the unit ("
-                           + "; ".join(f"{n}: {why[n]}" for n in verdicts)
-                           + "); pass accel_units")
-    if not units:
-        raise _error(path, "cannot tell g from m/s^2: " + "; ".join(ambiguous)
-                           + "; pass accel_units='g' or 'mps2'")
-    unit = units.pop()
-    notes.append(f"accelerations assumed in {'g (x 9.80665 to m/s^2)' if unit == 'g' else 'm/s^2'}: "
-                 + "; ".join(f"{n} {why[n]}" for n in verdicts)
-                 + ("" if len(verdicts) == len(raw) else
-                    f"; {', '.join(n for n in raw if n not in verdicts)} taken in the same unit"))
-    return unit
-
-
-def _remove_gravity(path, name: str, a: np.ndarray, mode: str, notes: list) -> tuple[np.ndarray, str]:
-    """The channel [m/s^2] with gravity handled per ``mode``; and what was done."""
-    m = float(np.mean(a))
-    blocks = [float(np.mean(b)) for b in np.array_split(a, 10) if b.size]
-    drift = max(blocks) - min(blocks)
-    drift_txt = (f"the means of the record's tenths differ by up to {drift:.3g} m/s^2; a slowly "
-                 "varying offset would need a high-pass, not applied")
-    sign = (" (negative: the sensor axis may point down; the sign was not changed)"
-            if m < 0 else "")
-    if mode == "keep":
-        notes.append(f"{name}: kept as logged (gravity='keep'), mean {m:.4g} m/s^2")
-        return a, "kept"
-    if mode == "remove":
-        notes.append(f"{name}: subtracted the record's mean {m:.4g} m/s^2 (gravity='remove'){sign}; "
-                     + drift_txt)
-        return a - m, "removed (forced): record mean subtracted"
-    if GRAVITY_BAND_MPS2[0] <= abs(m) <= GRAVITY_BAND_MPS2[1]:
-        notes.append(f"{name}: gravity included (mean {m:.4g} m/s^2); subtracted the record's mean "
-                     f"{m:.4g} m/s^2 (static gravity {STANDARD_GRAVITY:g} + sensor offset "
-                     f"{abs(m) - STANDARD_GRAVITY:+.3g}){sign}; {drift_txt}")
-        return a - m, "removed: record mean subtracted"
-    if abs(m) < NO_GRAVITY_MPS2:
-        notes.append(f"{name}: no gravity level (mean {m:.3g} m/s^2), left unchanged")
-        return a, "absent"
-    raise _error(path, f"{name}: mean {m:.3g} m/s^2 is neither ~0 nor ~{STANDARD_GRAVITY:.2f} "
-                       "(gravity): cannot tell whether gravity is included (tilted or mis-scaled "
-                       "sensor?); pass gravity='remove' or 'keep'" + (
-                           "" if not 0.8 <= abs(m) <= 1.2 else " (or accel_units='g')"))
-
-
-def _track_length(lat: np.ndarray, lon: np.ndarray) -> float:
-    """Great-circle length [m] along consecutive fixes (haversine)."""
-    p, q = np.radians(lat), np.radians(lon)
-    h = (np.sin(np.diff(p) / 2) ** 2
-         + np.cos(p[:-1]) * np.cos(p[1:]) * np.sin(np.diff(q) / 2) ** 2)
-    return float(np.sum(2 * EARTH_RADIUS_M * np.arcsin(np.sqrt(np.clip(h, 0, 1)))))
-
-
-def _speed_units(path, t, v_raw_filled, v_max, declared: str | None, forced: str,
-                 distance, fixes, notes: list) -> str:
-    """'kmh' or 'mps' for the speed column (rules in the module docstring)."""
-    if forced != "auto":
-        notes.append(f"speed taken as {'km/h' if forced == 'kmh' else 'm/s'} "
-                     f"(speed_units={forced!r} given)")
-        return forced
-    if declared is not None:
-        key = _unit_key(declared)
-        if key in KMH_UNITS or key in MPS_UNITS:
-            unit = "kmh" if key in KMH_UNITS else "mps"
-            notes.append(f"speed in {'km/h' if unit == 'kmh' else 'm/s'}: the file's units "
-                         f"attribute {declared!r}")
-            return unit
-        notes.append(f"speed_kmh: units attribute {declared!r} not recognised, ignored")
-    ref = None
-    if distance is not None and distance[-1] - distance[0] >= MIN_REFERENCE_M:
-        ref = (float(distance[-1] - distance[0]), 0, t.size - 1, "the distance_m column")
-    elif fixes is not None and fixes[0].size >= 2:
-        idx, lat, lon = fixes
-        length = _track_length(lat[idx], lon[idx])
-        if length >= MIN_REFERENCE_M:
-            ref = (length, int(idx[0]), int(idx[-1]), "the GPS track (lat/lon fixes)")
-    if ref is not None:
-        length, i0, i1, what = ref
-        as_kmh = float(np.ptp(sampling.distance_from_speed(t[i0:i1 + 1], v_raw_filled[i0:i1 + 1])))
-        ratios = {"kmh": as_kmh / length, "mps": 3.6 * as_kmh / length}
-        unit = min(ratios, key=lambda u: abs(math.log(max(ratios[u], 1e-300))))
-        if abs(ratios[unit] - 1) > SPEED_REFERENCE_TOLERANCE:
-            raise _error(path, f"speed_kmh integrated over {t[i1] - t[i0]:.4g} s gives "
-                               f"{as_kmh:.4g} m as km/h and {3.6 * as_kmh:.4g} m as m/s; {what} "
-                               f"gives {length:.4g} m: neither within "
-                               f"{100 * SPEED_REFERENCE_TOLERANCE:g} %; pass speed_units")
-        notes.append(f"speed assumed in {'km/h' if unit == 'kmh' else 'm/s (x 3.6 to km/h)'}: "
-                     f"integrated over {t[i1] - t[i0]:.4g} s it gives {ratios[unit] * length:.4g} m "
-                     f"against {length:.4g} m from {what} (as "
-                     f"{'m/s' if unit == 'kmh' else 'km/h'}: {ratios['mps' if unit == 'kmh' else 'kmh'] * length:.4g} m)")
-        return unit
-    if v_max > MAX_SPEED_MPS:
-        notes.append(f"speed assumed in km/h: its maximum {v_max:.4g} exceeds {MAX_SPEED_MPS:g} "
-                     f"({MAX_SPEED_MPS * 3.6:g} km/h as m/s); no distance column or GPS track to check")
-        return "kmh"
-    raise _error(path, f"cannot tell whether the speed column is in km/h or m/s: its maximum "
-                       f"{v_max:.4g} does not exceed {MAX_SPEED_MPS:g} and there is no distance_m "
-                       f"column or lat/lon track (>= {MIN_REFERENCE_M:g} m) to check it against; "
-                       "pass speed_units='kmh' or 'mps'")
 
 
 def _interpolate_fixes(path, t, lat, lon, notes: list):
@@ -593,7 +252,7 @@ def _interpolate_fixes(path, t, lat, lon, notes: list):
 
 
 def read_logger(path, mapping=None, *, accel_units: str = "auto", speed_units: str = "auto",
-                gravity: str = "auto") -> LoggerRecord:
+                gravity: str = "auto", time_units: str = "auto") -> LoggerRecord:
     """Read a logger file as it comes (CSV or netCDF) and normalise it.
 
     One function because one pass over a logger file's columns, deciding units and gaps from
@@ -613,6 +272,8 @@ def read_logger(path, mapping=None, *, accel_units: str = "auto", speed_units: s
     gravity : {"auto", "remove", "keep"}
         "auto" subtracts the record mean of a channel at the gravity level (7.8-11.8 m/s^2),
         leaves a channel with |mean| < 1 m/s^2, refuses other levels.
+    time_units : {"auto", "s", "ms", "us", "ns"}
+        Unit of the time column; "auto" decides (:func:`roadpipe.reconstruction.units.time_unit`).
 
     Returns
     -------
@@ -628,22 +289,25 @@ def read_logger(path, mapping=None, *, accel_units: str = "auto", speed_units: s
     """
     for arg, value, choices in (("accel_units", accel_units, ACCEL_UNIT_CHOICES),
                                 ("speed_units", speed_units, SPEED_UNIT_CHOICES),
+                                ("time_units", time_units, TIME_UNIT_CHOICES),
                                 ("gravity", gravity, GRAVITY_CHOICES)):
         if value not in choices:
             raise InputError(f"read_logger: {arg} must be one of {', '.join(choices)}, got {value!r}")
     mapping = _check_mapping(mapping)
     path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{path}: no such file")
-    if path.stat().st_size == 0:
-        raise InputError(f"{path}: empty file")
-    engine = _is_netcdf(path)
-    if engine:
-        values, used, declared, where, found = _read_netcdf(path, mapping, engine)
-        fmt = "netCDF4/HDF5" if engine == "h5netcdf" else "netCDF3"
-    else:
-        values, used, declared, where, found = _read_csv(path, mapping)
-        fmt = "CSV"
+    used: dict[str, str] = {}
+
+    def wanted(found):
+        used.update(_resolve(path, found, mapping))
+        return list(used.values())
+
+    table = _read_table(path, wanted, used)
+    found, where, fmt = table.names, table.where, table.format
+    values = {name: table.columns[col] for name, col in used.items()}
+    declared = {name: table.units[col] for name, col in used.items()
+                if col in table.units and name != "time_s"}
+    named = {name: units.NAME_UNITS[name] for name, col in used.items()
+             if col == name and name in units.NAME_UNITS}
     accel = [n for n in ACCEL_NAMES if n in used]
     missing = []
     if "time_s" not in used:
@@ -664,6 +328,11 @@ def read_logger(path, mapping=None, *, accel_units: str = "auto", speed_units: s
         k = int(np.argmax(steps <= 0)) + 1
         raise _error(path, f"time column {used['time_s']!r} does not increase strictly "
                            f"({where(k)}: {t[k]:.9g} after {t[k - 1]:.9g})")
+    t_declared = table.units.get(used["time_s"])
+    t_declared = units.TIME_UNITS.get(units.unit_key(t_declared)) if t_declared else None
+    t = t * units.time_unit(path, t, t_declared or named.get("time_s"), time_units, notes)
+    units.check_time_gaps(path, t, where, name=f"time column {used['time_s']!r}")
+    steps = np.diff(t)
     dt = float(np.median(steps))
     rate = 1.0 / dt
     rate_note = (f"IMU sampled at {rate:.4g} Hz (1 / median step of time_s; steps "
@@ -676,11 +345,12 @@ def read_logger(path, mapping=None, *, accel_units: str = "auto", speed_units: s
     notes.append(rate_note)
 
     # accelerations: unit, then gravity
-    a_unit = _accel_units(path, {n: values[n] for n in accel}, declared, accel_units, notes)
+    a_unit = units.acceleration_unit(path, {n: values[n] for n in accel}, declared, accel_units,
+                                     notes, named={n: u for n, u in named.items() if n in accel})
     factor = STANDARD_GRAVITY if a_unit == "g" else 1.0
     channels, gravity_done = {}, {}
     for n in accel:
-        channels[n], gravity_done[n] = _remove_gravity(path, n, values[n] * factor, gravity, notes)
+        channels[n], gravity_done[n] = units.remove_gravity(path, n, values[n] * factor, gravity, notes)
 
     # position track and speed
     lat, lon, fixes = _interpolate_fixes(path, t, values.get("lat"), values.get("lon"), notes)
@@ -703,8 +373,9 @@ def read_logger(path, mapping=None, *, accel_units: str = "auto", speed_units: s
         except InputError as exc:  # name the file's column too
             raise InputError(str(exc).replace(
                 "speed_kmh has", f"speed_kmh (column {used['speed_kmh']!r}) has", 1)) from None
-        s_unit = _speed_units(path, t, filled, float(np.nanmax(v_raw)),
-                              declared.get("speed_kmh"), speed_units, distance, fixes, notes)
+        s_unit = units.speed_unit(path, t, filled, float(np.nanmax(v_raw)),
+                                  declared.get("speed_kmh"), speed_units, distance, fixes, notes,
+                                  named="speed_kmh" in named)
         speed = filled * (3.6 if s_unit == "mps" else 1.0)
         if gap_note:
             notes.append("GPS speed: " + gap_note.replace("speed_kmh given", "given"))
@@ -726,7 +397,7 @@ def read_logger(path, mapping=None, *, accel_units: str = "auto", speed_units: s
         notes.append(f"distance_m integrated from the speed over time (trapezoidal, "
                      f"{x[-1] - x[0]:.6g} m in total)")
         distance_from = "integral of speed_kmh over time_s (sampling.distance_from_speed)"
-    source = {"file": str(path), "sha256": _sha256(path), "format": fmt, "mapping": used,
+    source = {"file": str(path), "sha256": io.sha256_file(path), "format": fmt, "mapping": used,
               "rate_hz": rate, "accel_units": a_unit, "speed_units": s_unit,
               "gravity": gravity_done, "distance_from": distance_from}
     return LoggerRecord(np.asarray(t, dtype=float), np.asarray(speed, dtype=float), channels,
