@@ -6,7 +6,8 @@ Subcommands::
     roadpipe simulate road.csv --speed-kmh 50 --out responses.csv
     roadpipe iri profile.csv [--segment-m 20 | --segment-mile 0.1] [--right COLUMN] [--json]
                  [--threshold-m-per-km 3 [--localized-base-m 7.62]] [--sections]
-    roadpipe classify profile.csv [--json]
+                 [--elevation-units auto|m|mm]
+    roadpipe classify profile.csv [--elevation-units auto|m|mm] [--json]
     roadpipe vehicle [--json]
     roadpipe reconstruct accel.csv --speed-kmh 50 --out OUTDIR
     roadpipe calibrate record.csv --profile profile.csv [--vehicle haul_truck] --models DIR
@@ -102,7 +103,9 @@ PROFILE_INPUT_HELP = ("profile .csv (distance_m,elevation_m), .nc, .erd (text ER
 def _add_profile_input_options(p) -> None:
     """--track (ERD channel) and --offset-m (OpenCRG lateral offset) of a profile input."""
     p.add_argument("--track", metavar="N|LABEL",
-                   help="ERD channel to use: 1-based number or SHORTNAM label (default 1)")
+                   help="ERD channel to use: 1-based number or SHORTNAM label (default 1); "
+                        "netCDF: the elevation variable (default elevation_m, else the one "
+                        "1-D variable with a length unit)")
     p.add_argument("--offset-m", type=float, default=0.0, metavar="V",
                    help="OpenCRG: lateral offset of the wheel track from the reference line "
                         "[m], positive to the left (default 0)")
@@ -111,9 +114,11 @@ def _add_profile_input_options(p) -> None:
 def _read_input_profile(args, name: str, allow_irregular: bool = False):
     """The profile named by ``args.<name>`` (roadpipe.physics.formats.read_profile); notes on stderr."""
     path = getattr(args, name)
+    units = getattr(args, "elevation_units", None)
     ds = formats.read_profile(path, track=getattr(args, "track", None),
-                         offset_m=getattr(args, "offset_m", 0.0), allow_irregular=allow_irregular)
-    for key in ("units_conversion", "resampling"):
+                         offset_m=getattr(args, "offset_m", 0.0), allow_irregular=allow_irregular,
+                         elevation_units=None if units == "auto" else units)
+    for key in ("source_variables", "units_conversion", "resampling"):
         note = ds.attrs.get(key)
         if note and not str(note).startswith("none"):
             print(f"roadpipe {args.command}: note: {path}: {note}", file=sys.stderr)
@@ -121,12 +126,41 @@ def _read_input_profile(args, name: str, allow_irregular: bool = False):
 
 
 # ----------------------------------------------------------------------------- iri / classify
-def cmd_iri(args) -> int:
+ELEVATION_UNITS = ("auto", "m", "mm", "cm", "in", "ft")
+ELEVATION_UNITS_HELP = (
+    "unit of the profile's elevations: auto (default) takes the file's own (netCDF units "
+    "attribute, ERD UNITSNAM; metres for CSV) and refuses values no road in metres has "
+    f"(Gd(n0) above {formats.GD_N0_MAX_M3:.3g} m^3, 4x ISO 8608 class H's upper bound, or IRI "
+    f"above {formats.IRI_MAX_M_PER_KM:g} m/km: elevations in mm?); a unit states it and is "
+    "trusted (a CSV is converted; a file whose own unit differs is refused)")
+_UNITS_HINT = ("State the unit: --elevation-units mm (or m to keep the values as metres).")
+
+
+def _add_elevation_units_option(p) -> None:
+    p.add_argument("--elevation-units", choices=ELEVATION_UNITS, default="auto",
+                   help=ELEVATION_UNITS_HELP)
+
+
+def _checked_profile(args, purpose: str):
+    """(dataset, dx [m]) of the profile of `iri`/`classify` (``purpose``), refused when shorter
+    than ``purpose`` needs or, with --elevation-units auto, rougher than a road in metres."""
     ds = _read_input_profile(args, "profile", allow_irregular=True)
     dx = io.uniform_spacing(ds["distance_m"].values)
     z = ds["elevation_m"].values
-    if z.size * dx < 11.0 + 2 * dx:
-        raise CommandError(f"{args.profile}: {z.size * dx:g} m is too short for IRI (needs > 11 m)")
+    formats.check_profile_length(z.size, dx, args.profile, purpose)
+    _check_scale(args, z, dx)
+    return ds, dx
+
+
+def _check_scale(args, z, dx, what: str = "") -> None:
+    """formats.check_elevation_scale of one track unless the unit was stated."""
+    if getattr(args, "elevation_units", "auto") == "auto":
+        formats.check_elevation_scale(z, dx, f"{args.profile}{what}", hint=_UNITS_HINT)
+
+
+def cmd_iri(args) -> int:
+    ds, dx = _checked_profile(args, "iri")
+    z = ds["elevation_m"].values
     if _wants_indices(args):
         return _cmd_iri_indices(args, ds, dx)
     result = assess.iri(z, dx, segment_m=args.segment_m)
@@ -163,6 +197,9 @@ def _track(args, ds, column: str):
         raise CommandError(f"{args.profile}: no track {column!r} (variables: "
                            f"{', '.join(map(str, ds.data_vars)) or 'none'})")
     cols = io.read_csv_columns(path, ["distance_m", column], position="distance_m")
+    units = getattr(args, "elevation_units", "auto")
+    if units not in (None, "auto"):      # the stated unit holds for every elevation column
+        cols[column] = cols[column] * formats.length_factor(units, path, "stated elevation")
     x = ds["distance_m"].values
     if cols["distance_m"].shape == x.shape and np.allclose(cols["distance_m"], x, rtol=0,
                                                            atol=1e-9):
@@ -183,6 +220,9 @@ def _cmd_iri_indices(args, ds, dx) -> int:
     x = ds["distance_m"].values
     left = _track(args, ds, args.left) if args.left else ds["elevation_m"].values
     right = _track(args, ds, args.right) if args.right else None
+    for name, z in ((args.left, left), (args.right, right)):
+        if name and z is not None:
+            _check_scale(args, z, dx, f" (track {name})")
     seg_m = args.segment_mile * indices.MILE_M if args.segment_mile else args.segment_m
     res = indices.two_track_indices(left, right, dx, segment_m=seg_m, start_m=float(x[0]),
                                     partial=args.partial)
@@ -270,8 +310,10 @@ def _cmd_iri_indices(args, ds, dx) -> int:
 
 
 def cmd_classify(args) -> int:
-    ds = _read_input_profile(args, "profile", allow_irregular=True)
-    dx = io.uniform_spacing(ds["distance_m"].values)
+    ds, dx = _checked_profile(args, "classify")
+    note = formats.classify_length_note(ds["elevation_m"].size, dx)
+    if note:
+        print(f"roadpipe classify: note: {args.profile}: {note}", file=sys.stderr)
     result = assess.classify_profile(ds["elevation_m"].values, dx)
     if args.json:
         _print_json(result)
@@ -370,6 +412,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("profile", help=PROFILE_INPUT_HELP + "; irregular stationing is resampled "
                    "linearly to the mean spacing")
     _add_profile_input_options(p)
+    _add_elevation_units_option(p)
     p.add_argument("--segment-m", type=positive_arg("--segment-m"), default=20.0)
     p.add_argument("--json", action="store_true")
     g = p.add_argument_group("two tracks, standard segments, localized roughness, sections "
@@ -404,6 +447,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("profile", help=PROFILE_INPUT_HELP + "; irregular stationing is resampled "
                    "linearly to the mean spacing")
     _add_profile_input_options(p)
+    _add_elevation_units_option(p)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_classify)
 

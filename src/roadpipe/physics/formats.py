@@ -38,12 +38,21 @@
   ``REFERENCE_LINE_INCREMENT`` in ``$ROAD_CRG``, no ``U:`` channel) is refused: pyopencrg
   would silently take a 0.01 m increment.
 
+* **netCDF** and **CSV** (:func:`read_profile`): the elevation and distance of a netCDF file
+  are found by their role when they are not named ``elevation_m`` / ``distance_m`` (the one
+  1-D data variable with a length unit, on its dimension's coordinate), and their ``units``
+  attributes are honoured; a CSV's columns are in metres unless the caller states the
+  elevation unit.
+
 Every reader raises :class:`roadpipe.io.InputError` with one line naming the file and the
-problem.
+problem. The checks a profile must pass before an IRI or an ISO 8608 class is computed from
+it (:func:`check_profile_length`, :func:`check_elevation_scale`) are here too, with their
+limits as module constants.
 """
 
 from __future__ import annotations
 
+import inspect
 import math
 import os
 import re
@@ -56,6 +65,8 @@ import xarray as xr
 from roadpipe.io import (InputError, atomic_path, profile_dataset, provenance_attrs,
                          read_csv_columns, read_netcdf, uniform_spacing, write_csv_columns,
                          write_netcdf)
+from roadpipe.physics import assess
+from roadpipe.physics.road import ISO_N0_CPM, gd_n0
 
 #: Length units recognised in headers -> metres per unit.
 LENGTH_UNITS: dict[str, float] = {
@@ -385,8 +396,351 @@ def resample_uniform(distance_m, elevation_m) -> tuple[np.ndarray, np.ndarray, s
     return grid, zi, note
 
 
+# --------------------------------------------------------------------------- limits of use
+#: ASTM E1926's initialisation base [m]: the Golden Car starts from the profile's slope over
+#: its first 11 m, so :func:`roadpipe.physics.assess.iri` needs nint(11 / dx) + 2 samples (the
+#: 11 m base, one step of slope after it, and the first sample).
+IRI_INIT_BASE_M = 11.0
+
+#: Welch segment of the ISO 8608 classification [samples]: the default ``nperseg`` of
+#: :func:`roadpipe.physics.assess.classify_profile` (the paper's 256 points: 64 m at 0.25 m).
+CLASSIFY_NPERSEG = int(inspect.signature(assess.classify_profile).parameters["nperseg"].default)
+
+#: Fewest full Welch segments (50 % overlap) the ISO 8608 classification accepts. A shorter
+#: profile makes :func:`roadpipe.physics.assess.welch_psd` shrink the segment to the profile,
+#: which moves its lowest line above the fit band's 0.05 cycles/m and leaves Gd(n0) at
+#: n0 = 0.1 cycles/m extrapolated from short waves: a 5 m profile was "classified". Measured on
+#: 40 class-C roads (random amplitudes) at dx = 0.25 m, the class was right for 65 % at 5 m, 72 %
+#: at 64 m (1 segment), 100 % from 96 m (2 segments); at dx = 0.1 m 97 % at 48 m, 100 % from 64 m.
+#: One segment is the floor (a shorter profile changes the method itself);
+#: :data:`CLASSIFY_RELIABLE_WELCH_SEGMENTS` is where the estimate settles.
+CLASSIFY_MIN_WELCH_SEGMENTS = 1
+
+#: Welch segments from which the classification is reliable (see
+#: :data:`CLASSIFY_MIN_WELCH_SEGMENTS`): 3 segments, 128 m at 0.25 m, where the measured bias of
+#: Gd(n0) is a factor 0.81 (-0.21 in log, sd 0.11) and every class-C road was classed C; at one
+#: segment (64 m) the bias was a factor 0.54, at two (96 m) 0.73. A profile between one and
+#: three segments is classified with a note.
+CLASSIFY_RELIABLE_WELCH_SEGMENTS = 3
+
+#: Fewest wavelengths of n0 = 0.1 cycles/m (10 m) the classified profile must hold, whatever its
+#: spacing: at a fine spacing 256 samples are only a few metres (6.4 m at 25 mm).
+CLASSIFY_MIN_N0_WAVELENGTHS = 5
+
+#: Largest plausible Gd(n0) of a profile in metres [m^3]: 4 x ISO 8608 class H's upper bound
+#: (2 x 16e-6 x 4**7 = 0.524 m^3), i.e. the upper bound of one class beyond H. Class H is the
+#: roughest class the standard names (about 0.3 m rms in 1-20 m waves at its upper bound);
+#: the factor 4 leaves room for the estimate's scatter (measured on 20 class-H upper-bound
+#: roads of 512 m: 0.96-1.14 x the bound, dx 0.25-0.025 m). Elevations in mm read as metres
+#: are 1e6 times too large in Gd: a class-A lower-bound road then gives 8 m^3, 15 times H's
+#: upper bound and 3.8 times this limit.
+GD_N0_MAX_M3 = 4.0 * gd_n0("H", "upper")
+
+#: Largest plausible IRI of a profile in metres [m/km]. Measured with roadpipe's own synthesis
+#: (:func:`roadpipe.physics.road.synthesize_profile`, 512 m, 20 seeds) and IRI: a class-H
+#: upper-bound road gives 379-398 m/km (deterministic amplitudes; dx 0.25 m band 0.01-2
+#: cycles/m up to dx 0.025 m band 0.01-20 cycles/m), at most 410 m/km with random amplitudes;
+#: the limit is that maximum x 1.2, rounded. A class-A lower-bound road in mm read as metres
+#: gives 1491 m/km.
+IRI_MAX_M_PER_KM = 500.0
+
+
+def min_iri_samples(dx_m: float) -> int:
+    """Fewest samples at spacing ``dx_m`` [m] the IRI accepts (:data:`IRI_INIT_BASE_M`).
+
+    As :func:`roadpipe.physics.assess.iri` counts them: the 11 m base and the 250 mm slope base
+    in whole samples (nearest, halves up), plus the first sample and one step of slope.
+    """
+    n11 = assess._samples_half_up(IRI_INIT_BASE_M, dx_m)
+    base = max(1, assess._samples_half_up(0.25, dx_m))
+    return max(n11, base) + 2
+
+
+def min_classify_samples(dx_m: float, segments: int = CLASSIFY_MIN_WELCH_SEGMENTS,
+                         nperseg: int = CLASSIFY_NPERSEG) -> int:
+    """Fewest samples at spacing ``dx_m`` [m] for ``segments`` full Welch segments of
+    ``nperseg`` samples at 50 % overlap, and :data:`CLASSIFY_MIN_N0_WAVELENGTHS` wavelengths
+    of 10 m (n0 = 0.1 cycles/m)."""
+    welch = nperseg + (segments - 1) * (nperseg - nperseg // 2)
+    waves = math.ceil(CLASSIFY_MIN_N0_WAVELENGTHS / ISO_N0_CPM / dx_m * (1 - 1e-9))
+    return max(welch, waves)
+
+
+def check_profile_length(n_samples: int, dx_m: float, source, purpose: str) -> None:
+    """Refuse a profile too short for ``purpose`` ("iri" or "classify").
+
+    Parameters
+    ----------
+    n_samples : int
+        Samples of the profile; its length is ``n_samples * dx_m`` [m] (each sample stands for
+        dx of road, as the commands report it).
+    dx_m : float
+        Sample spacing [m].
+    source : str or path
+        The file, named in the message.
+    purpose : {"iri", "classify"}
+
+    Raises
+    ------
+    InputError
+        One line naming the file, its length and the minimum at this spacing.
+    """
+    if purpose == "iri":
+        need = min_iri_samples(dx_m)
+        what = (f"IRI needs at least {need * dx_m:g} m at this spacing (ASTM E1926's "
+                f"{IRI_INIT_BASE_M:g} m initialisation base and one step)")
+    elif purpose == "classify":
+        need = min_classify_samples(dx_m)
+        what = (f"ISO 8608 classification needs at least {need * dx_m:g} m at this spacing "
+                f"(a full {CLASSIFY_NPERSEG}-sample Welch segment and "
+                f"{CLASSIFY_MIN_N0_WAVELENGTHS} wavelengths of 10 m)")
+    else:
+        raise ValueError(f"unknown purpose {purpose!r}: expected 'iri' or 'classify'")
+    if n_samples < need:
+        raise InputError(f"{source}: the profile is {n_samples * dx_m:g} m long ({n_samples} "
+                         f"samples at {dx_m:g} m); {what}")
+
+
+def classify_length_note(n_samples: int, dx_m: float) -> str | None:
+    """A note when the profile is classifiable but shorter than
+    :data:`CLASSIFY_RELIABLE_WELCH_SEGMENTS` Welch segments (None otherwise)."""
+    need = min_classify_samples(dx_m, CLASSIFY_RELIABLE_WELCH_SEGMENTS)
+    if n_samples >= need:
+        return None
+    return (f"{n_samples * dx_m:g} m is shorter than the {need * dx_m:g} m "
+            f"({CLASSIFY_RELIABLE_WELCH_SEGMENTS} Welch segments) from which the class is "
+            "reliable: Gd(n0) was measured biased low, by a factor 0.54 at one segment and "
+            "0.73 at two (0.81 at three)")
+
+
+def check_elevation_scale(elevation_m, dx_m: float, source, hint: str = "") -> dict:
+    """Refuse elevations whose roughness no road in metres has (elevations in mm, say).
+
+    Gd(n0) (:func:`roadpipe.physics.assess.classify_profile`) is compared with
+    :data:`GD_N0_MAX_M3` when the profile is long enough to classify
+    (:func:`min_classify_samples`), and the IRI with :data:`IRI_MAX_M_PER_KM` when it is long
+    enough for an IRI (:func:`min_iri_samples`); a shorter profile is not checked.
+
+    Parameters
+    ----------
+    elevation_m : array_like
+        Elevation [m, as read], evenly spaced.
+    dx_m : float
+        Sample spacing [m].
+    source : str or path
+        The file, named in the message.
+    hint : str
+        Appended to the message (e.g. how to state the unit).
+
+    Returns
+    -------
+    dict
+        ``{"gd_n0_m3": float or None, "iri_m_per_km": float or None}``, what was measured.
+
+    Raises
+    ------
+    InputError
+        One line with the evidence: the value, the limit and how far above it.
+    """
+    z = np.asarray(elevation_m, dtype=float)
+    out = {"gd_n0_m3": None, "iri_m_per_km": None}
+    tail = f" {hint.strip()}" if hint.strip() else ""
+    if z.size >= min_classify_samples(dx_m):
+        gd = assess.classify_profile(z, dx_m)["gd_n0_m3"]
+        out["gd_n0_m3"] = gd
+        h_upper = gd_n0("H", "upper")
+        if gd > GD_N0_MAX_M3:
+            raise InputError(
+                f"{source}: Gd(n0) = {gd:.3g} m^3 is {gd / h_upper:.3g} times above ISO 8608 "
+                f"class H's upper bound ({h_upper:.3g} m^3; limit for a profile in metres "
+                f"{GD_N0_MAX_M3:.3g} m^3): elevations in mm?{tail}")
+    if z.size >= min_iri_samples(dx_m):
+        value = assess.iri(z, dx_m)
+        out["iri_m_per_km"] = value
+        if value > IRI_MAX_M_PER_KM:
+            raise InputError(
+                f"{source}: IRI = {value:.4g} m/km is {value / IRI_MAX_M_PER_KM:.3g} times the "
+                f"{IRI_MAX_M_PER_KM:g} m/km a profile in metres stays below (a class-H "
+                f"upper-bound road measures about 400 m/km): elevations in mm?{tail}")
+    return out
+
+
+# --------------------------------------------------------------------------- netCDF, units
+#: Values of ``read_profile(elevation_units=...)`` besides a length unit: the file's own.
+AUTO_UNITS = ("auto", "")
+
+
+def _stated_factor(path, stated, declared: list[str] | None) -> float | None:
+    """Metres per unit of the stated elevation unit (None: not stated, use the file's).
+
+    ``declared`` is the file's own elevation unit(s) (None when it states none); a stated unit
+    that contradicts them is refused.
+    """
+    if stated is None or str(stated).strip().lower() in AUTO_UNITS:
+        return None
+    factor = length_factor(str(stated), path, "stated elevation")
+    if declared:
+        bad = [u for u in declared if not math.isclose(length_factor(u, path, "elevation"),
+                                                       factor)]
+        if bad:
+            raise InputError(f"{path}: the file gives its elevations in {bad[0]!r}; the stated "
+                             f"elevation unit {str(stated).strip()!r} contradicts it (state "
+                             "none, or fix the file)")
+    return factor
+
+
+def _units_of(var) -> str | None:
+    """The ``units`` attribute of an xarray variable, stripped; None when absent or empty."""
+    units = var.attrs.get("units")
+    if units is None or not str(units).strip():
+        return None
+    return str(units).strip()
+
+
+def _is_numeric(var) -> bool:
+    return np.issubdtype(var.dtype, np.number) and not np.issubdtype(var.dtype, np.bool_)
+
+
+def _is_length_unit(units: str | None) -> bool:
+    return units is not None and units.strip("()[]").strip().lower() in LENGTH_UNITS
+
+
+def _describe(ds, name) -> str:
+    var = ds[name]
+    dims = ", ".join(f"{d}: {n}" for d, n in var.sizes.items()) or "scalar"
+    units = _units_of(var)
+    return f"{name} ({dims}" + (f"; {units})" if units else ")")
+
+
+def _elevation_variable(path, ds, track) -> str:
+    """The elevation variable of a profile netCDF: ``track`` if given, else ``elevation_m``,
+    else the one 1-D numeric data variable with a length unit (not ``distance_m``)."""
+    if track is not None and str(track).strip():
+        name = str(track).strip()
+        if name not in ds.data_vars:
+            raise InputError(f"{path}: no variable {name!r} to use as the elevation; data "
+                             f"variables: {', '.join(_describe(ds, v) for v in ds.data_vars) or 'none'}")
+        return name
+    if "elevation_m" in ds.variables:
+        return "elevation_m"
+    numeric = [str(v) for v in ds.data_vars if v != "distance_m" and _is_numeric(ds[v])]
+    lengths = [v for v in numeric if _is_length_unit(_units_of(ds[v]))]
+    found = [v for v in lengths if ds[v].ndim == 1]
+    if len(found) == 1:
+        return found[0]
+    if not found:
+        if len(lengths) == 1:          # the one length variable, not 1-D: said by the caller
+            return lengths[0]
+        one_d = [v for v in numeric if ds[v].ndim == 1]
+        if len(one_d) == 1:            # one 1-D variable without a length unit: say why not
+            units = _units_of(ds[one_d[0]])
+            if units is None:
+                raise InputError(f"{path}: variable {one_d[0]!r} has no units attribute, so it "
+                                 "is not taken as the elevation; give it units (m, mm, ...) "
+                                 "or name it elevation_m")
+            length_factor(units, path, f"variable {one_d[0]!r}")   # refuses the unknown unit
+        listed = ", ".join(_describe(ds, v) for v in ds.data_vars) or "none"
+        raise InputError(f"{path}: no elevation variable: no elevation_m and no 1-D numeric data "
+                         f"variable with a length unit (units m, mm, ...); data variables: "
+                         f"{listed}")
+    raise InputError(f"{path}: {len(found)} variables could be the elevation "
+                     f"({', '.join(_describe(ds, v) for v in found)}); name the one to use "
+                     "elevation_m, or pick it as the track (roadpipe iri/classify --track NAME)")
+
+
+def _netcdf_distance(path, ds, dim: str) -> tuple[np.ndarray, float, str]:
+    """(values, metres per unit, name) of the distance along dimension ``dim``: its coordinate
+    variable, else a ``distance_m`` variable on it. Units from the ``units`` attribute; without
+    one only a name ending in ``_m`` is taken as metres."""
+    if dim in ds.coords and ds[dim].dims == (dim,):
+        name = dim
+    elif "distance_m" in ds.variables and ds["distance_m"].dims == (dim,):
+        name = "distance_m"
+    else:
+        raise InputError(f"{path}: dimension {dim!r} of the elevation has no coordinate "
+                         "variable, so the distances are unknown (add a coordinate "
+                         f"{dim!r} with units m, or a variable distance_m on it)")
+    var = ds[name]
+    if not _is_numeric(var):
+        raise InputError(f"{path}: coordinate {name!r} holds {var.dtype} values, not distances "
+                         "along the road")
+    units = _units_of(var)
+    if units is None:
+        if not name.endswith("_m"):
+            raise InputError(f"{path}: coordinate {name!r} has no units attribute; give it "
+                             "units (m, mm, km, ft, ...) or name it distance_m")
+        factor = 1.0
+    elif _is_length_unit(units):
+        factor = length_factor(units, path, f"coordinate {name!r}")
+    else:
+        raise InputError(f"{path}: coordinate {name!r} has units {units!r}, not a length: a "
+                         "profile is elevation against distance along the road")
+    return np.asarray(var.values, dtype=float), factor, name
+
+
+def read_netcdf_profile(path, track=None, elevation_units=None) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Distance [m], elevation [m] and attributes of a profile netCDF, found by role.
+
+    The elevation: ``track`` (a variable name) if given, else ``elevation_m``, else the one
+    1-D numeric data variable with a length unit (several: refused, naming them). It must be
+    1-D; its distances are its dimension's coordinate variable (or a ``distance_m`` variable
+    on that dimension). ``units`` attributes are honoured (any length unit of
+    :data:`LENGTH_UNITS`, converted to metres; an unknown unit is refused); an elevation
+    without one is in metres, or in ``elevation_units`` when stated (a stated unit that
+    contradicts the file's is refused).
+
+    Returns
+    -------
+    distance_m, elevation_m : numpy.ndarray
+        [m], the distance strictly increasing, both finite.
+    attrs : dict
+        The file's attributes; ``units_conversion`` says what was converted and
+        ``source_variables`` which variables were read when not the standard names.
+    """
+    path = Path(path)
+    ds = read_netcdf(path)
+    name = _elevation_variable(path, ds, track)
+    var = ds[name]
+    if var.ndim != 1:
+        dims = ", ".join(f"{d}: {n}" for d, n in var.sizes.items()) or "none"
+        raise InputError(f"{path}: elevation variable {name!r} has {var.ndim} dimensions "
+                         f"({dims}); a profile needs one, along the road (write one track "
+                         "per variable)")
+    if not _is_numeric(var):
+        raise InputError(f"{path}: elevation variable {name!r} holds {var.dtype} values, "
+                         "not numbers")
+    units = _units_of(var)
+    stated = _stated_factor(path, elevation_units, [units] if units else None)
+    if stated is not None:
+        fz, zunit, how = stated, str(elevation_units).strip(), " (stated)"
+    elif units is not None:
+        fz, zunit, how = length_factor(units, path, f"elevation variable {name!r}"), units, ""
+    else:
+        fz, zunit, how = 1.0, "m", ""
+    elevation = np.asarray(var.values, dtype=float) * fz
+    raw_x, fx, xname = _netcdf_distance(path, ds, var.dims[0])
+    if not np.all(np.isfinite(elevation)):
+        raise InputError(f"{path}: {name} has NaN/inf values")
+    if not np.all(np.isfinite(raw_x)):
+        raise InputError(f"{path}: {xname} has NaN/inf values")
+    if (np.diff(raw_x) <= 0).any():
+        raise InputError(f"{path}: {xname} does not increase strictly")
+    distance = raw_x * fx
+    attrs = dict(ds.attrs)
+    conv = []
+    if fx != 1.0:
+        conv.append(f"distance {_units_of(ds[xname])} x {fx:g} -> m")
+    if fz != 1.0:
+        conv.append(f"elevation {zunit} x {fz:g} -> m{how}")
+    if conv:
+        attrs["units_conversion"] = "; ".join(conv)
+    if (name, xname) != ("elevation_m", "distance_m"):
+        attrs["source_variables"] = f"elevation {name!r} on distance {xname!r}"
+    return distance, elevation, attrs
+
+
 def read_profile(path: str | os.PathLike, *, track=None, offset_m: float = 0.0,
-                 allow_irregular: bool = False) -> xr.Dataset:
+                 allow_irregular: bool = False, elevation_units: str | None = None) -> xr.Dataset:
     """Read a road profile from ``.nc``, ``.csv`` (``distance_m,elevation_m``), ``.erd`` or ``.crg``.
 
     ``.erd`` and ``.crg`` go through :mod:`roadpipe.physics.formats`: ``track`` picks the ERD channel
@@ -400,6 +754,16 @@ def read_profile(path: str | os.PathLike, *, track=None, offset_m: float = 0.0,
     ``allow_irregular``: then irregular stationing is resampled by linear interpolation
     to the mean spacing (:func:`roadpipe.physics.formats.resample_uniform`) and the attribute
     ``resampling`` says so.
+
+    ``.nc``: the elevation and distance are found by role (:func:`read_netcdf_profile`;
+    ``track`` names the elevation variable), and their ``units`` attributes are honoured.
+
+    ``elevation_units``: None or ``"auto"`` takes the file's own units (netCDF ``units``, ERD
+    ``UNITSNAM``; OpenCRG is in metres) and metres where it states none (CSV); a length unit
+    (``"m"``, ``"mm"``, ...) states the unit of the elevation values: a CSV's are converted,
+    a file whose own unit contradicts it is refused. Whatever the unit, the dataset is in
+    metres; ``units_conversion`` says what was converted. Whether the values are plausible
+    is not checked here (:func:`check_elevation_scale`).
     """
     path = Path(path)
     tracks = None
@@ -409,25 +773,25 @@ def read_profile(path: str | os.PathLike, *, track=None, offset_m: float = 0.0,
         tp = reader(path)
         distance = tp.distance_m
         elevation, label = tp.select(track)
+        declared = (tp.attrs.get("erd_units", "").split() if "erd_units" in tp.attrs
+                    else ["m"])
+        _stated_factor(path, elevation_units, declared)     # converted already; a clash refused
         attrs = provenance_attrs("road_profile", source=str(path))
         attrs.update({k: v for k, v in tp.attrs.items() if k != "source"})
         attrs["track"] = label
         if len(tp.tracks) > 1:
             tracks = (tp.labels, np.vstack(tp.tracks))
     elif path.suffix == ".nc":
-        ds = read_netcdf(path)
-        if "elevation_m" not in ds:
-            raise InputError(f"{path}: no variable elevation_m")
-        distance, elevation = ds["distance_m"].values, ds["elevation_m"].values
-        if not np.all(np.isfinite(elevation)):
-            raise InputError(f"{path}: elevation_m has NaN/inf values")
-        if (np.diff(distance) <= 0).any():
-            raise InputError(f"{path}: distance_m does not increase strictly")
-        attrs = dict(ds.attrs)
+        distance, elevation, attrs = read_netcdf_profile(path, track, elevation_units)
     else:
         cols = read_csv_columns(path, ["distance_m", "elevation_m"], position="distance_m")
         distance, elevation = cols["distance_m"], cols["elevation_m"]
         attrs = provenance_attrs("road_profile", source=str(path))
+        factor = _stated_factor(path, elevation_units, None)
+        if factor is not None and factor != 1.0:
+            elevation = elevation * factor
+            attrs["units_conversion"] = (f"elevation {str(elevation_units).strip()} x "
+                                         f"{factor:g} -> m (stated)")
     if distance.size < 8:
         raise InputError(f"{path}: only {distance.size} samples; a profile needs at least 8")
     try:
