@@ -48,6 +48,8 @@ vehicle: passenger_car
 
 # How the logger names its columns: {roadpipe name: column in the logger file}
 # (roadpipe.reconstruction.logger.read_logger). The example's files are written with these names.
+# A logger without GPS: `lat: null` and `lon: null` in your config remove these two (a null
+# removes a default key; config/README.md, "A logger without GPS"), with speed_units kmh or mps.
 logger:
   mapping:
     time_s: t_s

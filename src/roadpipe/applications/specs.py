@@ -15,6 +15,10 @@ Every spec has
   config block (an optional key absent from the config is absent here too; a number the
   schema calls ``number`` comes back as a float, e.g. ``speeds_kmh: [50]`` as ``[50.0]``).
 
+Before any spec, the Snakefiles check the whole config against its schema with
+:func:`validate_config` (one line per refusal: an unknown key with its path and the nearest
+known key; ``key: null`` in a user config removes that default, :func:`drop_nulls`).
+
 Specs are immutable and hashable (nested specs and tuples only), so two equal configs give
 equal specs. Which spec is which config block:
 
@@ -45,7 +49,8 @@ __all__ = [
     "DamageScenariosSpec", "SpeedProfilesSpec", "DefectRatesSpec", "GeneralisationSpec",
     "NarxSpec", "LookaheadSpec", "LinearSpec", "TrainingSpec", "SpeedBasisSpec",
     "RangeLinearSpec", "DriveSetSpec", "RangeModelsSpec", "NETWORK_SPECS", "RANGE_MODEL_SPECS",
-    "network_spec", "range_model_spec", "scenario_spec", "as_spec",
+    "network_spec", "range_model_spec", "scenario_spec", "as_spec", "validate_config",
+    "drop_nulls", "unknown_key_message",
 ]
 
 
@@ -533,3 +538,169 @@ def as_spec(value: Any, spec_cls, block: str | None = None):
     if isinstance(value, Mapping):
         return spec_cls.from_config(value, block=block)
     raise TypeError(f"expected a {spec_cls.__name__} (or its config block), got {type(value).__name__}")
+
+
+# ----------------------------------------------------------------------------- schema check
+def nearest_key(key: str, known) -> str | None:
+    """The known key closest in spelling to ``key`` (:func:`difflib.get_close_matches`), or None."""
+    import difflib
+
+    found = difflib.get_close_matches(str(key), [str(k) for k in known], n=1, cutoff=0.6)
+    return found[0] if found else None
+
+
+def unknown_key_message(path: str, key: str, known) -> str:
+    """``unknown key <path> (did you mean <nearest>?)``, or ``(known: ...)`` when nothing is
+    near."""
+    near = nearest_key(key, known)
+    hint = f"did you mean {near}?" if near else f"known: {', '.join(map(str, known)) or 'none'}"
+    return f"unknown key {path} ({hint})"
+
+
+def _dotted(parts) -> str:
+    out = ""
+    for p in parts:
+        out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else str(p))
+    return out
+
+
+def _resolve(root: dict, sub):
+    """``sub`` with a local ``$ref`` (``#/...``) followed (its own keys over the target's)."""
+    while isinstance(sub, dict) and str(sub.get("$ref", "")).startswith("#/"):
+        target = root
+        for part in sub["$ref"][2:].split("/"):
+            target = target[part]
+        sub = {**target, **{k: v for k, v in sub.items() if k != "$ref"}}
+    return sub
+
+
+def _allows_null(root: dict, sub) -> bool:
+    sub = _resolve(root, sub)
+    if not isinstance(sub, dict):
+        return sub is not False
+    types = sub.get("type")
+    if types is not None:
+        return "null" in (types if isinstance(types, list) else [types])
+    if "enum" in sub:
+        return None in sub["enum"]
+    branches = sub.get("oneOf") or sub.get("anyOf")
+    if branches:
+        return any(_allows_null(root, b) for b in branches)
+    return "const" not in sub or sub["const"] is None
+
+
+def _key_schema(root: dict, obj_schema: dict, key: str):
+    """The schema of ``key`` inside an object schema, or None for a key it does not allow."""
+    import re
+
+    props = obj_schema.get("properties", {})
+    if key in props:
+        return props[key]
+    for pattern, sub in obj_schema.get("patternProperties", {}).items():
+        if re.search(pattern, key):
+            return sub
+    extra = obj_schema.get("additionalProperties", True)
+    return extra if extra is not False else None
+
+
+def drop_nulls(config: dict, schema: dict) -> list[str]:
+    """Remove every ``key: null`` whose schema does not allow null, in place; returns the
+    dotted paths removed.
+
+    Snakemake merges a user's ``--configfile`` over the workflow's ``configfile:`` key by key,
+    so a user could never remove a default: ``null`` is that removal. Where null is a value of
+    its own (``survey_files: null``, ``road.psd.waviness_high: null``) it stays. A null under a
+    key the schema does not know stays too, to be refused as an unknown key. Lists are values
+    (a user's list replaces the default's), so nothing inside one is touched.
+    """
+    removed: list[str] = []
+
+    def walk(node, sub, path):
+        sub = _resolve(schema, sub)
+        if not isinstance(node, dict) or not isinstance(sub, dict):
+            return
+        for key in list(node):
+            ks = _key_schema(schema, sub, str(key))
+            if ks is None:
+                continue
+            if node[key] is None and not _allows_null(schema, ks):
+                del node[key]
+                removed.append(_dotted([*path, key]))
+            else:
+                walk(node[key], ks, [*path, key])
+
+    walk(config, schema, [])
+    return removed
+
+
+def schema_message(error, label: str, removed=()) -> str:
+    """One line for one :class:`jsonschema.ValidationError`: ``<label>: unknown key <path>
+    (did you mean <key>?)`` for a key the schema does not allow, else ``<label>: <path>:
+    <jsonschema's message>``. ``removed``: the keys a null removed (:func:`drop_nulls`),
+    named when the schema then misses one of them."""
+    path = list(error.absolute_path)
+    if error.validator == "additionalProperties" and error.validator_value is False \
+            and isinstance(error.instance, dict):
+        sub = error.schema
+        extra = [k for k in error.instance if _key_schema({}, {**sub, "additionalProperties": False},
+                                                          str(k)) is None]
+        known = list(sub.get("properties", {}))
+        return f"{label}: " + "; ".join(unknown_key_message(_dotted([*path, k]), k, known)
+                                        for k in extra)
+    if error.validator == "required":
+        missing = [k for k in error.validator_value if k not in (error.instance or {})]
+        key = _dotted([*path, missing[0]]) if missing else _dotted(path)
+        if key in removed:
+            return f"{label}: {key} is required: null removes a key only where it is optional"
+        return f"{label}: missing key {key}"
+    where = _dotted(path) or "(top level)"
+    message = " ".join(str(error.message).split())
+    if len(message) > 300:
+        message = message[:297] + "..."
+    return f"{label}: {where}: {message}"
+
+
+def validate_config(config: dict, schema_path, label: str = "config") -> list[str]:
+    """Check a workflow config against its JSON schema (YAML) and fill the schema's defaults,
+    refusing it with ONE line (:class:`roadpipe.io.InputError`).
+
+    The Snakefiles call this instead of Snakemake's ``validate``, whose refusal is
+    jsonschema's multi-line dump of the schema and the instance. First ``key: null`` entries
+    are removed where null is not a value (:func:`drop_nulls`, how a user config removes a
+    default); then every error is collected and an unknown key wins (a misspelt key also
+    makes its correctly spelt one "missing"): ``<label>: unknown key reconstruction.methd (did
+    you mean method?)``; else jsonschema's most relevant error, ``<label>: <key>: <why>``.
+    The schema's ``default`` of an absent key is filled in, as Snakemake's validate does.
+    Returns the dotted paths the nulls removed.
+    """
+    import copy
+    from pathlib import Path
+
+    import jsonschema
+    import yaml
+
+    from roadpipe.io import InputError
+
+    schema = yaml.safe_load(Path(schema_path).read_text())
+    removed = drop_nulls(config, schema)
+    base = jsonschema.validators.validator_for(schema)
+    check_properties = base.VALIDATORS["properties"]
+
+    def properties(validator, props, instance, sub):
+        if isinstance(instance, dict):
+            for key, ks in props.items():
+                if isinstance(ks, dict) and "default" in ks:
+                    instance.setdefault(key, copy.deepcopy(ks["default"]))
+        yield from check_properties(validator, props, instance, sub)
+
+    validator = jsonschema.validators.extend(base, {"properties": properties})(schema)
+    errors = list(validator.iter_errors(config))
+    if errors:
+        unknown = [e for e in errors if e.validator == "additionalProperties"
+                   and e.validator_value is False]
+        if unknown:
+            unknown.sort(key=lambda e: [str(p) for p in e.absolute_path])
+            lines = [schema_message(e, label, removed) for e in unknown]
+            raise InputError("; ".join([lines[0], *(ln[len(label) + 2:] for ln in lines[1:])]))
+        raise InputError(schema_message(jsonschema.exceptions.best_match(errors), label, removed))
+    return removed

@@ -143,6 +143,31 @@ def schema_error(exc: BaseException) -> str:
     return f"survey config: {key}: {err.message}"
 
 
+def check_logger(cfg: dict) -> None:
+    """Refuse, in one line before any job runs, a ``logger`` block that cannot work.
+
+    A logger without GPS (``logger.mapping`` without ``lat`` and ``lon``: a user config's
+    ``lat: null``, ``lon: null``) works through calibration and drives: positions are only
+    ever reported (the segment table's and exceedances' lat/lon are empty, the GeoJSON has no
+    features, the map is empty and repeatability, which matches segments by position, finds
+    no pairs). Refused: one of lat/lon without the other, and, with neither and no
+    ``distance_m`` column, ``speed_units: auto`` -- it checks the speed's units against the GPS
+    track or the distance column, and without them would refuse every file whose speed stays
+    below 144 km/h (30 km/h and 30 m/s are both road speeds): say ``kmh`` or ``mps``.
+    """
+    lg = cfg.get("logger") or {}
+    mapping = lg.get("mapping") or {}
+    gps = [k for k in ("lat", "lon") if k in mapping]
+    if len(gps) == 1:
+        other = "lon" if gps[0] == "lat" else "lat"
+        raise InputError(f"survey config: logger.mapping maps {gps[0]} but not {other}: map both "
+                         f"(GPS positions) or set both to null (a logger without GPS)")
+    if not gps and "distance_m" not in mapping and lg.get("speed_units", "auto") == "auto":
+        raise InputError("survey config: logger.mapping has no lat/lon (a logger without GPS) "
+                         "and no distance_m, so logger.speed_units: auto has nothing to check "
+                         "the speed column's units against; set logger.speed_units to kmh or mps")
+
+
 def user_survey_files(cfg: dict) -> dict[str, str] | None:
     """The user's logger files (config ``survey_files``: a directory or a glob), as
     ``{drive: path}`` with the drive named by the file's stem, sorted; ``None`` when the key is

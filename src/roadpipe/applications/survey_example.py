@@ -80,7 +80,9 @@ def simulate_logger_columns(cfg: dict, vehicle_cfg: dict, x_m, z_m, speed_kmh_at
       fraction ``lost_fix_fraction`` of the fixes lost, never the first or last); lat/lon along
       ``route`` (:func:`_route`) at ``route_start_m`` + the distance travelled.
 
-    Column names are the config's ``logger.mapping`` (roadpipe names where it maps none).
+    Column names are the config's ``logger.mapping`` (roadpipe names where it maps none); a
+    mapping without ``lat``/``lon`` (a user config's ``lat: null``, ``lon: null``) is a logger
+    without GPS: no position columns, the speed still logged at the GPS rate.
     """
     x = np.asarray(x_m, dtype=float)
     car = vehicle.assemble_lpp(vehicle_cfg, payload_fraction=float(payload_fraction))
@@ -110,6 +112,8 @@ def simulate_logger_columns(cfg: dict, vehicle_cfg: dict, x_m, z_m, speed_kmh_at
     v_mps = np.asarray(sim["speed_kmh"], dtype=float) / 3.6
     for name, values, fmt in (("speed_kmh", v_mps, "{:.3f}"), ("lat", lat, "{:.7f}"),
                               ("lon", lon, "{:.7f}")):
+        if name in ("lat", "lon") and name not in mapping:
+            continue          # a logger without GPS (the config's mapping.lat/lon: null)
         cols[mapping.get(name, name)] = [fmt.format(v) if f else "" for v, f in zip(values, fix)]
     return cols
 

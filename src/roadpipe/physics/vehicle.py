@@ -46,6 +46,7 @@ time. 512 m at 20 km/h, 2 kHz internal (184 320 steps of the 16-state system): a
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import functools
 import importlib.resources
 import math
@@ -58,6 +59,8 @@ import numpy as np
 # starts two), and importing scipy.signal there cost ~1.5 s of each start.
 import scipy
 import yaml
+
+from roadpipe.io import InputError
 
 __all__ = [
     "DOFS", "DOF_LONG_NAMES", "QC_DOFS", "CHANNEL_NAMES", "ROAD_CHANNEL_NAMES",
@@ -147,25 +150,90 @@ _NONNEGATIVE = [
     ("quarter_car", "suspension_damping_nspm"),
 ]
 _FINITE = [("geometry", "seat_m"), ("geometry", "engine_m")]
+_AXLE_KEYS = ("unsprung_mass_kg", "suspension_stiffness_npm", "suspension_damping_nspm",
+              "tyre_stiffness_npm", "tyre_damping_nspm")
+#: Every key a parameter file may have (layout of ``data/haul_truck.yaml``): top-level key ->
+#: the keys of its block (None: a value, not a block). All are required except ``name`` and
+#: ``quarter_car.tyre_damping_nspm`` (0 when absent).
+LAYOUT = {
+    "name": None,
+    "gravity_mps2": None,
+    "body": ("sprung_mass_kg", "pitch_inertia_kgm2"),
+    "front_axle": _AXLE_KEYS,
+    "rear_axle": _AXLE_KEYS,
+    "geometry": ("front_axle_m", "rear_axle_m", "seat_m", "engine_m"),
+    "seat_cushion_table": ("preload_n", "damping_nspm", "stiffness_npm"),
+    "driver": ("standing_mass_kg", "seated_fraction", "masses_kg", "damping_nspm",
+               "stiffness_npm"),
+    "quarter_car": ("sprung_mass_kg", "unsprung_mass_kg", "suspension_stiffness_npm",
+                    "suspension_damping_nspm", "tyre_stiffness_npm", "tyre_damping_nspm"),
+}
+
+
+def _fail(message):
+    return InputError(f"vehicle parameters: {message}")
+
+
+def _unknown(path, key, known):
+    near = difflib.get_close_matches(str(key), list(known), n=1, cutoff=0.6)
+    hint = f"did you mean {near[0]}?" if near else f"known: {', '.join(known)}"
+    return _fail(f"unknown key {'.'.join([*path, str(key)])} ({hint})")
+
+
+def _check_layout(params):
+    """Unknown keys (with the nearest known one), blocks that are not mappings, a ``name``
+    that is not text: one line each."""
+    for key, value in params.items():
+        if key not in LAYOUT:
+            raise _unknown((), key, LAYOUT)
+        if LAYOUT[key] is None:
+            continue
+        if not isinstance(value, dict):
+            raise _fail(f"{key!r} must be a mapping of {', '.join(LAYOUT[key])}, got {value!r:.80}")
+        for sub in value:
+            if sub not in LAYOUT[key]:
+                raise _unknown((key,), sub, LAYOUT[key])
+    if "name" in params and not isinstance(params["name"], str):
+        raise _fail(f"'name' must be text, got {params['name']!r}")
 
 
 def _get(params, path):
     node = params
     for i, key in enumerate(path):
         if not isinstance(node, dict) or key not in node:
-            raise ValueError(f"vehicle parameters: missing key {'.'.join(path[:i + 1])!r}")
+            raise _fail(f"missing key {'.'.join(path[:i + 1])!r}")
         node = node[key]
     return node
 
 
 def _number(params, path):
-    value = _get(params, path)
+    return _as_number(_get(params, path), ".".join(path))
+
+
+def _element(seq, i, where):
+    return _as_number(seq[i], f"{where}[{i}]")
+
+
+def _as_number(value, where):
+    """``value`` as a finite float, or one line naming ``where``: text (even "2.6e6"), a
+    bool or null is not a number."""
+    if isinstance(value, str):
+        # PyYAML reads 2.6e6 (no sign in the exponent) as text; say so
+        hint = ""
+        try:
+            float(value)
+            hint = " (YAML reads a number like 2.6e6 as text: write 2.6e+6)"
+        except ValueError:
+            pass
+        raise _fail(f"{where!r} is not a number: {value!r}{hint}")
+    if isinstance(value, bool) or value is None:
+        raise _fail(f"{where!r} is not a number: {value!r}")
     try:
         value = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"vehicle parameters: {'.'.join(path)!r} is not a number: {value!r}")
+        raise _fail(f"{where!r} is not a number: {value!r}") from None
     if not math.isfinite(value):
-        raise ValueError(f"vehicle parameters: {'.'.join(path)!r} is not finite: {value!r}")
+        raise _fail(f"{where!r} is not finite: {value!r}")
     return value
 
 
@@ -174,52 +242,55 @@ def validate_parameters(params):
 
     Raises
     ------
-    ValueError
-        Naming the offending key (dotted path) when a key is missing, a mass, inertia,
-        stiffness or distance is not positive, a damping is negative, or the tables are
-        inconsistent.
+    roadpipe.io.InputError
+        One line naming the offending key (dotted path) when a key is unknown (with the
+        nearest known one, :data:`LAYOUT`) or missing, a value is not a number (a bool, text),
+        a mass, inertia, stiffness or distance is not positive, a damping is negative, or the
+        tables are inconsistent.
     """
     if not isinstance(params, dict):
-        raise ValueError("vehicle parameters must be a mapping")
+        raise InputError(f"vehicle parameters must be a mapping of keys, got {params!r:.80}")
+    _check_layout(params)
     for path in _POSITIVE:
         if _number(params, path) <= 0:
-            raise ValueError(f"vehicle parameters: {'.'.join(path)!r} must be > 0")
+            raise _fail(f"{'.'.join(path)!r} must be > 0")
     for path in _NONNEGATIVE:
         if _number(params, path) < 0:
-            raise ValueError(f"vehicle parameters: {'.'.join(path)!r} must be >= 0")
+            raise _fail(f"{'.'.join(path)!r} must be >= 0")
     for path in _FINITE:
         _number(params, path)
+    if "tyre_damping_nspm" in params["quarter_car"] and \
+            _number(params, ("quarter_car", "tyre_damping_nspm")) < 0:
+        raise _fail("'quarter_car.tyre_damping_nspm' must be >= 0")
     if _number(params, ("driver", "seated_fraction")) > 1:
-        raise ValueError("vehicle parameters: 'driver.seated_fraction' must be <= 1")
+        raise _fail("'driver.seated_fraction' must be <= 1")
     table = _get(params, ("seat_cushion_table",))
     cols = {}
     for key in ("preload_n", "damping_nspm", "stiffness_npm"):
-        col = np.asarray(_get(table, (key,)), dtype=float)
-        if col.ndim != 1 or col.size < 2 or not np.all(np.isfinite(col)):
-            raise ValueError(f"vehicle parameters: 'seat_cushion_table.{key}' must be a list "
+        raw = _get(table, (key,))
+        if not isinstance(raw, (list, tuple)) or len(raw) < 2:
+            raise _fail(f"'seat_cushion_table.{key}' must be a list "
                              "of >= 2 finite numbers")
-        cols[key] = col
+        cols[key] = np.array([_element(raw, i, f"seat_cushion_table.{key}")
+                              for i in range(len(raw))])
     if len({c.size for c in cols.values()}) != 1:
-        raise ValueError("vehicle parameters: 'seat_cushion_table' columns differ in length")
+        raise _fail("'seat_cushion_table' columns differ in length")
     if np.any(np.diff(cols["preload_n"]) <= 0):
-        raise ValueError("vehicle parameters: 'seat_cushion_table.preload_n' must increase")
+        raise _fail("'seat_cushion_table.preload_n' must increase")
     if np.any(cols["stiffness_npm"] <= 0):
-        raise ValueError("vehicle parameters: 'seat_cushion_table.stiffness_npm' must be > 0")
+        raise _fail("'seat_cushion_table.stiffness_npm' must be > 0")
     if np.any(cols["damping_nspm"] < 0):
-        raise ValueError("vehicle parameters: 'seat_cushion_table.damping_nspm' must be >= 0")
+        raise _fail("'seat_cushion_table.damping_nspm' must be >= 0")
     for key, check in (("masses_kg", "positive"), ("stiffness_npm", "positive"),
                        ("damping_nspm", "nonnegative")):
         col = _get(params, ("driver", key))
         if not isinstance(col, (list, tuple)) or len(col) != 4:
-            raise ValueError(f"vehicle parameters: 'driver.{key}' must have 4 entries (m0..m3)")
+            raise _fail(f"'driver.{key}' must have 4 entries (m0..m3)")
         start = 0 if key == "masses_kg" else 1       # k0, c0 come from the seat table
         for i in range(start, 4):
-            try:
-                v = float(col[i])
-            except (TypeError, ValueError):
-                raise ValueError(f"vehicle parameters: 'driver.{key}[{i}]' is not a number")
+            v = _element(col, i, f"driver.{key}")
             if not math.isfinite(v) or (v <= 0 if check == "positive" else v < 0):
-                raise ValueError(f"vehicle parameters: 'driver.{key}[{i}]' must be "
+                raise _fail(f"'driver.{key}[{i}]' must be "
                                  f"{'> 0' if check == 'positive' else '>= 0'}")
     return params
 
@@ -251,9 +322,11 @@ def load_parameters(source=None):
 
     Raises
     ------
-    ValueError
-        Naming `source`, for an unknown packaged name, a missing or unreadable file, or
-        parameters that are not valid (:func:`validate_parameters`, naming the key).
+    roadpipe.io.InputError
+        One line naming `source`, for an unknown packaged name, a missing or unreadable file,
+        text that is not YAML (with its line), or parameters that are not valid
+        (:func:`validate_parameters`: an unknown key with the nearest known one, a wrong type
+        or value, naming the key).
     """
     source = DEFAULT_VEHICLE if source is None else source
     text_source = str(source)
@@ -262,7 +335,7 @@ def load_parameters(source=None):
     if packaged:
         names = packaged_vehicles()
         if text_source not in names:
-            raise ValueError(f"vehicle {text_source!r}: no packaged parameter file of that name "
+            raise InputError(f"vehicle {text_source!r}: no packaged parameter file of that name "
                              f"(packaged: {', '.join(names)}); give one of those or the path "
                              "of a YAML file")
         text = (importlib.resources.files("roadpipe") / "data" / f"{text_source}.yaml").read_text()
@@ -270,15 +343,24 @@ def load_parameters(source=None):
         try:
             text = Path(source).read_text()
         except FileNotFoundError:
-            raise ValueError(f"vehicle {text_source!r}: no such parameter file") from None
+            raise InputError(f"vehicle {text_source!r}: no such parameter file") from None
         except OSError as exc:
-            raise ValueError(f"vehicle {text_source!r}: cannot read it ({exc})") from None
+            raise InputError(f"vehicle {text_source!r}: cannot read it ({exc})") from None
     try:
         return validate_parameters(yaml.safe_load(text))
     except yaml.YAMLError as exc:
-        raise ValueError(f"vehicle {text_source!r}: not valid YAML ({exc})") from None
+        raise InputError(f"vehicle {text_source!r}: not valid YAML ({_yaml_problem(exc)})") from None
     except ValueError as exc:
-        raise ValueError(f"vehicle {text_source!r}: {exc}") from None
+        raise InputError(f"vehicle {text_source!r}: {exc}") from None
+
+
+def _yaml_problem(exc) -> str:
+    """A YAML error in one line: the problem and its line and column (PyYAML's own text
+    spans several lines with a quote of the file)."""
+    mark = getattr(exc, "problem_mark", None)
+    problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+    where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+    return " ".join(f"{problem}{where}".split())
 
 
 def seat_cushion(params):
