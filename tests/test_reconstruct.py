@@ -227,7 +227,7 @@ def test_bad_input_one_line_and_nothing_written(models, record, user_columns, tm
     }
     for expected, path in cases.items():
         _, err = fails(capsys, path, "--speed-kmh", "40", *NET, "--models", models, "--out", out)
-        assert expected in err, (expected, err)
+        assert expected in err, (expected, err[-300:])
         assert_nothing_written(out)
     # time_s without a speed at all: distance is unknown
     timed = _table(tmp_path / "time.csv", {"time_s": cols["time_s"],
@@ -251,21 +251,29 @@ def test_speed_outside_trained_range(models, record, tmp_path, capsys):
 
 
 def test_wrong_units_are_refused(models, user_columns, tmp_path, capsys):
+    """Columns named in m/s^2 whose data say otherwise are refused with the evidence; m/s^2
+    with gravity is valid data in another form: gravity is removed, with a warning."""
     out = tmp_path / "out"
     x, a = user_columns["distance_m"], user_columns["accel_sprung_mps2"]
     g = 9.81
     cases = {
-        "g with gravity included": {"distance_m": x, "accel_sprung_mps2": 1.0 + a / g},
-        "gravity (9.81 m/s^2) is included": {"distance_m": x, "accel_sprung_mps2": a - g},
+        "~ 1 g (gravity level)": {"distance_m": x,
+                                                        "accel_sprung_mps2": 1.0 + a / g},
         "mm/s^2": {"distance_m": x, "accel_sprung_mps2": 1000 * a},
         # a record in g with gravity removed, from a road as smooth as class A: too small
-        "in g?": {"distance_m": x, "accel_sprung_mps2": 0.25 * a / g},
+        "looks like g: no gravity level": {"distance_m": x, "accel_sprung_mps2": 0.25 * a / g},
     }
     for expected, columns in cases.items():
         path = _table(tmp_path / "units.csv", columns)
         _, err = fails(capsys, path, "--speed-kmh", "40", *NET, "--models", models, "--out", out)
-        assert expected in err, (expected, err)
+        assert expected in err, (expected, err[-300:])
+        assert "\n" not in err.strip()
         assert_nothing_written(out)
+    path = _table(tmp_path / "gravity.csv", {"distance_m": x, "accel_sprung_mps2": a - g})
+    assert cli.main(["reconstruct", str(path), "--speed-kmh", "40", "--quiet", *NET,
+                     "--models", str(models), "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert any("gravity included (mean -9.81" in w for w in summary["warnings"])
 
 
 def test_open_loop_refused(models, record, tmp_path, capsys):

@@ -86,14 +86,16 @@ def provenance_attrs(kind: str, parameters: Mapping | None = None, **scalars) ->
     """
     attrs: dict = {"kind": kind, "roadpipe_version": __version__}
     if parameters is not None:
-        attrs["parameters_json"] = json.dumps(_jsonable(parameters), sort_keys=True)
+        attrs["parameters_json"] = json.dumps(_jsonable(parameters, nan_as_none=True),
+                                              sort_keys=True, allow_nan=False)
     for key, value in scalars.items():
         if value is None:
             continue
         if isinstance(value, bool):
             value = "true" if value else "false"
         elif not isinstance(value, _ATTR_TYPES):
-            value = json.dumps(_jsonable(value), sort_keys=True)
+            value = json.dumps(_jsonable(value, nan_as_none=True), sort_keys=True,
+                               allow_nan=False)
         attrs[key] = value
     return attrs
 
@@ -147,6 +149,39 @@ def _publish(tmp: Path, target: Path) -> None:
     os.replace(tmp, target)
 
 
+#: Name prefix of every temporary file roadpipe writes beside a target (then renames over it):
+#: a writer killed mid-write leaves only such files, which :func:`remove_temporaries` finds.
+TEMP_PREFIX = ".rp-tmp-"
+
+
+def _temporary(target: Path, suffix: str) -> Path:
+    fd, tmp = tempfile.mkstemp(prefix=f"{TEMP_PREFIX}{target.name}.", suffix=suffix,
+                               dir=target.parent)
+    os.close(fd)
+    return Path(tmp)
+
+
+def remove_temporaries(directory: str | os.PathLike, names: Iterable[str]) -> list[Path]:
+    """Remove the temporaries a killed writer of the files ``names`` left in ``directory``.
+
+    They are the hidden files named ``.rp-tmp-<name>.*`` (:data:`TEMP_PREFIX`, nested ones
+    included) and the older forms ``.<name>.*`` / ``..<name>.*``. For a folder one command owns
+    (``roadpipe reconstruct --out``): two runs into one folder at once are not supported.
+    Returns the paths removed.
+    """
+    directory = Path(directory)
+    if not directory.is_dir():
+        return []
+    removed = []
+    for name in names:
+        for pattern in (f"{TEMP_PREFIX}*{name}.*", f".{name}.*", f"..{name}.*"):
+            for p in directory.glob(pattern):
+                if p.is_file() and p.name != name:
+                    p.unlink(missing_ok=True)
+                    removed.append(p)
+    return removed
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; rename it over ``path`` only on success.
@@ -156,9 +191,7 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
-    os.close(fd)
-    tmp = Path(tmp)
+    tmp = _temporary(path, ".part")
     try:
         yield tmp
         _publish(tmp, path)
@@ -195,24 +228,35 @@ def read_netcdf(path: str | os.PathLike, kind: str | None = None) -> xr.Dataset:
 
 
 @contextlib.contextmanager
-def atomic_outputs(paths: Iterable[str | os.PathLike]) -> Iterator[list[Path]]:
+def atomic_outputs(paths: Iterable[str | os.PathLike],
+                   replaces: Iterable[str | os.PathLike] = ()) -> Iterator[list[Path]]:
     """Temporary paths for several outputs; all are renamed into place only if the block succeeds.
 
     Used by the CLI so that a command either writes every one of its files or none. Modes
-    as :func:`atomic_path` (0o666 & ~umask).
+    as :func:`atomic_path` (0o666 & ~umask). Before anything is written, the temporaries a
+    killed earlier run left for these files (and ``replaces``) are removed
+    (:func:`remove_temporaries`). ``replaces``: files an earlier run into the same folder may
+    have written that this run does not (e.g. ``profile.erd`` without ``--profile-format
+    erd``); they are removed once the new set is in place, so the folder holds one run's
+    files. On failure nothing changes: an earlier run's files stay as they were.
     """
     targets = [Path(p) for p in paths]
+    stale = [Path(p) for p in replaces]
+    for directory in {t.parent for t in targets + stale}:
+        remove_temporaries(directory, [t.name for t in targets + stale if t.parent == directory])
     with contextlib.ExitStack() as stack:
         tmps = []
         for target in targets:
             target.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=target.suffix, dir=target.parent)
-            os.close(fd)
-            tmps.append(Path(tmp))
-            stack.callback(lambda t=Path(tmp): t.unlink() if t.exists() else None)
+            tmp = _temporary(target, target.suffix)
+            tmps.append(tmp)
+            stack.callback(lambda t=tmp: t.unlink() if t.exists() else None)
         yield tmps
         for tmp, target in zip(tmps, targets):
             _publish(tmp, target)
+        for old in stale:
+            if old not in targets:
+                old.unlink(missing_ok=True)
 
 
 # --------------------------------------------------------------------------- tables
@@ -573,7 +617,8 @@ def write_csv_columns(path: str | os.PathLike, columns: Mapping[str, np.ndarray]
 def write_json(path: str | os.PathLike, obj) -> Path:
     """Write ``obj`` as indented JSON (NaN written as null), atomically."""
     with atomic_path(path) as tmp:
-        tmp.write_text(json.dumps(_jsonable(obj, nan_as_none=True), indent=2) + "\n")
+        tmp.write_text(json.dumps(_jsonable(obj, nan_as_none=True), indent=2,
+                                  allow_nan=False) + "\n")
     return Path(path)
 
 

@@ -55,7 +55,8 @@ def calibrate_command(args, read_profile, command_error, print_json) -> int:
                                 f"{', '.join(CALIBRATE_DEFAULT_CHANNELS)}; found "
                                 f"{', '.join(found) or 'none'}); name them with --channels")
     rec = readers.read_record(args.record, channels, speed_kmh=args.speed_kmh,
-                                  per_sample_speed=True)
+                              per_sample_speed=True,
+                              units={k: getattr(args, k, "auto") for k in readers.UNIT_DEFAULTS})
     speed = rec.sample_speed_kmh if rec.sample_speed_kmh is not None else rec.speed_kmh
     cal = selfcal.calibrate_on_known_road(px, pz, rec.channels, rec.distance_m, speed, params,
                                   fit_offset=not args.no_offset, max_offset_m=args.max_offset_m)

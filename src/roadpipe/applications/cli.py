@@ -63,7 +63,8 @@ def positive_arg(name):
 
 
 def _print_json(obj) -> None:
-    print(json.dumps(_jsonable(obj), indent=2))
+    """``obj`` on stdout as strict JSON: NaN and +-inf as null (no ``NaN`` tokens)."""
+    print(json.dumps(_jsonable(obj, nan_as_none=True), indent=2, allow_nan=False))
 
 
 # ----------------------------------------------------------------------------- road
@@ -514,6 +515,7 @@ def _register_calibrate(sub):
                    help="acceleration columns to fit (default: those of accel_sprung_mps2, "
                         "accel_pitch_radps2, accel_front_axle_mps2, accel_rear_axle_mps2 in "
                         "the record)")
+    add_unit_arguments(p)
     p.add_argument("--no-offset", action="store_true",
                    help="do not fit an along-road offset of the record against the profile")
     p.add_argument("--max-offset-m", type=positive_arg("--max-offset-m"), default=5.0,
@@ -572,6 +574,32 @@ def _result_line(summary: dict, out) -> str:
             f"{len(summary['defects'])} depression(s) -> {out}")
 
 
+def add_unit_arguments(p) -> None:
+    """The record's unit options (``--accel-units``, ``--time-units``, ``--speed-units``,
+    ``--gravity``): each decided from the file by default (the rules of
+    :mod:`roadpipe.reconstruction.units`), stated here when the data cannot tell."""
+    from roadpipe.reconstruction import units
+
+    p.add_argument("--accel-units", choices=units.ACCEL_UNIT_CHOICES, default="auto",
+                   help="unit of the acceleration columns (default auto: m/s^2 as the names "
+                        "say, refused with the evidence when the data look like g)")
+    p.add_argument("--time-units", choices=units.TIME_UNIT_CHOICES, default="auto",
+                   help="unit of time_s (default auto: seconds, refused when the sampling "
+                        "rate says milliseconds or microseconds)")
+    p.add_argument("--speed-units", choices=units.SPEED_UNIT_CHOICES, default="auto",
+                   help="unit of speed_kmh (default auto: km/h, refused when a distance_m "
+                        "column says m/s)")
+    p.add_argument("--gravity", choices=units.GRAVITY_CHOICES, default="auto",
+                   help="auto (default): subtract a channel's mean when it sits at the gravity "
+                        "level (9.81 m/s^2), refuse another static level; remove: always "
+                        "subtract the mean; keep: never")
+
+
+def unit_choices(args) -> dict:
+    """The unit options of :func:`add_unit_arguments` as ``read_record``'s ``units``."""
+    return {k: getattr(args, k) for k in ("accel_units", "time_units", "speed_units", "gravity")}
+
+
 def _run_kwargs(args) -> dict:
     return dict(speed_kmh=args.speed_kmh, models_dir=args.models, method=args.method,
                 protocol=args.protocol, segment_m=args.segment_m,
@@ -579,7 +607,8 @@ def _run_kwargs(args) -> dict:
                 sensor_delay_s=args.sensor_delay_s, profile_format=args.profile_format,
                 vehicle=args.vehicle, selfcal=not args.no_selfcal, samples=args.samples,
                 seed=args.seed, figures=not args.no_figures,
-                noise_to_signal=args.noise_to_signal, selfcal_segment_m=args.selfcal_segment_m)
+                noise_to_signal=args.noise_to_signal, selfcal_segment_m=args.selfcal_segment_m,
+                units=unit_choices(args))
 
 
 def _cmd(args) -> int:
@@ -667,6 +696,7 @@ def add_subcommand(sub) -> None:
                    help="known delay of the logger's accelerations [s], >= 0 (default 0): a "
                         "sample logged at t is taken as the vehicle at t - delay, i.e. moved "
                         "back by delay x speed")
+    add_unit_arguments(p)
     p.add_argument("--allow-extrapolation", action="store_true",
                    help="outside the trained speed range use the nearest trained speed (range "
                         "models: clip the speed at the samples outside), and accept amplitudes "

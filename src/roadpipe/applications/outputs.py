@@ -12,6 +12,9 @@ from roadpipe.physics.road import ISO_N0_CPM, displacement_psd
 
 
 OUTPUT_FILES = ("profile.csv", "profile.nc", "summary.json", "profile.png", "psd.png")
+#: Every file a run may write into OUTDIR (with ``--profile-format erd``): a rerun removes
+#: those of an earlier run it does not write.
+ALL_OUTPUT_FILES = (*OUTPUT_FILES, "profile.erd")
 
 
 def profile_figure(x, z, result: dict, title: str, elevation_std=None, segment_interval=None):
@@ -122,6 +125,10 @@ def write_outputs(out_dir, x, z, result: dict, summary: dict, speed_kmh=None,
     when given, and ``speed_kmh`` (the record's speed at each station, before any clipping)
     when given; ``profile.nc`` the same as variables. The Kalman route's profile.png draws the
     +-2 sigma band and the per-segment IRI intervals (``summary["segments_iri_interval_m_per_km"]``).
+
+    A rerun into the same OUTDIR replaces the files and removes those of
+    :data:`ALL_OUTPUT_FILES` it does not write, and any temporaries a killed run left; a run
+    that fails leaves an earlier run's files as they were.
     """
     out_dir = Path(out_dir)
     columns = {"distance_m": x, "elevation_m": z}
@@ -153,7 +160,8 @@ def write_outputs(out_dir, x, z, result: dict, summary: dict, speed_kmh=None,
     names = ["profile.csv", *(["profile.nc"] if netcdf else []), "summary.json",
              *(["profile.png", "psd.png"] if figures else []),
              *(["profile.erd"] if profile_format == "erd" else [])]
-    with io.atomic_outputs([out_dir / name for name in names]) as tmp:
+    with io.atomic_outputs([out_dir / name for name in names],
+                           replaces=[out_dir / n for n in ALL_OUTPUT_FILES if n not in names]) as tmp:
         tmp = dict(zip(names, tmp))
         io.write_csv_columns(tmp["profile.csv"], columns)
         if netcdf:

@@ -62,7 +62,8 @@ def run(input_path, out_dir, *, speed_kmh=None, models_dir="results/models",
         samples: int = KalmanSettings.samples, seed: int = 0, figures: bool = True,
         record=None, profile_out: dict | None = None, netcdf: bool = True,
         noise_to_signal: float = KalmanSettings.noise_to_signal,
-        selfcal_segment_m: float = KalmanSettings.selfcal_segment_m) -> dict:
+        selfcal_segment_m: float = KalmanSettings.selfcal_segment_m,
+        units: dict | None = None) -> dict:
     """The whole command: returns the summary dict; writes the five files of OUTDIR or none.
 
     One function because the command's steps in order (method, model or vehicle, record, grid,
@@ -86,7 +87,8 @@ def run(input_path, out_dir, *, speed_kmh=None, models_dir="results/models",
     :class:`roadpipe.reconstruction.methods.KalmanSettings`. ``profile_format="erd"`` also
     writes ``profile.erd``; ``figures=False`` leaves out the PNGs, ``netcdf=False`` profile.nc.
     ``profile_out``: a dict that gets the written profile's arrays (``distance_m``,
-    ``elevation_m``, ``speed_kmh``).
+    ``elevation_m``, ``speed_kmh``). ``units``: the record's forced units
+    (``--accel-units`` ... ``--gravity``; :func:`roadpipe.reconstruction.readers.read_record`).
     """
     say = progress or (lambda msg: None)
     method, protocol = resolve_method(method, protocol, selfcal)
@@ -139,7 +141,8 @@ def run(input_path, out_dir, *, speed_kmh=None, models_dir="results/models",
                                       conformal=conformal)
         dx, assessment, per_sample = KALMAN_DX_M, dict(ASSESSMENT_DEFAULTS), True
     say(f"reading {input_path}")
-    rec = (read_record(input_path, channels, speed_kmh, sensor_delay_s, per_sample_speed=per_sample)
+    rec = (read_record(input_path, channels, speed_kmh, sensor_delay_s, per_sample_speed=per_sample,
+                       units=units)
            if record is None else
            record_from_logger(record, channels, speed_kmh, sensor_delay_s, per_sample_speed=per_sample))
     warnings += list(rec.warnings)

@@ -57,8 +57,14 @@ def finite_vector(name: str, values) -> np.ndarray:
 _vector = finite_vector
 
 
+#: Largest sensor delay [s] accepted: a logger's anti-alias filter delays by milliseconds, a
+#: GPS-stamped IMU by up to about a second; 10 s is beyond any logger and is a unit mistake.
+MAX_SENSOR_DELAY_S = 10.0
+
+
 def check_delay(delay_s) -> float:
-    """``delay_s`` as a float [s]; ValueError unless finite and >= 0 (one line)."""
+    """``delay_s`` as a float [s]; ValueError unless finite, >= 0 and at most
+    :data:`MAX_SENSOR_DELAY_S` (one line)."""
     try:
         d = float(delay_s)
     except (TypeError, ValueError):
@@ -66,6 +72,9 @@ def check_delay(delay_s) -> float:
     if not (math.isfinite(d) and d >= 0):
         raise ValueError(f"sensor delay must be finite and >= 0 [s] (a logger's known "
                          f"filter delay), got {delay_s!r}")
+    if d > MAX_SENSOR_DELAY_S:
+        raise ValueError(f"sensor delay {d:g} s is beyond the {MAX_SENSOR_DELAY_S:g} s any logger "
+                         "has (a filter delays by milliseconds); in ms? give it in seconds")
     return d
 
 

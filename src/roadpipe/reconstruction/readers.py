@@ -63,47 +63,25 @@ class Record:
     sample_speed_kmh: np.ndarray | None = None
 
 
-def _csv_header(path: Path) -> list[str]:
-    for line in path.read_text(errors="replace").splitlines():
-        if line.strip() and not line.lstrip().startswith("#"):
-            return [h.strip() for h in line.split(",")]
-    return []
-
-
 def _suggest(missing: str, found) -> str:
+    """" (is 'x' meant to be missing?)" for a close match among the file's names that is not
+    itself a name roadpipe knows (another channel is not a typo of this one)."""
     import difflib
 
-    close = difflib.get_close_matches(missing, list(found), n=1, cutoff=0.6)
+    from roadpipe.reconstruction.units import ACCEL_NAMES
+
+    known = {*ACCEL_NAMES, "time_s", "speed_kmh", "distance_m", "lat", "lon"}
+    close = difflib.get_close_matches(missing, [f for f in found if f not in known], n=1,
+                                      cutoff=0.6)
     return f" (is {close[0]!r} meant to be {missing}?)" if close else ""
-
-
-def _read_csv_column_with_gaps(path: Path, name: str) -> np.ndarray:
-    """One numeric CSV column in which empty and ``nan`` cells are allowed (NaN); the rows
-    as :func:`roadpipe.io.read_csv_columns` counts them (``#`` and blank lines skipped, its
-    line numbers in messages). Other non-numbers and +-inf are an InputError."""
-    lines = [ln for ln in path.read_text(errors="replace").splitlines()
-             if ln.strip() and not ln.lstrip().startswith("#")]
-    header = [h.strip() for h in lines[0].split(",")]
-    i = header.index(name)
-    out = np.empty(len(lines) - 1)
-    for row, line in enumerate(lines[1:], start=2):
-        cells = line.split(",")
-        cell = cells[i].strip() if i < len(cells) else ""
-        if cell == "" or cell.lower() == "nan":
-            out[row - 2] = np.nan
-            continue
-        try:
-            out[row - 2] = float(cell)
-        except ValueError:
-            raise InputError(f"{path}: line {row}, column {name}: {cell!r} is not a number") from None
-        if not math.isfinite(out[row - 2]):
-            raise InputError(f"{path}: line {row}, column {name}: {cell!r} is not finite "
-                             "(leave the cell empty where there is no value)")
-    return out
 
 
 #: Columns that may be empty or NaN on some rows (bridged by :func:`read_record`).
 _GAPPY_COLUMNS = ("speed_kmh",)
+
+#: The unit choices of :func:`read_record` (``units=``), all decided from the file by default.
+UNIT_DEFAULTS = {"accel_units": "auto", "time_units": "auto", "speed_units": "auto",
+                 "gravity": "auto"}
 
 
 def _increasing(values) -> bool:
@@ -111,28 +89,37 @@ def _increasing(values) -> bool:
 
 
 def _read_columns(path: Path, channels, extra=("speed_kmh",), *,
-                  prefer_time: bool = False) -> tuple[dict, str]:
-    """Numeric columns of a CSV or netCDF record, validated; and the position column used.
+                  prefer_time: bool = False, units: Mapping | None = None) -> tuple[dict, str, list]:
+    """Numeric columns of a CSV or netCDF record, validated and in roadpipe's units; the
+    position column used; and the notes on the units.
 
-    Every column must be complete (no empty, NaN or inf value) except those of
-    :data:`_GAPPY_COLUMNS` (``speed_kmh``), which may be empty or NaN on some rows. The
-    position column is ``distance_m`` when present, else ``time_s``; with ``prefer_time``
-    (no ``--speed-kmh``) a strictly increasing ``time_s`` beside a ``speed_kmh`` column is
-    the position (a time-logged record: its ``distance_m``, if any, gives only the
-    stationing offset and need not increase). The position must increase strictly.
+    Read by :func:`roadpipe.io.read_table`. Every column must be complete (no empty, NaN or
+    inf value) except those of :data:`_GAPPY_COLUMNS` (``speed_kmh``), which may be empty or
+    NaN on some rows. The position column is ``distance_m`` when present, else ``time_s``;
+    with ``prefer_time`` (no ``--speed-kmh``) a strictly increasing ``time_s`` beside a
+    ``speed_kmh`` column is the position (a time-logged record: its ``distance_m``, if any,
+    gives only the stationing offset and need not increase). The position must increase
+    strictly and have no hole (:func:`roadpipe.reconstruction.units.check_time_gaps`).
+
+    Units (:mod:`roadpipe.reconstruction.units`; ``units`` forces any of
+    :data:`UNIT_DEFAULTS`): the columns' names declare seconds, km/h and m/s^2 and a netCDF
+    ``units`` attribute overrides the name; the data may refute a declaration (a time step
+    of milliseconds, a gravity level of 1 g, an rms plausible only in g, a speed whose
+    integral matches the ``distance_m`` column only as m/s), which is refused with the
+    evidence. Gravity at 7.8-11.8 m/s^2 is removed (the record's mean), with a note.
     """
-    if not path.is_file():
-        raise io.InputError(f"{path}: no such file")
-    if path.suffix == ".nc":
-        ds = io.read_netcdf(path)
-        found = [str(v) for v in ds.variables]
-        raw = {k: np.asarray(ds[k].values, dtype=float) for k in found
-               if ds[k].ndim == 1 and np.issubdtype(ds[k].dtype, np.number)}
-    else:
-        if path.stat().st_size == 0 or not _csv_header(path):
-            raise io.InputError(f"{path}: empty file")
-        found = _csv_header(path)
-        raw = None
+    from roadpipe.reconstruction import units as rules
+
+    choice = {**UNIT_DEFAULTS, **dict(units or {})}
+    for arg, choices in (("accel_units", rules.ACCEL_UNIT_CHOICES),
+                         ("time_units", rules.TIME_UNIT_CHOICES),
+                         ("speed_units", rules.SPEED_UNIT_CHOICES),
+                         ("gravity", rules.GRAVITY_CHOICES)):
+        rules.check_choice("--" + arg.replace("_", "-"), choice[arg], choices)
+    channels = list(channels)
+    table = io.read_table(path, ["distance_m", "time_s", *channels, *extra],
+                          gappy=_GAPPY_COLUMNS)
+    found, cols = table.names, dict(table.columns)
     if "distance_m" not in found and "time_s" not in found:
         raise io.InputError(f"{path}: no position column: need distance_m, or time_s with "
                             f"--speed-kmh or a speed_kmh column; found {', '.join(found) or 'none'}")
@@ -141,27 +128,40 @@ def _read_columns(path: Path, channels, extra=("speed_kmh",), *,
             raise io.InputError(f"{path}: missing column {c} (needed by the models){_suggest(c, found)}; "
                                 f"found {', '.join(found)}")
     positions = [c for c in ("distance_m", "time_s") if c in found]
-    wanted = positions[:1] + list(channels)
-    optional = [c for c in (*positions[1:], *extra) if c not in wanted and c in found]
-    if raw is None:
-        gappy = [c for c in optional if c in _GAPPY_COLUMNS]
-        cols = io.read_csv_columns(path, wanted, [c for c in optional if c not in gappy])
-        for c in gappy:
-            cols[c] = _read_csv_column_with_gaps(path, c)
-        where = lambda i: f"line {i + 2}"  # noqa: E731  (io.read_csv_columns' numbering)
+    notes: list[str] = []
+    position = _position_column(path, cols, positions[0], prefer_time, table.where)
+    declared = {c: u for c, u in table.units.items()}
+    if "time_s" in cols and (position == "time_s" or "distance_m" not in cols):
+        t_unit = declared.get("time_s")
+        t_unit = rules.TIME_UNITS.get(rules.unit_key(t_unit)) if t_unit else None
+        cols["time_s"] = cols["time_s"] * rules.time_unit(
+            path, cols["time_s"], t_unit or "s", choice["time_units"], notes,
+            option="--time-units")
+    if position == "time_s":
+        rules.check_time_gaps(path, cols["time_s"], table.where)
     else:
-        cols = {c: raw[c] for c in wanted + optional if c in raw}
-        missing = [c for c in wanted if c not in cols]
-        if missing:
-            raise io.InputError(f"{path}: variable(s) {', '.join(missing)} are not 1-D numeric")
-        for c, v in cols.items():
-            bad = np.isinf(v) if c in _GAPPY_COLUMNS else ~np.isfinite(v)
-            if bad.any():
-                raise io.InputError(f"{path}: {c} has {int(bad.sum())} "
-                                    f"{'inf' if c in _GAPPY_COLUMNS else 'NaN/inf'} value(s), "
-                                    f"first at index {int(np.argmax(bad))}")
-        where = lambda i: f"index {i}"  # noqa: E731
-    return cols, _position_column(path, cols, positions[0], prefer_time, where)
+        rules.check_time_gaps(path, cols["distance_m"], table.where, name="distance_m", unit="m")
+    linear = [c for c in channels if c.endswith("_mps2")]   # not a pitch in rad/s^2
+    a_unit = rules.acceleration_unit(
+        path, {c: cols[c] for c in linear}, {c: declared[c] for c in linear if c in declared},
+        choice["accel_units"], notes, named={c: "mps2" for c in linear},
+        option="--accel-units") if linear else "mps2"
+    factor = rules.STANDARD_GRAVITY if a_unit == "g" else 1.0
+    for c in linear:
+        cols[c], _ = rules.remove_gravity(path, c, cols[c] * factor, choice["gravity"], notes,
+                                          option="--gravity")
+    if "speed_kmh" in cols and position == "time_s":
+        v = cols["speed_kmh"]
+        if np.isfinite(v).any():
+            distance = cols.get("distance_m")
+            distance = distance if distance is not None and _increasing(distance) else None
+            filled = np.interp(cols["time_s"], cols["time_s"][np.isfinite(v)], v[np.isfinite(v)])
+            s_unit = rules.speed_unit(path, cols["time_s"], filled, float(np.nanmax(v)),
+                                      declared.get("speed_kmh"), choice["speed_units"], distance,
+                                      None, notes, named=True, option="--speed-units")
+            if s_unit == "mps":
+                cols["speed_kmh"] = v * 3.6
+    return cols, position, notes
 
 
 def _position_column(path, cols: dict, first: str, prefer_time: bool, where) -> str:
@@ -237,7 +237,8 @@ def fill_speed_gaps(path, time_s, speed_kmh) -> tuple[np.ndarray, dict | None]:
 
 
 def read_record(path, channels, speed_kmh: float | None = None,
-                sensor_delay_s: float = 0.0, *, per_sample_speed: bool = False) -> Record:
+                sensor_delay_s: float = 0.0, *, per_sample_speed: bool = False,
+                units: Mapping | None = None) -> Record:
     """Read an acceleration record and put it in the distance domain.
 
     Position (all through :mod:`roadpipe.physics.sampling`, the code the generalisation set uses),
@@ -290,6 +291,11 @@ def read_record(path, channels, speed_kmh: float | None = None,
         The logger's known delay [s], >= 0 (``--sensor-delay-s``; default 0).
     per_sample_speed : bool
         The models take the speed at every sample (range families): no constant-speed warning.
+    units : mapping, optional
+        Forced units, any of :data:`UNIT_DEFAULTS` (``accel_units``: g | mps2, ``time_units``:
+        s | ms | us | ns, ``speed_units``: kmh | mps, ``gravity``: remove | keep); by default
+        each is decided from the file (:func:`_read_columns`). What was decided is in
+        ``source["units"]``; a conversion (or gravity removed) is also a warning.
 
     Raises
     ------
@@ -301,10 +307,14 @@ def read_record(path, channels, speed_kmh: float | None = None,
     """
     path = Path(path)
     delay = _sensor_delay(sensor_delay_s)
-    cols, position = _read_columns(path, channels, prefer_time=speed_kmh is None)
+    cols, position, notes = _read_columns(path, channels, prefer_time=speed_kmh is None,
+                                          units=units)
     source = {"input_file": str(path), "input_sha256": sha256_file(path),
-              "position_column": position}
-    return _record_from_columns(path, cols, channels, source, speed_kmh, delay, per_sample_speed)
+              "position_column": position, "units": notes}
+    record = _record_from_columns(path, cols, channels, source, speed_kmh, delay, per_sample_speed)
+    changed = ("x 9.80665", "x 3.6", "to s)", "subtracted the record's mean")
+    record.warnings[:0] = [n for n in notes if any(k in n for k in changed)]
+    return record
 
 
 def record_from_logger(logged, channels, speed_kmh: float | None = None,
@@ -481,14 +491,8 @@ def resample(distance_m, channels: dict, dx_m: float,
 
 
 def _record_names(path: Path) -> list[str]:
-    """The column (CSV) or variable (netCDF) names of a record."""
-    if not path.is_file():
-        raise io.InputError(f"{path}: no such file")
-    if path.suffix == ".nc":
-        return [str(v) for v in io.read_netcdf(path).variables]
-    if path.stat().st_size == 0:
-        raise io.InputError(f"{path}: empty file")
-    return _csv_header(path)
+    """The column (CSV) or variable (netCDF) names of a record (:func:`roadpipe.io.table_names`)."""
+    return io.table_names(path)
 
 
 @dataclass(frozen=True)

@@ -441,6 +441,11 @@ def kalman_vehicle(vehicle=None, models_dir=None) -> tuple[dict, float, dict, li
         models_dir = Path(models_dir)
         file = models_dir / CALIBRATED_VEHICLE
         manifest_path = models_dir / MANIFEST_NAME
+        try:
+            read_manifest(models_dir)   # a corrupt manifest is refused, not read as "no vehicle"
+        except ValueError as exc:
+            raise InputError(f"{exc}; restore the models directory (or pass --vehicle to use "
+                             "a vehicle file instead)") from None
         if not file.is_file() and _trained_without_vehicle(manifest_path):
             raise InputError(f"{models_dir}: its models were trained without a vehicle model "
                              "(survey vehicle: unknown); --method kalman needs one: pass "
@@ -601,8 +606,9 @@ def register_vehicle(models_dir, path, info: dict | None = None):
 
     Sets the top-level key ``"vehicle"`` to ``{"file": <path relative to models_dir, e.g.
     "vehicle/calibrated.yaml">, "sha256": <of the file>, "bytes": ..., **info}``, keeping every
-    other key of the manifest (read-modify-write under an exclusive lock on
-    ``<models_dir>/.MANIFEST.json.lock``, written atomically by :func:`roadpipe.io.write_json`).
+    other key of the manifest (read-modify-write under an exclusive ``flock`` on the models
+    directory itself, so no lock file is left; written atomically by
+    :func:`roadpipe.io.write_json`).
     Without a manifest one is started with ``manifest_format`` and ``roadpipe_version`` (of
     :mod:`roadpipe.reconstruction.reconstruct`) and the vehicle only; note that
     :func:`roadpipe.reconstruction.store.write_manifest` rewrites the whole manifest (register again
@@ -614,6 +620,7 @@ def register_vehicle(models_dir, path, info: dict | None = None):
         The ``"vehicle"`` entry written.
     """
     import fcntl
+    import os
     import hashlib
     import json
     from pathlib import Path
@@ -630,19 +637,18 @@ def register_vehicle(models_dir, path, info: dict | None = None):
     entry = {"file": rel.as_posix(), "sha256": digest, "bytes": path.stat().st_size,
              **dict(info or {})}
     manifest_path = models_dir / "MANIFEST.json"
-    lock_path = models_dir / ".MANIFEST.json.lock"
-    with open(lock_path, "a") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
-        try:
-            manifest = read_manifest(models_dir)
-            if manifest is None:
-                from roadpipe.reconstruction import store
-                manifest = {"manifest_format": store.MANIFEST_FORMAT,
-                            "roadpipe_version": __version__}
-            manifest[MANIFEST_VEHICLE_KEY] = entry
-            io.write_json(manifest_path, manifest)
-        finally:
-            fcntl.flock(lock, fcntl.LOCK_UN)
+    fd = os.open(models_dir, os.O_RDONLY)   # lock the directory itself: no lock file left
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        manifest = read_manifest(models_dir)
+        if manifest is None:
+            from roadpipe.reconstruction import store
+            manifest = {"manifest_format": store.MANIFEST_FORMAT,
+                        "roadpipe_version": __version__}
+        manifest[MANIFEST_VEHICLE_KEY] = entry
+        io.write_json(manifest_path, manifest)
+    finally:
+        os.close(fd)   # releases the lock
     return json.loads(json.dumps(entry))
 
 
@@ -657,8 +663,9 @@ def read_manifest(models_dir):
         return None
     try:
         manifest = json.loads(p.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise ValueError(f"{p}: not a readable JSON manifest ({exc})") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{p}: corrupt: not a readable JSON manifest (truncated? "
+                         f"{' '.join(str(exc).split())})") from None
     if not isinstance(manifest, dict):
         raise ValueError(f"{p}: the manifest is not a JSON object")
     return manifest

@@ -46,10 +46,13 @@ GRAVITY_BAND_MPS2 = (7.8, 11.8)
 #: |mean| [m/s^2] below which a channel has no gravity level (gravity="auto").
 NO_GRAVITY_MPS2 = 1.0
 #: Plausible rms [m/s^2] of a channel's dynamic part (magnitude rule of the unit check). The
-#: floors are what the paper's truck shows on an ISO class A road at 20 km/h and more (body
-#: 0.14, front axle 0.25 m/s^2 on the class's lower bound, measured with ``roadpipe simulate``);
-#: a smoother drive in m/s^2 needs ``accel_units`` stated.
-PLAUSIBLE_RMS_MPS2 = {"accel_sprung_mps2": (0.05, 5.0), "accel_front_axle_mps2": (0.3, 50.0)}
+#: floors lie below what the paper's truck shows on the lower bound of ISO class A at 20 km/h
+#: (body 0.14, front axle 0.25 m/s^2; at 10 km/h 0.09 and 0.10; measured with ``roadpipe
+#: road``/``simulate``, seed 1): a smoother or slower drive in m/s^2 may be taken for g and
+#: needs ``accel_units`` stated. A record in g is caught by the floor only while its rms in g
+#: is below it (front axle: roads up to about class C at 60 km/h); a rougher road in g is
+#: plausible in both units and decided by a declaration, or refused without one.
+PLAUSIBLE_RMS_MPS2 = {"accel_sprung_mps2": (0.05, 5.0), "accel_front_axle_mps2": (0.2, 50.0)}
 #: A speed column that never exceeds this [its own units] cannot be told km/h from m/s
 #: by its maximum.
 MAX_SPEED_MPS = 40.0
@@ -141,7 +144,7 @@ def time_unit(path, t: np.ndarray, declared: str | None, forced: str, notes: lis
 
 
 def check_time_gaps(path, t: np.ndarray, where=lambda k: f"sample {k}",
-                    name: str = "time_s") -> None:
+                    name: str = "time_s", unit: str = "s") -> None:
     """Refuse a record with a hole in time: a step longer than :data:`GAP_FACTOR` median steps.
 
     The samples missing there were never logged; interpolating the accelerations across
@@ -156,11 +159,11 @@ def check_time_gaps(path, t: np.ndarray, where=lambda k: f"sample {k}",
     holes = np.flatnonzero(steps > GAP_FACTOR * step)
     if holes.size:
         k = int(holes[0])
-        more = (f" ({holes.size} such holes, the longest {steps[holes].max():.4g} s)"
+        more = (f" ({holes.size} such holes, the longest {steps[holes].max():.4g} {unit})"
                 if holes.size > 1 else "")
-        raise _error(path, f"{name} jumps by {steps[k]:.4g} s from {t[k]:.9g} to {t[k + 1]:.9g} "
-                           f"({where(k + 1)}), {steps[k] / step:.0f} x the median step "
-                           f"{step:.4g} s: samples are missing there{more}; split the record "
+        raise _error(path, f"{name} jumps by {steps[k]:.4g} {unit} from {t[k]:.9g} to "
+                           f"{t[k + 1]:.9g} ({where(k + 1)}), {steps[k] / step:.0f} x the median "
+                           f"step {step:.4g} {unit}: samples are missing there{more}; split the record "
                            "there and reconstruct each part")
 
 
@@ -168,7 +171,8 @@ def check_time_gaps(path, t: np.ndarray, where=lambda k: f"sample {k}",
 def _magnitude_verdict(name: str, a: np.ndarray):
     """('mps2' | 'g' | None, why) from the rms of a gravity-free channel."""
     r = float(np.std(a))
-    lo, hi = PLAUSIBLE_RMS_MPS2.get(name, PLAUSIBLE_RMS_MPS2["accel_sprung_mps2"])
+    lo, hi = PLAUSIBLE_RMS_MPS2.get(name, PLAUSIBLE_RMS_MPS2[
+        "accel_front_axle_mps2" if "axle" in name else "accel_sprung_mps2"])
     ok = [u for u, f in (("mps2", 1.0), ("g", STANDARD_GRAVITY)) if lo <= r * f <= hi]
     if len(ok) == 1:
         return ok[0], (f"no gravity level (mean {np.mean(a):.3g}); rms {r:.3g} is plausible only "
@@ -278,7 +282,9 @@ def remove_gravity(path, name: str, a: np.ndarray, mode: str, notes: list,
     ``"auto"``: 7.8 <= |mean| <= 11.8 m/s^2 -> gravity present: the record's mean is subtracted
     (static gravity plus the sensor's offset; the note gives the mean, its difference from
     9.80665 and how much the mean of each tenth of the record differs — a slowly varying
-    offset would need a high-pass, which is not applied); |mean| < 1 -> no gravity, unchanged;
+    offset would need a high-pass, which is not applied); |mean| < 1 m/s^2 or below half the
+    channel's standard deviation (a level lost in the motion: no static level) -> no gravity,
+    unchanged;
     anything else -> refused (a static level that is neither ~0 nor ~1 g: a tilted or
     mis-scaled sensor). ``"remove"``: the record's mean is subtracted whatever it is;
     ``"keep"``: nothing is changed. A negative level (axis pointing down) is noted.
@@ -302,7 +308,7 @@ def remove_gravity(path, name: str, a: np.ndarray, mode: str, notes: list,
                      f"{m:.4g} m/s^2 (static gravity {STANDARD_GRAVITY:g} + sensor offset "
                      f"{abs(m) - STANDARD_GRAVITY:+.3g}){sign}; {drift_txt}")
         return a - m, "removed: record mean subtracted"
-    if abs(m) < NO_GRAVITY_MPS2:
+    if abs(m) < NO_GRAVITY_MPS2 or abs(m) < 0.5 * float(np.std(a)):
         notes.append(f"{name}: no gravity level (mean {m:.3g} m/s^2), left unchanged")
         return a, "absent"
     raise _error(path, f"{name}: mean {m:.3g} m/s^2 is neither ~0 nor ~{STANDARD_GRAVITY:.2f} "
