@@ -45,14 +45,16 @@ GRAVITY_BAND_G = (0.8, 1.2)
 GRAVITY_BAND_MPS2 = (7.8, 11.8)
 #: |mean| [m/s^2] below which a channel has no gravity level (gravity="auto").
 NO_GRAVITY_MPS2 = 1.0
-#: Plausible rms [m/s^2] of a channel's dynamic part (magnitude rule of the unit check). The
-#: floors lie below what the paper's truck shows on the lower bound of ISO class A at 20 km/h
-#: (body 0.14, front axle 0.25 m/s^2; at 10 km/h 0.09 and 0.10; measured with ``roadpipe
-#: road``/``simulate``, seed 1): a smoother or slower drive in m/s^2 may be taken for g and
-#: needs ``accel_units`` stated. A record in g is caught by the floor only while its rms in g
-#: is below it (front axle: roads up to about class C at 60 km/h); a rougher road in g is
-#: plausible in both units and decided by a declaration, or refused without one.
-PLAUSIBLE_RMS_MPS2 = {"accel_sprung_mps2": (0.05, 5.0), "accel_front_axle_mps2": (0.2, 50.0)}
+#: Plausible rms [m/s^2] of a channel's dynamic part (magnitude rule of the unit check). A
+#: record in g is caught while its rms in g is below the floor: the paper's truck on ISO class
+#: C at 40 km/h gives body 0.76, front axle 2.1 m/s^2 (0.077 and 0.215 in g; ``roadpipe
+#: road``/``simulate``, seed 5), caught by the axle's 0.3. The price: a very smooth, slow drive
+#: in m/s^2 looks like g too (class A's lower bound at 20 km/h: body 0.14, axle 0.25 m/s^2; at
+#: 10 km/h 0.09 and 0.10; seed 1) and is refused with the evidence unless ``accel_units`` is
+#: stated. A refusal that names its override is the lesser error: a record in g taken as m/s^2
+#: reports a road ten times too smooth without a word. Rougher roads in g (axle rms above
+#: 0.3 g) are plausible in both units and decided by a declaration, or refused without one.
+PLAUSIBLE_RMS_MPS2 = {"accel_sprung_mps2": (0.05, 5.0), "accel_front_axle_mps2": (0.3, 50.0)}
 #: A speed column that never exceeds this [its own units] cannot be told km/h from m/s
 #: by its maximum.
 MAX_SPEED_MPS = 40.0
