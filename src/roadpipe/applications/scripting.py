@@ -24,6 +24,8 @@ import time
 import traceback
 from types import SimpleNamespace
 
+from roadpipe.io import InputError
+
 
 class _Named(SimpleNamespace):
     """Named file lists like snakemake.input: attributes, plus ``[i]`` and iteration."""
@@ -84,6 +86,11 @@ def run(main, namespace: dict) -> None:
             try:
                 _injected_failure(getattr(smk, "rule", None))
                 main(smk.input, smk.output, smk.params, threads)
+            except InputError as exc:   # bad input: its one line, first in the log, no traceback
+                line = f"error: {' '.join(str(exc).split())}"
+                print(line, file=fh)
+                print(f"rule {getattr(smk, 'rule', '?')}: {line}", file=sys.__stderr__, flush=True)
+                raise SystemExit(2) from None
             except BaseException:
                 traceback.print_exc(file=fh)  # in the rule's log: --show-failed-logs shows it
                 raise
