@@ -34,3 +34,28 @@ def ci_local_run():
     assert proc.returncode == 0, "local CI workflow run failed:\n" + proc.stderr[-4000:]
     yield {"tmp": tmp, "results": results, "configs": configs, "proc": proc}
     shutil.rmtree(tmp, ignore_errors=True)
+
+
+# ----------------------------------------------------------------------------- Hypothesis
+# Two profiles for the property-based tests (tests/test_fuzz.py). "fast" is the default: a
+# fixed, derandomized sequence of few examples, no shrinking (the fast tier stays fast even
+# where a property fails; the failing example is still printed), so `make test-fast` gives
+# the same examples on every run. "full" draws many more examples, shrinks failures and keeps
+# Hypothesis' example database; the fuzz tests' `@pytest.mark.slow` variants run under it
+# (`make test`), and HYPOTHESIS_PROFILE=full selects it for every Hypothesis test.
+import os as _os
+
+from hypothesis import HealthCheck as _HealthCheck
+from hypothesis import Phase as _Phase
+from hypothesis import settings as _hyp_settings
+
+_hyp_settings.register_profile(
+    "fast", derandomize=True, max_examples=6, deadline=None, database=None,
+    phases=(_Phase.explicit, _Phase.generate), print_blob=False,
+    suppress_health_check=[_HealthCheck.too_slow, _HealthCheck.data_too_large,
+                           _HealthCheck.filter_too_much])
+_hyp_settings.register_profile(
+    "full", max_examples=150, deadline=None,
+    suppress_health_check=[_HealthCheck.too_slow, _HealthCheck.data_too_large,
+                           _HealthCheck.filter_too_much])
+_hyp_settings.load_profile(_os.environ.get("HYPOTHESIS_PROFILE", "fast"))
