@@ -637,7 +637,7 @@ def _nc_bytes(cols: dict, attrs: dict, drop=(), nan_at=None) -> bytes:
     import xarray as xr
 
     with scratch() as d:
-        ds = xr.Dataset({k: ("sample", np.asarray(v, float), {"units": attrs.get(k, "")})
+        ds = xr.Dataset({k: ("sample", np.array(v, float), {"units": attrs.get(k, "")})
                          for k, v in cols.items() if k not in drop})
         if nan_at is not None:
             name, k = nan_at
@@ -1203,7 +1203,7 @@ def test_commands_with_damaged_vehicle_yaml(world, command, tier):
             elif command == "simulate":
                 before = {d: snapshot(d)}
                 o = run_cli(["simulate", world["road_csv"], "--speed-kmh", "40", "--vehicle", f,
-                             "--internal-rate-hz", "500", "--out", d / "acc.csv"])
+                             "--internal-rate-hz", "1000", "--out", d / "acc.csv"])
                 if _check_vehicle_outcome(o, f, tags, before):
                     check_csv_table(d / "acc.csv")
             else:
