@@ -1144,7 +1144,7 @@ def damaged_vehicle(draw, base):
     what = draw(st.sampled_from(["unknown_key", "wrong_type", "negative_mass", "nan", "huge",
                                  "truncate", "garbage", "not_mapping"]))
     tags = {what}
-    leaves = list(_leaves(params))
+    leaves = [p for p in _leaves(params) if p[-1] != "name"]   # numeric leaves (name is text)
     if what == "unknown_key":
         where = draw(st.sampled_from([(), ("body",), ("front_axle",)]))
         key = draw(st.sampled_from(["sprung_mass_kgs", "payload_kg", "colour", "tyre_presure"]))
