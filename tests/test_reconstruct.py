@@ -759,12 +759,16 @@ def test_kalman_estimates_the_payload_of_the_exact_truck(kalman_run):
 
 def test_kalman_without_selfcal_and_calibrated_vehicle(kalman_run, tmp_path):
     """--no-selfcal is the kalman protocol (nominal payload 0); a calibrated vehicle listed in
-    the models directory's manifest is used, an unlisted one ignored with a warning."""
+    the models directory's manifest is used, an unlisted one ignored with a warning, one
+    without any manifest refused (an incomplete directory)."""
     path = kalman_run[0]
     models = tmp_path / "models"
     (models / "vehicle").mkdir(parents=True)
     yaml_file = models / store.CALIBRATED_VEHICLE
     shutil.copy(Path(reconstruct.__file__).parents[1] / "data" / "haul_truck.yaml", yaml_file)
+    assert cli.main(["reconstruct", "--quiet", str(path), "--method", "kalman", "--no-selfcal",
+                     "--models", str(models), "--out", str(tmp_path / "none")]) == 2
+    (models / store.MANIFEST_NAME).write_text(json.dumps({"manifest_format": 3}))
     out = tmp_path / "unlisted"
     assert cli.main(["reconstruct", "--quiet", str(path), "--method", "kalman", "--no-selfcal",
                      "--samples", "20", "--models", str(models), "--out", str(out)]) == 0

@@ -58,12 +58,17 @@ def calibrate_command(args, read_profile, command_error, print_json) -> int:
                               per_sample_speed=True,
                               units={k: getattr(args, k, "auto") for k in readers.UNIT_DEFAULTS})
     speed = rec.sample_speed_kmh if rec.sample_speed_kmh is not None else rec.speed_kmh
-    cal = selfcal.calibrate_on_known_road(px, pz, rec.channels, rec.distance_m, speed, params,
-                                  fit_offset=not args.no_offset, max_offset_m=args.max_offset_m)
+    try:
+        cal = selfcal.calibrate_on_known_road(px, pz, rec.channels, rec.distance_m, speed, params,
+                                              fit_offset=not args.no_offset,
+                                              max_offset_m=args.max_offset_m)
+    except ValueError as exc:   # the record against the profile: name both files
+        raise command_error(f"{args.record} on {args.profile}: {' '.join(str(exc).split())}") from None
     on_bound = [w for w in cal.warnings if "sits on its bound" in w]
     if on_bound and not args.allow_bounds:
-        raise command_error(f"{on_bound[0]} (outside the physical range the calibration "
-                            "accepts); nothing written (--allow-bounds writes it anyway)")
+        raise command_error(f"{args.record} on {args.profile}: {on_bound[0]} (outside the "
+                            "physical range the calibration accepts); nothing written "
+                            "(--allow-bounds writes it anyway)")
     calibrated = cal.vehicle_parameters(params)
     calibrated["name"] = f"{params.get('name', 'vehicle')}_calibrated"
     profile_sha = hashlib.sha256(Path(args.profile).read_bytes()).hexdigest()

@@ -47,8 +47,14 @@ class CommandError(Exception):
     """An error to report as one line and exit status 2."""
 
 
-def positive_arg(name):
-    """argparse type: a finite number > 0, with ``name`` in the one-line error."""
+#: Largest vehicle speed [km/h] any option or record may state (a land speed beyond road
+#: vehicles: a larger value is a unit or typing mistake).
+MAX_SPEED_KMH = 500.0
+
+
+def positive_arg(name, maximum: float | None = None):
+    """argparse type: a finite number > 0 (and <= ``maximum``), with ``name`` in the one-line
+    error."""
 
     def parse(text):
         try:
@@ -57,6 +63,8 @@ def positive_arg(name):
             raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
         if not (math.isfinite(value) and value > 0):
             raise argparse.ArgumentTypeError(f"{name} must be > 0, got {text}")
+        if maximum is not None and value > maximum:
+            raise argparse.ArgumentTypeError(f"{name} must be at most {maximum:g}, got {text}")
         return value
 
     return parse
@@ -455,7 +463,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("simulate", help="drive the paper's truck over a profile; log its accelerations")
     p.add_argument("road", help=PROFILE_INPUT_HELP)
     _add_profile_input_options(p)
-    p.add_argument("--speed-kmh", type=positive_arg("--speed-kmh"), required=True)
+    p.add_argument("--speed-kmh", type=positive_arg("--speed-kmh", MAX_SPEED_KMH), required=True)
     p.add_argument("--out", required=True, help="output file, .csv or .nc")
     p.add_argument("--vehicle", help="packaged vehicle name or parameter YAML "
                    "(default: haul_truck, the paper's truck)")
@@ -508,7 +516,7 @@ def _register_calibrate(sub):
     _add_profile_input_options(p)
     p.add_argument("--vehicle", help="nominal vehicle: packaged name or parameter YAML "
                    "(default: haul_truck)")
-    p.add_argument("--speed-kmh", type=positive_arg("--speed-kmh"),
+    p.add_argument("--speed-kmh", type=positive_arg("--speed-kmh", MAX_SPEED_KMH),
                    help="constant speed [km/h]; default: the record's speed_kmh column or "
                         "distance_m/time_s")
     p.add_argument("--channels", metavar="C1,C2",
@@ -673,7 +681,7 @@ def add_subcommand(sub) -> None:
                         f"a GPS value, gaps up to {MAX_SPEED_GAP_S:g} s bridged) is a "
                         "time-logged drive. Several files, or glob patterns (*, ?, [..], "
                         "** recursive) expanded here when the shell did not")
-    p.add_argument("--speed-kmh", type=positive_arg("--speed-kmh"),
+    p.add_argument("--speed-kmh", type=positive_arg("--speed-kmh", MAX_SPEED_KMH),
                    help="constant speed [km/h]; default: a speed_kmh column, or distance_m/time_s")
     p.add_argument("--models", default="results/models",
                    help="models directory with MANIFEST.json (default: results/models, relative "

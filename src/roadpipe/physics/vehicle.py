@@ -206,6 +206,11 @@ def _get(params, path):
     return node
 
 
+#: Largest magnitude of any vehicle parameter in SI units: a 300 t mining truck's tyre is
+#: ~1e7 N/m, its pitch inertia ~1e7 kg m^2; beyond 1e9 is a unit mistake.
+MAX_PARAMETER = 1e9
+
+
 def _number(params, path):
     return _as_number(_get(params, path), ".".join(path))
 
@@ -234,6 +239,9 @@ def _as_number(value, where):
         raise _fail(f"{where!r} is not a number: {value!r}") from None
     if not math.isfinite(value):
         raise _fail(f"{where!r} is not finite: {value!r}")
+    if abs(value) > MAX_PARAMETER:
+        raise _fail(f"{where!r} = {value:g} is beyond {MAX_PARAMETER:g} (no vehicle's mass [kg], "
+                    "stiffness [N/m], damping [N s/m] or inertia [kg m^2] is): a unit mistake?")
     return value
 
 

@@ -323,9 +323,12 @@ def load_model_set(models_dir, family: str) -> ModelSet:
         manifest = json.loads(path.read_text())
         fmt, version = manifest["manifest_format"], manifest["roadpipe_version"]
         families = manifest["families"]
-        float(manifest["dx_m"])
+        dx = float(manifest["dx_m"])
     except (json.JSONDecodeError, KeyError, TypeError, ValueError, UnicodeDecodeError):
         raise InputError(f"{path}: not a valid roadpipe model manifest; {hint}") from None
+    if not (math.isfinite(dx) and 0 < dx <= 10):
+        raise InputError(f"{path}: dx_m {manifest['dx_m']!r} is not a sample spacing "
+                         f"(finite, 0-10 m); the manifest is damaged; {hint}")
     if fmt != MANIFEST_FORMAT or _major_minor(version) != _major_minor(__version__):
         raise InputError(
             f"{models_dir}: model set written by roadpipe {version} (manifest format {fmt}); "
@@ -425,7 +428,9 @@ def kalman_vehicle(vehicle=None, models_dir=None) -> tuple[dict, float, dict, li
     exists AND ``MANIFEST.json`` lists it under ``"vehicle"`` (its ``sha256``, when listed, must
     match; its ``payload_fraction``, when listed, is the starting payload); else the packaged
     :data:`DEFAULT_KALMAN_VEHICLE`, stated as the nominal vehicle the user believes in. A
-    calibrated file the manifest does not list is ignored with a warning. A models directory
+    calibrated file the manifest does not list is ignored with a warning (the manifest was
+    rewritten by a retraining after the calibration); one without any manifest is an
+    InputError (an incomplete directory), as is a corrupt manifest. A models directory
     whose manifest says it was trained without a vehicle model (``vehicle: unknown`` survey) is
     an InputError without ``--vehicle``: the packaged default would be a guess.
     """
@@ -451,6 +456,11 @@ def kalman_vehicle(vehicle=None, models_dir=None) -> tuple[dict, float, dict, li
                              "(survey vehicle: unknown); --method kalman needs one: pass "
                              "--vehicle NAME_OR_YAML (a packaged name such as passenger_car, or "
                              "a parameter file)")
+        if file.is_file() and not manifest_path.is_file():
+            raise InputError(f"{file}: a calibrated vehicle without the {MANIFEST_NAME} that "
+                             f"vouches for it ({models_dir} is incomplete); restore the "
+                             "manifest, recalibrate, or pass --vehicle FILE to use a vehicle "
+                             "file as it is")
         if file.is_file():
             entry = None
             if manifest_path.is_file():

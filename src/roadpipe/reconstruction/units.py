@@ -133,6 +133,10 @@ def time_unit(path, t: np.ndarray, declared: str | None, forced: str, notes: lis
                            f"but its median step {step:.6g} gives {1 / (step * TIME_FACTORS[declared]):.4g} Hz "
                            f"as {declared} and {1 / (step * TIME_FACTORS[found]):.4g} Hz as {found}: "
                            f"in {found}? convert it to seconds or pass {option} {found}")
+    if unit is not None and unit != "s":
+        notes.append(f"time in {unit} (x {TIME_FACTORS[unit]:g} to s): the file's units "
+                     f"attribute; its median step {step:.6g} gives "
+                     f"{1 / (step * TIME_FACTORS[unit]):.4g} Hz")
     if unit is None:
         if not plausible:
             raise _error(path, f"time column: median step {step:.6g} gives no sampling rate in "
@@ -170,11 +174,15 @@ def check_time_gaps(path, t: np.ndarray, where=lambda k: f"sample {k}",
 
 
 # ----------------------------------------------------------------------------- accelerations
+def _rms_range(name: str) -> tuple[float, float]:
+    return PLAUSIBLE_RMS_MPS2.get(name, PLAUSIBLE_RMS_MPS2[
+        "accel_front_axle_mps2" if "axle" in name else "accel_sprung_mps2"])
+
+
 def _magnitude_verdict(name: str, a: np.ndarray):
     """('mps2' | 'g' | None, why) from the rms of a gravity-free channel."""
     r = float(np.std(a))
-    lo, hi = PLAUSIBLE_RMS_MPS2.get(name, PLAUSIBLE_RMS_MPS2[
-        "accel_front_axle_mps2" if "axle" in name else "accel_sprung_mps2"])
+    lo, hi = _rms_range(name)
     ok = [u for u, f in (("mps2", 1.0), ("g", STANDARD_GRAVITY)) if lo <= r * f <= hi]
     if len(ok) == 1:
         return ok[0], (f"no gravity level (mean {np.mean(a):.3g}); rms {r:.3g} is plausible only "
@@ -184,8 +192,16 @@ def _magnitude_verdict(name: str, a: np.ndarray):
                   f"{what} (dynamic range {lo:g}-{hi:g} m/s^2)")
 
 
+def _static(a: np.ndarray) -> bool:
+    """A static level that stands out of the motion: |mean| above the standard deviation (a
+    mean of 10 among swings of +-2000 is no gravity level: mm/s^2)."""
+    return abs(float(np.mean(a))) > float(np.std(a))
+
+
 def _level_verdict(a: np.ndarray):
     m = float(np.mean(a))
+    if not _static(a):
+        return None, None
     if GRAVITY_BAND_G[0] <= abs(m) <= GRAVITY_BAND_G[1]:
         return "g", f"mean {m:.4g} ~ 1 g (gravity level)"
     if GRAVITY_BAND_MPS2[0] <= abs(m) <= GRAVITY_BAND_MPS2[1]:
@@ -200,15 +216,17 @@ def acceleration_unit(path, raw: dict, declared: dict, forced: str, notes: list,
     Rules, the first that applies:
 
     1. ``forced`` (not ``"auto"``): taken as given;
-    2. a recognised ``units`` attribute in ``declared`` (all channels must agree);
+    2. a recognised ``units`` attribute in ``declared`` (all channels must agree) declares the
+       unit as the names do in 4, over them;
     3. the data: per channel the gravity level (mean |m| in 0.8-1.2: g with gravity; in
        7.8-11.8: m/s^2 with gravity), else the magnitude of the dynamic part
        (:data:`PLAUSIBLE_RMS_MPS2`: "mps2" is plausible when the rms r is in the range, "g"
        when 9.80665 r is; exactly one plausible decides). Channels giving different definite
        verdicts are refused;
     4. the unit the columns' names declare (``named``: {channel: unit}), when the data give no
-       definite verdict; a definite verdict against the names is refused, with the evidence
-       and the option that overrides it;
+       definite verdict; a definite verdict against the declaration is refused, with the
+       evidence and the option that overrides it, and so is an rms beyond any vehicle's in the
+       declared unit (:data:`PLAUSIBLE_RMS_MPS2`'s ceilings: mm/s^2 or milli-g);
     5. nothing declared and the data ambiguous: refused (scale alone cannot tell g from m/s^2
        on most gravity-free records: the factor 9.81 is smaller than the spread of road
        roughness x speed).
@@ -227,15 +245,14 @@ def acceleration_unit(path, raw: dict, declared: dict, forced: str, notes: list,
                 said[name] = "mps2"
             else:
                 notes.append(f"{name}: units attribute {declared[name]!r} not recognised, ignored")
-    if said:
-        if len(set(said.values())) > 1:
-            raise _error(path, "accelerometer units attributes disagree ("
-                               + ", ".join(f"{n} {declared[n]!r}" for n in said)
-                               + f"); pass {option}")
+    if said and len(set(said.values())) > 1:
+        raise _error(path, "accelerometer units attributes disagree ("
+                           + ", ".join(f"{n} {declared[n]!r}" for n in said)
+                           + f"); pass {option}")
+    how = "name"
+    if said:   # the file's units attribute declares, over the names
         unit = next(iter(said.values()))
-        notes.append(f"accelerations in {'g' if unit == 'g' else 'm/s^2'}: the file's units "
-                     f"attribute ({', '.join(f'{n} {declared[n]!r}' for n in said)})")
-        return unit
+        named, how = {n: unit for n in raw}, f"units attribute {declared[next(iter(said))]!r}"
     verdicts, why, ambiguous = {}, {}, []
     for name, a in raw.items():
         v, w = _level_verdict(a)
@@ -253,19 +270,30 @@ def acceleration_unit(path, raw: dict, declared: dict, forced: str, notes: list,
     named = {n: u for n, u in (named or {}).items() if n in raw}
     if named:
         name_unit = set(named.values()).pop()
+        said_as = "m/s^2" if name_unit == "mps2" else "g"
+        by = "named" if how == "name" else f"declared ({how})"
         against = [n for n, v in verdicts.items() if v != name_unit]
         if against:
             n = against[0]
             other = verdicts[n]
-            raise _error(path, f"column {n} is named in {'m/s^2' if name_unit == 'mps2' else 'g'} "
+            raise _error(path, f"column {n} is {by} in {said_as} "
                                f"but looks like {'g' if other == 'g' else 'm/s^2'}: {why[n]}; convert "
                                f"it (x {STANDARD_GRAVITY} for g to m/s^2) or pass {option} {other}; "
-                               f"if it is in {'m/s^2' if name_unit == 'mps2' else 'g'} as named, pass "
-                               f"{option} {name_unit}")
-        if not units:
-            notes.append(f"accelerations in {'m/s^2' if name_unit == 'mps2' else 'g'}: the "
-                         f"columns' names ({', '.join(named)}); the data agree or cannot tell")
-            return name_unit
+                               f"if it is in {said_as} as {by}, pass {option} {name_unit}")
+        for n, a in raw.items():   # beyond any vehicle in the declared unit: mm/s^2, milli-g
+            r = float(np.std(a)) * (STANDARD_GRAVITY if name_unit == "g" else 1.0)
+            hi = _rms_range(n)[1]
+            if r > hi:
+                raise _error(path, f"column {n} ({by} in {said_as}) has an rms of {r:.4g} m/s^2, "
+                                   f"beyond the {hi:g} m/s^2 of any road vehicle's "
+                                   f"{'axle' if 'axle' in n else 'body'}: in mm/s^2, cm/s^2 or "
+                                   f"milli-g? convert it, or pass {option} {name_unit} if it is "
+                                   "right")
+        agree = "; ".join(f"{n} {why[n]}" for n in verdicts)
+        notes.append(f"accelerations in {said_as}: {'the file' if how != 'name' else 'the columns'}'s "
+                     f"{how} ({', '.join(named)}); "
+                     + (f"the data agree ({agree})" if agree else "the data cannot tell"))
+        return name_unit
     if not units:
         raise _error(path, "cannot tell g from m/s^2: " + "; ".join(ambiguous)
                            + f"; pass {option} g or mps2")
@@ -281,7 +309,8 @@ def remove_gravity(path, name: str, a: np.ndarray, mode: str, notes: list,
                    option: str = "gravity") -> tuple[np.ndarray, str]:
     """The channel [m/s^2] with gravity handled per ``mode``; and what was done.
 
-    ``"auto"``: 7.8 <= |mean| <= 11.8 m/s^2 -> gravity present: the record's mean is subtracted
+    ``"auto"``: 7.8 <= |mean| <= 11.8 m/s^2, above the channel's standard deviation (a static
+    level) -> gravity present: the record's mean is subtracted
     (static gravity plus the sensor's offset; the note gives the mean, its difference from
     9.80665 and how much the mean of each tenth of the record differs — a slowly varying
     offset would need a high-pass, which is not applied); |mean| < 1 m/s^2 or below half the
@@ -305,7 +334,7 @@ def remove_gravity(path, name: str, a: np.ndarray, mode: str, notes: list,
         notes.append(f"{name}: subtracted the record's mean {m:.4g} m/s^2 ({option}='remove'){sign}; "
                      + drift_txt)
         return a - m, "removed (forced): record mean subtracted"
-    if GRAVITY_BAND_MPS2[0] <= abs(m) <= GRAVITY_BAND_MPS2[1]:
+    if GRAVITY_BAND_MPS2[0] <= abs(m) <= GRAVITY_BAND_MPS2[1] and _static(a):
         notes.append(f"{name}: gravity included (mean {m:.4g} m/s^2); subtracted the record's mean "
                      f"{m:.4g} m/s^2 (static gravity {STANDARD_GRAVITY:g} + sensor offset "
                      f"{abs(m) - STANDARD_GRAVITY:+.3g}){sign}; {drift_txt}")
