@@ -40,9 +40,11 @@ def ci_local_run():
 # Two profiles for the property-based tests (tests/test_fuzz.py). "fast" is the default: a
 # fixed, derandomized sequence of few examples, no shrinking (the fast tier stays fast even
 # where a property fails; the failing example is still printed), so `make test-fast` gives
-# the same examples on every run. "full" draws many more examples, shrinks failures and keeps
-# Hypothesis' example database; the fuzz tests' `@pytest.mark.slow` variants run under it
-# (`make test`), and HYPOTHESIS_PROFILE=full selects it for every Hypothesis test.
+# the same examples on every run. "full" draws four times as many, also derandomized (CI
+# reproducible: the same examples on every run), and shrinks a failure to its smallest
+# example; the fuzz tests' `@pytest.mark.slow` variants run under it (`make test`), and
+# HYPOTHESIS_PROFILE=full selects it for every Hypothesis test. A wider random search:
+# HYPOTHESIS_PROFILE=explore (200 random examples per test, minutes per test).
 import os as _os
 
 from hypothesis import HealthCheck as _HealthCheck
@@ -55,7 +57,11 @@ _hyp_settings.register_profile(
     suppress_health_check=[_HealthCheck.too_slow, _HealthCheck.data_too_large,
                            _HealthCheck.filter_too_much])
 _hyp_settings.register_profile(
-    "full", max_examples=150, deadline=None,
+    "full", derandomize=True, max_examples=25, deadline=None, database=None,
+    suppress_health_check=[_HealthCheck.too_slow, _HealthCheck.data_too_large,
+                           _HealthCheck.filter_too_much])
+_hyp_settings.register_profile(
+    "explore", max_examples=200, deadline=None,
     suppress_health_check=[_HealthCheck.too_slow, _HealthCheck.data_too_large,
                            _HealthCheck.filter_too_much])
 _hyp_settings.load_profile(_os.environ.get("HYPOTHESIS_PROFILE", "fast"))

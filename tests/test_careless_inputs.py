@@ -206,3 +206,24 @@ def test_calibrate_leaves_no_lock_file(tmp_path):
     store.register_vehicle(models, models / "vehicle" / "calibrated.yaml", {"payload_fraction": 0.1})
     assert sorted(p.name for p in models.iterdir()) == ["MANIFEST.json", "vehicle"]
     assert store.read_manifest(models)["vehicle"]["payload_fraction"] == 0.1
+
+
+def test_netcdf_record_coordinates_are_found_by_their_role(drive, reference, tmp_path, capsys):
+    """A netCDF record whose time coordinate is called ``time`` (units "ms") is read as
+    time_s in seconds, by the command and by the logger reader."""
+    import xarray as xr
+
+    t_ms = 1000 * drive["time_s"]
+    ds = xr.Dataset({k: ("time", v, {"units": u, "long_name": k}) for k, v, u in (
+        ("accel_sprung_mps2", drive["accel_sprung_mps2"], "m/s^2"),
+        ("accel_front_axle_mps2", drive["accel_front_axle_mps2"], "m/s^2"),
+        ("speed_kmh", drive["speed_kmh"], "km/h"))},
+        coords={"time": ("time", t_ms, {"units": "ms", "long_name": "time"})})
+    path = tmp_path / "drive.nc"
+    io.write_netcdf(ds, path)
+    assert run(capsys, "reconstruct", path, *KALMAN, "--out", tmp_path / "out")[0] == 0
+    assert iri(tmp_path / "out") == pytest.approx(reference, rel=1e-6)
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert any("coordinate 'time'" in w for w in summary["warnings"])
+    rec = logger.read_logger(path)
+    np.testing.assert_allclose(rec.time_s, drive["time_s"], rtol=1e-12, atol=1e-12)

@@ -253,7 +253,10 @@ def scratch():
 
 def run_property(tier: str, prop, **strategies):
     """Run ``prop(**drawn)`` as a Hypothesis test under the profile ``tier`` ("fast"/"full")."""
-    profile = settings.get_profile("full" if tier == "full" else "fast")
+    import os
+
+    full = os.environ.get("HYPOTHESIS_PROFILE", "full")   # "explore": a wider random search
+    profile = settings.get_profile(full if tier == "full" else "fast")
     settings(profile)(given(**strategies)(prop))()
 
 

@@ -284,6 +284,9 @@ class Table:
         ``"CSV"``, ``"netCDF4/HDF5"`` or ``"netCDF3"``.
     rows : ndarray of int or None
         The file's line number (1-based) of each CSV data row; None for netCDF.
+    roles : dict
+        ``{name: coordinate}``: the columns read under a role name from a netCDF coordinate of
+        another name (``roles`` of :func:`read_table`).
     """
 
     path: Path
@@ -292,6 +295,7 @@ class Table:
     units: dict
     format: str
     rows: np.ndarray | None = None
+    roles: dict = None
 
     def where(self, k: int) -> str:
         """Where sample ``k`` is in the file: ``line N`` (CSV) or ``index k`` (netCDF)."""
@@ -443,7 +447,7 @@ def _read_csv_table(path: Path, wanted, gappy, labels) -> Table:
     return Table(path, header, values, {}, "CSV", np.array([i for i, _ in lines[1:]]))
 
 
-def _read_netcdf_table(path: Path, engine: str, wanted, gappy, labels) -> Table:
+def _read_netcdf_table(path: Path, engine: str, wanted, gappy, labels, roles=None) -> Table:
     import xarray as xr
 
     try:
@@ -453,6 +457,10 @@ def _read_netcdf_table(path: Path, engine: str, wanted, gappy, labels) -> Table:
         raise InputError(f"{path}: not a readable netCDF file ({exc.__class__.__name__})") from None
     found = [str(v) for v in ds.variables]
     names = [c for c in (wanted(found) if callable(wanted) else wanted) if c in found]
+    roles = _coordinate_roles(ds, names, [r for r in (roles or {}) if r not in found], roles or {})
+    for role, coord in roles.items():   # a coordinate found by its role: read under the role
+        ds = ds.rename({coord: role}) if coord != role else ds
+        found, names = [role if f == coord else f for f in found], [*names, role]
     dims = {name: ds[name].dims for name in names}
     not_1d = [f"{_label(n, labels)} {tuple(map(str, d))}" for n, d in dims.items() if len(d) != 1]
     if not_1d:
@@ -464,10 +472,11 @@ def _read_netcdf_table(path: Path, engine: str, wanted, gappy, labels) -> Table:
     for name in names:
         var = ds[name]
         a = var.values
+        seconds = False   # decoded from CF time units: now in seconds, whatever they said
         if np.issubdtype(a.dtype, np.datetime64):
-            a = (a - a[0]) / np.timedelta64(1, "ns") * 1e-9
+            a, seconds = (a - a[0]) / np.timedelta64(1, "ns") * 1e-9, True
         elif np.issubdtype(a.dtype, np.timedelta64):
-            a = a / np.timedelta64(1, "ns") * 1e-9
+            a, seconds = a / np.timedelta64(1, "ns") * 1e-9, True
         elif not (np.issubdtype(a.dtype, np.number) or a.dtype == bool):
             raise InputError(f"{path}: variable {_label(name, labels)} is not numeric "
                              f"(dtype {a.dtype})")
@@ -479,15 +488,45 @@ def _read_netcdf_table(path: Path, engine: str, wanted, gappy, labels) -> Table:
                              f"{'inf' if name in gappy else 'NaN/inf'} value(s), first at "
                              f"index {int(np.argmax(bad))}{only}")
         values[name] = a
-        declared = var.attrs.get("units", var.encoding.get("units"))
+        declared = "s" if seconds else var.attrs.get("units", var.encoding.get("units"))
         if isinstance(declared, str):
             units[name] = declared
     fmt = "netCDF4/HDF5" if engine == "h5netcdf" else "netCDF3"
-    return Table(path, found, values, units, fmt, None)
+    return Table(path, found, values, units, fmt, None, roles)
+
+
+#: Units that give a netCDF coordinate a role (:func:`read_table`'s ``roles``).
+ROLE_UNITS = {"time": ("s", "sec", "second", "seconds", "ms", "milliseconds", "us",
+                       "microseconds", "ns", "nanoseconds"),
+              "length": ("m", "metre", "metres", "meter", "meters", "km", "mm", "cm")}
+
+
+def _coordinate_roles(ds, names, missing, roles) -> dict:
+    """{role name: coordinate name} for the roles (``time_s``: "time", ``distance_m``:
+    "length") the file lacks under their own name: the dimension coordinate of the variables
+    read whose ``units`` are of that kind (or whose values are datetimes, for time)."""
+    if not missing:
+        return {}
+    dims = {d for n in names for d in ds[n].dims}
+    out = {}
+    for role in missing:
+        kind = roles[role]
+        for d in dims:
+            if d not in ds.coords or d in out.values():
+                continue
+            c = ds[d]
+            unit = str(c.attrs.get("units", c.encoding.get("units", ""))).strip().lower()
+            unit = unit.split(" since ")[0]
+            if unit in ROLE_UNITS[kind] or (kind == "time" and (
+                    np.issubdtype(c.dtype, np.datetime64) or np.issubdtype(c.dtype, np.timedelta64))):
+                out[role] = str(d)
+                break
+    return out
 
 
 def read_table(path: str | os.PathLike, wanted, gappy: Iterable[str] = (),
-               labels: Mapping[str, str] | None = None) -> Table:
+               labels: Mapping[str, str] | None = None,
+               roles: Mapping[str, str] | None = None) -> Table:
     """Read numeric columns of a CSV or netCDF file: the one table reader of every record.
 
     Parameters
@@ -505,6 +544,12 @@ def read_table(path: str | os.PathLike, wanted, gappy: Iterable[str] = (),
         refused everywhere.
     labels : mapping, optional
         ``{file column: roadpipe name}`` for the messages.
+    roles : mapping, optional
+        netCDF only: ``{name: "time" | "length"}`` for names that may come from a coordinate
+        under another name: when the file has no variable ``name``, the dimension coordinate
+        of the other variables read whose ``units`` are a time (or whose values are
+        datetimes) or a length is read as ``name`` (``Table.roles`` says which; a length
+        coordinate's unit is the caller's to convert, from ``Table.units``).
 
     Returns
     -------
@@ -529,7 +574,7 @@ def read_table(path: str | os.PathLike, wanted, gappy: Iterable[str] = (),
         gappy = tuple(gappy)
     engine = _netcdf_engine(path)
     if engine:
-        return _read_netcdf_table(path, engine, wanted, gappy, labels)
+        return _read_netcdf_table(path, engine, wanted, gappy, labels, roles)
     return _read_csv_table(path, wanted, gappy, labels)
 
 

@@ -190,9 +190,10 @@ def _resolve(path: Path, found: list[str], mapping: dict) -> dict[str, str]:
     return {name: col for name, col in used.items() if col in found}
 
 
-def _read_table(path: Path, wanted, used: dict) -> "io.Table":
+def _read_table(path: Path, wanted, used: dict, mapping: dict) -> "io.Table":
     """:func:`roadpipe.io.read_table` of a logger file: the gappy columns are those mapped
-    from :data:`GAPPY`, messages name the roadpipe name beside the file's column."""
+    from :data:`GAPPY`, messages name the roadpipe name beside the file's column; an unmapped
+    ``time_s`` absent from a netCDF file is its time coordinate, found by its units."""
     class _Gappy:   # resolved once the header is known (``used`` is filled by ``wanted``)
         def __contains__(self, col):
             return any(used.get(n) == col for n in GAPPY)
@@ -204,7 +205,11 @@ def _read_table(path: Path, wanted, used: dict) -> "io.Table":
         def get(self, col, default=None):
             return next((n for n, c in used.items() if c == col), default)
 
-    return io.read_table(path, wanted, gappy=_Gappy(), labels=_Labels())
+    roles = {} if "time_s" in mapping else {"time_s": "time"}
+    table = io.read_table(path, wanted, gappy=_Gappy(), labels=_Labels(), roles=roles)
+    for role in table.roles or {}:   # the time coordinate found by its units
+        used[role] = role
+    return table
 
 
 def _check_mapping(mapping) -> dict:
@@ -301,7 +306,7 @@ def read_logger(path, mapping=None, *, accel_units: str = "auto", speed_units: s
         used.update(_resolve(path, found, mapping))
         return list(used.values())
 
-    table = _read_table(path, wanted, used)
+    table = _read_table(path, wanted, used, mapping)
     found, where, fmt = table.names, table.where, table.format
     values = {name: table.columns[col] for name, col in used.items()}
     declared = {name: table.units[col] for name, col in used.items()

@@ -118,8 +118,18 @@ def _read_columns(path: Path, channels, extra=("speed_kmh",), *,
         rules.check_choice("--" + arg.replace("_", "-"), choice[arg], choices)
     channels = list(channels)
     table = io.read_table(path, ["distance_m", "time_s", *channels, *extra],
-                          gappy=_GAPPY_COLUMNS)
+                          gappy=_GAPPY_COLUMNS, roles={"time_s": "time", "distance_m": "length"})
     found, cols = table.names, dict(table.columns)
+    notes: list[str] = [f"{role} read from the netCDF coordinate {coord!r} (by its units)"
+                        for role, coord in (table.roles or {}).items()]
+    d_unit = table.units.get("distance_m")
+    if d_unit is not None and "distance_m" in cols:
+        from roadpipe.physics.formats import length_factor
+
+        factor = length_factor(d_unit, path, "distance_m")
+        if factor != 1.0:
+            cols["distance_m"] = cols["distance_m"] * factor
+            notes.append(f"distance_m in {d_unit} (x {factor:g} to m): the file's units attribute")
     if "distance_m" not in found and "time_s" not in found:
         raise io.InputError(f"{path}: no position column: need distance_m, or time_s with "
                             f"--speed-kmh or a speed_kmh column; found {', '.join(found) or 'none'}")
@@ -128,7 +138,6 @@ def _read_columns(path: Path, channels, extra=("speed_kmh",), *,
             raise io.InputError(f"{path}: missing column {c} (needed by the models){_suggest(c, found)}; "
                                 f"found {', '.join(found)}")
     positions = [c for c in ("distance_m", "time_s") if c in found]
-    notes: list[str] = []
     position = _position_column(path, cols, positions[0], prefer_time, table.where)
     declared = {c: u for c, u in table.units.items()}
     if "time_s" in cols and (position == "time_s" or "distance_m" not in cols):
@@ -312,7 +321,8 @@ def read_record(path, channels, speed_kmh: float | None = None,
     source = {"input_file": str(path), "input_sha256": sha256_file(path),
               "position_column": position, "units": notes}
     record = _record_from_columns(path, cols, channels, source, speed_kmh, delay, per_sample_speed)
-    changed = ("x 9.80665", "x 3.6", "to s)", "subtracted the record's mean")
+    changed = ("x 9.80665", "x 3.6", "to s)", "to m)", "subtracted the record's mean",
+               "netCDF coordinate")
     record.warnings[:0] = [n for n in notes if any(k in n for k in changed)]
     return record
 
