@@ -194,6 +194,14 @@ def _merge_repeats(x: np.ndarray, channels: dict) -> tuple[np.ndarray, dict, int
     return xu, merged, int(x.size - xu.size)
 
 
+#: Most grid points a record may give: 4e7 is 10 000 km at 0.25 m, beyond any one drive; a
+#: larger grid comes from distances in other units (and would need tens of GB to resample).
+MAX_GRID_POINTS = 40_000_000
+#: Most grid points per distinct input position: a record sampled 64 times more coarsely than
+#: the grid (16 m apart at 0.25 m) has no road to reconstruct between its samples.
+MAX_UPSAMPLING = 64
+
+
 def to_distance_grid(distance_m, channels: dict, dx_m: float, *, start_m: float | None = None,
                      antialias: str = "zero_phase",
                      linear: tuple = ()) -> tuple[np.ndarray, dict, str | None]:
@@ -257,7 +265,8 @@ def to_distance_grid(distance_m, channels: dict, dx_m: float, *, start_m: float 
     ------
     ValueError
         Non-finite values, channels of another length, decreasing positions, fewer than 2
-        distinct positions, dx <= 0, no grid point within the record, unknown ``antialias``.
+        distinct positions, dx <= 0, no grid point within the record, unknown ``antialias``,
+        a grid beyond :data:`MAX_GRID_POINTS` or :data:`MAX_UPSAMPLING` points per position.
     """
     import scipy.interpolate
     import scipy.signal
@@ -295,6 +304,14 @@ def to_distance_grid(distance_m, channels: dict, dx_m: float, *, start_m: float 
     if k1 < k0:
         raise ValueError(f"no grid point {x0:g} + k {dx:g} m within the record "
                          f"({x[0]:g}-{x[-1]:g} m)")
+    n_grid = k1 - k0 + 1
+    if n_grid > MAX_GRID_POINTS or n_grid > MAX_UPSAMPLING * x.size:
+        raise ValueError(
+            f"the record spans {x[-1] - x[0]:.6g} m with {x.size} distinct positions (median "
+            f"step {h:.4g} m): {n_grid} grid points at {dx:g} m would "
+            + ("exceed the " + f"{MAX_GRID_POINTS:.0e} points of any drive" if n_grid > MAX_GRID_POINTS
+               else f"invent {n_grid / x.size:.0f} points per sample (at most {MAX_UPSAMPLING})")
+            + "; distance or speed in other units?")
     grid = x0 + dx * np.arange(k0, k1 + 1)
     on_grid = abs(grid[0] - x[0]) <= _RTOL * dx and grid.size == x.size
     if uniform and abs(h - dx) <= _RTOL * dx and on_grid and not merged:

@@ -25,6 +25,9 @@ from roadpipe.physics import sampling
 MAX_SPEED_GAP_S = 2.0
 
 
+#: Largest speed [km/h] a record may hold (beyond road vehicles: a unit or logging mistake).
+MAX_SPEED_KMH = 500.0
+
 #: Relative speed variation above which a variable-speed record gets a warning.
 SPEED_VARIATION_WARN = 0.10
 
@@ -391,6 +394,11 @@ def _record_from_columns(path: Path, cols: dict, channels, source: dict, speed_k
         source["speed_gaps"] = gap_note
     time_logged = v_col is not None and timed
     if v_col is not None:
+        fast = v_col > MAX_SPEED_KMH
+        if fast.any():
+            raise InputError(f"{path}: speed_kmh {v_col[fast][0]:.4g} (sample "
+                             f"{int(np.argmax(fast))}) is beyond the {MAX_SPEED_KMH:g} km/h of "
+                             "any road vehicle: in m/h or another unit?")
         # a time-logged drive may stop; a distance-sampled one cannot (positions increase)
         bad = v_col < 0 if time_logged else v_col <= 0
         if bad.any():
@@ -442,6 +450,10 @@ def _record_from_columns(path: Path, cols: dict, channels, source: dict, speed_k
         track = (t, x)
     if not (math.isfinite(speed) and speed > 0):
         raise InputError(f"{path}: speed {speed:g} km/h is not > 0")
+    if speed > MAX_SPEED_KMH:
+        raise InputError(f"{path}: the mean speed {speed:.4g} km/h ({source.get('speed_from')}) "
+                         f"is beyond the {MAX_SPEED_KMH:g} km/h of any road vehicle: distance "
+                         "or time in other units?")
     source["sensor_delay_s"] = delay
     if delay > 0:
         if track is not None:  # where the drive was at the corrected times
