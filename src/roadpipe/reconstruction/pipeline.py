@@ -38,8 +38,12 @@ def to_grid(record: Record, dx_m: float) -> tuple[DriveRecord, str | None]:
     (DriveRecord, note)
         ``note`` says what the resampling did (None: nothing).
     """
-    x, chans, note = resample(record.distance_m, {**record.channels,
-                                                  "speed_kmh": record.sample_speed_kmh}, dx_m)
+    try:
+        x, chans, note = resample(record.distance_m, {**record.channels,
+                                                      "speed_kmh": record.sample_speed_kmh}, dx_m)
+    except InputError as exc:   # name the record's file
+        source = record.source.get("input_file")
+        raise InputError(f"{source}: {exc}" if source else str(exc)) from None
     v = np.maximum(chans.pop("speed_kmh"), 0.0)
     return DriveRecord(x, chans, v, nominal_speed_kmh=float(record.speed_kmh),
                        antialias="zero_phase", source=record.source), note

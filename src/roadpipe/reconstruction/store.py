@@ -447,10 +447,15 @@ def kalman_vehicle(vehicle=None, models_dir=None) -> tuple[dict, float, dict, li
         file = models_dir / CALIBRATED_VEHICLE
         manifest_path = models_dir / MANIFEST_NAME
         try:
-            read_manifest(models_dir)   # a corrupt manifest is refused, not read as "no vehicle"
+            manifest = read_manifest(models_dir)   # corrupt: refused, not read as "no vehicle"
         except ValueError as exc:
             raise InputError(f"{exc}; restore the models directory (or pass --vehicle to use "
                              "a vehicle file instead)") from None
+        if manifest is not None and not file.is_file() and \
+                _manifest_vehicle_entry(manifest) is not None:
+            raise InputError(f"{manifest_path} lists the calibrated vehicle {CALIBRATED_VEHICLE}, "
+                             f"which is missing from {models_dir}; restore it, recalibrate, or "
+                             "pass --vehicle")
         if not file.is_file() and _trained_without_vehicle(manifest_path):
             raise InputError(f"{models_dir}: its models were trained without a vehicle model "
                              "(survey vehicle: unknown); --method kalman needs one: pass "
@@ -671,8 +676,11 @@ def read_manifest(models_dir):
     p = Path(models_dir) / "MANIFEST.json"
     if not p.exists():
         return None
+    def strict(token):   # roadpipe writes strict JSON: a NaN token is damage
+        raise json.JSONDecodeError(f"non-strict token {token}", token, 0)
+
     try:
-        manifest = json.loads(p.read_text())
+        manifest = json.loads(p.read_text(), parse_constant=strict)
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise ValueError(f"{p}: corrupt: not a readable JSON manifest (truncated? "
                          f"{' '.join(str(exc).split())})") from None

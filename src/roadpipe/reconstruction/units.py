@@ -89,6 +89,18 @@ GRAVITY_CHOICES = ("auto", "remove", "keep")
 NAME_UNITS = {"time_s": "s", "speed_kmh": "kmh", **{n: "mps2" for n in ACCEL_NAMES}}
 
 
+def _quiet(func):
+    """Run a rule without NumPy's overflow warnings: values near 1e300 give an inf mean or rms,
+    which the rule then refuses in its one line (a warning would be a second line)."""
+    import functools
+
+    @functools.wraps(func)
+    def wrapper(*args, **kwargs):
+        with np.errstate(over="ignore", invalid="ignore"):
+            return func(*args, **kwargs)
+    return wrapper
+
+
 def _error(path, message: str) -> InputError:
     return InputError(f"{path}: {' '.join(str(message).split())}")
 
@@ -106,6 +118,7 @@ def check_choice(arg: str, value: str, choices) -> str:
 
 
 # ----------------------------------------------------------------------------- time
+@_quiet
 def time_unit(path, t: np.ndarray, declared: str | None, forced: str, notes: list,
               option: str = "time_units") -> float:
     """The factor from a time column's unit to seconds.
@@ -149,6 +162,7 @@ def time_unit(path, t: np.ndarray, declared: str | None, forced: str, notes: lis
     return TIME_FACTORS[unit]
 
 
+@_quiet
 def check_time_gaps(path, t: np.ndarray, where=lambda k: f"sample {k}",
                     name: str = "time_s", unit: str = "s") -> None:
     """Refuse a record with a hole in time: a step longer than :data:`GAP_FACTOR` median steps.
@@ -174,6 +188,13 @@ def check_time_gaps(path, t: np.ndarray, where=lambda k: f"sample {k}",
 
 
 # ----------------------------------------------------------------------------- accelerations
+def _rms(a: np.ndarray) -> float:
+    """Standard deviation of a channel; inf (no overflow warning) for values near 1e300."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        r = float(np.std(a))
+    return r if math.isfinite(r) else math.inf
+
+
 def _rms_range(name: str) -> tuple[float, float]:
     return PLAUSIBLE_RMS_MPS2.get(name, PLAUSIBLE_RMS_MPS2[
         "accel_front_axle_mps2" if "axle" in name else "accel_sprung_mps2"])
@@ -181,7 +202,7 @@ def _rms_range(name: str) -> tuple[float, float]:
 
 def _magnitude_verdict(name: str, a: np.ndarray):
     """('mps2' | 'g' | None, why) from the rms of a gravity-free channel."""
-    r = float(np.std(a))
+    r = _rms(a)
     lo, hi = _rms_range(name)
     ok = [u for u, f in (("mps2", 1.0), ("g", STANDARD_GRAVITY)) if lo <= r * f <= hi]
     if len(ok) == 1:
@@ -195,7 +216,7 @@ def _magnitude_verdict(name: str, a: np.ndarray):
 def _static(a: np.ndarray) -> bool:
     """A static level that stands out of the motion: |mean| above the standard deviation (a
     mean of 10 among swings of +-2000 is no gravity level: mm/s^2)."""
-    return abs(float(np.mean(a))) > float(np.std(a))
+    return abs(float(np.mean(a))) > _rms(a)
 
 
 def _level_verdict(a: np.ndarray):
@@ -209,6 +230,7 @@ def _level_verdict(a: np.ndarray):
     return None, None
 
 
+@_quiet
 def acceleration_unit(path, raw: dict, declared: dict, forced: str, notes: list,
                       named: dict | None = None, option: str = "accel_units") -> str:
     """'g' or 'mps2' for all accelerometer channels.
@@ -281,7 +303,7 @@ def acceleration_unit(path, raw: dict, declared: dict, forced: str, notes: list,
                                f"it (x {STANDARD_GRAVITY} for g to m/s^2) or pass {option} {other}; "
                                f"if it is in {said_as} as {by}, pass {option} {name_unit}")
         for n, a in raw.items():   # beyond any vehicle in the declared unit: mm/s^2, milli-g
-            r = float(np.std(a)) * (STANDARD_GRAVITY if name_unit == "g" else 1.0)
+            r = _rms(a) * (STANDARD_GRAVITY if name_unit == "g" else 1.0)
             hi = _rms_range(n)[1]
             if r > hi:
                 raise _error(path, f"column {n} ({by} in {said_as}) has an rms of {r:.4g} m/s^2, "
@@ -305,6 +327,7 @@ def acceleration_unit(path, raw: dict, declared: dict, forced: str, notes: list,
     return unit
 
 
+@_quiet
 def remove_gravity(path, name: str, a: np.ndarray, mode: str, notes: list,
                    option: str = "gravity") -> tuple[np.ndarray, str]:
     """The channel [m/s^2] with gravity handled per ``mode``; and what was done.
@@ -320,8 +343,9 @@ def remove_gravity(path, name: str, a: np.ndarray, mode: str, notes: list,
     mis-scaled sensor). ``"remove"``: the record's mean is subtracted whatever it is;
     ``"keep"``: nothing is changed. A negative level (axis pointing down) is noted.
     """
-    m = float(np.mean(a))
-    blocks = [float(np.mean(b)) for b in np.array_split(a, 10) if b.size]
+    with np.errstate(over="ignore", invalid="ignore"):
+        m = float(np.mean(a))
+        blocks = [float(np.mean(b)) for b in np.array_split(a, 10) if b.size]
     drift = max(blocks) - min(blocks)
     drift_txt = (f"the means of the record's tenths differ by up to {drift:.3g} m/s^2; a slowly "
                  "varying offset would need a high-pass, not applied")
@@ -339,7 +363,7 @@ def remove_gravity(path, name: str, a: np.ndarray, mode: str, notes: list,
                      f"{m:.4g} m/s^2 (static gravity {STANDARD_GRAVITY:g} + sensor offset "
                      f"{abs(m) - STANDARD_GRAVITY:+.3g}){sign}; {drift_txt}")
         return a - m, "removed: record mean subtracted"
-    if abs(m) < NO_GRAVITY_MPS2 or abs(m) < 0.5 * float(np.std(a)):
+    if abs(m) < NO_GRAVITY_MPS2 or abs(m) < 0.5 * _rms(a):
         notes.append(f"{name}: no gravity level (mean {m:.3g} m/s^2), left unchanged")
         return a, "absent"
     raise _error(path, f"{name}: mean {m:.3g} m/s^2 is neither ~0 nor ~{STANDARD_GRAVITY:.2f} "
@@ -357,6 +381,7 @@ def track_length(lat: np.ndarray, lon: np.ndarray) -> float:
     return float(np.sum(2 * EARTH_RADIUS_M * np.arcsin(np.sqrt(np.clip(h, 0, 1)))))
 
 
+@_quiet
 def speed_unit(path, t, v_filled, v_max, declared: str | None, forced: str,
                distance, fixes, notes: list, named: bool = False,
                option: str = "speed_units") -> str:
