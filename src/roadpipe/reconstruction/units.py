@@ -214,9 +214,10 @@ def _magnitude_verdict(name: str, a: np.ndarray):
 
 
 def _static(a: np.ndarray) -> bool:
-    """A static level that stands out of the motion: |mean| above the standard deviation (a
-    mean of 10 among swings of +-2000 is no gravity level: mm/s^2)."""
-    return abs(float(np.mean(a))) > _rms(a)
+    """A static level that stands out of the motion: |mean| above a quarter of the standard
+    deviation (a mean of 10 among swings of +-2000 is no gravity level: mm/s^2; an axle on a
+    rough road swings by more than 1 g around its 1 g level)."""
+    return abs(float(np.mean(a))) > 0.25 * _rms(a)
 
 
 def _level_verdict(a: np.ndarray):
@@ -332,8 +333,8 @@ def remove_gravity(path, name: str, a: np.ndarray, mode: str, notes: list,
                    option: str = "gravity") -> tuple[np.ndarray, str]:
     """The channel [m/s^2] with gravity handled per ``mode``; and what was done.
 
-    ``"auto"``: 7.8 <= |mean| <= 11.8 m/s^2, above the channel's standard deviation (a static
-    level) -> gravity present: the record's mean is subtracted
+    ``"auto"``: 7.8 <= |mean| <= 11.8 m/s^2, above a quarter of the channel's standard
+    deviation (a static level) -> gravity present: the record's mean is subtracted
     (static gravity plus the sensor's offset; the note gives the mean, its difference from
     9.80665 and how much the mean of each tenth of the record differs — a slowly varying
     offset would need a high-pass, which is not applied); |mean| < 1 m/s^2 or below half the
