@@ -1339,6 +1339,7 @@ def _fully_parses(path: Path):
         formats.read_erd(path)
 
 
+@pytest.mark.slow   # a 15 s subprocess; test_careless_inputs checks the rerun's sweep in-process
 def test_sigkill_while_writing_leaves_no_half_file_and_rerun_cleans_up(world):
     """SIGKILL `roadpipe reconstruct` while it writes (a hidden temporary is in --out): no
     final-named file may be half-written, and a rerun into the same --out succeeds and leaves
