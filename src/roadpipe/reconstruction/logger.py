@@ -26,6 +26,14 @@ Sampling
     The IMU rate is 1 / median step of ``time_s``; outside 50-1000 Hz is a
     :class:`LoggerWarning` (and a note), not an error. ``time_s`` must increase strictly.
 
+Units are decided by the one set of rules every reader uses,
+:mod:`roadpipe.reconstruction.units` (summarised here). A column under roadpipe's own name
+(not mapped from another) declares its unit by that name (``time_s``: s, ``speed_kmh``: km/h,
+``accel_*_mps2``: m/s^2), as a netCDF ``units`` attribute does; data that refute a
+declaration are refused with the evidence. Time (``time_units``: "auto", "s", "ms", "us",
+"ns"): the unit giving a sampling rate of 5 Hz-100 kHz; a step over 10 median steps is a hole
+(refused).
+
 Acceleration units (``accel_units``: "auto", "g", "mps2"), the first rule that applies:
 
 1. forced by the argument;
@@ -83,8 +91,6 @@ Imports: numpy and the standard library at import time; xarray inside the netCDF
 
 from __future__ import annotations
 
-import hashlib
-import math
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
