@@ -227,3 +227,16 @@ def test_netcdf_record_coordinates_are_found_by_their_role(drive, reference, tmp
     assert any("coordinate 'time'" in w for w in summary["warnings"])
     rec = logger.read_logger(path)
     np.testing.assert_allclose(rec.time_s, drive["time_s"], rtol=1e-12, atol=1e-12)
+
+
+def test_every_command_refuses_a_profile_in_mm(tmp_path, capsys):
+    """The elevation check of `iri`/`classify` protects `simulate` and `calibrate` too: a
+    class C profile in mm was simulated as metres (a road 1000 x rougher)."""
+    assert cli.main(["road", "--iso-class", "C", "--length-m", "200", "--seed", "3",
+                     "--out", str(tmp_path / "road.csv")]) == 0
+    c = io.read_csv_columns(tmp_path / "road.csv", ["distance_m", "elevation_m"])
+    mm = write(tmp_path / "mm.csv", {"distance_m": c["distance_m"],
+                                     "elevation_m": 1000 * c["elevation_m"]})
+    status, err = run(capsys, "simulate", mm, "--speed-kmh", "40", "--out", tmp_path / "s.csv")
+    assert status == 2 and len(err.splitlines()) == 1 and "elevations in mm?" in err, err
+    assert str(mm) in err and not (tmp_path / "s.csv").exists()

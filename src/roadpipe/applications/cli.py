@@ -131,6 +131,11 @@ def _read_input_profile(args, name: str, allow_irregular: bool = False):
         note = ds.attrs.get(key)
         if note and not str(note).startswith("none"):
             print(f"roadpipe {args.command}: note: {path}: {note}", file=sys.stderr)
+    if units in (None, "auto"):   # every command's profile: no road in metres is this rough
+        z = ds["elevation_m"].values
+        formats.check_elevation_scale(z, io.uniform_spacing(ds["distance_m"].values), path,
+                                      hint=_UNITS_HINT if hasattr(args, "elevation_units")
+                                      else "Convert the profile to metres.")
     return ds
 
 
@@ -152,12 +157,12 @@ def _add_elevation_units_option(p) -> None:
 
 def _checked_profile(args, purpose: str):
     """(dataset, dx [m]) of the profile of `iri`/`classify` (``purpose``), refused when shorter
-    than ``purpose`` needs or, with --elevation-units auto, rougher than a road in metres."""
+    than ``purpose`` needs or, with --elevation-units auto, rougher than a road in metres
+    (:func:`_read_input_profile`, which every command's profile goes through)."""
     ds = _read_input_profile(args, "profile", allow_irregular=True)
     dx = io.uniform_spacing(ds["distance_m"].values)
     z = ds["elevation_m"].values
     formats.check_profile_length(z.size, dx, args.profile, purpose)
-    _check_scale(args, z, dx)
     return ds, dx
 
 

@@ -237,8 +237,13 @@ def read_calibration_record(cfg: dict, logger_path, normalised_path):
 
 def read_measured_profile(profile_path) -> dict:
     """The calibration stretch's measured profile (CSV, ERD, OpenCRG, netCDF;
-    :func:`roadpipe.physics.formats.read_profile`) as ``{"distance_m", "elevation_m"}``."""
+    :func:`roadpipe.physics.formats.read_profile`) as ``{"distance_m", "elevation_m"}``;
+    refused when no road in metres is as rough (:func:`roadpipe.physics.formats.check_elevation_scale`:
+    elevations in mm), as every command's profile is."""
     ds = formats.read_profile(profile_path, allow_irregular=True)
+    formats.check_elevation_scale(ds["elevation_m"].values,
+                                  io.uniform_spacing(ds["distance_m"].values), profile_path,
+                                  hint="Convert the profile to metres.")
     return {"distance_m": np.asarray(ds["distance_m"].values, float),
             "elevation_m": np.asarray(ds["elevation_m"].values, float)}
 
