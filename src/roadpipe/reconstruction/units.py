@@ -313,8 +313,8 @@ def acceleration_unit(path, raw: dict, declared: dict, forced: str, notes: list,
                                    f"milli-g? convert it, or pass {option} {name_unit} if it is "
                                    "right")
         agree = "; ".join(f"{n} {why[n]}" for n in verdicts)
-        notes.append(f"accelerations in {said_as}: {'the file' if how != 'name' else 'the columns'}'s "
-                     f"{how} ({', '.join(named)}); "
+        source = "the columns' names" if how == "name" else f"the file's {how}"
+        notes.append(f"accelerations in {said_as}: {source} ({', '.join(named)}); "
                      + (f"the data agree ({agree})" if agree else "the data cannot tell"))
         return name_unit
     if not units:
