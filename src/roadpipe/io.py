@@ -24,7 +24,7 @@ import json
 import math
 import os
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from collections.abc import Iterable, Iterator, Mapping
 
@@ -283,7 +283,8 @@ class Table:
     format : str
         ``"CSV"``, ``"netCDF4/HDF5"`` or ``"netCDF3"``.
     rows : ndarray of int or None
-        The file's line number (1-based) of each CSV data row; None for netCDF.
+        The file's line number (1-based) of each CSV data row (computed on first use by
+        :meth:`where`); None for netCDF.
     roles : dict
         ``{name: coordinate}``: the columns read under a role name from a netCDF coordinate of
         another name (``roles`` of :func:`read_table`).
@@ -296,9 +297,12 @@ class Table:
     format: str
     rows: np.ndarray | None = None
     roles: dict = None
+    text: str | None = field(default=None, repr=False)
 
     def where(self, k: int) -> str:
         """Where sample ``k`` is in the file: ``line N`` (CSV) or ``index k`` (netCDF)."""
+        if self.rows is None and self.text is not None:   # a CSV read by the fast path
+            self.rows = _data_rows(self.text)
         return f"index {k}" if self.rows is None else f"line {int(self.rows[k])}"
 
 
@@ -433,18 +437,38 @@ def _csv_rows(path: Path, text: str, header: list[str], wanted: list[str], gappy
 
 def _read_csv_table(path: Path, wanted, gappy, labels) -> Table:
     text = _csv_text(path)
-    lines = [(i, ln) for i, ln in enumerate(text.splitlines(), start=1)
-             if ln.strip() and not ln.lstrip().startswith("#")]
-    if not lines:
+    header_line = next((ln for ln in _lines_from(text, 0) if ln.strip()
+                        and not ln.lstrip().startswith("#")), None)
+    if header_line is None:
         raise InputError(f"{path}: empty file (no header row)")
-    header = _header_cells(lines[0][1])
+    header = _header_cells(header_line)
     names = [c for c in (wanted(header) if callable(wanted) else wanted) if c in header]
     _check_duplicates(path, header, names)
-    if len(lines) < 2:
-        raise InputError(f"{path}: header but no data rows")
     fast = _csv_fast(path, text, header, names, gappy, labels)
-    values = fast[0] if fast is not None else _csv_rows(path, text, header, names, gappy, labels)
-    return Table(path, header, values, {}, "CSV", np.array([i for i, _ in lines[1:]]))
+    if fast is not None:   # line numbers only when a message needs them (the hot path)
+        return Table(path, header, fast[0], {}, "CSV", None, {}, text)
+    rows = _data_rows(text)
+    if rows.size == 0:
+        raise InputError(f"{path}: header but no data rows")
+    values = _csv_rows(path, text, header, names, gappy, labels)
+    return Table(path, header, values, {}, "CSV", rows, {})
+
+
+def _lines_from(text: str, start: int):
+    """The lines of ``text`` one at a time (a header is found without splitting a large file)."""
+    while start <= len(text):
+        end = text.find("\n", start)
+        end = len(text) if end < 0 else end
+        yield text[start:end]
+        start = end + 1
+
+
+def _data_rows(text: str) -> np.ndarray:
+    """The file's line numbers (1-based) of the data rows: after the header, blank and ``#``
+    lines skipped."""
+    rows = [i for i, ln in enumerate(text.splitlines(), start=1)
+            if ln.strip() and not ln.lstrip().startswith("#")]
+    return np.array(rows[1:], dtype=int)
 
 
 def _read_netcdf_table(path: Path, engine: str, wanted, gappy, labels, roles=None) -> Table:
@@ -580,8 +604,18 @@ def read_table(path: str | os.PathLike, wanted, gappy: Iterable[str] = (),
 
 def table_names(path: str | os.PathLike) -> list[str]:
     """The column (CSV header) or variable (netCDF) names of a file, as :func:`read_table`
-    sees them (byte-order mark removed)."""
-    return read_table(path, ()).names
+    sees them (byte-order mark removed); a CSV's rows are not parsed."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: no such file")
+    if path.stat().st_size == 0:
+        raise InputError(f"{path}: empty file")
+    if _netcdf_engine(path):
+        return read_table(path, ()).names
+    for line in _csv_text(path).splitlines():
+        if line.strip() and not line.lstrip().startswith("#"):
+            return _header_cells(line)
+    raise InputError(f"{path}: empty file (no header row)")
 
 
 # --------------------------------------------------------------------------- CSV

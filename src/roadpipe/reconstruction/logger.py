@@ -302,8 +302,7 @@ def read_logger(path, mapping=None, *, accel_units: str = "auto", speed_units: s
                                 ("speed_units", speed_units, SPEED_UNIT_CHOICES),
                                 ("time_units", time_units, TIME_UNIT_CHOICES),
                                 ("gravity", gravity, GRAVITY_CHOICES)):
-        if value not in choices:
-            raise InputError(f"read_logger: {arg} must be one of {', '.join(choices)}, got {value!r}")
+        units.check_choice(f"read_logger: {arg}", value, choices)
     mapping = _check_mapping(mapping)
     path = Path(path)
     used: dict[str, str] = {}
