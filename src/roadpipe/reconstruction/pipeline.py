@@ -45,8 +45,22 @@ def to_grid(record: Record, dx_m: float) -> tuple[DriveRecord, str | None]:
         source = record.source.get("input_file")
         raise InputError(f"{source}: {exc}" if source else str(exc)) from None
     v = np.maximum(chans.pop("speed_kmh"), 0.0)
+    mask = stretch_mask(x, record.masked)
     return DriveRecord(x, chans, v, nominal_speed_kmh=float(record.speed_kmh),
-                       antialias="zero_phase", source=record.source), note
+                       antialias="zero_phase", source=record.source, mask=mask,
+                       mask_reasons=list(record.masked)), note
+
+
+def stretch_mask(distance_m, stretches) -> np.ndarray | None:
+    """Stations of ``distance_m`` inside any stretch ``{"start_m", "end_m", ...}`` (True);
+    None when there is none."""
+    if not stretches:
+        return None
+    x = np.asarray(distance_m, dtype=float)
+    mask = np.zeros(x.size, dtype=bool)
+    for s in stretches:
+        mask |= (x >= float(s["start_m"])) & (x <= float(s["end_m"]))
+    return mask
 
 
 def reconstruct_record(record: DriveRecord, reconstructor: Reconstructor,

@@ -56,6 +56,11 @@ class Record:
         Speed [km/h] at every sample of ``distance_m`` (>= 0; 0 at a stop): the speed column
         at each sample (gaps bridged in time, :data:`MAX_SPEED_GAP_S`), or the constant
         speed. The range families reconstruct with it sample by sample.
+    masked : list of dict
+        Stretches whose profile is not to be reported, ``{"start_m", "end_m", "reason"}``
+        [m, in the record's ``distance_m``] (e.g. a speed gap too long to bridge): the
+        reconstruction there is NaN (:func:`roadpipe.reconstruction.pipeline.to_grid` turns
+        them into :attr:`DriveRecord.mask`).
     """
 
     distance_m: np.ndarray
@@ -64,6 +69,7 @@ class Record:
     source: dict
     warnings: list = field(default_factory=list)
     sample_speed_kmh: np.ndarray | None = None
+    masked: list = field(default_factory=list)
 
 
 def _suggest(missing: str, found) -> str:
@@ -544,6 +550,12 @@ class DriveRecord:
         dataset. The Kalman route models it.
     source : dict
         Where the record came from (file, hashes, stationing, speed), for provenance.
+    mask : ndarray of bool (T,), optional
+        Stations whose profile is not reported (True): the reconstruction is NaN there
+        (a stretch of :attr:`Record.masked`, or samples a method cannot reconstruct, e.g.
+        below its trained speed). None: none.
+    mask_reasons : list of dict
+        The masked stretches ``{"start_m", "end_m", "reason"}`` (for the summary).
     """
 
     distance_m: np.ndarray
@@ -553,6 +565,8 @@ class DriveRecord:
     nominal_speed_kmh: float | None = None
     antialias: str = "zero_phase"
     source: Mapping = field(default_factory=dict)
+    mask: np.ndarray | None = None
+    mask_reasons: list = field(default_factory=list)
 
     def __post_init__(self):
         x = np.asarray(self.distance_m, float)
@@ -564,6 +578,11 @@ class DriveRecord:
                 raise ValueError(f"channel {k} has {np.size(a)} samples, distance_m has {x.size}")
         if not np.all(np.isfinite(v)) or np.any(v < 0):
             raise ValueError("speed_kmh must be finite and >= 0 at every sample")
+        if self.mask is not None:
+            mask = np.asarray(self.mask, dtype=bool)
+            if mask.shape != x.shape:
+                raise ValueError(f"mask has {mask.size} values, distance_m has {x.size}")
+            object.__setattr__(self, "mask", mask if mask.any() else None)
         object.__setattr__(self, "distance_m", x)
         object.__setattr__(self, "speed_kmh", v)
         object.__setattr__(self, "channels", {k: np.asarray(a, float) for k, a in self.channels.items()})
