@@ -14,7 +14,10 @@ def main(inputs, outputs, params, threads):
     with io.atomic_path(outputs.csv) as tmp:
         pd.DataFrame(rows).to_csv(tmp, index=False, float_format="%.6g")
     with io.atomic_path(outputs.md) as tmp:
-        tmp.write_text(title + report.generalisation_markdown(rows) + "\n")
+        tmp.write_text(title + report.generalisation_markdown(rows) + "\n\nA drive a method refused, or "
+                       "whose metric could not be made, counts as a failure (R 0, error inf), not dropped.\n\n"
+                       "## The 5 worst drives of every method\n\n"
+                       + report.worst_markdown(report.worst_drives(ds)) + "\n")
     with io.atomic_path(outputs.splits_csv) as tmp:
         pd.DataFrame(splits).to_csv(tmp, index=False, float_format="%.6g")
     with io.atomic_path(outputs.splits_md) as tmp:

@@ -67,30 +67,34 @@ def _spec(spec) -> tuple[GeneralisationSpec, dict]:
     raise TypeError(f"expected a GeneralisationSpec (or its config block), got {type(spec).__name__}")
 
 
-def _profile_kinds(weights: SpeedProfilesSpec, n: int) -> list[str]:
-    """Speed-profile kind of each drive: the weighted pattern cycled (deterministic shares)."""
-    pattern = [k for k in SPEED_PROFILES for _ in range(weights.weight(k))]
+def _profile_kinds(weights: SpeedProfilesSpec, n: int, k: int = 1) -> list[str]:
+    """Speed-profile kind of each of ``n`` drives whose class cycles with period ``k``: the
+    weighted pattern, cycled along each class and shifted by one per class (drive
+    ``i = k q + c`` takes ``pattern[(q + c) % len(pattern)]``), so even a set of few drives
+    per class (the range validation drives: 5 per class) holds every kind in its shares,
+    stratified like the test mix."""
+    pattern = [s for s in SPEED_PROFILES for _ in range(weights.weight(s))]
     if not pattern:
         raise ValueError("scenarios.generalisation.speed_profiles: every weight is 0")
-    return [pattern[i % len(pattern)] for i in range(n)]
+    return [pattern[(i // k + i % k) % len(pattern)] for i in range(n)]
 
 
 def draw_drives(spec: GeneralisationSpec, length_m: float) -> list[dict]:
     """The drawn conditions of every drive (plain dicts; stored with the roads).
 
-    Class ``iso_classes[i % k]``; speed kind cycles with ``i // k`` so every class meets every
-    kind. See the module docstring for the distributions.
+    Class ``iso_classes[i % k]``; speed kind :func:`_profile_kinds` (every class meets every
+    kind, and every set holds every kind). See the module docstring for the distributions.
     """
     spec, _ = _spec(spec)
     classes = list(spec.iso_classes)
     n = spec.drives
-    kinds = _profile_kinds(spec.speed_profiles, n)
+    kinds = _profile_kinds(spec.speed_profiles, n, len(classes))
     lo_v, hi_v = spec.speed_range_kmh
     drives = []
     for i in range(n):
         rng = _rng(spec.seed, "draw", i)
         cls = classes[i % len(classes)]
-        kind = kinds[i // len(classes)]
+        kind = kinds[i]
         g_lo, g_hi = _road.gd_n0(cls, "lower"), _road.gd_n0(cls, "upper")
         d = {
             "iso_class": cls,

@@ -35,6 +35,8 @@ HONEST = methods.HONEST
 
 
 def _fmt(v, digits=1):
+    if isinstance(v, float) and np.isinf(v):
+        return "inf"                       # a failure counted as the worst value
     if v is None or (isinstance(v, float) and not np.isfinite(v)):
         return "–"
     return f"{v:.{digits}f}"
@@ -365,9 +367,14 @@ def drive_metrics(ds: xr.Dataset, protocol: str) -> dict:
     return out
 
 
-def _pct(values, q):
+def _pct(values, q, failure=None):
+    """The ``q``-th percentile of ``values``; with ``failure`` a NaN (a refused drive, a metric
+    that could not be made) counts as that value (0 for R, inf for an error) instead of
+    being dropped."""
     v = np.asarray(values, float)
-    v = v[np.isfinite(v)]
+    if failure is not None:
+        v = np.where(np.isnan(v), failure, v)
+    v = v[~np.isnan(v)]
     return float(np.percentile(v, q)) if v.size else np.nan
 
 
@@ -385,16 +392,42 @@ def generalisation_rows(ds: xr.Dataset, mask=None) -> list[dict]:
         m = {k: v[mask] for k, v in drive_metrics(ds, p).items()}
         rows.append({
             "protocol": p, "drives": int(mask.sum()),
-            "r_raw_median": _pct(m["r_raw"], 50), "r_raw_p10": _pct(m["r_raw"], 10),
-            "r_band_median": _pct(m["r_band"], 50), "r_band_p10": _pct(m["r_band"], 10),
-            "iri_error_pct_median": _pct(m["iri_error_pct"], 50), "iri_error_pct_p90": _pct(m["iri_error_pct"], 90),
-            "class_hit_pct": 100 * float(np.nanmean(m["class_hit"])) if mask.any() else np.nan,
+            "failed": int(np.isnan(m["r_band"]).sum()),
+            "r_raw_median": _pct(m["r_raw"], 50, 0.0), "r_raw_p10": _pct(m["r_raw"], 10, 0.0),
+            "r_band_median": _pct(m["r_band"], 50, 0.0), "r_band_p10": _pct(m["r_band"], 10, 0.0),
+            "iri_error_pct_median": _pct(m["iri_error_pct"], 50, np.inf),
+            "iri_error_pct_p90": _pct(m["iri_error_pct"], 90, np.inf),
+            "class_hit_pct": 100 * float(np.mean(np.nan_to_num(m["class_hit"]))) if mask.any() else np.nan,
             "pothole_abs_error_m_median": _pct(np.abs(m["pothole_error_m"]), 50),
             "potholes": int(np.nansum(n_pot)),
             "potholes_missed": int(np.nansum(m["potholes_missed"])),
             "false_detections_per_drive": float(np.nanmean(m["false_detections"])) if mask.any() else np.nan,
         })
     return rows
+
+
+def worst_drives(ds: xr.Dataset, n: int = 5) -> list[dict]:
+    """The ``n`` worst drives of every protocol by band R (a failed drive, NaN, first), with
+    what the drive was: the record, its speed profile and class, band R and |IRI error|."""
+    rows = []
+    kinds = ds["speed_profile"].values if "speed_profile" in ds.coords else np.full(ds.sizes["record"], "")
+    classes = ds["iso_class"].values if "iso_class" in ds.coords else np.full(ds.sizes["record"], "")
+    for p in ds["protocol"].values.tolist():
+        m = drive_metrics(ds, p)
+        r = np.where(np.isnan(m["r_band"]), -np.inf, m["r_band"])
+        for i in np.argsort(r, kind="stable")[:n]:
+            rows.append({"protocol": p, "record": int(ds["record"].values[i]), "speed_profile": str(kinds[i]),
+                         "iso_class": str(classes[i]), "r_band": float(m["r_band"][i]),
+                         "iri_error_pct": float(m["iri_error_pct"][i])})
+    return rows
+
+
+def worst_markdown(rows: list[dict]) -> str:
+    header = ["protocol", "drive", "speed profile", "class", "R band", "|IRI err| %"]
+    body = [[r["protocol"], r["record"], r["speed_profile"], r["iso_class"],
+             _fmt(r["r_band"], 3) if np.isfinite(r["r_band"]) else "failed",
+             _fmt(r["iri_error_pct"])] for r in rows]
+    return _md_table(header, body)
 
 
 def generalisation_groups(ds: xr.Dataset) -> list[tuple[str, str, np.ndarray]]:
@@ -434,7 +467,8 @@ def generalisation_markdown(rows: list[dict]) -> str:
     body = [[PROTOCOL_NOTE.get(r["protocol"], r["protocol"]), _fmt(r["r_raw_median"], 3), _fmt(r["r_raw_p10"], 3),
              _fmt(r["r_band_median"], 3), _fmt(r["r_band_p10"], 3), _fmt(r["iri_error_pct_median"]),
              _fmt(r["iri_error_pct_p90"]), _fmt(r["class_hit_pct"], 0), _fmt(r["pothole_abs_error_m_median"], 2),
-             f"{r['potholes_missed']} of {r['potholes']}", _fmt(r["false_detections_per_drive"], 2), r["drives"]]
+             f"{r['potholes_missed']} of {r['potholes']}", _fmt(r["false_detections_per_drive"], 2),
+             f"{r['drives']}" + (f" ({r['failed']} failed)" if r.get("failed") else "")]
             for r in rows]
     return _md_table(header, body)
 
