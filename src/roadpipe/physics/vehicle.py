@@ -64,7 +64,8 @@ from roadpipe.io import InputError
 
 __all__ = [
     "DOFS", "DOF_LONG_NAMES", "QC_DOFS", "CHANNEL_NAMES", "ROAD_CHANNEL_NAMES",
-    "FORCE_CHANNEL_NAMES", "DEFAULT_FORCE_LEVELS", "Element", "LinearVehicle", "StateSpace",
+    "FORCE_CHANNEL_NAMES", "DEFAULT_FORCE_LEVELS", "extraneous_forces", "Element",
+    "LinearVehicle", "StateSpace",
     "DEFAULT_VEHICLE", "packaged_vehicles", "load_parameters", "validate_parameters",
     "seat_cushion", "gross_vehicle_mass",
     "assemble_lpp", "assemble_quarter_car", "state_space", "discretise", "modes",
@@ -920,6 +921,36 @@ def _extraneous_forces(vehicle, t, speed_mps, fs, levels, rng, g, travel_m=None)
                              float(lev["tyre_noise_fraction"]) * load)
             out[j] = f
     return out, lev
+
+
+def extraneous_forces(vehicle, time_s, travel_m, rate_hz, rng, *, levels=None, g=9.81):
+    """Engine and tyre non-uniformity forces of `vehicle` (A11) on a uniform time grid.
+
+    Parameters
+    ----------
+    vehicle : LinearVehicle
+    time_s : ndarray, shape (N,)
+        Uniform times [s] at `rate_hz`.
+    travel_m : ndarray, shape (N,)
+        Distance the wheels have rolled at each time [m]: the tyre harmonics follow the wheel
+        angle ``travel_m / R`` (a stop stops them).
+    rate_hz : float
+        Sampling rate of `time_s` [Hz] (band limits of the noise).
+    rng : numpy.random.Generator
+    levels : dict, optional
+        Overrides of :data:`DEFAULT_FORCE_LEVELS`.
+    g : float
+        Gravity [m/s^2] for the static loads.
+
+    Returns
+    -------
+    forces : ndarray, shape (n_force, N)
+        [N], rows in ``vehicle.force_inputs`` order.
+    levels : dict
+        The levels used.
+    """
+    return _extraneous_forces(vehicle, np.asarray(time_s, float), None, float(rate_hz), levels,
+                              rng, g, travel_m=np.asarray(travel_m, float))
 
 
 # --------------------------------------------------------------------------------------
