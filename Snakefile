@@ -25,6 +25,7 @@ include: "workflow/rules/range.smk"
 include: "workflow/rules/reconstruct.smk"
 include: "workflow/rules/assess.smk"
 include: "workflow/rules/figures.smk"
+include: "workflow/rules/realism.smk"
 
 
 rule all:

@@ -36,3 +36,7 @@ damage_scenarios:
   dam4: [{start_m: 30.0, length_m: 40.0, wavelength_m: 4.0, amplitude_m: 0.006}]
 figures:
   dpi: 60
+realism:
+  drives: 12                 # one drive of each kind
+  length_m: 400.0
+  gps_length_m: 600.0

@@ -194,5 +194,20 @@ figures:
   style: {font_size: 9, line_width: 1.0, width_in: 7.0}
   per_figure: {}             # e.g. fig06: {width_in: 9.0}; editing one reruns only that figure
 
+realism:                     # drives that break what the simulator shares with itself (never tuned on)
+  drives: 48                 # kinds cycled: 4 drives of each of the 12, each on its own truck draw
+  seed: 9100                 # its own seed: streams SeedSequence([seed, purpose, drive])
+  length_m: 1000.0           # driven length [m]
+  gps_length_m: 2000.0       # the drives with lat/lon fixes (stationing is judged over 2 km)
+  kinds: [truck, forces, odometer, gps, road_law, changing, very_rough, measured, sensor, slow, one_channel, everything]
+  log_rate_hz: 200.0
+  iso_classes: [B, C, D, E]  # Gd(n0) log-uniform between the class bounds (kinds without a road law of their own)
+  speed_range_kmh: [25.0, 75.0]   # cruise speed; +-5-15 % slow waves along the road
+  payload_range: [0.0, 0.5]
+  noise_range: [0.005, 0.03] # white sensor noise rms / signal rms
+  spread: 0.10               # the true truck: every mass, stiffness, damping x U(0.9, 1.1) of the data sheet
+  measured_profiles: [tests/data/erpug/low_dx_50mm.txt, tests/data/erpug/medium_dx_50mm.txt,
+                      tests/data/erpug/high_dx_50mm.txt]   # relative to the repository
+
 vehicle: haul_truck          # packaged src/roadpipe/data/haul_truck.yaml (Tables 1-3), or a
                              # path to a YAML file of the same layout

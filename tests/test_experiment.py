@@ -270,3 +270,25 @@ def test_kalman_iri_calibration_on_validation_drives(kalman_drives, kalman_selfc
     q = np.max(np.maximum(np.log(lo / y), np.log(y / hi)))
     assert cal["widening_log"] == pytest.approx(q, rel=1e-9, abs=1e-12)
     assert cal["posterior_coverage"] == pytest.approx(np.mean((lo <= y) & (y <= hi)))
+
+
+def test_a_reconstruction_step_receives_no_truth(kalman_drives):
+    """The records a reconstruct job reads hold the accelerations and the logged speed only;
+    an honest method makes the same profile from them as from the full responses, and a
+    method that reads the truth refuses to run without it."""
+    roads, resp, params = kalman_drives
+    view = experiment.record_view(resp)
+    assert not set(experiment.TRUTH_VARIABLES) & set(view.variables)
+    assert "payload_fraction" not in view.coords and "parameters_json" in view.attrs
+    assert "vehicle" not in json.loads(view.attrs["parameters_json"])
+    recs = experiment.workflow_reconstructors("kalman", ["kalman"], vehicle_cfg=params, kalman_cfg=KALMAN_CFG)
+    a = experiment.reconstruct_scenario("kalman", view, recs)["elevation_est_m"].values
+    b = experiment.reconstruct_scenario("kalman", resp, recs)["elevation_est_m"].values
+    np.testing.assert_array_equal(a, b)
+    bound = experiment.workflow_reconstructors("kalman", ["kalman_true_vehicle"], vehicle_cfg=params,
+                                               kalman_cfg=KALMAN_CFG)
+    ds = experiment.reconstruct_scenario("kalman", view, bound)      # no true payload: refused
+    assert all("true payload" in r for r in ds["refusal"].values[0])
+    with pytest.raises(ValueError, match="reads the true profile"):
+        experiment.reconstruct_scenario("persistence", view, experiment.workflow_reconstructors(
+            "persistence", ["persistence"]))

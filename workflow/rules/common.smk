@@ -120,6 +120,13 @@ def family_protocols(family, scenario):
             if p != "kalman_selfcal" or kalman_selfcal(family, scenario)]
 
 
+def reads_truth(family, scenario):
+    """Whether one of the family's methods on this scenario reads the truth (the true profile
+    or the true payload): only then does its reconstruct job get the responses file."""
+    return any(_methods.method(p).reads_true_profile or _methods.method(p).true_vehicle
+               for p in family_protocols(family, scenario))
+
+
 def kalman_config():
     """baselines.kalman without the workflow-only selfcal_scenarios (which stays in the rules:
     editing it reruns only the kalman jobs of the scenarios it adds or drops)."""
@@ -163,7 +170,8 @@ def all_outputs():
     if "generalisation" in SCENARIOS:
         compare += expand(res("tables", "generalisation{part}.{ext}"), part=["", "_splits"], ext=["csv", "md"])
         compare += expand(res("figures", "generalisation_{fig}.{ext}"), fig=GENERALISATION_FIGURES, ext=["png", "pdf"])
-    return figs + tabs + compare + [res("REPORT.md"), res("models", "MANIFEST.json")]
+    realism = [res("tables", "realism.md")] if "realism" in config else []
+    return figs + tabs + compare + realism + [res("REPORT.md"), res("models", "MANIFEST.json")]
 
 
 GENERALISATION_FIGURES = ["r_speed", "r_payload", "iri"]

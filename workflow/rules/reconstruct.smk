@@ -3,9 +3,13 @@
 
 rule reconstruct:
     """The family's methods on the scenario's drives, by the pipeline the command runs
-    (every class network's profile for the per-class methods)."""
+    (every class network's profile for the per-class methods). Only a family with a method
+    that reads the truth (the paper's open_loop, persistence, the kalman_true_vehicle bound)
+    gets the responses file with the road and the payload."""
     input:
-        responses=res("responses", "test", "{scenario}.nc"),
+        records=res("records", "test", "{scenario}.nc"),
+        truth=lambda w: ([res("responses", "test", f"{w.scenario}.nc")]
+                         if reads_truth(w.family, w.scenario) else []),
         models=lambda w: model_files(w.family),
         iri_calibration=lambda w: ([KALMAN_IRI_CALIBRATION] if kalman_selfcal(w.family, w.scenario)
                                    and "range_models" in config else []),

@@ -43,6 +43,26 @@ rule test_responses:
         "../scripts/simulate_test.py"
 
 
+rule test_records:
+    """What a reconstruction step receives of a scenario's drives: accelerations, logged speed
+    and the logger's filter (no road, payload or generator conditions: those stay in the
+    responses, which the assessment alone reads)."""
+    input:
+        res("responses", "test", "{scenario}.nc"),
+    output:
+        res("records", "test", "{scenario}.nc"),
+    params:
+        code=script_code("test_records.py"),
+    log:
+        log_("test_records_{scenario}"),
+    benchmark:
+        bench_("test_records_{scenario}")
+    conda:
+        "../envs/roadpipe.yaml"
+    script:
+        "../scripts/test_records.py"
+
+
 rule step_response:
     """Quarter-car and pitch-plane responses to a step in the road (Fig. 5)."""
     output:

@@ -310,4 +310,25 @@ properties:
             width_in: {$ref: "#/definitions/positive"}
   # a packaged parameter file's name (roadpipe.physics.vehicle.packaged_vehicles) or a YAML path;
   # common.smk loads and validates it (roadpipe.physics.vehicle.load_parameters)
+  realism:
+    type: object
+    additionalProperties: false
+    description: the realism scenario (roadpipe.applications.realism); absent = not run
+    properties:
+      drives: {type: integer, minimum: 1}
+      seed: {type: integer}
+      length_m: {type: number, minimum: 300}
+      gps_length_m: {type: number, minimum: 300}
+      kinds:
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items: {type: string, enum: [truck, forces, odometer, gps, road_law, changing, very_rough, measured, sensor, slow, one_channel, everything]}
+      log_rate_hz: {type: number, minimum: 50}
+      iso_classes: {type: array, minItems: 1, items: {$ref: "#/definitions/iso_class"}}
+      speed_range_kmh: {type: array, minItems: 2, maxItems: 2, items: {type: number, exclusiveMinimum: 0, maximum: 200}}
+      payload_range: {type: array, minItems: 2, maxItems: 2, items: {type: number, minimum: 0, maximum: 1}}
+      noise_range: {type: array, minItems: 2, maxItems: 2, items: {type: number, minimum: 0, maximum: 1}}
+      spread: {type: number, minimum: 0, maximum: 0.4}
+      measured_profiles: {type: array, items: {type: string, minLength: 1}}
   vehicle: {type: string, minLength: 1}

@@ -12,7 +12,8 @@ def main(inputs, outputs, params, threads):
         import torch
 
         torch.set_num_threads(threads)
-    responses = io.read_netcdf(inputs.responses, kind="vehicle_responses")
+    records = io.read_netcdf(inputs.records, kind="drive_records")
+    truth = io.read_netcdf(inputs.truth[0], kind="vehicle_responses") if len(inputs.truth) else None
     cal = None
     if len(inputs.iri_calibration):
         with open(inputs.iri_calibration[0]) as f:
@@ -21,8 +22,8 @@ def main(inputs, outputs, params, threads):
         params.family, params.protocols, model_files=list(inputs.models),
         assessment=dict(params.assessment), vehicle_cfg=dict(params.vehicle) or None,
         kalman_cfg=dict(params.kalman), iri_calibration=cal)
-    ds = experiment.reconstruct_scenario(params.family, responses, reconstructors,
-                                         true_vehicle=dict(params.vehicle) or None)
+    ds = experiment.reconstruct_scenario(params.family, records, reconstructors,
+                                         true_vehicle=dict(params.vehicle) or None, truth=truth)
     io.write_netcdf(ds, outputs[0])
 
 

@@ -43,36 +43,66 @@ from roadpipe.reconstruction import store
 KALMAN_SETTINGS = methods.KalmanSettings()
 
 
-def drive_records(responses: xr.Dataset) -> list[DriveRecord]:
-    """Every drive of a workflow responses dataset as the record the pipeline takes.
+#: Variables and coordinates of a workflow responses dataset that are the truth or the
+#: generator's conditions: never in what a reconstruction step receives (:func:`record_view`).
+TRUTH_VARIABLES = ("road_front_m", "road_rear_m")
+#: Per-drive coordinates a logger records (kept by :func:`record_view`); every other one is
+#: the generator's.
+RECORD_COORDS = ("distance_m", "record", "case", "speed_kmh")
+
+
+def record_view(responses: xr.Dataset) -> xr.Dataset:
+    """What a reconstruction step receives of a workflow responses dataset: the accelerations,
+    the logged speed (``speed_kmh`` per drive, ``speed_at_distance_kmh`` per station) and the
+    logger's anti-alias filter (attribute ``antialias``); not the road, the payload, the noise
+    level, the speed-profile kind or the generator's parameters. The assessment alone reads
+    the full dataset."""
+    keep = [k for k in responses.data_vars
+            if str(k).startswith("accel_") or k == "speed_at_distance_kmh"]
+    ds = responses[keep]
+    ds = ds.drop_vars([c for c in ds.coords if c not in RECORD_COORDS])
+    antialias = (responses.attrs.get("antialias") or
+                 parameters_of(responses).get("simulation", {}).get("antialias") or "zero_phase")
+    ds.attrs = provenance_attrs("drive_records", {"antialias": str(antialias)},
+                                scenario=responses.attrs.get("scenario", ""), antialias=str(antialias),
+                                note="the drives as a logger gives them; the truth stays in the "
+                                     "responses file, which only the assessment reads")
+    return annotate(ds)
+
+
+def drive_records(records: xr.Dataset, truth: xr.Dataset | None = None) -> list[DriveRecord]:
+    """Every drive of a workflow records dataset (:func:`record_view`, or a full responses
+    dataset) as the record the pipeline takes.
 
     The accelerations (every ``accel_*`` variable) on the dataset's stations; the speed at
-    every station (``speed_at_distance_kmh`` where the drive varies its speed, else its
-    constant ``speed_kmh``); its stated speed, at which the per-class methods apply their
-    networks: the constant speed, or the harmonic mean of the speed at the stations (the mean
-    speed in time, as :func:`roadpipe.reconstruction.readers.read_record` states a
-    distance-sampled speed column: the same drive exported as a CSV gets the same); the anti-alias filter the
-    simulation recorded (``simulation.antialias``); the drive's TRUE payload, which only the
-    ``kalman_true_vehicle`` bound reads.
+    every station (``speed_at_distance_kmh`` where it varies along the drive, else the
+    drive's constant ``speed_kmh``); its stated speed, at which the per-class methods apply
+    their networks: the constant speed, or the harmonic mean of the speed at the stations (the
+    mean speed in time, as :func:`roadpipe.reconstruction.readers.read_record` states a
+    distance-sampled speed column: the same drive exported as a CSV gets the same); the
+    logger's anti-alias filter (``antialias``). ``truth`` (the full responses dataset) gives
+    the drive's TRUE payload, which only the ``kalman_true_vehicle`` bound reads.
     """
-    x = responses["distance_m"].values
-    names = [k for k in responses.data_vars if str(k).startswith("accel_")]
-    antialias = parameters_of(responses).get("simulation", {}).get("antialias") or "zero_phase"
-    varying = (responses["varying_speed"].values if "varying_speed" in responses.coords
-               else np.zeros(responses.sizes["record"], bool))
+    x = records["distance_m"].values
+    names = [k for k in records.data_vars if str(k).startswith("accel_")]
+    antialias = (records.attrs.get("antialias")
+                 or parameters_of(records).get("simulation", {}).get("antialias") or "zero_phase")
+    pays = (truth["payload_fraction"].values if truth is not None and "payload_fraction" in truth.coords
+            else None)
     out = []
-    for r in range(responses.sizes["record"]):
-        speed = float(responses["speed_kmh"].values[r])
+    for r in range(records.sizes["record"]):
+        speed = float(records["speed_kmh"].values[r])
         v = np.full(x.size, speed)
-        if "speed_at_distance_kmh" in responses and bool(varying[r]):
-            v = responses["speed_at_distance_kmh"].values[r]
-            speed = float(1.0 / np.mean(1.0 / v))   # the reader's rule for a distance-sampled speed
-        pay = (float(responses["payload_fraction"].values[r])
-               if "payload_fraction" in responses.coords or "payload_fraction" in responses else None)
-        out.append(DriveRecord(x, {k: responses[k].values[r] for k in names}, v,
+        if "speed_at_distance_kmh" in records:
+            at = records["speed_at_distance_kmh"].values[r]
+            if np.ptp(at) > 0:                    # varies along the drive
+                v = at
+                speed = float(1.0 / np.mean(1.0 / v))   # the reader's rule for a distance-sampled speed
+        pay = float(pays[r]) if pays is not None else None
+        out.append(DriveRecord(x, {k: records[k].values[r] for k in names}, v,
                                payload_fraction=pay, nominal_speed_kmh=speed,
                                antialias=str(antialias),
-                               source={"dataset": responses.attrs.get("kind", "vehicle_responses"),
+                               source={"dataset": records.attrs.get("kind", "vehicle_responses"),
                                        "record": r}))
     return out
 
@@ -137,7 +167,7 @@ def workflow_reconstructors(family: str, protocols, *, model_files=(), assessmen
 
 
 def reconstruct_scenario(family: str, responses: xr.Dataset, reconstructors: dict,
-                         true_vehicle: dict | None = None) -> xr.Dataset:
+                         true_vehicle: dict | None = None, truth: xr.Dataset | None = None) -> xr.Dataset:
     """The methods of one family on every drive of a scenario, through the pipeline the
     command runs (:func:`roadpipe.reconstruction.pipeline.reconstruct_record`).
 
@@ -158,6 +188,11 @@ def reconstruct_scenario(family: str, responses: xr.Dataset, reconstructors: dic
         profile.
     true_vehicle : dict, optional
         The simulator's exact vehicle: the estimated sprung mass is scored against it.
+    truth : xarray.Dataset, optional
+        The full responses dataset (road, payload), given only to a family with a method that
+        reads the truth (``open_loop``, ``persistence``, the ``kalman_true_vehicle`` bound);
+        ``responses`` may then be its :func:`record_view`. Without it a full ``responses``
+        dataset serves as its own truth.
 
     Returns
     -------
@@ -175,15 +210,19 @@ def reconstruct_scenario(family: str, responses: xr.Dataset, reconstructors: dic
     unknown = [p for p in protocols if p not in methods.FAMILY_PROTOCOLS[family]]
     if unknown:
         raise ValueError(f"{family} does not run {', '.join(unknown)}")
-    records = drive_records(responses)
-    truth = responses["road_front_m"].values
+    if truth is None and "road_front_m" in responses:
+        truth = responses
+    records = drive_records(responses, truth)
+    true_profile = truth["road_front_m"].values if truth is not None else None
     n_rec, n_x = len(records), responses.sizes["distance_m"]
     results = {p: [] for p in protocols}
     refusals = np.full((len(protocols), n_rec), "", dtype=object)
     seconds = dict.fromkeys(protocols, 0.0)
     for i, (p, rec_obj) in enumerate(reconstructors.items()):
         for r, record in enumerate(records):
-            truth_r = truth[r] if rec_obj.method.reads_true_profile else None
+            if rec_obj.method.reads_true_profile and true_profile is None:
+                raise ValueError(f"{p} reads the true profile: pass the truth dataset")
+            truth_r = true_profile[r] if rec_obj.method.reads_true_profile else None
             try:
                 rc = pipeline.reconstruct_record(record, rec_obj.with_seed(r), true_profile=truth_r)
             except InputError as exc:    # refused as the command refuses it: scored as missing
@@ -345,7 +384,12 @@ def profile_metrics(est: np.ndarray, true: np.ndarray, dx_m: float, assessment_c
 
     Metrics use the finite span of ``est`` only and the same span of the truth (also for the
     true IRI, ``iri_true_span_m_per_km``). The band-passed
-    comparison filters both profiles over that span with the same zero-phase filter.
+    comparison filters both profiles over that span with the same zero-phase filter. An
+    estimate masked inside its span (NaN stretches) is scored over its finite runs of at
+    least ``welch_nperseg`` samples: R and error over their samples (band-passed run by run),
+    the IRI of estimate and truth over the same runs (:func:`roadpipe.physics.assess.iri_of_runs`),
+    class and PSD by Welch over the runs (:func:`roadpipe.physics.assess.welch_psd_runs`);
+    NaN metrics when no run is that long.
     """
     span = pipeline.finite_span(est)
     e, t = est[span], true[span]
@@ -353,6 +397,29 @@ def profile_metrics(est: np.ndarray, true: np.ndarray, dx_m: float, assessment_c
            "iri_est_m_per_km": np.nan, "iri_true_span_m_per_km": np.nan, "gd_n0_est_m3": np.nan,
            "class_est": "", "psd_est_m3": None}
     if e.size < max(64, assessment_cfg["welch_nperseg"]):
+        return out
+    if not np.isfinite(e).all():   # masked stretches: over the finite runs of >= nperseg
+        nper = int(assessment_cfg["welch_nperseg"])
+        runs = assess.finite_runs(e, nper)
+        if not runs:
+            return out
+        t = np.asarray(t, dtype=float)
+        keep = np.zeros(e.size, dtype=bool)
+        for r in runs:
+            keep[r] = True
+        ee, tt = np.where(keep, e, np.nan), np.where(keep, t, np.nan)
+        band = tuple(assessment_cfg["observable_band_m"])
+        eb = np.concatenate([assess.bandpass(e[r], dx_m, band) for r in runs])
+        tb = np.concatenate([assess.bandpass(t[r], dx_m, band) for r in runs])
+        er, tr = e[keep], t[keep]
+        n, psd = assess.welch_psd_runs(ee, dx_m, nperseg=nper)
+        gd = assess.fit_gd_n0(n, psd, band_cpm=tuple(assessment_cfg["classify_band_cpm"]))
+        out.update(
+            r_raw=assess.pearson_r(er, tr), error_raw_pct=assess.error_percent(er, tr),
+            r_band=assess.pearson_r(eb, tb), error_band_pct=assess.error_percent(eb, tb),
+            iri_est_m_per_km=assess.iri_of_runs(ee, dx_m)["iri_m_per_km"],
+            iri_true_span_m_per_km=assess.iri_of_runs(tt, dx_m)["iri_m_per_km"],
+            gd_n0_est_m3=gd, class_est=assess.iso_class_of(gd), psd_est_m3=psd)
         return out
     band = tuple(assessment_cfg["observable_band_m"])
     eb, tb = assess.bandpass(e, dx_m, band), assess.bandpass(t, dx_m, band)

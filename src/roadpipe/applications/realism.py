@@ -22,7 +22,8 @@ Kinds (:data:`KINDS`):
                 errors of a few metres correlated over tens of seconds, dropouts up to 10 s
 ``road_law``    waviness w U(1.5, 3), or the paper's two-slope Eq. 7
 ``changing``    roughness changing along the road (class B, then E)
-``very_rough``  classes G-H at 15-30 km/h
+``very_rough``  class G up to its border with H, at 16-25 km/h (slower than the others:
+                rougher roads are driven slower; class H at these speeds lifts the axles)
 ``measured``    the ERPUG profiles (``measured_profiles``), not ISO syntheses
 ``sensor``      coloured (pink) noise, bias and gain error
 ``slow``        slow-downs below 10 km/h and stops of a few seconds
@@ -116,12 +117,13 @@ def draw_drive(spec: dict, i: int) -> dict:
         d["truck"].update(cog_shift_m=float(rng.uniform(-0.3, 0.3)),
                           wheelbase_scale=float(rng.uniform(0.97, 1.03)),
                           inertia_factor=float(rng.uniform(0.8, 1.2)),
-                          driver_mass_kg=float(rng.uniform(55.0, 110.0)),
+                          driver_mass_kg=float(rng.uniform(50.0, 105.0)),
                           seat_scale=float(rng.uniform(0.7, 1.3)))
         d["structure"] = {"footprint_m": float(rng.uniform(0.3, 0.6)),
-                          "rebound_to_compression": float(rng.uniform(1.5, 3.0)),
+                          "rebound_ratio": float(rng.uniform(1.5, 3.0)),
                           "knee_mps": float(rng.uniform(0.1, 0.3)),
-                          "digressive": float(rng.uniform(0.3, 0.7))}
+                          "high_speed_slope": float(rng.uniform(0.3, 0.7)),
+                          "tyre_liftoff": True}
     if "forces" in br:
         d["forces"] = {"scale": float(rng.uniform(1.0, 3.0))}
     if "odometer" in br and "gps" not in br:
@@ -146,12 +148,11 @@ def draw_drive(spec: dict, i: int) -> dict:
                                   "at_m": float(rng.uniform(0.3, 0.7)) * d["length_m"],
                                   "blend_m": 20.0}}
         d["iso_class"] = f"{first}>{second}"
-    if kind == "very_rough":
-        cls = str(rng.choice(["G", "H"]))
-        d["iso_class"] = cls
-        d["gd_n0_m3"] = float(math.exp(rng.uniform(math.log(_road.gd_n0(cls, "lower")),
-                                                   math.log(_road.gd_n0(cls, "mean")))))
-        d["speed"]["cruise_kmh"] = float(rng.uniform(15.0, 30.0))
+    if kind == "very_rough":               # class G up to the G/H border, slowly
+        d["iso_class"] = "G"
+        d["gd_n0_m3"] = float(math.exp(rng.uniform(math.log(_road.gd_n0("G", "lower")),
+                                                   math.log(_road.gd_n0("G", "upper")))))
+        d["speed"]["cruise_kmh"] = float(rng.uniform(16.0, 25.0))
     if kind == "measured":
         profiles = list(spec["measured_profiles"])
         if profiles:
@@ -273,41 +274,39 @@ def simulate_drive(d: dict, spec: dict, vehicle_cfg: dict, dx_m: float) -> tuple
                               **{k: tr[k] for k in ("cog_shift_m", "wheelbase_scale", "inertia_factor",
                                                     "driver_mass_kg", "seat_scale") if k in tr})
     st = d["structure"]
-    dampers = (_sim.DamperLaw(rebound_to_compression=st["rebound_to_compression"],
-                              knee_mps=st["knee_mps"], digressive=st["digressive"])
-               if st else None)
+    dampers = (_sim.DamperLaw(rebound_ratio=st["rebound_ratio"], knee_mps=st["knee_mps"],
+                              high_speed_slope=st["high_speed_slope"]) if st else None)
     forces = d["forces"]
     out = _sim.simulate_logged_drive(
         x_road, z_road, truck, d["payload_fraction"], t, v, log_rate_hz=fs,
-        footprint_m=st.get("footprint_m"), dampers=dampers,
+        footprint_m=st.get("footprint_m"), dampers=dampers, tyre_liftoff=bool(st.get("tyre_liftoff")),
         extraneous_forces=forces is not None,
         force_levels=(None if forces is None else _force_levels(forces["scale"])),
         seed=int(np.random.SeedSequence([spec["seed"], STREAMS["sim"], i]).generate_state(1)[0]))
     rng = _rng(spec["seed"], "noise", i)
-    cols = {"time_s": out["time_s"]}
+    measured = {}
+    sn = d["sensor"]
     for c in d["channels"]:
         a = np.asarray(out[c], dtype=float)
         rms = float(np.std(a))
-        sn = d["sensor"]
-        a = _sim.sensor_errors(a, fs, rng, white_rms=d["noise_to_signal"] * rms,
-                               coloured_rms=sn.get("coloured_to_signal", 0.0) * rms,
-                               bias=sn.get("bias_mps2", 0.0), gain=sn.get("gain", 1.0))
-        cols[c] = a
+        measured[c] = _sim.sensor_errors(a, fs, rng, white_rms=d["noise_to_signal"] * rms,
+                                         coloured_rms=sn.get("coloured_to_signal", 0.0) * rms,
+                                         bias=sn.get("bias_mps2", 0.0), gain=sn.get("gain", 1.0))
     true_v = np.asarray(out["speed_kmh"], dtype=float)
     lg = d["logging"]
     if lg["speed"] == "gps":
         g = lg["gps"]
         centre = _sim.road_centreline(float(out["distance_m"][-1]) + 50.0, _rng(spec["seed"], "gps", i))
         dur = float(out["time_s"][-1])
-        drops = [(p["at"] * dur, p["duration_s"]) for p in g["dropouts"]]
         fixes = _sim.gps_fixes(out["time_s"], out["distance_m"], true_v, centre,
                                _rng(spec["seed"], "gps", 1000 + i), rate_hz=g["rate_hz"],
-                               sigma_m=g["sigma_m"], tau_s=g["tau_s"], dropouts=drops,
+                               sigma_m=g["sigma_m"], tau_s=g["tau_s"],
+                               dropouts=[(p["at"] * dur, p["duration_s"]) for p in g["dropouts"]],
                                speed_noise_mps=g["speed_noise_mps"], speed_bias=lg["speed_scale"])
-        rows = _sim.logger_columns(out["time_s"], fixes)
-        cols.update(speed_kmh=rows["speed_kmh"], lat=rows["lat"], lon=rows["lon"])
+        cols = _sim.logger_rows(out, fixes, accel=measured, channels=d["channels"])
     else:
-        cols["speed_kmh"] = _sim.odometer_speed(true_v, lg["speed_scale"])
+        cols = _sim.logger_rows(out, accel=measured, channels=d["channels"],
+                                speed_kmh=_sim.odometer_speed(true_v, lg["speed_scale"]))
     truth = {"time_s": out["time_s"], "distance_m": np.asarray(out["distance_m"], dtype=float),
              "speed_kmh": true_v, "road_x_m": x_road, "road_z_m": z_road,
              "vehicle": truck, "length_m": d["length_m"]}
@@ -324,27 +323,13 @@ def _force_levels(scale: float) -> dict:
     return lev
 
 
-#: Column order of a drive's CSV (those the drive has).
-COLUMN_ORDER = ("time_s", "speed_kmh", "lat", "lon", *CHANNELS)
-
-
 def write_drive(path, columns: dict) -> Path:
-    """The drive as the CSV a logger writes: a header, one row per IMU sample, an empty cell
-    where the GPS gave no value (atomic)."""
-    import pandas as pd
-
+    """The drive as the CSV a logger writes (:func:`roadpipe.physics.realism.write_logger_csv`:
+    empty cells where the GPS gave no value), atomically."""
     from roadpipe.io import atomic_path
 
-    names = [c for c in COLUMN_ORDER if c in columns]
-    df = pd.DataFrame({c: columns[c] for c in names})
-    formats = {"time_s": "%.5f", "lat": "%.8f", "lon": "%.8f"}
     with atomic_path(path) as tmp:
-        with open(tmp, "w") as f:
-            f.write(",".join(names) + "\n")
-            arr = [df[c].to_numpy() for c in names]
-            for row in zip(*arr):
-                f.write(",".join("" if not np.isfinite(v) else (formats.get(n, "%.7g") % v)
-                                 for n, v in zip(names, row)) + "\n")
+        _sim.write_logger_csv(tmp, columns)
     return Path(path)
 
 

@@ -192,7 +192,10 @@ def score_drive(output, road_x, road_z, dx_m: float, band_m=(1.0, 50.0),
 def _q(values, q) -> float:
     v = np.asarray(values, dtype=float)
     v = np.where(np.isnan(v), np.inf, v)          # a metric that could not be made is a failure
-    return float(np.quantile(v, q)) if v.size else float("nan")
+    if not v.size:
+        return float("nan")
+    # no interpolation towards a failure (inf): the percentile is a drive's value or inf
+    return float(np.quantile(v, q, method="inverted_cdf" if np.isinf(v).any() else "linear"))
 
 
 def summary_rows(df) -> list[dict]:

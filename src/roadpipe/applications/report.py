@@ -375,7 +375,10 @@ def _pct(values, q, failure=None):
     if failure is not None:
         v = np.where(np.isnan(v), failure, v)
     v = v[~np.isnan(v)]
-    return float(np.percentile(v, q)) if v.size else np.nan
+    if not v.size:
+        return np.nan
+    # no interpolation towards a failure (inf): the percentile is then a drive's value or inf
+    return float(np.percentile(v, q, method="inverted_cdf" if np.isinf(v).any() else "linear"))
 
 
 def generalisation_rows(ds: xr.Dataset, mask=None) -> list[dict]:
