@@ -53,7 +53,7 @@ def test_a_refused_drive_counts_as_a_failure():
 
     m = ra.score_drive(None, np.arange(10.0), np.zeros(10), 0.25)
     assert m["status"] == "refused" and m["r_band_reported"] == 0.0 and np.isinf(m["iri_error_pct"])
-    row = {"route": "x", "drive": "d", "kind": "k", "error": "refused", "has_gps": False,
+    row = {"route": "x", "drive": "d", "kind": "k", "iso_class": "C", "error": "refused", "has_gps": False,
            "stationing_error_pct": np.nan, **m}
     row["segment_errors_pct"] = "[Infinity]"
     ok = {**row, "status": "ok", "r_band_reported": 0.99, "r_band_registered": 0.99,
