@@ -70,6 +70,7 @@ rule report_md:
         table4=res("tables", "table4.csv"),
         table4_md=res("tables", "table4.md"),
         modes=res("responses", "step_response.nc"),
+        realism=[res("tables", "realism.md")] if "realism" in config else [],
     output:
         res("REPORT.md"),
     params:

@@ -14,6 +14,8 @@ def main(inputs, outputs, params, threads):
     table4_md = Path(inputs.table4).with_suffix(".md").read_text()
     modes = io.read_netcdf(inputs.modes, kind="step_response")
     text = report.build_report(assessments, table4_md, modes)
+    if len(inputs.realism):
+        text += "\n" + report.realism_section(Path(inputs.realism[0]).read_text())
     with io.atomic_path(outputs[0]) as tmp:
         tmp.write_text(text)
 

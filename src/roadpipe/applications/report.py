@@ -714,3 +714,30 @@ def selfcal_targets_markdown(rows: list[dict]) -> str:
     return _md_table(["target", "wanted", "measured", "met"],
                      [[r["target"], r["wanted"], r["measured"],
                        "–" if r["met"] is None else ("yes" if r["met"] else "no")] for r in rows])
+
+
+def realism_section(tables_md: str) -> str:
+    """REPORT.md's section on the realism drives: what they break, then their tables
+    (``tables/realism.md``, rule realism_summary)."""
+    lines = [
+        "## Beyond the simulator: the realism drives",
+        "",
+        "Every drive above comes from the model the methods assume. The realism drives do not",
+        "(`roadpipe.applications.realism`, config `realism`, a seed never tuned on): each is",
+        "simulated by an independent time-domain simulator (`roadpipe.physics.realism`) on its own",
+        "truck (the data sheet x U(0.9, 1.1) per parameter), logged at 200 Hz as a logger's CSV,",
+        "and breaks one assumption (its kind): tyre enveloping, asymmetric dampers and geometry",
+        "errors (`truck`), engine and tyre forces (`forces`), a logged speed off by up to 2 %",
+        "(`odometer`), GPS speed and lat/lon fixes with dropouts (`gps`), roads outside the",
+        "training law (`road_law`, `changing`, `very_rough`, `measured`), coloured noise, bias",
+        "and gain (`sensor`), slow-downs and stops (`slow`), one accelerometer (`one_channel`),",
+        "or all at once (`everything`). Each drive goes through `roadpipe reconstruct` with its",
+        "defaults (one route per method, `--segment-m 100`), and the command's own output files",
+        "are scored against a truth file that only the assessment reads. Band R is given at the",
+        "positions the command reports and once re-registered (best distance scale and offset).",
+        "A refused drive counts as a failure (R 0, error inf).",
+        "",
+    ]
+    body = tables_md.replace("\n## ", "\n### ")
+    body = ("#" + body) if body.startswith("## ") else body
+    return "\n".join(lines) + body + "\n"
