@@ -57,6 +57,11 @@ __all__ = [
     "write_logger_csv",
 ]
 
+def _rng(rng):
+    """A ``numpy.random.Generator`` from a Generator or a seed."""
+    return rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+
+
 # --------------------------------------------------------------------------------------
 # the drive's own truck
 # --------------------------------------------------------------------------------------
@@ -98,7 +103,8 @@ def true_vehicle(params, rng, *, spread=0.10, cog_shift_m=0.0, wheelbase_scale=1
     ----------
     params : dict
         Vehicle parameters (:func:`roadpipe.physics.vehicle.load_parameters`).
-    rng : numpy.random.Generator
+    rng : numpy.random.Generator or int
+        The generator, or a seed of one.
     spread : float
         Half-width of the relative spread, 0 <= spread < 0.5 [-] (default 0.10).
     cog_shift_m : float
@@ -129,6 +135,7 @@ def true_vehicle(params, rng, *, spread=0.10, cog_shift_m=0.0, wheelbase_scale=1
             raise ValueError(f"{name} must be finite and > 0, got {f!r}")
     V.validate_parameters(params)
     out = copy.deepcopy(params)
+    rng = _rng(rng)
     factors = rng.uniform(1.0 - s, 1.0 + s, size=len(SPREAD_PATHS))
     for (blk, key), f in zip(SPREAD_PATHS, factors):
         if key in out.get(blk, {}):
@@ -328,8 +335,18 @@ def _modal_response(Phi, W, Cout):
     for i, li in enumerate(lam[keep]):
         Y[i, 1:] = scipy.signal.lfilter([1.0], [1.0, -li], Wm[i])
     Cy = (Cout @ Vm[:, keep]) * weight
-    return (np.ascontiguousarray(Cy.real) @ np.ascontiguousarray(Y.real)
-            - np.ascontiguousarray(Cy.imag) @ np.ascontiguousarray(Y.imag))
+    return (_matmul(np.ascontiguousarray(Cy.real), np.ascontiguousarray(Y.real))
+            - _matmul(np.ascontiguousarray(Cy.imag), np.ascontiguousarray(Y.imag)))
+
+
+def _matmul(a, b, chunk=8192):
+    """``a @ b`` for a short ``a`` and a long ``b``, in column chunks: each product stays
+    below the BLAS threading threshold (a multithreaded GEMM this small is several times
+    slower on a busy machine)."""
+    out = np.empty((a.shape[0], b.shape[1]))
+    for c0 in range(0, b.shape[1], chunk):
+        np.matmul(a, b[:, c0:c0 + chunk], out=out[:, c0:c0 + chunk])
+    return out
 
 
 def _check_time(time_s, speed_kmh):
@@ -392,9 +409,11 @@ def simulate_logged_drive(distance_m, elevation_m, params, payload_fraction, tim
     phase, ``scipy.signal.sosfiltfilt``) at the internal rate, and every m-th internal sample
     is kept.
 
-    Speed: a 1 km drive at 30-60 km/h (about 80 s) at 200 Hz logging and 2 kHz internally
-    takes about 0.15 s with linear dampers and 1.3 s with nonlinear dampers and lift-off
-    (one core, numpy 2; ``tests/test_realism_physics.py`` checks < 10 s).
+    Speed (measured): a 1 km drive at 30-60 km/h (80 s) at 200 Hz logging and 2 kHz
+    internally takes 0.3-0.5 s with linear dampers (with footprint and forces too), 2-3 s
+    with nonlinear dampers, 3.5-4 s with dampers, lift-off, footprint and forces: the
+    correction loop costs ~12 us per internal step (one core of a busy two-core machine;
+    ``tests/test_realism_physics.py::test_one_km_drive_is_fast`` checks < 3 s and < 10 s).
 
     Parameters
     ----------
@@ -522,7 +541,7 @@ def simulate_logged_drive(distance_m, elevation_m, params, payload_fraction, tim
         Dr.append(dr)
     Cout = np.vstack([np.atleast_2d(r) for r in rows])
     Dout, Drate = np.vstack(Du), np.vstack(Dr)
-    W = B0 @ u[:, :-1] + B1 @ u[:, 1:]
+    W = _matmul(B0, u[:, :-1]) + _matmul(B1, u[:, 1:])
     y = _modal_response(Phi, W, Cout) + Dout @ u
     if np.any(Drate):
         y += Drate @ np.gradient(u_road, h, axis=1)
@@ -530,7 +549,7 @@ def simulate_logged_drive(distance_m, elevation_m, params, payload_fraction, tim
     attrs_nl = {"liftoff_fraction": 0.0, "damper_step_figure": 0.0, "liftoff_step_figure": 0.0}
     if nf:
         fc, attrs_nl = _corrections(nonlin, y[n:], Phi, Gam, Cout[n:], h, veh, Minv, g)
-        Wc = Gam @ fc[:, :-1]
+        Wc = _matmul(Gam, fc[:, :-1])
         y += _modal_response(Phi, Wc, Cout)
         y[:n] += (Minv @ np.column_stack([el.b_dof for _, el, _ in nonlin])) @ fc
 
@@ -662,7 +681,8 @@ def sensor_errors(a, fs_hz, rng, *, white_rms=0.0, coloured_rms=0.0, coloured_ki
         True acceleration [m/s^2], 1-D.
     fs_hz : float
         Sampling rate [Hz].
-    rng : numpy.random.Generator
+    rng : numpy.random.Generator or int
+        The generator, or a seed of one.
     white_rms, coloured_rms, bias : float
         [m/s^2].
     coloured_kind : {"pink", "ar1"}
@@ -678,6 +698,7 @@ def sensor_errors(a, fs_hz, rng, *, white_rms=0.0, coloured_rms=0.0, coloured_ki
     ndarray
         The reading [m/s^2].
     """
+    rng = _rng(rng)
     a = np.asarray(a, float)
     n = a.size
     fs = float(fs_hz)
@@ -731,6 +752,23 @@ def road_centreline(length_m, rng, *, spacing_m=1.0, curvature_rms_1pm=1 / 400,
     heading's unit vector, by the midpoint rule at `spacing_m` (chord error ``ds^2 k^2 / 24``,
     1e-11 relative at the defaults).
 
+    Parameters
+    ----------
+    length_m : float
+        Length of the road [m].
+    rng : numpy.random.Generator or int
+        The generator, or a seed of one.
+    spacing_m : float
+        Step along the road [m] (default 1).
+    curvature_rms_1pm : float
+        Rms curvature [1/m] (0: a straight road).
+    correlation_m : float
+        Correlation length of the curvature [m].
+    heading_deg : float, optional
+        Initial heading, clockwise from north [deg] (default random).
+    start_m : float
+        Stationing of the start [m]: ``s_m`` runs from it, as the drive's ``distance_m``.
+
     Returns
     -------
     dict
@@ -738,6 +776,7 @@ def road_centreline(length_m, rng, *, spacing_m=1.0, curvature_rms_1pm=1 / 400,
         ``north_m`` [m] (0 at the start), ``heading_rad`` (clockwise from north),
         ``curvature_1pm`` [1/m].
     """
+    rng = _rng(rng)
     L = float(length_m)
     ds = float(spacing_m)
     n = math.ceil(L / ds) + 1
@@ -820,7 +859,8 @@ def gps_fixes(time_s, distance_m, speed_kmh, centreline, rng, *, rate_hz=1.0, si
         The drive's true log (:func:`simulate_logged_drive`).
     centreline : dict
         :func:`road_centreline` (its ``s_m`` must cover `distance_m`).
-    rng : numpy.random.Generator
+    rng : numpy.random.Generator or int
+        The generator, or a seed of one.
     rate_hz : float
         Fix rate [Hz], typically 1-10.
     sigma_m, tau_s : float
@@ -841,6 +881,7 @@ def gps_fixes(time_s, distance_m, speed_kmh, centreline, rng, *, rate_hz=1.0, si
         ``north_m`` [m] (the fix, local), ``true_east_m``, ``true_north_m`` [m], ``valid``
         (bool), ``attrs``.
     """
+    rng = _rng(rng)
     t = np.asarray(time_s, float)
     x = np.asarray(distance_m, float)
     v = np.asarray(speed_kmh, float) / 3.6
@@ -1000,4 +1041,6 @@ def concatenated_road(distance_m, elevation_a_m, elevation_b_m, at_m, fade_m=20.
         w = np.clip((x - float(at_m)) / f + 0.5, 0.0, 1.0)
     else:
         w = (x >= float(at_m)).astype(float)
-    return np.cos(0.5 * np.pi * w) * za + np.sin(0.5 * np.pi * w) * zb
+    wa, wb = np.cos(0.5 * np.pi * w), np.sin(0.5 * np.pi * w)
+    wa[w >= 1.0] = 0.0                                  # exactly road b beyond the fade
+    return wa * za + wb * zb
