@@ -226,12 +226,18 @@ def test_time_not_increasing(tmp_path):
 
 
 def test_gps_gap_too_long(tmp_path):
+    """A 3 s GPS gap is bridged by the track (fixes at its ends) with a warning; a 15 s gap
+    is bridged and masked, not refused."""
     path = write_csv(tmp_path / "tunnel.csv", logger_columns(gap=(30.0, 33.0)))
-    with pytest.raises(InputError) as exc:
-        logger.read_logger(path, MAPPING)
-    message = one_line(exc, path)
-    assert "speed_kmh (column 'gps_speed') has a gap of 3 s from t = 30 s to 33 s" in message
-    assert f"{readers.MAX_SPEED_GAP_S:g} s bridged" in message
+    rec = readers.record_from_logger(logger.read_logger(path, MAPPING), list(logger.ACCEL_NAMES))
+    message = " | ".join(rec.warnings)
+    assert "speed_kmh has a gap of 3 s from t = 30 s to 33 s" in message
+    assert "by the GPS track" in message and "uncertain by up to" in message
+    assert not rec.masked
+    path = write_csv(tmp_path / "long.csv", logger_columns(gap=(30.0, 45.0)))
+    rec = readers.record_from_logger(logger.read_logger(path, MAPPING), list(logger.ACCEL_NAMES))
+    assert len(rec.masked) == 1 and "speed gap of 15 s" in rec.masked[0]["reason"]
+    assert rec.masked[0]["end_m"] - rec.masked[0]["start_m"] == pytest.approx(15 * 15.0, rel=0.05)
 
 
 def test_ambiguous_speed_units(tmp_path):
@@ -306,8 +312,10 @@ def test_to_csv_round_trip(logger_file, tmp_path):
     out = rec.to_csv(tmp_path / "normalised.csv")
     back = readers.read_record(out, list(logger.ACCEL_NAMES), per_sample_speed=True)
     assert back.source["distance_from"].startswith("time_s x speed")
-    np.testing.assert_allclose(back.distance_m, rec.distance_m, atol=1e-3)
-    np.testing.assert_allclose(back.sample_speed_kmh, rec.speed_kmh, rtol=1e-8)
+    # stationed by the GPS track, as the in-memory route stations the logger record
+    direct = readers.record_from_logger(rec, list(logger.ACCEL_NAMES), per_sample_speed=True)
+    np.testing.assert_allclose(back.distance_m, direct.distance_m, atol=1e-3)
+    np.testing.assert_allclose(back.sample_speed_kmh, direct.sample_speed_kmh, rtol=1e-6)
     for name in logger.ACCEL_NAMES:
         np.testing.assert_allclose(back.channels[name], rec.channels[name], atol=1e-8)
     # and read_logger reads its own output back to the same record

@@ -588,15 +588,17 @@ def test_gps_gap_longer_than_the_limit_is_refused(range_models, varying, tmp_pat
     bad = _with_speed(tmp_path / "gap.csv", cols, gps, empty=False)  # "nan" cells this time
     assert ",nan," in bad.read_text()
     out = tmp_path / "out"
-    status, err = fails(capsys, bad, "--models", range_models, "--out", out)
-    assert status == 2
-    assert "gap of 3 s from t = 20 s to 23 s" in err and "MAX_SPEED_GAP_S" in err, err
-    assert_nothing_written(out)
+    # bridged in time now (gaps up to MAX_SPEED_GAP_S), with a warning stating the uncertainty
+    rec = readers.read_record(bad, ["accel_sprung_mps2"], per_sample_speed=True)
+    warned = " | ".join(rec.warnings)
+    assert "gap of 3 s from t = 20 s to 23 s" in warned and "uncertain by up to" in warned, warned
+    assert not rec.masked
     # at the start: no speed for the first 2.5 s
     start = np.where(t < 2.5 - 1e-9, np.nan, cols["speed_kmh"])
-    _, err = fails(capsys, _with_speed(tmp_path / "start.csv", cols, start), "--models",
-                   range_models, "--out", out)
-    assert "gap of 2.5 s from t = 0 s" in err and "at the start" in err, err
+    rec = readers.read_record(_with_speed(tmp_path / "start.csv", cols, start),
+                              ["accel_sprung_mps2"], per_sample_speed=True)
+    warned = " | ".join(rec.warnings)
+    assert "gap of 2.5 s from t = 0 s" in warned and "at the start" in warned, warned
     # a NaN acceleration is still an error
     acc = dict(cols, accel_sprung_mps2=np.where(np.arange(n) == 500, np.nan, cols["accel_sprung_mps2"]))
     _, err = fails(capsys, _table(tmp_path / "nan.csv", acc), "--models", range_models, "--out", out)
@@ -829,13 +831,12 @@ def test_kalman_bad_input(kalman_run, tmp_path, capsys):
     status, err = fails(capsys, stop, *base)
     assert status == 2 and "a stop" in err, err
     assert_nothing_written(out)
-    # a gap in the speed column longer than the bridged 2 s
+    # a gap in the speed column of 5 s: bridged now, with a warning (not refused)
     v = cols["speed_kmh"].copy()
     v[(cols["time_s"] > 20.0) & (cols["time_s"] < 25.0)] = np.nan
     gap = _with_speed(tmp_path / "gap.csv", cols, v)
-    status, err = fails(capsys, gap, *base)
-    assert status == 2 and "gap" in err, err
-    assert_nothing_written(out)
+    rec = readers.read_record(gap, ["accel_sprung_mps2"], per_sample_speed=True)
+    assert any("gap of 5 s" in w for w in rec.warnings), rec.warnings
     # no channel the route uses
     other = _table(tmp_path / "other.csv", {"time_s": cols["time_s"],
                                             "speed_kmh": cols["speed_kmh"],

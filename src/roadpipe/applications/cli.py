@@ -621,7 +621,7 @@ def _run_kwargs(args) -> dict:
                 vehicle=args.vehicle, selfcal=not args.no_selfcal, samples=args.samples,
                 seed=args.seed, figures=not args.no_figures,
                 noise_to_signal=args.noise_to_signal, selfcal_segment_m=args.selfcal_segment_m,
-                units=unit_choices(args))
+                units=unit_choices(args), distance_scale=getattr(args, "distance_scale", None))
 
 
 def _cmd(args) -> int:
@@ -709,6 +709,12 @@ def add_subcommand(sub) -> None:
                    help="known delay of the logger's accelerations [s], >= 0 (default 0): a "
                         "sample logged at t is taken as the vehicle at t - delay, i.e. moved "
                         "back by delay x speed")
+    p.add_argument("--distance-scale", default="none",
+                   help="none (default): the stations are the integrated speed, corrected by "
+                        "the GPS track when the record has lat/lon; a number: multiply the "
+                        "record's distances and speed by it (an odometer's known factor); "
+                        "auto: estimate the scale from the accelerations (the wheelbase delay, "
+                        "with the vehicle of --method kalman), reported with its standard error")
     add_unit_arguments(p)
     p.add_argument("--allow-extrapolation", action="store_true",
                    help="outside the trained speed range use the nearest trained speed (range "

@@ -1465,3 +1465,161 @@ def combine_known_road_calibrations(cals) -> dict:
 # ----------------------------------------------------------------------------- command
 
 
+
+
+# ======================================================================================
+# Distance scale from the wheelbase delay
+# ======================================================================================
+
+#: Distance scales k (record distance / true distance) the likelihood is profiled over by
+#: :func:`estimate_distance_scale`: 0.965-1.035 in steps of 0.5 % (odometer and GPS-speed
+#: errors are within +-2 %; an optimum on the grid's edge is reported with a warning).
+DISTANCE_SCALES = tuple(float(k) for k in np.round(np.arange(0.965, 1.03501, 0.005), 4))
+#: Standard-error factor of the Whittle likelihood of Hann-tapered periodograms: neighbouring
+#: bins' ordinates are correlated (|rho|^2 = 4/9 at one bin, 1/36 at two), which inflates the
+#: variance of a sum over bins by 1 + 2 (4/9 + 1/36) = 35/18 over the independent-bin form.
+WHITTLE_HANN_SE_FACTOR = math.sqrt(35.0 / 18.0)
+#: Grid points either side of the best one the parabola of :func:`estimate_distance_scale`
+#: is fitted to.
+DISTANCE_SCALE_FIT_HALF_WIDTH = 2
+
+
+@dataclass
+class DistanceScale:
+    """Result of :func:`estimate_distance_scale`.
+
+    ``scale`` is k, the record's distance over the true one (a logged speed 1 % high gives
+    k = 1.01; the true distances are the record's divided by k); ``std_error`` its standard
+    error from the profile likelihood's curvature (NaN when the optimum is on the grid's
+    edge); ``scales`` and ``nll`` the profile (negative log-likelihood minimised over every
+    other parameter at each k); ``calibration`` the self-calibration at k = 1 it started from.
+    """
+
+    scale: float
+    std_error: float
+    scales: np.ndarray
+    nll: np.ndarray
+    calibration: "Calibration"
+    seconds: float
+    warnings: list = field(default_factory=list)
+
+    def as_dict(self) -> dict:
+        return {"scale": self.scale, "std_error": self.std_error,
+                "scales": [float(k) for k in self.scales], "nll": [float(x) for x in self.nll],
+                "seconds": self.seconds, "warnings": list(self.warnings)}
+
+
+def _theta_of(cal: "Calibration", channels, parameters) -> np.ndarray:
+    """The optimiser's vector of a :class:`Calibration` (vehicle values, log Gd(n0), w, log noise)."""
+    return np.array([cal.factors[p] for p in parameters] + [math.log(cal.gd_n0_m3), cal.waviness]
+                    + [math.log(max(cal.noise_psd[c], 1e-300)) for c in channels], float)
+
+
+def estimate_distance_scale(inputs, speed_kmh, dx_m: float, nominal: dict, channels, *,
+                            calibration: "Calibration | None" = None,
+                            segment_m: float = SEGMENT_M, band_cpm=None, scales=None,
+                            parameters=PARAMETERS) -> DistanceScale:
+    """Estimate the record's distance scale k from the wheelbase delay in its accelerations.
+
+    If the logged speed is k times the true one (odometer tyre radius, GPS-speed bias), every
+    record distance is k times the true one, and so is the record's speed. In the record's
+    coordinates (its spacing ``dx_m``, its speed v) a wave of true wave number n_t appears at
+    n = n_t / k and excites f = n_t v_t = n v — the frequency map is unchanged — while the rear
+    wheel meets it one wheelbase L later in *true* distance, a phase ``2 pi n_t L = 2 pi n (k L)``:
+    the record is exactly that of a vehicle whose road-input offsets (the wheelbase, every
+    axle's offset) are k times its own, the vehicle's geometry (pitch lever arms) unchanged.
+    The road's spectrum in the record's coordinates is ``k Gd(k n)``, for a power law a change
+    of level only (absorbed by the free Gd(n0)), and the sensor noise, white in time, is
+    ``N v`` per cycle/m in the record's coordinates as in the true ones. (Equivalently: the true
+    spacing dx / k and speed v / k with the vehicle's own wheelbase; scaling the offsets is
+    the cheaper form of the same likelihood.) So the profile likelihood over k is the
+    Whittle likelihood of :func:`self_calibrate` with the offsets scaled, minimised over every
+    other parameter (vehicle factors, road level and waviness, noise) at each k.
+
+    The profile is evaluated on ``scales`` (default :data:`DISTANCE_SCALES`), each fit
+    started from its neighbour's optimum (the first from ``calibration``, the self-calibration
+    at k = 1, computed when not given); k̂ is the vertex of a parabola fitted to the best
+    grid point and :data:`DISTANCE_SCALE_FIT_HALF_WIDTH` points either side, its standard
+    error ``1 / sqrt(2 a)`` from the parabola's curvature a [nats], times
+    :data:`WHITTLE_HANN_SE_FACTOR` (the Hann-tapered periodogram's neighbouring bins are
+    correlated, which the Whittle likelihood ignores). The nominal vehicle's own errors are
+    not in it, so it is still optimistic (``bench/bench_distance_scale.py`` measures its
+    coverage: 48 % of +-1.96 SE intervals held the truth before the taper factor).
+
+    Parameters
+    ----------
+    inputs : array_like (T, C)
+        Acceleration channels [m/s^2] on the record's uniform distance grid.
+    speed_kmh : float or array (T,)
+        The record's speed [km/h] (as logged: the same scale as the distances).
+    dx_m : float
+        The record's station spacing [m].
+    nominal, channels, segment_m, band_cpm, parameters
+        As :func:`self_calibrate`.
+    calibration : Calibration, optional
+        The self-calibration of this record at k = 1 (the profile's start).
+    scales : sequence of float, optional
+        Increasing scales k to profile over (at least 3).
+
+    Returns
+    -------
+    DistanceScale
+    """
+    t0 = time.perf_counter()
+    channels = list(channels)
+    parameters = tuple(parameters)
+    u = np.asarray(inputs, float)
+    if u.ndim == 1:
+        u = u[:, None]
+    ks = np.asarray(DISTANCE_SCALES if scales is None else scales, float)
+    if ks.ndim != 1 or ks.size < 3 or not np.all(np.diff(ks) > 0) or not np.all(ks > 0):
+        raise ValueError("scales must be at least 3 increasing positive values")
+    if calibration is None:
+        calibration = self_calibrate(u, speed_kmh, dx_m, nominal, channels, segment_m=segment_m,
+                                     band_cpm=band_cpm, parameters=parameters)
+    segs = segments(u, speed_kmh, dx_m, segment_m, band_cpm)
+    lik = WhittleLikelihood(segs, nominal, channels, parameters)
+    theta_c = _theta_of(calibration, channels, parameters)
+    C = len(channels)
+    bounds = [factor_bounds(p) for p in parameters]
+    bounds += [(theta_c[len(parameters)] - 6, theta_c[len(parameters)] + 6), WAVINESS_BOUNDS]
+    bounds += [(x - 12, x + 12) for x in theta_c[len(parameters) + 2:len(parameters) + 2 + C]]
+    offsets = lik.family.offsets_m
+
+    def profile(k, theta0):
+        lik.phase = np.exp(-2j * math.pi * np.outer(lik.n, k * offsets))
+        res = fisher_scoring(lik, theta0, bounds)
+        return res["nll"], res["theta"]
+
+    nll = np.full(ks.size, np.nan)
+    start = int(np.argmin(np.abs(ks - 1.0)))
+    nll[start], theta_start = profile(ks[start], theta_c)
+    for direction in (1, -1):
+        theta = theta_start
+        i = start + direction
+        while 0 <= i < ks.size:
+            nll[i], theta = profile(ks[i], theta)
+            i += direction
+    best = int(np.argmin(nll))
+    warnings = []
+    h = DISTANCE_SCALE_FIT_HALF_WIDTH
+    lo, hi = max(0, best - h), min(ks.size, best + h + 1)
+    a = b = math.nan
+    if best in (0, ks.size - 1):
+        warnings.append(f"the distance scale's likelihood is best at the edge of the scales "
+                        f"profiled ({ks[best]:.4g}); the scale is outside "
+                        f"{ks[0]:.4g}-{ks[-1]:.4g} or not identifiable from this record")
+    elif hi - lo >= 3:
+        a, b, _ = np.polyfit(ks[lo:hi] - ks[best], nll[lo:hi], 2)
+    if math.isfinite(a) and a > 0:
+        k_hat = float(ks[best] - b / (2 * a))
+        se = float(WHITTLE_HANN_SE_FACTOR / math.sqrt(2 * a))
+        if not ks[lo] <= k_hat <= ks[hi - 1]:
+            k_hat = float(np.clip(k_hat, ks[lo], ks[hi - 1]))
+    else:
+        k_hat, se = float(ks[best]), math.nan
+        if not warnings:
+            warnings.append("the distance scale's profile likelihood is not convex around its "
+                            "best point: the scale is not identifiable from this record")
+    lik.phase = np.exp(-2j * math.pi * np.outer(lik.n, offsets))
+    return DistanceScale(k_hat, se, ks, nll, calibration, time.perf_counter() - t0, warnings)

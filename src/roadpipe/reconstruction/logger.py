@@ -76,8 +76,10 @@ Speed units (``speed_units``: "auto", "kmh", "mps"), the first rule that applies
    column is km/h; at or below it **refused** (30 km/h and 30 m/s are both road speeds).
 
 Speed gaps: :func:`roadpipe.reconstruction.readers.fill_speed_gaps` (linear in time between GPS
-values, the nearest value held at the ends; a gap longer than
-:data:`roadpipe.reconstruction.readers.MAX_SPEED_GAP_S` is an error). A stop (speed 0) is allowed; a
+values, the nearest value held at the ends; no gap is refused: the rows with a logged speed
+are kept in ``speed_given``, and :func:`roadpipe.reconstruction.readers.record_from_logger`
+bridges the gaps by the GPS track where it can and masks those longer than
+:data:`roadpipe.reconstruction.readers.MAX_SPEED_GAP_S`, as ``read_record`` does). A stop (speed 0) is allowed; a
 negative speed is an error. Without a speed column the speed is the gradient of
 ``distance_m`` over time. ``lat``/``lon``: a fix is a row with both; the rows between
 fixes are interpolated linearly in time, those before the first or after the last fix stay
@@ -137,7 +139,9 @@ class LoggerRecord:
         Position [degrees], interpolated between fixes; NaN before the first / after the
         last fix; None without lat/lon columns.
     distance_m : ndarray, shape (N,)
-        Travelled distance [m], non-decreasing.
+        Travelled distance [m], non-decreasing: the ``distance_m`` column, else the integral
+        of the speed (not yet stationed by the GPS track:
+        :func:`roadpipe.reconstruction.readers.record_from_logger` does that).
     notes : list of str
         What was assumed and done (units, gravity, gaps, rate), one sentence each.
     source : dict
@@ -153,21 +157,30 @@ class LoggerRecord:
     distance_m: np.ndarray
     notes: list = field(default_factory=list)
     source: dict = field(default_factory=dict)
+    #: rows with a logged speed value (bool, shape (N,)); None: every row (or no speed column)
+    speed_given: np.ndarray | None = None
+    #: rows with a lat/lon fix (bool, shape (N,)); None without lat/lon
+    fix: np.ndarray | None = None
 
     def to_csv(self, path) -> Path:
         """Write the record as the CSV ``roadpipe reconstruct`` reads, atomically.
 
-        Columns: ``time_s, speed_kmh``, the accelerations, ``distance_m`` (and ``lat, lon``
-        when present, ``nan`` where there is no fix; the reconstruction ignores them). The
+        Columns: ``time_s, speed_kmh`` (``nan`` on the rows without a logged speed, which
+        ``read_record`` bridges as the logger's reader did), the accelerations,
+        ``distance_m`` (and ``lat, lon`` when present, ``nan`` where there is no fix; the
+        record is stationed by them). The
         notes and the source file go first as ``#`` comment lines. ``read_record`` takes
         such a file as time-logged: its distance is the integral of ``speed_kmh`` from the
         first ``distance_m`` value (equal to ``distance_m`` unless that came from the file).
         """
-        cols = {"time_s": self.time_s, "speed_kmh": self.speed_kmh, **self.channels,
+        speed = self.speed_kmh if self.speed_given is None else np.where(
+            self.speed_given, self.speed_kmh, np.nan)
+        cols = {"time_s": self.time_s, "speed_kmh": speed, **self.channels,
                 "distance_m": self.distance_m}
         fmts = ["%.12g", "%.9g", *["%.9g"] * len(self.channels), "%.10g"]
         if self.lat is not None:
-            cols.update(lat=self.lat, lon=self.lon)
+            fix = np.isfinite(self.lat) if self.fix is None else self.fix
+            cols.update(lat=np.where(fix, self.lat, np.nan), lon=np.where(fix, self.lon, np.nan))
             fmts += ["%.10f", "%.10f"]
         comments = [f"# normalised by roadpipe.reconstruction.logger.read_logger from {self.source.get('file')} "
                     f"(sha256 {self.source.get('sha256')})"]
@@ -294,8 +307,7 @@ def read_logger(path, mapping=None, *, accel_units: str = "auto", speed_units: s
     ------
     roadpipe.io.InputError
         One line naming the file and the problem: missing file or mapped column, non-numeric
-        or non-finite cells, time not strictly increasing, a GPS speed gap longer than
-        :data:`roadpipe.reconstruction.readers.MAX_SPEED_GAP_S`, negative speed, ambiguous units or
+        or non-finite cells, time not strictly increasing, negative speed, ambiguous units or
         gravity level (unless forced), lat/lon out of range.
     """
     for arg, value, choices in (("accel_units", accel_units, ACCEL_UNIT_CHOICES),
@@ -369,6 +381,7 @@ def read_logger(path, mapping=None, *, accel_units: str = "auto", speed_units: s
         k = int(np.argmax(np.diff(distance) < 0)) + 1
         raise _error(path, f"distance column {used['distance_m']!r} decreases ({where(k)})")
     s_unit = None
+    given = None
     if "speed_kmh" in used:
         v_raw = values["speed_kmh"]
         if not np.isfinite(v_raw).any():
@@ -378,11 +391,8 @@ def read_logger(path, mapping=None, *, accel_units: str = "auto", speed_units: s
             k = int(np.argmax(neg))
             raise _error(path, f"speed column {used['speed_kmh']!r} is negative ({where(k)}: "
                                f"{v_raw[k]:g}); a stop is 0")
-        try:
-            filled, gap_note = fill_speed_gaps(path, t, v_raw)
-        except InputError as exc:  # name the file's column too
-            raise InputError(str(exc).replace(
-                "speed_kmh has", f"speed_kmh (column {used['speed_kmh']!r}) has", 1)) from None
+        filled, gap_note = fill_speed_gaps(path, t, v_raw)
+        given = np.isfinite(v_raw) if not np.isfinite(v_raw).all() else None
         s_unit = units.speed_unit(path, t, filled, float(np.nanmax(v_raw)),
                                   declared.get("speed_kmh"), speed_units, distance, fixes, notes,
                                   named="speed_kmh" in named)
@@ -411,5 +421,6 @@ def read_logger(path, mapping=None, *, accel_units: str = "auto", speed_units: s
               "rate_hz": rate, "accel_units": a_unit, "speed_units": s_unit,
               "gravity": gravity_done, "distance_from": distance_from}
     return LoggerRecord(np.asarray(t, dtype=float), np.asarray(speed, dtype=float), channels,
-                        lat, lon, np.asarray(x, dtype=float), notes, source)
+                        lat, lon, np.asarray(x, dtype=float), notes, source, given,
+                        None if fixes is None else np.isin(np.arange(t.size), fixes[0]))
 

@@ -15,14 +15,20 @@ import numpy as np
 from roadpipe.io import InputError, sha256_file
 from roadpipe import io
 from roadpipe.physics import sampling
+from roadpipe.reconstruction import stationing
 
 
 #: Longest stretch [s] of a time-logged record without a speed value (a GPS beside a faster
-#: IMU logs speed on some rows only, and loses its fix in tunnels or under trees) that
-#: :func:`read_record` bridges by linear interpolation in time. Measured from the last fix
-#: before the gap to the first after it (from the record's start / to its end for a gap there,
-#: where the nearest fix is held). 2 s at 50 km/h is 28 m of assumed constant acceleration.
-MAX_SPEED_GAP_S = 2.0
+#: IMU logs speed on some rows only, and loses its fix in tunnels or under trees) whose
+#: profile :func:`read_record` reports: bridged by the GPS track when there are fixes at both
+#: its ends, else by linear interpolation in time (:mod:`roadpipe.reconstruction.stationing`).
+#: Measured from the last speed value before the gap to the first after it (from the record's
+#: start / to its end for a gap there, where the nearest value is held). A longer gap is
+#: bridged too, but its stretch is masked (``Record.masked``: the profile is not reported).
+MAX_SPEED_GAP_S = 10.0
+#: Gaps up to this length [s] are bridged silently (a 1-10 Hz GPS beside the IMU, a short
+#: dropout); a longer one gets a warning stating its position uncertainty.
+QUIET_SPEED_GAP_S = 2.0
 
 
 #: Largest speed [km/h] a record may hold (beyond road vehicles: a unit or logging mistake).
@@ -86,7 +92,7 @@ def _suggest(missing: str, found) -> str:
 
 
 #: Columns that may be empty or NaN on some rows (bridged by :func:`read_record`).
-_GAPPY_COLUMNS = ("speed_kmh",)
+_GAPPY_COLUMNS = ("speed_kmh", "lat", "lon")
 
 #: The unit choices of :func:`read_record` (``units=``), all decided from the file by default.
 UNIT_DEFAULTS = {"accel_units": "auto", "time_units": "auto", "speed_units": "auto",
@@ -97,7 +103,7 @@ def _increasing(values) -> bool:
     return bool((np.diff(values) > 0).all())
 
 
-def _read_columns(path: Path, channels, extra=("speed_kmh",), *,
+def _read_columns(path: Path, channels, extra=("speed_kmh", "lat", "lon"), *,
                   prefer_time: bool = False, units: Mapping | None = None) -> tuple[dict, str, list]:
     """Numeric columns of a CSV or netCDF record, validated and in roadpipe's units; the
     position column used; and the notes on the units.
@@ -208,20 +214,27 @@ def _sensor_delay(value) -> float:
 
 
 def fill_speed_gaps(path, time_s, speed_kmh) -> tuple[np.ndarray, dict | None]:
-    """Bridge the rows without a speed (NaN) of a time-logged record.
+    """Bridge the rows without a speed (NaN) of a time-logged record by interpolation in time.
 
     A GPS logs the speed at 1-10 Hz beside a 100-1000 Hz IMU, so most rows may have none,
     and it loses its fix under trees or in a tunnel. Between two values the speed is
     interpolated linearly in time; before the first (after the last) value the nearest is
     held. A gap is measured from the last value before it to the first after it (from the
-    record's start / to its end at the ends); one longer than :data:`MAX_SPEED_GAP_S` is an
-    InputError naming its time and length (and how many such gaps there are).
+    record's start / to its end at the ends). No gap is refused here: :func:`read_record`
+    bridges the longer ones by the GPS track where it can, warns with their position
+    uncertainty, and masks those longer than :data:`MAX_SPEED_GAP_S`
+    (:mod:`roadpipe.reconstruction.stationing`).
 
     Returns
     -------
     (speed_kmh, note)
         The speed at every row [km/h]; ``note`` (for ``source["speed_gaps"]``) says how many
         rows had a value and the longest gap, None when no row lacked one.
+
+    Raises
+    ------
+    roadpipe.io.InputError
+        No row has a speed.
     """
     t = np.asarray(time_s, dtype=float)
     v = np.asarray(speed_kmh, dtype=float)
@@ -231,32 +244,43 @@ def fill_speed_gaps(path, time_s, speed_kmh) -> tuple[np.ndarray, dict | None]:
     idx = np.flatnonzero(ok)
     if idx.size == 0:
         raise InputError(f"{path}: speed_kmh has no value on any row")
-    inner = np.flatnonzero(np.diff(idx) > 1)   # gaps in time order: start, between, end
-    head, tail = int(idx[0] > 0), int(idx[-1] < t.size - 1)
-    g_from = np.concatenate([t[:1]] * head + [t[idx[inner]]] + [t[idx[-1:]]] * tail)
-    g_to = np.concatenate([t[idx[:1]]] * head + [t[idx[inner + 1]]] + [t[-1:]] * tail)
-    where = (["at the start of the record"] * head + ["between speed values"] * inner.size
-             + ["at the end of the record"] * tail)
-    lengths = g_to - g_from
-    long = np.flatnonzero(lengths > MAX_SPEED_GAP_S * (1 + 1e-9))
-    if long.size:
-        a, b, where = g_from[long[0]], g_to[long[0]], where[long[0]]
-        more = f" ({long.size} such gaps, the longest {lengths[long].max():.3g} s)" if long.size > 1 else ""
-        raise InputError(
-            f"{path}: speed_kmh has a gap of {b - a:.3g} s from t = {a:.6g} s to {b:.6g} s "
-            f"({where}){more}, longer than the {MAX_SPEED_GAP_S:g} s bridged by interpolation "
-            "(MAX_SPEED_GAP_S); cut the record there or supply the speed")
+    gaps = stationing.speed_gaps(t, v)
+    longest = max(g.length_s for g in gaps)
     filled = np.interp(t, t[idx], v[idx])
     step = np.median(np.diff(t[idx])) if idx.size > 1 else math.nan
+    n_long = sum(g.length_s > MAX_SPEED_GAP_S * (1 + 1e-9) for g in gaps)
     note = (f"speed_kmh given on {idx.size} of {t.size} rows (median {step:.3g} s apart), "
-            f"interpolated linearly in time between them; longest gap {lengths.max():.3g} s "
-            f"(at most {MAX_SPEED_GAP_S:g} s is bridged)")
+            f"interpolated linearly in time between them; longest gap {longest:.3g} s "
+            f"(gaps up to {MAX_SPEED_GAP_S:g} s are bridged"
+            + (f"; {n_long} longer one(s) masked)" if n_long else ")"))
     return filled, note
+
+
+def _gap_reports(gaps, t, x, masked: list, warnings: list) -> None:
+    """Warnings for the gaps longer than :data:`QUIET_SPEED_GAP_S` (their position
+    uncertainty) and the masked stretches of those longer than :data:`MAX_SPEED_GAP_S`."""
+    for g in gaps:
+        if g.length_s <= QUIET_SPEED_GAP_S * (1 + 1e-9):
+            continue
+        a, b = float(np.interp(g.t_from, t, x)), float(np.interp(g.t_to, t, x))
+        how = ("bridged by the GPS track (the error of the fixes at its two ends)"
+               if g.method == "track" else
+               "bridged by interpolation in time (worst case for |acceleration| <= "
+               f"{stationing.MAX_ACCEL_MPS2:g} m/s^2)")
+        text = (f"speed_kmh has a gap of {g.length_s:.3g} s from t = {g.t_from:.6g} s to "
+                f"{g.t_to:.6g} s ({g.where}, {a:.6g}-{b:.6g} m), {how}: the positions after it "
+                f"are uncertain by up to +-{g.uncertainty_m:.2g} m")
+        if g.length_s > MAX_SPEED_GAP_S * (1 + 1e-9):
+            masked.append({"start_m": a, "end_m": b,
+                           "reason": f"speed gap of {g.length_s:.3g} s (longer than "
+                                     f"{MAX_SPEED_GAP_S:g} s): the speed there is unknown"})
+            text += f"; longer than {MAX_SPEED_GAP_S:g} s, so {a:.6g}-{b:.6g} m is masked (not reported)"
+        warnings.append(text)
 
 
 def read_record(path, channels, speed_kmh: float | None = None,
                 sensor_delay_s: float = 0.0, *, per_sample_speed: bool = False,
-                units: Mapping | None = None) -> Record:
+                units: Mapping | None = None, distance_scale=None) -> Record:
     """Read an acceleration record and put it in the distance domain.
 
     Position (all through :mod:`roadpipe.physics.sampling`, the code the generalisation set uses),
@@ -272,6 +296,19 @@ def read_record(path, channels, speed_kmh: float | None = None,
 
     ``source["distance_from"]`` and ``source["stationing"]`` say which.
 
+    GPS track: a time-logged record with ``lat``/``lon`` columns (WGS84 degrees, empty or NaN
+    on rows without a fix) is stationed by its track: the integrated speed divided by the
+    scale k that makes it follow the track's length
+    (:func:`roadpipe.reconstruction.stationing.station_by_track`: the fixes in local metres,
+    the track fitted as splines of the integrated distance, the fixes' along-track
+    coordinates regressed on it), the speed likewise. ``source["stationing_info"]`` has the
+    ``method`` ("gps_track", "speed", "speed_scaled", "distance_m"), the ``scale`` k and its
+    ``scale_std_error``, the fixes' ``rms_residual_m`` and ``n_fixes``.
+    ``distance_scale``: a number c multiplies the distances and the speed (an odometer's known
+    factor; with a track, the speed is scaled before the track's fit); None: none. (``auto``,
+    the scale from the accelerations, is estimated by ``roadpipe reconstruct``, which knows
+    the vehicle.)
+
     Speed at every sample (``Record.sample_speed_kmh``; the range families use it sample by
     sample): the ``speed_kmh`` column at each sample, the constant ``--speed-kmh``, or
     ``distance_m / time_s`` differentiated (``numpy.gradient``). The drive's (mean) speed
@@ -283,8 +320,11 @@ def read_record(path, channels, speed_kmh: float | None = None,
 
     Speed gaps: in a time-logged record ``speed_kmh`` may be empty (or NaN) on rows without a
     GPS fix (a 1-10 Hz GPS beside a 100-1000 Hz IMU). :func:`fill_speed_gaps` interpolates it
-    linearly in time across gaps up to :data:`MAX_SPEED_GAP_S` (2 s), holding the nearest value
-    at the record's ends; a longer gap is an InputError naming its time and length. Without a
+    linearly in time, holding the nearest value at the record's ends; a gap with fixes at
+    both ends is then bridged by the track (:func:`roadpipe.reconstruction.stationing.bridge_gaps`).
+    A gap longer than :data:`QUIET_SPEED_GAP_S` (2 s) gets a warning naming its time, length
+    and the position uncertainty it leaves; one longer than :data:`MAX_SPEED_GAP_S` (10 s) is
+    masked too (``Record.masked``: the profile is not reported there), not refused. Without a
     usable ``time_s`` the speed column must be complete. The accelerations (and
     ``distance_m``, ``time_s``) must always be complete.
 
@@ -319,8 +359,9 @@ def read_record(path, channels, speed_kmh: float | None = None,
     ------
     roadpipe.io.InputError
         Missing/empty file, missing columns, non-numeric or NaN/inf values, non-increasing
-        position, missing or negative speed (0 only in a time-logged record), a speed gap
-        longer than :data:`MAX_SPEED_GAP_S`, a negative or NaN delay. NaN/inf gaps in the
+        position, missing or negative speed (0 only in a time-logged record), lat without lon
+        (or outside +-90 / +-180 degrees), fixes that do not move, a track that disagrees with
+        the speed by more than 20 %, a negative or NaN delay. NaN/inf gaps in the
         accelerations are not bridged: the tap windows would read invented data.
     """
     path = Path(path)
@@ -329,7 +370,8 @@ def read_record(path, channels, speed_kmh: float | None = None,
                                           units=units)
     source = {"input_file": str(path), "input_sha256": sha256_file(path),
               "position_column": position, "units": notes}
-    record = _record_from_columns(path, cols, channels, source, speed_kmh, delay, per_sample_speed)
+    record = _record_from_columns(path, cols, channels, source, speed_kmh, delay, per_sample_speed,
+                                  distance_scale)
     changed = ("x 9.80665", "x 3.6", "to s)", "to m)", "subtracted the record's mean",
                "netCDF coordinate")
     record.warnings[:0] = [n for n in notes if any(k in n for k in changed)]
@@ -337,7 +379,8 @@ def read_record(path, channels, speed_kmh: float | None = None,
 
 
 def record_from_logger(logged, channels, speed_kmh: float | None = None,
-                       sensor_delay_s: float = 0.0, *, per_sample_speed: bool = False) -> Record:
+                       sensor_delay_s: float = 0.0, *, per_sample_speed: bool = False,
+                       distance_scale=None) -> Record:
     """:func:`read_record` of a logger record already read by
     :func:`roadpipe.reconstruction.logger.read_logger`, without the file round trip.
 
@@ -360,26 +403,40 @@ def record_from_logger(logged, channels, speed_kmh: float | None = None,
         raise InputError(f"{path}: no {' or '.join(missing)} in the logger record (needed by the "
                          f"models); it has {', '.join(logged.channels) or 'no acceleration'} "
                          "(map the file's column with the logger mapping)")
-    cols = {"time_s": np.asarray(logged.time_s, dtype=float),
-            "speed_kmh": np.asarray(logged.speed_kmh, dtype=float),
+    speed = np.asarray(logged.speed_kmh, dtype=float)
+    given = getattr(logged, "speed_given", None)
+    if given is not None:      # the rows the logger had a speed on: the gaps are bridged here
+        speed = np.where(given, speed, np.nan)
+    cols = {"time_s": np.asarray(logged.time_s, dtype=float), "speed_kmh": speed,
             **{c: np.asarray(logged.channels[c], dtype=float) for c in channels},
             "distance_m": np.asarray(logged.distance_m, dtype=float)}
+    if getattr(logged, "lat", None) is not None:
+        fixed = getattr(logged, "fix", None)
+        fixed = np.isfinite(logged.lat) if fixed is None else fixed
+        cols["lat"] = np.where(fixed, logged.lat, np.nan)
+        cols["lon"] = np.where(fixed, logged.lon, np.nan)
     position = _position_column(path, cols, "distance_m", speed_kmh is None,
                                 lambda i: f"sample {i}")
     source = {"input_file": str(path), "input_sha256": logged.source.get("sha256"),
               "position_column": position, "logger_notes": list(logged.notes),
               "logger": {k: v for k, v in logged.source.items() if k not in ("file", "sha256")}}
-    return _record_from_columns(path, cols, channels, source, speed_kmh, delay, per_sample_speed)
+    return _record_from_columns(path, cols, channels, source, speed_kmh, delay, per_sample_speed,
+                                distance_scale)
 
 
 def _record_from_columns(path: Path, cols: dict, channels, source: dict, speed_kmh, delay: float,
-                         per_sample_speed: bool) -> Record:
+                         per_sample_speed: bool, distance_scale=None) -> Record:
     """The body of :func:`read_record` once the columns are read: position, speed, delay.
 
     One function because the stationing, the speed and the delay of one record are decided
     together from its columns.
     """
-    warnings = []
+    warnings, masked, gaps = [], [], []
+    factor = stationing.distance_factor(distance_scale)
+    if factor == "auto":
+        raise InputError("--distance-scale auto needs the vehicle: it is estimated by "
+                         "`roadpipe reconstruct` (applications.reconstruct.run), not by the reader")
+    fix = stationing.check_fixes(path, cols.get("lat"), cols.get("lon"))
     position = source["position_column"]
     t = cols.get("time_s")
     timed = t is not None and bool((np.diff(t) > 0).all())  # a usable time track
@@ -396,6 +453,7 @@ def _record_from_columns(path: Path, cols: dict, channels, source: dict, speed_k
             raise InputError(f"{path}: speed_kmh has {int(bad.sum())} empty/NaN value(s), first "
                              f"at sample {int(np.argmax(bad))}; gaps in the speed are bridged only "
                              "in a time-logged record (a strictly increasing time_s column)")
+        gaps = stationing.speed_gaps(t, v_col)
         v_col, gap_note = fill_speed_gaps(path, t, v_col)
         source["speed_gaps"] = gap_note
     time_logged = v_col is not None and timed
@@ -418,7 +476,19 @@ def _record_from_columns(path: Path, cols: dict, channels, source: dict, speed_k
         else:
             start = 0.0
             source["stationing"] = "from 0 m at the first sample (no distance_m column)"
-        x = sampling.distance_from_speed(t, v_col, start_m=start)
+        if factor is not None:     # a known factor (an odometer's): the speed is scaled by it
+            v_col = v_col * factor
+        st = stationing.station_by_track(path, t, v_col, start, cols.get("lat"), cols.get("lon"),
+                                         fix if fix is not None else np.zeros(t.size, bool),
+                                         gaps=gaps)
+        x, v_col, info = st.distance_m, st.speed_kmh, st.info
+        if factor is not None:
+            info.update(distance_factor=float(factor), scale_from="--distance-scale")
+            if info["method"] == "speed":
+                info["method"] = "speed_scaled"
+        source["stationing"] += "; " + stationing.describe(info)
+        source["stationing_info"] = info
+        _gap_reports(gaps, t, x, masked, warnings)
         speed = 3.6 * (x[-1] - x[0]) / (t[-1] - t[0])
         v_samples = v_col
         source["speed_from"] = "speed_kmh column (time mean)"
@@ -484,8 +554,15 @@ def _record_from_columns(path: Path, cols: dict, channels, source: dict, speed_k
                         f"{speed:.3g} km/h; the models assume a constant speed and were "
                         "applied at the mean")
     source["speed_kmh"] = speed
-    return Record(np.asarray(x, dtype=float), {c: cols[c] for c in channels}, speed, source,
-                  warnings, np.asarray(v_samples, dtype=float))
+    source.setdefault("stationing_info", {
+        "method": "distance_m" if source["distance_from"] == "distance_m" else "speed",
+        "scale": 1.0, "scale_std_error": None, "rms_residual_m": None,
+        "n_fixes": int(fix.sum()) if fix is not None else 0})
+    record = Record(np.asarray(x, dtype=float), {c: cols[c] for c in channels}, speed, source,
+                    warnings, np.asarray(v_samples, dtype=float), masked)
+    if factor is not None and not time_logged:
+        stationing.scale_record(record, float(factor), {"scale_from": "--distance-scale"})
+    return record
 
 
 def resample(distance_m, channels: dict, dx_m: float,
