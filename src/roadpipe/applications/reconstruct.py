@@ -63,7 +63,7 @@ def run(input_path, out_dir, *, speed_kmh=None, models_dir="results/models",
         record=None, profile_out: dict | None = None, netcdf: bool = True,
         noise_to_signal: float = KalmanSettings.noise_to_signal,
         selfcal_segment_m: float = KalmanSettings.selfcal_segment_m,
-        units: dict | None = None) -> dict:
+        units: dict | None = None, distance_scale=None) -> dict:
     """The whole command: returns the summary dict; writes the five files of OUTDIR or none.
 
     One function because the command's steps in order (method, model or vehicle, record, grid,
@@ -89,6 +89,9 @@ def run(input_path, out_dir, *, speed_kmh=None, models_dir="results/models",
     ``profile_out``: a dict that gets the written profile's arrays (``distance_m``,
     ``elevation_m``, ``speed_kmh``). ``units``: the record's forced units
     (``--accel-units`` ... ``--gravity``; :func:`roadpipe.reconstruction.readers.read_record`).
+    ``distance_scale`` (``--distance-scale``): None / "none", a number multiplying the
+    record's distances, or "auto" (:func:`roadpipe.reconstruction.stationing.estimate_record_scale`
+    with the Kalman route's vehicle; skipped when the GPS track stations the record).
     """
     say = progress or (lambda msg: None)
     method, protocol = resolve_method(method, protocol, selfcal)
@@ -141,10 +144,16 @@ def run(input_path, out_dir, *, speed_kmh=None, models_dir="results/models",
                                       conformal=conformal)
         dx, assessment, per_sample = KALMAN_DX_M, dict(ASSESSMENT_DEFAULTS), True
     say(f"reading {input_path}")
+    from roadpipe.reconstruction import stationing
+    scale = stationing.distance_factor(distance_scale)
+    given = scale if scale != "auto" else None
     rec = (read_record(input_path, channels, speed_kmh, sensor_delay_s, per_sample_speed=per_sample,
-                       units=units)
+                       units=units, distance_scale=given)
            if record is None else
-           record_from_logger(record, channels, speed_kmh, sensor_delay_s, per_sample_speed=per_sample))
+           record_from_logger(record, channels, speed_kmh, sensor_delay_s, per_sample_speed=per_sample,
+                              distance_scale=given))
+    if scale == "auto":
+        _auto_distance_scale(rec, vehicle, models_dir, input_path, say)
     warnings += list(rec.warnings)
     if not entry.needs_models:
         v_rec = np.asarray(rec.sample_speed_kmh, dtype=float)
@@ -196,6 +205,31 @@ def run(input_path, out_dir, *, speed_kmh=None, models_dir="results/models",
     write_outputs(out_dir, xs, zs, result, summary, speed_kmh=vs, profile_format=profile_format,
                   elevation_std=std, figures=figures, netcdf=netcdf)
     return summary
+
+
+def _auto_distance_scale(rec, vehicle, models_dir, input_path, say) -> None:
+    """``--distance-scale auto``: the record's distance scale from its accelerations (the
+    wheelbase delay, :func:`roadpipe.estimators.selfcal.estimate_distance_scale`) with the
+    Kalman route's vehicle; the distances divided by it, reported in
+    ``source["stationing_info"]`` with its standard error. Not applied over a GPS track."""
+    from roadpipe.reconstruction import stationing
+
+    if rec.source.get("stationing_info", {}).get("method") == "gps_track":
+        rec.warnings.append("--distance-scale auto not applied: the GPS track stations the record")
+        return
+    chans = [c for c in KALMAN_CHANNELS if c in rec.channels]
+    if not chans:
+        raise InputError(f"{input_path}: --distance-scale auto needs {' and/or '.join(KALMAN_CHANNELS)}")
+    params = kalman_vehicle(vehicle, models_dir)[0]
+    say("estimating the distance scale from the wheelbase delay")
+    est = stationing.estimate_record_scale(rec, params, chans)
+    rec.warnings.extend(est.warnings)
+    if not math.isfinite(est.scale) or est.warnings:
+        rec.warnings.append("--distance-scale auto: no scale applied (not identifiable from this record)")
+        return
+    stationing.scale_record(rec, 1.0 / est.scale, {
+        "scale_from": "--distance-scale auto: the wheelbase delay in the accelerations",
+        "scale": est.scale, "scale_std_error": est.std_error})
 
 
 def summary_of(rc, result: dict, *, method: str, segment_m: float, record, grid, span,
