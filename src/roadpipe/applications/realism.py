@@ -368,7 +368,7 @@ def truth_dataset(drawn: list[dict], truths: list[dict], spec: dict, vehicle_cfg
             for k, (dim, u, ln) in meta.items()}
     ds = xr.Dataset(
         data,
-        coords={"drive": np.arange(n),
+        coords={"drive": ("drive", np.arange(n), {"units": "1", "long_name": "drive index"}),
                 "kind": ("drive", [d["kind"] for d in drawn], {"units": "1", "long_name": "assumption the drive breaks"}),
                 "iso_class": ("drive", [d["iso_class"] for d in drawn], {"units": "1", "long_name": "ISO 8608 class drawn"}),
                 "length_m": ("drive", [float(t["length_m"]) for t in truths], {"units": "m", "long_name": "length driven"}),
