@@ -61,3 +61,16 @@ def test_a_refused_drive_counts_as_a_failure():
     summary = ra.summary_rows(pd.DataFrame([row, ok]))[0]
     assert summary["refused"] == 1 and np.isinf(summary["iri_abs_error_p90_pct"])
     assert ra.worst_rows(pd.DataFrame([row, ok]))[0]["note"] == "refused"
+
+
+def test_the_truth_file_states_units_and_what_made_it(tmp_path):
+    from roadpipe import io
+
+    spec = realism.settings({**SPEC, "drives": 2, "kinds": ["gps", "slow"]})
+    drawn = realism.draw_drives(spec)
+    params = vehicle.load_parameters("haul_truck")
+    truths = [realism.simulate_drive(d, spec, params, 0.25)[1] for d in drawn]
+    path = io.write_netcdf(realism.truth_dataset(drawn, truths, spec, params), tmp_path / "truth.nc")
+    ds = io.read_netcdf(path, kind="realism_truth")
+    assert list(ds["kind"].values) == ["gps", "slow"]
+    assert ds["true_distance_m"].attrs["units"] == "m" and "parameters_json" in ds.attrs
