@@ -11,7 +11,7 @@ import numpy as np
 
 from roadpipe import io
 from roadpipe.applications import generalisation
-from roadpipe.applications.survey import (ACCURACY_COLUMNS, ACCURACY_SEGMENT_COLUMNS, MALFORMED_CELL, MALFORMED_ROW, TARGET_MEDIAN_BAND_R, TARGET_P90_IRI_ERROR_PERCENT, UNKNOWN_VEHICLE, _M_PER_DEG, drive_spec, example_files, road_cfg, write_table)
+from roadpipe.applications.survey import (ACCURACY_COLUMNS, ACCURACY_SEGMENT_COLUMNS, MALFORMED_CELL, MALFORMED_ROW, TARGET_MEDIAN_BAND_R, TARGET_P90_IRI_ERROR_PERCENT, UNKNOWN_VEHICLE, drive_spec, example_files, road_cfg, write_table)
 from roadpipe.estimators import selfcal
 from roadpipe.physics import assess
 from roadpipe.physics import indices
@@ -50,7 +50,12 @@ def true_vehicle(cfg: dict) -> dict:
 def _route(route: dict, s_m) -> tuple[np.ndarray, np.ndarray]:
     """lat/lon [deg] at distance ``s_m`` [m] (>= 0) from the start of a synthetic route:
     from (``lat``, ``lon``) heading ``heading_deg`` + ``meander_deg`` sin(2 pi s /
-    ``meander_wavelength_m``), integrated on a 1 m grid on a local flat Earth (mean radius)."""
+    ``meander_wavelength_m``), integrated on a 1 m grid on the plane tangent to the WGS84
+    ellipsoid at the start (:func:`roadpipe.reconstruction.stationing.geodetic_from_local`, the
+    inverse of the map the readers station a GPS track with: a spherical Earth would make the
+    track 0.3-0.7 % short at these latitudes)."""
+    from roadpipe.reconstruction.stationing import geodetic_from_local
+
     s = np.asarray(s_m, dtype=float)
     ds = 1.0
     grid = np.arange(0.0, float(max(s.max(), 0.0)) + 2 * ds, ds)
@@ -58,10 +63,8 @@ def _route(route: dict, s_m) -> tuple[np.ndarray, np.ndarray]:
                          * np.sin(2 * math.pi * grid / route["meander_wavelength_m"]))
     north = np.concatenate([[0.0], np.cumsum(np.cos(heading[:-1]) * ds)])
     east = np.concatenate([[0.0], np.cumsum(np.sin(heading[:-1]) * ds)])
-    lat0, lon0 = float(route["lat"]), float(route["lon"])
-    lat = lat0 + np.interp(s, grid, north) / _M_PER_DEG
-    lon = lon0 + np.interp(s, grid, east) / (_M_PER_DEG * math.cos(math.radians(lat0)))
-    return lat, lon
+    origin = (float(route["lat"]), float(route["lon"]))
+    return geodetic_from_local(np.interp(s, grid, east), np.interp(s, grid, north), origin)
 
 
 def simulate_logger_columns(cfg: dict, vehicle_cfg: dict, x_m, z_m, speed_kmh_at_x,
