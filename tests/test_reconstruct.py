@@ -963,3 +963,20 @@ def test_range_model_trained_on_every_class_accepts_a_smooth_road(tmp_path):
     csv = _table(tmp_path / "smooth.csv", {"distance_m": x, **{c: sim[c] for c in RANGE_CHANNELS}})
     summary = reconstruct.run(csv, tmp_path / "out", speed_kmh=50.0, models_dir=models)
     assert summary["iso_class"] in "ABC"
+
+
+def test_kalman_iri_calibration_of_another_vehicle_is_not_applied(kalman_run, tmp_path):
+    """A calibration that states the vehicle it was fitted for is applied to that vehicle only."""
+    from roadpipe.estimators import kalman
+
+    y, m, lo, hi = np.full(12, 8.0), np.full(12, 8.1), np.full(12, 7.9), np.full(12, 8.3)
+    cal = {**kalman.conformal_iri_calibration(y, m, lo, hi), "widening_factor": 1.2,
+           "vehicle_sha256": "0" * 64, "vehicle": "another truck"}
+    models = tmp_path / "models"
+    _models_with_iri_calibration(models, json.dumps(cal))
+    out = tmp_path / "out"
+    assert cli.main(["reconstruct", "--quiet", str(kalman_run[0]), "--method", "kalman",
+                     "--models", str(models), "--out", str(out)]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert "calibration" not in s["iri_interval_m_per_km"]
+    assert any("fitted for another vehicle" in w for w in s["warnings"]), s["warnings"]

@@ -5,6 +5,7 @@ import json
 from roadpipe import io
 from roadpipe.applications import experiment
 from roadpipe.applications.scripting import run
+from roadpipe.physics import vehicle
 
 
 def main(inputs, outputs, params, threads):
@@ -14,6 +15,9 @@ def main(inputs, outputs, params, threads):
         kalman_cfg=dict(params.kalman)).values()
     cal = experiment.kalman_iri_calibration(validation, reconstructor)
     cal["validation"] = "range_models.validation drives (rule kalman_iri_calibration)"
+    # fitted for this believed vehicle only: the command applies it to no other
+    cal["vehicle_sha256"] = vehicle.parameters_sha256(reconstructor.vehicle_params)
+    cal["vehicle"] = "the workflow's nominal vehicle (baselines.kalman.nominal)"
     with io.atomic_path(outputs[0]) as tmp:
         with open(tmp, "w") as f:
             json.dump(cal, f, indent=2)

@@ -13,6 +13,7 @@ import numpy as np
 from roadpipe.applications.outputs import write_outputs
 from roadpipe.io import InputError
 from roadpipe.physics import defects
+from roadpipe.physics.vehicle import parameters_sha256
 from roadpipe.reconstruction import methods, pipeline
 from roadpipe.reconstruction.methods import (DEFAULT_METHOD, DEFAULT_PROTOCOLS, KALMAN_CHANNELS,
                                              KALMAN_DX_M, KALMAN_MIN_SPEED_KMH, RANGE_FAMILIES,
@@ -135,7 +136,14 @@ def run(input_path, out_dir, *, speed_kmh=None, models_dir="results/models",
                              f"{' and/or '.join(KALMAN_CHANNELS)}; found {', '.join(names) or 'none'}")
         params, payload0, vinfo, warnings = kalman_vehicle(vehicle, models_dir)
         conformal = kalman_iri_calibration_of(models_dir) if protocol == "kalman_selfcal" else None
-        if protocol == "kalman_selfcal" and conformal is None:
+        fitted_for = (conformal or {}).get("vehicle_sha256")
+        if fitted_for and fitted_for != parameters_sha256(params):
+            warnings.append(f"{KALMAN_IRI_CALIBRATION} in {models_dir} was fitted for another "
+                            f"vehicle ({conformal.get('vehicle', 'its own')}), not the one used "
+                            f"here ({vinfo.get('source', 'given')}): not applied; the IRI "
+                            "interval is the posterior's alone (too narrow)")
+            conformal = None
+        elif protocol == "kalman_selfcal" and conformal is None:
             warnings.append(f"no {KALMAN_IRI_CALIBRATION} in {models_dir}: the IRI interval is "
                             "the posterior's alone, which does not include the vehicle model's "
                             "error (too narrow; `make all` writes the calibration)")

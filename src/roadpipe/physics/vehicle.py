@@ -400,6 +400,15 @@ def seat_cushion(params):
     return k0, c0
 
 
+def parameters_sha256(params) -> str:
+    """SHA-256 of a parameter set's canonical JSON (sorted keys): what an artefact fitted for
+    one vehicle (the conformal IRI calibration) records, so it is applied to that vehicle only."""
+    import hashlib
+    import json
+
+    return hashlib.sha256(json.dumps(params, sort_keys=True, default=float).encode()).hexdigest()
+
+
 def gross_vehicle_mass(params):
     """Unladen gross mass of the LPP model [kg]: body + both axles + the driver's seated
     masses m0..m3 (65 790 + 2 x 8 578 + 52.5 = 82 998.5 kg by default).
