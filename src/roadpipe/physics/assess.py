@@ -322,6 +322,13 @@ def iri(elevation_m, dx_m: float, segment_m: float | None = None, speed_kmh: flo
     speed_kmh : float, default 80.0
         Simulation speed [km/h]; the IRI is defined at 80 km/h only.
 
+    Raises
+    ------
+    ValueError
+        A non-finite value in ``elevation_m`` (a masked station): a NaN would otherwise run
+        through the Golden Car into every later value. A profile with gaps is
+        :func:`iri_of_runs`'.
+
     Returns
     -------
     float or dict
@@ -331,6 +338,10 @@ def iri(elevation_m, dx_m: float, segment_m: float | None = None, speed_kmh: flo
         each sample standing for dx of road (ERPUG's first sample sits at x = dx), capped at
         N dx.
     """
+    bad = int(np.count_nonzero(~np.isfinite(np.asarray(elevation_m, dtype=float))))
+    if bad:
+        raise ValueError(f"profile has {bad} non-finite value(s) (NaN: masked stations); the IRI "
+                         "of a profile with gaps is iri_of_runs'")
     rs = rectified_slope(elevation_m, dx_m, speed_kmh)
     whole = 1000.0 * float(rs.mean())
     if segment_m is None:
@@ -449,3 +460,98 @@ def bandpass(elevation_m, dx_m: float, wavelength_band_m=(1.0, 50.0), order: int
                          f"wavelength {2 * dx_m:g} m")
     sos = butter_sos(order, (1.0 / lam_max, 1.0 / lam_min), "bandpass", fs=fs)
     return sosfiltfilt(sos, z, axis=-1)
+
+
+# ----------------------------------------------------------------------------- profiles with gaps
+def finite_runs(elevation_m, min_samples: int = 1) -> list[slice]:
+    """The maximal runs of consecutive finite values of ``elevation_m`` (a profile NaN where
+    it is masked), those of at least ``min_samples`` samples, as slices in order."""
+    ok = np.isfinite(np.asarray(elevation_m, dtype=float))
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], ok.view(np.int8), [0]])))
+    return [slice(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2]) if b - a >= min_samples]
+
+
+def iri_min_samples(dx_m: float) -> int:
+    """Fewest samples of a profile :func:`iri` accepts (longer than the 11 m initialisation)."""
+    return max(_samples_half_up(11.0, dx_m), max(1, _samples_half_up(0.25, dx_m))) + 2
+
+
+def iri_of_runs(elevation_m, dx_m: float, segment_m: float | None = None,
+                speed_kmh: float = 80.0) -> dict:
+    """IRI of a profile with gaps (NaN at masked stations), ASTM E1926 on each finite run.
+
+    Each run of consecutive finite values at least :func:`iri_min_samples` long (the 11 m
+    initialisation; shorter runs are dropped) is its own continuous Golden Car run (its own
+    11 m initialisation), as a profilometer's IRI restarts after a gap. The overall IRI is
+    the mean of the runs' IRI weighted by their number of slope steps (their length less the
+    250 mm base): the mean rectified slope over every usable step. Per segment (the stations
+    of :func:`iri`'s segments, counted from the profile's first station): the mean of the
+    segment's usable steps, NaN where any station of the segment is not in a usable run. A
+    profile without gaps gives exactly :func:`iri`'s values.
+
+    Returns
+    -------
+    dict
+        ``iri_m_per_km`` (NaN: no usable run), ``runs`` (list of ``(start, stop)`` sample
+        indices of the usable runs), ``used_samples``; with ``segment_m`` also
+        ``segments_iri_m_per_km`` and ``segment_end_m`` as :func:`iri`'s.
+    """
+    z = np.asarray(elevation_m, dtype=float)
+    if z.ndim != 1:
+        raise ValueError("elevation_m must be 1-D")
+    n = z.size
+    base = max(1, _samples_half_up(0.25, dx_m))
+    runs = finite_runs(z, iri_min_samples(dx_m))
+    steps = np.full(max(n - base, 0), np.nan)
+    usable = np.zeros(n, dtype=bool)
+    for r in runs:
+        steps[r.start:r.stop - base] = rectified_slope(z[r], dx_m, speed_kmh)
+        usable[r] = True
+    have = np.isfinite(steps)
+    whole = 1000.0 * float(steps[have].mean()) if have.any() else float("nan")
+    out = {"iri_m_per_km": whole, "runs": [(r.start, r.stop) for r in runs],
+           "used_samples": int(usable.sum())}
+    if segment_m is None:
+        return out
+    n_seg = _samples_half_up(segment_m, dx_m)
+    if n_seg < 1:
+        raise ValueError(f"segment_m = {segment_m!r} is shorter than one sample")
+    count = -(-steps.size // n_seg) if steps.size else 0
+    seg = np.full(count, np.nan)
+    for k in range(count):
+        lo, hi = k * n_seg, min((k + 1) * n_seg, steps.size)
+        s_ok = have[lo:hi]
+        if usable[lo:min(hi, n)].all() and s_ok.any():
+            seg[k] = 1000.0 * float(steps[lo:hi][s_ok].mean())
+    ends = np.minimum((np.arange(count) + 1) * n_seg, n) * dx_m
+    out.update(segments_iri_m_per_km=seg, segment_end_m=ends)
+    return out
+
+
+def welch_psd_runs(elevation_m, dx_m: float, nperseg: int = 256, window: str = "hamming"):
+    """:func:`welch_psd` of a profile with gaps (NaN at masked stations): the periodograms
+    of every finite run at least ``nperseg`` long, averaged over all their segments (each
+    run weighted by its number of Welch segments). Without gaps: :func:`welch_psd` itself
+    (its segment capped at the profile length).
+
+    Raises
+    ------
+    ValueError
+        No finite run of ``nperseg`` samples.
+    """
+    z = np.asarray(elevation_m, dtype=float)
+    if np.isfinite(z).all():
+        return welch_psd(z, dx_m, nperseg, window)
+    nper = int(nperseg)
+    step = nper - nper // 2
+    total, weight, n_out = None, 0, None
+    for r in finite_runs(z, nper):
+        n_cpm, p = welch_psd(z[r], dx_m, nper, window)
+        w = max(1, (r.stop - r.start - nper // 2) // step)
+        total = p * w if total is None else total + p * w
+        weight += w
+        n_out = n_cpm
+    if total is None:
+        raise ValueError(f"no finite run of {nper} samples ({nper * dx_m:g} m) for the PSD: "
+                         "the profile is masked too often")
+    return n_out, total / weight

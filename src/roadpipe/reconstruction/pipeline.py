@@ -90,9 +90,20 @@ def finite_span(z) -> slice:
 
 
 def assess_profile(distance_m, elevation_m, dx_m: float, segment_m: float, assessment: dict) -> dict:
-    """ISO 8608 class, Gd(n0), PSD, IRI (whole and per segment) and depressions of a profile."""
+    """ISO 8608 class, Gd(n0), PSD, IRI (whole and per segment) and depressions of a profile.
+
+    A profile with gaps (NaN at masked stations) is assessed over its finite runs: the IRI
+    of each run long enough for the 11 m initialisation, overall their length-weighted mean
+    and per segment NaN where the segment is masked (:func:`roadpipe.physics.assess.iri_of_runs`);
+    the PSD, Gd(n0) and class from Welch's periodograms over the runs of at least
+    ``welch_nperseg`` samples (:func:`roadpipe.physics.assess.welch_psd_runs`); the
+    depressions run by run. A profile without such runs is an InputError.
+    """
     band = tuple(assessment["classify_band_cpm"])
     nperseg = int(assessment["welch_nperseg"])
+    z = np.asarray(elevation_m, dtype=float)
+    if not np.isfinite(z).all():
+        return _assess_gapped(np.asarray(distance_m, float), z, dx_m, segment_m, band, nperseg)
     n, g = assess.welch_psd(elevation_m, dx_m, nperseg=nperseg)   # classify_profile's, once
     gd = assess.fit_gd_n0(n, g, band_cpm=band)
     iri = assess.iri(elevation_m, dx_m, segment_m=segment_m)
@@ -103,6 +114,33 @@ def assess_profile(distance_m, elevation_m, dx_m: float, segment_m: float, asses
         "segment_end_m": [float(distance_m[0] + e) for e in iri["segment_end_m"]],
         "n_cpm": n, "psd_m3": g, "band_cpm": band,
         "defects": defects.detect_depressions(distance_m, elevation_m, dx_m),
+    }
+
+
+def _assess_gapped(x, z, dx_m, segment_m, band, nperseg) -> dict:
+    """:func:`assess_profile` of a profile NaN at masked stations."""
+    iri = assess.iri_of_runs(z, dx_m, segment_m=segment_m)
+    if not np.isfinite(iri["iri_m_per_km"]):
+        raise InputError(f"no unmasked stretch of {assess.iri_min_samples(dx_m) * dx_m:g} m to "
+                         "assess (the IRI's 11 m initialisation): the profile is masked too often")
+    try:
+        n, g = assess.welch_psd_runs(z, dx_m, nperseg=nperseg)
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
+    gd = assess.fit_gd_n0(n, g, band_cpm=band)
+    found = []
+    for r in assess.finite_runs(z, assess.iri_min_samples(dx_m)):
+        try:
+            found += defects.detect_depressions(x[r], z[r], dx_m)
+        except ValueError:   # a run too short for the detector's high-pass
+            continue
+    return {
+        "iso_class": assess.iso_class_of(gd), "gd_n0_m3": gd,
+        "iri_m_per_km": iri["iri_m_per_km"],
+        "segments_iri_m_per_km": [float(v) for v in iri["segments_iri_m_per_km"]],
+        "segment_end_m": [float(x[0] + e) for e in iri["segment_end_m"]],
+        "n_cpm": n, "psd_m3": g, "band_cpm": band, "defects": found,
+        "iri_runs_m": [[float(x[a]), float(x[b - 1])] for a, b in iri["runs"]],
     }
 
 
