@@ -607,11 +607,11 @@ def test_gps_gap_longer_than_the_limit_is_refused(range_models, varying, tmp_pat
 
 
 def test_speed_outside_the_trained_range(range_models, varying, tmp_path, capsys):
-    """Below the trained range (21.7-77.0 km/h) at some samples: one error naming the range,
-    the speeds seen and the share outside; --allow-extrapolation clips the speed the model
-    uses and warns with the share. (1) a simulated drive slowing to 12 km/h around 300 m;
-    (2) a 3 s stop (speed 0) in the time-logged drive, merged into one position by the
-    resampling, the approach to it below the range."""
+    """Below the trained range (21.7-77.0 km/h) at some samples: reconstructed, the slow
+    stretch masked (tests/test_masking.py); --allow-extrapolation clips the speed the model
+    uses instead, masks nothing and warns with the share. (1) a simulated drive slowing to
+    12 km/h around 300 m; (2) a 3 s stop (speed 0) in the time-logged drive, merged into one
+    position by the resampling, the approach to it below the range."""
     from roadpipe.physics import road, vehicle
 
     x, z = road.synthesize_profile(512.0, 0.25, road.gd_n0("C"), 4343)
@@ -620,16 +620,18 @@ def test_speed_outside_the_trained_range(range_models, varying, tmp_path, capsys
     slow = _table(tmp_path / "slow.csv", {"time_s": sim["time_s"], "speed_kmh": sim["speed_kmh"],
                                           **{c: sim[c] for c in RANGE_CHANNELS}})
     out = tmp_path / "out"
-    status, err = fails(capsys, slow, "--models", range_models, "--out", out)
-    assert status == 2
-    assert "outside the 21.7-77 km/h the range_linear model was trained for" in err, err
-    assert "spans 12-45 km/h" in err and "% of its" in err and "--allow-extrapolation" in err, err
-    assert_nothing_written(out)
+    s = reconstruct.run(slow, tmp_path / "masked", models_dir=range_models)
+    (st,) = s["masked"]["stretches"]
+    assert "below the 21.7 km/h" in st["reason"] and st["start_m"] < 300.0 < st["end_m"], st
+    assert not any("clipped" in w for w in s["warnings"])
     s = reconstruct.run(slow, out, models_dir=range_models, allow_extrapolation=True)
+    assert s["masked"]["stations"] == 0
     share = s["speed"]["outside_share"]
     assert s["speed"]["clipped"] and 0.05 < share < 0.15, share  # |x - 300 m| < 23.5 m: 9 %
     warn = [w for w in s["warnings"] if "clipped" in w]
     assert len(warn) == 1 and f"{100 * share:.3g} %" in warn[0] and "--allow-extrapolation" in warn[0]
+    assert "outside the 21.7-77 km/h the range_linear model was trained for" in warn[0], warn
+    assert "spans 12-45 km/h" in warn[0], warn
     assert np.isfinite(s["iri_m_per_km"])
 
     # (2) a stop: the speed tapers to 0 over 8 s before and after, 3 s standing still
@@ -644,12 +646,9 @@ def test_speed_outside_the_trained_range(range_models, varying, tmp_path, capsys
         stop[c] = np.concatenate([a[:i + 1], a[i] + 0.05 * np.sin(np.arange(n)), a[i + 1:]])
     standing = _table(tmp_path / "stop.csv", stop)
     out = tmp_path / "out_stop"
-    _, err = fails(capsys, standing, "--models", range_models, "--out", out)
-    import re
-
-    lowest = float(re.search(r"spans ([0-9.]+)-", err).group(1))  # measured 2.24 km/h
-    assert lowest < 5.0 and "outside the 21.7-77 km/h" in err, err
-    assert_nothing_written(out)
+    s = reconstruct.run(standing, tmp_path / "stop_masked", models_dir=range_models)
+    assert s["speed"]["min_kmh"] < 5.0 and s["masked"]["stations"] > 0   # measured 2.24 km/h
+    assert np.isfinite(s["iri_m_per_km"])
     s = reconstruct.run(standing, out, models_dir=range_models, allow_extrapolation=True)
     assert s["resampling"].startswith("merged 600 sample(s)"), s["resampling"]
     assert s["speed"]["clipped"] and s["speed"]["min_kmh"] < 5.0
@@ -828,9 +827,10 @@ def test_kalman_bad_input(kalman_run, tmp_path, capsys):
     v = cols["speed_kmh"].copy()
     v[(cols["time_s"] > 20.0) & (cols["time_s"] < 23.0)] = 0.0
     stop = _table(tmp_path / "stop.csv", {**cols, "speed_kmh": v})
-    status, err = fails(capsys, stop, *base)
-    assert status == 2 and "a stop" in err, err
-    assert_nothing_written(out)
+    s = reconstruct.run(stop, tmp_path / "stop", method="kalman", protocol="kalman", samples=8,
+                        models_dir=tmp_path / "none", figures=False)   # masked, not refused
+    (st,) = s["masked"]["stretches"]
+    assert "below 5 km/h" in st["reason"] and np.isfinite(s["iri_m_per_km"]), st
     # a gap in the speed column of 5 s: bridged now, with a warning (not refused)
     v = cols["speed_kmh"].copy()
     v[(cols["time_s"] > 20.0) & (cols["time_s"] < 25.0)] = np.nan

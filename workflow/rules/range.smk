@@ -1,5 +1,18 @@
 # Beyond the paper: drives over the whole operating range, and the reconstructors
 # trained on them (one model for every speed, payload and class).
+from roadpipe.reconstruction.store import RANGE_CHANNEL_SETS as _RANGE_CHANNEL_SETS
+
+#: The one-accelerometer channel sets of the range models (ALL_<set>.npz beside ALL.npz).
+ONE_CHANNEL_SETS = [k for k in _RANGE_CHANNEL_SETS if k != "both"]
+
+
+def range_channel_model_files(family):
+    """A range family's one-accelerometer models (for the manifest and `roadpipe
+    reconstruct`; the workflow's rule reconstruct reads ALL.npz alone, model_files)."""
+    if family not in RANGE_FAMILIES:
+        return []
+    return [res("models", family, _RANGE_CHANNEL_SETS[c][0]) for c in ONE_CHANNEL_SETS]
+
 
 
 rule range_roads:
@@ -65,6 +78,36 @@ rule train_range:
         log_("train_range_{kind}"),
     benchmark:
         bench_("train_range_{kind}")
+    conda:
+        "../envs/roadpipe.yaml"
+    script:
+        "../scripts/train_range.py"
+
+
+rule train_range_channels:
+    """The range reconstructor of one accelerometer (body or front axle only: the channel sets
+    a logger gives, roadpipe.reconstruction.store.RANGE_CHANNEL_SETS), on the same drives as
+    train_range; `roadpipe reconstruct` uses it for a record without the other channel."""
+    input:
+        train=res("responses", "range", "train.nc"),
+        validation=res("responses", "range", "validation.nc"),
+    output:
+        model=res("models", "{kind}", "ALL_{channel_set}.npz"),
+        record=res("models", "{kind}", "ALL_{channel_set}_record.nc"),
+    wildcard_constraints:
+        kind="|".join(RANGE_FAMILIES) or "none",
+        channel_set="|".join(ONE_CHANNEL_SETS),
+    params:
+        kind="{kind}",
+        channel_set="{channel_set}",
+        spec=lambda w: plain(config["range_models"][w.kind]),
+        observable_band_m=plain(config["assessment"]["observable_band_m"]),
+        code=script_code("train_range.py"),
+    threads: config["training"]["threads"]
+    log:
+        log_("train_range_{kind}_{channel_set}"),
+    benchmark:
+        bench_("train_range_{kind}_{channel_set}")
     conda:
         "../envs/roadpipe.yaml"
     script:

@@ -90,7 +90,9 @@ rule train_table4:
 rule models_manifest:
     """results/models/MANIFEST.json: what `roadpipe reconstruct` checks before using the models."""
     input:
-        [f for family in FAMILIES for f in model_files(family)],
+        # the range families' one-accelerometer models too (defined in range.smk)
+        lambda w: [f for family in FAMILIES
+                   for f in model_files(family) + range_channel_model_files(family)],
     output:
         res("models", "MANIFEST.json"),
     params:

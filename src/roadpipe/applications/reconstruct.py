@@ -16,7 +16,7 @@ from roadpipe.physics import defects
 from roadpipe.physics.vehicle import parameters_sha256
 from roadpipe.reconstruction import methods, pipeline
 from roadpipe.reconstruction.methods import (DEFAULT_METHOD, DEFAULT_PROTOCOLS, KALMAN_CHANNELS,
-                                             KALMAN_DX_M, KALMAN_MIN_SPEED_KMH, RANGE_FAMILIES,
+                                             KALMAN_DX_M, RANGE_FAMILIES,
                                              ROUTES, KalmanSettings)
 from roadpipe.reconstruction.readers import (_record_names, _sensor_delay, read_record,
                                              record_from_logger)
@@ -124,6 +124,9 @@ def run(input_path, out_dir, *, speed_kmh=None, models_dir="results/models",
             raise
         reconstructor = methods.build(protocol, model_set=ms, allow_extrapolation=allow_extrapolation)
         channels, dx, assessment = list(ms.channels), ms.dx_m, ms.assessment
+        if family in RANGE_FAMILIES:   # the channel set the record has (RangeModel picks its model)
+            names = _record_names(input_path) if record is None else list(record.channels)
+            channels = [c for c in channels if c in names] or channels
         per_sample = family in RANGE_FAMILIES
     else:
         settings = KalmanSettings(samples=int(samples), seed=int(seed), segment_m=float(segment_m),
@@ -163,16 +166,6 @@ def run(input_path, out_dir, *, speed_kmh=None, models_dir="results/models",
     if scale == "auto":
         _auto_distance_scale(rec, vehicle, models_dir, input_path, say)
     warnings += list(rec.warnings)
-    if not entry.needs_models:
-        v_rec = np.asarray(rec.sample_speed_kmh, dtype=float)
-        slow = v_rec < KALMAN_MIN_SPEED_KMH
-        if slow.any():   # before resampling, which merges a stop into one station between others
-            i = int(np.argmax(slow))
-            raise InputError(
-                f"{input_path}: the speed is {v_rec[i]:.3g} km/h at sample {i} "
-                f"({rec.distance_m[i]:.6g} m; {int(slow.sum())} sample(s) below "
-                f"{KALMAN_MIN_SPEED_KMH:g} km/h: a stop); the time-domain model needs the "
-                "vehicle moving: cut the record there")
     grid, note = pipeline.to_grid(rec, dx)
     if note:
         warnings.append(note)
@@ -244,6 +237,12 @@ def summary_of(rc, result: dict, *, method: str, segment_m: float, record, grid,
                resampling, assessment: dict, warnings: list) -> dict:
     """summary.json of one reconstruction (its keys are what users' scripts read: keep them).
 
+    ``masked``: the stations reported as NaN (``stations``, ``length_m``, ``share`` and the
+    ``stretches`` with their reasons: below the model's trained speed, a stop, the record's
+    own gaps); ``channel_set``: the range model used (``name`` both/body/front_axle,
+    ``channels``, ``file``, its ``validation`` accuracy on the range validation drives;
+    None for other methods).
+
     A method that reports its own IRI (the Kalman route's posterior draws) adds
     ``iri_interval_m_per_km``, ``segments_iri_interval_m_per_km``, ``class_probabilities``
     and ``mean_profile`` (the mean profile's own class and IRI), and its ``iso_class`` is the
@@ -293,6 +292,8 @@ def summary_of(rc, result: dict, *, method: str, segment_m: float, record, grid,
         "dx_m": grid.dx_m if rc.iri is None else float(KALMAN_DX_M),
         "reconstructed_span_m": [float(xs[0]), float(xs[-1])],
         "channels": list(rc.model.get("channels") or grid.channels),
+        "channel_set": rc.model.get("channel_set"),
+        "masked": rc.masked or methods.masked_summary(grid.distance_m, None, []),
         "resampling": resampling,
         "defects": result["defects"],
         "defect_detector": {"function": "roadpipe.physics.defects.detect_depressions"

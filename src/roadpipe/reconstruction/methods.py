@@ -157,36 +157,103 @@ def reconstruct_all(model_set: ModelSet, channels: dict, speed_kmh: float, proto
 def check_speed_range(speed_kmh, trained_kmh, family: str, allow: bool = False):
     """The speed at every grid sample against a range model's trained range.
 
-    A sample is outside when its speed is below ``trained_kmh[0]`` or above
-    ``trained_kmh[1]`` (1e-9 km/h tolerance); a stop, merged by the resampling, is a sample
-    at (or near) 0 km/h and counts as outside. Any sample outside is an InputError naming the
-    range, the lowest and highest speed seen and the share of the record outside, unless
-    ``allow`` (``--allow-extrapolation``): then the speed the model uses is clipped to the
-    range and a warning says how many samples were affected.
+    * **Below** ``trained_kmh[0]`` (a slow-down, a stop merged by the resampling into a
+      station at about 0 km/h): the model runs there with the speed clipped to the range and
+      the stations are returned in ``below``, to be masked (reported as NaN, see
+      :class:`RangeModel`); never a refusal by itself.
+    * **Above** ``trained_kmh[1]``: an InputError naming the range, the speeds seen and the
+      share above, unless ``allow`` (``--allow-extrapolation``): then the speed is clipped
+      there too and a warning says how many samples were affected.
+    * With ``allow`` nothing is to be masked: the model is used outside its range with the
+      speed clipped, below as above (``below`` is all False; the warning counts both), as the
+      workflow's scenarios and the survey run it.
+
+    1e-9 km/h tolerance either side.
 
     Returns
     -------
-    (speed_used_kmh, warnings, info)
-        ``info`` for the summary: min/max seen, trained range, share outside, clipped.
+    (speed_used_kmh, below, warnings, info)
+        ``below`` bool per sample; ``info`` for the summary: min/max/mean seen, trained
+        range, ``outside_share``/``outside_samples`` (below or above), ``below_samples``,
+        ``above_samples``, ``clipped``.
     """
     v = np.asarray(speed_kmh, dtype=float)
     lo, hi = (float(s) for s in trained_kmh)
-    outside = (v < lo - 1e-9) | (v > hi + 1e-9)
+    below, above = v < lo - 1e-9, v > hi + 1e-9
+    outside = below | above
     share = float(outside.mean())
     info = {"per_sample": True, "min_kmh": float(v.min()), "max_kmh": float(v.max()),
             "mean_kmh": float(v.mean()), "trained_range_kmh": [lo, hi],
             "outside_share": share, "outside_samples": int(outside.sum()),
+            "below_samples": int(below.sum()), "above_samples": int(above.sum()),
             "clipped": bool(outside.any())}
-    if not outside.any():
-        return v, [], info
-    seen = (f"the record's speed spans {v.min():.3g}-{v.max():.3g} km/h: {100 * share:.3g} % of "
+    if above.any() and not allow:
+        raise InputError(
+            f"the record's speed spans {v.min():.3g}-{v.max():.3g} km/h: {100 * above.mean():.3g} "
+            f"% of its {v.size} samples ({int(above.sum())}) are above the {lo:.3g}-{hi:.3g} km/h "
+            f"the {family} model was trained for; pass --allow-extrapolation to clip the speed "
+            "the model uses to that range")
+    warnings = []
+    if allow and outside.any():
+        warnings.append(
+            f"the record's speed spans {v.min():.3g}-{v.max():.3g} km/h: {100 * share:.3g} % of "
             f"its {v.size} samples ({int(outside.sum())}) are outside the {lo:.3g}-{hi:.3g} km/h "
-            f"the {family} model was trained for")
-    if not allow:
-        raise InputError(f"{seen} (a stop counts as outside); pass --allow-extrapolation to "
-                         "clip the speed the model uses to that range")
-    return np.clip(v, lo, hi), [f"{seen}: the speed the model uses was clipped to the range "
-                                "there (--allow-extrapolation)"], info
+            f"the {family} model was trained for: the speed the model uses was clipped to the "
+            "range there, not masked (--allow-extrapolation)")
+        below = np.zeros_like(below)
+    return np.clip(v, lo, hi), below, warnings, info
+
+
+def dilate(mask, before: int, after: int) -> np.ndarray:
+    """``mask`` widened by ``before`` samples towards the start and ``after`` towards the end
+    of every True stretch."""
+    m = np.asarray(mask, dtype=bool)
+    out = m.copy()
+    idx = np.flatnonzero(m)
+    if idx.size == 0:
+        return out
+    c = np.concatenate([[0], np.cumsum(m)])
+    n = m.size
+    t = np.arange(n)
+    lo, hi = np.clip(t - int(after), 0, n), np.clip(t + int(before) + 1, 0, n)
+    return out | ((c[hi] - c[lo]) > 0)
+
+
+def mask_stretches(distance_m, mask, reason: str) -> list[dict]:
+    """The True stretches of ``mask`` as ``{"start_m", "end_m", "stations", "length_m",
+    "reason"}`` (the stations' positions [m]; length = stations x spacing)."""
+    x = np.asarray(distance_m, dtype=float)
+    m = np.asarray(mask, dtype=bool)
+    dx = float(x[1] - x[0]) if x.size > 1 else 0.0
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], m.view(np.int8), [0]])))
+    return [{"start_m": float(x[a]), "end_m": float(x[b - 1]), "stations": int(b - a),
+             "length_m": float((b - a) * dx), "reason": reason}
+            for a, b in zip(edges[::2], edges[1::2])]
+
+
+def masked_summary(distance_m, mask, stretches: list[dict]) -> dict:
+    """What a summary says of a reconstruction's masked stations: ``stations``,
+    ``length_m``, ``share`` and the ``stretches`` (with their reasons)."""
+    m = np.zeros(np.size(distance_m), dtype=bool) if mask is None else np.asarray(mask, bool)
+    x = np.asarray(distance_m, dtype=float)
+    dx = float(x[1] - x[0]) if x.size > 1 else 0.0
+    return {"stations": int(m.sum()), "length_m": float(m.sum() * dx),
+            "share": float(m.mean()) if m.size else 0.0, "stretches": list(stretches)}
+
+
+def record_mask(record: DriveRecord):
+    """``(mask, stretches)`` of the record's own masked stretches (the reader's:
+    :attr:`DriveRecord.mask`); ``(None, [])`` without."""
+    if record.mask is None:
+        return None, []
+    reasons = [r.get("reason", "masked by the record") for r in (record.mask_reasons or [])]
+    why = "; ".join(dict.fromkeys(reasons)) or "masked by the record"
+    return record.mask.copy(), mask_stretches(record.distance_m, record.mask, why)
+
+
+def _refuse_all_masked(record: DriveRecord, name: str, why: str) -> None:
+    raise InputError(f"nothing to reconstruct: every station of the {record.distance_m.size} is "
+                     f"masked for {name} ({why})")
 
 
 #: Acceleration columns the Kalman route uses, those of the record among these (both when
@@ -210,9 +277,48 @@ DEFAULT_SAMPLES = 100
 IRI_LEVEL = 0.9
 
 
-#: Slowest speed [km/h] at a grid station the time-domain model accepts: a stop (merged by
-#: :func:`resample` into one station at ~0 km/h) has no sampling interval dx / v.
+#: Slowest speed [km/h] the time-domain model runs at: a stop (merged by :func:`resample`
+#: into one station at ~0 km/h) has no sampling interval dx / v. Stations below it are
+#: smoothed with the speed clipped to it and masked (NaN), with :data:`KALMAN_MASK_MARGIN_M`
+#: either side.
 KALMAN_MIN_SPEED_KMH = 5.0
+
+
+#: Margin [m] masked either side of the stations below :data:`KALMAN_MIN_SPEED_KMH`.
+KALMAN_MASK_MARGIN_M = 5.0
+
+
+def _masked_draws_iri(draws, dx_m: float, segment_m: float, level: float, distance_m):
+    """:func:`roadpipe.estimators.kalman.iri_interval`'s dict and the class probabilities of
+    posterior draws NaN at masked stations: each draw's IRI over its finite runs
+    (:func:`roadpipe.physics.assess.iri_of_runs`), its class from the Welch PSD over the runs
+    (:func:`roadpipe.physics.assess.welch_psd_runs`)."""
+    from roadpipe.physics import assess
+
+    q = [(1 - level) / 2, 0.5, (1 + level) / 2]
+    runs = [assess.iri_of_runs(d, dx_m, segment_m) for d in draws]
+    whole = np.array([r["iri_m_per_km"] for r in runs])
+    if not np.isfinite(whole).any():
+        raise InputError(f"no unmasked stretch of {assess.iri_min_samples(dx_m) * dx_m:g} m "
+                         "for the IRI: the record is masked too often")
+    seg = np.array([r["segments_iri_m_per_km"] for r in runs])
+    lo, med, hi = np.quantile(whole, q)
+    with np.errstate(all="ignore"):
+        slo, smed, shi = (np.quantile(seg, qq, axis=0) for qq in q)
+    iv = {"iri_m_per_km": float(med), "iri_low_m_per_km": float(lo), "iri_high_m_per_km": float(hi),
+          "draws_iri_m_per_km": whole, "level": level, "n_samples": len(runs),
+          "segments_iri_m_per_km": smed, "segments_low_m_per_km": slo,
+          "segments_high_m_per_km": shi, "segment_end_m": runs[0]["segment_end_m"]}
+    classes = []
+    for d in draws:
+        try:
+            n, g = assess.welch_psd_runs(d, dx_m)
+        except ValueError:
+            raise InputError("no unmasked stretch long enough for the PSD (256 samples): the "
+                             "record is masked too often") from None
+        classes.append(assess.iso_class_of(assess.fit_gd_n0(n, g)))
+    probs = {c: classes.count(c) / len(classes) for c in kalman.ISO_CLASSES}
+    return iv, probs
 
 
 #: Self-calibration needs at least this many segments of ``selfcal.SEGMENT_M``.
@@ -363,6 +469,9 @@ class Reconstruction:
     payload_fraction : float
         The payload the method read from the record or started from [fraction of unladen GVW]
         (NaN: none).
+    masked : dict or None
+        Stations reported as NaN (:func:`masked_summary`: ``stations``, ``length_m``,
+        ``share``, ``stretches`` with their reasons); None: none masked.
     warnings : list of str
     seconds : float
     """
@@ -381,6 +490,7 @@ class Reconstruction:
     payload_fraction: float = float("nan")
     warnings: list = field(default_factory=list)
     seconds: float = 0.0
+    masked: dict | None = None
 
 
 class Reconstructor(ABC):
@@ -433,9 +543,14 @@ class Persistence(Reconstructor):
                              "profile (a baseline of the paper's protocol, not a reconstruction)")
         z = np.full(record.distance_m.size, np.nan)
         z[1:] = np.asarray(true_profile, float)[:-1]
+        mask, stretches = record_mask(record)
+        if mask is not None:
+            z[mask] = np.nan
         return Reconstruction(self.method.name, z, "true_profile",
                               selection={"method": "none", "class": None},
-                              model={"family": "persistence"})
+                              model={"family": "persistence"},
+                              masked=None if mask is None else masked_summary(
+                                  record.distance_m, mask, stretches))
 
 
 class ClassNetworks(Reconstructor):
@@ -482,6 +597,11 @@ class ClassNetworks(Reconstructor):
         entries = [e for e in ms.entries(grid_speeds) if e["iso_class"] == chosen]
         files = sorted(k for k, e in ms.info["files"].items() if e in entries)
         v = record.speed_kmh
+        mask, stretches = record_mask(record)
+        if mask is not None:
+            if mask.all():
+                _refuse_all_masked(record, name, "the record's own masked stretches")
+            estimates = {c: np.where(mask, np.nan, z) for c, z in estimates.items()}
         return Reconstruction(
             name, estimates[chosen], chosen, candidates=estimates,
             selection={"method": "psd_consistency", "class": chosen, "confidence": confidence,
@@ -492,47 +612,117 @@ class ClassNetworks(Reconstructor):
                    **ms.provenance()},
             speed={"per_sample": False, "min_kmh": float(np.min(v)), "max_kmh": float(np.max(v)),
                    "mean_kmh": speed, "applied_at_kmh": speed},
-            warnings=warnings, seconds=time.perf_counter() - t0)
+            warnings=warnings, seconds=time.perf_counter() - t0,
+            masked=None if mask is None else masked_summary(record.distance_m, mask, stretches))
+
+
+#: Margin of the stations masked around a stretch below a range model's trained speed, as
+#: a fraction of the model's tap window on each side (the FIR reads ``ahead`` samples ahead
+#: and ``back`` behind: a station within that reach of a clipped sample is computed partly
+#: from it). Measured (the tests' range model, taps -6..+8 m, trained 21.7-77 km/h; three
+#: 768 m class C roads driven at 45 km/h dipping to 8 km/h around 380 m, against the same
+#: roads at a constant 45 km/h): rms error in the 20 m beside the mask, relative to the
+#: profile's rms, 0.23-0.32 with no margin, 0.19-0.24 with half the window, 0.18-0.19 with
+#: the whole window (1-2 % far from it; what is left near it is the model at 22-30 km/h,
+#: in range); the IRI outside the mask is within 0.1-0.8 % of the no-stop drive's at the
+#: same stations with any of the three. The whole window: the honest choice.
+RANGE_MASK_MARGIN = 1.0
 
 
 class RangeModel(Reconstructor):
     """One model for every class and speed (:mod:`roadpipe.reconstruction.reconstructors`),
     applied with the speed at every sample after :func:`check_speed_range` and
-    :func:`check_units`; its payload proxy, when it has one, reads the payload."""
+    :func:`check_units`; its payload proxy, when it has one, reads the payload.
+
+    **Channel sets.** A model set may hold one model per channel set (both accelerometers,
+    ``ALL.npz``; body only, ``ALL_body.npz``; front axle only, ``ALL_front_axle.npz``:
+    :data:`roadpipe.reconstruction.store.RANGE_CHANNEL_SETS`): the record is reconstructed by
+    the model with the most channels the record has (both when present).
+
+    **Masking.** Stations below the model's trained minimum speed (a slow-down, a stop) are
+    reconstructed with the speed clipped to that minimum and reported as NaN, widened by
+    :data:`RANGE_MASK_MARGIN` x the tap window on each side (the FIR's output at a station
+    within the window's reach of a clipped sample is computed partly from it); the record's
+    own masked stretches (:attr:`DriveRecord.mask`) are NaN too. Only a record with nothing
+    left is refused. Above the trained range: refused unless ``allow_extrapolation``, which
+    uses the model outside its range with the speed clipped, below as above, and masks
+    nothing for speed (the workflow's scenarios and the survey).
+    """
 
     def __init__(self, name: str, model_set: ModelSet, allow_extrapolation: bool = False):
         self.method = method(name)
         if model_set.family != self.method.family:
             raise ValueError(f"{name} runs {self.method.family} models, not {model_set.family}")
-        self.model_set = model_set
-        (self.chosen, self.model), = model_set.models.items()
+        self.variants = model_set.channel_variants()
+        self.model_set = self.variants[0]        # the most channels: the workflow's
+        (self.chosen, self.model), = self.model_set.models.items()
         self.allow_extrapolation = bool(allow_extrapolation)
         self._channels = tuple(self.model.channels)
         self.networks = ("ALL",)
 
+    def variant_for(self, record) -> ModelSet:
+        """The model set's variant whose channels the record has, most channels first."""
+        for ms in self.variants:
+            if all(c in record.channels for c in ms.channels):
+                return ms
+        return self.model_set
+
     def reconstruct(self, record, true_profile=None) -> Reconstruction:
         t0 = time.perf_counter()
-        self.check_channels(record)
-        ms, name = self.model_set, self.method.name
-        v_used, warnings, speed_info = check_speed_range(
-            record.speed_kmh, self.model.info()["speed_range_kmh"], ms.family, self.allow_extrapolation)
-        chans = {c: record.channels[c] for c in self.channels}
-        warnings = list(warnings) + check_units(chans, ms, None, self.allow_extrapolation)
+        ms = self.variant_for(record)
+        (chosen, model), = ms.models.items()
+        name = self.method.name
+        missing = [c for c in model.channels if c not in record.channels]
+        if missing:
+            have = ", ".join(" + ".join(v.channels) for v in self.variants)
+            raise InputError(f"{name} needs channel(s) {', '.join(missing)}; the record has "
+                             f"{', '.join(record.channels) or 'none'} (the {ms.family} models "
+                             f"here read: {have})")
+        lo_hi = model.info()["speed_range_kmh"]
+        v_used, below, warnings, speed_info = check_speed_range(
+            record.speed_kmh, lo_hi, ms.family, self.allow_extrapolation)
+        chans = {c: record.channels[c] for c in model.channels}
+        mask, stretches = record_mask(record)
+        slow = None
+        if below.any():
+            back, ahead = model.info()["window_samples"]
+            slow = dilate(below, int(math.ceil(RANGE_MASK_MARGIN * ahead)),
+                          int(math.ceil(RANGE_MASK_MARGIN * back)))
+            stretches += mask_stretches(
+                record.distance_m, slow,
+                f"speed below the {lo_hi[0]:.3g} km/h the model was trained for (and "
+                f"{RANGE_MASK_MARGIN:g} x its tap window around it)")
+            mask = slow if mask is None else (mask | slow)
+        if mask is not None and mask.all():
+            why = [] if slow is None else [
+                f"the record's speed is {speed_info['min_kmh']:.3g}-{speed_info['max_kmh']:.3g} "
+                f"km/h, below the {lo_hi[0]:.3g}-{lo_hi[1]:.3g} km/h the model was trained for "
+                f"on {100 * below.mean():.3g} % of it"]
+            if record.mask is not None:
+                why.append("the record's own masked stretches")
+            _refuse_all_masked(record, name, "; ".join(why))
+        units_of = {c: a[~mask] for c, a in chans.items()} if mask is not None else chans
+        warnings = list(warnings) + check_units(units_of, ms, None, self.allow_extrapolation)
         drive = DriveRecord(record.distance_m, chans, v_used)
-        z = np.asarray(self.model.reconstruct(drive), dtype=float)
-        proxy = getattr(self.model, "payload", None)
+        z = np.asarray(model.reconstruct(drive), dtype=float)
+        if mask is not None:
+            z[mask] = np.nan
+            speed_info.update(masked_stations=int(slow.sum()) if slow is not None else 0)
+        proxy = getattr(model, "payload", None)
         entries = ms.entries(None)
         return Reconstruction(
             name, z, "ALL",
-            selection={"method": "none: one model for every class", "class": self.chosen,
+            selection={"method": "none: one model for every class", "class": chosen,
                        "confidence": None, "distances": {}},
-            model={"family": ms.family, "class": self.chosen, "speeds_kmh": [],
+            model={"family": ms.family, "class": chosen, "speeds_kmh": [],
                    "files": sorted(ms.info["files"]), "trained_on": [e["trained_on"] for e in entries],
                    **ms.provenance(),
-                   "speed_range_kmh": list(self.model.info()["speed_range_kmh"])},
+                   "speed_range_kmh": list(lo_hi),
+                   "channel_set": ms.channel_set()},
             speed=speed_info,
             payload_fraction=float(proxy.estimate(drive)) if proxy is not None else float("nan"),
-            warnings=warnings, seconds=time.perf_counter() - t0)
+            warnings=warnings, seconds=time.perf_counter() - t0,
+            masked=None if mask is None else masked_summary(record.distance_m, mask, stretches))
 
 
 @dataclass(frozen=True)
@@ -635,7 +825,8 @@ class KalmanRoute(Reconstructor):
         return used
 
     def check_record(self, record: DriveRecord) -> list[str]:
-        """Moving at every station, long enough to calibrate, zero-mean channels."""
+        """Long enough to calibrate, zero-mean channels (stations below
+        :data:`KALMAN_MIN_SPEED_KMH` are masked by :meth:`reconstruct`, not refused)."""
         x, v, dx = record.distance_m, record.speed_kmh, record.dx_m
         if self.method.name == "kalman_selfcal":
             seg = float(self.settings.selfcal_segment_m)
@@ -648,13 +839,6 @@ class KalmanRoute(Reconstructor):
         elif (x.size - 1) * dx < self.settings.segment_m - 1e-9:
             raise InputError(f"record is {(x.size - 1) * dx:g} m; the Kalman route needs at least "
                              f"one IRI segment ({self.settings.segment_m:g} m)")
-        slow = v < KALMAN_MIN_SPEED_KMH
-        if slow.any():
-            i = int(np.argmax(slow))
-            raise InputError(
-                f"the speed is {v[i]:.3g} km/h at {x[i]:.6g} m ({int(slow.sum())} station(s) below "
-                f"{KALMAN_MIN_SPEED_KMH:g} km/h: a stop); the time-domain model needs the vehicle "
-                "moving: cut the record there")
         used = self.channels_of(record)
         _check_offsets({c: record.channels[c] for c in used})
         return used
@@ -666,7 +850,20 @@ class KalmanRoute(Reconstructor):
         dx = record.dx_m
         chans = {c: record.channels[c] for c in used}
         u = np.column_stack([chans[c] for c in used])
-        v = record.speed_kmh
+        v_rec = record.speed_kmh
+        mask, stretches = record_mask(record)
+        below = v_rec < KALMAN_MIN_SPEED_KMH
+        if below.any():   # a stop or a crawl: smoothed at the minimum speed, not reported
+            n = int(math.ceil(KALMAN_MASK_MARGIN_M / dx - 1e-9))
+            slow = dilate(below, n, n)
+            stretches += mask_stretches(
+                record.distance_m, slow, f"speed below {KALMAN_MIN_SPEED_KMH:g} km/h (a stop "
+                f"or a crawl; and {KALMAN_MASK_MARGIN_M:g} m around it)")
+            mask = slow if mask is None else (mask | slow)
+        if mask is not None and mask.all():
+            _refuse_all_masked(record, name, f"the speed is below {KALMAN_MIN_SPEED_KMH:g} km/h "
+                               "or the record's own masked stretches cover it")
+        v = np.maximum(v_rec, KALMAN_MIN_SPEED_KMH)
         speed = float(v[0]) if np.all(v == v[0]) else v      # constant: the steady-state gain
         warnings, calibration = [], None
         if name == "kalman_selfcal":
@@ -709,8 +906,13 @@ class KalmanRoute(Reconstructor):
             draws = ks.posterior_samples(u, speed, dx, int(st.samples), seed=int(st.seed))
         except ValueError as exc:
             raise InputError(f"Kalman smoother: {str(exc).splitlines()[0]}") from None
-        iv = kalman.iri_interval(draws, dx, segment_m=st.segment_m, level=st.iri_level)
-        probs = kalman.class_probabilities(draws, dx)
+        if mask is None:
+            iv = kalman.iri_interval(draws, dx, segment_m=st.segment_m, level=st.iri_level)
+            probs = kalman.class_probabilities(draws, dx)
+        else:
+            mean, std = np.where(mask, np.nan, mean), np.where(mask, np.nan, std)
+            draws = np.where(mask[None, :], np.nan, draws)
+            iv, probs = _masked_draws_iri(draws, dx, st.segment_m, st.iri_level, record.distance_m)
         most = max(probs, key=lambda c: probs[c])
         x0 = float(record.distance_m[0])
         interval = {"iri_m_per_km": iv["iri_m_per_km"], "low": iv["iri_low_m_per_km"],
@@ -747,11 +949,13 @@ class KalmanRoute(Reconstructor):
                    "road_prior": f"ISO 8608 w = 2, moment-matched level, corner {st.corner_cpm:g} "
                                  "cycles/m (roadpipe.estimators.kalman)",
                    "seed": int(st.seed), "unladen_gvw_kg": gvw},
-            speed={"per_sample": True, "min_kmh": float(v.min()), "max_kmh": float(v.max()),
-                   "mean_kmh": float(v.mean())},
+            speed={"per_sample": True, "min_kmh": float(v_rec.min()), "max_kmh": float(v_rec.max()),
+                   "mean_kmh": float(v_rec.mean()), "min_model_kmh": KALMAN_MIN_SPEED_KMH,
+                   "below_samples": int(below.sum()), "clipped": bool(below.any())},
             iri=interval, class_probabilities=probs, calibration=calibration,
             payload_fraction=float(payload), warnings=warnings,
-            seconds=time.perf_counter() - t0)
+            seconds=time.perf_counter() - t0,
+            masked=None if mask is None else masked_summary(record.distance_m, mask, stretches))
 
 
 def build(name: str, *, model_set: ModelSet | None = None, vehicle_params: dict | None = None,

@@ -60,10 +60,31 @@ def _window(model) -> tuple[int, int]:
     return int(past), int(future)
 
 
+#: The range models' channel sets: name -> (file name in the family's folder, channels).
+#: ``roadpipe reconstruct`` reconstructs with the set of the most channels the record has.
+RANGE_CHANNEL_SETS = {
+    "both": ("ALL.npz", ("accel_sprung_mps2", "accel_front_axle_mps2")),
+    "body": ("ALL_body.npz", ("accel_sprung_mps2",)),
+    "front_axle": ("ALL_front_axle.npz", ("accel_front_axle_mps2",)),
+}
+
+
+def channel_set_name(channels) -> str:
+    """The :data:`RANGE_CHANNEL_SETS` name of ``channels`` (any order), else the channels
+    joined by ``+``."""
+    for name, (_, chans) in RANGE_CHANNEL_SETS.items():
+        if set(chans) == set(channels):
+            return name
+    return "+".join(channels)
+
+
 def _parse_stem(stem: str) -> tuple[str, float | None]:
-    """``C`` -> ("C", None); ``C_20kmh`` -> ("C", 20.0) (the workflow's file names)."""
+    """``C`` -> ("C", None); ``C_20kmh`` -> ("C", 20.0) (the workflow's file names);
+    ``ALL_body`` -> ("ALL", None) (a range model's channel set, :data:`RANGE_CHANNEL_SETS`)."""
     if "_" not in stem:
         return stem, None
+    if any(stem + ".npz" == f for f, _ in RANGE_CHANNEL_SETS.values()):
+        return "ALL", None
     cls, speed = stem.split("_", 1)
     if not speed.endswith("kmh"):
         raise ValueError(f"model file name {stem!r}: expected CLASS.npz or CLASS_<speed>kmh.npz")
@@ -104,6 +125,8 @@ def describe_family(family: str, files) -> tuple[dict, float]:
             # channel, so that the scale rule of check_units does not take a smooth road
             # for a record in g (absent for per-class models: their range is the class's)
             "input_half_range_min": meta.get("input_half_range_min"),
+            # a range model's accuracy on the range validation drives (train_range)
+            **({"validation": meta["validation"]} if meta.get("validation") else {}),
             "trained_on": {
                 "iso_class": meta.get("iso_class", cls),
                 "bounds": meta.get("bounds"),
@@ -160,7 +183,9 @@ def _load_models(family: str, entries: dict, path_of) -> dict:
         except ValueError as exc:
             raise InputError(str(exc).splitlines()[0]) from None
         if entry["speed_kmh"] is None:
-            models[entry["iso_class"]] = model
+            stem = Path(rel).stem
+            # a range model's other channel sets (ALL_body.npz ...) beside ALL.npz
+            models[stem if stem.startswith(f"{entry['iso_class']}_") else entry["iso_class"]] = model
         else:
             models.setdefault(entry["iso_class"], {})[float(entry["speed_kmh"])] = model
     return models
@@ -290,6 +315,32 @@ class ModelSet:
         """Where the models came from, for a summary: directory, manifest hash, version."""
         return {"models_dir": str(self.models_dir), "manifest_sha256": self.manifest_sha256,
                 "roadpipe_version": self.manifest["roadpipe_version"]}
+
+    def channel_variants(self) -> list["ModelSet"]:
+        """One model set per file of a one-model family (the range models' channel sets,
+        :data:`RANGE_CHANNEL_SETS`), the most channels first (``ALL.npz`` before another
+        of as many); ``[self]`` for a family of class models."""
+        files = self.info["files"]
+        if len(self.models) < 2 or any(e["speed_kmh"] is not None for e in files.values()) \
+                or len({e["iso_class"] for e in files.values()}) != 1:
+            return [self]
+        out = []
+        for rel, entry in files.items():
+            stem = Path(rel).stem
+            model = self.models.get(stem, self.models.get(entry["iso_class"]))
+            info = {**self.info, "files": {rel: entry}, "channels": list(entry["channels"])}
+            manifest = {**self.manifest, "families": {**self.manifest["families"], self.family: info}}
+            out.append(ModelSet(self.family, {entry["iso_class"]: model}, manifest,
+                                self.models_dir, self.manifest_sha256))
+        return sorted(out, key=lambda m: (-len(m.channels), "_" in Path(next(iter(m.info["files"]))).stem))
+
+    def channel_set(self) -> dict:
+        """What a one-model set reads and how well it did on the validation drives:
+        ``name`` (:func:`channel_set_name`), ``channels``, ``file`` and ``validation`` (the
+        training record's medians, None when the file does not carry them)."""
+        (rel, entry), = self.info["files"].items()
+        return {"name": channel_set_name(entry["channels"]), "channels": list(entry["channels"]),
+                "file": rel, "validation": entry.get("validation")}
 
     def entries(self, speeds=None) -> list[dict]:
         """Manifest entries of the models at the given grid speeds (all when None)."""
