@@ -1,10 +1,14 @@
 # The realism scenario: drives that break what the simulator shares with itself, run through
 # `roadpipe reconstruct` as a user runs it, scored against a truth file only the assessment reads.
 
-#: The command's routes that a user can run (honest methods whose models the config trains).
+#: The command's routes that a user can run (honest methods whose models the config trains),
+#: with its defaults; and the candidates for the default with the distance scale estimated from
+#: the accelerations (`--distance-scale auto`, name `<method>+scale`), to choose it by measurement.
 REALISM_ROUTES = {p: {"method": m, "protocol": p} for (m, p), f in _methods.ROUTES.items()
                   if f in FAMILIES and not _methods.method(p).reads_true_profile
                   and not _methods.method(p).true_vehicle}
+REALISM_ROUTES.update({f"{p}+scale": {**REALISM_ROUTES[p], "distance_scale": "auto"}
+                       for p in ("range_linear", "kalman_selfcal") if p in REALISM_ROUTES})
 
 
 rule realism_drives:
@@ -36,7 +40,7 @@ rule realism_reconstruct:
     output:
         directory(res("realism", "{route}")),
     wildcard_constraints:
-        route="|".join(REALISM_ROUTES) or "none",
+        route="|".join(r.replace("+", r"\+") for r in REALISM_ROUTES) or "none",
     params:
         options=lambda w: {**REALISM_ROUTES[w.route], "segment_m": 100.0},
         code=script_code("realism_reconstruct.py"),
