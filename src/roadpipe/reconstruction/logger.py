@@ -42,7 +42,7 @@ Acceleration units (``accel_units``: "auto", "g", "mps2"), the first rule that a
 3. the gravity level: a channel whose mean |m| lies in 0.8-1.2 is in g with gravity, in
    7.8-11.8 in m/s^2 with gravity (:data:`GRAVITY_BAND_G`, :data:`GRAVITY_BAND_MPS2`);
 4. the magnitude, for channels without a gravity level: the rms r of the channel about its
-   mean must be plausible for that sensor (:data:`PLAUSIBLE_RMS_MPS2`: body 0.05-5 m/s^2,
+   mean must be plausible for that sensor (:data:`PLAUSIBLE_RMS_MPS2`: body 0.05-20 m/s^2,
    axle 0.3-50 m/s^2); "mps2" is plausible when r is in the range, "g" when 9.80665 r is.
    Exactly one plausible: that unit. Both (r in 0.05-0.51 for the body, 0.3-5.1 for an
    axle: most gravity-free records) or neither: **refused** as ambiguous — scale alone

@@ -54,7 +54,10 @@ NO_GRAVITY_MPS2 = 1.0
 #: stated. A refusal that names its override is the lesser error: a record in g taken as m/s^2
 #: reports a road ten times too smooth without a word. Rougher roads in g (axle rms above
 #: 0.3 g) are plausible in both units and decided by a declaration, or refused without one.
-PLAUSIBLE_RMS_MPS2 = {"accel_sprung_mps2": (0.05, 5.0), "accel_front_axle_mps2": (0.3, 50.0)}
+#: The ceilings hold the roughest roads a truck is driven on: class G at its border with H at
+#: 17 km/h gives body 8.3, front axle 20.5 m/s^2 (the realism scenario's ``very_rough`` drive);
+#: a body in mm/s^2 (rms >= 20 for any body above 0.02 m/s^2) is still refused.
+PLAUSIBLE_RMS_MPS2 = {"accel_sprung_mps2": (0.05, 20.0), "accel_front_axle_mps2": (0.3, 50.0)}
 #: A speed column that never exceeds this [its own units] cannot be told km/h from m/s
 #: by its maximum.
 MAX_SPEED_MPS = 40.0
