@@ -77,8 +77,11 @@ def check_units(channels: dict, model_set: ModelSet, speeds=None, allow: bool = 
        ``r_hi`` the largest. The smoothest drive trained on is the lower-bound road of that
        class, about ``r_lo / 2`` (a factor 4 in PSD is 2 in amplitude). With the tolerance
        ``SCALE_TOLERANCE = 2``: ``p < r_lo / 4`` is "too small — in g?" (a record in g is
-       9.81 x smaller), ``p > 2 r_hi`` is "too large — in mm/s^2, cm/s^2 or milli-g?".
-       With ``allow`` (``--allow-extrapolation``) the scale rule warns instead.
+       9.81 x smaller); with ``allow`` (``--allow-extrapolation``) it warns instead.
+       ``p > 2 r_hi`` only warns that the model extrapolates: the record's units were decided
+       by the reader (:mod:`roadpipe.reconstruction.units`, whose rms ceilings refuse mm/s^2),
+       so a peak beyond every training range is a rougher road than any trained on (measured:
+       the realism drives on w = 1.5 roads and class G were refused as "in mm/s^2?").
 
     What it cannot catch: a record in g with gravity removed, of a road rough enough that
     ``p`` lands inside the trained range (for an A-H model set, roads rougher than about
@@ -118,9 +121,11 @@ def check_units(channels: dict, model_set: ModelSet, speeds=None, allow: bool = 
         if peak < r_lo / (2 * SCALE_TOLERANCE):
             message = (f"{c}: peak {peak:.3g} m/s^2 is {r_lo / max(peak, 1e-300):.1f} x below the "
                        f"smallest training range ({r_lo:.3g} m/s^2): in g? (x 9.81 for m/s^2)")
-        elif peak > SCALE_TOLERANCE * r_hi:
-            message = (f"{c}: peak {peak:.3g} m/s^2 is {peak / r_hi:.1f} x above the largest "
-                       f"training range ({r_hi:.3g} m/s^2): in mm/s^2, cm/s^2 or milli-g?")
+        elif peak > SCALE_TOLERANCE * r_hi:   # a rough road, not a unit: the reader caught mm/s^2
+            warnings.append(f"{c}: peak {peak:.3g} m/s^2 is {peak / r_hi:.1f} x above the largest "
+                            f"training range ({r_hi:.3g} m/s^2): a road rougher than any trained "
+                            "on; the model extrapolates")
+            continue
         if message and not allow:
             raise InputError(message + "; if the unit is right, pass --allow-extrapolation")
         if message:
