@@ -55,10 +55,18 @@ def _iri_true(sub) -> np.ndarray:
     return sub["iri_true_m_per_km"].values
 
 
+def _failed_mean(values, failure: float) -> float:
+    """Mean of ``values`` with a NaN (a refused drive, a metric that could not be made)
+    counted as ``failure`` (0 for R, inf for an error), not dropped."""
+    v = np.asarray(values, float)
+    return float(np.mean(np.where(np.isnan(v), failure, v))) if v.size else float("nan")
+
+
 def protocol_summary(ds: xr.Dataset, mask=None) -> dict:
     """Mean R [%], error [%] (raw and band), IRI error, class hit rate, per protocol.
 
-    Uses :func:`selection_for` per protocol; ``mask`` selects records (boolean array).
+    Uses :func:`selection_for` per protocol; ``mask`` selects records (boolean array). A
+    drive without a metric counts as a failure (R 0, error inf; ``failed`` counts them).
     """
     out = {}
     mask = np.ones(ds.sizes["record"], bool) if mask is None else np.asarray(mask)
@@ -68,16 +76,17 @@ def protocol_summary(ds: xr.Dataset, mask=None) -> dict:
         iri_err = np.abs(sub["iri_est_m_per_km"].values - iri_true)
         hit = (sub["class_est"].values == sub["class_true"].values)
         out[p] = {
-            "r_raw_pct": 100 * float(np.nanmean(sub["r_raw"].values)),
-            "r_band_pct": 100 * float(np.nanmean(sub["r_band"].values)),
-            "error_raw_pct": float(np.nanmean(sub["error_raw_pct"].values)),
-            "error_band_pct": float(np.nanmean(sub["error_band_pct"].values)),
+            "r_raw_pct": 100 * _failed_mean(sub["r_raw"].values, 0.0),
+            "r_band_pct": 100 * _failed_mean(sub["r_band"].values, 0.0),
+            "error_raw_pct": _failed_mean(sub["error_raw_pct"].values, np.inf),
+            "error_band_pct": _failed_mean(sub["error_band_pct"].values, np.inf),
             "iri_true": float(np.nanmean(iri_true)),
-            "iri_est": float(np.nanmean(sub["iri_est_m_per_km"].values)),
-            "iri_abs_err": float(np.nanmean(iri_err)),
+            "iri_est": _failed_mean(sub["iri_est_m_per_km"].values, np.nan),
+            "iri_abs_err": _failed_mean(iri_err, np.inf),
             "class_hit_pct": 100 * float(np.mean(hit)),
             "selection": selection_for(p),
             "n": int(mask.sum()),
+            "failed": int(np.isnan(sub["r_band"].values).sum()),
         }
     return out
 
