@@ -190,6 +190,13 @@ calibration:
   # the data-sheet car |IRI error| median 4.7 %, 90th percentile 9.3 %, mean +5.1 %; the
   # calibrated car 2.0 %, 5.4 %, -0.5 %; the true car itself (the inverse crime, a bound) 2.0 %,
   # 5.4 %, -0.6 %. Band R is 0.975 in all three: the calibration corrects the IRI's scale.
+  # Chosen on VALIDATION data (bench/choose_on_validation.py: five other true cars, seeds
+  # 9601-9605, each on its own known stretch, seeds 9611-9615; none is the example's test car):
+  # holding the body and fitting both unsprung masses was refused on 0 of 5 cars, calibrated car
+  # = true car x one scale within 0.25 % rms (max 1.63 %), IRI of its range model within 0.17 %
+  # (p90 per 100 m) of the true car's model; the selfcal default (front unsprung mass held,
+  # payload fitted) was refused on 2 of 5, rear unsprung mass held on 3 of 5, all three masses
+  # held 4-6 % rms and 3.6 % IRI. See config/README.md, "calibration.factors".
   factors: [pitch_inertia, front_suspension_stiffness, rear_suspension_stiffness,
             front_suspension_damping, rear_suspension_damping, front_tyre_stiffness,
             rear_tyre_stiffness, front_unsprung_mass, rear_unsprung_mass]

@@ -120,7 +120,12 @@ def calibrate(cfg: dict, nominal_params: dict, logger_path, profile_path, vehicl
     0.0142 m/s^2 body / 0.382 m/s^2 front axle (3.46 % / 5.35 % of the record's rms; nominal
     vehicle 0.0595 / 1.245 m/s^2), no warning, condition number 8.9, largest |correlation| 0.92
     (front tyre stiffness / front unsprung mass), 2.2 s for the fit; the calibrated car is the true car times
-    1.0875 (the scale of the held mass) within 1.92 % for every fitted quantity.
+    1.0875 (the scale of the held mass) within 1.92 % for every fitted quantity. The held set was
+    chosen on validation data by ``bench/choose_on_validation.py`` (five other true cars, seeds
+    9601-9605, on their own stretches, seeds 9611-9615): body held, refused on 0 of 5 cars,
+    0.25 % rms parameter error; front unsprung mass held (payload fitted) refused on 2 of 5,
+    rear unsprung mass held on 3 of 5; all three masses held 4-6 % (config/README.md).
+    The calibrated vehicle's provenance names the held masses (:func:`held_masses`).
     """
     import hashlib
 
@@ -194,8 +199,8 @@ def calibrate(cfg: dict, nominal_params: dict, logger_path, profile_path, vehicl
                       "combination": "inverse-variance weighted mean of the runs' factors "
                                      "(roadpipe.estimators.selfcal.combine_known_road_calibrations)"}
     provenance.update({
-        "anchor": "front unsprung mass held at nominal (the overall mass scale is not "
-                  "identifiable from accelerations)",
+        "anchor": f"{held_masses(c.get('factors', selfcal.KNOWN_ROAD_FACTORS))} held at nominal "
+                  "(the overall mass scale is not identifiable from accelerations)",
         "warnings": warnings})
     path = store.save_calibrated_vehicle(calibrated, vehicle_path, provenance)
     head = {"vehicle_file": str(path),
@@ -209,6 +214,17 @@ def calibrate(cfg: dict, nominal_params: dict, logger_path, profile_path, vehicl
     if summary_path is not None:
         io.write_json(summary_path, summary)
     return summary
+
+
+def held_masses(factors) -> str:
+    """The masses a known-road calibration with ``factors`` keeps at their data-sheet values,
+    in words (the body's is fitted through ``payload_fraction``, an axle's through
+    ``[front_|rear_]unsprung_mass``), e.g. ``"sprung mass"``."""
+    f = set(factors)
+    held = [] if "payload_fraction" in f else ["sprung mass"]
+    held += [f"{axle} unsprung mass" for axle in ("front", "rear")
+             if not f & {f"{axle}_unsprung_mass", "unsprung_mass"}]
+    return " and ".join(held) or "no mass"
 
 
 def calibration_runs_of(summary: dict) -> list[dict]:
