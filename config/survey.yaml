@@ -196,7 +196,7 @@ calibration:
   # = true car x one scale within 0.25 % rms (max 1.63 %), IRI of its range model within 0.17 %
   # (p90 per 100 m) of the true car's model; the selfcal default (front unsprung mass held,
   # payload fitted) was refused on 2 of 5, rear unsprung mass held on 3 of 5, all three masses
-  # held 4-6 % rms and 3.6 % IRI. See config/README.md, "calibration.factors".
+  # held 4.6 % rms and 3.6 % IRI. See config/README.md, "calibration.factors".
   factors: [pitch_inertia, front_suspension_stiffness, rear_suspension_stiffness,
             front_suspension_damping, rear_suspension_damping, front_tyre_stiffness,
             rear_tyre_stiffness, front_unsprung_mass, rear_unsprung_mass]

@@ -124,7 +124,7 @@ def calibrate(cfg: dict, nominal_params: dict, logger_path, profile_path, vehicl
     chosen on validation data by ``bench/choose_on_validation.py`` (five other true cars, seeds
     9601-9605, on their own stretches, seeds 9611-9615): body held, refused on 0 of 5 cars,
     0.25 % rms parameter error; front unsprung mass held (payload fitted) refused on 2 of 5,
-    rear unsprung mass held on 3 of 5; all three masses held 4-6 % (config/README.md).
+    rear unsprung mass held on 3 of 5; all three masses held 4.6 % (config/README.md).
     The calibrated vehicle's provenance names the held masses (:func:`held_masses`).
     """
     import hashlib
