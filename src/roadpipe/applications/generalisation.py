@@ -69,14 +69,16 @@ def _spec(spec) -> tuple[GeneralisationSpec, dict]:
 
 def _profile_kinds(weights: SpeedProfilesSpec, n: int, k: int = 1) -> list[str]:
     """Speed-profile kind of each of ``n`` drives whose class cycles with period ``k``: the
-    weighted pattern, cycled along each class and shifted by one per class (drive
-    ``i = k q + c`` takes ``pattern[(q + c) % len(pattern)]``), so even a set of few drives
-    per class (the range validation drives: 5 per class) holds every kind in its shares,
-    stratified like the test mix."""
+    weighted pattern cycled along each class (drive ``i = k q + c`` takes ``pattern[q]``).
+    A set with fewer drives per class than the pattern holds (the range validation drives: 5
+    per class, pattern 6) would miss its last kinds, so there each class's cycle starts one
+    later than the previous class's (``pattern[(q + c) % len]``): every kind is in the set in
+    its share, stratified like the test mix (the full sets are as before)."""
     pattern = [s for s in SPEED_PROFILES for _ in range(weights.weight(s))]
     if not pattern:
         raise ValueError("scenarios.generalisation.speed_profiles: every weight is 0")
-    return [pattern[(i // k + i % k) % len(pattern)] for i in range(n)]
+    shift = 1 if -(-n // k) < len(pattern) else 0
+    return [pattern[(i // k + shift * (i % k)) % len(pattern)] for i in range(n)]
 
 
 def draw_drives(spec: GeneralisationSpec, length_m: float) -> list[dict]:
