@@ -158,3 +158,13 @@ def test_interpolation_bound():
     assert stationing.interpolation_bound_m(8.0, 10.0, 16.0, 1.5) == pytest.approx(
         (1.5**2 * 64 - 36) / 6.0)
     assert stationing.interpolation_bound_m(4.0, 10.0, 16.0, 1.5) == pytest.approx(0.0)
+
+
+def test_logged_distance_inverts_the_stationing():
+    s = np.array([10.0, 110.0, 510.0])
+    track = {"method": "gps_track", "scale": 1.015}
+    x = stationing.logged_distance(s, track, start_m=10.0)
+    assert np.allclose(10.0 + (x - 10.0) / 1.015, s)
+    scaled = {"method": "speed_scaled", "distance_factor": 0.99}
+    assert np.allclose(10.0 + 0.99 * (stationing.logged_distance(s, scaled, 10.0) - 10.0), s)
+    assert np.array_equal(stationing.logged_distance(s, {"method": "speed"}), s)

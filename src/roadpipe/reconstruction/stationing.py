@@ -488,3 +488,20 @@ def estimate_record_scale(record, nominal: dict, channels, dx_m: float = 0.25):
                                                nominal, list(channels))
     except ValueError as exc:
         raise InputError(f"--distance-scale auto: {exc}") from None
+
+
+def logged_distance(stations_m, info: dict | None, start_m: float = 0.0) -> np.ndarray:
+    """The record's own integrated-speed distance [m] at stations ``stations_m`` of its
+    reconstruction: the inverse of the stationing ``info`` (``source["stationing_info"]``)
+    applied — the GPS track divided the distances from ``start_m`` by its ``scale``, a distance
+    factor multiplied them. A logger's fixes, interpolated on its integrated distance, are found
+    at a reported chainage through it."""
+    s = np.asarray(stations_m, float)
+    info = info or {}
+    x = s
+    factor = info.get("distance_factor")
+    if factor:
+        x = start_m + (x - start_m) / float(factor)
+    if info.get("scale") and (info.get("method") == "gps_track" or "origin_deg" in info):
+        x = start_m + (x - start_m) * float(info["scale"])
+    return x
