@@ -1,6 +1,9 @@
 """Three settings re-chosen on VALIDATION data only: drives simulated on seeds no test set uses.
 
-    .venv/bin/python bench/choose_on_validation.py [--quick]
+    .venv/bin/python bench/choose_on_validation.py [--quick] [--only calibration|localized|payload]
+
+About 4-6 minutes on 2 idle cores (235 s with 3 cars and 40 localized drives; the shipped
+sizes ran 956 s beside a workflow test at load average 6-9).
 
 Prints, per choice, a table candidate -> validation score and the value the rule picks. The
 rules are fixed here before the numbers are seen; none of the drives below is a test drive

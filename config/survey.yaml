@@ -102,10 +102,19 @@ profile_format: erd
 # Construction-acceptance specifications use much lower thresholds on two-track continuous MRI
 # of NEW pavement (e.g. MnDOT's area of localized roughness: 25 ft continuous MRI >= 125 in/mi
 # = 1.97 m/km); a network of in-service roads would be one exceedance end to end at that level.
+# Those figures are of the example survey, the survey's TEST set. The values below were
+# re-chosen on VALIDATION drives only (bench/choose_on_validation.py: 80 x 1 km drives of the
+# example's simulator on seed 9651, another true car, seed 9601, its own calibration and range
+# model; 37 planted defects, 38.5 km of class A/B road). Rule fixed beforehand: at most 0.1
+# false alarms per km of class A/B road (an exceedance on no defect), every found defect one
+# exceedance, then the most defects found (found = overlapped within 4 m by an exceedance of at
+# most 50 m). 14 m/km with a 3.81 m gap: 30/37 found (13/17 on A/B roads, 17/20 on C/D), no
+# false alarm; 10 m/km with 7.62 m: 28/37 (17/17 on A/B, 11/20 on C/D), 0.16 false alarms per
+# km (6 on 38.5 km). On smooth roads only, 10 m/km finds the small potholes 14 misses.
 localized:
   base_m: 7.62               # 25 ft, ProVAL's smoothness assurance base (30 samples = 7.5 m at 0.25 m)
-  threshold_m_per_km: 10.0
-  merge_gap_m: 7.62
+  threshold_m_per_km: 14.0   # chosen on validation drives (above)
+  merge_gap_m: 3.81          # half a base; chosen on validation drives (above)
 # true: read_logger has already decided the units (gravity level / GPS track), so the scale
 # rule of roadpipe reconstruct only warns (in summary.json); it now judges a range model by
 # its smoothest training drive, so a smooth road passes either way. It also lets speeds outside

@@ -16,7 +16,7 @@ ROOT = Path(__file__).resolve().parents[1]
 BUMP_AT_M, BUMP_WIDTH_M = 150.0, 1.0
 
 
-def _drive(folder: Path, bump_m: float = 0.03) -> tuple[np.ndarray, np.ndarray]:
+def _drive(folder: Path, bump_m: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
     """A drive folder as survey_drive leaves it: profile.csv of a class A road from 15.25 m
     (the range model's past taps) to 300 m, with a bump of ``bump_m`` over BUMP_WIDTH_M at
     BUMP_AT_M; returns the stations and elevations as profile.csv holds them."""
@@ -55,7 +55,7 @@ def test_erd_round_trips_to_profile_csv(tmp_path):
 
 
 def test_localized_table_finds_the_bump(tmp_path):
-    """A 3 cm bump on a class A road: with the survey's default localized settings one
+    """A 5 cm bump on a class A road: with the survey's default localized settings one
     exceedance, over the bump, in the drive's localized.csv and in the network table, with
     lat/lon at its ends; the same road without the bump has none."""
     cfg = _cfg()

@@ -472,8 +472,11 @@ DRIVE_EXPORTS = (ERD_FILE, LOCALIZED_FILE)
 LOCALIZED_COLUMNS = ("drive", "exceedance", "start_m", "end_m", "length_m", "start_lat",
                      "start_lon", "end_lat", "end_lon", "peak_m_per_km", "peak_at_m", "segment",
                      "area_m_per_km_m")
-#: The config's ``localized`` block when it is absent (as workflow/schemas/survey.schema.yaml;
-#: config/survey.yaml says why): base 25 ft [m], threshold [m/km], merge gap [m].
+#: The config's ``localized`` block when it is absent (as workflow/schemas/survey.schema.yaml):
+#: base 25 ft [m], threshold [m/km], merge gap [m]. config/survey.yaml sets threshold 14 m/km
+#: and gap 3.81 m, chosen on validation drives by bench/choose_on_validation.py (30/37 planted
+#: defects found, no false alarm on 38.5 km of class A/B road; config/README.md, "localized");
+#: these schema defaults are still the earlier 10 m/km and 7.62 m until the schema follows.
 LOCALIZED_DEFAULTS = {"base_m": 7.62, "threshold_m_per_km": 10.0, "merge_gap_m": 7.62}
 
 
