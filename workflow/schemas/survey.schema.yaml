@@ -90,8 +90,8 @@ properties:
     default: {}
     properties:
       base_m: {type: number, exclusiveMinimum: 0, default: 7.62}
-      threshold_m_per_km: {type: number, exclusiveMinimum: 0, default: 10.0}
-      merge_gap_m: {type: number, minimum: 0, default: 7.62}
+      threshold_m_per_km: {type: number, exclusiveMinimum: 0, default: 14.0}
+      merge_gap_m: {type: number, minimum: 0, default: 3.81}
     additionalProperties: false
   allow_extrapolation: {type: boolean, default: true}
   drive_figures: {type: boolean, default: false}

@@ -253,7 +253,8 @@ def _segment_rows(name: str, summary: dict, profile: dict, rec, cfg: dict) -> li
     # read_logger). The reconstruction's stations are the record's own distance (speed
     # integrated over time from 0, as read_logger's distance_m); its profile starts later
     # (x[0] > 0: the model's past taps), so the chainage is NOT shifted to the record's start.
-    start_ll, end_ll = _lat_lon_at(rec, starts), _lat_lon_at(rec, ends)
+    info = (summary.get("source") or {}).get("stationing_info")
+    start_ll, end_ll = _lat_lon_at(rec, starts, info), _lat_lon_at(rec, ends, info)
     lengths = ends - starts
     sections = indices.homogeneous_sections(iri, lengths) if iri.size > 1 else []
     sec_of = np.zeros(iri.size, dtype=int)
@@ -349,7 +350,8 @@ def process_drive(logger_path, out_dir, models_dir, cfg: dict) -> dict:
     _write_rows(out_dir / "segments.csv", rows)
     summary["segment_rows"] = len(rows)
     summary["record_duration_s"] = float(rec.time_s[-1] - rec.time_s[0])
-    summary["exports"] = drive_exports(Path(logger_path).stem, out_dir, rec, cfg, profile)
+    summary["exports"] = drive_exports(Path(logger_path).stem, out_dir, rec, cfg, profile,
+                                       (summary.get("source") or {}).get("stationing_info"))
     return summary
 
 
@@ -473,18 +475,23 @@ LOCALIZED_COLUMNS = ("drive", "exceedance", "start_m", "end_m", "length_m", "sta
                      "start_lon", "end_lat", "end_lon", "peak_m_per_km", "peak_at_m", "segment",
                      "area_m_per_km_m")
 #: The config's ``localized`` block when it is absent (as workflow/schemas/survey.schema.yaml):
-#: base 25 ft [m], threshold [m/km], merge gap [m]. config/survey.yaml sets threshold 14 m/km
-#: and gap 3.81 m, chosen on validation drives by bench/choose_on_validation.py (30/37 planted
-#: defects found, no false alarm on 38.5 km of class A/B road; config/README.md, "localized");
-#: these schema defaults are still the earlier 10 m/km and 7.62 m until the schema follows.
-LOCALIZED_DEFAULTS = {"base_m": 7.62, "threshold_m_per_km": 10.0, "merge_gap_m": 7.62}
+#: base 25 ft [m], threshold [m/km], merge gap [m]: threshold 14 m/km and gap 3.81 m, chosen
+#: on validation drives by bench/choose_on_validation.py (30/37 planted defects found, no false
+#: alarm on 38.5 km of class A/B road; config/README.md, "localized").
+LOCALIZED_DEFAULTS = {"base_m": 7.62, "threshold_m_per_km": 14.0, "merge_gap_m": 3.81}
 
 
-def _lat_lon_at(rec, s_m) -> list[tuple]:
+def _lat_lon_at(rec, s_m, stationing_info: dict | None = None) -> list[tuple]:
     """lat/lon [deg] of a logger record at each of its chainages ``s_m`` [m] (its fixes
-    interpolated on its distance, as read_logger's ``distance_m``); ``(None, None)`` each
-    without fixes."""
+    interpolated on its distance, as read_logger's ``distance_m``, the chainage taken back
+    through the reconstruction's stationing ``stationing_info``, summary.json's
+    ``source.stationing_info``: the GPS track or a distance scale moved the stations off the
+    integrated speed); ``(None, None)`` each without fixes."""
+    from roadpipe.reconstruction.stationing import logged_distance
+
     s = np.atleast_1d(np.asarray(s_m, dtype=float))
+    if rec is not None and rec.distance_m is not None and len(rec.distance_m):
+        s = logged_distance(s, stationing_info, float(rec.distance_m[0]))
     if rec is None or rec.lat is None:
         return [(None, None)] * s.size
     ok = np.isfinite(rec.lat) & np.isfinite(rec.lon)
@@ -495,7 +502,8 @@ def _lat_lon_at(rec, s_m) -> list[tuple]:
 
 
 def localized_rows(name: str, x_m, z_m, rec, base_m: float, threshold_m_per_km: float,
-                   merge_gap_m: float, segment_m: float) -> list[dict]:
+                   merge_gap_m: float, segment_m: float,
+                   stationing_info: dict | None = None) -> list[dict]:
     """Localized roughness of one drive's reconstructed profile: one row per exceedance.
 
     :func:`roadpipe.physics.indices.localized_roughness` on the elevation ``z_m`` [m] at the uniform
@@ -503,7 +511,8 @@ def localized_rows(name: str, x_m, z_m, rec, base_m: float, threshold_m_per_km: 
     (window centres from the first station), its runs strictly above ``threshold_m_per_km``
     [m/km], runs at most ``merge_gap_m`` [m] apart merged. Per exceedance
     (:data:`LOCALIZED_COLUMNS`): ``start_m``/``end_m`` [m] (first centre - dx/2, last + dx/2),
-    ``length_m``, lat/lon of both ends from ``rec``'s GPS fixes (None without), the peak
+    ``length_m``, lat/lon of both ends from ``rec``'s GPS fixes (None without; through the
+    reconstruction's ``stationing_info``, :func:`_lat_lon_at`), the peak
     continuous IRI [m/km] and its chainage, the ``segment_m`` segment of segments.csv that
     holds the peak (segments from the first station at multiples of ``segment_m``), and
     ``area_m_per_km_m``, the area above the threshold [m/km x m].
@@ -514,7 +523,8 @@ def localized_rows(name: str, x_m, z_m, rec, base_m: float, threshold_m_per_km: 
                                       start_m=float(x[0]), merge_gap_m=float(merge_gap_m))
     rows = []
     found = res["left"]["exceedances"]
-    ends = _lat_lon_at(rec, [e["start_m"] for e in found] + [e["end_m"] for e in found])
+    ends = _lat_lon_at(rec, [e["start_m"] for e in found] + [e["end_m"] for e in found],
+                       stationing_info)
     for k, e in enumerate(found):
         (la, lo), (lb, lob) = ends[k], ends[len(found) + k]
         rows.append({"drive": name, "exceedance": k, "start_m": e["start_m"],
@@ -532,7 +542,8 @@ def localized_config(cfg: dict) -> dict:
     return {**LOCALIZED_DEFAULTS, **(cfg.get("localized") or {})}
 
 
-def drive_exports(name: str, out_dir, rec, cfg: dict, profile: dict | None = None) -> dict:
+def drive_exports(name: str, out_dir, rec, cfg: dict, profile: dict | None = None,
+                  stationing_info: dict | None = None) -> dict:
     """One reconstructed drive in the pavement tools' format and index: ``profile.erd``
     and ``localized.csv`` beside its ``out_dir/profile.csv``; ``profile`` the reconstruction's
     ``distance_m``/``elevation_m`` in memory (:func:`process_drive`), else read from profile.csv.
@@ -547,7 +558,9 @@ def drive_exports(name: str, out_dir, rec, cfg: dict, profile: dict | None = Non
     - ``localized.csv``: :func:`localized_rows` with :func:`localized_config` and the table's
       ``segment_m`` (a header alone when nothing exceeds).
 
-    ``rec``: the drive's :class:`roadpipe.reconstruction.logger.LoggerRecord` (its lat/lon). Returns
+    ``rec``: the drive's :class:`roadpipe.reconstruction.logger.LoggerRecord` (its lat/lon),
+    ``stationing_info`` the reconstruction's stationing (summary.json's
+    ``source.stationing_info``). Returns
     ``{"erd": written or not, "exceedances": rows of localized.csv}``.
     """
     out_dir = Path(out_dir)
@@ -562,7 +575,7 @@ def drive_exports(name: str, out_dir, rec, cfg: dict, profile: dict | None = Non
         (out_dir / ERD_FILE).unlink(missing_ok=True)
     loc = localized_config(cfg)
     rows = localized_rows(name, x, z, rec, loc["base_m"], loc["threshold_m_per_km"],
-                          loc["merge_gap_m"], float(cfg["segment_m"]))
+                          loc["merge_gap_m"], float(cfg["segment_m"]), stationing_info)
     write_table(out_dir / LOCALIZED_FILE, rows, LOCALIZED_COLUMNS)
     return {"erd": erd, "exceedances": len(rows)}
 
