@@ -29,9 +29,9 @@ OR a refusal
 
 Commands run in-process (``roadpipe.applications.cli.main(argv)``, stdout/stderr redirected,
 ``SystemExit`` codes taken; Python warnings count as stderr lines) except the SIGKILL test,
-which needs a process to kill. ``reconstruct`` uses a small range model set built once
-(like tests/test_reconstruct.py's, 3 drives) and ``--method kalman --no-selfcal`` (the
-packaged vehicle, no trained models).
+which needs a process to kill. ``reconstruct`` uses ``--method range`` with a small range
+model set built once (like tests/test_reconstruct.py's, 3 drives) and ``--method kalman
+--no-selfcal`` (the packaged vehicle, no trained models).
 
 Speed: the Hypothesis profiles of tests/conftest.py: "fast" (default, derandomized, few
 examples) runs the non-slow tests here; the ``slow``-marked ``[full]`` variants run the same
@@ -594,7 +594,7 @@ def check_refusal_semantics(t: Table, o: Outcome):
 
 # ============================================================================ reconstruct
 ROUTES = {
-    "range": lambda w: ["--models", w["models"]],
+    "range": lambda w: ["--method", "range", "--models", w["models"]],
     "kalman": lambda w: ["--method", "kalman", "--no-selfcal", "--samples", "3",
                          "--models", w["models"]],
 }
@@ -764,8 +764,8 @@ def test_sensor_delay_1e9_refused(world):
         inp = d / "drive.csv"
         inp.write_bytes(Table.of(world["timed"], "timed").to_bytes())
         out = d / "out"
-        o = run_cli(["reconstruct", inp, "--quiet", "--no-figures", "--models", world["models"],
-                     "--sensor-delay-s", "1e9", "--out", out])
+        o = run_cli(["reconstruct", inp, "--quiet", "--no-figures", "--method", "range",
+                     "--models", world["models"], "--sensor-delay-s", "1e9", "--out", out])
         assert_refusal(o, [inp, "--sensor-delay-s"], {out: {}})
 
 
@@ -777,13 +777,13 @@ def test_rerun_keeps_no_stale_outputs(world):
         inp = d / "drive.csv"
         inp.write_bytes(Table.of(world["timed"], "timed").to_bytes())
         out = d / "out"
-        o = run_cli(["reconstruct", inp, "--quiet", "--models", world["models"],
-                     "--profile-format", "erd", "--out", out])
+        o = run_cli(["reconstruct", inp, "--quiet", "--method", "range", "--models",
+                     world["models"], "--profile-format", "erd", "--out", out])
         assert o.code == 0, o.describe()
         check_reconstruction(out, {"profile.csv", "profile.nc", "summary.json", "profile.png",
                                    "psd.png", "profile.erd"})
-        o = run_cli(["reconstruct", inp, "--quiet", "--no-figures", "--models", world["models"],
-                     "--out", out])
+        o = run_cli(["reconstruct", inp, "--quiet", "--no-figures", "--method", "range",
+                     "--models", world["models"], "--out", out])
         assert o.code == 0, o.describe()
         check_reconstruction(out, {"profile.csv", "profile.nc", "summary.json"}, fresh=True)
 
@@ -793,13 +793,13 @@ def test_refused_rerun_leaves_earlier_results_alone(world):
         inp = d / "drive.csv"
         inp.write_bytes(Table.of(world["timed"], "timed").to_bytes())
         out = d / "out"
-        assert run_cli(["reconstruct", inp, "--quiet", "--no-figures", "--models",
-                        world["models"], "--out", out]).code == 0
+        assert run_cli(["reconstruct", inp, "--quiet", "--no-figures", "--method", "range",
+                        "--models", world["models"], "--out", out]).code == 0
         before = snapshot(out)
         bad = d / "bad.csv"
         bad.write_text("time_s,speed_kmh\n0,40\n")
-        o = run_cli(["reconstruct", bad, "--quiet", "--no-figures", "--models", world["models"],
-                     "--out", out])
+        o = run_cli(["reconstruct", bad, "--quiet", "--no-figures", "--method", "range",
+                     "--models", world["models"], "--out", out])
         assert_refusal(o, [bad], {out: before})
 
 
@@ -1100,7 +1100,7 @@ def test_reconstruct_damaged_models_folder(world, route, tier):
             inp.write_bytes(Table.of(world["timed"], "timed").to_bytes())
             out = d / "out"
             argv = (["--method", "kalman", "--no-selfcal", "--samples", "3"]
-                    if route == "kalman" else [])
+                    if route == "kalman" else ["--method", "range"])
             before = {out: {}, models: snapshot(models)}
             o = run_cli(["reconstruct", inp, "--quiet", "--no-figures", *argv, "--models",
                          models, "--out", out])
@@ -1349,8 +1349,8 @@ def test_sigkill_while_writing_leaves_no_half_file_and_rerun_cleans_up(world):
         _long_record(world, inp, 60)        # ~9 km: seconds of writing (figures, erd, nc)
         out = d / "out"
         argv = [sys.executable, "-m", "roadpipe", "reconstruct", str(inp), "--quiet",
-                "--models", str(world["models"]), "--speed-kmh", "40", "--profile-format",
-                "erd", "--out", str(out)]
+                "--method", "range", "--models", str(world["models"]), "--speed-kmh", "40",
+                "--profile-format", "erd", "--out", str(out)]
         killed_during_write = False
         for attempt in range(3):
             shutil.rmtree(out, ignore_errors=True)

@@ -159,11 +159,13 @@ def test_a_drive_with_a_stop_is_masked_around_it_and_its_iri_outside_matches(tr_
     const, _ = _drive(tmp_path, "const", lambda x: np.full(x.size, 45.0), 4343)
     got, ref = {}, {}
     out = tmp_path / "out"
-    assert cli.main(["reconstruct", "--quiet", str(stop), "--models", str(tr_range_models),
-                     "--out", str(out)]) == 0
+    assert cli.main(["reconstruct", "--quiet", str(stop), "--method", "range", "--models",
+                     str(tr_range_models), "--out", str(out)]) == 0
     s = json.loads((out / "summary.json").read_text())
-    reconstruct.run(stop, tmp_path / "again", models_dir=tr_range_models, figures=False, profile_out=got)
-    reconstruct.run(const, tmp_path / "ref", models_dir=tr_range_models, figures=False, profile_out=ref)
+    reconstruct.run(stop, tmp_path / "again", models_dir=tr_range_models, method="range", figures=False,
+                    profile_out=got)
+    reconstruct.run(const, tmp_path / "ref", models_dir=tr_range_models, method="range", figures=False,
+                    profile_out=ref)
     m = s["masked"]
     assert len(m["stretches"]) == 1, m
     (st,) = m["stretches"]
@@ -191,14 +193,16 @@ def test_a_drive_with_a_stop_is_masked_around_it_and_its_iri_outside_matches(tr_
 
 def test_a_record_below_the_range_everywhere_is_refused_in_one_line(tr_range_models, tmp_path, capsys):
     path, _ = _drive(tmp_path, "crawl", lambda x: np.full(x.size, 12.0), 4344)
-    status, err = tr.fails(capsys, path, "--models", tr_range_models, "--out", tmp_path / "out")
+    status, err = tr.fails(capsys, path, "--method", "range", "--models", tr_range_models,
+                           "--out", tmp_path / "out")
     assert status == 2 and "nothing to reconstruct" in err and "below the 21.7-77 km/h" in err, err
     tr.assert_nothing_written(tmp_path / "out")
 
 
 def test_a_record_above_the_range_is_still_refused(tr_range_models, tmp_path, capsys):
     path, _ = _drive(tmp_path, "fast", lambda x: 45.0 + 40.0 * np.exp(-((x - 380.0) / 40.0) ** 2), 4345)
-    status, err = tr.fails(capsys, path, "--models", tr_range_models, "--out", tmp_path / "out")
+    status, err = tr.fails(capsys, path, "--method", "range", "--models", tr_range_models,
+                           "--out", tmp_path / "out")
     assert "above the 21.7-77 km/h" in err and "--allow-extrapolation" in err, err
 
 

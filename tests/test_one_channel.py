@@ -92,8 +92,8 @@ def test_the_record_is_reconstructed_by_the_model_of_its_channels(one_channel_mo
     models, scores = one_channel_models
     paths, truth = drive_csvs
     out = tmp_path / "out"
-    assert cli.main(["reconstruct", "--quiet", str(paths[name]), "--models", str(models),
-                     "--out", str(out)]) == 0
+    assert cli.main(["reconstruct", "--quiet", str(paths[name]), "--method", "range",
+                     "--models", str(models), "--out", str(out)]) == 0
     s = json.loads((out / "summary.json").read_text())
     file, channels = SETS[name]
     assert s["channel_set"] == {"name": name, "channels": list(channels),
@@ -109,7 +109,8 @@ def test_a_one_channel_record_without_its_model_names_what_is_there(drive_csvs, 
     naming the missing channel and the channel sets the directory has."""
     models = tr.build_range_models(tmp_path / "models")
     paths, _ = drive_csvs
-    status, err = tr.fails(capsys, paths["body"], "--models", models, "--out", tmp_path / "out")
+    status, err = tr.fails(capsys, paths["body"], "--method", "range", "--models", models,
+                           "--out", tmp_path / "out")
     assert "accel_front_axle_mps2" in err and "accel_sprung_mps2 + accel_front_axle_mps2" in err, err
 
 

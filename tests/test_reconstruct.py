@@ -100,8 +100,10 @@ def record(tmp_path_factory, models):
     return path, truth
 
 
-#: The per-class networks (the default --method is range, one model for every class).
+#: The per-class networks (--method range: one model for every class).
 NET = ("--method", "network")
+#: The range method, named: the tests do not rely on the default --method.
+RANGE = ("--method", "range")
 
 
 def fails(capsys, *args):
@@ -149,25 +151,25 @@ def _copy(models, tmp_path):
 def test_models_missing_incompatible_or_tampered(models, record, tmp_path, capsys):
     acc, _ = record
     out = tmp_path / "out"
-    _, err = fails(capsys, acc, "--models", tmp_path / "nowhere", "--out", out)
+    _, err = fails(capsys, acc, *RANGE, "--models", tmp_path / "nowhere", "--out", out)
     assert "models directory not found" in err and "make all" in err
     bare = tmp_path / "bare"
     shutil.copytree(models / "lookahead", bare / "lookahead")
-    _, err = fails(capsys, acc, "--models", bare, "--out", out)
+    _, err = fails(capsys, acc, *RANGE, "--models", bare, "--out", out)
     assert "no MANIFEST.json" in err and "make all" in err
 
     old = _copy(models, tmp_path / "old")
     manifest = json.loads((old / "MANIFEST.json").read_text())
     manifest["roadpipe_version"] = "0.0.9"
     (old / "MANIFEST.json").write_text(json.dumps(manifest))
-    _, err = fails(capsys, acc, "--models", old, "--out", out)
+    _, err = fails(capsys, acc, *RANGE, "--models", old, "--out", out)
     assert "roadpipe 0.0.9" in err and "major.minor" in err
 
     fmt = _copy(models, tmp_path / "fmt")
     manifest = json.loads((fmt / "MANIFEST.json").read_text())
     manifest["manifest_format"] = 99
     (fmt / "MANIFEST.json").write_text(json.dumps(manifest))
-    _, err = fails(capsys, acc, "--models", fmt, "--out", out)
+    _, err = fails(capsys, acc, *RANGE, "--models", fmt, "--out", out)
     assert "format 99" in err
 
     bad = _copy(models, tmp_path / "tampered")
@@ -532,11 +534,12 @@ def _with_speed(path: Path, cols: dict, speed, empty=True) -> Path:
 
 
 def test_range_method_reconstructs_a_varying_speed_drive(range_models, varying, tmp_path, capsys):
-    """The default method: one model, the speed at every sample; band R above the floor, the
+    """The range method: one model, the speed at every sample; band R above the floor, the
     pothole within 0.5 m, no constant-speed warning, true travelled distances."""
     path, cols, truth = varying
     out = tmp_path / "out"
-    assert cli.main(["reconstruct", str(path), "--models", str(range_models), "--out", str(out)]) == 0
+    assert cli.main(["reconstruct", str(path), *RANGE, "--models", str(range_models),
+                     "--out", str(out)]) == 0
     captured = capsys.readouterr()
     assert "applied at the mean" not in captured.err, captured.err
     assert "one model for every class" in captured.err + captured.out
@@ -565,12 +568,12 @@ def test_gps_speed_at_5_hz_gives_nearly_the_same_profile(range_models, varying, 
     interpolated in time; measured max |dz| 0.20 mm against the full-rate speed (profile rms
     12.8 mm), band R equal to 1e-4."""
     path, cols, truth = varying
-    ref = reconstruct.run(path, tmp_path / "ref", models_dir=range_models)
+    ref = reconstruct.run(path, tmp_path / "ref", models_dir=range_models, method="range")
     n = cols["time_s"].size
     gps = _with_speed(tmp_path / "gps.csv", cols,
                       np.where(np.arange(n) % 40 == 0, cols["speed_kmh"], np.nan))
     assert ",," in gps.read_text()
-    got = reconstruct.run(gps, tmp_path / "gps", models_dir=range_models)
+    got = reconstruct.run(gps, tmp_path / "gps", models_dir=range_models, method="range")
     assert f"on {len(range(0, n, 40))} of {n} rows" in got["source"]["speed_gaps"]
     a, b = _profile(tmp_path / "ref"), _profile(tmp_path / "gps")
     np.testing.assert_allclose(b["distance_m"], a["distance_m"], atol=0.05)
@@ -601,7 +604,8 @@ def test_gps_gap_longer_than_the_limit_is_refused(range_models, varying, tmp_pat
     assert "gap of 2.5 s from t = 0 s" in warned and "at the start" in warned, warned
     # a NaN acceleration is still an error
     acc = dict(cols, accel_sprung_mps2=np.where(np.arange(n) == 500, np.nan, cols["accel_sprung_mps2"]))
-    _, err = fails(capsys, _table(tmp_path / "nan.csv", acc), "--models", range_models, "--out", out)
+    _, err = fails(capsys, _table(tmp_path / "nan.csv", acc), *RANGE, "--models", range_models,
+                    "--out", out)
     assert "accel_sprung_mps2" in err and "NaN" in err
     assert_nothing_written(out)
 
@@ -620,11 +624,11 @@ def test_speed_outside_the_trained_range(range_models, varying, tmp_path, capsys
     slow = _table(tmp_path / "slow.csv", {"time_s": sim["time_s"], "speed_kmh": sim["speed_kmh"],
                                           **{c: sim[c] for c in RANGE_CHANNELS}})
     out = tmp_path / "out"
-    s = reconstruct.run(slow, tmp_path / "masked", models_dir=range_models)
+    s = reconstruct.run(slow, tmp_path / "masked", models_dir=range_models, method="range")
     (st,) = s["masked"]["stretches"]
     assert "below the 21.7 km/h" in st["reason"] and st["start_m"] < 300.0 < st["end_m"], st
     assert not any("clipped" in w for w in s["warnings"])
-    s = reconstruct.run(slow, out, models_dir=range_models, allow_extrapolation=True)
+    s = reconstruct.run(slow, out, models_dir=range_models, method="range", allow_extrapolation=True)
     assert s["masked"]["stations"] == 0
     share = s["speed"]["outside_share"]
     assert s["speed"]["clipped"] and 0.05 < share < 0.15, share  # |x - 300 m| < 23.5 m: 9 %
@@ -646,10 +650,10 @@ def test_speed_outside_the_trained_range(range_models, varying, tmp_path, capsys
         stop[c] = np.concatenate([a[:i + 1], a[i] + 0.05 * np.sin(np.arange(n)), a[i + 1:]])
     standing = _table(tmp_path / "stop.csv", stop)
     out = tmp_path / "out_stop"
-    s = reconstruct.run(standing, tmp_path / "stop_masked", models_dir=range_models)
+    s = reconstruct.run(standing, tmp_path / "stop_masked", models_dir=range_models, method="range")
     assert s["speed"]["min_kmh"] < 5.0 and s["masked"]["stations"] > 0   # measured 2.24 km/h
     assert np.isfinite(s["iri_m_per_km"])
-    s = reconstruct.run(standing, out, models_dir=range_models, allow_extrapolation=True)
+    s = reconstruct.run(standing, out, models_dir=range_models, method="range", allow_extrapolation=True)
     assert s["resampling"].startswith("merged 600 sample(s)"), s["resampling"]
     assert s["speed"]["clipped"] and s["speed"]["min_kmh"] < 5.0
 
@@ -658,12 +662,12 @@ def test_stationing_offset_of_a_distance_column(range_models, varying, tmp_path)
     """A distance_m column beside time_s and speed_kmh (a coarse odometer, 1 m steps) gives
     the offset only: the profile is the integrated-speed one moved by its first value."""
     path, cols, _ = varying
-    ref = reconstruct.run(path, tmp_path / "ref", models_dir=range_models)
+    ref = reconstruct.run(path, tmp_path / "ref", models_dir=range_models, method="range")
     from roadpipe.physics import sampling
 
     odo = 1000.0 + np.floor(sampling.distance_from_speed(cols["time_s"], cols["speed_kmh"]))
     got = reconstruct.run(_table(tmp_path / "odo.csv", {"distance_m": odo, **cols}), tmp_path / "odo",
-                          models_dir=range_models)
+                          models_dir=range_models, method="range")
     assert "offset 1000 m" in got["source"]["stationing"]
     assert got["source"]["distance_from"].startswith("time_s x speed")
     a, b = _profile(tmp_path / "ref"), _profile(tmp_path / "odo")
@@ -673,8 +677,10 @@ def test_stationing_offset_of_a_distance_column(range_models, varying, tmp_path)
 
 
 def test_default_method_needs_range_models(models, record, tmp_path, capsys):
+    """--method range on a model set without range models: refused in one line naming the
+    other methods."""
     acc, _ = record
-    _, err = fails(capsys, acc, "--models", models, "--out", tmp_path / "out")
+    _, err = fails(capsys, acc, *RANGE, "--models", models, "--out", tmp_path / "out")
     assert "no range_linear models" in err and "--method network" in err, err
     # a protocol alone implies its method, as before the range method
     s = reconstruct.run(acc, tmp_path / "la", models_dir=models, protocol="lookahead")
@@ -961,7 +967,8 @@ def test_range_model_trained_on_every_class_accepts_a_smooth_road(tmp_path):
     x, z = road.synthesize_profile(512.0, 0.25, road.gd_n0("B", "lower"), 999)
     sim = vehicle.simulate(x, z, 50.0, truck, antialias="zero_phase")
     csv = _table(tmp_path / "smooth.csv", {"distance_m": x, **{c: sim[c] for c in RANGE_CHANNELS}})
-    summary = reconstruct.run(csv, tmp_path / "out", speed_kmh=50.0, models_dir=models)
+    summary = reconstruct.run(csv, tmp_path / "out", speed_kmh=50.0, models_dir=models,
+                              method="range")
     assert summary["iso_class"] in "ABC"
 
 

@@ -1,8 +1,8 @@
 """`roadpipe reconstruct` on several files or a glob (issue 13, "4. Scale"): one folder per file
 under --out, the models loaded once, a refused file alone (one line, no folder), the rest done.
 
-A module fixture fits a small range model (one RangeLinear for every speed, the default
-method) on 8 simulated drives and writes three short user records (distance_m, speed_kmh and
+A module fixture fits a small range model (one RangeLinear for every speed, ``--method
+range``) on 8 simulated drives and writes three short user records (distance_m, speed_kmh and
 the two acceleration channels).
 """
 import json
@@ -59,7 +59,7 @@ def setup(tmp_path_factory):
 
 
 def _main(capsys, *args):
-    status = cli.main(["reconstruct", "--quiet", *map(str, args)])
+    status = cli.main(["reconstruct", "--quiet", "--method", "range", *map(str, args)])
     return status, capsys.readouterr()
 
 
