@@ -76,6 +76,8 @@ range_models:
   train: {drives: 100, seed: 8100}
   validation: {drives: 30, seed: 8200}   # for tuning; never a test set
   speed_range_kmh: [15.0, 85.0]           # constant speeds of the training drives
+  vehicle: nominal           # the truck of range_linear's drives: baselines.kalman.nominal, the one
+                             # the Kalman route believes in (range_linear_true_vehicle: the exact one, a bound)
   range_linear:              # speed-varying FIR by ridge regression (roadpipe.reconstruction.reconstructors)
     channels: [accel_sprung_mps2, accel_front_axle_mps2]
     taps_m: [[-15.0, -5.0, 1.0], [-5.0, 15.0, 0.25], [15.0, 30.0, 1.0]]

@@ -2,6 +2,8 @@
 built from saved models (or a vehicle file) -> reconstruct a record -> built again from the
 files -> the same profile; a record it cannot use is refused with one line; a method that reads
 the truth refuses to run without it, and an honest one refuses to be given it."""
+import shutil
+
 import numpy as np
 import pytest
 
@@ -24,6 +26,10 @@ def models_dir(tmp_path_factory):
 
     d = tr.build_models(tmp_path_factory.mktemp("all_models"))
     tr.build_range_models(d)
+    # the range bound: the same kind of model (here on the same drives; the workflow trains it
+    # on the simulator's exact truck and range_linear on the nominal one)
+    (d / "range_linear_true_vehicle").mkdir()
+    shutil.copyfile(d / "range_linear" / "ALL.npz", d / "range_linear_true_vehicle" / "ALL.npz")
     params = vehicle.load_parameters()
     linear_cfg = {"channels": ["accel_sprung_mps2"], "taps_m": [[-5.0, 10.0, 0.25]], "ridge": "gcv"}
     (d / "linear").mkdir()

@@ -252,7 +252,7 @@ def test_conformal_iri_interval_is_calibrated_on_held_out_drives(ci_run):
     _, results, configs = ci_run
     cfg = _ci_config(configs)
     cal = json.loads((results / "models" / "kalman" / "iri_calibration.json").read_text())
-    validation = io.read_netcdf(results / "responses" / "range" / "validation.nc",
+    validation = io.read_netcdf(results / "responses" / "range" / "exact" / "validation.nc",
                                 kind="vehicle_responses")
     n = validation.sizes["record"]
     assert cal["n_drives"] == n == cfg["range_models"]["validation"]["drives"] == 9
@@ -326,6 +326,43 @@ def test_one_range_model_beats_the_per_speed_models_off_the_grid(ci_run):
     assert _r(ds, "range_linear", "r_band") > _r(ds, "linear", "r_band") + 0.2
 
 
+def test_the_default_is_trained_on_the_nominal_truck_and_its_bound_on_the_exact_one(ci_run):
+    """No inverse crime: range_linear's drives (training and validation) are simulated with the
+    nominal truck the Kalman route believes in (baselines.kalman.nominal), not the simulator's
+    truck the test sets are driven with; range_linear_true_vehicle, the labelled bound, is
+    trained on the exact truck's drives; every comparison table reports both."""
+    import json
+
+    import pandas as pd
+
+    from roadpipe import io
+    from roadpipe.physics import vehicle
+    from roadpipe.reconstruction import reconstructors
+
+    _, results, configs = ci_run
+    cfg = _ci_config(configs)
+    exact = json.loads(json.dumps(vehicle.load_parameters(cfg["vehicle"]), sort_keys=True))
+    nominal = json.loads(json.dumps(vehicle.nominal_parameters(
+        exact, **cfg["baselines"]["kalman"]["nominal"]), sort_keys=True))
+    assert nominal != exact
+    for split in ("train", "validation"):
+        for truck, params in (("nominal", nominal), ("exact", exact)):
+            ds = io.read_netcdf(results / "responses" / "range" / truck / f"{split}.nc",
+                                kind="vehicle_responses")
+            assert json.loads(ds.attrs["parameters_json"])["vehicle"] == params, (truck, split)
+    for family, params in (("range_linear", nominal), ("range_linear_true_vehicle", exact)):
+        model = reconstructors.load(results / "models" / family / "ALL.npz")
+        trained = model.metadata["training_parameters"]
+        assert trained["vehicle"] == params, family
+    assert sorted(p.name for p in (results / "models" / "range_linear_true_vehicle").glob("*.npz")) \
+        == ["ALL.npz"]                      # a bound: no one-accelerometer models for the command
+    manifest = json.loads((results / "models" / "MANIFEST.json").read_text())
+    assert {"range_linear", "range_linear_true_vehicle"} <= set(manifest["families"])
+    for scenario in cfg["scenarios"]:
+        table = pd.read_csv(results / "tables" / f"compare_{scenario}.csv")
+        assert {"range_linear", "range_linear_true_vehicle"} <= set(table["protocol"]), scenario
+
+
 def test_generalisation_outputs(ci_run):
     import pandas as pd
 
@@ -333,7 +370,7 @@ def test_generalisation_outputs(ci_run):
     table = pd.read_csv(results / "tables" / "generalisation.csv")
     assert set(table["protocol"]) == {"persistence", "open_loop", "closed_loop", "lookahead",
                                       "linear", "kalman", "kalman_true_vehicle", "kalman_selfcal",
-                                      "range_linear"}
+                                      "range_linear", "range_linear_true_vehicle"}
     assert (table["drives"] == 12).all()
     splits = pd.read_csv(results / "tables" / "generalisation_splits.csv")
     assert {"mean speed", "speed profile", "payload"} <= set(splits["split"])

@@ -2,7 +2,7 @@
 import json
 from pathlib import Path
 
-from roadpipe.physics.vehicle import load_parameters
+from roadpipe.physics.vehicle import load_parameters, nominal_parameters
 from roadpipe.reconstruction import registry as _methods
 from roadpipe.applications.workflow_support import code_hash
 
@@ -17,6 +17,8 @@ COMBOS = list(config["table4"]["rows"])
 FAMILIES = [f for f in _methods.FAMILIES
             if f not in _methods.RANGE_FAMILIES or "range_models" in config]
 RANGE_FAMILIES = [f for f in FAMILIES if f in _methods.RANGE_FAMILIES]
+#: Range family -> its reconstructor kind and config block (range_models.<kind>).
+RANGE_MODEL_KINDS = {f: _methods.RANGE_MODEL_KINDS[f] for f in RANGE_FAMILIES}
 #: Families without trained model files: the trap's baseline and the model-based smoother.
 MODEL_FREE_FAMILIES = [f for f in FAMILIES if f in _methods.MODEL_FREE_FAMILIES]
 #: Families with one model per class and grid speed (reconstruction blends the two speeds
@@ -71,6 +73,28 @@ except ValueError as _exc:
     raise ValueError(f"config: {_exc}") from None
 
 
+#: The trucks the range drives are simulated with (results/responses/range/{vehicle}/):
+#: "nominal", the truck the Kalman route believes in (baselines.kalman.nominal: the data sheet
+#: with its errors), for the default; "exact", the simulator's own, for the bounds.
+RANGE_VEHICLES = {
+    "nominal": plain(nominal_parameters(VEHICLE, **config["baselines"]["kalman"]["nominal"])),
+    "exact": VEHICLE,
+}
+
+
+def range_vehicle(family):
+    """The truck of a range family's training and validation drives: "exact" for a bound
+    (a method of the registry's with true_vehicle), else range_models.vehicle ("nominal")."""
+    if any(_methods.method(p).true_vehicle for p in _methods.FAMILY_PROTOCOLS[family]):
+        return "exact"
+    return config["range_models"].get("vehicle", "nominal")
+
+
+def range_responses(family, split):
+    """The range drives a range family is trained (split "train") or validated on."""
+    return res("responses", "range", range_vehicle(family), f"{split}.nc")
+
+
 def script_code(script):
     """Hash of a rule's script (a file in workflow/scripts) and of every roadpipe module it
     imports, directly or through other modules (roadpipe.applications.workflow_support).
@@ -92,7 +116,7 @@ SPEED_TAGS = [speed_tag(s) for s in config["speeds_kmh"]]
 def method_config(family):
     """The config block of a reconstruction method (network, baseline or range model)."""
     if family in RANGE_FAMILIES:
-        return config["range_models"][family]
+        return config["range_models"][_methods.RANGE_MODEL_KINDS[family]]
     return config["networks"].get(family) or config["baselines"][family]
 
 
@@ -123,8 +147,7 @@ def family_protocols(family, scenario):
 def reads_truth(family, scenario):
     """Whether one of the family's methods on this scenario reads the truth (the true profile
     or the true payload): only then does its reconstruct job get the responses file."""
-    return any(_methods.method(p).reads_true_profile or _methods.method(p).true_vehicle
-               for p in family_protocols(family, scenario))
+    return any(_methods.method(p).reads_truth for p in family_protocols(family, scenario))
 
 
 def kalman_config():

@@ -8,8 +8,9 @@ ONE_CHANNEL_SETS = [k for k in _RANGE_CHANNEL_SETS if k != "both"]
 
 def range_channel_model_files(family):
     """A range family's one-accelerometer models (for the manifest and `roadpipe
-    reconstruct`; the workflow's rule reconstruct reads ALL.npz alone, model_files)."""
-    if family not in RANGE_FAMILIES:
+    reconstruct`; the workflow's rule reconstruct reads ALL.npz alone, model_files); none for
+    a family the command does not offer (a bound)."""
+    if family not in RANGE_FAMILIES or family not in _methods.ROUTES.values():
         return []
     return [res("models", family, _RANGE_CHANNEL_SETS[c][0]) for c in ONE_CHANNEL_SETS]
 
@@ -36,22 +37,25 @@ rule range_roads:
 
 
 rule range_responses:
-    """The truck over the range drives, logged in time and resampled as the command does."""
+    """A truck over the range drives, logged in time and resampled as the command does: the
+    nominal truck (the one the Kalman route believes in) for the default, the simulator's exact
+    truck for the bounds and the Kalman route's conformal calibration (RANGE_VEHICLES)."""
     input:
         road=res("roads", "range", "{split}.nc"),
     output:
-        res("responses", "range", "{split}.nc"),
+        res("responses", "range", "{vehicle}", "{split}.nc"),
     wildcard_constraints:
         split="train|validation",
+        vehicle="|".join(RANGE_VEHICLES),
     params:
         spec=lambda w: range_drive_spec(w.split),
-        vehicle=VEHICLE,
+        vehicle=lambda w: RANGE_VEHICLES[w.vehicle],
         simulation=plain(config["simulation"]),
         code=script_code("simulate_range.py"),
     log:
-        log_("range_responses_{split}"),
+        log_("range_responses_{vehicle}_{split}"),
     benchmark:
-        bench_("range_responses_{split}")
+        bench_("range_responses_{vehicle}_{split}")
     conda:
         "../envs/roadpipe.yaml"
     script:
@@ -59,18 +63,19 @@ rule range_responses:
 
 
 rule train_range:
-    """One range reconstructor, fitted on the training drives and scored on the validation drives."""
+    """One range reconstructor, fitted on the training drives and scored on the validation
+    drives of its family's truck (range_vehicle: nominal for the default, exact for a bound)."""
     input:
-        train=res("responses", "range", "train.nc"),
-        validation=res("responses", "range", "validation.nc"),
+        train=lambda w: range_responses(w.kind, "train"),
+        validation=lambda w: range_responses(w.kind, "validation"),
     output:
         model=res("models", "{kind}", "ALL.npz"),
         record=res("models", "{kind}", "ALL_record.nc"),
     wildcard_constraints:
         kind="|".join(RANGE_FAMILIES) or "none",
     params:
-        kind="{kind}",
-        spec=lambda w: plain(config["range_models"][w.kind]),
+        kind=lambda w: RANGE_MODEL_KINDS[w.kind],
+        spec=lambda w: plain(method_config(w.kind)),
         observable_band_m=plain(config["assessment"]["observable_band_m"]),
         code=script_code("train_range.py"),
     threads: config["training"]["threads"]
@@ -89,8 +94,8 @@ rule train_range_channels:
     a logger gives, roadpipe.reconstruction.store.RANGE_CHANNEL_SETS), on the same drives as
     train_range; `roadpipe reconstruct` uses it for a record without the other channel."""
     input:
-        train=res("responses", "range", "train.nc"),
-        validation=res("responses", "range", "validation.nc"),
+        train=lambda w: range_responses(w.kind, "train"),
+        validation=lambda w: range_responses(w.kind, "validation"),
     output:
         model=res("models", "{kind}", "ALL_{channel_set}.npz"),
         record=res("models", "{kind}", "ALL_{channel_set}_record.nc"),
@@ -98,9 +103,9 @@ rule train_range_channels:
         kind="|".join(RANGE_FAMILIES) or "none",
         channel_set="|".join(ONE_CHANNEL_SETS),
     params:
-        kind="{kind}",
+        kind=lambda w: RANGE_MODEL_KINDS[w.kind],
         channel_set="{channel_set}",
-        spec=lambda w: plain(config["range_models"][w.kind]),
+        spec=lambda w: plain(method_config(w.kind)),
         observable_band_m=plain(config["assessment"]["observable_band_m"]),
         code=script_code("train_range.py"),
     threads: config["training"]["threads"]
@@ -116,9 +121,11 @@ rule train_range_channels:
 
 rule kalman_iri_calibration:
     """kalman_selfcal on the range validation drives: how far its posterior IRI interval must
-    be widened to hold its level (conformal; applied on every test set)."""
+    be widened to hold its level (conformal; applied on every test set). On the drives of the
+    simulator's exact truck: the truck the route believes in (nominal) is not the one that
+    drove, as on every test set."""
     input:
-        validation=res("responses", "range", "validation.nc"),
+        validation=res("responses", "range", "exact", "validation.nc"),
     output:
         KALMAN_IRI_CALIBRATION,
     params:

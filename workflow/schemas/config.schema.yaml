@@ -120,6 +120,9 @@ properties:
       train: {$ref: "#/definitions/drive_set"}
       validation: {$ref: "#/definitions/drive_set"}
       speed_range_kmh: {$ref: "#/definitions/range"}
+      # the truck of the default's range drives: nominal = baselines.kalman.nominal (the one
+      # the Kalman route believes in); the bounds (range_linear_true_vehicle) use the exact one
+      vehicle: {type: string, enum: [nominal]}
       range_linear:
         type: object
         additionalProperties: false

@@ -497,6 +497,18 @@ def range_model_spec(kind: str, mapping: Mapping):
     return RANGE_MODEL_SPECS[kind].from_config(mapping, block=f"range_models.{kind}")
 
 
+#: ``range_models.vehicle``: the truck of the default's range drives ("nominal":
+#: ``baselines.kalman.nominal``, the truck the Kalman route believes in). The bounds'
+#: drives use the simulator's exact truck, whatever this says.
+RANGE_VEHICLES = ("nominal",)
+
+
+def _range_vehicle(value, where: str) -> str:
+    if value not in RANGE_VEHICLES:
+        raise _fail(where, " or ".join(map(repr, RANGE_VEHICLES)), value)
+    return value
+
+
 @dataclass(frozen=True, kw_only=True)
 class DriveSetSpec(_Spec):
     """``range_models.train`` / ``.validation``: how many drives, on which seed."""
@@ -515,6 +527,7 @@ class RangeModelsSpec(_Spec):
     train: DriveSetSpec = _required(_nested(DriveSetSpec))
     validation: DriveSetSpec = _required(_nested(DriveSetSpec))
     speed_range_kmh: tuple[float, float] = _required(_pair)
+    vehicle: str | None = _optional(_range_vehicle)
     range_linear: RangeLinearSpec = _required(_nested(RangeLinearSpec))
 
     def drive_spec(self, split: str, generalisation: GeneralisationSpec) -> GeneralisationSpec:

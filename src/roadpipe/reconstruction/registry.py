@@ -41,11 +41,16 @@ class Method:
         Fed the TRUE profile: a protocol for reproducing the paper or a trap's baseline, never
         a reconstruction (``open_loop``, ``persistence``).
     true_vehicle : bool
-        Uses the simulator's exact vehicle and each drive's true payload: a bound, not a result.
+        Uses the simulator's exact vehicle (a vehicle model: and each drive's true payload) or
+        was trained on drives simulated with it (a range model): a bound, not a result.
     default : bool
         The ``--protocol`` its ``--method`` takes when none is given.
     loader : str
         ``module:function`` that reads one of its model files (methods with model files).
+    model_kind : str
+        A range family's reconstructor kind and config block (``range_models.<kind>``, the
+        kind :func:`roadpipe.reconstruction.reconstructors.fit` takes) when it is not the
+        family's own name: a bound trained like the default on other drives.
     """
 
     name: str
@@ -59,6 +64,13 @@ class Method:
     true_vehicle: bool = False
     default: bool = False
     loader: str = ""
+    model_kind: str = ""
+
+    @property
+    def reads_truth(self) -> bool:
+        """Given a drive's truth when run: its true profile, or (a vehicle-model bound) its
+        true payload. A range bound's exact truck is in its training drives instead."""
+        return self.reads_true_profile or (self.true_vehicle and self.layout == "vehicle")
 
     @property
     def honest(self) -> bool:
@@ -99,9 +111,13 @@ REGISTRY: tuple[Method, ...] = (
            {"color": "tab:pink", "linestyle": (0, (5, 2))}, needs_models=False, layout="vehicle",
            default=True),
     Method("range_linear", "range_linear", "range",
-           "range_linear (one speed-varying FIR for every speed, payload and class)",
+           "range_linear (one speed-varying FIR for every speed, payload and class; trained on the nominal truck)",
            {"color": "tab:cyan", "linestyle": "-"}, layout="range", default=True,
            loader="roadpipe.reconstruction.reconstructors:load"),
+    Method("range_linear_true_vehicle", "range_linear_true_vehicle", None,
+           "range_linear_true_vehicle (range_linear trained on the simulator's exact truck: a bound, not a result)",
+           {"color": "tab:olive", "linestyle": (0, (1, 1))}, layout="range", true_vehicle=True,
+           loader="roadpipe.reconstruction.reconstructors:load", model_kind="range_linear"),
 )
 
 #: ``--method`` when none is given: one range model for every speed and class.
@@ -130,6 +146,9 @@ MODEL_FREE_FAMILIES = frozenset(m.family for m in REGISTRY if not m.needs_models
 #: Families of ONE model for every speed, payload and class, applied with the speed at every
 #: sample (:class:`roadpipe.reconstruction.readers.DriveRecord`).
 RANGE_FAMILIES = frozenset(m.family for m in REGISTRY if m.layout == "range")
+#: Range family -> its reconstructor kind and config block (``range_models.<kind>``).
+RANGE_MODEL_KINDS: dict[str, str] = {m.family: m.model_kind or m.family for m in REGISTRY
+                                     if m.layout == "range"}
 #: Families with one model per class and grid speed.
 PER_SPEED_FAMILIES = frozenset(m.family for m in REGISTRY if m.layout == "per_speed")
 #: Model families with files -> the loader of a file (``module:function``).
