@@ -280,7 +280,10 @@ def test_wgs84_map_is_metric_and_invertible():
         np.testing.assert_allclose(nn, cl["north_m"], atol=1e-6)
         # the ellipsoid's own metric, step by step
         phi, lam = np.radians(lat), np.radians(lon)
-        M, N = R._radii(0.5 * (phi[1:] + phi[:-1]))
+        mid = 0.5 * (phi[1:] + phi[:-1])
+        e2 = R.WGS84_F * (2 - R.WGS84_F)
+        w = 1 - e2 * np.sin(mid) ** 2
+        M, N = R.WGS84_A_M * (1 - e2) / w ** 1.5, R.WGS84_A_M / np.sqrt(w)   # meridional, prime vertical
         ds = np.hypot(M * np.diff(phi), N * np.cos(0.5 * (phi[1:] + phi[:-1])) * np.diff(lam))
         assert abs(ds.sum() / 10_000.0 - 1) < 1e-4, origin
     assert np.all(np.abs(np.diff(cl["heading_rad"])) < 0.01)           # smooth heading

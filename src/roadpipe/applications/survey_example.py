@@ -51,10 +51,10 @@ def _route(route: dict, s_m) -> tuple[np.ndarray, np.ndarray]:
     """lat/lon [deg] at distance ``s_m`` [m] (>= 0) from the start of a synthetic route:
     from (``lat``, ``lon``) heading ``heading_deg`` + ``meander_deg`` sin(2 pi s /
     ``meander_wavelength_m``), integrated on a 1 m grid on the plane tangent to the WGS84
-    ellipsoid at the start (:func:`roadpipe.reconstruction.stationing.geodetic_from_local`, the
+    ellipsoid at the start (:func:`roadpipe.physics.geodesy.geodetic_from_local`, the
     inverse of the map the readers station a GPS track with: a spherical Earth would make the
     track 0.3-0.7 % short at these latitudes)."""
-    from roadpipe.reconstruction.stationing import geodetic_from_local
+    from roadpipe.physics.geodesy import geodetic_from_local
 
     s = np.asarray(s_m, dtype=float)
     ds = 1.0

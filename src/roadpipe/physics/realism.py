@@ -35,6 +35,7 @@ from pathlib import Path
 import numpy as np
 import scipy
 
+from roadpipe.physics import geodesy
 from roadpipe.physics import vehicle as V
 
 __all__ = [
@@ -735,8 +736,8 @@ def sensor_errors(a, fs_hz, rng, *, white_rms=0.0, coloured_rms=0.0, coloured_ki
 # --------------------------------------------------------------------------------------
 
 #: WGS84 semi-major axis [m] and flattening.
-WGS84_A_M = 6378137.0
-WGS84_F = 1 / 298.257223563
+WGS84_A_M = geodesy.WGS84_A
+WGS84_F = geodesy.WGS84_F
 #: Default origin of the local east/north frame (lat, lon) [deg]: a mine near Pretoria.
 DEFAULT_ORIGIN_DEG = (-25.75, 28.23)
 
@@ -794,41 +795,18 @@ def road_centreline(length_m, rng, *, spacing_m=1.0, curvature_rms_1pm=1 / 400,
             "curvature_1pm": kappa}
 
 
-def _radii(lat_rad):
-    """WGS84 meridional (M) and prime-vertical (N) radii of curvature [m]."""
-    e2 = WGS84_F * (2 - WGS84_F)
-    w = 1 - e2 * np.sin(lat_rad) ** 2
-    return WGS84_A_M * (1 - e2) / w ** 1.5, WGS84_A_M / np.sqrt(w)
-
-
 def local_to_wgs84(east_m, north_m, origin_deg=DEFAULT_ORIGIN_DEG):
-    """Latitude and longitude [deg] (WGS84) of local east/north offsets [m] from an origin.
-
-    North is the meridian arc, ``lat = lat0 + north / M(lat_mid)`` (M at the mid latitude,
-    one refinement: error ~ e^2 (north / a)^3, below 1e-9 m at 10 km); east is the arc along
-    the point's parallel, ``lon = lon0 + east / (N(lat) cos lat)``. Both are the ellipsoid's
-    own radii (no sphere): distances between nearby fixes agree with the plane's to better
-    than 1e-5 within 10 km of the origin away from the poles (the remaining error is the
-    convergence of meridians, second order in the offset). Note a spherical great-circle
-    length (radius 6371 km) differs from the ellipsoid's by up to 0.5 %, with latitude and
-    heading.
-    """
-    lat0, lon0 = (math.radians(float(v)) for v in origin_deg)
-    e, nn = np.asarray(east_m, float), np.asarray(north_m, float)
-    lat = lat0 + nn / _radii(lat0)[0]
-    for _ in range(2):
-        lat = lat0 + nn / _radii(0.5 * (lat0 + lat))[0]
-    lon = lon0 + e / (_radii(lat)[1] * np.cos(lat))
-    return np.degrees(lat), np.degrees(lon)
+    """Latitude and longitude [deg] (WGS84) of local east/north offsets [m] from an origin:
+    :func:`roadpipe.physics.geodesy.geodetic_from_local`, the inverse of the map the readers
+    station a GPS track by (so a simulated track has its true length there)."""
+    return geodesy.geodetic_from_local(east_m, north_m, tuple(float(v) for v in origin_deg))
 
 
 def wgs84_to_local(lat_deg, lon_deg, origin_deg=DEFAULT_ORIGIN_DEG):
-    """The inverse of :func:`local_to_wgs84`: east/north [m] of WGS84 positions [deg]."""
-    lat0, lon0 = (math.radians(float(v)) for v in origin_deg)
-    lat, lon = np.radians(np.asarray(lat_deg, float)), np.radians(np.asarray(lon_deg, float))
-    north = (lat - lat0) * _radii(0.5 * (lat0 + lat))[0]
-    east = (lon - lon0) * _radii(lat)[1] * np.cos(lat)
-    return east, north
+    """The inverse of :func:`local_to_wgs84`: east/north [m] of WGS84 positions [deg]
+    (:func:`roadpipe.physics.geodesy.local_metres`)."""
+    east, north, _ = geodesy.local_metres(lat_deg, lon_deg, tuple(float(v) for v in origin_deg))
+    return east.reshape(np.shape(lat_deg)), north.reshape(np.shape(lat_deg))
 
 
 def _gauss_markov(rng, n, dt, tau, sigma):
