@@ -168,3 +168,74 @@ def test_logged_distance_inverts_the_stationing():
     scaled = {"method": "speed_scaled", "distance_factor": 0.99}
     assert np.allclose(10.0 + 0.99 * (stationing.logged_distance(s, scaled, 10.0) - 10.0), s)
     assert np.array_equal(stationing.logged_distance(s, {"method": "speed"}), s)
+
+
+def _curved_drive(seed=11, length=2000.0, bias=0.012, gps_hz=5.0, sigma=1.0, tau=30.0,
+                  speed_on="every row"):
+    """A winding road — bends of radius 150-400 m alternating left and right every 400 m,
+    chord / length ~0.8 — the logged speed (1 + bias) x true on every row, or the GPS Doppler
+    speed on the fix rows only (empty elsewhere, as a logger writes it); columns, true distance."""
+    from roadpipe.physics import realism
+
+    rng = np.random.default_rng(seed)
+    t = np.arange(0, length / 13.0 + 30, 1 / FS)
+    v = 14.0 * (1 + 0.1 * np.sin(2 * np.pi * t / 90.0))
+    x = sampling.distance_from_speed(t, 3.6 * v)
+    keep = x <= length
+    t, v, x = t[keep], v[keep], x[keep]
+    s = np.arange(0, length + 2, 1.0)
+    radius = 275.0 + 125.0 * np.cos(2 * np.pi * s / 700.0)
+    kappa = np.sign(np.sin(2 * np.pi * s / 800.0)) / radius
+    kappa = np.convolve(kappa, np.ones(21) / 21, "same")           # 20 m transitions
+    h = 0.4 + np.concatenate([[0.0], np.cumsum(0.5 * (kappa[1:] + kappa[:-1]))])
+    mid = 0.5 * (h[1:] + h[:-1])
+    line = {"s_m": s, "east_m": np.concatenate([[0.0], np.cumsum(np.sin(mid))]),
+            "north_m": np.concatenate([[0.0], np.cumsum(np.cos(mid))]), "heading_rad": h}
+    g = realism.gps_fixes(t, x, 3.6 * v, line, rng, rate_hz=gps_hz, sigma_m=sigma, tau_s=tau,
+                          speed_bias=bias, origin_deg=ORIGIN)
+    rows = np.round((g["time_s"] - t[0]) * FS).astype(int)
+    lat, lon = np.full(t.size, np.nan), np.full(t.size, np.nan)
+    lat[rows], lon[rows] = g["lat"], g["lon"]
+    if speed_on == "every row":
+        speed = 3.6 * v * (1 + bias)
+    else:
+        speed = np.full(t.size, np.nan)
+        speed[rows] = g["speed_kmh"]
+    cols = {"time_s": t, "speed_kmh": speed, "accel_sprung_mps2": 0.3 * rng.standard_normal(t.size),
+            "lat": lat, "lon": lon}
+    chord = math.hypot(line["east_m"][-1], line["north_m"][-1]) / length
+    return cols, x, chord, 1.0 / np.max(np.abs(kappa)), 1.0 / np.min(np.abs(kappa[s < length]))
+
+
+@pytest.mark.parametrize("speed_on, gps_hz, sigma, tau", [("every row", 5.0, 1.0, 30.0),
+                                                           ("fix rows", 10.0, 1.5, 10.0)])
+def test_the_scale_is_recovered_on_a_winding_road(tmp_path, speed_on, gps_hz, sigma, tau):
+    """Bends of radius 150-400 m: the track spline (knots ~100 m) neither cuts them nor is the
+    along-track projection biased — the scale is the speed's within 0.2 %. With the GPS speed
+    logged on the fix rows only, each 0.2 s between fixes is a speed gap: it is interpolated in
+    time, not stretched to the chord between two noisy fixes (which made the distance the
+    noisy polyline's, and the scale 1 % off here)."""
+    cols, x, chord, r_min, r_max = _curved_drive(speed_on=speed_on, gps_hz=gps_hz, sigma=sigma,
+                                                 tau=tau)
+    assert chord < 0.9 and 140 < r_min < 160 and r_max > 300
+    rec = readers.read_record(_csv(tmp_path / "c.csv", cols), ["accel_sprung_mps2"],
+                              per_sample_speed=True)
+    info = rec.source["stationing_info"]
+    assert info["method"] == "gps_track"
+    fix = np.flatnonzero(np.isfinite(cols["lat"]))
+    logged = sampling.distance_from_speed(cols["time_s"], readers.fill_speed_gaps(
+        "c", cols["time_s"], cols["speed_kmh"])[0])
+    k_true = (logged[fix[-1]] - logged[fix[0]]) / (x[fix[-1]] - x[fix[0]])
+    assert info["scale"] == pytest.approx(k_true, rel=0.002)
+    assert np.max(np.abs(rec.distance_m - x)) <= 0.002 * x[-1]
+
+
+def test_a_track_spline_follows_a_bend_of_radius_100_m():
+    """Noise-free fixes on a circle: the fitted length is the arc's within 1e-4 (no corner
+    cutting at the default knot spacing), the scale exact."""
+    for radius in (100.0, 150.0, 400.0):
+        s = np.arange(0.0, 1500.0, 1.0)
+        fit = stationing.fit_track(1.01 * s, radius * np.sin(s / radius),
+                                   radius * (1 - np.cos(s / radius)))
+        assert fit.track_m == pytest.approx(s[-1], rel=1e-4)
+        assert fit.scale == pytest.approx(1.01, rel=1e-4)

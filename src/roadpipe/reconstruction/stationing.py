@@ -29,18 +29,28 @@ Method (:func:`station_by_track`)
 
 Assumptions: one scale for the whole record (a tyre radius, a GPS-speed bias; a slowly varying
 error, e.g. a tyre warming, is not modelled); the fixes are of this drive and within tens of
-metres of the road (no multipath jumps of hundreds of metres); the road's bends are gentler
-than the knot spacing. The accuracy measured on simulated drives is in ``bench/bench_stationing.py``.
+metres of the road (no multipath jumps of hundreds of metres); the road's bends are of a radius
+of ~100 m or more (the knot spacing). The accuracy measured on simulated drives is in
+``bench/bench_stationing.py``.
 
 Speed gaps (:func:`speed_gaps`, :func:`bridge_gaps`): rows without a speed are interpolated
 linearly in time (:func:`roadpipe.reconstruction.readers.fill_speed_gaps`); a gap with fixes
-at both ends is then bridged *by the track*: the speed across it gets a half-sine correction
+at both ends whose interpolation bound (below) exceeds the track's uncertainty
+(sqrt(2) x the fixes' rms residual; gaps longer than ~3 s) is then bridged *by the track*: the speed across it gets a half-sine correction
 so that the distance driven across it is k times the distance between the fixes at its ends
 (the chord; ~ c^3 / (24 R^2) short on a bend of radius R). Its position uncertainty is the
 GPS error at its two ends, sqrt(2) x the fixes' rms residual. Without fixes the uncertainty of
 the interpolation in time is bounded: with |acceleration| <= A (:data:`MAX_ACCEL_MPS2`) and
 the speeds v0, v1 at the gap's ends T apart, the distance lies within
 ``(A^2 T^2 - (v1 - v0)^2) / (4 A)`` of the interpolated one (:func:`interpolation_bound_m`).
+The shorter gaps stay interpolated in time: a GPS speed logged only on the fix rows has a gap
+between every two fixes (0.1-1 s), and bridging each by the chord between two noisy fixes made
+the integrated distance the noisy polyline's — 1-3.5 % longer than the road at 5-10 Hz — and the
+track's scale with it (the realism drives' stations 0.3-0.7 % off; 0.07-0.3 % interpolated).
+
+Bends: noise-free fixes on a circle of radius 100 m give the track's length within 1e-4 at the
+default knots (no corner cutting); on winding roads (``road_centreline``: curvature rms 1/400
+1/m) the bench finds the scale unbiased, the station errors those of the GPS error itself.
 """
 
 from __future__ import annotations
@@ -258,7 +268,9 @@ def bridge_gaps(time_s, speed_kmh, gaps: list[Gap], fix_t, fix_e, fix_n, scale: 
     :data:`FIX_NEAR_GAP_S`) bridged by the track: a half-sine ``c sin(pi (t - t0) / T)`` added
     over the gap so that the integrated distance between the two fixes is ``scale`` times the
     distance between them (the fixes' polyline, the chord without fixes inside); a correction
-    that would make the speed negative leaves the gap as it was. Sets each gap's ``method``
+    that would make the speed negative leaves the gap as it was, and so does a gap whose
+    interpolation in time is the surer (:func:`interpolation_bound_m` at most
+    ``sqrt(2) gps_error_m``: a short gap, e.g. between two fixes). Sets each gap's ``method``
     and ``uncertainty_m`` (``sqrt(2) gps_error_m`` for the track, else
     :func:`interpolation_bound_m`)."""
     t = np.asarray(time_s, float)
@@ -273,6 +285,10 @@ def bridge_gaps(time_s, speed_kmh, gaps: list[Gap], fix_t, fix_e, fix_n, scale: 
         if not (math.isfinite(v0) and math.isfinite(v1)):
             g.uncertainty_m = interpolation_bound_m(g.length_s, 0.0, math.nan)
         if fix_t.size < 2 or not math.isfinite(scale):
+            continue
+        if not g.uncertainty_m > math.sqrt(2.0) * gps_error_m:
+            # the interpolation in time is the surer (every short gap of a speed logged only
+            # on the fix rows): the track would put the fixes' noise into the distance
             continue
         a = int(np.searchsorted(fix_t, g.t_from, side="right")) - 1
         b = int(np.searchsorted(fix_t, g.t_to, side="left"))
