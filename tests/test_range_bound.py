@@ -22,7 +22,7 @@ def test_the_range_bound_is_labelled_and_never_offered():
     assert "a bound, not a result" in bound.label
     assert registry.RANGE_MODEL_KINDS == {"range_linear": "range_linear",
                                           "range_linear_true_vehicle": "range_linear"}
-    assert registry.DEFAULT_PROTOCOLS[registry.DEFAULT_METHOD] == "range_linear"
+    assert registry.DEFAULT_PROTOCOLS[registry.DEFAULT_METHOD] != "range_linear_true_vehicle"
     assert bound.family not in registry.ROUTES.values()
     sub = next(a for a in cli.build_parser()._actions if isinstance(a, argparse._SubParsersAction))
     opts = {o: a for a in sub.choices["reconstruct"]._actions for o in a.option_strings}

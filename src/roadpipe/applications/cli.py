@@ -692,11 +692,11 @@ def add_subcommand(sub) -> None:
                    help="models directory with MANIFEST.json (default: results/models, relative "
                         "to the current directory)")
     p.add_argument("--method", choices=list(DEFAULT_PROTOCOLS), default=None,
-                   help="model kind (default: range, one model for every speed and class, with "
-                        "the speed at every sample; network and linear are per class and "
-                        "grid speed; kalman is model-based, needs no trained models, "
+                   help="model kind (default: kalman, model-based, needs no trained models, "
                         "self-calibrates the vehicle on the record and gives IRI intervals and "
-                        "class probabilities; a --protocol alone implies its method)")
+                        "class probabilities; range is one learned model for every speed and "
+                        "class, with the speed at every sample, fast; network and linear are per "
+                        "class and grid speed; a --protocol alone implies its method)")
     p.add_argument("--protocol", choices=sorted({p_ for _, p_ in ROUTES} | {"open_loop"}),
                    default=None,
                    help="default per method: " + ", ".join(

@@ -119,7 +119,7 @@ def run(input_path, out_dir, *, speed_kmh=None, models_dir="results/models",
             if family in RANGE_FAMILIES and f"no {family} models" in str(exc):
                 others = ", ".join(f"--method {m} --protocol {p}" for (m, p), f in ROUTES.items()
                                    if f != family)
-                raise InputError(f"{exc} (the default --method {method} needs them; for older "
+                raise InputError(f"{exc} (--method {method} needs them; for older "
                                  f"model sets: {others})") from None
             raise
         reconstructor = methods.build(protocol, model_set=ms, allow_extrapolation=allow_extrapolation)

@@ -210,7 +210,7 @@ def build_report(assessments: dict, table4_md: str, modes: xr.Dataset) -> str:
         "from the same nominal truck and estimates payload and vehicle factors from each record",
         "(where `baselines.kalman.selfcal_scenarios` runs it); `kalman_true_vehicle` is",
         "given the exact one (a bound). `range_linear` is one model for every speed, payload and",
-        "class (the default of `roadpipe reconstruct`), trained on drives of the nominal truck;",
+        "class (`roadpipe reconstruct --method range`, the survey's), trained on drives of the nominal truck;",
         "`range_linear_true_vehicle` is the same model trained on the simulator's exact truck (a",
         "bound). Every method is also judged on drives unlike",
         "the training grid: section \"Beyond the training grid\".",
@@ -590,7 +590,7 @@ def generalisation_section(ds: xr.Dataset) -> list[str]:
     lines += payload_lines(ds) + interval_lines(ds)
     targets = target_rows(ds)
     if targets:
-        lines += [f"The default reconstructor (`{DEFAULT_PROTOCOL}`, `roadpipe reconstruct`'s default: one "
+        lines += [f"The range reconstructor (`{DEFAULT_PROTOCOL}`, `roadpipe reconstruct --method range`: one "
                   "model for every speed, payload and class, the speed known at every sample) against "
                   "the operating-range targets, measured here:", "",
                   targets_markdown(targets), ""]

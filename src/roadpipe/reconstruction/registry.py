@@ -120,8 +120,10 @@ REGISTRY: tuple[Method, ...] = (
            loader="roadpipe.reconstruction.reconstructors:load", model_kind="range_linear"),
 )
 
-#: ``--method`` when none is given: one range model for every speed and class.
-DEFAULT_METHOD = "range"
+#: ``--method`` when none is given: the self-calibrated Kalman route, chosen by measurement on
+#: the realism drives (README, "Which method by default"): it held there where the learned
+#: range model did not (IRI error p90 15 % against 69 %, 100 m IRI p90 39 % against 159 %).
+DEFAULT_METHOD = "kalman"
 
 
 def method(name: str) -> Method:
