@@ -1,18 +1,6 @@
 # Beyond the paper: drives over the whole operating range, and the reconstructors
 # trained on them (one model for every speed, payload and class).
-from roadpipe.reconstruction.store import RANGE_CHANNEL_SETS as _RANGE_CHANNEL_SETS
-
-#: The one-accelerometer channel sets of the range models (ALL_<set>.npz beside ALL.npz).
-ONE_CHANNEL_SETS = [k for k in _RANGE_CHANNEL_SETS if k != "both"]
-
-
-def range_channel_model_files(family):
-    """A range family's one-accelerometer models (for the manifest and `roadpipe
-    reconstruct`; the workflow's rule reconstruct reads ALL.npz alone, model_files); none for
-    a family the command does not offer (a bound)."""
-    if family not in RANGE_FAMILIES or family not in _methods.ROUTES.values():
-        return []
-    return [res("models", family, _RANGE_CHANNEL_SETS[c][0]) for c in ONE_CHANNEL_SETS]
+# (the one-accelerometer model lists are in common.smk)
 
 
 
