@@ -869,7 +869,9 @@ class KalmanRoute(Reconstructor):
             _refuse_all_masked(record, name, f"the speed is below {KALMAN_MIN_SPEED_KMH:g} km/h "
                                "or the record's own masked stretches cover it")
         v = np.maximum(v_rec, KALMAN_MIN_SPEED_KMH)
-        speed = float(v[0]) if np.all(v == v[0]) else v      # constant: the steady-state gain
+        # constant (to round-off: a speed stored and read back jitters by 1e-14): the
+        # steady-state gain, the same for a record read from a CSV or from a netCDF
+        speed = float(v[0]) if np.ptp(v) <= 1e-9 * abs(float(v[0])) else v
         warnings, calibration = [], None
         if name == "kalman_selfcal":
             try:
