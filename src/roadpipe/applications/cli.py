@@ -8,7 +8,7 @@ Subcommands::
                  [--threshold-m-per-km 3 [--localized-base-m 7.62]] [--sections]
                  [--elevation-units auto|m|mm]
     roadpipe classify profile.csv [--elevation-units auto|m|mm] [--json]
-    roadpipe vehicle [--json]
+    roadpipe vehicle [--json] [--check FILE]
     roadpipe reconstruct accel.csv --speed-kmh 50 --out OUTDIR
     roadpipe calibrate record.csv --profile profile.csv [--vehicle haul_truck] --models DIR
 
@@ -373,6 +373,10 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_vehicle(args) -> int:
+    if args.check is not None:
+        if args.vehicle is not None and args.vehicle != args.check:
+            raise CommandError("give the vehicle once: --check FILE or --vehicle FILE")
+        return _check_vehicle(args)
     params = _vehicle_params(args.vehicle)
     truck = vehicle.assemble_lpp(params, payload_fraction=args.payload_fraction)
     m = vehicle.modes(truck)
@@ -392,6 +396,58 @@ def cmd_vehicle(args) -> int:
         print(f"{truck.name}: {truck.n_dof} DOF, wheelbase {truck.wheelbase_m:g} m")
         for label, f, zeta in zip(result["labels"], result["modes_hz"], result["damping_ratio"]):
             print(f"  {label:<18s} {f:8.3f} Hz  damping ratio {zeta:.3f}")
+    return 0
+
+
+def _check_vehicle(args) -> int:
+    """``roadpipe vehicle --check FILE``: the file read as the project reads it (a one-line
+    refusal, exit 2, when it cannot be), and what follows from it: what was given and what
+    assumed (:func:`roadpipe.physics.vehicle.with_defaults`), the derived quantities against
+    their plausible ranges, where each accelerometer is, the modes empty and at
+    ``--payload-fraction``, and what a payload fraction means in kg for this vehicle."""
+    raw = vehicle.read_parameter_file(args.check)
+    params = vehicle.load_parameters(args.check)
+    _, assumed = vehicle.with_defaults(raw)
+    derived = vehicle.plausibility(params)
+    gvm = vehicle.gross_vehicle_mass(params)
+    sensors = {"accel_sprung_mps2": float((params.get("sensors") or {}).get("accel_sprung_mps2", 0.0)),
+               "accel_front_axle_mps2": "front axle", "accel_rear_axle_mps2": "rear axle"}
+    loads = sorted({0.0, float(args.payload_fraction)})
+    modes = {}
+    for load in loads:
+        m = vehicle.modes(vehicle.assemble_lpp(params, payload_fraction=load))
+        modes[f"{load:g}"] = [{"label": lab, "natural_hz": float(f), "damping_ratio": float(z)}
+                              for lab, f, z in zip(m["label"], m["natural_hz"], m["damping_ratio"])]
+    result = {
+        "vehicle": str(params.get("name")), "file": str(args.check), "ok": True,
+        "assumed": assumed,
+        "derived": {k: {"value": v, "plausible": list(vehicle.PLAUSIBLE[k][:2]),
+                        "unit": vehicle.PLAUSIBLE[k][2]} for k, v in derived.items()},
+        "sensors": sensors,
+        "payload": {"definition": "payload_fraction = payload mass / unladen gross mass (body + "
+                                  "axles + the seated driver); added to the body at its c.o.g.",
+                    "unladen_gross_mass_kg": gvm},
+        "modes": modes,
+    }
+    if args.json:
+        _print_json(result)
+        return 0
+    print(f"{result['vehicle']} ({args.check}): valid")
+    print("assumed (not in the file):" if assumed else "assumed: nothing (every key given)")
+    for line in assumed:
+        print(f"  {line}")
+    print("derived (plausible range):")
+    for k, d in result["derived"].items():
+        lo, hi = d["plausible"]
+        print(f"  {k:<26s} {d['value']:10.4g} {d['unit']:<3s} ({lo:g}-{hi:g})")
+    x = sensors["accel_sprung_mps2"]
+    where = "at the c.o.g." if x == 0 else f"{abs(x):g} m {'ahead of' if x > 0 else 'behind'} the c.o.g."
+    print(f"sensors: accel_sprung_mps2 on the body {where}; the axle channels on their axles")
+    print(f"payload: fraction of the unladen gross mass {gvm:.6g} kg (0.1 = {0.1 * gvm:.6g} kg)")
+    for load, rows in modes.items():
+        print(f"modes at payload {load}:")
+        for r in rows:
+            print(f"  {r['label']:<26s} {r['natural_hz']:8.3f} Hz  damping ratio {r['damping_ratio']:.3f}")
     return 0
 
 
@@ -482,9 +538,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-antialias", action="store_true", help="sample without the low-pass")
     p.set_defaults(func=cmd_simulate)
 
-    p = sub.add_parser("vehicle", help="natural frequencies of the truck model")
+    p = sub.add_parser("vehicle", help="natural frequencies of a vehicle model; --check a "
+                       "parameter file")
     p.add_argument("--vehicle", help="packaged vehicle name or parameter YAML "
                    "(default: haul_truck, the paper's truck)")
+    p.add_argument("--check", metavar="FILE",
+                   help="check a vehicle parameter file (or packaged name): what it gives, what "
+                        "is assumed, derived quantities against plausible ranges, sensors, "
+                        "modes, the payload's reference mass; exit 2 with one line if invalid")
     p.add_argument("--payload-fraction", type=float, default=0.0)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_vehicle)

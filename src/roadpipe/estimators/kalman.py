@@ -230,13 +230,9 @@ class DiscreteRoadModel(NamedTuple):
 
 
 def _channel_rows(veh, channels):
-    keys = {_vehicle.accel_key(d): i for i, d in enumerate(veh.dofs)}
-    rows = []
-    for c in channels:
-        if c not in keys:
-            raise ValueError(f"unknown acceleration channel {c!r}; expected one of {sorted(keys)}")
-        rows.append(veh.n_dof + keys[c])
-    return rows
+    """The channels' rows of the state space's acceleration outputs (``ss.C[n:2n]``), with each
+    sensor's position (:func:`roadpipe.physics.vehicle.channel_weights`)."""
+    return _vehicle.channel_weights(veh, channels)
 
 
 ANTIALIAS_MODES = _vehicle.ANTIALIAS_MODES
@@ -274,10 +270,11 @@ def _continuous(veh, channels, speed_kmh, dx_m, causal):
     ss = _vehicle.state_space(veh)
     nr = len(veh.road_inputs)
     nv = ss.A.shape[0]
-    rows = _channel_rows(veh, channels)
-    nch = len(rows)
-    Cacc, Dacc = ss.C[rows], ss.D[rows][:, :nr]
-    Dv = ss.Dv[rows]
+    W = _channel_rows(veh, channels)
+    nch = W.shape[0]
+    n = veh.n_dof
+    Cacc, Dacc = W @ ss.C[n:2 * n], (W @ ss.D[n:2 * n])[:, :nr]
+    Dv = W @ ss.Dv[n:2 * n]
     Bv = ss.B[:, :nr]
     Cf = None
     if causal:

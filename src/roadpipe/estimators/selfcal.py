@@ -96,12 +96,10 @@ SEGMENT_M = 128.0
 N0_CPM = 0.1
 
 
-def _dof_rows(veh, channels) -> list[int]:
-    keys = {_vehicle.accel_key(d): i for i, d in enumerate(veh.dofs)}
-    missing = [c for c in channels if c not in keys]
-    if missing:
-        raise ValueError(f"channel(s) {', '.join(missing)} are not accelerations of the vehicle's DOFs")
-    return [keys[c] for c in channels]
+def _dof_rows(veh, channels) -> np.ndarray:
+    """The channels as combinations of the DOFs, shape (channels, n_dof), with each sensor's
+    position (:func:`roadpipe.physics.vehicle.channel_weights`)."""
+    return _vehicle.channel_weights(veh, channels)
 
 
 def transfer(veh, channels, n_cpm: np.ndarray, speed_mps: float) -> np.ndarray:
@@ -111,8 +109,8 @@ def transfer(veh, channels, n_cpm: np.ndarray, speed_mps: float) -> np.ndarray:
     Z = veh.K[None] - (w**2)[:, None, None] * veh.M[None] + 1j * w[:, None, None] * veh.C[None]
     R = veh.K_road[None] + 1j * w[:, None, None] * veh.C_road[None]
     X = np.linalg.solve(Z, R)                                # (f, dof, road)
-    rows = _dof_rows(veh, channels)
-    H = -(w**2)[:, None, None] * X[:, rows, :]               # (f, chan, road)
+    W = _dof_rows(veh, channels)
+    H = -(w**2)[:, None, None] * np.einsum("cd,fdr->fcr", W, X)   # (f, chan, road)
     phase = np.exp(-2j * math.pi * np.outer(n_cpm, veh.road_offsets_m))   # (f, road)
     return np.einsum("fcr,fr->fc", H, phase)
 
@@ -145,7 +143,8 @@ class ModalForm:
         A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ K, -Minv @ C]])
         lam, V = np.linalg.eig(A)
         Q = np.linalg.solve(V, np.vstack([np.zeros((n, n)), Minv]))
-        return cls(lam, V[list(rows)], Q @ K_road, Q @ C_road, np.asarray(offsets_m, float))
+        return cls(lam, np.asarray(rows, float) @ V[:n], Q @ K_road, Q @ C_road,
+                   np.asarray(offsets_m, float))
 
     def transfer(self, n_cpm: np.ndarray, speed_mps: float) -> np.ndarray:
         """``G(n)`` as :func:`transfer` (shape (n_freq, n_channels))."""
@@ -993,7 +992,7 @@ def _free_response_basis(veh, rows, t: np.ndarray) -> np.ndarray:
     ss = _vehicle.state_space(veh)
     n = veh.n_dof
     lam, V = np.linalg.eig(ss.A)
-    Cacc = ss.C[n + np.asarray(rows)]
+    Cacc = np.asarray(rows, float) @ ss.C[n:2 * n]
     cols = []
     for k in range(lam.size):
         if lam[k].imag < -1e-9 * abs(lam[k]):

@@ -559,8 +559,10 @@ def simulate_logged_drive(distance_m, elevation_m, params, payload_fraction, tim
 
     x_true = pos[::m]
     out = {"time_s": t_log.copy(), "distance_m": x_true, "speed_kmh": v_log * 3.6}
-    for i, d in enumerate(veh.dofs):
-        out[V.accel_key(d)] = acc[i]
+    keys = [V.accel_key(d) for d in veh.dofs]
+    acc = V.channel_weights(veh, keys) @ acc          # a body sensor at its declared position
+    for i, key in enumerate(keys):
+        out[key] = acc[i]
     out["road_front_m"] = np.interp(x_true, x_road, z_road)
     out["road_rear_m"] = np.interp(x_true - wb, x_road, z_road)
     out["attrs"] = {

@@ -67,7 +67,8 @@ __all__ = [
     "FORCE_CHANNEL_NAMES", "DEFAULT_FORCE_LEVELS", "extraneous_forces", "Element",
     "LinearVehicle", "StateSpace",
     "DEFAULT_VEHICLE", "packaged_vehicles", "load_parameters", "validate_parameters",
-    "seat_cushion", "gross_vehicle_mass",
+    "seat_cushion", "gross_vehicle_mass", "with_defaults", "plausibility", "PLAUSIBLE",
+    "REQUIRED", "channel_weights", "BODY_CHANNELS", "seat_preload_note",
     "assemble_lpp", "assemble_quarter_car", "state_space", "discretise", "modes",
     "static_deflection",
     "simulate", "simulate_drive", "step_response", "accel_key",
@@ -123,6 +124,38 @@ def accel_key(dof):
     return f"accel_{CHANNEL_NAMES[dof]}_{unit}"
 
 
+#: Channels whose accelerometer sits on the body at a declared position (parameter file
+#: ``sensors``): the body's vertical acceleration there is ``zs'' - x theta''``.
+BODY_CHANNELS = ("accel_sprung_mps2",)
+
+
+def channel_weights(vehicle, channels) -> np.ndarray:
+    """Each acceleration channel as a combination of the DOF accelerations, shape
+    ``(len(channels), n_dof)``: a DOF's own channel (:func:`accel_key`) is its row of the
+    identity, and a body channel declared at ``x`` m ahead of the c.o.g. (``sensors``) is
+    ``zs'' - x theta''`` (the paper's kinematics, Eqs. 2-5). Every output matrix, simulated
+    log and likelihood of a channel uses these rows, so a sensor's position enters the
+    simulation, the trained models' drives, the Kalman route and the calibration alike.
+
+    Raises
+    ------
+    ValueError
+        A channel that is no acceleration of the vehicle's DOFs.
+    """
+    keys = {accel_key(d): i for i, d in enumerate(vehicle.dofs)}
+    missing = [c for c in channels if c not in keys]
+    if missing:
+        raise ValueError(f"channel(s) {', '.join(missing)} are not accelerations of the vehicle's "
+                         f"DOFs (expected one of {', '.join(sorted(keys))})")
+    W = np.zeros((len(channels), vehicle.n_dof))
+    for j, c in enumerate(channels):
+        W[j, keys[c]] = 1.0
+        x = vehicle.sensors.get(c, 0.0)
+        if x and "theta" in vehicle.dofs:
+            W[j, vehicle.dofs.index("theta")] = -x
+    return W
+
+
 def disp_key(dof):
     """Output key of the displacement of `dof`, e.g. ``disp_sprung_m`` [m or rad]."""
     unit = "rad" if dof == "theta" else "m"
@@ -154,8 +187,9 @@ _FINITE = [("geometry", "seat_m"), ("geometry", "engine_m")]
 _AXLE_KEYS = ("unsprung_mass_kg", "suspension_stiffness_npm", "suspension_damping_nspm",
               "tyre_stiffness_npm", "tyre_damping_nspm")
 #: Every key a parameter file may have (layout of ``data/haul_truck.yaml``): top-level key ->
-#: the keys of its block (None: a value, not a block). All are required except ``name`` and
-#: ``quarter_car.tyre_damping_nspm`` (0 when absent).
+#: the keys of its block (None: a value, not a block). Required: what the pitch-plane model
+#: needs (:data:`REQUIRED`); the rest is optional and :func:`with_defaults` states what is
+#: assumed without it.
 LAYOUT = {
     "name": None,
     "gravity_mps2": None,
@@ -168,7 +202,30 @@ LAYOUT = {
                "stiffness_npm"),
     "quarter_car": ("sprung_mass_kg", "unsprung_mass_kg", "suspension_stiffness_npm",
                     "suspension_damping_nspm", "tyre_stiffness_npm", "tyre_damping_nspm"),
+    "sensors": BODY_CHANNELS,
 }
+#: What a parameter file must give: the pitch-plane model's masses, inertia, axle positions,
+#: springs, dampers and tyres. Tyre damping may be left out (0, the paper's "negligible").
+REQUIRED = {
+    "body": ("sprung_mass_kg", "pitch_inertia_kgm2"),
+    "front_axle": ("unsprung_mass_kg", "suspension_stiffness_npm", "suspension_damping_nspm",
+                   "tyre_stiffness_npm"),
+    "rear_axle": ("unsprung_mass_kg", "suspension_stiffness_npm", "suspension_damping_nspm",
+                  "tyre_stiffness_npm"),
+    "geometry": ("front_axle_m", "rear_axle_m"),
+}
+#: The paper's seat cushion (Table 1, Wei and Griffin) and seated driver (Table 3, ISO 5982
+#: via Stein and Mucka): what a parameter file without ``seat_cushion_table`` / ``driver``
+#: gets. They matter for the driver's channels and, through the driver's 52.5 kg, a little for
+#: the body; a road survey that logs body and axle accelerations hardly depends on them.
+PAPER_SEAT_CUSHION_TABLE = {"preload_n": [300.0, 400.0, 500.0, 600.0, 700.0, 800.0],
+                            "damping_nspm": [260.0, 270.0, 276.0, 280.0, 285.0, 293.0],
+                            "stiffness_npm": [42300.0, 44121.0, 50210.0, 59300.0, 68000.0,
+                                              73000.0]}
+PAPER_DRIVER = {"standing_mass_kg": 70.0, "seated_fraction": 0.75,
+                "masses_kg": [2.0, 6.0, 2.0, 42.5],
+                "damping_nspm": [None, 387.0, 234.0, 1390.0],
+                "stiffness_npm": [None, 9999.0, 34400.0, 36200.0]}
 
 
 def _fail(message):
@@ -192,6 +249,11 @@ def _check_layout(params):
         if not isinstance(value, dict):
             raise _fail(f"{key!r} must be a mapping of {', '.join(LAYOUT[key])}, got {value!r:.80}")
         for sub in value:
+            if key == "sensors" and sub not in LAYOUT[key] and \
+                    sub in {accel_key(d) for d in DOFS}:
+                raise _fail(f"'sensors.{sub}': that accelerometer is on its own DOF (an axle, the "
+                            f"seat or the driver); only the body's ({', '.join(BODY_CHANNELS)}) "
+                            "takes a position")
             if sub not in LAYOUT[key]:
                 raise _unknown((key,), sub, LAYOUT[key])
     if "name" in params and not isinstance(params["name"], str):
@@ -246,20 +308,181 @@ def _as_number(value, where):
     return value
 
 
+def with_defaults(params) -> tuple[dict, list[str]]:
+    """A parameter dict completed with what a file may leave out, and what was assumed.
+
+    What the pitch-plane model needs (:data:`REQUIRED`) must be given. Otherwise, for a key
+    left out:
+
+    * ``name``: ``"vehicle"``; ``gravity_mps2``: 9.81 m/s^2;
+    * tyre damping (either axle, the quarter car): 0 N s/m (the paper's "negligible");
+    * ``geometry.seat_m``: 0 (the seat at the c.o.g.: the driver's mass acts with the body's);
+      ``geometry.engine_m``: ``front_axle_m`` (the engine over the front axle; only the
+      optional extraneous engine force acts there);
+    * ``seat_cushion_table`` and ``driver``: the paper's (:data:`PAPER_SEAT_CUSHION_TABLE`,
+      :data:`PAPER_DRIVER`: a 70 kg driver, 52.5 kg on the seat);
+    * ``quarter_car``: one front corner of this vehicle: the body's static share on the front
+      axle, ``Ms a_r / (a_f + a_r) / 2``, on half the front axle's mass, springs, dampers and
+      tyre (the paper's QC row is the truck's front axle likewise);
+    * ``sensors``: none declared, so the body accelerometer ``accel_sprung_mps2`` is at the
+      c.o.g. (the axle channels are on their axles).
+
+    A driver whose seated weight lies beyond the seat table's pre-loads gets the table's end
+    values (stated in the list). The dict given is not changed; a complete dict comes back
+    equal to it.
+
+    Returns
+    -------
+    params : dict
+    assumed : list of str
+        One line per assumption, for ``roadpipe vehicle --check``.
+    """
+    import copy
+
+    if not isinstance(params, dict):
+        raise InputError(f"vehicle parameters must be a mapping of keys, got {params!r:.80}")
+    out = copy.deepcopy(params)
+    assumed = []
+
+    def default(path, value, why):
+        node = out
+        for key in path[:-1]:
+            node = node.setdefault(key, {})
+            if not isinstance(node, dict):
+                return
+        if path[-1] not in node:
+            node[path[-1]] = copy.deepcopy(value)
+            assumed.append(f"{'.'.join(path)}: {why}")
+
+    for block, keys in REQUIRED.items():
+        for key in keys:
+            _get(out, (block, key))
+    default(("name",), "vehicle", '"vehicle"')
+    default(("gravity_mps2",), 9.81, "9.81 m/s^2")
+    for axle in ("front_axle", "rear_axle"):
+        default((axle, "tyre_damping_nspm"), 0.0, "0 N s/m (negligible, as the paper)")
+    geo = out["geometry"]
+    default(("geometry", "seat_m"), 0.0, "0 m (the seat at the c.o.g.)")
+    if isinstance(geo, dict):
+        default(("geometry", "engine_m"), geo["front_axle_m"],
+                f"{geo['front_axle_m']} m (the engine over the front axle)")
+    default(("seat_cushion_table",), PAPER_SEAT_CUSHION_TABLE,
+            "the paper's seat cushion (Table 1, Wei and Griffin)")
+    default(("driver",), PAPER_DRIVER,
+            "the paper's seated driver (Table 3, ISO 5982): 70 kg, 52.5 kg on the seat")
+    if "quarter_car" not in out:
+        fa = out["front_axle"]
+        a_f, a_r = _number(out, ("geometry", "front_axle_m")), _number(out, ("geometry", "rear_axle_m"))
+        share = _number(out, ("body", "sprung_mass_kg")) * a_r / (a_f + a_r) / 2
+        default(("quarter_car",), {
+            "sprung_mass_kg": share,
+            "unsprung_mass_kg": _number(out, ("front_axle", "unsprung_mass_kg")) / 2,
+            "suspension_stiffness_npm": _number(out, ("front_axle", "suspension_stiffness_npm")) / 2,
+            "suspension_damping_nspm": _number(out, ("front_axle", "suspension_damping_nspm")) / 2,
+            "tyre_stiffness_npm": _number(out, ("front_axle", "tyre_stiffness_npm")) / 2,
+            "tyre_damping_nspm": float(fa.get("tyre_damping_nspm", 0.0)) / 2},
+            f"one front corner: {share:.6g} kg of body on half the front axle")
+    default(("quarter_car", "tyre_damping_nspm"), 0.0, "0 N s/m")
+    try:
+        note = seat_preload_note(out)
+    except (KeyError, TypeError, ValueError, IndexError):
+        note = None                                   # validate_parameters names the problem
+    if note:
+        assumed.append(note)
+    return out, assumed
+
+
+#: Plausible ranges of what a parameter set implies, for any road vehicle from a small car to
+#: a 300 t mine truck: ``name -> (low, high, unit, what it is)``. Outside them a value is a
+#: unit or typing mistake (a stiffness in kN/m, a mass in t) and the set is refused, naming the
+#: derived quantity and the keys behind it. :func:`plausibility` reports them all.
+PLAUSIBLE = {
+    "body_bounce_hz": (0.3, 5.0, "Hz", "sqrt((k_sf + k_sr) k_t / (k_s + k_t) / M_s) / 2 pi: "
+                       "body.sprung_mass_kg against both axles' suspension and tyre stiffness"),
+    "front_axle_hop_hz": (1.0, 40.0, "Hz", "sqrt((k_sf + k_tf) / m_uf) / 2 pi: "
+                          "front_axle.unsprung_mass_kg against its suspension and tyre"),
+    "rear_axle_hop_hz": (1.0, 40.0, "Hz", "sqrt((k_sr + k_tr) / m_ur) / 2 pi: "
+                         "rear_axle.unsprung_mass_kg against its suspension and tyre"),
+    "dynamic_index": (0.2, 5.0, "-", "I / (M_s a_f a_r): body.pitch_inertia_kgm2 against the "
+                      "mass and the axle positions (about 1 for most vehicles)"),
+    "sprung_to_unsprung": (1.5, 60.0, "-", "M_s / (m_uf + m_ur): body against axle masses"),
+    "front_static_deflection_m": (0.005, 0.6, "m", "the body's static share on the front "
+                                  "axle, M_s g a_r / (a_f + a_r), over front_axle.suspension_stiffness_npm"),
+    "rear_static_deflection_m": (0.005, 0.6, "m", "the body's static share on the rear axle, "
+                                 "M_s g a_f / (a_f + a_r), over rear_axle.suspension_stiffness_npm"),
+    "wheelbase_m": (1.0, 20.0, "m", "geometry.front_axle_m + geometry.rear_axle_m"),
+}
+
+
+def plausibility(params) -> dict:
+    """The derived quantities of :data:`PLAUSIBLE` of a complete parameter set:
+    ``{name: value}`` (undamped, payload 0)."""
+    b, fa, ra, g = params["body"], params["front_axle"], params["rear_axle"], params["geometry"]
+    Ms, I = float(b["sprung_mass_kg"]), float(b["pitch_inertia_kgm2"])
+    a_f, a_r = float(g["front_axle_m"]), float(g["rear_axle_m"])
+    grav = float(params.get("gravity_mps2", 9.81))
+
+    def series(axle):
+        ks, kt = float(axle["suspension_stiffness_npm"]), float(axle["tyre_stiffness_npm"])
+        return ks * kt / (ks + kt)
+
+    def hop(axle):
+        return math.sqrt((float(axle["suspension_stiffness_npm"]) + float(axle["tyre_stiffness_npm"]))
+                         / float(axle["unsprung_mass_kg"])) / (2 * math.pi)
+
+    return {
+        "body_bounce_hz": math.sqrt((series(fa) + series(ra)) / Ms) / (2 * math.pi),
+        "front_axle_hop_hz": hop(fa), "rear_axle_hop_hz": hop(ra),
+        "dynamic_index": I / (Ms * a_f * a_r),
+        "sprung_to_unsprung": Ms / (float(fa["unsprung_mass_kg"]) + float(ra["unsprung_mass_kg"])),
+        "front_static_deflection_m": Ms * grav * a_r / (a_f + a_r) / float(fa["suspension_stiffness_npm"]),
+        "rear_static_deflection_m": Ms * grav * a_f / (a_f + a_r) / float(ra["suspension_stiffness_npm"]),
+        "wheelbase_m": a_f + a_r,
+    }
+
+
+def _check_plausible(params):
+    for name, value in plausibility(params).items():
+        lo, hi, unit, what = PLAUSIBLE[name]
+        if not lo <= value <= hi:
+            raise _fail(f"{name} = {value:.4g} {unit} is outside the plausible {lo:g}-{hi:g} "
+                        f"{unit} of road vehicles ({what}): a unit mistake?")
+
+
+def _check_sensors(params):
+    sensors = params.get("sensors")
+    if sensors is None:
+        return
+    wheelbase = float(params["geometry"]["front_axle_m"]) + float(params["geometry"]["rear_axle_m"])
+    for channel in sensors:
+        x = _number(params, ("sensors", channel))
+        if abs(x) > wheelbase:
+            raise _fail(f"'sensors.{channel}' = {x:g} m lies beyond the body (the wheelbase is "
+                        f"{wheelbase:g} m): metres from the c.o.g., positive forward")
+
+
 def validate_parameters(params):
-    """Check a vehicle parameter dict (layout of ``data/haul_truck.yaml``).
+    """Check a vehicle parameter dict (layout of ``data/haul_truck.yaml``) and complete it
+    with what it may leave out (:func:`with_defaults`).
 
     Raises
     ------
     roadpipe.io.InputError
         One line naming the offending key (dotted path) when a key is unknown (with the
         nearest known one, :data:`LAYOUT`) or missing, a value is not a number (a bool, text),
-        a mass, inertia, stiffness or distance is not positive, a damping is negative, or the
-        tables are inconsistent.
+        a mass, inertia, stiffness or distance is not positive, a damping is negative, the
+        tables are inconsistent, a derived quantity is implausible (:data:`PLAUSIBLE`: a
+        unit mistake) or a sensor lies beyond the body.
+
+    Returns
+    -------
+    dict
+        The complete parameter set (equal to ``params`` when that is complete).
     """
     if not isinstance(params, dict):
         raise InputError(f"vehicle parameters must be a mapping of keys, got {params!r:.80}")
     _check_layout(params)
+    params, _ = with_defaults(params)
     for path in _POSITIVE:
         if _number(params, path) <= 0:
             raise _fail(f"{'.'.join(path)!r} must be > 0")
@@ -301,6 +524,8 @@ def validate_parameters(params):
             if not math.isfinite(v) or (v <= 0 if check == "positive" else v < 0):
                 raise _fail(f"'driver.{key}[{i}]' must be "
                                  f"{'> 0' if check == 'positive' else '>= 0'}")
+    _check_sensors(params)
+    _check_plausible(params)
     return params
 
 
@@ -339,6 +564,19 @@ def load_parameters(source=None):
     """
     source = DEFAULT_VEHICLE if source is None else source
     text_source = str(source)
+    raw = read_parameter_file(source)
+    try:
+        return validate_parameters(raw)
+    except ValueError as exc:
+        raise InputError(f"vehicle {text_source!r}: {exc}") from None
+
+
+def read_parameter_file(source=None) -> dict:
+    """The mapping a parameter file (or packaged name) holds, as written: not validated nor
+    completed (:func:`load_parameters` does both). InputError naming ``source`` when it cannot
+    be read or is not YAML."""
+    source = DEFAULT_VEHICLE if source is None else source
+    text_source = str(source)
     packaged = (not isinstance(source, Path) and Path(text_source).name == text_source
                 and Path(text_source).suffix not in (".yaml", ".yml"))
     if packaged:
@@ -356,11 +594,9 @@ def load_parameters(source=None):
         except OSError as exc:
             raise InputError(f"vehicle {text_source!r}: cannot read it ({exc})") from None
     try:
-        return validate_parameters(yaml.safe_load(text))
+        return yaml.safe_load(text)
     except yaml.YAMLError as exc:
         raise InputError(f"vehicle {text_source!r}: not valid YAML ({_yaml_problem(exc)})") from None
-    except ValueError as exc:
-        raise InputError(f"vehicle {text_source!r}: {exc}") from None
 
 
 def _yaml_problem(exc) -> str:
@@ -378,7 +614,8 @@ def seat_cushion(params):
     The pre-load is the seated share of the driver's weight,
     ``seated_fraction * standing_mass * g`` (0.75 x 70 kg x 9.81 = 515 N by default, equal to
     the weight of m0..m3 = 52.5 kg, Table 3); k0 and c0 are linearly interpolated in the
-    Wei and Griffin table (Table 1). Pre-loads outside the table raise ``ValueError``.
+    Wei and Griffin table (Table 1); beyond the table its end values are held
+    (:func:`seat_preload_note` says so).
 
     Returns
     -------
@@ -392,12 +629,20 @@ def seat_cushion(params):
     preload = float(drv["seated_fraction"]) * float(drv["standing_mass_kg"]) * g
     tab = params["seat_cushion_table"]
     p = np.asarray(tab["preload_n"], float)
-    if not p[0] <= preload <= p[-1]:
-        raise ValueError(f"seat pre-load {preload:.1f} N outside seat_cushion_table "
-                         f"[{p[0]}, {p[-1]}] N")
     k0 = float(np.interp(preload, p, np.asarray(tab["stiffness_npm"], float)))
     c0 = float(np.interp(preload, p, np.asarray(tab["damping_nspm"], float)))
     return k0, c0
+
+
+def seat_preload_note(params) -> str | None:
+    """A line when the driver's seated weight lies beyond the seat table (whose end values
+    :func:`seat_cushion` then holds), else None."""
+    drv, p = params["driver"], params["seat_cushion_table"]["preload_n"]
+    preload = float(drv["seated_fraction"]) * float(drv["standing_mass_kg"]) * float(params["gravity_mps2"])
+    if float(p[0]) <= preload <= float(p[-1]):
+        return None
+    return (f"seat pre-load {preload:.0f} N lies beyond seat_cushion_table's {float(p[0]):g}-"
+            f"{float(p[-1]):g} N: the table's end values are used")
 
 
 def parameters_sha256(params) -> str:
@@ -485,6 +730,9 @@ class LinearVehicle:
     geometry: dict
     payload_kg: float = 0.0
     gross_mass_kg: float = float("nan")
+    #: Body accelerometers' positions [m from the c.o.g., positive forward] by channel
+    #: (parameter file ``sensors``); a channel not listed is at its DOF (the body's at the c.o.g.).
+    sensors: dict = dataclasses.field(default_factory=dict)
 
     @property
     def n_dof(self):
@@ -526,7 +774,7 @@ def assemble_lpp(params=None, payload_fraction=0.0):
     """
     if params is None:
         params = load_parameters()
-    validate_parameters(params)
+    params = validate_parameters(params)
     payload_fraction = float(payload_fraction)
     if not math.isfinite(payload_fraction) or payload_fraction < 0:
         raise ValueError(f"payload_fraction must be finite and >= 0, got {payload_fraction}")
@@ -576,7 +824,8 @@ def assemble_lpp(params=None, payload_fraction=0.0):
         road_inputs=("zrf", "zrr"), road_offsets_m=(0.0, a_f + a_r),
         force_inputs=("f_ed", "f_wf", "f_wr"), elements=elements, wheelbase_m=a_f + a_r,
         geometry={"a_f": a_f, "a_r": a_r, "d_r": d_r, "d_ed": d_ed},
-        payload_kg=dM, gross_mass_kg=gvm)
+        payload_kg=dM, gross_mass_kg=gvm,
+        sensors={c: float(x) for c, x in (params.get("sensors") or {}).items()})
 
 
 def assemble_quarter_car(params=None):
@@ -590,7 +839,7 @@ def assemble_quarter_car(params=None):
     """
     if params is None:
         params = load_parameters()
-    validate_parameters(params)
+    params = validate_parameters(params)
     qc = params["quarter_car"]
     zs, zu = np.eye(2)
     r = np.ones(1)
@@ -1093,13 +1342,18 @@ def _log_channels(vehicle, out, units, long_names, road, y, forces):
         key = ROAD_CHANNEL_NAMES[name]
         out[key] = road[j]
         units[key], long_names[key] = "m", f"road elevation under wheel {name}"
+    W = channel_weights(vehicle, [accel_key(d) for d in vehicle.dofs])
+    acc = W @ y[nd:2 * nd]
     for i, d in enumerate(vehicle.dofs):
         kd, ka = disp_key(d), accel_key(d)
-        out[kd], out[ka] = y[i], y[nd + i]
+        out[kd], out[ka] = y[i], acc[i]
         units[kd] = "rad" if d == "theta" else "m"
         units[ka] = "rad/s^2" if d == "theta" else "m/s^2"
         long_names[kd] = "displacement: " + DOF_LONG_NAMES[d]
         long_names[ka] = "acceleration: " + DOF_LONG_NAMES[d]
+        if vehicle.sensors.get(ka):
+            long_names[ka] += f", at the accelerometer {vehicle.sensors[ka]:g} m ahead of the c.o.g."
+
     for j, name in enumerate(vehicle.force_inputs):
         key = FORCE_CHANNEL_NAMES[name]
         out[key] = forces[j] if forces is not None else np.zeros(n_out)
