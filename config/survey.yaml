@@ -1,8 +1,22 @@
 # roadpipe survey (workflow/Snakefile.survey): your own vehicle on your own roads.
-#   snakemake -j2 -s workflow/Snakefile.survey --keep-going all --configfile config/survey.yaml
-#   snakemake -s workflow/Snakefile.survey --configfile config/survey.yaml --report survey.html
+#   snakemake -j2 -s workflow/Snakefile.survey --keep-going all                  # this example
+#   snakemake -j2 -s /path/to/workflow/Snakefile.survey --keep-going all --configfile mine.yaml
+#   snakemake -s workflow/Snakefile.survey --configfile mine.yaml --report survey.html
 # (the target before --configfile: that option takes several files and would swallow "all")
-# validated against workflow/schemas/survey.schema.yaml (snakemake.utils.validate).
+# These are the DEFAULTS: the workflow always reads this file first (found beside the
+# Snakefile, whatever directory snakemake runs in), and your --configfile is an overlay that
+# holds only the keys you change (mappings merge key by key, a list replaces the default's,
+# `key: null` removes a default; config/README.md, "The survey config"). Do not edit this
+# copy for your survey: a config of your own, e.g. these lines, is enough:
+#   results_dir: /data/survey_2027
+#   survey_files: "/data/fleet/2027-*/*.csv"
+#   calibration_files: [{logger: /data/cal/run1.csv, profile: /data/cal/stretch.csv}]
+#   vehicle: /data/vehicles/my_van.yaml
+#   logger: {mapping: {time_s: Time, accel_sprung_mps2: AccZ, accel_front_axle_mps2: null,
+#                      speed_kmh: Speed, lat: Lat, lon: Lon}}
+# (logger.mapping merges too: map each of your columns, and null each example column your
+# logger does not have, here the axle accelerometer)
+# validated against workflow/schemas/survey.schema.yaml (roadpipe.applications.specs.validate_config).
 #
 # This default is the full example: the data-sheet car calibrated on a 2 km known road, 100
 # training drives of 500 m of the calibrated car for its range model, 50 logger files of 1 km
@@ -15,8 +29,9 @@
 
 # YOUR OWN FILES. survey_files: a glob (quoted, e.g. "/data/fleet/2024-*/*.csv") or a
 # directory (its *.csv, *.nc files) of logger files as roadpipe.reconstruction.logger.read_logger reads them
-# (CSV or netCDF, columns per logger.mapping below; relative paths from the directory snakemake
-# runs in); each file is one drive, named by its stem
+# (CSV or netCDF, columns per logger.mapping below; relative paths are from the directory
+# snakemake runs in, or its --directory, not from the config file); each file is one drive,
+# named by its stem
 # (two files with one stem, or a glob matching nothing, are refused when the workflow starts).
 # calibration_files: [{logger: <logger file>, profile: <measured profile of the same stretch,
 # CSV distance_m,elevation_m or ERD>}, ...] -- one entry or several (runs of the same vehicle at
@@ -27,11 +42,15 @@
 # Either given replaces the simulated example's survey files / calibration stretch; absent or
 # null keeps the example. With survey_files the accuracy outputs (survey/accuracy.*, against
 # the simulated truth) are not made: real files have no truth. The example's blocks below
-# (example:, calibration: length/seed/route) then go unused but stay required.
+# (example:, calibration: length_m ... route, runs) are then unused and not checked: with both
+# survey_files and calibration_files nothing is simulated (`example: null` drops it); with one
+# of them the example's other part still runs and needs its keys
+# (roadpipe.applications.survey_example.check_example).
 survey_files: null
 calibration_files: null
 
-# Everything goes under this directory (models/, example/, drives/, survey/, logs/).
+# Everything goes under this directory (models/, example/, drives/, survey/, logs/); a
+# relative one is under the directory snakemake runs in (or its --directory).
 results_dir: results/survey
 
 # The vehicle as its data sheet gives it (the NOMINAL vehicle the user believes in): a packaged

@@ -161,8 +161,14 @@ def test_null_stays_where_it_is_a_value():
 
 
 def test_null_of_a_required_key_is_refused_naming_it():
-    assert _refusal(_survey({"calibration": {"seed": None}}), SURVEY_SCHEMA, "survey config") == (
-        "survey config: calibration.seed is required: null removes a key only where it is optional")
+    assert _refusal(_survey({"training": {"seed": None}}), SURVEY_SCHEMA, "survey config") == (
+        "survey config: training.seed is required: null removes a key only where it is optional")
+    # the example's keys are required only where the example is used (check_example)
+    cfg = _survey({"calibration": {"seed": None}})
+    assert specs.validate_config(cfg, SURVEY_SCHEMA, "survey config") == ["calibration.seed"]
+    with pytest.raises(InputError, match=r"^survey config: calibration.seed is required: "
+                                         "calibration_files is null"):
+        survey_example.check_example(cfg)
     assert _refusal(_merged("config.yaml", {"training": {"epochs": None}}), MAIN_SCHEMA,
                     "config") == ("config: training.epochs is required: null removes a key "
                                   "only where it is optional")

@@ -13,13 +13,9 @@ SURVEY = config.get("results_dir", "results/survey")
 REPO = Path(workflow.basedir).parent
 SURVEY_SRC = REPO / "src" / "roadpipe"
 SURVEY_SCRIPTS = REPO / "workflow" / "scripts"
-if config["example"]["speed_range_kmh"][0] < config["training"]["speed_range_kmh"][0] or \
-        config["example"]["speed_range_kmh"][1] > config["training"]["speed_range_kmh"][1]:
-    raise ValueError("survey config: example.speed_range_kmh must lie inside training.speed_range_kmh")
-if config["example"]["seed"] == config["training"]["seed"]:
-    raise ValueError("survey config: example.seed must differ from training.seed")
-if config["calibration"]["seed"] in (config["example"]["seed"], config["training"]["seed"]):
-    raise ValueError("survey config: calibration.seed must differ from example.seed and training.seed")
+# which parts of the simulated example run (its logger files, its calibration stretch); the
+# Snakefile's check_example has checked those parts and nothing else
+SURVEY_EXAMPLE_USE = _survey_example.example_use(config)
 # vehicle: unknown (no vehicle model): the range model is trained on the calibration drives
 # alone (rule survey_model_unknown); too few of them, or too narrow a speed span, is refused here
 _survey_model.check_calibration_set(config)
@@ -33,13 +29,13 @@ try:
     SURVEY_VEHICLE = None if SURVEY_UNKNOWN else json.loads(json.dumps(
         load_parameters(config["vehicle"]), sort_keys=True))
     # the example's TRUE car (example.true_vehicle): drives the logger files and the
-    # calibration run; only the example's simulation rules see it (vehicle: unknown with the
-    # user's survey and calibration files simulates nothing and needs no example data sheet)
-    SURVEY_TRUE_VEHICLE = None if (SURVEY_UNKNOWN and SURVEY_USER and config.get(
-        "calibration_files")) else json.loads(json.dumps(_survey_example.true_vehicle(config), sort_keys=True))
+    # calibration run; only the example's simulation rules see it (the user's survey and
+    # calibration files: nothing is simulated, no example data sheet is needed)
+    SURVEY_TRUE_VEHICLE = json.loads(json.dumps(_survey_example.true_vehicle(config), sort_keys=True)) \
+        if any(SURVEY_EXAMPLE_USE.values()) else None
 except ValueError as _exc:
     raise ValueError(f"survey config: {_exc}") from None
-SURVEY_EXAMPLE = _survey.example_files(config)
+SURVEY_EXAMPLE = _survey.example_files(config) if SURVEY_EXAMPLE_USE["survey"] else []
 SURVEY_FILES = list(SURVEY_USER) if SURVEY_USER else [f["name"] for f in SURVEY_EXAMPLE]
 # the rules' params: the user's file lists are inputs, not parameters (a model does not
 # rerun because the survey's file list changed); the per-drive output keys (profile_format,
@@ -69,7 +65,8 @@ def sbench(name):
 
 # The calibration drives: the user's (calibration_files) or the example's simulated runs over
 # its known stretch (one run, or calibration.runs; roadpipe.applications.survey_example.example_calibration_set).
-SURVEY_EXAMPLE_CAL = _survey_example.example_calibration_set(config, SURVEY)
+SURVEY_EXAMPLE_CAL = (_survey_example.example_calibration_set(config, SURVEY)
+                      if SURVEY_EXAMPLE_USE["calibration"] else [])
 SURVEY_CAL_SET = SURVEY_USER_CAL or SURVEY_EXAMPLE_CAL
 SURVEY_CAL_LOGGERS = [e["logger"] for e in SURVEY_CAL_SET]
 SURVEY_CAL_PROFILES = [e["profile"] for e in SURVEY_CAL_SET]
@@ -103,23 +100,26 @@ def survey_outputs():
             *([] if SURVEY_USER else [sres("survey", "accuracy.md")])]
 
 
-rule survey_calibration_logs:
-    """The example's calibration drives (config calibration; roadpipe.applications.survey_example.calibration_files):
-    the "profilometer" profile of a known road and one logger file of the TRUE car per run over
-    it (same writer as the survey files): one run at calibration.speed_kmh, or calibration.runs."""
-    output:
-        runs=[e["logger"] for e in SURVEY_EXAMPLE_CAL],
-        profile=SURVEY_EXAMPLE_CAL[0]["profile"],
-    params:
-        cfg=SURVEY_CFG,
-        vehicle=SURVEY_TRUE_VEHICLE,
-        code=survey_code("survey_calibration_logs.py"),
-    log:
-        sres("logs", "survey_calibration_logs.log"),
-    benchmark:
-        sbench("survey_calibration_logs")
-    script:
-        "../scripts/survey_calibration_logs.py"
+# the example's calibration stretch: only without calibration_files
+if SURVEY_EXAMPLE_USE["calibration"]:
+
+    rule survey_calibration_logs:
+        """The example's calibration drives (config calibration; roadpipe.applications.survey_example.calibration_files):
+        the "profilometer" profile of a known road and one logger file of the TRUE car per run over
+        it (same writer as the survey files): one run at calibration.speed_kmh, or calibration.runs."""
+        output:
+            runs=[e["logger"] for e in SURVEY_EXAMPLE_CAL],
+            profile=SURVEY_EXAMPLE_CAL[0]["profile"],
+        params:
+            cfg=SURVEY_CFG,
+            vehicle=SURVEY_TRUE_VEHICLE,
+            code=survey_code("survey_calibration_logs.py"),
+        log:
+            sres("logs", "survey_calibration_logs.log"),
+        benchmark:
+            sbench("survey_calibration_logs")
+        script:
+            "../scripts/survey_calibration_logs.py"
 
 
 rule survey_calibrate:
@@ -222,25 +222,28 @@ if SURVEY_UNKNOWN:
             "../scripts/survey_model_unknown.py"
 
 
-rule survey_logs:
-    """The example's logger files (roadpipe.applications.survey.example_files: survey, repeat, malformed),
-    simulated from the example's TRUE car (the user's "logger files")."""
-    output:
-        logger=sres("example", "logger", "{drive}.csv"),
-        truth=sres("example", "truth", "{drive}.csv"),
-    wildcard_constraints:
-        drive=r"drive_\d+",
-    params:
-        cfg=SURVEY_CFG,
-        vehicle=SURVEY_TRUE_VEHICLE,
-        index=lambda w: int(w.drive.split("_")[1]),
-        code=survey_code("survey_logs.py"),
-    log:
-        sres("logs", "survey_logs_{drive}.log"),
-    benchmark:
-        sbench("survey_logs_{drive}")
-    script:
-        "../scripts/survey_logs.py"
+# the example's logger files: only without survey_files
+if SURVEY_EXAMPLE_USE["survey"]:
+
+    rule survey_logs:
+        """The example's logger files (roadpipe.applications.survey.example_files: survey, repeat, malformed),
+        simulated from the example's TRUE car (the user's "logger files")."""
+        output:
+            logger=sres("example", "logger", "{drive}.csv"),
+            truth=sres("example", "truth", "{drive}.csv"),
+        wildcard_constraints:
+            drive=r"drive_\d+",
+        params:
+            cfg=SURVEY_CFG,
+            vehicle=SURVEY_TRUE_VEHICLE,
+            index=lambda w: int(w.drive.split("_")[1]),
+            code=survey_code("survey_logs.py"),
+        log:
+            sres("logs", "survey_logs_{drive}.log"),
+        benchmark:
+            sbench("survey_logs_{drive}")
+        script:
+            "../scripts/survey_logs.py"
 
 
 for _batch, _drives in SURVEY_BATCHES.items():

@@ -189,6 +189,9 @@ properties:
       ridge: {oneOf: [{type: string, enum: [gcv]}, {type: number, exclusiveMinimum: 0}]}
       amplitude_correction: {type: boolean}
       payload_basis: {type: boolean}
+  # the simulated example: used without survey_files (its logger files) or without
+  # calibration_files (its known stretch, driven by example.true_vehicle); its keys are checked
+  # only then (roadpipe.applications.survey_example.check_example)
   example:
     type: object
     additionalProperties: false
@@ -227,9 +230,11 @@ properties:
       defects: {$ref: "#/definitions/defects"}
       pothole_width_m: {$ref: "#/definitions/range2"}
       pothole_depth_m: {$ref: "#/definitions/range2"}
-    required: [files, length_m, seed, speed_range_kmh, gps, route, true_vehicle]
   calibration:
+    # length_m ... route, runs: the example's known stretch (required only when it is used:
+    # check_example); max_offset_m, allow_bounds, factors: every calibration
     type: object
+    default: {}
     additionalProperties: false
     properties:
       length_m: {type: number, minimum: 200}
@@ -258,7 +263,6 @@ properties:
             noise_to_signal: {type: number, minimum: 0}
           required: [speed_kmh]
           additionalProperties: false
-    required: [length_m, iso_class, seed, speed_kmh, payload_fraction, noise_to_signal, route]
   repeatability:
     type: object
     additionalProperties: false
@@ -266,4 +270,4 @@ properties:
       tolerance_m: {type: number, exclusiveMinimum: 0}
     required: [tolerance_m]
 required: [vehicle, logger, road, simulation, assessment, drive_conditions, training, range_linear,
-           example, calibration, repeatability]
+           repeatability]

@@ -185,7 +185,9 @@ def user_survey_files(cfg: dict) -> dict[str, str] | None:
     else:
         paths = [Path(p) for p in sorted(_glob.glob(spec, recursive=True)) if Path(p).is_file()]
     if not paths:
-        raise ValueError(f"survey config: survey_files {spec!r} matches no logger file")
+        where = "" if Path(spec).is_absolute() else (
+            f" (relative paths are from the working directory {Path.cwd()})")
+        raise ValueError(f"survey config: survey_files {spec!r} matches no logger file{where}")
     out: dict[str, str] = {}
     for p in paths:
         if p.stem in out:

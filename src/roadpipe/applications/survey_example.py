@@ -22,6 +22,92 @@ import csv
 from roadpipe.applications import survey_model
 
 
+#: Keys of ``example`` its simulated logger files need (used when ``survey_files`` is null).
+EXAMPLE_KEYS = ("files", "length_m", "seed", "speed_range_kmh", "gps", "route", "true_vehicle")
+#: Keys of ``calibration`` the example's simulated stretch needs (used when
+#: ``calibration_files`` is null); ``speed_kmh``, ``payload_fraction`` and ``noise_to_signal``
+#: only where ``calibration.runs`` does not give them.
+CALIBRATION_EXAMPLE_KEYS = ("length_m", "iso_class", "seed", "route")
+
+
+def example_use(cfg: dict) -> dict:
+    """Which parts of the simulated example a survey config uses: ``{"survey": bool,
+    "calibration": bool}`` -- the example's logger files when ``survey_files`` is absent or
+    null, its calibration stretch (driven by the example's true car) when ``calibration_files``
+    is."""
+    return {"survey": cfg.get("survey_files") is None,
+            "calibration": cfg.get("calibration_files") is None}
+
+
+def check_example(cfg: dict) -> None:
+    """Refuse, when the workflow starts (one line, InputError), an example block the config
+    uses but cannot run; say nothing of one it does not use.
+
+    Decision: the example's keys (``example``; ``calibration``'s ``length_m``, ``iso_class``,
+    ``seed``, ``speed_kmh``, ``payload_fraction``, ``noise_to_signal``, ``route``, ``runs``) are
+    not required by the schema, and neither are its cross-checks: with your own
+    ``survey_files`` and ``calibration_files`` nothing is simulated from them, so an example
+    speed range outside a narrowed ``training.speed_range_kmh``, or an example seed equal to
+    a training seed, must not refuse the run. Where the example is used:
+
+    - its logger files (``survey_files`` null): every key of :data:`EXAMPLE_KEYS`; with a
+      vehicle parameter file ``example.speed_range_kmh`` inside ``training.speed_range_kmh``
+      (the range model is trained there) and ``example.seed`` other than ``training.seed``
+      (the survey's test roads are not its training roads);
+    - its calibration stretch (``calibration_files`` null): :data:`CALIBRATION_EXAMPLE_KEYS`,
+      ``speed_kmh`` without ``calibration.runs`` and ``payload_fraction``/``noise_to_signal``
+      unless every run gives its own, and ``example.true_vehicle`` (the car that drives it);
+      ``calibration.seed`` other than the used example's and the training's seeds.
+    """
+    from roadpipe.io import InputError
+    from roadpipe.applications import survey_model
+
+    use = example_use(cfg)
+    ex = cfg.get("example") or {}
+    cal = cfg.get("calibration") or {}
+    tr = cfg.get("training") or {}
+    named = not survey_model.is_unknown_vehicle(cfg)
+
+    def need(block: str, keys, why: str) -> None:
+        have = ex if block == "example" else cal
+        missing = [k for k in keys if have.get(k) is None]
+        if missing:
+            raise InputError(f"survey config: {block}.{missing[0]} is required: {why}")
+
+    if use["survey"]:
+        need("example", EXAMPLE_KEYS, "survey_files is null, so the survey's logger files are "
+             "the example's, simulated from the example block (give survey_files, your own "
+             "logger files, to do without it)")
+        lo, hi = ex["speed_range_kmh"]
+        trained = tr.get("speed_range_kmh")
+        if named and trained and (lo < trained[0] or hi > trained[1]):
+            raise InputError(f"survey config: example.speed_range_kmh [{lo:g}, {hi:g}] must lie "
+                             f"inside training.speed_range_kmh [{trained[0]:g}, {trained[1]:g}] "
+                             "(the range model is trained there; the example's files are "
+                             "simulated because survey_files is null)")
+        if named and "seed" in tr and ex["seed"] == tr["seed"]:
+            raise InputError("survey config: example.seed must differ from training.seed (the "
+                             "example's roads would be the training roads)")
+    if use["calibration"]:
+        why = ("calibration_files is null, so the calibration drives are the example's, "
+               "simulated over its known stretch (give calibration_files, your own logger "
+               "files and measured profiles, to do without it)")
+        runs = cal.get("runs") or []
+        keys = list(CALIBRATION_EXAMPLE_KEYS)
+        if not runs:
+            keys.append("speed_kmh")
+        keys += [k for k in ("payload_fraction", "noise_to_signal")
+                 if not runs or any(k not in r for r in runs)]
+        need("calibration", keys, why)
+        need("example", ("true_vehicle",), why + "; the example's true car drives them")
+        seeds = [("example.seed", ex.get("seed")) if use["survey"] else None,
+                 ("training.seed", tr.get("seed")) if named else None]
+        clash = [name for name, seed in filter(None, seeds) if seed == cal["seed"]]
+        if clash:
+            raise InputError(f"survey config: calibration.seed must differ from {clash[0]} (the "
+                             "known stretch would be one of its roads)")
+
+
 def true_vehicle(cfg: dict) -> dict:
     """The example's TRUE car: the config's (nominal, data-sheet) vehicle off by a tolerance.
 

@@ -371,11 +371,11 @@ def check_calibration_set(cfg: dict) -> None:
     a warning under ``allow_extrapolation`` (:func:`roadpipe.reconstruction.methods.check_speed_range`).
     A named vehicle: any number of calibration drives (each calibrated on its own, the factors
     combined as one vehicle at one load: :func:`calibrate`), so the example's
-    ``calibration.runs`` must share one ``payload_fraction`` (a user's files are the user's to
-    drive at one load; runs that disagree are warned in the calibration's summary).
-    """
+    ``calibration.runs`` (when used: no ``calibration_files``) must share one
+    ``payload_fraction`` (a user's files are the user's to drive at one load; runs that
+    disagree are warned in the calibration's summary)."""
     if not is_unknown_vehicle(cfg):
-        if cfg["calibration"].get("runs"):
+        if cfg.get("calibration_files") is None and (cfg.get("calibration") or {}).get("runs"):
             loads = sorted({r["payload_fraction"] for r in calibration_runs(cfg)})
             if len(loads) > 1:
                 raise ValueError(
@@ -396,7 +396,7 @@ def check_calibration_set(cfg: dict) -> None:
         raise ValueError("survey config: vehicle: unknown: range_linear.payload_basis needs every "
                          "training drive's payload, which only simulated drives of a vehicle "
                          "model have; set it false")
-    if own is None:
+    if own is None and cfg.get("survey_files") is None:   # the example's files and runs
         lo, hi = calibration_speed_span(cfg)
         slo, shi = example_speed_span(cfg)
         if slo < lo - 1e-9 or shi > hi + 1e-9:
@@ -417,8 +417,16 @@ def user_calibration_set(cfg: dict) -> list[dict] | None:
     for e in out:
         for k, path in e.items():
             if not Path(path).is_file():
-                raise ValueError(f"survey config: calibration_files {k} {path!r} is not a file")
+                raise ValueError(f"survey config: calibration_files {k} {path!r} is not a file"
+                                 + _relative_to_cwd(path))
     return out
+
+
+def _relative_to_cwd(path) -> str:
+    """`` (relative paths are from the working directory <cwd>)`` for a relative path: where
+    snakemake looked for it (the directory it runs in, or --directory)."""
+    return "" if Path(path).is_absolute() else (
+        f" (relative paths are from the working directory {Path.cwd()})")
 
 
 def _uniform_profile(profile_path, dx: float) -> tuple[np.ndarray, np.ndarray]:
