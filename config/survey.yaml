@@ -34,7 +34,8 @@
 # named by its stem
 # (two files with one stem, or a glob matching nothing, are refused when the workflow starts).
 # calibration_files: [{logger: <logger file>, profile: <measured profile of the same stretch,
-# CSV distance_m,elevation_m or ERD>}, ...] -- one entry or several (runs of the same vehicle at
+# CSV (columns and units: profile, below), ERD, OpenCRG or netCDF>}, ...] -- one entry or
+# several (runs of the same vehicle at
 # the same load: each is calibrated on its own and the factors combined by inverse-variance
 # weighting, roadpipe.estimators.selfcal.combine_known_road_calibrations; runs that disagree beyond their
 # standard errors are warned in survey/calibration.json); with vehicle: unknown at least 3 (see
@@ -64,6 +65,21 @@ results_dir: results/survey
 # response there lies above the 2 cycles/m Nyquist of the 0.25 m grid (config/README.md,
 # range_models), so every drive below keeps >= 30 km/h.
 vehicle: passenger_car
+
+# How the calibration stretches' measured profiles (calibration_files[].profile) name their
+# columns and in what units (roadpipe.physics.formats.read_csv_profile; `roadpipe calibrate
+# --profile-columns/--profile-units` are the same for the command). A CSV: {roadpipe name:
+# column}; a column's unit is the one stated under units, else the one its name carries
+# (distance_m and elevation_m: metres; Station_ft, "Elev (in)", z_mm), else the file is
+# refused (the data cannot tell metres from feet or inches). E.g. a profilometer's
+#   profile: {columns: {distance_m: Station, elevation_m: Elev}, units: {distance: ft, elevation: in}}
+# units: distance m, mm, ft, in, km, mi; elevation m, mm, in, ft; auto = the name's. Elevations
+# not stated are refused when no road in metres is that rough (in mm?). One block for every
+# calibration profile (one profilometer); ERD, OpenCRG and netCDF profiles name and unit their
+# own distances and tracks (a mapping or a distance unit is refused for them).
+profile:
+  columns: {distance_m: distance_m, elevation_m: elevation_m}
+  units: {distance: auto, elevation: auto}
 
 # How the logger names its columns: {roadpipe name: column in the logger file}
 # (roadpipe.reconstruction.logger.read_logger). The example's files are written with these names.

@@ -82,6 +82,26 @@ properties:
       speed_units: {enum: [auto, kmh, mps], default: auto}
       gravity: {enum: [auto, remove, keep], default: auto}
     required: [mapping]
+  profile:
+    # the calibration stretches' measured profiles (calibration_files[].profile): a CSV's
+    # columns and units (roadpipe.physics.formats.read_csv_profile); ERD, OpenCRG and netCDF
+    # name and unit their own
+    type: object
+    default: {}
+    additionalProperties: false
+    properties:
+      columns:
+        type: object
+        additionalProperties: false
+        properties:
+          distance_m: {type: string, minLength: 1}
+          elevation_m: {type: string, minLength: 1}
+      units:
+        type: object
+        additionalProperties: false
+        properties:
+          distance: {enum: [auto, m, mm, ft, in, km, mi], default: auto}
+          elevation: {enum: [auto, m, mm, in, ft], default: auto}
   method: {type: string, enum: [range], default: range}
   segment_m: {type: number, exclusiveMinimum: 0, default: 100.0}
   profile_format: {enum: [csv, erd], default: csv}

@@ -11,6 +11,8 @@ Subcommands::
     roadpipe vehicle [--json] [--check FILE]
     roadpipe reconstruct accel.csv --speed-kmh 50 --out OUTDIR
     roadpipe calibrate record.csv --profile profile.csv [--vehicle haul_truck] --models DIR
+                       [--profile-columns distance_m=COL,elevation_m=COL]
+                       [--profile-units distance=ft,elevation=in]
 
 Every error in the input ends the command with one line on stderr naming the problem and
 exit status 2; no output file is written unless the command succeeds (files are written to
@@ -120,22 +122,69 @@ def _add_profile_input_options(p) -> None:
                         "[m], positive to the left (default 0)")
 
 
+def _key_values(keys, choices=None):
+    """argparse type of ``KEY=VALUE[,KEY=VALUE]`` (``keys``: the known keys; ``choices``: the
+    values allowed per key, None: any non-empty text) -> dict; argparse names the option."""
+    def parse(text: str) -> dict:
+        out = {}
+        for item in (i.strip() for i in str(text).split(",")):
+            key, sep, value = (part.strip() for part in item.partition("="))
+            if not item or not sep or not value:
+                raise argparse.ArgumentTypeError(f"expected KEY=VALUE[,KEY=VALUE], got {text!r}")
+            if key not in keys:
+                raise argparse.ArgumentTypeError(f"unknown key {key!r} (known: {', '.join(keys)})")
+            if choices is not None and value not in choices[key]:
+                raise argparse.ArgumentTypeError(f"{key} must be one of "
+                                                 f"{', '.join(choices[key])}, got {value!r}")
+            out[key] = value
+        return out
+    return parse
+
+
+#: ``roadpipe calibrate``'s names for a profile CSV's mapping and units (the reader's messages).
+PROFILE_OPTIONS = {"columns": "--profile-columns", "distance": "--profile-units distance=UNIT",
+                   "elevation": "--profile-units elevation=UNIT"}
+
+
+def _add_profile_mapping_options(p) -> None:
+    """--profile-columns and --profile-units: a profilometer's CSV as it comes
+    (roadpipe.physics.formats.read_csv_profile; the survey config's ``profile`` block)."""
+    p.add_argument("--profile-columns", metavar="distance_m=COL,elevation_m=COL",
+                   type=_key_values(formats.PROFILE_COLUMNS),
+                   help="the profile CSV's column for each of distance_m and elevation_m "
+                        "(default: those names), e.g. distance_m=Station,elevation_m=Elev")
+    p.add_argument("--profile-units", metavar="distance=U,elevation=U",
+                   type=_key_values(("distance", "elevation"),
+                                    {"distance": ("auto", *formats.PROFILE_DISTANCE_UNITS),
+                                     "elevation": ("auto", *formats.PROFILE_ELEVATION_UNITS)}),
+                   help="units of the profile CSV's columns: distance m, mm, ft, in, km, mi; "
+                        "elevation m, mm, in, ft (default auto: the unit the column's name "
+                        "states, distance_m / elevation_m metres, Station_ft feet; a mapped "
+                        "column that states none is refused; elevations not stated are refused "
+                        "when no road in metres is that rough)")
+
+
 def _read_input_profile(args, name: str, allow_irregular: bool = False):
     """The profile named by ``args.<name>`` (roadpipe.physics.formats.read_profile); notes on stderr."""
     path = getattr(args, name)
-    units = getattr(args, "elevation_units", None)
+    mapped = getattr(args, "profile_units", None) or {}
+    units = mapped.get("elevation", getattr(args, "elevation_units", None))
     ds = formats.read_profile(path, track=getattr(args, "track", None),
                          offset_m=getattr(args, "offset_m", 0.0), allow_irregular=allow_irregular,
-                         elevation_units=None if units == "auto" else units)
-    for key in ("source_variables", "units_conversion", "resampling"):
+                         elevation_units=None if units == "auto" else units,
+                         columns=getattr(args, "profile_columns", None),
+                         distance_units=mapped.get("distance"), unit_options=PROFILE_OPTIONS)
+    for key in ("source_columns", "source_variables", "units_conversion", "resampling"):
         note = ds.attrs.get(key)
         if note and not str(note).startswith("none"):
             print(f"roadpipe {args.command}: note: {path}: {note}", file=sys.stderr)
     if units in (None, "auto"):   # every command's profile: no road in metres is this rough
         z = ds["elevation_m"].values
+        hint = (_UNITS_HINT if hasattr(args, "elevation_units") else
+                "State the unit: --profile-units elevation=mm (or convert the profile to metres)."
+                if hasattr(args, "profile_units") else "Convert the profile to metres.")
         formats.check_elevation_scale(z, io.uniform_spacing(ds["distance_m"].values), path,
-                                      hint=_UNITS_HINT if hasattr(args, "elevation_units")
-                                      else "Convert the profile to metres.")
+                                      hint=hint)
     return ds
 
 
@@ -580,6 +629,7 @@ def _register_calibrate(sub):
                                   "accel_* columns [m/s^2]")
     p.add_argument("--profile", required=True, help="the road's measured " + PROFILE_INPUT_HELP)
     _add_profile_input_options(p)
+    _add_profile_mapping_options(p)
     p.add_argument("--vehicle", help="nominal vehicle: packaged name or parameter YAML "
                    "(default: haul_truck)")
     p.add_argument("--speed-kmh", type=positive_arg("--speed-kmh", MAX_SPEED_KMH),

@@ -109,7 +109,8 @@ def calibrate(cfg: dict, nominal_params: dict, logger_path, profile_path, vehicl
 
     ``summary_path`` (JSON): the calibration's factors, standard errors, offset, rms residuals
     (after the fit and with the nominal vehicle) [m/s^2] and relative to the record's rms,
-    condition number, warnings and notes, plus the record's own warnings and the reader's notes;
+    condition number, warnings and notes, plus the record's own warnings and the reader's notes
+    (``reader_notes``) and what reading the profile converted (``profile_notes``);
     with several runs the top level holds the combination (``factors``, ``std_error``,
     ``combination``: chi2 per factor, ``warnings``: the combination's and every run's, prefixed)
     and ``runs`` each run's summary as one run's. Returns that summary.
@@ -149,7 +150,7 @@ def calibrate(cfg: dict, nominal_params: dict, logger_path, profile_path, vehicl
         npath = Path(npath)
         npath.parent.mkdir(parents=True, exist_ok=True)
         rec0, rec, channels = read_calibration_record(cfg, lp, npath)
-        prof = read_measured_profile(pp)
+        prof = read_measured_profile(pp, cfg.get("profile"))
         speed = rec.sample_speed_kmh if rec.sample_speed_kmh is not None else rec.speed_kmh
         cal = selfcal.calibrate_on_known_road(
             prof["distance_m"], prof["elevation_m"], rec.channels, rec.distance_m, speed,
@@ -166,7 +167,8 @@ def calibrate(cfg: dict, nominal_params: dict, logger_path, profile_path, vehicl
             "profile_sha256": sha[pp],
             **{k: v for k, v in cal.as_dict().items() if k != "correlation"},
             "largest_abs_correlation": _largest_correlation(cal),
-            "record_warnings": list(rec.warnings), "reader_notes": list(rec0.notes)})
+            "record_warnings": list(rec.warnings), "reader_notes": list(rec0.notes),
+            "profile_notes": prof["notes"]})
         cals.append(cal)
     if len(cals) == 1:
         factors, std_error, combination = cals[0].factors, cals[0].std_error, None
@@ -251,17 +253,41 @@ def read_calibration_record(cfg: dict, logger_path, normalised_path):
     return rec0, readers.read_record(norm, channels, per_sample_speed=True), channels
 
 
-def read_measured_profile(profile_path) -> dict:
+#: How the survey config states a measured profile's columns and units (the messages of
+#: :func:`roadpipe.physics.formats.read_csv_profile` name these keys).
+PROFILE_OPTIONS = {"columns": "the survey config's profile.columns",
+                   "distance": "the survey config's profile.units.distance",
+                   "elevation": "the survey config's profile.units.elevation"}
+
+
+def read_measured_profile(profile_path, options: dict | None = None) -> dict:
     """The calibration stretch's measured profile (CSV, ERD, OpenCRG, netCDF;
-    :func:`roadpipe.physics.formats.read_profile`) as ``{"distance_m", "elevation_m"}``;
-    refused when no road in metres is as rough (:func:`roadpipe.physics.formats.check_elevation_scale`:
-    elevations in mm), as every command's profile is."""
-    ds = formats.read_profile(profile_path, allow_irregular=True)
-    formats.check_elevation_scale(ds["elevation_m"].values,
-                                  io.uniform_spacing(ds["distance_m"].values), profile_path,
-                                  hint="Convert the profile to metres.")
+    :func:`roadpipe.physics.formats.read_profile`) as ``{"distance_m", "elevation_m"}``.
+
+    ``options``: the survey config's ``profile`` block, ``{"columns": {"distance_m": ...,
+    "elevation_m": ...}, "units": {"distance": ..., "elevation": ...}}`` (None or absent keys:
+    roadpipe's column names, units ``auto``) for a profilometer's CSV
+    (:func:`roadpipe.physics.formats.read_csv_profile`: a mapped column's unit is stated here
+    or by its name, else refused). Unless the elevation unit is stated, refused when no road
+    in metres is as rough (:func:`roadpipe.physics.formats.check_elevation_scale`: elevations
+    in mm), as every command's profile is; a stated unit is trusted, as ``--elevation-units``
+    is."""
+    opts = options or {}
+    units = opts.get("units") or {}
+    elevation = units.get("elevation", "auto")
+    ds = formats.read_profile(profile_path, allow_irregular=True, columns=opts.get("columns"),
+                              distance_units=units.get("distance", "auto"),
+                              elevation_units=elevation, unit_options=PROFILE_OPTIONS)
+    if elevation in (None, "auto"):
+        formats.check_elevation_scale(
+            ds["elevation_m"].values, io.uniform_spacing(ds["distance_m"].values), profile_path,
+            hint=f"State the unit: {PROFILE_OPTIONS['elevation']}: mm, or convert the profile "
+                 "to metres.")
+    notes = [f"{k}: {ds.attrs[k]}" for k in ("source_columns", "source_variables",
+                                            "units_conversion", "resampling")
+             if ds.attrs.get(k) and not str(ds.attrs[k]).startswith("none")]
     return {"distance_m": np.asarray(ds["distance_m"].values, float),
-            "elevation_m": np.asarray(ds["elevation_m"].values, float)}
+            "elevation_m": np.asarray(ds["elevation_m"].values, float), "notes": notes}
 
 
 def calibration_grid(cfg: dict, logger_path, normalised_path) -> tuple:
@@ -297,7 +323,7 @@ def calibration_training_drive(cfg: dict, logger_path, profile_path, offset_m: f
     its slowest speed). ``grid``: the record already read (:func:`calibration_grid`), to
     retarget it at another offset without reading the file again."""
     x, chans, v, note, channels = grid or calibration_grid(cfg, logger_path, normalised_path)
-    prof = read_measured_profile(profile_path)
+    prof = read_measured_profile(profile_path, cfg.get("profile"))
     pos = x + float(offset_m)
     px, pz = prof["distance_m"], prof["elevation_m"]
     keep = (pos >= px[0] - 1e-9) & (pos <= px[-1] + 1e-9)
@@ -429,8 +455,8 @@ def _relative_to_cwd(path) -> str:
         f" (relative paths are from the working directory {Path.cwd()})")
 
 
-def _uniform_profile(profile_path, dx: float) -> tuple[np.ndarray, np.ndarray]:
-    prof = read_measured_profile(profile_path)
+def _uniform_profile(profile_path, dx: float, options=None) -> tuple[np.ndarray, np.ndarray]:
+    prof = read_measured_profile(profile_path, options)
     px = np.arange(prof["distance_m"][0], prof["distance_m"][-1] + 1e-9, dx)
     return px, np.interp(px, prof["distance_m"], prof["elevation_m"])
 
@@ -533,7 +559,7 @@ def fit_calibration_model(cfg: dict, calibration_set, models_dir, summary_path=N
     if workdir is None:
         tmp = tempfile.TemporaryDirectory()
         workdir = tmp.name
-    profiles = [_uniform_profile(e["profile"], dx) for e in entries]
+    profiles = [_uniform_profile(e["profile"], dx, cfg.get("profile")) for e in entries]
     grids = [calibration_grid(cfg, e["logger"], Path(workdir, f"calibration_{k:02d}.csv"))
              for k, e in enumerate(entries)]
 

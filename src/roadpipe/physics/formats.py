@@ -41,8 +41,10 @@
 * **netCDF** and **CSV** (:func:`read_profile`): the elevation and distance of a netCDF file
   are found by their role when they are not named ``elevation_m`` / ``distance_m`` (the one
   1-D data variable with a length unit, on its dimension's coordinate), and their ``units``
-  attributes are honoured; a CSV's columns are in metres unless the caller states the
-  elevation unit.
+  attributes are honoured. A CSV's columns are ``distance_m`` and ``elevation_m`` (metres by
+  their names) unless the caller maps others (a profilometer's ``Station_ft``, ``Elev (in)``,
+  :func:`read_csv_profile`): a mapped column's unit is the caller's statement, else the one
+  its name carries, else refused (the data cannot tell metres from feet or inches).
 
 Every reader raises :class:`roadpipe.io.InputError` with one line naming the file and the
 problem. The checks a profile must pass before an IRI or an ISO 8608 class is computed from
@@ -63,8 +65,8 @@ import numpy as np
 import xarray as xr
 
 from roadpipe.io import (InputError, atomic_path, profile_dataset, provenance_attrs,
-                         read_csv_columns, read_netcdf, uniform_spacing, write_csv_columns,
-                         write_netcdf)
+                         read_netcdf, read_table, uniform_spacing,
+                         write_csv_columns, write_netcdf)
 from roadpipe.physics import assess
 from roadpipe.physics.road import ISO_N0_CPM, gd_n0
 
@@ -542,27 +544,47 @@ def check_elevation_scale(elevation_m, dx_m: float, source, hint: str = "") -> d
     InputError
         One line with the evidence: the value, the limit and how far above it.
     """
+    out, why = _scale_verdict(elevation_m, dx_m)
+    if why is not None:
+        tail = f" {hint.strip()}" if hint.strip() else ""
+        raise InputError(f"{source}: {why}: elevations in mm?{tail}")
+    return out
+
+
+def _scale_verdict(elevation_m, dx_m: float) -> tuple[dict, str | None]:
+    """(what was measured, why no road in metres is this rough or None) of
+    :func:`check_elevation_scale`; the reason quotes the rms about the linear trend."""
     z = np.asarray(elevation_m, dtype=float)
     out = {"gd_n0_m3": None, "iri_m_per_km": None}
-    tail = f" {hint.strip()}" if hint.strip() else ""
+    rms = f"; rms about the linear trend {detrended_rms(z):.4g} as read"
     if z.size >= min_classify_samples(dx_m):
         gd = assess.classify_profile(z, dx_m)["gd_n0_m3"]
         out["gd_n0_m3"] = gd
         h_upper = gd_n0("H", "upper")
         if gd > GD_N0_MAX_M3:
-            raise InputError(
-                f"{source}: Gd(n0) = {gd:.3g} m^3 is {gd / h_upper:.3g} times above ISO 8608 "
-                f"class H's upper bound ({h_upper:.3g} m^3; limit for a profile in metres "
-                f"{GD_N0_MAX_M3:.3g} m^3): elevations in mm?{tail}")
+            return out, (f"Gd(n0) = {gd:.3g} m^3 is {gd / h_upper:.3g} times above ISO 8608 "
+                         f"class H's upper bound ({h_upper:.3g} m^3; limit for a profile in "
+                         f"metres {GD_N0_MAX_M3:.3g} m^3{rms})")
     if z.size >= min_iri_samples(dx_m):
         value = assess.iri(z, dx_m)
         out["iri_m_per_km"] = value
         if value > IRI_MAX_M_PER_KM:
-            raise InputError(
-                f"{source}: IRI = {value:.4g} m/km is {value / IRI_MAX_M_PER_KM:.3g} times the "
-                f"{IRI_MAX_M_PER_KM:g} m/km a profile in metres stays below (a class-H "
-                f"upper-bound road measures about 400 m/km): elevations in mm?{tail}")
-    return out
+            return out, (f"IRI = {value:.4g} m/km is {value / IRI_MAX_M_PER_KM:.3g} times the "
+                         f"{IRI_MAX_M_PER_KM:g} m/km a profile in metres stays below (a class-H "
+                         f"upper-bound road measures about 400 m/km{rms})")
+    return out, None
+
+
+def detrended_rms(elevation) -> float:
+    """The rms of elevations about their least-squares line (the grade removed): the
+    evidence a unit refusal quotes. NaN for fewer than 2 values."""
+    z = np.asarray(elevation, dtype=float)
+    if z.size < 2:
+        return math.nan
+    k = np.arange(z.size, dtype=float)
+    with np.errstate(over="ignore", invalid="ignore"):
+        fit = np.polyval(np.polyfit(k, z, 1), k)
+        return float(np.sqrt(np.mean((z - fit) ** 2)))
 
 
 # --------------------------------------------------------------------------- netCDF, units
@@ -739,8 +761,161 @@ def read_netcdf_profile(path, track=None, elevation_units=None) -> tuple[np.ndar
     return distance, elevation, attrs
 
 
+# --------------------------------------------------------------------------- CSV profiles
+#: roadpipe's names of a profile CSV's two columns (their names state metres).
+PROFILE_COLUMNS = ("distance_m", "elevation_m")
+#: Units a profile CSV's distance column may be stated in (config ``profile.units.distance``,
+#: ``roadpipe calibrate --profile-units distance=``).
+PROFILE_DISTANCE_UNITS = ("m", "mm", "ft", "in", "km", "mi")
+#: Units its elevation column may be stated in (``profile.units.elevation``).
+PROFILE_ELEVATION_UNITS = ("m", "mm", "in", "ft")
+#: How the generic messages name the statements (callers pass their own option names).
+UNIT_OPTIONS = {"distance": "distance_units", "elevation": "elevation_units",
+                "columns": "the column mapping"}
+_NAME_UNIT = (re.compile(r"[(\[]\s*([A-Za-z]+)\s*[)\]]\s*$"), re.compile(r"[_\s]([A-Za-z]+)$"))
+
+
+def unit_in_name(name: str) -> str | None:
+    """The length unit a column's name states, lower case, or None: a ``_unit`` suffix
+    (``distance_m``, ``Station_ft``, ``Elev_in``) or a unit in brackets (``Station (ft)``,
+    ``z [mm]``), of :data:`LENGTH_UNITS`."""
+    for pattern in _NAME_UNIT:
+        m = pattern.search(str(name).strip())
+        if m and m.group(1).lower() in LENGTH_UNITS:
+            return m.group(1).lower()
+    return None
+
+
+def check_profile_columns(columns, option: str = UNIT_OPTIONS["columns"]) -> dict:
+    """``{distance_m: column, elevation_m: column}`` of a mapping (None: roadpipe's own names;
+    a role it does not give keeps its own name); an unknown role or an empty column name is
+    an InputError naming ``option``."""
+    columns = dict(columns or {})
+    bad = [k for k in columns if k not in PROFILE_COLUMNS]
+    if bad:
+        raise InputError(f"{option}: unknown profile column role(s) {', '.join(map(repr, bad))}; "
+                         f"known: {', '.join(PROFILE_COLUMNS)}")
+    empty = [k for k, v in columns.items() if not isinstance(v, str) or not v.strip()]
+    if empty:
+        raise InputError(f"{option}: the column for {', '.join(empty)} must be a non-empty string")
+    return {role: str(columns.get(role, role)).strip() for role in PROFILE_COLUMNS}
+
+
+def _stated_unit(unit, choices, what: str) -> str | None:
+    """A stated unit's key of :data:`LENGTH_UNITS` (None: auto); ``choices`` are the ones the
+    message offers."""
+    if unit is None or str(unit).strip().lower() in AUTO_UNITS:
+        return None
+    key = str(unit).strip().strip("()[]").strip().lower()
+    if key not in LENGTH_UNITS:
+        raise InputError(f"{what} must be one of auto, {', '.join(choices)}; got {unit!r}")
+    return key
+
+
+def _column_unit(path, role: str, col: str, stated: str | None, options: dict):
+    """(metres per unit, unit, how) of one profile column: the caller's statement (a mapped
+    column's name stating another unit is refused; roadpipe's own ``distance_m`` /
+    ``elevation_m`` yield to it, as they always have), else its name's unit, else (None,
+    None, None)."""
+    named = unit_in_name(col)
+    if stated is not None:
+        factor = LENGTH_UNITS[stated]
+        if named is not None and col not in PROFILE_COLUMNS and not math.isclose(
+                LENGTH_UNITS[named], factor):
+            raise InputError(f"{path}: {role} column {col!r} is in {named} by its name; the stated "
+                             f"{options[role]} {stated} contradicts it (state none, or rename "
+                             "the column)")
+        return factor, stated, "stated"
+    if named is not None:
+        return LENGTH_UNITS[named], named, f"the column name {col!r}"
+    return None, None, None
+
+
+def read_csv_profile(path, columns=None, distance_units=None, elevation_units=None,
+                     options: dict | None = None) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Distance [m], elevation [m] and attributes of a profile CSV, its columns mapped.
+
+    ``columns`` maps roadpipe's roles to the file's columns, ``{"distance_m": "Station_ft",
+    "elevation_m": "Elev_in"}`` (None, or a role not given: roadpipe's own name). Units, per
+    column, the first rule that applies:
+
+    1. stated (``distance_units``: :data:`PROFILE_DISTANCE_UNITS`, ``elevation_units``:
+       :data:`PROFILE_ELEVATION_UNITS`; ``"auto"`` or None states none): trusted, but a
+       column whose name states another unit is refused;
+    2. the unit the column's name states (:func:`unit_in_name`: ``distance_m`` -> m,
+       ``Station_ft`` -> ft, ``Elev (in)`` -> in);
+    3. none: refused. Decision: the data cannot tell metres from feet (a spacing of 0.25
+       is a profilometer's in either) nor from inches (a road's elevations in inches read as
+       metres are a rougher road, not an impossible one), and a wrong unit changes every IRI
+       by the factor without a word. The refusal quotes the evidence there is -- the median
+       spacing, the elevations' rms about their trend and whether no road in metres is that
+       rough (:func:`check_elevation_scale`: in mm?) -- and the statement that fixes it.
+
+    ``options``: how the messages name the statements (:data:`UNIT_OPTIONS`'s keys; the
+    survey passes its config keys, ``roadpipe calibrate`` its options). Whether elevations
+    in metres are plausible is the caller's check (:func:`check_elevation_scale`), as for
+    every profile. ``units_conversion`` says what was converted, ``source_columns`` which
+    columns were read when they are not roadpipe's names.
+    """
+    path = Path(path)
+    options = {**UNIT_OPTIONS, **(options or {})}
+    cols = check_profile_columns(columns, options["columns"])
+    stated = {"distance": _stated_unit(distance_units, PROFILE_DISTANCE_UNITS, options["distance"]),
+              "elevation": _stated_unit(elevation_units, PROFILE_ELEVATION_UNITS,
+                                        options["elevation"])}
+    wanted = [cols["distance_m"], cols["elevation_m"]]
+    labels = {cols["distance_m"]: "distance_m", cols["elevation_m"]: "elevation_m"}
+    table = read_table(path, wanted, labels=labels)
+    missing = [f"{c!r}" + ("" if c == role else f" (for {role}, {options['columns']})")
+               for role, c in cols.items() if c not in table.columns]
+    if missing:
+        raise InputError(f"{path}: missing column(s) {', '.join(missing)}; found "
+                         f"{', '.join(table.names) or 'none'}")
+    x, z = table.columns[cols["distance_m"]], table.columns[cols["elevation_m"]]
+    steps = np.diff(x)
+    if (steps <= 0).any():
+        k = int(np.argmax(steps <= 0)) + 1
+        raise InputError(f"{path}: column {cols['distance_m']} does not increase strictly "
+                         f"({table.where(k)})")
+    fx, xunit, xhow = _column_unit(path, "distance", cols["distance_m"], stated["distance"], options)
+    fz, zunit, zhow = _column_unit(path, "elevation", cols["elevation_m"], stated["elevation"],
+                                   options)
+    if fx is None:
+        dx = float(np.median(steps)) if steps.size else math.nan
+        raise InputError(
+            f"{path}: distance column {cols['distance_m']!r} states no unit (it is not "
+            f"distance_m and its name carries none, as Station_ft or 'Station (m)' do); its "
+            f"median spacing {dx:.4g} is a profilometer's as m ({dx:.4g} m) and as ft "
+            f"({dx * LENGTH_UNITS['ft']:.4g} m) alike: the data cannot tell; state it: "
+            f"{options['distance']}, one of {', '.join(PROFILE_DISTANCE_UNITS)}")
+    if fz is None:
+        dx = float(np.median(steps)) * fx if steps.size else math.nan
+        why = _scale_verdict(z, dx)[1] if math.isfinite(dx) and dx > 0 else None
+        verdict = ("plausible for a road in metres, in feet and in inches alike" if why is None
+                   else f"as metres {why.split('; rms')[0]}): in mm?")
+        raise InputError(
+            f"{path}: elevation column {cols['elevation_m']!r} states no unit (it is not "
+            f"elevation_m and its name carries none, as Elev_mm or 'Elev (in)' do); its rms "
+            f"about the linear trend is {detrended_rms(z):.4g}, {verdict}; state it: "
+            f"{options['elevation']}, one of {', '.join(PROFILE_ELEVATION_UNITS)}")
+    attrs = provenance_attrs("road_profile", source=str(path))
+    conv = []
+    if fx != 1.0:
+        conv.append(f"distance {xunit} x {fx:g} -> m ({xhow})")
+    if fz != 1.0:
+        conv.append(f"elevation {zunit} x {fz:g} -> m ({zhow})")
+    if conv:
+        attrs["units_conversion"] = "; ".join(conv)
+    if (cols["distance_m"], cols["elevation_m"]) != PROFILE_COLUMNS:
+        attrs["source_columns"] = (f"distance {cols['distance_m']!r} ({xunit}), elevation "
+                                   f"{cols['elevation_m']!r} ({zunit})")
+    return x * fx, z * fz, attrs
+
+
 def read_profile(path: str | os.PathLike, *, track=None, offset_m: float = 0.0,
-                 allow_irregular: bool = False, elevation_units: str | None = None) -> xr.Dataset:
+                 allow_irregular: bool = False, elevation_units: str | None = None,
+                 columns=None, distance_units: str | None = None,
+                 unit_options: dict | None = None) -> xr.Dataset:
     """Read a road profile from ``.nc``, ``.csv`` (``distance_m,elevation_m``), ``.erd`` or ``.crg``.
 
     ``.erd`` and ``.crg`` go through :mod:`roadpipe.physics.formats`: ``track`` picks the ERD channel
@@ -764,9 +939,25 @@ def read_profile(path: str | os.PathLike, *, track=None, offset_m: float = 0.0,
     a file whose own unit contradicts it is refused. Whatever the unit, the dataset is in
     metres; ``units_conversion`` says what was converted. Whether the values are plausible
     is not checked here (:func:`check_elevation_scale`).
+
+    ``columns`` (``{"distance_m": ..., "elevation_m": ...}``) and ``distance_units``: a CSV
+    with other column names or units (:func:`read_csv_profile`, whose messages name the
+    statements as ``unit_options`` says). The other formats name and unit their own
+    distances and tracks: a mapping other than roadpipe's names, or a stated distance unit,
+    is refused for them (``track`` picks an ERD channel or netCDF variable).
     """
     path = Path(path)
     tracks = None
+    is_csv = path.suffix.lower() not in (*SUFFIXES, ".nc")
+    if not is_csv:
+        opts = {**UNIT_OPTIONS, **(unit_options or {})}
+        if check_profile_columns(columns, opts["columns"]) != dict(zip(PROFILE_COLUMNS,
+                                                                       PROFILE_COLUMNS)):
+            raise InputError(f"{path}: {opts['columns']} applies to CSV profiles; a "
+                             f"{path.suffix} file names its own tracks (pick one as the track)")
+        if _stated_unit(distance_units, PROFILE_DISTANCE_UNITS, opts["distance"]) is not None:
+            raise InputError(f"{path}: {opts['distance']} applies to CSV profiles; a "
+                             f"{path.suffix} file states its own distance unit")
     if path.suffix.lower() in SUFFIXES:
         reader = read_erd if path.suffix.lower() == ".erd" else (
             lambda p: read_crg(p, offset_m=offset_m))
@@ -784,14 +975,8 @@ def read_profile(path: str | os.PathLike, *, track=None, offset_m: float = 0.0,
     elif path.suffix == ".nc":
         distance, elevation, attrs = read_netcdf_profile(path, track, elevation_units)
     else:
-        cols = read_csv_columns(path, ["distance_m", "elevation_m"], position="distance_m")
-        distance, elevation = cols["distance_m"], cols["elevation_m"]
-        attrs = provenance_attrs("road_profile", source=str(path))
-        factor = _stated_factor(path, elevation_units, None)
-        if factor is not None and factor != 1.0:
-            elevation = elevation * factor
-            attrs["units_conversion"] = (f"elevation {str(elevation_units).strip()} x "
-                                         f"{factor:g} -> m (stated)")
+        distance, elevation, attrs = read_csv_profile(path, columns, distance_units,
+                                                      elevation_units, unit_options)
     if distance.size < 8:
         raise InputError(f"{path}: only {distance.size} samples; a profile needs at least 8")
     try:
