@@ -23,6 +23,7 @@ import hashlib
 import json
 import math
 import os
+import re
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -264,6 +265,14 @@ def atomic_outputs(paths: Iterable[str | os.PathLike],
 BOMS = (b"\xef\xbb\xbf",)
 #: Cells read as "no value" in a column that may have gaps.
 EMPTY_CELLS = frozenset({"", "nan"})
+#: How a date-time cell starts (ISO 8601, extended or basic, with a time of day): a column of
+#: ``read_table(timestamps=...)`` whose first cell matches is read as text.
+_DATETIME_START = re.compile(r"^\d{4}-?\d{2}-?\d{2}[T ]\d")
+
+
+def looks_like_datetime(cell) -> bool:
+    """Whether a cell's text starts like an ISO-8601 date-time (``2026-12-21T10:15...``)."""
+    return bool(_DATETIME_START.match(str(cell).strip().strip('"').strip()))
 
 
 @dataclass
@@ -288,6 +297,10 @@ class Table:
     roles : dict
         ``{name: coordinate}``: the columns read under a role name from a netCDF coordinate of
         another name (``roles`` of :func:`read_table`).
+    strings : dict of str to ndarray (object)
+        The columns of :func:`read_table`'s ``timestamps`` that hold date-times, not numbers:
+        their cells as text (stripped, unparsed), keyed like ``columns`` (and absent from it);
+        :func:`roadpipe.reconstruction.units.timestamp_seconds` parses them.
     """
 
     path: Path
@@ -298,6 +311,7 @@ class Table:
     rows: np.ndarray | None = None
     roles: dict = None
     text: str | None = field(default=None, repr=False)
+    strings: dict = field(default_factory=dict)
 
     def where(self, k: int) -> str:
         """Where sample ``k`` is in the file: ``line N`` (CSV) or ``index k`` (netCDF)."""
@@ -349,7 +363,7 @@ def _csv_text(path: Path) -> str:
 
 
 def _csv_fast(path: Path, text: str, header: list[str], wanted: list[str], gappy,
-              labels) -> tuple[dict, None] | None:
+              labels, timestamps=()) -> tuple[dict, dict] | None:
     """The columns through Apache Arrow's CSV reader (``pyarrow.csv``, one thread), or None
     when the file is not plainly clean (the row loop of :func:`read_table` then reads it or
     names the bad line).
@@ -358,9 +372,12 @@ def _csv_fast(path: Path, text: str, header: list[str], wanted: list[str], gappy
     column a number, "nan" or empty, empty/NaN only in ``gappy`` columns, nothing infinite,
     no ``#`` except at the start of a comment line. Arrow converts decimal text to the nearest
     double, as Python's ``float`` (the row loop) does. Arrow, not pandas' C parser: 2.8
-    against 13 ms CPU for a 10 000-row file.
+    against 13 ms CPU for a 10 000-row file. A column of ``timestamps`` is read as text and
+    cast to numbers when it holds them; when its first cell starts like a date-time its
+    cells come back as text (the second dict), else the row loop names the bad cell.
     """
     import pyarrow
+    import pyarrow.compute
     import pyarrow.csv
 
     if "#" in text:   # drop the comment lines; a '#' inside a data line: the row loop
@@ -385,28 +402,47 @@ def _csv_fast(path: Path, text: str, header: list[str], wanted: list[str], gappy
             parse_options=pyarrow.csv.ParseOptions(delimiter=",", quote_char=False),
             convert_options=pyarrow.csv.ConvertOptions(
                 include_columns=sorted(set(want.values())),
-                column_types={c: pyarrow.float64() for c in set(want.values())},
+                column_types={c: pyarrow.string() if name in timestamps else pyarrow.float64()
+                              for name, c in want.items()},
                 null_values=["", "nan", "NaN", "NAN", "Nan"], strings_can_be_null=False))
     except (pyarrow.ArrowInvalid, pyarrow.ArrowTypeError):
         return None
     if table.num_rows < 1:
         return None
-    values = {}
+    values, strings = {}, {}
     for name, c in want.items():
-        a = np.ascontiguousarray(table.column(c).to_numpy(zero_copy_only=False), dtype=float)
+        col = table.column(c)
+        if name in timestamps:
+            try:
+                col = pyarrow.compute.cast(col, pyarrow.float64())
+            except (pyarrow.ArrowInvalid, pyarrow.ArrowTypeError):
+                cells = col.to_pylist()
+                if not looks_like_datetime(cells[0]):
+                    return None
+                strings[name] = np.array([str(v).strip().strip('"').strip() for v in cells],
+                                         dtype=object)
+                continue
+        a = np.ascontiguousarray(col.to_numpy(zero_copy_only=False), dtype=float)
         if np.isinf(a).any() or (name not in gappy and np.isnan(a).any()):
             return None
         values[name] = a
-    return values, None
+    return values, strings
 
 
 def _csv_rows(path: Path, text: str, header: list[str], wanted: list[str], gappy,
-              labels) -> dict:
-    """The row loop: reads what the fast path does not take, or names the first bad cell."""
+              labels, timestamps=(), strings_out: dict | None = None) -> dict:
+    """The row loop: reads what the fast path does not take, or names the first bad cell.
+    A column of ``timestamps`` whose first cell starts like a date-time is kept as text, in
+    ``strings_out`` (not in the returned values)."""
     rows = [(i, ln) for i, ln in enumerate(text.splitlines(), start=1)
             if ln.strip() and not ln.lstrip().startswith("#")]
     index = {name: header.index(name) for name in wanted}
     values = {name: np.empty(len(rows) - 1) for name in wanted}
+    strings: dict = {}
+    if len(rows) > 1:
+        first = rows[1][1].split(",")
+        strings = {name: [] for name, i in index.items() if name in timestamps
+                   and i < len(first) and looks_like_datetime(first[i])}
     for r, (lineno, line) in enumerate(rows[1:]):
         cells = line.split(",")
         if len(cells) != len(header):
@@ -414,6 +450,9 @@ def _csv_rows(path: Path, text: str, header: list[str], wanted: list[str], gappy
                              f"{len(header)}")
         for name, i in index.items():
             cell = cells[i].strip().strip('"').strip()
+            if name in strings:
+                strings[name].append(cell)
+                continue
             if cell.lower() in EMPTY_CELLS:
                 if name in gappy:
                     values[name][r] = np.nan
@@ -432,10 +471,14 @@ def _csv_rows(path: Path, text: str, header: list[str], wanted: list[str], gappy
                                  f"{cell!r} is not finite (NaN/inf not allowed; leave a gap "
                                  "empty where gaps are allowed)")
             values[name][r] = v
+    for name, cells in strings.items():
+        values.pop(name)
+        if strings_out is not None:
+            strings_out[name] = np.array(cells, dtype=object)
     return values
 
 
-def _read_csv_table(path: Path, wanted, gappy, labels) -> Table:
+def _read_csv_table(path: Path, wanted, gappy, labels, timestamps=()) -> Table:
     text = _csv_text(path)
     header_line = next((ln for ln in _lines_from(text, 0) if ln.strip()
                         and not ln.lstrip().startswith("#")), None)
@@ -444,14 +487,15 @@ def _read_csv_table(path: Path, wanted, gappy, labels) -> Table:
     header = _header_cells(header_line)
     names = [c for c in (wanted(header) if callable(wanted) else wanted) if c in header]
     _check_duplicates(path, header, names)
-    fast = _csv_fast(path, text, header, names, gappy, labels)
+    fast = _csv_fast(path, text, header, names, gappy, labels, timestamps)
     if fast is not None:   # line numbers only when a message needs them (the hot path)
-        return Table(path, header, fast[0], {}, "CSV", None, {}, text)
+        return Table(path, header, fast[0], {}, "CSV", None, {}, text, fast[1])
     rows = _data_rows(text)
     if rows.size == 0:
         raise InputError(f"{path}: header but no data rows")
-    values = _csv_rows(path, text, header, names, gappy, labels)
-    return Table(path, header, values, {}, "CSV", rows, {})
+    strings: dict = {}
+    values = _csv_rows(path, text, header, names, gappy, labels, timestamps, strings)
+    return Table(path, header, values, {}, "CSV", rows, {}, None, strings)
 
 
 def _lines_from(text: str, start: int):
@@ -471,7 +515,8 @@ def _data_rows(text: str) -> np.ndarray:
     return np.array(rows[1:], dtype=int)
 
 
-def _read_netcdf_table(path: Path, engine: str, wanted, gappy, labels, roles=None) -> Table:
+def _read_netcdf_table(path: Path, engine: str, wanted, gappy, labels, roles=None,
+                       timestamps=()) -> Table:
     import xarray as xr
 
     try:
@@ -492,11 +537,16 @@ def _read_netcdf_table(path: Path, engine: str, wanted, gappy, labels, roles=Non
     if len(set(dims.values())) > 1:
         raise InputError(f"{path}: variables on different dimensions: "
                          + ", ".join(f"{_label(n, labels)} {d[0]}" for n, d in dims.items()))
-    values, units = {}, {}
+    values, units, strings = {}, {}, {}
     for name in names:
         var = ds[name]
         a = var.values
         seconds = False   # decoded from CF time units: now in seconds, whatever they said
+        if (name in timestamps and a.dtype.kind in "OUS" and a.size
+                and looks_like_datetime(a.flat[0] if a.dtype.kind != "S" else a.flat[0].decode())):
+            strings[name] = np.array([(v.decode() if isinstance(v, bytes) else str(v)).strip()
+                                      for v in a.ravel()], dtype=object)
+            continue
         if np.issubdtype(a.dtype, np.datetime64):
             a, seconds = (a - a[0]) / np.timedelta64(1, "ns") * 1e-9, True
         elif np.issubdtype(a.dtype, np.timedelta64):
@@ -516,7 +566,7 @@ def _read_netcdf_table(path: Path, engine: str, wanted, gappy, labels, roles=Non
         if isinstance(declared, str):
             units[name] = declared
     fmt = "netCDF4/HDF5" if engine == "h5netcdf" else "netCDF3"
-    return Table(path, found, values, units, fmt, None, roles)
+    return Table(path, found, values, units, fmt, None, roles, None, strings)
 
 
 #: Units that give a netCDF coordinate a role (:func:`read_table`'s ``roles``).
@@ -550,7 +600,7 @@ def _coordinate_roles(ds, names, missing, roles) -> dict:
 
 def read_table(path: str | os.PathLike, wanted, gappy: Iterable[str] = (),
                labels: Mapping[str, str] | None = None,
-               roles: Mapping[str, str] | None = None) -> Table:
+               roles: Mapping[str, str] | None = None, timestamps: Iterable[str] = ()) -> Table:
     """Read numeric columns of a CSV or netCDF file: the one table reader of every record.
 
     Parameters
@@ -574,6 +624,11 @@ def read_table(path: str | os.PathLike, wanted, gappy: Iterable[str] = (),
         of the other variables read whose ``units`` are a time (or whose values are
         datetimes) or a length is read as ``name`` (``Table.roles`` says which; a length
         coordinate's unit is the caller's to convert, from ``Table.units``).
+    timestamps : iterable of str
+        Columns that may hold ISO-8601 date-times instead of numbers (a logger's time
+        column): one whose first cell starts like a date-time (``2026-12-21T10:15...``) is
+        returned as text in ``Table.strings``, for the caller's rules to parse; numbers are
+        read as in any column.
 
     Returns
     -------
@@ -596,10 +651,12 @@ def read_table(path: str | os.PathLike, wanted, gappy: Iterable[str] = (),
         raise InputError(f"{path}: empty file")
     if not hasattr(gappy, "__contains__"):
         gappy = tuple(gappy)
+    if not hasattr(timestamps, "__contains__"):
+        timestamps = tuple(timestamps)
     engine = _netcdf_engine(path)
     if engine:
-        return _read_netcdf_table(path, engine, wanted, gappy, labels, roles)
-    return _read_csv_table(path, wanted, gappy, labels)
+        return _read_netcdf_table(path, engine, wanted, gappy, labels, roles, timestamps)
+    return _read_csv_table(path, wanted, gappy, labels, timestamps)
 
 
 def table_names(path: str | os.PathLike) -> list[str]:

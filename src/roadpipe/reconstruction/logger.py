@@ -13,7 +13,9 @@ Formats
     CSV with a header row (``#`` comment lines and blank lines ignored; line numbers in
     messages are the file's own) or netCDF (HDF5-based netCDF4 or classic netCDF3, told
     apart by the file's first bytes): 1-D numeric variables on one dimension. A
-    ``time_s`` variable decoded by xarray as datetimes counts seconds from its first value.
+    ``time_s`` variable decoded by xarray as datetimes counts seconds from its first value,
+    and so does a time column of ISO-8601 date-times (``2026-12-21T10:15:30.125Z``, with an
+    offset or without a zone; :func:`roadpipe.reconstruction.units.timestamp_seconds`).
 
 Column mapping
     ``mapping = {roadpipe name: file column}`` for the names of :data:`NAMES`; a name not
@@ -224,8 +226,13 @@ def _read_table(path: Path, wanted, used: dict, mapping: dict) -> "io.Table":
         def get(self, col, default=None):
             return next((n for n, c in used.items() if c == col), default)
 
+    class _Time:   # the time column may hold ISO-8601 date-times
+        def __contains__(self, col):
+            return used.get("time_s") == col
+
     roles = {} if "time_s" in mapping else {"time_s": "time"}
-    table = io.read_table(path, wanted, gappy=_Gappy(), labels=_Labels(), roles=roles)
+    table = io.read_table(path, wanted, gappy=_Gappy(), labels=_Labels(), roles=roles,
+                          timestamps=_Time())
     for role in table.roles or {}:   # the time coordinate found by its units
         used[role] = role
     return table
@@ -325,7 +332,7 @@ def read_logger(path, mapping=None, *, accel_units: str = "auto", speed_units: s
 
     table = _read_table(path, wanted, used, mapping)
     found, where, fmt = table.names, table.where, table.format
-    values = {name: table.columns[col] for name, col in used.items()}
+    values = {name: table.columns[col] for name, col in used.items() if col in table.columns}
     declared = {name: table.units[col] for name, col in used.items()
                 if col in table.units and name != "time_s"}
     named = {name: units.NAME_UNITS[name] for name, col in used.items()
@@ -342,17 +349,24 @@ def read_logger(path, mapping=None, *, accel_units: str = "auto", speed_units: s
         raise _error(path, f"no column for {', '.join(missing)} (map it: mapping="
                            f"{{roadpipe name: file column}}); found {', '.join(found) or 'none'}")
     notes: list[str] = []
+    stamps = table.strings.get(used["time_s"])
+    if stamps is not None:   # ISO-8601 date-times: seconds from the first row
+        values["time_s"] = units.timestamp_seconds(path, stamps, where, used["time_s"], notes,
+                                                   time_units)
     t = values["time_s"]
     if t.size < 2:
         raise _error(path, f"only {t.size} sample(s)")
     steps = np.diff(t)
     if (steps <= 0).any():
         k = int(np.argmax(steps <= 0)) + 1
+        shown = ((repr(stamps[k]), repr(stamps[k - 1])) if stamps is not None
+                 else (f"{t[k]:.9g}", f"{t[k - 1]:.9g}"))
         raise _error(path, f"time column {used['time_s']!r} does not increase strictly "
-                           f"({where(k)}: {t[k]:.9g} after {t[k - 1]:.9g})")
-    t_declared = table.units.get(used["time_s"])
-    t_declared = units.TIME_UNITS.get(units.unit_key(t_declared)) if t_declared else None
-    t = t * units.time_unit(path, t, t_declared or named.get("time_s"), time_units, notes)
+                           f"({where(k)}: {shown[0]} after {shown[1]})")
+    if stamps is None:
+        t_declared = table.units.get(used["time_s"])
+        t_declared = units.TIME_UNITS.get(units.unit_key(t_declared)) if t_declared else None
+        t = t * units.time_unit(path, t, t_declared or named.get("time_s"), time_units, notes)
     units.check_time_gaps(path, t, where, name=f"time column {used['time_s']!r}")
     steps = np.diff(t)
     dt = float(np.median(steps))

@@ -121,7 +121,9 @@ def _read_columns(path: Path, channels, extra=("speed_kmh", "lat", "lon"), *,
     ``units`` attribute overrides the name; the data may refute a declaration (a time step
     of milliseconds, a gravity level of 1 g, an rms plausible only in g, a speed whose
     integral matches the ``distance_m`` column only as m/s), which is refused with the
-    evidence. Gravity at 7.8-11.8 m/s^2 is removed (the record's mean), with a note.
+    evidence. Gravity at 7.8-11.8 m/s^2 is removed (the record's mean), with a note. A
+    ``time_s`` of ISO-8601 date-times is seconds from its first row
+    (:func:`roadpipe.reconstruction.units.timestamp_seconds`).
     """
     from roadpipe.reconstruction import units as rules
 
@@ -133,10 +135,16 @@ def _read_columns(path: Path, channels, extra=("speed_kmh", "lat", "lon"), *,
         rules.check_choice("--" + arg.replace("_", "-"), choice[arg], choices)
     channels = list(channels)
     table = io.read_table(path, ["distance_m", "time_s", *channels, *extra],
-                          gappy=_GAPPY_COLUMNS, roles={"time_s": "time", "distance_m": "length"})
+                          gappy=_GAPPY_COLUMNS, roles={"time_s": "time", "distance_m": "length"},
+                          timestamps=("time_s",))
     found, cols = table.names, dict(table.columns)
     notes: list[str] = [f"{role} read from the netCDF coordinate {coord!r} (by its units)"
                         for role, coord in (table.roles or {}).items()]
+    stamped = "time_s" in table.strings   # ISO-8601 date-times: seconds from the first row
+    if stamped:
+        cols["time_s"] = rules.timestamp_seconds(path, table.strings["time_s"], table.where,
+                                                 "time_s", notes, choice["time_units"],
+                                                 option="--time-units")
     d_unit = table.units.get("distance_m")
     if d_unit is not None and "distance_m" in cols:
         from roadpipe.physics.formats import length_factor
@@ -155,7 +163,7 @@ def _read_columns(path: Path, channels, extra=("speed_kmh", "lat", "lon"), *,
     positions = [c for c in ("distance_m", "time_s") if c in found]
     position = _position_column(path, cols, positions[0], prefer_time, table.where)
     declared = {c: u for c, u in table.units.items()}
-    if "time_s" in cols and (position == "time_s" or "distance_m" not in cols):
+    if "time_s" in cols and not stamped and (position == "time_s" or "distance_m" not in cols):
         t_unit = declared.get("time_s")
         t_unit = rules.TIME_UNITS.get(rules.unit_key(t_unit)) if t_unit else None
         cols["time_s"] = cols["time_s"] * rules.time_unit(

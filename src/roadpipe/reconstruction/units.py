@@ -15,7 +15,8 @@ the data cannot tell, the record is refused.
 Time (:func:`time_unit`): samples as seconds must come at a rate an accelerometer logs
 (:data:`PLAUSIBLE_RATE_HZ`); a ``time_s`` column whose median step gives 0.2 Hz as seconds and
 200 Hz as milliseconds is in milliseconds. Holes in time are holes (:func:`check_time_gaps`),
-not units.
+not units. A time column of ISO-8601 date-times (``2026-12-21T10:15:30.125Z``, with a UTC
+offset, or without a zone) is seconds from its first row (:func:`timestamp_seconds`).
 
 Accelerations (:func:`acceleration_unit`, :func:`remove_gravity`): the gravity level (a mean
 of ~1 g or ~9.81 m/s^2) and the magnitude of the dynamic part (:data:`PLAUSIBLE_RMS_MPS2`).
@@ -163,6 +164,86 @@ def time_unit(path, t: np.ndarray, declared: str | None, forced: str, notes: lis
                          f"{step:.6g} gives {1 / (step * TIME_FACTORS[unit]):.4g} Hz as {unit}, "
                          f"{1 / step:.4g} Hz as s")
     return TIME_FACTORS[unit]
+
+
+def timestamp_seconds(path, cells, where, column: str, notes: list,
+                      forced: str = "auto", option: str = "time_units") -> np.ndarray:
+    """Seconds from the first row of a time column of ISO-8601 date-times.
+
+    Every cell is parsed by :meth:`datetime.datetime.fromisoformat` (extended or basic ISO
+    8601: ``2026-12-21T10:15:30.125Z``, ``...+02:00``, ``2026-12-21 10:15:30.125``; fractions
+    beyond microseconds are truncated). Rules:
+
+    - one kind per column: every cell a date-time (a number among them, text that is no
+      date-time, or an empty cell is refused naming its row: ``where(k)``), and either every
+      one with a zone (``Z`` or an offset) or none (a mix is refused naming the first row of
+      the other kind: the two cannot be differenced);
+    - with zones, the differences are taken in UTC, so an offset that changes inside the record
+      (a daylight-saving change written as +01:00 then +02:00) costs nothing; the note lists
+      the offsets;
+    - without a zone the clock is taken as written (a daylight-saving change inside such a
+      record shows as a jump or a step back, which the time checks then refuse);
+    - ``forced`` (a time unit stated for the column: ``--time-units``) is refused: date-times
+      carry their own unit, and a statement that the column is in ms would be wrong.
+
+    The note in ``notes`` gives the first and last stamp and the span. Epoch seconds (numbers)
+    never come here: :func:`roadpipe.io.read_table` reads them as numbers.
+    """
+    from datetime import datetime, timedelta
+
+    if forced != "auto":
+        raise _error(path, f"time column {column!r} holds ISO-8601 date-times, which carry their "
+                           f"own unit; {option} {forced!r} does not apply (leave it auto)")
+    cells = [str(c).strip() for c in cells]
+    out = np.empty(len(cells))
+    micro = timedelta(microseconds=1)
+    first = zoned = None
+    offsets: dict = {}
+    for k, text in enumerate(cells):
+        try:
+            stamp = datetime.fromisoformat(text) if text and text[:1].isdigit() else None
+        except ValueError:
+            stamp = None
+        if stamp is None:
+            try:
+                float(text)
+                what = "is a number among ISO-8601 date-times"
+            except ValueError:
+                what = ("is an empty cell among ISO-8601 date-times" if not text else
+                        "is neither a number nor an ISO-8601 date-time (e.g. "
+                        "2026-12-21T10:15:30.125Z)")
+            raise _error(path, f"{where(k)}, time column {column!r}: {text!r} {what} (the first "
+                               f"row has {cells[0]!r}); give every row in one format")
+        has_zone = stamp.utcoffset() is not None
+        if first is None:
+            first, zoned = stamp, has_zone
+        elif has_zone != zoned:
+            raise _error(path, f"{where(k)}, time column {column!r}: {text!r} "
+                               f"{'has' if has_zone else 'has no'} UTC offset but the first row "
+                               f"{cells[0]!r} {'has none' if has_zone else 'has one'}: date-times "
+                               "with and without a zone cannot be differenced; give every row a "
+                               "zone (Z or +hh:mm) or none")
+        if has_zone:
+            offsets.setdefault(stamp.utcoffset(), k)
+        out[k] = (stamp - first) / micro
+    out *= 1e-6
+    if zoned:
+        zones = ", ".join(_offset_text(o) for o in offsets)
+        how = (f"UTC offset {zones}" if len(offsets) == 1 else
+               f"UTC offsets {zones} (changing inside the record: differenced in UTC)")
+    else:
+        how = "no zone (the clock taken as written)"
+    notes.append(f"time from the ISO-8601 date-times of column {column!r}: seconds from the "
+                 f"first row {cells[0]} to the last {cells[-1]} ({out[-1]:.6g} s), {how}")
+    return out
+
+
+def _offset_text(offset) -> str:
+    minutes = int(round(offset.total_seconds() / 60))
+    if minutes == 0:
+        return "Z"
+    sign = "+" if minutes > 0 else "-"
+    return f"{sign}{abs(minutes) // 60:02d}:{abs(minutes) % 60:02d}"
 
 
 @_quiet
