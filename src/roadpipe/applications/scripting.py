@@ -72,8 +72,49 @@ def _injected_failure(rule) -> None:
                            f"injected failure of rule {rule!r}")
 
 
+#: Between a failed job's error line and what came before it in the rule's log.
+OUTPUT_RULE = "----- the job's output before the error -----"
+#: Before the traceback of an unexpected error (log and stderr).
+TRACEBACK_RULE = "----- traceback (an unexpected error, not a refused input) -----"
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return text if isinstance(exc, InputError) else f"{type(exc).__name__}: {text}".rstrip(": ")
+
+
+def _put_first(log: str, line: str, tb: str | None) -> None:
+    """Rewrite ``log`` as: the error's one line, then the job's output so far under
+    :data:`OUTPUT_RULE`, then the traceback (unexpected errors) under :data:`TRACEBACK_RULE`."""
+    if log == os.devnull:
+        return
+    with open(log) as fh:
+        before = fh.read()
+    parts = [line + "\n"]
+    if before.strip():
+        parts += [OUTPUT_RULE + "\n", before if before.endswith("\n") else before + "\n"]
+    if tb:
+        parts += [TRACEBACK_RULE + "\n", tb]
+    with open(log, "w") as fh:
+        fh.write("".join(parts))
+
+
 def run(main, namespace: dict) -> None:
-    """Call ``main(inputs, outputs, params, threads)`` from Snakemake or the command line."""
+    """Call ``main(inputs, outputs, params, threads)`` from Snakemake or the command line.
+
+    Under Snakemake the job's stdout and stderr go to the rule's log. A failed job's log
+    starts with its error in one line (what ``--show-failed-logs`` and a user opening the log
+    see first), and the same line, prefixed ``rule <name>:``, goes to Snakemake's stderr:
+
+    - a refused input (:class:`roadpipe.io.InputError`): ``error: <the reason>`` and nothing
+      else -- no traceback, the job's output before it below :data:`OUTPUT_RULE`; exit 2;
+    - anything else: ``error: <Type>: <message>`` first, the output before it, then the
+      traceback below :data:`TRACEBACK_RULE` (in the log and on stderr, after the line):
+      an unexpected error keeps its traceback, after the line that says what it is; exit 1.
+
+    The line used to come last, under whatever the job had printed and, for other errors,
+    after the whole traceback.
+    """
     os.environ.setdefault("MPLBACKEND", "Agg")  # no display; set without importing matplotlib
     smk = namespace.get("snakemake")
     if smk is not None:
@@ -81,21 +122,29 @@ def run(main, namespace: dict) -> None:
         _set_threads(threads)
         log = smk.log[0] if len(smk.log) else os.devnull
         os.makedirs(os.path.dirname(log) or ".", exist_ok=True)
+        failed = None
         with open(log, "w") as fh, contextlib.redirect_stderr(fh), contextlib.redirect_stdout(fh):
             start = time.perf_counter()
             try:
                 _injected_failure(getattr(smk, "rule", None))
                 main(smk.input, smk.output, smk.params, threads)
-            except InputError as exc:   # bad input: its one line, first in the log, no traceback
-                line = f"error: {' '.join(str(exc).split())}"
-                print(line, file=fh)
-                print(f"rule {getattr(smk, 'rule', '?')}: {line}", file=sys.__stderr__, flush=True)
-                raise SystemExit(2) from None
-            except BaseException:
-                traceback.print_exc(file=fh)  # in the rule's log: --show-failed-logs shows it
+            except (KeyboardInterrupt, SystemExit):
                 raise
-            print(f"done in {time.perf_counter() - start:.2f} s", file=fh)
-        return
+            except InputError as exc:   # bad input: its one line, no traceback
+                failed = (f"error: {_one_line(exc)}", None, 2)
+            except BaseException as exc:
+                failed = (f"error: {_one_line(exc)}", traceback.format_exc(), 1)
+            else:
+                print(f"done in {time.perf_counter() - start:.2f} s", file=fh)
+        if failed is None:
+            return
+        line, tb, status = failed
+        _put_first(log, line, tb)
+        rule = getattr(smk, "rule", "?")
+        print(f"rule {rule}: {line}", file=sys.__stderr__, flush=True)
+        if tb:
+            print(f"{TRACEBACK_RULE}\n{tb.rstrip()}", file=sys.__stderr__, flush=True)
+        raise SystemExit(status)
     parser = argparse.ArgumentParser(description=(main.__doc__ or "").strip().splitlines()[0:1] and main.__doc__)
     parser.add_argument("--params", required=True, help="JSON file with the rule's params")
     parser.add_argument("--input", action="append", default=[], metavar="NAME=PATH")
