@@ -919,12 +919,18 @@ class KnownRoadCalibration:
     ``x`` is the vehicle at ``x + offset_m`` of the profile's stationing; 0 and NaN when not
     fitted); ``rms_residual`` [m/s^2] and ``relative_rms_residual`` (over the rms of the
     measured channel) per channel after the fit, ``nominal_rms_residual`` the same before it
-    (nominal vehicle, payload 0, offset 0); ``weights_rms`` the noise-free (simulated, start
+    (nominal vehicle, payload 0, at the fine fit's start offset); ``weights_rms`` the noise-free (simulated, start
     vehicle) rms of each channel that weights its residuals; ``correlation`` of the estimates
     (names in ``parameters``) and ``condition_number`` of the column-normalised Jacobian;
     ``stretch_m`` the compared stretch, ``samples`` per channel, ``dx_m`` its spacing;
-    ``warnings`` (a bound, not identifiable, not separable); ``notes`` what was done to the
-    inputs.
+    ``warnings`` (a poor fit and a weak alignment first, then a bound, not identifiable, not
+    separable); ``notes`` what was done to the inputs. ``alignment``: how the offset was found
+    (``start``: from the coarse alignment or the given ``offset_m``; ``coarse``: the
+    :class:`ProfileAlignment` as a dict, its peak and quality; ``start_offset_m`` where the
+    fine fit started, ``offset_m`` the refined value); ``distance_scale`` the scale applied to
+    the record's positions about ``scale_origin_m`` (its first position; the sample at ``x``
+    is the vehicle at ``x + offset_m + (distance_scale - 1) (x - scale_origin_m)``);
+    ``poor_fit``: a relative rms residual above :data:`POOR_FIT_RELATIVE_RMS`.
     """
 
     factors: dict
@@ -949,6 +955,10 @@ class KnownRoadCalibration:
     cost: float
     warnings: list = field(default_factory=list)
     notes: list = field(default_factory=list)
+    alignment: dict | None = None
+    distance_scale: float = 1.0
+    scale_origin_m: float = 0.0
+    poor_fit: bool = False
 
     @property
     def payload_fraction(self) -> float:
@@ -958,9 +968,53 @@ class KnownRoadCalibration:
         """The calibrated vehicle (payload folded into the body, :func:`calibrated_parameters`)."""
         return calibrated_parameters(nominal, self.factors)
 
+    def position(self, record_distance_m) -> np.ndarray:
+        """Profile position [m] of the record's positions ``record_distance_m`` [m]."""
+        x = np.asarray(record_distance_m, float)
+        return x + self.offset_m + (self.distance_scale - 1.0) * (x - self.scale_origin_m)
+
+    def alignment_summary(self) -> dict:
+        """``alignment`` with the coarse search's peak and quality only (no search range,
+        timing or per-piece counts): for a provenance header."""
+        a = dict(self.alignment or {})
+        c = a.get("coarse")
+        if c:
+            a["coarse"] = {k: c[k] for k in ("offset_m", "distance_scale", "peak", "peak_ratio",
+                                             "support", "wander_m", "weak", "ambiguous")}
+        return a
+
+    def alignment_line(self) -> str:
+        """How the offset was found, one line: the refined value and where the fit started,
+        the coarse peak and its quality, the distance scale applied."""
+        a = self.alignment or {}
+        c = a.get("coarse")
+        line = (f"{self.offset_m:+.3f} m, refined within +-{a.get('refinement_window_m', 0):g} m "
+                f"from {a.get('start_offset_m', 0.0):+.3f} m ({a.get('start', 'given')})")
+        if c:
+            line += (f"; coarse peak {c['offset_m']:+.3f} m, scale {c['distance_scale']:.6f}, "
+                     f"{100 * c['support']:.0f} % of {c['pieces']} pieces agree, "
+                     f"{c['peak_ratio']:.3g}x the votes of the next")
+        if self.distance_scale != 1.0:
+            line += f"; distance scale {self.distance_scale:.6f} applied"
+        return line
+
+    def refusal(self) -> str | None:
+        """Why the calibration should not be written, one line, or None: a factor on its
+        bound, preceded by the poor-fit and weak-alignment warnings when there are any (a
+        misaligned record or the wrong profile pushes factors onto their bounds: the bound is
+        then the symptom, not the finding)."""
+        on_bound = [w for w in self.warnings if "sits on its bound" in w]
+        if not on_bound:
+            return None
+        causes = [w for w in self.warnings
+                  if w.startswith(("poor fit", "the record's alignment"))]
+        bound = f"{on_bound[0]} (outside the physical range the calibration accepts)"
+        return "; ".join(causes + [f"so {bound}" if causes else bound])
+
     def as_dict(self) -> dict:
         return {k: getattr(self, k) for k in (
-            "factors", "std_error", "offset_m", "offset_std_m", "rms_residual",
+            "factors", "std_error", "offset_m", "offset_std_m", "distance_scale",
+            "scale_origin_m", "alignment", "poor_fit", "rms_residual",
             "relative_rms_residual", "nominal_rms_residual", "weights_rms", "parameters",
             "correlation", "condition_number", "se_inflation", "stretch_m", "samples", "dx_m",
             "speed_kmh", "channels", "evaluations", "seconds", "cost", "warnings", "notes")}
@@ -1022,10 +1076,438 @@ def _se_inflation(residuals: np.ndarray, max_lag: int = 200) -> float:
     return max(1.0, 1.0 + 2.0 * total)
 
 
+# ------------------------------------------------------------------ coarse alignment
+#: Wavelength band [m] of the coarse alignment's correlation: the observable waveband (the
+#: shortest wavelength is at least 2 dx / 0.35, below the logger's anti-alias cut-off).
+ALIGN_BAND_M = (1.0, 50.0)
+#: Length [m] of the pieces of the record the coarse alignment correlates one by one: short
+#: enough that a distance scale off by 1 % moves a piece's end by 0.5 m against its start.
+ALIGN_CHUNK_M = 50.0
+#: Width [cycles/m] over which a channel's amplitude spectrum is smoothed to whiten it.
+ALIGN_WHITEN_CPM = 0.02
+#: Candidate offsets (local correlation maxima) each piece votes for.
+ALIGN_CANDIDATES = 8
+#: Largest |distance scale - 1| the coarse alignment searches: odometers (tyre radius) and
+#: GPS speed are off by 0.1-1 % (DESIGN "Registration").
+MAX_SCALE_ERROR = 0.03
+#: Pieces whose own best offset must agree with the alignment (within
+#: :data:`ALIGN_AGREE_M`) for it to count as found; fewer is a weak peak.
+ALIGN_MIN_SUPPORT = 0.3
+ALIGN_AGREE_M = 1.0
+#: Votes of the best alignment over those of the best one farther than the wheelbase + 2 m,
+#: below which the alignment is ambiguous.
+ALIGN_MIN_PEAK_RATIO = 2.0
+#: A found distance scale is applied when it moves the record's end by more than this
+#: against its start [m] (a quarter of the usual 0.25 m spacing: below it the fine fit's
+#: offset absorbs it).
+ALIGN_MIN_DRIFT_M = 0.05
+
+
+@dataclass
+class ProfileAlignment:
+    """Result of :func:`align_record_to_profile`: where the record lies on the profile.
+
+    The record's sample at ``x`` is the vehicle at ``x + offset_m + (distance_scale - 1)
+    (x - origin_m)`` of the profile's stationing (``origin_m``: the record's first position).
+    ``offset_m``, ``distance_scale`` and ``scale_std``: the line through the pieces' offsets
+    (``pieces`` of :data:`ALIGN_CHUNK_M`; ``used`` of them on the line, ``support`` the
+    fraction of the pieces inside the profile whose own best offset agrees);
+    ``wander_m`` the rms of the used pieces' offsets about the line (a wandering stationing:
+    noisy speed); ``peak`` the mean whitened correlation of the used pieces at the line,
+    ``peak_ratio`` the votes of the line over those of the best alignment farther than the
+    wheelbase + 2 m; ``searched_m`` the offsets searched; ``weak``/``ambiguous`` and
+    ``warnings`` say when it is not to be trusted.
+    """
+
+    offset_m: float
+    distance_scale: float
+    scale_std: float
+    origin_m: float
+    peak: float
+    peak_ratio: float
+    support: float
+    pieces: int
+    used: int
+    wander_m: float
+    searched_m: tuple
+    weak: bool
+    ambiguous: bool
+    seconds: float
+    warnings: list = field(default_factory=list)
+
+    @property
+    def found(self) -> bool:
+        return not (self.weak or self.ambiguous)
+
+    def position(self, record_distance_m) -> np.ndarray:
+        """Profile position [m] of record positions ``record_distance_m`` [m]."""
+        x = np.asarray(record_distance_m, float)
+        return x + self.offset_m + (self.distance_scale - 1.0) * (x - self.origin_m)
+
+    def as_dict(self) -> dict:
+        return {k: getattr(self, k) for k in (
+            "offset_m", "distance_scale", "scale_std", "origin_m", "peak", "peak_ratio",
+            "support", "pieces", "used", "wander_m", "searched_m", "weak", "ambiguous",
+            "seconds", "warnings")}
+
+
+def _whitened(y: np.ndarray, dx: float, band_cpm: tuple) -> np.ndarray:
+    """Channels ``y`` (T, C) whitened in ``band_cpm`` [cycles/m]: the spectrum divided by its
+    amplitude smoothed over :data:`ALIGN_WHITEN_CPM`, times the squared magnitude of an
+    order-4 Butterworth band-pass (smooth band edges, zero phase); unit rms per channel.
+    A correlation of whitened signals (the phase transform) depends on the phases alone,
+    so a nominal vehicle off by 10 % or a payload unknown moves its peak little."""
+    import scipy.ndimage
+    import scipy.signal
+
+    T = y.shape[0]
+    n = scipy.fft.next_fast_len(2 * T)
+    Y = scipy.fft.rfft(y - y.mean(axis=0), n=n, axis=0)
+    width = max(3, int(round(ALIGN_WHITEN_CPM * n * dx)) | 1)
+    smooth = scipy.ndimage.uniform_filter1d(np.abs(Y), width, axis=0)
+    f = np.fft.rfftfreq(n, dx)
+    sos = scipy.signal.butter(4, band_cpm, btype="bandpass", fs=1.0 / dx, output="sos")
+    _, h = scipy.signal.sosfreqz(sos, worN=f, fs=1.0 / dx)
+    Y = Y / np.maximum(smooth, 1e-12 * max(float(smooth.max()), 1e-300)) * (np.abs(h) ** 2)[:, None]
+    out = scipy.fft.irfft(Y, n=n, axis=0)[:T]
+    sd = out.std(axis=0)
+    return out / np.where(sd > 0, sd, 1.0)
+
+
+def _piece_correlation(A: np.ndarray, n_fft: int, a_energy: np.ndarray, b: np.ndarray):
+    """Normalised correlation of a piece ``b`` (P, C) against the whole signal whose FFT is
+    ``A`` (``a_energy``: cumulative sum of its squared channels, length Na + 1), at every lag
+    with the piece wholly inside: ``rho[L] = sum a[L + k] b[k] / sqrt(E_a(L) E_b)``."""
+    P = b.shape[0]
+    B = scipy.fft.rfft(b, n=n_fft, axis=0)
+    num = scipy.fft.irfft(np.sum(A * np.conj(B), axis=1), n=n_fft)
+    nv = a_energy.size - 1 - P + 1
+    if nv <= 0:
+        return np.zeros(0)
+    Ea = a_energy[P:P + nv] - a_energy[:nv]
+    return num[:nv] / np.sqrt(np.maximum(Ea * float(np.sum(b * b)), 1e-300))
+
+
+def _top_peaks(rho: np.ndarray, k: int, min_distance: int) -> tuple[np.ndarray, np.ndarray]:
+    """The ``k`` highest local maxima of ``rho`` at least ``min_distance`` samples apart:
+    their sub-sample positions (parabola through the three samples) and heights."""
+    import scipy.signal
+
+    idx, _ = scipy.signal.find_peaks(rho, distance=max(1, min_distance))
+    if idx.size == 0:
+        return np.zeros(0), np.zeros(0)
+    idx = idx[np.argsort(rho[idx])[::-1][:k]]
+    frac = np.zeros(idx.size)
+    inner = (idx > 0) & (idx < rho.size - 1)
+    i = idx[inner]
+    den = rho[i - 1] - 2 * rho[i] + rho[i + 1]
+    frac[inner] = np.where(den < 0, 0.5 * (rho[i - 1] - rho[i + 1]) / np.where(den < 0, den, -1.0), 0.0)
+    return idx + frac, rho[idx]
+
+
+def align_record_to_profile(profile_x_m, profile_z_m, record_channels: dict, record_distance_m,
+                            speed_kmh, nominal_params: dict, *, offset_m: float = 0.0,
+                            search_m: float | None = None, fit_scale: bool = True,
+                            max_scale_error: float = MAX_SCALE_ERROR,
+                            min_overlap_m: float = MIN_OVERLAP_M,
+                            dx_m: float | None = None) -> ProfileAlignment:
+    """Where a record lies on a measured profile: its offset (and distance scale) found by
+    cross-correlation over the whole profile, before any vehicle factor is fitted.
+
+    Method
+    ------
+    1. The nominal vehicle (payload 0) is simulated over the whole profile at the record's
+       harmonic-mean speed (:func:`roadpipe.physics.vehicle.simulate`, zero-phase logger);
+       simulation and record go onto grids of spacing ``dx`` (the coarser of the two
+       spacings; :func:`roadpipe.physics.sampling.to_distance_grid`) and are whitened in
+       :data:`ALIGN_BAND_M` (:func:`_whitened`: the phase transform; the vehicle's factors and
+       payload change amplitudes more than phases, so the peak stays put).
+    2. The record is cut into pieces of :data:`ALIGN_CHUNK_M`; each piece is correlated
+       (normalised, all channels together, FFT) with the simulation at every lag that keeps it
+       on the profile, and its :data:`ALIGN_CANDIDATES` highest local maxima vote, with their
+       correlation as weight, for the straight line ``offset + (scale - 1) (x - x0)`` through
+       them: a Hough transform over offsets (bins of dx, ``offset_m +- search_m``) and scales
+       (``1 +- max_scale_error``, steps that move the record's end by one dx; only 1 when
+       ``fit_scale`` is false). A whole-record correlation would lose its peak to a scale off
+       by 0.1 % (0.6 m of drift over 600 m, more than the band's shortest wave); the pieces
+       keep it.
+    3. The best line is refined: each piece's correlation maximum within 2 m of it (parabola),
+       a weighted least-squares line through them (weights: correlation squared), pieces
+       farther than 3 robust standard deviations dropped, twice. The fraction of pieces whose
+       own best candidate agrees with the line within :data:`ALIGN_AGREE_M` is the
+       ``support``; below :data:`ALIGN_MIN_SUPPORT` the peak is weak. Votes of the best line
+       over the best line whose offset is farther than the wheelbase + 2 m (the rear axle
+       meets the road one wheelbase after the front) below :data:`ALIGN_MIN_PEAK_RATIO`:
+       ambiguous.
+
+    Measured (1.2 km class C profile, 40 km/h, nominal truck +-10 %, true payload 0.3, 2 %
+    noise; tests/test_calibration_alignment.py): see that file's docstrings.
+
+    Parameters
+    ----------
+    profile_x_m, profile_z_m : array_like (N,)
+        The measured profile: stations [m] (strictly increasing; irregular ones are
+        interpolated linearly to their mean spacing) and elevation [m].
+    record_channels : dict of str to array_like (T,)
+        Accelerations ``accel_<dof>_<unit>`` at ``record_distance_m``.
+    record_distance_m : array_like (T,)
+        The record's own stationing [m] (non-decreasing).
+    speed_kmh : float or array_like
+        Speed [km/h] (a constant or per sample; its harmonic mean is used).
+    nominal_params : dict
+        The nominal vehicle.
+    offset_m : float
+        Centre of the search [m]: a known start of the record on the profile (0: the two
+        stationings agree roughly).
+    search_m : float, optional
+        Half-width of the search about ``offset_m`` [m]; default the longer of the profile and
+        the record (every offset at which they overlap when the two stationings start within
+        that of each other).
+    fit_scale : bool
+        Search the distance scale as well (else 1).
+    max_scale_error : float
+        Largest |scale - 1| searched.
+    min_overlap_m : float
+        Offsets leaving less overlap of record and profile are not searched.
+    dx_m : float, optional
+        Grid spacing [m] (default: the coarser of the profile's and the record's).
+
+    Raises
+    ------
+    ValueError
+        No offset within the search leaves ``min_overlap_m`` of overlap (message: "do not
+        overlap ..."), or inputs :func:`calibrate_on_known_road` would refuse.
+    """
+    t0 = time.perf_counter()
+    px = _finite_vector("profile distance_m", profile_x_m)
+    pz = _finite_vector("profile elevation_m", profile_z_m)
+    if px.size != pz.size or px.size < 2 or (np.diff(px) <= 0).any():
+        raise ValueError("profile: distance_m must increase strictly, one elevation_m each")
+    dx_p = float((px[-1] - px[0]) / (px.size - 1))
+    if np.max(np.abs(np.diff(px) - dx_p)) > 1e-6 * dx_p:
+        grid = px[0] + dx_p * np.arange(px.size)
+        pz = np.interp(grid, px, pz)
+        px = grid
+    rx = _finite_vector("record distance_m", record_distance_m)
+    channels = list(record_channels)
+    rch = {c: _finite_vector(f"record {c}", record_channels[c]) for c in channels}
+    steps = np.diff(rx)
+    dx_r = float(np.median(steps[steps > 0])) if (steps > 0).any() else dx_p
+    dx = float(dx_m) if dx_m is not None else (dx_p if dx_r <= dx_p * (1 + 1e-3) else dx_r)
+    sp = np.atleast_1d(np.asarray(speed_kmh, float))
+    v = float(1.0 / np.mean(1.0 / sp))
+    offset_m = float(offset_m)
+    L_p, L_r = float(px[-1] - px[0]), float(rx[-1] - rx[0])
+    half = max(L_p, L_r) if search_m is None else float(search_m)
+    # offsets at which the record overlaps the profile by >= min_overlap_m
+    o_lo = max(offset_m - half, float(px[0] - rx[-1] + min_overlap_m))
+    o_hi = min(offset_m + half, float(px[-1] - rx[0] - min_overlap_m))
+    if o_hi < o_lo:
+        raise ValueError(f"profile ({px[0]:.6g}-{px[-1]:.6g} m) and record ({rx[0]:.6g}-"
+                         f"{rx[-1]:.6g} m) do not overlap by {min_overlap_m:g} m at any offset "
+                         f"within {offset_m:+.4g} +- {half:.4g} m; give the record's start "
+                         "on the profile (offset_m) or a wider search")
+
+    veh = _vehicle.assemble_lpp(nominal_params)
+    sim = _vehicle.simulate(px, pz, v, veh, antialias="zero_phase",
+                            internal_rate_hz=CALIBRATION_INTERNAL_RATE_HZ)
+    sx, sch = sim["distance_m"], {c: sim[c] for c in channels}
+    if abs(dx - (sx[1] - sx[0])) > 1e-9 * dx:
+        sx, sch, _ = sampling.to_distance_grid(sx, sch, dx, start_m=float(px[0]))
+    gx, rg, _ = sampling.to_distance_grid(rx, rch, dx, start_m=float(rx[0]))
+    band = (1.0 / ALIGN_BAND_M[1], min(1.0 / ALIGN_BAND_M[0], 0.35 / dx))
+    a = _whitened(np.column_stack([sch[c] for c in channels]), dx, band)
+    b = _whitened(np.column_stack([rg[c] for c in channels]), dx, band)
+    origin = float(rx[0])
+
+    # pieces: their correlations, candidates (offset of the piece's first sample) and weights
+    P = max(int(round(ALIGN_CHUNK_M / dx)), 8)
+    n_pieces = max(1, b.shape[0] // P)
+    n_fft = scipy.fft.next_fast_len(a.shape[0] + P)
+    A = scipy.fft.rfft(a, n=n_fft, axis=0)
+    a_energy = np.concatenate([[0.0], np.cumsum(np.sum(a * a, axis=1))])
+    starts = np.arange(n_pieces) * P
+    # a piece's correlation peak is its offset at its centre (a scale stretches the piece)
+    d_k = gx[starts] + 0.5 * (P - 1) * dx - origin
+    cand_o, cand_w, cand_k, best_o, inside = [], [], [], np.full(n_pieces, np.nan), np.zeros(n_pieces, bool)
+    min_dist = max(2, int(round(1.0 / (band[1] * dx))))
+    if fit_scale and n_pieces >= 4 and max_scale_error > 0:
+        de = dx / max(L_r, dx)                     # moves the record's end by one dx
+        n_e = int(math.ceil(max_scale_error / de))
+        eps = np.arange(-n_e, n_e + 1) * de
+    else:
+        eps = np.zeros(1)
+    e_max = float(np.max(np.abs(eps)))
+    for k, s in enumerate(starts):
+        rho = _piece_correlation(A, n_fft, a_energy, b[s:s + P])
+        # the lags the search allows this piece (its offset is the line's at its centre)
+        spread = e_max * abs(d_k[k]) + dx
+        l_lo = max(int(math.floor((o_lo - spread + gx[s] - sx[0]) / dx)), 0)
+        l_hi = min(int(math.ceil((o_hi + spread + gx[s] - sx[0]) / dx)), rho.size - 1)
+        if l_hi < l_lo:
+            continue
+        pos, h = _top_peaks(rho[l_lo:l_hi + 1], ALIGN_CANDIDATES, min_dist)
+        if pos.size == 0:
+            continue
+        o = sx[0] + (l_lo + pos) * dx - gx[s]      # the piece's offset
+        inside[k] = True
+        best_o[k] = o[0]
+        keep = h > 0
+        cand_o.append(o[keep])
+        cand_w.append(h[keep])
+        cand_k.append(np.full(int(keep.sum()), k))
+    if not cand_o:
+        raise ValueError("record shorter than one alignment piece on the profile")
+    cand_o, cand_w, cand_k = map(np.concatenate, (cand_o, cand_w, cand_k))
+
+    # Hough transform over (offset at the origin, scale - 1)
+    n_o = int(math.floor((o_hi - o_lo) / dx)) + 1
+    excl = float(veh.wheelbase_m) + 2.0
+    n_excl = int(math.ceil(excl / dx))
+    best = (-1.0, 0.0, 0.0)
+    tops = []                      # per scale: (offset of its best, its best, best beyond excl)
+    for e in eps:
+        u = (cand_o - e * d_k[cand_k] - o_lo) / dx
+        i = np.floor(u).astype(int)
+        f = u - i
+        ok = (i >= 0) & (i < n_o)
+        hist = (np.bincount(i[ok], cand_w[ok] * (1 - f[ok]), minlength=n_o + 1)
+                + np.bincount(i[ok] + 1, cand_w[ok] * f[ok], minlength=n_o + 1))[:n_o]
+        j = int(np.argmax(hist))
+        far = np.concatenate([hist[:max(j - n_excl, 0)], hist[j + n_excl + 1:]])
+        tops.append((o_lo + j * dx, float(hist[j]), float(far.max()) if far.size else 0.0))
+        if hist[j] > best[0]:
+            best = (float(hist[j]), float(e), o_lo + j * dx)
+    votes, e_best, o_best = best
+    # the best alignment farther than excl from the best, over every scale
+    second = max((v if abs(o - o_best) > excl else v_far) for o, v, v_far in tops)
+    peak_ratio = votes / second if second > 0 else math.inf
+
+    # refine: each piece's maximum near the line, robust weighted line
+    centre = o_best + e_best * d_k
+    near = int(math.ceil(2.0 / dx))
+    obs_o, obs_w, obs_d = [], [], []
+    for k, s in enumerate(starts):
+        if not inside[k]:
+            continue
+        L0 = (gx[s] + centre[k] - sx[0]) / dx
+        lo_i = int(math.floor(L0)) - near
+        hi_i = int(math.ceil(L0)) + near
+        if lo_i < 0 or hi_i + P > a.shape[0]:
+            continue
+        seg = a[lo_i:hi_i + P]
+        bb = b[s:s + P]
+        num = np.array([np.sum(seg[l:l + P] * bb) for l in range(hi_i - lo_i + 1)])
+        Ea = np.array([np.sum(seg[l:l + P] ** 2) for l in range(hi_i - lo_i + 1)])
+        rho = num / np.sqrt(np.maximum(Ea * np.sum(bb * bb), 1e-300))
+        j = int(np.argmax(rho))
+        frac = 0.0
+        if 0 < j < rho.size - 1:
+            den = rho[j - 1] - 2 * rho[j] + rho[j + 1]
+            frac = 0.5 * (rho[j - 1] - rho[j + 1]) / den if den < 0 else 0.0
+        if rho[j] <= 0 or j in (0, rho.size - 1):
+            continue
+        obs_o.append(sx[0] + (lo_i + j + frac) * dx - gx[s])
+        obs_w.append(rho[j])
+        obs_d.append(d_k[k])
+    obs_o, obs_w, obs_d = map(np.asarray, (obs_o, obs_w, obs_d))
+    use = np.ones(obs_o.size, bool)
+    scaled = eps.size > 1
+    off, slope, slope_se, wander = o_best, e_best, math.nan, math.nan
+    for _ in range(3):
+        if use.sum() < (3 if scaled else 1):
+            break
+        w = obs_w[use] ** 2
+        X = np.column_stack([np.ones(use.sum()), obs_d[use]]) if scaled else np.ones((use.sum(), 1))
+        Wx = X * w[:, None]
+        beta = np.linalg.solve(X.T @ Wx, Wx.T @ obs_o[use])
+        off = float(beta[0])
+        slope = float(beta[1]) if scaled else 0.0
+        r_all = obs_o - off - slope * obs_d
+        r = r_all[use]
+        wander = float(np.sqrt(np.sum(w * r ** 2) / np.sum(w)))
+        if scaled and use.sum() > 2:
+            s2 = float(np.sum(w * r ** 2) / (use.sum() - 2))
+            cov = np.linalg.inv(X.T @ Wx) * s2
+            slope_se = float(math.sqrt(max(cov[1, 1], 0.0)))
+        mad = 1.4826 * float(np.median(np.abs(r))) if r.size else 0.0
+        new = np.abs(r_all) <= max(3.0 * mad, 0.25 * dx)
+        if np.array_equal(new, use):
+            break
+        use = new
+    used = int(use.sum())
+    n_in = int(inside.sum())
+    line = off + slope * d_k
+    agree = inside & (np.abs(best_o - line) <= ALIGN_AGREE_M)
+    support = float(agree.sum() / max(n_in, 1))
+    peak = float(np.mean(obs_w[use])) if used else 0.0
+    weak = support < ALIGN_MIN_SUPPORT or used < min(2, n_in)
+    ambiguous = peak_ratio < ALIGN_MIN_PEAK_RATIO
+    warnings = []
+    if weak:
+        warnings.append(
+            f"the record's alignment with the profile is weak: {int(agree.sum())} of {n_in} "
+            f"{ALIGN_CHUNK_M:g} m pieces agree on an offset (support {support:.2f}, below "
+            f"{ALIGN_MIN_SUPPORT:g}); wrong profile, a record from another road, or a "
+            "stationing that wanders")
+    elif ambiguous:
+        warnings.append(
+            f"the record's alignment with the profile is ambiguous: the best offset "
+            f"{off:+.2f} m has {peak_ratio:.2f}x the votes of another farther than {excl:.3g} m "
+            f"(below {ALIGN_MIN_PEAK_RATIO:g}); give the record's start on the profile "
+            "(offset_m) and a narrower search")
+    return ProfileAlignment(
+        offset_m=float(off), distance_scale=1.0 + float(slope), scale_std=float(slope_se),
+        origin_m=origin, peak=peak, peak_ratio=float(peak_ratio), support=support,
+        pieces=n_in, used=used, wander_m=float(wander), searched_m=(float(o_lo), float(o_hi)),
+        weak=bool(weak), ambiguous=bool(ambiguous), seconds=time.perf_counter() - t0,
+        warnings=warnings)
+
+
+#: How :func:`calibrate_on_known_road` finds the offset, in words (its result's ``alignment``).
+ALIGNMENT_METHOD = ("coarse: whitened cross-correlation of the record's 50 m pieces with the "
+                    "nominal vehicle simulated over the whole profile, a line through the "
+                    "pieces' offsets (offset and distance scale); refined by the least-squares "
+                    "fit with the vehicle factors")
+#: Relative rms residual (of any channel, over the rms of the measured channel) above which
+#: a known-road fit is warned as poor. A fit that reaches the sensor noise leaves the noise:
+#: measured 0.019-0.020 for 2 % white noise (tests/test_calibrate.py); the survey example's
+#: car with its model error 0.035 / 0.054. A noisy GPS speed integrated into the stationing
+#: (0.05 m/s white at 5 / 2 / 1 Hz, 800 m at 40 km/h) gave 0.046 / 0.079 / 0.106 (body) and
+#: 0.100 / 0.173 / 0.244 (front axle), the axle factors then 0.6 / 2.7 / 3.6 % off against
+#: 0.4 % without it; a record 30 m off and not searched, or the wrong profile, 1.2
+#: (tests/test_calibration_alignment.py).
+POOR_FIT_RELATIVE_RMS = 0.10
+
+
+def poor_fit_warning(relative_rms: float, channel: str, coarse: "ProfileAlignment | None",
+                     dx_m: float) -> str:
+    """The warning of a known-road fit whose relative rms residual ``relative_rms`` (of
+    ``channel``) is above :data:`POOR_FIT_RELATIVE_RMS`: the likely causes, the one the
+    coarse alignment points to first (a weak peak: the wrong profile or misalignment; a
+    stationing that wanders by more than a quarter of ``dx_m``: a noisy speed)."""
+    causes = ["the record misaligned with the profile (offset or distance scale)",
+              "a noisy or wrong speed (a noisy GPS speed integrated into distance makes the "
+              "stationing wander)", "the wrong profile (another stretch, lane or direction)"]
+    seen = ""
+    if coarse is not None:
+        if not coarse.found:
+            seen = "; the coarse alignment found no clear peak"
+        elif math.isfinite(coarse.wander_m) and coarse.wander_m > 0.25 * dx_m:
+            causes.insert(0, causes.pop(1))
+            seen = (f"; the record's 50 m pieces wander by {coarse.wander_m:.3g} m rms about "
+                    "their line on the profile")
+    return (f"poor fit: the relative rms residual of {channel} is {relative_rms:.3f} (above "
+            f"{POOR_FIT_RELATIVE_RMS:g}; a fit that reaches the sensor noise leaves about its "
+            f"level){seen}; likely causes: {'; '.join(causes)}; the factors may be biased")
+
+
 def calibrate_on_known_road(profile_x_m, profile_z_m, record_channels: dict, record_distance_m,
                             speed_kmh, nominal_params: dict, *, factors=KNOWN_ROAD_FACTORS,
                             bounds: dict | None = None, fit_offset: bool = True,
-                            max_offset_m: float = 5.0, payload_starts=None,
+                            max_offset_m: float = 5.0, offset_m: float | None = None,
+                            align: bool = True, search_m: float | None = None,
+                            fit_scale: bool = True, payload_starts=None,
                             min_overlap_m: float = MIN_OVERLAP_M,
                             max_nfev: int = 60) -> KnownRoadCalibration:
     """Fit payload and vehicle factors to a calibration record over a measured road profile.
@@ -1047,10 +1529,22 @@ def calibrate_on_known_road(profile_x_m, profile_z_m, record_channels: dict, rec
        each profile station (interpolated from the record's samples); zero-phase sampling,
        then onto the profile's grid at ``dx`` and moved onto the record's by a band-limited
        (FFT) fractional shift.
+    0. Where the record lies on the profile (``fit_offset`` and ``align``): found over the
+       whole profile first by :func:`align_record_to_profile` (whitened cross-correlation of
+       the record's 50 m pieces with the nominal vehicle simulated over the profile; a straight
+       line through the pieces' offsets gives the offset and the distance scale), searched
+       within ``offset_m +- search_m`` (``offset_m``: a known start, default 0; ``search_m``
+       default the longer of profile and record). When its peak is weak or ambiguous the fit
+       starts at ``offset_m`` instead and says so in ``warnings``. A found scale is applied
+       (``fit_scale``) when it moves the record's end by more than :data:`ALIGN_MIN_DRIFT_M`:
+       the record's positions become ``x0 + s (x - x0)`` and its speeds ``s v`` (both come
+       from one speed sensor or odometer). Without ``fit_offset`` the record is placed at
+       ``offset_m`` (default 0) as it is.
     3. Sensor offset (``fit_offset``): the record's sample at ``x`` is the vehicle at
-       ``x + offset_m`` (stationing misregistration, or a logger delay times the speed), within
-       ``+-max_offset_m``; started from the cross-correlation of the nominal simulation with
-       the record and fitted with the factors (band-limited FFT shift of the simulation).
+       ``x + offset_m`` (stationing misregistration, or a logger delay times the speed), refined
+       within ``+-max_offset_m`` of the start of step 0 (the refinement window); started from
+       the cross-correlation of the nominal simulation with the record and fitted with the
+       factors (band-limited FFT shift of the simulation).
     4. Compared stretch: where both wheels are on the measured road (from profile start +
        wheelbase) and the record has data, less :data:`EDGE_SAMPLES` samples plus
        ``max_offset_m`` at each end. The vehicle's state where the stretch starts is not
@@ -1062,6 +1556,12 @@ def calibrate_on_known_road(profile_x_m, profile_z_m, record_channels: dict, rec
        simulation of the start vehicle on the stretch), channels stacked;
        ``scipy.optimize.least_squares`` (trf, bounded, 2-point Jacobian, x_scale 1). Start:
        the best of ``payload_starts`` (default 0 to 1 by 0.1) at nominal factors.
+
+    Fit check: a relative rms residual above :data:`POOR_FIT_RELATIVE_RMS` on any channel is
+    warned first (``poor_fit``), naming the likely causes (misalignment, a noisy speed, the
+    wrong profile): a fit that reaches the sensor noise leaves about the noise's level (0.02
+    for 2 % noise), and a factor pushed onto its bound by a misaligned record is a symptom,
+    not a finding.
 
     Standard errors: ``s^2 (J^T J)^-1`` with ``s^2`` the residual variance (dof: samples less
     parameters less free-response coefficients), inflated by :func:`_se_inflation` for
@@ -1100,7 +1600,23 @@ def calibrate_on_known_road(profile_x_m, profile_z_m, record_channels: dict, rec
         :func:`axle_scaled_parameters` and ``payload_fraction``).
     bounds : dict, optional
         Overrides of the bounds ``name -> (lo, hi)`` (defaults: :data:`BOUNDS`, the same for the
-        per-axle factors, (0.5, 1.5) for masses/inertia, ``+-max_offset_m`` for ``offset_m``).
+        per-axle factors, (0.5, 1.5) for masses/inertia, ``+-max_offset_m`` for ``offset_m``,
+        relative to the start of the fine fit).
+    fit_offset : bool
+        Find and fit the record's offset (else it is ``offset_m`` as given).
+    max_offset_m : float
+        Refinement window [m]: the fine fit's offset stays within this of its start.
+    offset_m : float, optional
+        The record's start on the profile [m] (its sample at ``x`` is the vehicle at
+        ``x + offset_m``) as known: the centre of the coarse search, the fine fit's start when
+        the search finds no clear peak, the offset itself without ``fit_offset``. Default 0.
+    align : bool
+        Search the offset over the whole profile first (step 0); false: the fine fit alone
+        within ``offset_m +- max_offset_m`` (the calibration before the coarse search).
+    search_m : float, optional
+        Half-width [m] of the coarse search about ``offset_m`` (:func:`align_record_to_profile`).
+    fit_scale : bool
+        Apply the distance scale the coarse search finds.
 
     Raises
     ------
@@ -1165,14 +1681,43 @@ def calibrate_on_known_road(profile_x_m, profile_z_m, record_channels: dict, rec
                          "must not stop")
     rows = _dof_rows(_vehicle.assemble_lpp(nominal_params), channels)
 
+    # ------------------------------------------------------------------ alignment (step 0)
+    given = 0.0 if offset_m is None else float(offset_m)
+    if not math.isfinite(given):
+        raise ValueError(f"offset_m must be finite, got {offset_m!r}")
+    start, scale, coarse, how = given, 1.0, None, "given offset_m, not searched"
+    pre_warnings = []
+    if fit_offset and align:
+        coarse = align_record_to_profile(px, pz, rch, rx, sp, nominal_params, offset_m=given,
+                                         search_m=search_m, fit_scale=fit_scale,
+                                         min_overlap_m=min_overlap_m)
+        if coarse.found:
+            start, how = coarse.offset_m, "coarse alignment"
+            drift = abs(coarse.distance_scale - 1.0) * float(rx[-1] - rx[0])
+            if fit_scale and drift > ALIGN_MIN_DRIFT_M:
+                scale = coarse.distance_scale
+                notes.append(f"record: distance scale {scale:.6f} (+- {coarse.scale_std:.1e}) "
+                             f"found against the profile applied to its positions and speeds "
+                             f"({drift:.3g} m over the record)")
+        else:
+            how = "given offset_m (the coarse alignment found no clear peak)"
+            pre_warnings += [f"{w}; the fit started at offset_m {given:+.4g} m (refined within "
+                             f"+-{max_offset_m:g} m)" for w in coarse.warnings]
+    origin = float(rx[0])
+    rx = origin + start + scale * (rx - origin)
+    if scale != 1.0:
+        sp = sp * scale
+
     lo = max(px[0], rx[0])
     hi = min(px[-1], rx[-1])
     overlap = hi - lo
     if overlap < min_overlap_m:
         what = ("do not overlap" if overlap <= 0 else f"overlap by only {overlap:.4g} m")
+        where = "" if start == 0.0 else f" at offset {start:+.6g} m"
         raise ValueError(f"profile ({px[0]:.6g}-{px[-1]:.6g} m) and record ({rx[0]:.6g}-"
-                         f"{rx[-1]:.6g} m) {what}; a calibration needs >= {min_overlap_m:g} m "
-                         "of the record on the measured profile")
+                         f"{rx[-1]:.6g} m{where}) {what}; a calibration needs >= "
+                         f"{min_overlap_m:g} m of the record on the measured profile"
+                         + "".join(f" ({w})" for w in pre_warnings))
     # speed: constant or per profile station
     if sp.ndim == 0:
         v_st = np.full(px.size, float(sp))
@@ -1190,7 +1735,9 @@ def calibrate_on_known_road(profile_x_m, profile_z_m, record_channels: dict, rec
 
     steps = np.diff(rx)
     dx_r = float(np.median(steps[steps > 0])) if (steps > 0).any() else dx_p
-    dx = max(dx_p, dx_r)
+    # a record at the profile's spacing but for jitter (a time-logged record's integrated,
+    # noisy speed) is compared on the profile's grid, not linearly interpolated to its own
+    dx = dx_p if dx_r <= dx_p * (1 + 1e-3) else dx_r
     if dx > dx_p * (1 + 1e-6):
         notes.append(f"compared on the record's spacing {dx:.4g} m (the profile's is {dx_p:.4g} m)")
     # the record's own grid (from its first sample): a record at dx is then used as it is,
@@ -1371,21 +1918,33 @@ def calibrate_on_known_road(profile_x_m, profile_z_m, record_channels: dict, rec
     R_nom = r_nom.reshape(n_samples, n_ch)
     rms_nom = np.sqrt(np.mean(R_nom ** 2, axis=0)) / weights
     vals = dict(zip(names, (float(t) for t in theta)))
-    off = vals.pop("offset_m", 0.0)
+    off = start + vals.pop("offset_m", 0.0)
     io_ = names.index("offset_m") if fit_offset else None
+    rel = {c: float(x / m) for c, x, m in zip(channels, rms, meas_rms)}
+    worst = max(rel, key=rel.get)
+    poor = rel[worst] > POOR_FIT_RELATIVE_RMS
+    if poor:
+        pre_warnings.insert(0, poor_fit_warning(rel[worst], worst, coarse, dx))
+    alignment = {
+        "start": how, "given_offset_m": None if offset_m is None else given,
+        "coarse": None if coarse is None else coarse.as_dict(),
+        "start_offset_m": float(start), "refinement_window_m": float(max_offset_m),
+        "offset_m": float(off), "distance_scale": float(scale),
+        "method": ALIGNMENT_METHOD if coarse is not None else "none"}
     return KnownRoadCalibration(
         factors=vals,
         std_error={n: float(se[i]) for i, n in enumerate(names) if n != "offset_m"},
         offset_m=float(off), offset_std_m=float(se[io_]) if fit_offset else math.nan,
         rms_residual={c: float(x) for c, x in zip(channels, rms)},
-        relative_rms_residual={c: float(x / m) for c, x, m in zip(channels, rms, meas_rms)},
+        relative_rms_residual=rel,
         nominal_rms_residual={c: float(x) for c, x in zip(channels, rms_nom)},
         weights_rms={c: float(x) for c, x in zip(channels, w_rms)},
         parameters=list(names), correlation=corr.tolist(), condition_number=cond,
         se_inflation=float(inflation), stretch_m=(float(xw[0]), float(xw[-1])),
         samples=int(n_samples), dx_m=float(dx), speed_kmh=v_mean, channels=channels,
         evaluations=count[0], seconds=time.perf_counter() - t_start, cost=float(res.cost),
-        warnings=warnings, notes=notes)
+        warnings=pre_warnings + warnings, notes=notes, alignment=alignment,
+        distance_scale=float(scale), scale_origin_m=origin, poor_fit=bool(poor))
 
 
 # ----------------------------------------------------------------------------- saving
