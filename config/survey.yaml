@@ -34,8 +34,10 @@
 # named by its stem
 # (two files with one stem, or a glob matching nothing, are refused when the workflow starts).
 # calibration_files: [{logger: <logger file>, profile: <measured profile of the same stretch,
-# CSV (columns and units: profile, below), ERD, OpenCRG or netCDF>}, ...] -- one entry or
-# several (runs of the same vehicle at
+# CSV (columns and units: profile, below), ERD, OpenCRG or netCDF>, offset_m: <optional: where
+# the log started on the profile's stationing, as known, e.g. -30 for 30 m before its zero>},
+# ...] -- the log need not start at the profile's zero (calibration.search_m, below) -- one
+# entry or several (runs of the same vehicle at
 # the same load: each is calibrated on its own and the factors combined by inverse-variance
 # weighting, roadpipe.estimators.selfcal.combine_known_road_calibrations; runs that disagree beyond their
 # standard errors are warned in survey/calibration.json); with vehicle: unknown at least 3 (see
@@ -150,12 +152,14 @@ localized:
   base_m: 7.62               # 25 ft, ProVAL's smoothness assurance base (30 samples = 7.5 m at 0.25 m)
   threshold_m_per_km: 14.0   # chosen on validation drives (above)
   merge_gap_m: 3.81          # half a base; chosen on validation drives (above)
-# true: read_logger has already decided the units (gravity level / GPS track), so the scale
-# rule of roadpipe reconstruct only warns (in summary.json); it now judges a range model by
-# its smoothest training drive, so a smooth road passes either way. It also lets speeds outside
-# the trained range through with a warning; the example's speeds stay inside
-# training.speed_range_kmh.
-allow_extrapolation: true
+# false (the default): a stretch of a drive outside the speed range the range model was
+# trained for (training.speed_range_kmh: the vehicle's operating range) is masked: not
+# reported (empty IRI, segment flag "masked"), the drive's status "partial" in
+# survey/drives.csv with the share and the reason; a drive with nothing inside is refused.
+# true: such stretches are reconstructed with the speed clipped to the range, and the drive
+# is "extrapolated" (never "ok"), its segments flagged. Set training.speed_range_kmh to
+# the speeds the vehicle is driven at (a city bus 10-60 km/h) rather than extrapolating.
+allow_extrapolation: false
 # Each drive's own profile.png and psd.png (roadpipe reconstruct's figures). Off: the survey has
 # its own figures, and drawing these two is most of a drive's time (reconstruct --no-figures):
 # on the default example the 60 drives' jobs took 92.9 s with them, 49.9 s without (reading +
@@ -197,7 +201,7 @@ drive_conditions:
   speed_profiles: {constant: 3, sinusoid: 1, ramps: 1, stop_and_go: 1}
   min_speed_kmh: 30.0        # stop_and_go slows to this (the car: >= 30 km/h, see vehicle)
   log_rate_hz: 200.0         # the IMU rate
-  payload_range: [0.0, 0.3]  # fraction of the car's payload capacity
+  payload_range: [0.0, 0.3]  # payload as a fraction of the unladen gross mass (`roadpipe vehicle --check` gives it in kg)
   noise_range: [0.0, 0.05]
   defects: {pothole: 0.2, patch: 0.1}
   pothole_width_m: [0.5, 2.0]
@@ -219,7 +223,23 @@ calibration:
   speed_kmh: 60.0
   payload_fraction: 0.0      # driven empty (driver only): the payload is known, not fitted
   noise_to_signal: 0.02
-  max_offset_m: 5.0          # along-road misregistration of record and profile fitted within +-
+  # Where the logger record lies on the measured profile is found first, by cross-correlation
+  # over the WHOLE profile (roadpipe.estimators.selfcal.align_record_to_profile: the nominal
+  # vehicle simulated over the profile, whitened, against the record's 50 m pieces; a line
+  # through the pieces' offsets gives the offset and the distance scale), then refined with
+  # the factors within +-max_offset_m. survey/calibration.json's "alignment" says how (the
+  # coarse peak, its support and sharpness, the refined offset_m). Measured on the truck's
+  # 1.2 km test road (logs 0, 30 and 100 m early or late): the start within 0.011 m by the
+  # search, 0.0001 m after the fit; a stationing 0.5 % long found to 2e-5.
+  max_offset_m: 5.0          # refinement window: the fitted offset within +- this of the search's
+  search_m: null             # half-width of the search about an entry's offset_m (else 0) [m];
+                             # null: the longer of profile and record; 0: no search (the fit alone)
+  fit_scale: true            # apply the distance scale the search finds (positions and speeds)
+  # A relative rms residual above 0.10 on any channel is warned first in calibration.json as a
+  # poor fit naming the likely causes (misalignment, a noisy speed, the wrong profile), and when
+  # a factor then sits on its bound the refusal says so before the bound: a good fit leaves the
+  # sensor noise (0.02 for 2 % noise; this example 0.013 / 0.016 body / front axle), a GPS
+  # speed with 0.05 m/s noise at 1 Hz integrated into the stationing 0.11 / 0.24.
   allow_bounds: false        # a factor on its bound refuses the calibration (nothing written)
   # Fitted factors (relative to the nominal vehicle). The overall mass scale cannot be told from
   # accelerations, so one mass is held: here the body's (sprung mass at its data-sheet value) and

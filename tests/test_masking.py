@@ -102,14 +102,13 @@ def test_profile_metrics_over_finite_runs(profile):
 
 
 # ----------------------------------------------------------------------------- speed range
-def test_check_speed_range_masks_below_and_refuses_above():
+def test_check_speed_range_masks_below_and_above():
     v = np.array([30.0, 10.0, 0.0, 40.0, 90.0])
-    with pytest.raises(InputError, match="above the 20-80 km/h"):
-        methods.check_speed_range(v, (20.0, 80.0), "range_linear")
-    used, below, warnings, info = methods.check_speed_range(v[:4], (20.0, 80.0), "range_linear")
-    np.testing.assert_array_equal(below, [False, True, True, False])
-    np.testing.assert_array_equal(used, [30.0, 20.0, 20.0, 40.0])
-    assert warnings == [] and info["below_samples"] == 2 and info["above_samples"] == 0
+    used, outside, warnings, info = methods.check_speed_range(v, (20.0, 80.0), "range_linear")
+    np.testing.assert_array_equal(outside, [False, True, True, False, True])
+    np.testing.assert_array_equal(used, [30.0, 20.0, 20.0, 40.0, 80.0])
+    assert warnings == [] and info["below_samples"] == 2 and info["above_samples"] == 1
+    assert not info["clipped"]
     used, below, warnings, info = methods.check_speed_range(v, (20.0, 80.0), "range_linear", allow=True)
     assert used[-1] == 80.0 and used[2] == 20.0 and not below.any()   # clipped, not masked
     assert len(warnings) == 1 and "60 % of its 5 samples (3)" in warnings[0], warnings
@@ -199,11 +198,18 @@ def test_a_record_below_the_range_everywhere_is_refused_in_one_line(tr_range_mod
     tr.assert_nothing_written(tmp_path / "out")
 
 
-def test_a_record_above_the_range_is_still_refused(tr_range_models, tmp_path, capsys):
+def test_a_stretch_above_the_range_is_masked_not_reported(tr_range_models, tmp_path):
+    """Faster than the training drives on a stretch: masked as a slow-down is (a profile
+    computed at a speed the model never saw is not reported); --allow-extrapolation reports
+    it with the speed clipped and says so."""
     path, _ = _drive(tmp_path, "fast", lambda x: 45.0 + 40.0 * np.exp(-((x - 380.0) / 40.0) ** 2), 4345)
-    status, err = tr.fails(capsys, path, "--method", "range", "--models", tr_range_models,
-                           "--out", tmp_path / "out")
-    assert "above the 21.7-77 km/h" in err and "--allow-extrapolation" in err, err
+    s = reconstruct.run(path, tmp_path / "out", models_dir=tr_range_models, method="range")
+    (st,) = s["masked"]["stretches"]
+    assert "above the 77 km/h" in st["reason"] and st["start_m"] < 380.0 < st["end_m"], st
+    assert s["speed"]["above_samples"] > 0 and not s["speed"]["clipped"]
+    s = reconstruct.run(path, tmp_path / "clip", models_dir=tr_range_models, method="range",
+                        allow_extrapolation=True)
+    assert s["masked"]["stations"] == 0 and s["speed"]["clipped"]
 
 
 def test_every_method_honours_the_records_mask(tr_range_models):

@@ -15,7 +15,7 @@ pytestmark = pytest.mark.workflow
 ROOT = Path(__file__).resolve().parents[1]
 SNAKEMAKE = [sys.executable, "-m", "snakemake", "-s", "workflow/Snakefile.survey"]
 COLUMNS = ["drive", "segment", "start_m", "end_m", "start_lat", "start_lon", "end_lat",
-           "end_lon", "iri_m_per_km", "iso_class", "gd_n0_m3", "section", "method", "partial"]
+           "end_lon", "iri_m_per_km", "iso_class", "gd_n0_m3", "section", "method", "partial", "flag"]
 
 
 def _smk(configfile, *args):
@@ -52,9 +52,20 @@ def test_table_and_geojson(tiny):
         rows = list(csv.DictReader(fh))
     assert list(rows[0]) == COLUMNS
     assert {r["drive"] for r in rows} == set(GOOD)
-    iri = [float(r["iri_m_per_km"]) for r in rows]
-    assert all(math.isfinite(v) and 0 < v < 50 for v in iri), iri
-    assert all(r["iso_class"] in "ABCDEFGH" and r["iso_class"] for r in rows)
+    assert {r["flag"] for r in rows} <= {"", "masked", "extrapolated"}
+    iri = [float(r["iri_m_per_km"]) for r in rows if r["flag"] == ""]
+    assert iri and all(math.isfinite(v) and 0 < v < 50 for v in iri), iri
+    assert all(r["iso_class"] in "ABCDEFGH" and r["iso_class"] for r in rows if r["flag"] == "")
+    # a drive outside the trained speed range on a stretch is "partial", never "ok", and its
+    # segments over that stretch are flagged; none is "extrapolated" (allow_extrapolation off)
+    with open(res / "survey" / "drives.csv", newline="") as fh:
+        drives = {r["file"]: r for r in csv.DictReader(fh)}
+    for name, d in drives.items():
+        flagged = [r for r in rows if r["drive"] == Path(name).stem and r["flag"]]
+        assert d["status"] in ("ok", "partial", "refused"), d
+        assert (d["status"] == "partial") == bool(flagged), (d, flagged)
+        if d["status"] == "partial":
+            assert "masked: speed below the" in d["reason"] and "trained for" in d["reason"], d
     assert all(r["method"] == "range_linear" for r in rows)
     for r in rows:
         assert -90 <= float(r["start_lat"]) <= 90 and -180 <= float(r["end_lon"]) <= 180
@@ -155,10 +166,14 @@ def test_one_folder_per_logger_file(tiny):
         # write_normalised is off: the record went to the reconstruction in memory, its
         # reader's notes into summary.json
         assert not (res / "drives" / d / "normalised.csv").exists()
-        source = json.loads((res / "drives" / d / "summary.json").read_text())["source"]
+        summary = json.loads((res / "drives" / d / "summary.json").read_text())
+        source = summary["source"]
         assert source["input_file"].endswith(f"{d}.csv")
         assert any("gravity" in n for n in source["logger_notes"])
         assert source["logger"]["accel_units"] == "g"
+        # the GPS-timed record low-passed onto the grid is routine: a note, not a warning
+        assert summary["resampling"] in summary["notes"], summary["notes"]
+        assert summary["resampling"] not in summary["warnings"], summary["warnings"]
     header = (res / "example" / "logger" / "drive_000.csv").read_text().splitlines()[0]
     assert header == "t_s,imu_body_az,imu_hub_fl_az,gps_speed,gps_lat,gps_lon"
 
@@ -202,8 +217,9 @@ def test_malformed_file_refused_alone(tiny):
     assert status == {"file": status["file"], "status": "refused", "reason": bad["reason"]}
     assert not (res / "drives" / BAD / "segments.csv").exists()
     for d in GOOD:
-        assert drives[d]["status"] == "ok" and int(drives[d]["segments"]) >= 2
-        assert 0.2 < float(drives[d]["km"]) < 0.3 and drives[d]["reason"] == ""
+        assert drives[d]["status"] in ("ok", "partial") and int(drives[d]["segments"]) >= 2
+        assert 0.2 < float(drives[d]["km"]) < 0.3
+        assert (drives[d]["reason"] == "") == (drives[d]["status"] == "ok"), drives[d]
     refused = [ln for ln in proc.stderr.splitlines() if ln.startswith("survey_drive:")]
     assert len(refused) == 1 and f"{BAD}.csv" in refused[0], proc.stderr[-3000:]
     print(refused[0])
@@ -216,14 +232,18 @@ def test_repeatability(tiny):
     with open(res / "survey" / "repeatability.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
     assert rows and {(r["drive_a"], r["drive_b"]) for r in rows} == {("drive_000", "drive_003")}
-    assert len(rows) == 3                                  # every segment of the 300 m road
+    assert len(rows) <= 3                                  # every segment of the 300 m road
+    with open(res / "survey" / "segments.csv", newline="") as fh:   # but a masked one (no IRI)
+        masked = [r for r in csv.DictReader(fh) if r["drive"] in ("drive_000", "drive_003")
+                  and not math.isfinite(float(r["iri_m_per_km"]))]
+    assert len(rows) + len({r["segment"] for r in masked}) >= 3
     for r in rows:
         assert r["segment_a"] == r["segment_b"]
         assert float(r["start_offset_m"]) < 1.0 and float(r["end_offset_m"]) < 1.0
         a, b = float(r["iri_a_m_per_km"]), float(r["iri_b_m_per_km"])
         assert math.isclose(float(r["difference_percent"]), 200 * (b - a) / (a + b), rel_tol=1e-9)
     s = json.loads((res / "survey" / "repeatability.json").read_text())
-    assert s["segments"] == 3 and s["drive_pairs"] == 1
+    assert s["segments"] == len(rows) and s["drive_pairs"] == 1
     assert s["median_abs_difference_percent"] < 30 and s["correlation"] > 0.5
     print(f"repeatability (tiny): median |difference| {s['median_abs_difference_percent']:.1f} %, "
           f"R {s['correlation']:.3f}")
@@ -279,7 +299,12 @@ def test_profile_erd_and_localized(tiny):
     _, _, res, _ = tiny
     for d in GOOD:
         erd = formats.read_erd(res / "drives" / d / "profile.erd")
-        p = io.read_csv_columns(res / "drives" / d / "profile.csv", ["distance_m", "elevation_m"])
+        p = io.read_csv_columns(res / "drives" / d / "profile.csv", ["distance_m", "elevation_m"],
+                                gappy=["elevation_m"])
+        if not np.isfinite(p["elevation_m"]).all():   # masked stations: the longest unmasked run
+            (run,) = [r for r in survey.assess.finite_runs(p["elevation_m"])
+                      if r.stop - r.start == erd.distance_m.size][:1]
+            p = {k: v[run] for k, v in p.items()}
         # the ERD has the reconstruction's own numbers, profile.csv 9 significant digits
         assert np.allclose(erd.tracks[0], p["elevation_m"], rtol=1e-8, atol=1e-15), d
         assert np.allclose(erd.distance_m, p["distance_m"], rtol=0, atol=1e-9), d
@@ -312,7 +337,7 @@ def test_file_turned_bad_is_refused_on_rerun(tiny):
     assert proc.returncode == 0, proc.stderr[-4000:]
     drives = _drives_csv(res)
     assert drives["drive_001"]["status"] == "refused" and "line 51" in drives["drive_001"]["reason"]
-    assert all(drives[d]["status"] == "ok" for d in ("drive_000", "drive_002", "drive_003"))
+    assert all(drives[d]["status"] in ("ok", "partial") for d in ("drive_000", "drive_002", "drive_003"))
     assert not (res / "drives" / "drive_001" / "segments.csv").exists()
     assert not (res / "drives" / "drive_001" / "localized.csv").exists()
     with open(res / "survey" / "segments.csv", newline="") as fh:

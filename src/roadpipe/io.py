@@ -682,6 +682,7 @@ def read_csv_columns(
     optional: Iterable[str] = (),
     *,
     position: str | None = None,
+    gappy: Iterable[str] = (),
 ) -> dict[str, np.ndarray]:
     """Read numeric columns from a CSV file with a header, validating them (:func:`read_table`).
 
@@ -694,6 +695,9 @@ def read_csv_columns(
     position : str, optional
         Name of the position column (e.g. ``distance_m`` or ``time_s``) that must be strictly
         increasing.
+    gappy : iterable of str
+        Columns that may be empty or ``nan`` (NaN in the result: a reconstructed profile's
+        masked stations), as :func:`read_table`'s.
 
     Returns
     -------
@@ -706,7 +710,7 @@ def read_csv_columns(
         columns found), a position column that does not strictly increase.
     """
     required, optional = list(required), list(optional)
-    table = read_table(path, required + optional)
+    table = read_table(path, required + optional, gappy=gappy)
     missing = [c for c in required if c not in table.columns]
     if missing:
         raise InputError(f"{table.path}: missing column(s) {', '.join(missing)}; found "

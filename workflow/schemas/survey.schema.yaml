@@ -37,7 +37,7 @@ definitions:
       sinusoid: {type: integer, minimum: 0}
       ramps: {type: integer, minimum: 0}
       stop_and_go: {type: integer, minimum: 0}
-  min_speed_kmh: {type: number, minimum: 30}
+  min_speed_kmh: {type: number, exclusiveMinimum: 0}   # the vehicle's own: no car-specific floor
   log_rate_hz: {type: number, minimum: 50, maximum: 1000}
   defects:
     type: object
@@ -58,6 +58,9 @@ properties:
       properties:
         logger: {type: string}
         profile: {type: string}
+        # the log's start on the profile as known [m] (its sample at x is the vehicle at
+        # x + offset_m of the profile's stationing): the centre of the offset search
+        offset_m: {type: number}
       required: [logger, profile]
       additionalProperties: false
     minItems: 1
@@ -113,7 +116,7 @@ properties:
       threshold_m_per_km: {type: number, exclusiveMinimum: 0, default: 14.0}
       merge_gap_m: {type: number, minimum: 0, default: 3.81}
     additionalProperties: false
-  allow_extrapolation: {type: boolean, default: true}
+  allow_extrapolation: {type: boolean, default: false}
   drive_figures: {type: boolean, default: false}
   write_normalised: {type: boolean, default: false}
   drive_netcdf: {type: boolean, default: false}
@@ -260,10 +263,12 @@ properties:
       length_m: {type: number, minimum: 200}
       iso_class: {$ref: "#/definitions/iso_class"}
       seed: {type: integer}
-      speed_kmh: {type: number, minimum: 30}
+      speed_kmh: {type: number, exclusiveMinimum: 0}
       payload_fraction: {type: number, minimum: 0, maximum: 1}
       noise_to_signal: {type: number, minimum: 0}
       max_offset_m: {type: number, exclusiveMinimum: 0, default: 5.0}
+      search_m: {type: ["number", "null"], minimum: 0, default: null}
+      fit_scale: {type: boolean, default: true}
       allow_bounds: {type: boolean, default: false}
       factors: {type: array, items: {type: string}, minItems: 1}
       route: {$ref: "#/definitions/route"}
@@ -277,7 +282,7 @@ properties:
           properties:
             speed_kmh:
               type: array
-              items: {type: number, minimum: 30}
+              items: {type: number, exclusiveMinimum: 0}
               minItems: 1
             payload_fraction: {type: number, minimum: 0, maximum: 1}
             noise_to_signal: {type: number, minimum: 0}

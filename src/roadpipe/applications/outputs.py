@@ -172,6 +172,6 @@ def write_outputs(out_dir, x, z, result: dict, summary: dict, speed_kmh=None,
         if "profile.erd" in tmp:   # the reconstructed profile for ProVAL & co. (speed_kmh stays in the csv)
             from roadpipe.physics import formats
 
-            formats.write_erd(tmp["profile.erd"], x, [z], labels=["elevation_est"],
-                              title=f"roadpipe reconstructed profile | {title}", digits=9)
+            formats.write_profile_erd(tmp["profile.erd"], x, z,
+                                      title=f"roadpipe reconstructed profile | {title}")
     return [out_dir / name for name in names]

@@ -24,6 +24,7 @@ Assessment datasets (``results/assessments/<scenario>.nc``) have dimensions ``re
 from __future__ import annotations
 
 import contextlib
+import math
 from typing import Iterator, Mapping
 
 import matplotlib
@@ -1131,6 +1132,14 @@ def _plain_log_axis(axis) -> None:
         lambda v, _: f"{v:g}" if f"{v:g}"[0] in "25" else ""))
 
 
+def _float_or_nan(value) -> float:
+    """A table cell as a number; empty (a masked segment's IRI) is NaN."""
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return float("nan")
+
+
 def _survey_segments(rows):
     """Segment rows of the survey table (dicts of str or numbers) -> per-drive arrays."""
     by = {}
@@ -1138,7 +1147,7 @@ def _survey_segments(rows):
         d = by.setdefault(str(r["drive"]), {"start": [], "end": [], "iri": []})
         d["start"].append(float(r["start_m"]))
         d["end"].append(float(r["end_m"]))
-        d["iri"].append(float(r["iri_m_per_km"]))
+        d["iri"].append(_float_or_nan(r["iri_m_per_km"]))
     return {k: {n: np.asarray(v, float) for n, v in d.items()} for k, d in by.items()}
 
 
@@ -1174,7 +1183,7 @@ def survey_iri_by_class_figure(rows, *, width_in: float = 7.0) -> Figure:
     whiskers at 1.5 IQR, outliers as points), the segment count under each."""
     by = {}
     for r in rows:
-        if r.get("iso_class"):
+        if r.get("iso_class") and math.isfinite(_float_or_nan(r["iri_m_per_km"])):
             by.setdefault(str(r["iso_class"]), []).append(float(r["iri_m_per_km"]))
     classes = [c for c in ISO_CLASSES if c in by]
     fig, axes = _figure(width_in, 1, 1, height_per_row=3.0)
@@ -1201,8 +1210,9 @@ def survey_map_figure(rows, *, width_in: float = 7.0) -> Figure:
     seg, iri = [], []
     for r in rows:
         vals = [r.get(k) for k in ("start_lon", "start_lat", "end_lon", "end_lat")]
-        if any(v in (None, "", "None") for v in vals):
-            continue
+        if any(v in (None, "", "None") for v in vals) or \
+                not math.isfinite(_float_or_nan(r["iri_m_per_km"])):
+            continue                                 # no position, or masked (no IRI)
         a, b, c, d = (float(v) for v in vals)
         seg.append([(a, b), (c, d)])
         iri.append(float(r["iri_m_per_km"]))

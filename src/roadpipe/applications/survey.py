@@ -70,7 +70,12 @@ from roadpipe.reconstruction import logger
 #: Columns of the survey table (one row per segment), in order.
 TABLE_COLUMNS = ("drive", "segment", "start_m", "end_m", "start_lat", "start_lon", "end_lat",
                  "end_lon", "iri_m_per_km", "iso_class", "gd_n0_m3", "section", "method",
-                 "partial")
+                 "partial", "flag")
+#: ``flag`` of a segment (empty: every station reported inside the trained speed range):
+#: ``masked`` (some stations not reported: outside the operating range, a stop, a gap; the
+#: IRI is then empty when the masked part breaks its run) or ``extrapolated`` (some stations
+#: reconstructed at a speed outside the range the models were trained for, clipped).
+SEGMENT_FLAGS = ("", "masked", "extrapolated")
 #: Metres per degree of latitude (mean Earth radius, as roadpipe.reconstruction.logger's track length).
 _M_PER_DEG = 6371008.8 * math.pi / 180.0
 
@@ -238,6 +243,27 @@ NO_VEHICLE_ENTRY = {"model": UNKNOWN_VEHICLE,
                             "vehicle model; --method kalman needs --vehicle"}
 
 
+def _segment_iri_of_runs(z, x, dx, starts, ends) -> np.ndarray:
+    """Segment IRI [m/km] of a profile with masked (NaN) stations: each finite run its own
+    continuous Golden-Car run with its own 11 m start (as a profilometer restarts after a
+    gap; :func:`roadpipe.physics.assess.iri_of_runs`), a segment the mean rectified slope of
+    its steps, NaN where any of its stations is masked or in a run too short to start."""
+    base = max(1, int(round(0.25 / dx)))
+    steps = np.full(z.size, np.nan)
+    usable = np.zeros(z.size, dtype=bool)
+    for r in assess.finite_runs(z, assess.iri_min_samples(dx)):
+        steps[r.start:r.stop - base] = assess.rectified_slope(z[r], dx, 80.0)
+        usable[r] = True
+    out = np.full(len(starts), np.nan)
+    for k, (a, b) in enumerate(zip(starts, ends)):
+        inside = (x >= a - 1e-9) & (x <= b + 1e-9)
+        step = inside & (x < b - 1e-9)
+        have = steps[step][np.isfinite(steps[step])]   # a run's last 250 mm has no step
+        if usable[inside].all() and have.size:
+            out[k] = 1000.0 * float(have.mean())
+    return out
+
+
 def _segment_rows(name: str, summary: dict, profile: dict, rec, cfg: dict) -> list[dict]:
     """Rows of segments.csv; ``profile`` the reconstruction's ``distance_m``/``elevation_m``."""
     x, z = np.asarray(profile["distance_m"]), np.asarray(profile["elevation_m"])
@@ -246,9 +272,13 @@ def _segment_rows(name: str, summary: dict, profile: dict, rec, cfg: dict) -> li
     # options: from the first station at exact multiples of segment_m (no drift when it is
     # not a whole number of samples), one continuous Golden-Car run, the last (shorter)
     # segment reported and flagged partial. For 100 m at 0.25 m: reconstruct's own segments.
-    table = indices.two_track_indices(z, None, dx, segment_m=float(summary["segment_m"]),
+    gaps = ~np.isfinite(z)
+    filled = np.interp(x, x[~gaps], z[~gaps]) if gaps.any() else z
+    table = indices.two_track_indices(filled, None, dx, segment_m=float(summary["segment_m"]),
                                       start_m=float(x[0]))["segments"]
     starts, ends, iri = table["start_m"], table["end_m"], table["iri_left"]
+    if gaps.any():
+        iri = _segment_iri_of_runs(z, x, dx, starts, ends)
     band = tuple(cfg["assessment"]["classify_band_cpm"])
     nper = int(cfg["assessment"]["welch_nperseg"])
     # chainage of the reconstruction -> lat/lon (the logger's fixes, interpolated by
@@ -258,14 +288,27 @@ def _segment_rows(name: str, summary: dict, profile: dict, rec, cfg: dict) -> li
     info = (summary.get("source") or {}).get("stationing_info")
     start_ll, end_ll = _lat_lon_at(rec, starts, info), _lat_lon_at(rec, ends, info)
     lengths = ends - starts
-    sections = indices.homogeneous_sections(iri, lengths) if iri.size > 1 else []
+    # homogeneous sections of the segments with an IRI; a masked segment (no IRI) joins the
+    # section of the segment before it
+    fin = np.flatnonzero(np.isfinite(iri))
+    sections = indices.homogeneous_sections(iri[fin], lengths[fin]) if fin.size > 1 else []
     sec_of = np.zeros(iri.size, dtype=int)
     for k, sec in enumerate(sections):
-        sec_of[int(sec["first"]):int(sec["stop"])] = k
-    segs = []
+        sec_of[fin[int(sec["first"])]:] = k
+    segs, flags = [], []
+    speed = summary.get("speed") or {}
+    lo_hi = speed.get("trained_range_kmh") if speed.get("clipped") else None
+    v = np.asarray(profile.get("speed_kmh", np.full(x.size, np.nan)), float)
     for a, b in zip(starts, ends):
-        seg = z[(x >= a - 1e-9) & (x <= b + 1e-9)]
+        inside = (x >= a - 1e-9) & (x <= b + 1e-9)
+        seg = z[inside]
         segs.append(seg[np.isfinite(seg)])
+        if not np.isfinite(seg).all():
+            flags.append("masked")
+        elif lo_hi is not None and ((v[inside] < lo_hi[0] - 1e-9) | (v[inside] > lo_hi[1] + 1e-9)).any():
+            flags.append("extrapolated")
+        else:
+            flags.append("")
     classes = [{"iso_class": "", "gd_n0_m3": float("nan")}] * len(segs)   # too short to classify
     for m in {seg.size for seg in segs if seg.size >= 8}:   # equal lengths: one Welch call
         idx = [k for k, seg in enumerate(segs) if seg.size == m]
@@ -284,7 +327,8 @@ def _segment_rows(name: str, summary: dict, profile: dict, rec, cfg: dict) -> li
                      "start_lat": la, "start_lon": lo, "end_lat": lb, "end_lon": lob,
                      "iri_m_per_km": float(v), "iso_class": cls["iso_class"],
                      "gd_n0_m3": float(cls["gd_n0_m3"]), "section": int(sec_of[k]),
-                     "method": summary["model"]["family"], "partial": bool(table["partial"][k])})
+                     "method": summary["model"]["family"], "partial": bool(table["partial"][k]),
+                     "flag": flags[k]})
     return rows
 
 
@@ -307,6 +351,31 @@ def _write_rows(path: Path, rows: list[dict]) -> Path:
 
 #: Columns of ``survey/drives.csv`` (one row per logger file), in order.
 DRIVE_COLUMNS = ("file", "status", "reason", "km", "segments")
+#: Statuses of a reconstructed drive (its segments are in the survey table): ``ok`` (every
+#: station reported, inside the range the models were trained for), ``partial`` (stretches
+#: masked: outside the vehicle's operating range, a stop, a gap; their segments' IRI empty),
+#: ``extrapolated`` (``allow_extrapolation``: reported with the speed clipped where it left
+#: the range). ``refused``: nothing reconstructed.
+RECONSTRUCTED = ("ok", "partial", "extrapolated")
+
+
+def drive_status(summary: dict) -> tuple[str, str]:
+    """``(status, reason)`` of a reconstructed drive from its summary (:data:`RECONSTRUCTED`):
+    a drive is ``ok`` only when nothing was masked and no speed was clipped."""
+    speed = summary.get("speed") or {}
+    masked = summary.get("masked") or {}
+    lo_hi = speed.get("trained_range_kmh")
+    seen = f"{speed.get('min_kmh', float('nan')):.3g}-{speed.get('max_kmh', float('nan')):.3g} km/h"
+    if speed.get("clipped"):
+        return "extrapolated", (f"speed {seen} left the {lo_hi[0]:.3g}-{lo_hi[1]:.3g} km/h the "
+                                f"models were trained for on {100 * speed['outside_share']:.3g} % "
+                                "of the drive: reconstructed there with the speed clipped "
+                                "(allow_extrapolation)")
+    if masked.get("stations"):
+        why = "; ".join(dict.fromkeys(st.get("reason", "") for st in masked.get("stretches", [])))
+        return "partial", (f"{masked['length_m']:.4g} m ({100 * masked['share']:.3g} %) masked: "
+                           f"{why}")
+    return "ok", ""
 #: File name of a drive's status beside its other outputs (the rule's declared output).
 STATUS_FILE = "status.json"
 
@@ -409,7 +478,8 @@ def run_drive(logger_path, out_dir, models_dir, cfg: dict) -> dict:
     else:
         span = [float(v) for v in summary["reconstructed_span_m"]]
         t = summary["record_duration_s"]
-        status = {"file": str(logger_path), "status": "ok", "reason": "",
+        kind, why = drive_status(summary)
+        status = {"file": str(logger_path), "status": kind, "reason": why,
                   "km": (span[1] - span[0]) / 1000.0, "seconds": time.perf_counter() - start,
                   "drive_seconds": t, "segments": int(summary["segment_rows"])}
     io.write_json(out_dir / STATUS_FILE, status)
@@ -435,13 +505,14 @@ def survey_table(status_files, table_csv, geojson, drives_csv=None) -> dict:
     rows, drive_rows = [], []
     for f, st in zip(status_files, statuses):
         seg = []
-        if st["status"] == "ok":
+        done = st["status"] in RECONSTRUCTED
+        if done:
             seg = _read_rows(Path(f).with_name("segments.csv"))
         rows += seg
         drive_rows.append({"file": Path(st["file"]).name, "status": st["status"],
                            "reason": st.get("reason", ""),
-                           "km": f"{st['km']:.4f}" if st["status"] == "ok" else "",
-                           "segments": len(seg) if st["status"] == "ok" else 0})
+                           "km": f"{st['km']:.4f}" if done else "",
+                           "segments": len(seg) if done else 0})
     _write_rows(Path(table_csv), rows)
     if drives_csv is not None:
         write_table(drives_csv, drive_rows, DRIVE_COLUMNS)
@@ -460,9 +531,9 @@ def survey_table(status_files, table_csv, geojson, drives_csv=None) -> dict:
             "type": "LineString", "coordinates": [[props["start_lon"], props["start_lat"]],
                                                   [props["end_lon"], props["end_lat"]]]}})
     io.write_json(geojson, {"type": "FeatureCollection", "features": features})
-    n_ok = sum(st["status"] == "ok" for st in statuses)
-    return {"segments": len(rows), "drives": len(statuses), "ok": n_ok,
-            "refused": len(statuses) - n_ok}
+    count = {k: sum(st["status"] == k for st in statuses) for k in RECONSTRUCTED}
+    return {"segments": len(rows), "drives": len(statuses), **count,
+            "refused": len(statuses) - sum(count.values())}
 
 
 # ----------------------------------------------------------------------------- ERD, localized
@@ -521,10 +592,13 @@ def localized_rows(name: str, x_m, z_m, rec, base_m: float, threshold_m_per_km: 
     """
     x, z = np.asarray(x_m, dtype=float), np.asarray(z_m, dtype=float)
     dx = io.uniform_spacing(x)
-    res = indices.localized_roughness(z, dx, float(threshold_m_per_km), base_m=float(base_m),
-                                      start_m=float(x[0]), merge_gap_m=float(merge_gap_m))
+    found = []
+    # masked (NaN) stations: each unmasked run on its own, as a profilometer restarts
+    for run in assess.finite_runs(z, assess.iri_min_samples(dx) + int(math.ceil(float(base_m) / dx))):
+        res = indices.localized_roughness(z[run], dx, float(threshold_m_per_km), base_m=float(base_m),
+                                          start_m=float(x[run.start]), merge_gap_m=float(merge_gap_m))
+        found += res["left"]["exceedances"]
     rows = []
-    found = res["left"]["exceedances"]
     ends = _lat_lon_at(rec, [e["start_m"] for e in found] + [e["end_m"] for e in found],
                        stationing_info)
     for k, e in enumerate(found):
@@ -566,13 +640,13 @@ def drive_exports(name: str, out_dir, rec, cfg: dict, profile: dict | None = Non
     ``{"erd": written or not, "exceedances": rows of localized.csv}``.
     """
     out_dir = Path(out_dir)
-    p = profile or io.read_csv_columns(out_dir / "profile.csv", ["distance_m", "elevation_m"])
+    p = profile or io.read_csv_columns(out_dir / "profile.csv", ["distance_m", "elevation_m"],
+                                       gappy=["elevation_m"])
     x, z = np.asarray(p["distance_m"], float), np.asarray(p["elevation_m"], float)
     erd = str(cfg.get("profile_format", "csv")) == "erd"
     if erd:
-        formats.write_erd(out_dir / ERD_FILE, x, [z], labels=["elevation_est"],
-                          title=f"roadpipe survey {name} reconstructed profile ({cfg['method']})",
-                          digits=9)
+        formats.write_profile_erd(out_dir / ERD_FILE, x, z,
+                                  title=f"roadpipe survey {name} reconstructed profile ({cfg['method']})")
     else:
         (out_dir / ERD_FILE).unlink(missing_ok=True)
     loc = localized_config(cfg)
@@ -591,7 +665,7 @@ def localized_table(status_files, out_csv, summary_json, localized: dict) -> dic
     rows, km, ok, with_any = [], 0.0, 0, 0
     for f in status_files:
         st = json.loads(Path(f).read_text())
-        if st["status"] != "ok":
+        if st["status"] not in RECONSTRUCTED:
             continue
         ok += 1
         km += float(st["km"])
@@ -640,8 +714,9 @@ def repeated_segments(rows: list[dict], tolerance_m: float) -> list[dict]:
     before drive b in the table's order, ``difference_percent`` = 100 (b - a) / ((a + b) / 2):
     the symmetric relative difference (neither run is the reference).
     """
-    seg = [r for r in rows if all(str(r.get(k, "")) not in ("", "None", "nan")
-                                  for k in ("start_lat", "start_lon", "end_lat", "end_lon"))]
+    seg = [r for r in rows if all(str(r.get(k, "")) not in ("", "None", "nan")   # masked: no IRI
+                                  for k in ("start_lat", "start_lon", "end_lat", "end_lon",
+                                            "iri_m_per_km"))]
     if not seg:
         return []
     f = {k: np.array([float(r[k]) for r in seg]) for k in ("start_lat", "start_lon", "end_lat",

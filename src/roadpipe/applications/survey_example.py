@@ -11,7 +11,7 @@ import numpy as np
 
 from roadpipe import io
 from roadpipe.applications import generalisation
-from roadpipe.applications.survey import (ACCURACY_COLUMNS, ACCURACY_SEGMENT_COLUMNS, MALFORMED_CELL, MALFORMED_ROW, TARGET_MEDIAN_BAND_R, TARGET_P90_IRI_ERROR_PERCENT, UNKNOWN_VEHICLE, drive_spec, example_files, road_cfg, write_table)
+from roadpipe.applications.survey import (ACCURACY_COLUMNS, ACCURACY_SEGMENT_COLUMNS, MALFORMED_CELL, MALFORMED_ROW, RECONSTRUCTED, TARGET_MEDIAN_BAND_R, TARGET_P90_IRI_ERROR_PERCENT, UNKNOWN_VEHICLE, drive_spec, example_files, road_cfg, write_table)
 from roadpipe.estimators import selfcal
 from roadpipe.physics import assess
 from roadpipe.physics import indices
@@ -325,8 +325,11 @@ def drive_accuracy(profile_csv, summary_json, truth_csv, cfg: dict) -> tuple[dic
       (:func:`roadpipe.physics.indices.two_track_indices` with ``segment_m`` from the first station,
       as segments.csv; the last, partial segment included as the table reports it) and
       ``iri_error_percent`` = 100 (estimate - true) / true.
+
+    A drive with masked stretches (status ``partial``) is scored on its reported stations
+    only, the estimate and the truth spliced alike across each masked stretch.
     """
-    p = io.read_csv_columns(profile_csv, ["distance_m", "elevation_m"])
+    p = io.read_csv_columns(profile_csv, ["distance_m", "elevation_m"], gappy=["elevation_m"])
     t = io.read_csv_columns(truth_csv, ["distance_m", "elevation_m"])
     x, z = np.asarray(p["distance_m"], float), np.asarray(p["elevation_m"], float)
     ok = np.isfinite(z)
@@ -419,14 +422,14 @@ def accuracy(status_files, truth_files, cfg: dict, out_csv, out_md, out_json,
     for sf, tf in zip(status_files, truth_files):
         st = json.loads(Path(sf).read_text())
         name = Path(sf).parent.name
-        if st["status"] != "ok":
+        if st["status"] not in RECONSTRUCTED:
             rows.append({"drive": name, "kind": kinds.get(name, ""), "status": st["status"]})
             continue
         row, s = drive_accuracy(Path(sf).with_name("profile.csv"),
                                 Path(sf).with_name("summary.json"), tf, cfg)
-        rows.append({**row, "kind": kinds.get(name, ""), "status": "ok"})
+        rows.append({**row, "kind": kinds.get(name, ""), "status": st["status"]})
         segs += s
-    ok = [r for r in rows if r["status"] == "ok"]
+    ok = [r for r in rows if r["status"] in RECONSTRUCTED]
     r_all = np.array([r["band_r"] for r in ok], float)
     e_all = np.abs(np.array([s["iri_error_percent"] for s in segs], float))
     summary = {

@@ -304,6 +304,24 @@ def format_erd(distance_m, tracks, labels=None, title: str = "", digits: int | N
     return "\n".join(head) + "\n" + body
 
 
+def write_profile_erd(path, distance_m, elevation_m, title: str = "") -> dict:
+    """A reconstructed profile as text ERD (one channel ``elevation_est``, metres, 9
+    significant digits, :func:`write_erd`). ERD has no missing value: a profile with masked
+    (NaN) stations is written over its longest unmasked run (the rest stays in profile.csv),
+    and the title says which span. Returns ``{"span_m": [first, last], "whole": bool}``."""
+    x, z = np.asarray(distance_m, float), np.asarray(elevation_m, float)
+    runs = assess.finite_runs(z, 2)
+    if not runs:
+        raise ValueError("an ERD profile needs at least two unmasked stations")
+    whole = len(runs) == 1 and runs[0] == slice(0, z.size)
+    run = max(runs, key=lambda r: r.stop - r.start)
+    if not whole:
+        title = (f"{title} | longest unmasked run {x[run.start]:.6g}-{x[run.stop - 1]:.6g} m "
+                 "(masked stretches: see profile.csv)")
+    write_erd(path, x[run], [z[run]], labels=["elevation_est"], title=title, digits=9)
+    return {"span_m": [float(x[run.start]), float(x[run.stop - 1])], "whole": bool(whole)}
+
+
 def write_erd(path, distance_m, tracks, labels=None, title: str = "",
               digits: int | None = None) -> Path:
     """Write :func:`format_erd` to ``path`` atomically."""

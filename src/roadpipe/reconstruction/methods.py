@@ -160,27 +160,26 @@ def reconstruct_all(model_set: ModelSet, channels: dict, speed_kmh: float, proto
 
 
 def check_speed_range(speed_kmh, trained_kmh, family: str, allow: bool = False):
-    """The speed at every grid sample against a range model's trained range.
+    """The speed at every grid sample against a range model's trained range (the vehicle's
+    operating range its models were trained for).
 
-    * **Below** ``trained_kmh[0]`` (a slow-down, a stop merged by the resampling into a
-      station at about 0 km/h): the model runs there with the speed clipped to the range and
-      the stations are returned in ``below``, to be masked (reported as NaN, see
-      :class:`RangeModel`); never a refusal by itself.
-    * **Above** ``trained_kmh[1]``: an InputError naming the range, the speeds seen and the
-      share above, unless ``allow`` (``--allow-extrapolation``): then the speed is clipped
-      there too and a warning says how many samples were affected.
-    * With ``allow`` nothing is to be masked: the model is used outside its range with the
-      speed clipped, below as above (``below`` is all False; the warning counts both), as the
-      workflow's scenarios and the survey run it.
+    * **Outside** ``trained_kmh`` (a slow-down, a stop merged by the resampling into a station
+      at about 0 km/h, or faster than the training drives): the model runs there with the
+      speed clipped to the range and the stations are returned in ``outside``, to be masked
+      (reported as NaN, see :class:`RangeModel`); never a refusal by itself. A profile
+      computed at a speed the model was not trained for is not reported.
+    * With ``allow`` (``--allow-extrapolation``) nothing is masked: the model is used outside
+      its range with the speed clipped and a warning says how many samples were affected
+      (``info["clipped"]``), which the survey reports as an extrapolated drive, never ``ok``.
 
     1e-9 km/h tolerance either side.
 
     Returns
     -------
-    (speed_used_kmh, below, warnings, info)
-        ``below`` bool per sample; ``info`` for the summary: min/max/mean seen, trained
+    (speed_used_kmh, outside, warnings, info)
+        ``outside`` bool per sample; ``info`` for the summary: min/max/mean seen, trained
         range, ``outside_share``/``outside_samples`` (below or above), ``below_samples``,
-        ``above_samples``, ``clipped``.
+        ``above_samples``, ``clipped`` (the model used a clipped speed on reported stations).
     """
     v = np.asarray(speed_kmh, dtype=float)
     lo, hi = (float(s) for s in trained_kmh)
@@ -191,13 +190,7 @@ def check_speed_range(speed_kmh, trained_kmh, family: str, allow: bool = False):
             "mean_kmh": float(v.mean()), "trained_range_kmh": [lo, hi],
             "outside_share": share, "outside_samples": int(outside.sum()),
             "below_samples": int(below.sum()), "above_samples": int(above.sum()),
-            "clipped": bool(outside.any())}
-    if above.any() and not allow:
-        raise InputError(
-            f"the record's speed spans {v.min():.3g}-{v.max():.3g} km/h: {100 * above.mean():.3g} "
-            f"% of its {v.size} samples ({int(above.sum())}) are above the {lo:.3g}-{hi:.3g} km/h "
-            f"the {family} model was trained for; pass --allow-extrapolation to clip the speed "
-            "the model uses to that range")
+            "clipped": bool(allow and outside.any())}
     warnings = []
     if allow and outside.any():
         warnings.append(
@@ -205,8 +198,8 @@ def check_speed_range(speed_kmh, trained_kmh, family: str, allow: bool = False):
             f"its {v.size} samples ({int(outside.sum())}) are outside the {lo:.3g}-{hi:.3g} km/h "
             f"the {family} model was trained for: the speed the model uses was clipped to the "
             "range there, not masked (--allow-extrapolation)")
-        below = np.zeros_like(below)
-    return np.clip(v, lo, hi), below, warnings, info
+        outside = np.zeros_like(outside)
+    return np.clip(v, lo, hi), outside, warnings, info
 
 
 def dilate(mask, before: int, after: int) -> np.ndarray:
@@ -644,14 +637,15 @@ class RangeModel(Reconstructor):
     :data:`roadpipe.reconstruction.store.RANGE_CHANNEL_SETS`): the record is reconstructed by
     the model with the most channels the record has (both when present).
 
-    **Masking.** Stations below the model's trained minimum speed (a slow-down, a stop) are
-    reconstructed with the speed clipped to that minimum and reported as NaN, widened by
-    :data:`RANGE_MASK_MARGIN` x the tap window on each side (the FIR's output at a station
-    within the window's reach of a clipped sample is computed partly from it); the record's
-    own masked stretches (:attr:`DriveRecord.mask`) are NaN too. Only a record with nothing
-    left is refused. Above the trained range: refused unless ``allow_extrapolation``, which
-    uses the model outside its range with the speed clipped, below as above, and masks
-    nothing for speed (the workflow's scenarios and the survey).
+    **Masking.** Stations outside the model's trained speed range (a slow-down, a stop, a
+    stretch faster than the training drives) are reconstructed with the speed clipped to the
+    range and reported as NaN, widened by :data:`RANGE_MASK_MARGIN` x the tap window on each
+    side (the FIR's output at a station within the window's reach of a clipped sample is
+    computed partly from it); the record's own masked stretches (:attr:`DriveRecord.mask`)
+    are NaN too. Only a record with nothing left is refused. ``allow_extrapolation`` instead
+    uses the model outside its range with the speed clipped and masks nothing for speed (the
+    workflow's scenarios, which score what the model does there), with a warning and
+    ``speed.clipped`` in the summary.
     """
 
     def __init__(self, name: str, model_set: ModelSet, allow_extrapolation: bool = False):
@@ -684,25 +678,30 @@ class RangeModel(Reconstructor):
                              f"{', '.join(record.channels) or 'none'} (the {ms.family} models "
                              f"here read: {have})")
         lo_hi = model.info()["speed_range_kmh"]
-        v_used, below, warnings, speed_info = check_speed_range(
+        v_used, outside, warnings, speed_info = check_speed_range(
             record.speed_kmh, lo_hi, ms.family, self.allow_extrapolation)
         chans = {c: record.channels[c] for c in model.channels}
         mask, stretches = record_mask(record)
         slow = None
-        if below.any():
+        if outside.any():
             back, ahead = model.info()["window_samples"]
-            slow = dilate(below, int(math.ceil(RANGE_MASK_MARGIN * ahead)),
-                          int(math.ceil(RANGE_MASK_MARGIN * back)))
-            stretches += mask_stretches(
-                record.distance_m, slow,
-                f"speed below the {lo_hi[0]:.3g} km/h the model was trained for (and "
-                f"{RANGE_MASK_MARGIN:g} x its tap window around it)")
+            widen = (int(math.ceil(RANGE_MASK_MARGIN * ahead)), int(math.ceil(RANGE_MASK_MARGIN * back)))
+            slow = dilate(outside, *widen)
+            v = np.asarray(record.speed_kmh, float)
+            for side, hit, limit in (("below", v < lo_hi[0], lo_hi[0]), ("above", v > lo_hi[1], lo_hi[1])):
+                if (hit & outside).any():
+                    stretches += mask_stretches(
+                        record.distance_m, dilate(hit & outside, *widen),
+                        f"speed {side} the {limit:.3g} km/h the model was trained for (and "
+                        f"{RANGE_MASK_MARGIN:g} x its tap window around it)")
             mask = slow if mask is None else (mask | slow)
         if mask is not None and mask.all():
             why = [] if slow is None else [
                 f"the record's speed is {speed_info['min_kmh']:.3g}-{speed_info['max_kmh']:.3g} "
-                f"km/h, below the {lo_hi[0]:.3g}-{lo_hi[1]:.3g} km/h the model was trained for "
-                f"on {100 * below.mean():.3g} % of it"]
+                f"km/h, {'below' if speed_info['above_samples'] == 0 else 'outside'} the "
+                f"{lo_hi[0]:.3g}-{lo_hi[1]:.3g} km/h the model was trained for on "
+                f"{100 * outside.mean():.3g} % of it; --allow-extrapolation reconstructs it "
+                "with the speed clipped"]
             if record.mask is not None:
                 why.append("the record's own masked stretches")
             _refuse_all_masked(record, name, "; ".join(why))
@@ -958,7 +957,7 @@ class KalmanRoute(Reconstructor):
                    "seed": int(st.seed), "unladen_gvw_kg": gvw},
             speed={"per_sample": True, "min_kmh": float(v_rec.min()), "max_kmh": float(v_rec.max()),
                    "mean_kmh": float(v_rec.mean()), "min_model_kmh": KALMAN_MIN_SPEED_KMH,
-                   "below_samples": int(below.sum()), "clipped": bool(below.any())},
+                   "below_samples": int(below.sum()), "clipped": False},   # masked, not reported
             iri=interval, class_probabilities=probs, calibration=calibration,
             payload_fraction=float(payload), warnings=warnings,
             seconds=time.perf_counter() - t0,
