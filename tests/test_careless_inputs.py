@@ -224,7 +224,9 @@ def test_netcdf_record_coordinates_are_found_by_their_role(drive, reference, tmp
     assert run(capsys, "reconstruct", path, *KALMAN, "--out", tmp_path / "out")[0] == 0
     assert iri(tmp_path / "out") == pytest.approx(reference, rel=1e-6)
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
-    assert any("coordinate 'time'" in w for w in summary["warnings"])
+    # read by its role and converted from ms: routine, the data confirmed it
+    assert any("coordinate 'time'" in n for n in summary["notes"])
+    assert not any("coordinate 'time'" in w for w in summary["warnings"])
     rec = logger.read_logger(path)
     np.testing.assert_allclose(rec.time_s, drive["time_s"], rtol=1e-12, atol=1e-12)
 

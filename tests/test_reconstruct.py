@@ -305,7 +305,8 @@ def test_time_based_and_resampled_records(models, record, user_columns, tmp_path
                                           "accel_sprung_mps2": np.interp(tf, t, a)})
     got = rc.run(fine, tmp_path / "fine", models_dir=models, method="network")
     assert got["resampling"].startswith("resampled from 0.125 m")
-    assert got["resampling"] in got["warnings"]
+    # routine (finer than the grid, low-passed as the training data): a note, not a warning
+    assert got["resampling"] in got["notes"] and got["resampling"] not in got["warnings"]
     assert got["iri_m_per_km"] == pytest.approx(ref["iri_m_per_km"], rel=0.25)
     # a speed that varies by more than 10 %: distance from the integrated speed, a warning
     v = 40.0 * (1 + 0.15 * np.sin(2 * np.pi * t / t[-1]))

@@ -166,9 +166,10 @@ def run(input_path, out_dir, *, speed_kmh=None, models_dir="results/models",
     if scale == "auto":
         _auto_distance_scale(rec, vehicle, models_dir, input_path, say)
     warnings += list(rec.warnings)
+    notes = list(rec.notes)
     grid, note = pipeline.to_grid(rec, dx)
-    if note:
-        warnings.append(note)
+    if note:   # low-passed onto the grid: routine; interpolated only (coarser): a warning
+        (notes if pipeline.resampling_is_routine(rec, dx) else warnings).append(note)
     if entry.needs_models:
         past, future = ms.window_samples
         need = past + future + max(int(assessment["welch_nperseg"]), int(math.ceil(11.0 / dx)) + 2)
@@ -198,7 +199,8 @@ def run(input_path, out_dir, *, speed_kmh=None, models_dir="results/models",
         rc.model.update(models_dir=str(models_dir),
                         manifest_sha256=rc.model["vehicle"].get("manifest_sha256", ""))
     summary = summary_of(rc, result, method=method, segment_m=segment_m, record=rec, grid=grid,
-                         span=span, resampling=note, assessment=assessment, warnings=warnings)
+                         span=span, resampling=note, assessment=assessment, warnings=warnings,
+                         notes=notes)
     if profile_out is not None:
         profile_out.update(distance_m=xs, elevation_m=zs, speed_kmh=vs)
     say(f"writing {out_dir}/")
@@ -234,8 +236,16 @@ def _auto_distance_scale(rec, vehicle, models_dir, input_path, say) -> None:
 
 
 def summary_of(rc, result: dict, *, method: str, segment_m: float, record, grid, span,
-               resampling, assessment: dict, warnings: list) -> dict:
+               resampling, assessment: dict, warnings: list, notes: list | None = None) -> dict:
     """summary.json of one reconstruction (its keys are what users' scripts read: keep them).
+
+    ``warnings``: what a user should act on (a speed gap's position uncertainty, speeds
+    outside the trained range, a record coarser than the grid, a vehicle or calibration that
+    does not fit, ...). ``notes``: the routine conversions behind the result -- a record
+    finer than the grid low-passed onto it (``resampling`` holds the same text), units the
+    data confirmed, gravity removed at its level -- each one sentence, a list (empty when
+    nothing was converted). Decision: a routine note among the warnings hid the real ones
+    (every survey drive's only warning was its resampling).
 
     ``masked``: the stations reported as NaN (``stations``, ``length_m``, ``share`` and the
     ``stretches`` with their reasons: below the model's trained speed, a stop, the record's
@@ -303,6 +313,7 @@ def summary_of(rc, result: dict, *, method: str, segment_m: float, record, grid,
         "assessment": assessment,
         "source": record.source,
         "warnings": warnings,
+        "notes": list(notes or []),
     })
     return summary
 

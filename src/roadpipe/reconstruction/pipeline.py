@@ -51,6 +51,19 @@ def to_grid(record: Record, dx_m: float) -> tuple[DriveRecord, str | None]:
                        mask_reasons=list(record.masked)), note
 
 
+def resampling_is_routine(record: Record, dx_m: float) -> bool:
+    """Whether putting ``record`` on the ``dx_m`` grid (:func:`to_grid`) is a routine note
+    rather than a warning: True for a record finer than the grid (median step between its
+    distinct positions below ``dx_m``), which is low-passed and sampled as the models'
+    training drives were -- every time-logged drive (a 200 Hz IMU at 60 km/h is 0.08 m apart)
+    goes through it, nothing to act on; False for one as coarse as the grid or coarser, which
+    is interpolated only, so wavelengths shorter than two of its steps are missing from the
+    profile (say so where a user reads warnings)."""
+    x = np.unique(np.asarray(record.distance_m, dtype=float))
+    steps = np.diff(x)
+    return bool(steps.size and float(np.median(steps)) < dx_m * (1 - 1e-6))
+
+
 def stretch_mask(distance_m, stretches) -> np.ndarray | None:
     """Stations of ``distance_m`` inside any stretch ``{"start_m", "end_m", ...}`` (True);
     None when there is none."""

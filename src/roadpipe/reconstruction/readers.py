@@ -67,6 +67,10 @@ class Record:
         [m, in the record's ``distance_m``] (e.g. a speed gap too long to bridge): the
         reconstruction there is NaN (:func:`roadpipe.reconstruction.pipeline.to_grid` turns
         them into :attr:`DriveRecord.mask`).
+    notes : list of str
+        Routine conversions the data confirmed (a unit converted, gravity removed at its
+        level, a coordinate read by its role), for the reconstruction's ``notes``; what a user
+        should act on is in ``warnings``.
     """
 
     distance_m: np.ndarray
@@ -76,6 +80,7 @@ class Record:
     warnings: list = field(default_factory=list)
     sample_speed_kmh: np.ndarray | None = None
     masked: list = field(default_factory=list)
+    notes: list = field(default_factory=list)
 
 
 def _suggest(missing: str, found) -> str:
@@ -361,7 +366,9 @@ def read_record(path, channels, speed_kmh: float | None = None,
         Forced units, any of :data:`UNIT_DEFAULTS` (``accel_units``: g | mps2, ``time_units``:
         s | ms | us | ns, ``speed_units``: kmh | mps, ``gravity``: remove | keep); by default
         each is decided from the file (:func:`_read_columns`). What was decided is in
-        ``source["units"]``; a conversion (or gravity removed) is also a warning.
+        ``source["units"]``; a conversion (or gravity removed) is also in ``Record.notes``
+        (routine: the data confirmed it), a gravity level below zero (the sensor axis may point
+        down) in ``Record.warnings``.
 
     Raises
     ------
@@ -382,7 +389,11 @@ def read_record(path, channels, speed_kmh: float | None = None,
                                   distance_scale)
     changed = ("x 9.80665", "x 3.6", "to s)", "to m)", "subtracted the record's mean",
                "netCDF coordinate")
-    record.warnings[:0] = [n for n in notes if any(k in n for k in changed)]
+    done = [n for n in notes if any(k in n for k in changed)]
+    # routine (the data confirmed the unit): a note; a sensor axis that may point down: act
+    act = [n for n in done if "sensor axis may point down" in n]
+    record.notes[:0] = [n for n in done if n not in act]
+    record.warnings[:0] = act
     return record
 
 
