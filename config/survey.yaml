@@ -230,7 +230,8 @@ calibration:
   # the factors within +-max_offset_m. survey/calibration.json's "alignment" says how (the
   # coarse peak, its support and sharpness, the refined offset_m). Measured on the truck's
   # 1.2 km test road (logs 0, 30 and 100 m early or late): the start within 0.011 m by the
-  # search, 0.0001 m after the fit; a stationing 0.5 % long found to 2e-5.
+  # search, 0.0001 m after the fit; a stationing 0.5 % long or 1 % short: its scale within
+  # 9e-6 / 2.1e-5.
   max_offset_m: 5.0          # refinement window: the fitted offset within +- this of the search's
   search_m: null             # half-width of the search about an entry's offset_m (else 0) [m];
                              # null: the longer of profile and record; 0: no search (the fit alone)

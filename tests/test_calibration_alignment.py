@@ -201,3 +201,97 @@ def test_wrong_profile_is_said_before_the_bound(drive):
     assert cal.alignment["start"].startswith("given offset_m")
     why = cal.refusal()
     assert why.startswith("poor fit") and "; so " in why and "sits on its bound" in why
+
+
+# ----------------------------------------------------------------------------- the command
+@pytest.fixture(scope="module")
+def early_files(drive, tmp_path_factory):
+    """The measured profile (0-1200 m) and a 700 m record of a log started 30 m before its
+    zero, the record's own distance_m from 0, as CSV files."""
+    d = tmp_path_factory.mktemp("early")
+    io.write_csv_columns(d / "profile.csv", {"distance_m": drive["px"], "elevation_m": drive["pz"]})
+    ch, rx = record(drive, -30.0, length_m=700.0)
+    io.write_csv_columns(d / "rec.csv", {"distance_m": rx, "speed_kmh": np.full(rx.size, SPEED),
+                                         **ch})
+    return d
+
+
+@pytest.mark.slow
+def test_calibrate_command_finds_and_reports_the_start(early_files, tmp_path, capsys):
+    """`roadpipe calibrate` on a log 30 m early: the offset found (measured -30.0000 m), the
+    JSON says how (the coarse peak, its quality, the refined value), the vehicle file's
+    provenance too; with --no-offset --record-offset-m the offset is the one given."""
+    models = tmp_path / "models"
+    argv = ["calibrate", str(early_files / "rec.csv"), "--profile",
+            str(early_files / "profile.csv"), "--models", str(models), "--json"]
+    assert cli.main(argv) == 0, capsys.readouterr().err
+    out = json.loads(capsys.readouterr().out)
+    assert out["offset_m"] == pytest.approx(-30.0, abs=0.5)
+    a = out["alignment"]
+    assert a["start"] == "coarse alignment" and a["coarse"]["offset_m"] == pytest.approx(-30.0, abs=0.05)
+    assert a["coarse"]["support"] > 0.5 and not a["coarse"]["weak"] and a["offset_m"] == out["offset_m"]
+    assert "# alignment:" in (models / "vehicle" / "calibrated.yaml").read_text()
+    assert cli.main([*argv[:-1], "--no-offset", "--record-offset-m", "-30"]) == 0
+    text = capsys.readouterr().out
+    assert "offset: -30.000 m" in text and "given offset_m, not searched" in text
+
+
+def test_calibrate_help_says_how_the_start_is_found(capsys):
+    with pytest.raises(SystemExit):
+        cli.main(["calibrate", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    for words in ("--record-offset-m", "--search-m", "--no-scale", "refinement window",
+                  "cross-correlation over the whole profile", "poor fit"):
+        assert words in text, words
+
+
+# ----------------------------------------------------------------------------- the survey
+def test_calibration_files_entry_takes_offset_m(tmp_path):
+    """The survey config's calibration_files entry carries offset_m: the schema accepts it,
+    user_calibration_set passes it on."""
+    import copy
+    import yaml
+    from pathlib import Path
+    from roadpipe.applications import specs, survey_model
+
+    root = Path(__file__).resolve().parents[1]
+    cfg = yaml.safe_load((root / "config" / "survey.yaml").read_text())
+    for name in ("log.csv", "prof.csv"):
+        (tmp_path / name).write_text("x\n")
+    cfg["calibration_files"] = [{"logger": str(tmp_path / "log.csv"),
+                                 "profile": str(tmp_path / "prof.csv"), "offset_m": -40.0}]
+    cfg["calibration"]["search_m"] = 20.0
+    checked = copy.deepcopy(cfg)
+    specs.validate_config(checked, root / "workflow" / "schemas" / "survey.schema.yaml", "survey config")
+    assert checked["calibration"]["fit_scale"] is True
+    got = survey_model.user_calibration_set(cfg)
+    assert got[0]["offset_m"] == -40.0 and set(got[0]) == {"logger", "profile", "offset_m"}
+
+
+@pytest.mark.slow
+def test_survey_calibration_honours_an_entry_offset(tmp_path):
+    """The survey's calibration (survey_model.calibrate) on the example's stretch whose
+    profile starts 40 m after the log did: with the entry's offset_m -40 and a search of
+    +-10 m about it the start is found (measured -40.000 m) and calibration.json says how."""
+    import yaml
+    from pathlib import Path
+    from roadpipe.applications import survey_example, survey_model
+
+    root = Path(__file__).resolve().parents[1]
+    cfg = yaml.safe_load((root / "config" / "survey.yaml").read_text())
+    cfg["calibration"].update(length_m=400.0, search_m=10.0)
+    logger, full = tmp_path / "logger.csv", tmp_path / "full.csv"
+    survey_example.calibration_files(cfg, survey_example.true_vehicle(cfg), logger, full)
+    prof = io.read_csv_columns(full, ["distance_m", "elevation_m"])
+    keep = prof["distance_m"] >= 40.0
+    io.write_csv_columns(tmp_path / "profile.csv", {"distance_m": prof["distance_m"][keep] - 40.0,
+                                                    "elevation_m": prof["elevation_m"][keep]})
+    from roadpipe.physics import vehicle as _vehicle
+    s = survey_model.calibrate(cfg, _vehicle.load_parameters(cfg["vehicle"]), [logger],
+                               [tmp_path / "profile.csv"], tmp_path / "vehicle" / "calibrated.yaml",
+                               tmp_path / "calibration.json", offsets_m=[-40.0])
+    assert s["offset_m"] == pytest.approx(-40.0, abs=0.5)
+    a = json.loads((tmp_path / "calibration.json").read_text())["alignment"]
+    assert a["given_offset_m"] == -40.0 and a["start"] == "coarse alignment"
+    assert a["coarse"]["searched_m"][0] >= -50.0 - 1e-9 and a["coarse"]["searched_m"][1] <= -30.0 + 1e-9
+    assert not s["poor_fit"]

@@ -70,6 +70,8 @@ SURVEY_EXAMPLE_CAL = (_survey_example.example_calibration_set(config, SURVEY)
 SURVEY_CAL_SET = SURVEY_USER_CAL or SURVEY_EXAMPLE_CAL
 SURVEY_CAL_LOGGERS = [e["logger"] for e in SURVEY_CAL_SET]
 SURVEY_CAL_PROFILES = [e["profile"] for e in SURVEY_CAL_SET]
+# each run's start on its profile as known (a calibration_files entry's offset_m; None: not known)
+SURVEY_CAL_OFFSETS = [e.get("offset_m") for e in SURVEY_CAL_SET]
 
 
 def survey_logger(drive):
@@ -140,6 +142,7 @@ rule survey_calibrate:
     params:
         cfg=SURVEY_CFG,
         vehicle=SURVEY_VEHICLE,
+        offsets=SURVEY_CAL_OFFSETS,
         code=survey_code("survey_calibrate.py"),
     log:
         sres("logs", "survey_calibrate.log"),
@@ -213,6 +216,7 @@ if SURVEY_UNKNOWN:
             summary=sres("survey", "calibration.json"),
         params:
             cfg=SURVEY_CFG,
+            offsets=SURVEY_CAL_OFFSETS,
             code=survey_code("survey_model_unknown.py"),
         log:
             sres("logs", "survey_model_unknown.log"),

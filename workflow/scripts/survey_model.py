@@ -1,7 +1,7 @@
 """The survey vehicle's range model and manifest, listing the calibrated vehicle (rule survey_model).
 
 With training.include_calibration_drives (default true) each calibration drive (the real logger
-record over its measured stretch, aligned by its run's fitted offset_m) is one more training
+record over its measured stretch, aligned by its run's fitted offset_m and distance scale) is one more training
 drive beside the simulated ones (roadpipe.applications.survey_model.calibration_training_drive)."""
 import json
 import tempfile
@@ -23,7 +23,9 @@ def main(inputs, outputs, params, threads):
                                                          runs, strict=True)):
                 drive = survey_model.calibration_training_drive(
                     params.cfg, logger, profile, r["offset_m"],
-                    Path(tmp, f"calibration_normalised_{k}.csv"))
+                    Path(tmp, f"calibration_normalised_{k}.csv"),
+                    distance_scale=r.get("distance_scale", 1.0),
+                    scale_origin_m=r.get("scale_origin_m", 0.0))
                 info = drive[2]
                 print(f"  calibration drive in the training set: {info['length_m']:.0f} m, "
                       f"offset {info['offset_m']:+.3f} m ({info['logger']})")

@@ -8,7 +8,8 @@ from roadpipe.applications.scripting import run
 
 
 def main(inputs, outputs, params, threads):
-    entries = [{"logger": lg, "profile": pr} for lg, pr in zip(inputs.loggers, inputs.profiles)]
+    entries = [{"logger": lg, "profile": pr, **({"offset_m": off} if off is not None else {})}
+               for lg, pr, off in zip(inputs.loggers, inputs.profiles, params.offsets)]
     with tempfile.TemporaryDirectory() as tmp:
         s = survey_model.fit_calibration_model(params.cfg, entries, Path(outputs.manifest).parent,
                                          outputs.summary, tmp)

@@ -58,16 +58,20 @@ def calibrate_command(args, read_profile, command_error, print_json) -> int:
                               per_sample_speed=True,
                               units={k: getattr(args, k, "auto") for k in readers.UNIT_DEFAULTS})
     speed = rec.sample_speed_kmh if rec.sample_speed_kmh is not None else rec.speed_kmh
+    search = getattr(args, "search_m", None)
     try:
         cal = selfcal.calibrate_on_known_road(px, pz, rec.channels, rec.distance_m, speed, params,
                                               fit_offset=not args.no_offset,
-                                              max_offset_m=args.max_offset_m)
+                                              max_offset_m=args.max_offset_m,
+                                              offset_m=getattr(args, "record_offset_m", None),
+                                              align=search is None or search > 0,
+                                              search_m=search,
+                                              fit_scale=not getattr(args, "no_scale", False))
     except ValueError as exc:   # the record against the profile: name both files
         raise command_error(f"{args.record} on {args.profile}: {' '.join(str(exc).split())}") from None
-    on_bound = [w for w in cal.warnings if "sits on its bound" in w]
-    if on_bound and not args.allow_bounds:
-        raise command_error(f"{args.record} on {args.profile}: {on_bound[0]} (outside the "
-                            "physical range the calibration accepts); nothing written "
+    refusal = cal.refusal()
+    if refusal and not args.allow_bounds:
+        raise command_error(f"{args.record} on {args.profile}: {refusal}; nothing written "
                             "(--allow-bounds writes it anyway)")
     calibrated = cal.vehicle_parameters(params)
     calibrated["name"] = f"{params.get('name', 'vehicle')}_calibrated"
@@ -79,7 +83,8 @@ def calibrate_command(args, read_profile, command_error, print_json) -> int:
         "nominal_vehicle": args.vehicle or _vehicle.DEFAULT_VEHICLE,
         "channels": cal.channels, "speed_kmh": cal.speed_kmh,
         "stretch_m": list(cal.stretch_m), "factors": cal.factors, "std_error": cal.std_error,
-        "offset_m": cal.offset_m, "rms_residual_mps2": cal.rms_residual,
+        "offset_m": cal.offset_m, "distance_scale": cal.distance_scale,
+        "alignment": cal.alignment_summary(), "rms_residual_mps2": cal.rms_residual,
         "relative_rms_residual": cal.relative_rms_residual,
         "anchor": "front unsprung mass held at nominal (the overall mass scale is not "
                   "identifiable from accelerations)",
@@ -89,7 +94,8 @@ def calibrate_command(args, read_profile, command_error, print_json) -> int:
     store.register_vehicle(models, path, info={
         "nominal_vehicle": provenance["nominal_vehicle"], "record_sha256": provenance["record_sha256"],
         "profile_sha256": profile_sha, "factors": cal.factors, "std_error": cal.std_error,
-        "offset_m": cal.offset_m, "relative_rms_residual": cal.relative_rms_residual})
+        "offset_m": cal.offset_m, "distance_scale": cal.distance_scale,
+        "relative_rms_residual": cal.relative_rms_residual})
     for w in rec.warnings + cal.warnings:
         print(f"roadpipe calibrate: warning: {w}", file=sys.stderr)
     if args.json:
@@ -102,6 +108,7 @@ def calibrate_command(args, read_profile, command_error, print_json) -> int:
         print(f"  {name:28s} {value:8.4f} +- {cal.std_error[name]:.4f}")
     if np.isfinite(cal.offset_std_m):
         print(f"  {'offset_m':28s} {cal.offset_m:8.4f} +- {cal.offset_std_m:.4f}")
+    print(f"  offset: {cal.alignment_line()}")
     for c in cal.channels:
         print(f"  rms residual {c}: {cal.rms_residual[c]:.4g} m/s^2 "
               f"({100 * cal.relative_rms_residual[c]:.2f} % of the record's rms; nominal "

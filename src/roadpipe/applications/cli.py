@@ -623,7 +623,13 @@ def _register_calibrate(sub):
         description="Fit payload and vehicle factors to a calibration record driven over a "
                     "measured profile (roadpipe.estimators.selfcal.calibrate_on_known_road); write "
                     "DIR/vehicle/calibrated.yaml and list it in DIR/MANIFEST.json under "
-                    "\"vehicle\" (reconstruct --method kalman uses it).")
+                    "\"vehicle\" (reconstruct --method kalman uses it). The record need not "
+                    "start at the profile's zero: where it lies on the profile (its offset, and "
+                    "its distance scale) is found first by cross-correlation over the whole "
+                    "profile, then refined with the factors within --max-offset-m; the output "
+                    "says how it was found. A relative rms residual above 10 % of the record's "
+                    "rms is warned as a poor fit (misalignment, a noisy speed, the wrong "
+                    "profile) before any factor on its bound.")
     p.add_argument("record", help="acceleration record as `roadpipe reconstruct` reads it: "
                                   "CSV (or .nc) with distance_m, or time_s with speed_kmh, and "
                                   "accel_* columns [m/s^2]")
@@ -640,10 +646,26 @@ def _register_calibrate(sub):
                         "accel_pitch_radps2, accel_front_axle_mps2, accel_rear_axle_mps2 in "
                         "the record)")
     add_unit_arguments(p)
+    p.add_argument("--record-offset-m", type=float, metavar="M",
+                   help="the record's start on the profile, as known [m]: its sample at "
+                        "distance x is the vehicle at x + M of the profile's stationing (a log "
+                        "started 30 m before the profile's zero: -30); the centre of the "
+                        "search, where the fit starts when the search finds no clear peak, "
+                        "and with --no-offset the offset itself (default 0)")
+    p.add_argument("--search-m", type=float, metavar="M",
+                   help="half-width of the search for the record's offset about "
+                        "--record-offset-m [m] (default: the longer of profile and record, "
+                        "the whole profile; 0: no search, the fit alone within --max-offset-m)")
+    p.add_argument("--no-scale", action="store_true",
+                   help="do not apply the distance scale the search finds (default: applied "
+                        "to the record's distances and speeds when it moves the record's end "
+                        "by more than 0.05 m)")
     p.add_argument("--no-offset", action="store_true",
-                   help="do not fit an along-road offset of the record against the profile")
+                   help="do not search or fit an along-road offset of the record against the "
+                        "profile (it is --record-offset-m)")
     p.add_argument("--max-offset-m", type=positive_arg("--max-offset-m"), default=5.0,
-                   help="largest offset of the record's stationing fitted [m] (default 5)")
+                   help="refinement window [m]: the fitted offset stays within this of the "
+                        "search's estimate (default 5)")
     p.add_argument("--allow-bounds", action="store_true",
                    help="write the vehicle even when a factor sits on its bound")
     p.add_argument("--models", required=True, metavar="DIR",

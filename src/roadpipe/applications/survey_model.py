@@ -75,7 +75,7 @@ def calibration_runs(cfg: dict) -> list[dict]:
 
 
 def calibrate(cfg: dict, nominal_params: dict, logger_path, profile_path, vehicle_path,
-              summary_path=None, normalised_path=None) -> dict:
+              summary_path=None, normalised_path=None, offsets_m=None) -> dict:
     """Calibrate the nominal vehicle on the calibration stretch -> the calibrated vehicle YAML.
 
     One function because one calibration run's checks, fit and provenance, whose order matters
@@ -89,6 +89,8 @@ def calibrate(cfg: dict, nominal_params: dict, logger_path, profile_path, vehicl
     Birge-inflated standard errors; runs that disagree beyond their errors are warned) and the
     calibrated vehicle is made from the combination. ``normalised_path``: one path per run
     (a list for several; default beside ``vehicle_path``, numbered from the second run).
+    ``offsets_m``: one per run, the run's start on its profile as known (a
+    ``calibration_files`` entry's ``offset_m``; None: not known), or None for none known.
 
     The calibration logger file is read as every survey file is
     (:func:`roadpipe.reconstruction.logger.read_logger` with the config's ``logger`` block, then
@@ -98,16 +100,22 @@ def calibrate(cfg: dict, nominal_params: dict, logger_path, profile_path, vehicl
     by :func:`roadpipe.io.read_csv_columns`; then, as ``roadpipe calibrate``
     (:func:`roadpipe.applications.calibrate.calibrate_command`):
     :func:`roadpipe.estimators.selfcal.calibrate_on_known_road` from ``nominal_params`` (the config's
-    ``vehicle``) on the channels of ``range_linear.channels`` the record has, with the along-road
-    offset fitted (``calibration.max_offset_m``); a factor on its bound refuses the calibration
-    (InputError, nothing written) unless ``calibration.allow_bounds``; the calibrated vehicle
+    ``vehicle``) on the channels of ``range_linear.channels`` the record has, with the record's
+    offset on the profile searched over the whole profile (about the run's known offset,
+    within ``calibration.search_m``; its distance scale applied unless
+    ``calibration.fit_scale`` is false) and refined within ``calibration.max_offset_m``; a
+    factor on its bound refuses the calibration (InputError, nothing written, the poor-fit and
+    weak-alignment warnings named first: :meth:`~roadpipe.estimators.selfcal.KnownRoadCalibration.refusal`)
+    unless ``calibration.allow_bounds``; the calibrated vehicle
     (:meth:`~roadpipe.estimators.selfcal.KnownRoadCalibration.vehicle_parameters`: the calibration run's
     payload folded into the body, to be used at payload 0) is written by
     :func:`roadpipe.reconstruction.store.save_calibrated_vehicle` with its provenance. It is NOT registered
     in a manifest here: :func:`fit_range_model` writes the models directory's manifest and then
     registers it (:func:`roadpipe.reconstruction.store.write_manifest` rewrites the whole manifest).
 
-    ``summary_path`` (JSON): the calibration's factors, standard errors, offset, rms residuals
+    ``summary_path`` (JSON): the calibration's factors, standard errors, offset (and
+    ``alignment``: how it was found, the coarse peak and its quality, the refined value;
+    ``distance_scale``; ``poor_fit``), rms residuals
     (after the fit and with the nominal vehicle) [m/s^2] and relative to the record's rms,
     condition number, warnings and notes, plus the record's own warnings and the reader's notes
     (``reader_notes``) and what reading the profile converted (``profile_notes``);
@@ -146,7 +154,11 @@ def calibrate(cfg: dict, nominal_params: dict, logger_path, profile_path, vehicl
         raise ValueError(f"calibrate: {len(normalised)} normalised paths for {len(loggers)} runs")
     c = cfg["calibration"]
     runs, cals = [], []
-    for lp, pp, npath in zip(loggers, profiles, normalised):
+    offsets = [None] * len(loggers) if offsets_m is None else list(offsets_m)
+    if len(offsets) != len(loggers):
+        raise ValueError(f"calibrate: {len(offsets)} offsets for {len(loggers)} runs")
+    search = c.get("search_m")
+    for lp, pp, npath, known in zip(loggers, profiles, normalised, offsets):
         npath = Path(npath)
         npath.parent.mkdir(parents=True, exist_ok=True)
         rec0, rec, channels = read_calibration_record(cfg, lp, npath)
@@ -155,12 +167,15 @@ def calibrate(cfg: dict, nominal_params: dict, logger_path, profile_path, vehicl
         cal = selfcal.calibrate_on_known_road(
             prof["distance_m"], prof["elevation_m"], rec.channels, rec.distance_m, speed,
             nominal_params, factors=list(c.get("factors", selfcal.KNOWN_ROAD_FACTORS)),
-            fit_offset=True, max_offset_m=float(c.get("max_offset_m", 5.0)))
-        on_bound = [w for w in cal.warnings if "sits on its bound" in w]
-        if on_bound and not bool(c.get("allow_bounds", False)):
-            raise io.InputError(f"{lp}: calibration refused: {on_bound[0]} (outside the "
-                                "physical range the calibration accepts; calibration.allow_bounds "
-                                "writes it anyway)")
+            fit_offset=True, max_offset_m=float(c.get("max_offset_m", 5.0)),
+            offset_m=None if known is None else float(known),
+            align=search is None or float(search) > 0,
+            search_m=None if search is None else float(search),
+            fit_scale=bool(c.get("fit_scale", True)))
+        refusal = cal.refusal()
+        if refusal and not bool(c.get("allow_bounds", False)):
+            raise io.InputError(f"{lp}: calibration refused: {refusal}; calibration.allow_bounds "
+                                "writes it anyway")
         sha = {p: hashlib.sha256(Path(p).read_bytes()).hexdigest() for p in (lp, pp)}
         runs.append({
             "record": str(lp), "record_sha256": sha[lp], "profile": str(pp),
@@ -184,10 +199,12 @@ def calibrate(cfg: dict, nominal_params: dict, logger_path, profile_path, vehicl
 
     files = ("record", "record_sha256", "profile", "profile_sha256")
     fit = ("channels", "speed_kmh", "stretch_m", "factors", "std_error", "offset_m",
-           "rms_residual", "relative_rms_residual")
+           "distance_scale", "alignment", "rms_residual", "relative_rms_residual")
+    compact = {k: cal.alignment_summary() for k, cal in enumerate(cals)}
 
-    def run_provenance(r, keys):
-        return {("rms_residual_mps2" if k == "rms_residual" else k): r[k] for k in keys}
+    def run_provenance(r, keys, k=0):
+        return {("rms_residual_mps2" if key == "rms_residual" else key):
+                (compact[k] if key == "alignment" else r[key]) for key in keys}
 
     command = "roadpipe.applications.survey_model.calibrate (workflow/Snakefile.survey, rule survey_calibrate)"
     nominal = {"nominal_vehicle": str(cfg["vehicle"])}
@@ -196,7 +213,7 @@ def calibrate(cfg: dict, nominal_params: dict, logger_path, profile_path, vehicl
                       **run_provenance(runs[0], fit)}
     else:
         provenance = {"command": command, **nominal,
-                      "runs": [run_provenance(r, files + fit) for r in runs],
+                      "runs": [run_provenance(r, files + fit, k) for k, r in enumerate(runs)],
                       "factors": factors, "std_error": std_error,
                       "combination": "inverse-variance weighted mean of the runs' factors "
                                      "(roadpipe.estimators.selfcal.combine_known_road_calibrations)"}
@@ -290,21 +307,26 @@ def read_measured_profile(profile_path, options: dict | None = None) -> dict:
             "elevation_m": np.asarray(ds["elevation_m"].values, float), "notes": notes}
 
 
-def calibration_grid(cfg: dict, logger_path, normalised_path) -> tuple:
+def calibration_grid(cfg: dict, logger_path, normalised_path, distance_scale: float = 1.0,
+                     scale_origin_m: float = 0.0) -> tuple:
     """A calibration logger file on the ``road.dx_m`` grid, as
     :func:`calibration_training_drive` puts it there: ``(x, channels, speed_kmh, note,
-    channel names)``."""
+    channel names)``; its distances ``x0 + s (x - x0)`` and speeds ``s v`` first
+    (``s = distance_scale``, ``x0 = scale_origin_m``: a calibration's found scale)."""
     _, rec, channels = read_calibration_record(cfg, logger_path, normalised_path)
     dx = float(cfg["road"]["dx_m"])
-    speed = (rec.sample_speed_kmh if rec.sample_speed_kmh is not None
-             else np.full(rec.distance_m.size, float(rec.speed_kmh)))
-    x, chans, note = readers.resample(rec.distance_m, {**rec.channels, "speed_kmh": speed}, dx)
+    k, x0 = float(distance_scale), float(scale_origin_m)
+    speed = k * (rec.sample_speed_kmh if rec.sample_speed_kmh is not None
+                 else np.full(rec.distance_m.size, float(rec.speed_kmh)))
+    dist = rec.distance_m if k == 1.0 else x0 + k * (rec.distance_m - x0)
+    x, chans, note = readers.resample(dist, {**rec.channels, "speed_kmh": speed}, dx)
     v = np.maximum(chans.pop("speed_kmh"), 0.1)
     return x, chans, v, note, channels
 
 
 def calibration_training_drive(cfg: dict, logger_path, profile_path, offset_m: float,
-                               normalised_path, grid=None):
+                               normalised_path, grid=None, distance_scale: float = 1.0,
+                               scale_origin_m: float = 0.0):
     """The calibration drive as a TRAINING drive of the range model: ``(DriveRecord, target,
     info)``.
 
@@ -321,8 +343,14 @@ def calibration_training_drive(cfg: dict, logger_path, profile_path, offset_m: f
     A speed at or below 0 on the grid (a stop, the spline's undershoot beside it) is raised to
     0.1 km/h (a DriveRecord needs a speed > 0; the range model's speed basis sees the stop as
     its slowest speed). ``grid``: the record already read (:func:`calibration_grid`), to
-    retarget it at another offset without reading the file again."""
-    x, chans, v, note, channels = grid or calibration_grid(cfg, logger_path, normalised_path)
+    retarget it at another offset without reading the file again. ``distance_scale`` and
+    ``scale_origin_m``: the calibration's (:class:`roadpipe.estimators.selfcal.KnownRoadCalibration`):
+    the record's sample at x is at ``x + offset_m + (distance_scale - 1) (x - scale_origin_m)``
+    of the profile, and its speed is ``distance_scale`` times the logged one; the record's
+    distances and speeds are corrected so before it goes on the grid (a training drive's
+    wavelengths are the road's; ignored with ``grid``)."""
+    x, chans, v, note, channels = grid or calibration_grid(cfg, logger_path, normalised_path,
+                                                          distance_scale, scale_origin_m)
     prof = read_measured_profile(profile_path, cfg.get("profile"))
     pos = x + float(offset_m)
     px, pz = prof["distance_m"], prof["elevation_m"]
@@ -334,7 +362,8 @@ def calibration_training_drive(cfg: dict, logger_path, profile_path, offset_m: f
     drive = readers.DriveRecord(x[keep], {c: chans[c][keep] for c in channels}, v[keep],
                                        payload_fraction=0.0)
     info = {"logger": str(logger_path), "profile": str(profile_path),
-            "offset_m": float(offset_m), "stations": int(keep.sum()),
+            "offset_m": float(offset_m), "distance_scale": float(distance_scale),
+            "stations": int(keep.sum()),
             "length_m": float(x[keep][-1] - x[keep][0]),
             "speed_kmh": [float(v[keep].min()), float(v[keep].max())],
             "resample_note": note}
@@ -433,15 +462,18 @@ def check_calibration_set(cfg: dict) -> None:
 
 def user_calibration_set(cfg: dict) -> list[dict] | None:
     """The user's calibration drives (config ``calibration_files``, every entry ``{logger,
-    profile}``) or ``None`` (the example's simulated runs: :func:`example_calibration_set`);
-    missing files are refused (one line, ValueError). The count is
-    :func:`check_calibration_set`'s."""
+    profile}`` with an optional ``offset_m``, the log's start on the profile as known) or
+    ``None`` (the example's simulated runs: :func:`example_calibration_set`); missing files are
+    refused (one line, ValueError). The count is :func:`check_calibration_set`'s."""
     entries = cfg.get("calibration_files")
     if entries is None:
         return None
-    out = [{k: str(e[k]) for k in ("logger", "profile")} for e in entries]
+    out = [{**{k: str(e[k]) for k in ("logger", "profile")},
+            **({"offset_m": float(e["offset_m"])} if e.get("offset_m") is not None else {})}
+           for e in entries]
     for e in out:
-        for k, path in e.items():
+        for k in ("logger", "profile"):
+            path = e[k]
             if not Path(path).is_file():
                 raise ValueError(f"survey config: calibration_files {k} {path!r} is not a file"
                                  + _relative_to_cwd(path))
@@ -532,7 +564,9 @@ def fit_calibration_model(cfg: dict, calibration_set, models_dir, summary_path=N
     misregistration of the drives it was trained on); repeated
     (at most :data:`ALIGNMENT_ROUNDS` rounds) until no offset moves by more than dx/4, and the
     offsets of the round with the highest median held-out band R are kept (a lag measured with
-    a poor held-out model is noise; offsets 0 stay unless moving them helps). Only offsets RELATIVE to the
+    a poor held-out model is noise; offsets 0 stay unless moving them helps; an entry's
+    ``offset_m``, its start on the profile as known, is where its offset starts and what the
+    offset moves from). Only offsets RELATIVE to the
     other drives are identifiable (a shift common to all is absorbed by the model's taps: the
     reconstruction is then on the record's own stationing, as every survey record is), so the
     offsets keep a zero mean; a drive's offset is absolute only as far as its
@@ -563,9 +597,12 @@ def fit_calibration_model(cfg: dict, calibration_set, models_dir, summary_path=N
     grids = [calibration_grid(cfg, e["logger"], Path(workdir, f"calibration_{k:02d}.csv"))
              for k, e in enumerate(entries)]
 
+    # an entry's offset_m (its start on the profile, as known) is where its offset starts
+    base = np.array([float(e.get("offset_m") or 0.0) for e in entries])
+
     def training_set(offsets):
-        return [calibration_training_drive(cfg, e["logger"], e["profile"], off, None, grid=g)
-                for e, off, g in zip(entries, offsets, grids)]
+        return [calibration_training_drive(cfg, e["logger"], e["profile"], b + off, None, grid=g)
+                for e, b, off, g in zip(entries, base, offsets, grids)]
 
     def leave_one_out(drives):
         out = []
@@ -574,8 +611,8 @@ def fit_calibration_model(cfg: dict, calibration_set, models_dir, summary_path=N
             model, _ = reconstructors.RangeLinear.fit([d[0] for d in others],
                                                        [d[1] for d in others], **spec)
             z = model.reconstruct(drive)
-            lag, _ = profile_lag_m(z, drive.distance_m + offsets[k], *profiles[k], dx, band,
-                                   max_off)
+            lag, _ = profile_lag_m(z, drive.distance_m + base[k] + offsets[k], *profiles[k], dx,
+                                   band, max_off)
             out.append({**_held_out_check(model, drive, target, dx, cfg), "lag_m": lag})
         return out
 
@@ -586,7 +623,7 @@ def fit_calibration_model(cfg: dict, calibration_set, models_dir, summary_path=N
         checks = leave_one_out(drives)
         lags = np.array([c["lag_m"] for c in checks])
         r_med = float(np.median([c["band_r"] for c in checks]))
-        rounds.append({"offsets_m": offsets.tolist(), "held_out_lags_m": lags.tolist(),
+        rounds.append({"offsets_m": (base + offsets).tolist(), "held_out_lags_m": lags.tolist(),
                        "median_band_r": r_med})
         if best is None or r_med > best[0]:
             best = (r_med, offsets.copy(), drives, checks)
@@ -616,10 +653,10 @@ def fit_calibration_model(cfg: dict, calibration_set, models_dir, summary_path=N
         "drives": [{"logger": e["logger"], "profile": e["profile"],
                     "logger_sha256": _sha256_file(e["logger"]),
                     "profile_sha256": _sha256_file(e["profile"]),
-                    "offset_m": float(off), "length_m": info["length_m"],
+                    "offset_m": float(b + off), "length_m": info["length_m"],
                     "speed_kmh": info["speed_kmh"],
                     "held_out": {k: v for k, v in c.items() if k != "iri_error_percent"}}
-                   for e, off, (*_, info), c in zip(entries, offsets, drives, checks)],
+                   for e, b, off, (*_, info), c in zip(entries, base, offsets, drives, checks)],
         "trained_speed_range_kmh": list(model.speed_range_kmh),
         "held_out": {"median_band_r": float(np.median([c["band_r"] for c in checks])),
                      "min_band_r": float(np.min([c["band_r"] for c in checks])),

@@ -1116,7 +1116,8 @@ class ProfileAlignment:
     noisy speed); ``peak`` the mean whitened correlation of the used pieces at the line,
     ``peak_ratio`` the votes of the line over those of the best alignment farther than the
     wheelbase + 2 m; ``searched_m`` the offsets searched; ``weak``/``ambiguous`` and
-    ``warnings`` say when it is not to be trusted.
+    ``warnings`` say when it is not to be trusted; ``passes`` 2 when the speed varies (the
+    second simulates the vehicle at the record's speed where the first pass put it).
     """
 
     offset_m: float
@@ -1134,6 +1135,7 @@ class ProfileAlignment:
     ambiguous: bool
     seconds: float
     warnings: list = field(default_factory=list)
+    passes: int = 1
 
     @property
     def found(self) -> bool:
@@ -1148,7 +1150,7 @@ class ProfileAlignment:
         return {k: getattr(self, k) for k in (
             "offset_m", "distance_scale", "scale_std", "origin_m", "peak", "peak_ratio",
             "support", "pieces", "used", "wander_m", "searched_m", "weak", "ambiguous",
-            "seconds", "warnings")}
+            "passes", "seconds", "warnings")}
 
 
 def _whitened(y: np.ndarray, dx: float, band_cpm: tuple) -> np.ndarray:
@@ -1205,6 +1207,125 @@ def _top_peaks(rho: np.ndarray, k: int, min_distance: int) -> tuple[np.ndarray, 
     return idx + frac, rho[idx]
 
 
+def _align_pieces(a, sx, b, gx, origin, dx, P, o_lo, o_hi, eps, excl, band) -> dict:
+    """Steps 2 and 3 of :func:`align_record_to_profile` on whitened simulation ``a`` (at the
+    profile's stations ``sx``) and record ``b`` (at its own ``gx``): the pieces' votes, the
+    Hough peak over offsets ``o_lo..o_hi`` and scales ``1 + eps``, the refined line."""
+    # pieces: their correlations, candidates (offset of the piece's first sample) and weights
+    n_pieces = max(1, b.shape[0] // P)
+    n_fft = scipy.fft.next_fast_len(a.shape[0] + P)
+    A = scipy.fft.rfft(a, n=n_fft, axis=0)
+    a_energy = np.concatenate([[0.0], np.cumsum(np.sum(a * a, axis=1))])
+    starts = np.arange(n_pieces) * P
+    # a piece's correlation peak is its offset at its centre (a scale stretches the piece)
+    d_k = gx[starts] + 0.5 * (P - 1) * dx - origin
+    cand_o, cand_w, cand_k, best_o, inside = [], [], [], np.full(n_pieces, np.nan), np.zeros(n_pieces, bool)
+    min_dist = max(2, int(round(1.0 / (band[1] * dx))))
+    e_max = float(np.max(np.abs(eps)))
+    for k, s in enumerate(starts):
+        rho = _piece_correlation(A, n_fft, a_energy, b[s:s + P])
+        # the lags the search allows this piece (its offset is the line's at its centre)
+        spread = e_max * abs(d_k[k]) + dx
+        l_lo = max(int(math.floor((o_lo - spread + gx[s] - sx[0]) / dx)), 0)
+        l_hi = min(int(math.ceil((o_hi + spread + gx[s] - sx[0]) / dx)), rho.size - 1)
+        if l_hi < l_lo:
+            continue
+        pos, h = _top_peaks(rho[l_lo:l_hi + 1], ALIGN_CANDIDATES, min_dist)
+        if pos.size == 0:
+            continue
+        o = sx[0] + (l_lo + pos) * dx - gx[s]      # the piece's offset
+        inside[k] = True
+        best_o[k] = o[0]
+        keep = h > 0
+        cand_o.append(o[keep])
+        cand_w.append(h[keep])
+        cand_k.append(np.full(int(keep.sum()), k))
+    if not cand_o:
+        raise ValueError("record shorter than one alignment piece on the profile")
+    cand_o, cand_w, cand_k = map(np.concatenate, (cand_o, cand_w, cand_k))
+
+    # Hough transform over (offset at the origin, scale - 1)
+    n_o = int(math.floor((o_hi - o_lo) / dx)) + 1
+    n_excl = int(math.ceil(excl / dx))
+    best = (-1.0, 0.0, 0.0)
+    tops = []                      # per scale: (offset of its best, its best, best beyond excl)
+    for e in eps:
+        u = (cand_o - e * d_k[cand_k] - o_lo) / dx
+        i = np.floor(u).astype(int)
+        f = u - i
+        ok = (i >= 0) & (i < n_o)
+        hist = (np.bincount(i[ok], cand_w[ok] * (1 - f[ok]), minlength=n_o + 1)
+                + np.bincount(i[ok] + 1, cand_w[ok] * f[ok], minlength=n_o + 1))[:n_o]
+        j = int(np.argmax(hist))
+        far = np.concatenate([hist[:max(j - n_excl, 0)], hist[j + n_excl + 1:]])
+        tops.append((o_lo + j * dx, float(hist[j]), float(far.max()) if far.size else 0.0))
+        if hist[j] > best[0]:
+            best = (float(hist[j]), float(e), o_lo + j * dx)
+    votes, e_best, o_best = best
+    # the best alignment farther than excl from the best, over every scale
+    second = max((v if abs(o - o_best) > excl else v_far) for o, v, v_far in tops)
+    peak_ratio = votes / second if second > 0 else math.inf
+
+    # refine: each piece's maximum near the line, robust weighted line
+    centre = o_best + e_best * d_k
+    near = int(math.ceil(2.0 / dx))
+    obs_o, obs_w, obs_d = [], [], []
+    for k, s in enumerate(starts):
+        if not inside[k]:
+            continue
+        L0 = (gx[s] + centre[k] - sx[0]) / dx
+        lo_i = int(math.floor(L0)) - near
+        hi_i = int(math.ceil(L0)) + near
+        if lo_i < 0 or hi_i + P > a.shape[0]:
+            continue
+        seg = a[lo_i:hi_i + P]
+        bb = b[s:s + P]
+        num = np.array([np.sum(seg[l:l + P] * bb) for l in range(hi_i - lo_i + 1)])
+        Ea = np.array([np.sum(seg[l:l + P] ** 2) for l in range(hi_i - lo_i + 1)])
+        rho = num / np.sqrt(np.maximum(Ea * np.sum(bb * bb), 1e-300))
+        j = int(np.argmax(rho))
+        frac = 0.0
+        if 0 < j < rho.size - 1:
+            den = rho[j - 1] - 2 * rho[j] + rho[j + 1]
+            frac = 0.5 * (rho[j - 1] - rho[j + 1]) / den if den < 0 else 0.0
+        if rho[j] <= 0 or j in (0, rho.size - 1):
+            continue
+        obs_o.append(sx[0] + (lo_i + j + frac) * dx - gx[s])
+        obs_w.append(rho[j])
+        obs_d.append(d_k[k])
+    obs_o, obs_w, obs_d = map(np.asarray, (obs_o, obs_w, obs_d))
+    use = np.ones(obs_o.size, bool)
+    scaled = eps.size > 1
+    off, slope, slope_se, wander = o_best, e_best, math.nan, math.nan
+    for _ in range(3):
+        if use.sum() < (3 if scaled else 1):
+            break
+        w = obs_w[use] ** 2
+        X = np.column_stack([np.ones(use.sum()), obs_d[use]]) if scaled else np.ones((use.sum(), 1))
+        Wx = X * w[:, None]
+        beta = np.linalg.solve(X.T @ Wx, Wx.T @ obs_o[use])
+        off = float(beta[0])
+        slope = float(beta[1]) if scaled else 0.0
+        r_all = obs_o - off - slope * obs_d
+        r = r_all[use]
+        wander = float(np.sqrt(np.sum(w * r ** 2) / np.sum(w)))
+        if scaled and use.sum() > 2:
+            s2 = float(np.sum(w * r ** 2) / (use.sum() - 2))
+            cov = np.linalg.inv(X.T @ Wx) * s2
+            slope_se = float(math.sqrt(max(cov[1, 1], 0.0)))
+        mad = 1.4826 * float(np.median(np.abs(r))) if r.size else 0.0
+        new = np.abs(r_all) <= max(3.0 * mad, 0.25 * dx)
+        if np.array_equal(new, use):
+            break
+        use = new
+    line = off + slope * d_k
+    agree = inside & (np.abs(best_o - line) <= ALIGN_AGREE_M)
+    return {"offset": float(off), "slope": float(slope), "slope_se": float(slope_se),
+            "wander": float(wander), "peak": float(np.mean(obs_w[use])) if use.sum() else 0.0,
+            "peak_ratio": float(peak_ratio), "support": float(agree.sum() / max(int(inside.sum()), 1)),
+            "pieces": int(inside.sum()), "used": int(use.sum()), "agree": int(agree.sum())}
+
+
 def align_record_to_profile(profile_x_m, profile_z_m, record_channels: dict, record_distance_m,
                             speed_kmh, nominal_params: dict, *, offset_m: float = 0.0,
                             search_m: float | None = None, fit_scale: bool = True,
@@ -1217,7 +1338,12 @@ def align_record_to_profile(profile_x_m, profile_z_m, record_channels: dict, rec
     Method
     ------
     1. The nominal vehicle (payload 0) is simulated over the whole profile at the record's
-       harmonic-mean speed (:func:`roadpipe.physics.vehicle.simulate`, zero-phase logger);
+       harmonic-mean speed (:func:`roadpipe.physics.vehicle.simulate`, zero-phase logger; a
+       speed varying by more than 0.5 %: steps 2-3 once more with the vehicle simulated by
+       :func:`roadpipe.physics.vehicle.simulate_drive` at the record's speed at each station
+       where the first pass put the record, since the response's phase moves with the speed:
+       measured on the survey example's 2 km run from 40 to 80 km/h, 0.14 m and a scale off
+       by 1.8e-4 from one pass);
        simulation and record go onto grids of spacing ``dx`` (the coarser of the two
        spacings; :func:`roadpipe.physics.sampling.to_distance_grid`) and are whitened in
        :data:`ALIGN_BAND_M` (:func:`_whitened`: the phase transform; the vehicle's factors and
@@ -1309,144 +1435,63 @@ def align_record_to_profile(profile_x_m, profile_z_m, record_channels: dict, rec
                          "on the profile (offset_m) or a wider search")
 
     veh = _vehicle.assemble_lpp(nominal_params)
-    sim = _vehicle.simulate(px, pz, v, veh, antialias="zero_phase",
-                            internal_rate_hz=CALIBRATION_INTERNAL_RATE_HZ)
-    sx, sch = sim["distance_m"], {c: sim[c] for c in channels}
-    if abs(dx - (sx[1] - sx[0])) > 1e-9 * dx:
-        sx, sch, _ = sampling.to_distance_grid(sx, sch, dx, start_m=float(px[0]))
-    gx, rg, _ = sampling.to_distance_grid(rx, rch, dx, start_m=float(rx[0]))
+    excl = float(veh.wheelbase_m) + 2.0
     band = (1.0 / ALIGN_BAND_M[1], min(1.0 / ALIGN_BAND_M[0], 0.35 / dx))
-    a = _whitened(np.column_stack([sch[c] for c in channels]), dx, band)
+    gx, rg, _ = sampling.to_distance_grid(rx, rch, dx, start_m=float(rx[0]))
     b = _whitened(np.column_stack([rg[c] for c in channels]), dx, band)
     origin = float(rx[0])
-
-    # pieces: their correlations, candidates (offset of the piece's first sample) and weights
     P = max(int(round(ALIGN_CHUNK_M / dx)), 8)
     n_pieces = max(1, b.shape[0] // P)
-    n_fft = scipy.fft.next_fast_len(a.shape[0] + P)
-    A = scipy.fft.rfft(a, n=n_fft, axis=0)
-    a_energy = np.concatenate([[0.0], np.cumsum(np.sum(a * a, axis=1))])
-    starts = np.arange(n_pieces) * P
-    # a piece's correlation peak is its offset at its centre (a scale stretches the piece)
-    d_k = gx[starts] + 0.5 * (P - 1) * dx - origin
-    cand_o, cand_w, cand_k, best_o, inside = [], [], [], np.full(n_pieces, np.nan), np.zeros(n_pieces, bool)
-    min_dist = max(2, int(round(1.0 / (band[1] * dx))))
     if fit_scale and n_pieces >= 4 and max_scale_error > 0:
         de = dx / max(L_r, dx)                     # moves the record's end by one dx
         n_e = int(math.ceil(max_scale_error / de))
         eps = np.arange(-n_e, n_e + 1) * de
     else:
         eps = np.zeros(1)
-    e_max = float(np.max(np.abs(eps)))
-    for k, s in enumerate(starts):
-        rho = _piece_correlation(A, n_fft, a_energy, b[s:s + P])
-        # the lags the search allows this piece (its offset is the line's at its centre)
-        spread = e_max * abs(d_k[k]) + dx
-        l_lo = max(int(math.floor((o_lo - spread + gx[s] - sx[0]) / dx)), 0)
-        l_hi = min(int(math.ceil((o_hi + spread + gx[s] - sx[0]) / dx)), rho.size - 1)
-        if l_hi < l_lo:
-            continue
-        pos, h = _top_peaks(rho[l_lo:l_hi + 1], ALIGN_CANDIDATES, min_dist)
-        if pos.size == 0:
-            continue
-        o = sx[0] + (l_lo + pos) * dx - gx[s]      # the piece's offset
-        inside[k] = True
-        best_o[k] = o[0]
-        keep = h > 0
-        cand_o.append(o[keep])
-        cand_w.append(h[keep])
-        cand_k.append(np.full(int(keep.sum()), k))
-    if not cand_o:
-        raise ValueError("record shorter than one alignment piece on the profile")
-    cand_o, cand_w, cand_k = map(np.concatenate, (cand_o, cand_w, cand_k))
 
-    # Hough transform over (offset at the origin, scale - 1)
-    n_o = int(math.floor((o_hi - o_lo) / dx)) + 1
-    excl = float(veh.wheelbase_m) + 2.0
-    n_excl = int(math.ceil(excl / dx))
-    best = (-1.0, 0.0, 0.0)
-    tops = []                      # per scale: (offset of its best, its best, best beyond excl)
-    for e in eps:
-        u = (cand_o - e * d_k[cand_k] - o_lo) / dx
-        i = np.floor(u).astype(int)
-        f = u - i
-        ok = (i >= 0) & (i < n_o)
-        hist = (np.bincount(i[ok], cand_w[ok] * (1 - f[ok]), minlength=n_o + 1)
-                + np.bincount(i[ok] + 1, cand_w[ok] * f[ok], minlength=n_o + 1))[:n_o]
-        j = int(np.argmax(hist))
-        far = np.concatenate([hist[:max(j - n_excl, 0)], hist[j + n_excl + 1:]])
-        tops.append((o_lo + j * dx, float(hist[j]), float(far.max()) if far.size else 0.0))
-        if hist[j] > best[0]:
-            best = (float(hist[j]), float(e), o_lo + j * dx)
-    votes, e_best, o_best = best
-    # the best alignment farther than excl from the best, over every scale
-    second = max((v if abs(o - o_best) > excl else v_far) for o, v, v_far in tops)
-    peak_ratio = votes / second if second > 0 else math.inf
+    def simulated(v_st):
+        """The nominal vehicle over the profile at a constant speed [km/h] or one per station,
+        whitened on the profile's grid at dx: ``(a, sx)``."""
+        if np.ndim(v_st) == 0:
+            sim = _vehicle.simulate(px, pz, float(v_st), veh, antialias="zero_phase",
+                                    internal_rate_hz=CALIBRATION_INTERNAL_RATE_HZ)
+        else:
+            rate = max(100.0, 2.0 * float(np.max(v_st)) / 3.6 / dx)
+            sim = _vehicle.simulate_drive(px, pz, veh, v_st, log_rate_hz=rate,
+                                          internal_rate_hz=max(CALIBRATION_INTERNAL_RATE_HZ, 2 * rate))
+        sx, sch = sim["distance_m"], {c: sim[c] for c in channels}
+        if np.ndim(v_st) or abs(dx - (sx[1] - sx[0])) > 1e-9 * dx:
+            sx, sch, _ = sampling.to_distance_grid(sx, sch, dx, start_m=float(px[0]))
+        return _whitened(np.column_stack([sch[c] for c in channels]), dx, band), sx
 
-    # refine: each piece's maximum near the line, robust weighted line
-    centre = o_best + e_best * d_k
-    near = int(math.ceil(2.0 / dx))
-    obs_o, obs_w, obs_d = [], [], []
-    for k, s in enumerate(starts):
-        if not inside[k]:
-            continue
-        L0 = (gx[s] + centre[k] - sx[0]) / dx
-        lo_i = int(math.floor(L0)) - near
-        hi_i = int(math.ceil(L0)) + near
-        if lo_i < 0 or hi_i + P > a.shape[0]:
-            continue
-        seg = a[lo_i:hi_i + P]
-        bb = b[s:s + P]
-        num = np.array([np.sum(seg[l:l + P] * bb) for l in range(hi_i - lo_i + 1)])
-        Ea = np.array([np.sum(seg[l:l + P] ** 2) for l in range(hi_i - lo_i + 1)])
-        rho = num / np.sqrt(np.maximum(Ea * np.sum(bb * bb), 1e-300))
-        j = int(np.argmax(rho))
-        frac = 0.0
-        if 0 < j < rho.size - 1:
-            den = rho[j - 1] - 2 * rho[j] + rho[j + 1]
-            frac = 0.5 * (rho[j - 1] - rho[j + 1]) / den if den < 0 else 0.0
-        if rho[j] <= 0 or j in (0, rho.size - 1):
-            continue
-        obs_o.append(sx[0] + (lo_i + j + frac) * dx - gx[s])
-        obs_w.append(rho[j])
-        obs_d.append(d_k[k])
-    obs_o, obs_w, obs_d = map(np.asarray, (obs_o, obs_w, obs_d))
-    use = np.ones(obs_o.size, bool)
-    scaled = eps.size > 1
-    off, slope, slope_se, wander = o_best, e_best, math.nan, math.nan
-    for _ in range(3):
-        if use.sum() < (3 if scaled else 1):
-            break
-        w = obs_w[use] ** 2
-        X = np.column_stack([np.ones(use.sum()), obs_d[use]]) if scaled else np.ones((use.sum(), 1))
-        Wx = X * w[:, None]
-        beta = np.linalg.solve(X.T @ Wx, Wx.T @ obs_o[use])
-        off = float(beta[0])
-        slope = float(beta[1]) if scaled else 0.0
-        r_all = obs_o - off - slope * obs_d
-        r = r_all[use]
-        wander = float(np.sqrt(np.sum(w * r ** 2) / np.sum(w)))
-        if scaled and use.sum() > 2:
-            s2 = float(np.sum(w * r ** 2) / (use.sum() - 2))
-            cov = np.linalg.inv(X.T @ Wx) * s2
-            slope_se = float(math.sqrt(max(cov[1, 1], 0.0)))
-        mad = 1.4826 * float(np.median(np.abs(r))) if r.size else 0.0
-        new = np.abs(r_all) <= max(3.0 * mad, 0.25 * dx)
-        if np.array_equal(new, use):
-            break
-        use = new
-    used = int(use.sum())
-    n_in = int(inside.sum())
-    line = off + slope * d_k
-    agree = inside & (np.abs(best_o - line) <= ALIGN_AGREE_M)
-    support = float(agree.sum() / max(n_in, 1))
-    peak = float(np.mean(obs_w[use])) if used else 0.0
+    # the speed: constant (within 0.5 %), else at each profile station once the first pass
+    # (at the harmonic-mean speed) says where the record's samples lie on the profile
+    varying = sp.size > 1 and float(np.max(np.abs(sp - v)) / v) >= 0.005
+    a, sx = simulated(v)
+    found = _align_pieces(a, sx, b, gx, origin, dx, P, o_lo, o_hi, eps, excl, band)
+    passes = 1
+    if varying and found["support"] >= ALIGN_MIN_SUPPORT:
+        if sp.size == rx.size:
+            pos = rx + found["offset"] + found["slope"] * (rx - origin)
+            upos, iu = np.unique(pos, return_index=True)
+            v_st = np.interp(px, upos, sp[iu] * (1.0 + found["slope"]))
+        elif sp.size == px.size:
+            v_st = sp
+        else:
+            v_st = None
+        if v_st is not None:
+            a, sx = simulated(v_st)
+            found = _align_pieces(a, sx, b, gx, origin, dx, P, o_lo, o_hi, eps, excl, band)
+            passes = 2
+    off, slope, slope_se, wander = found["offset"], found["slope"], found["slope_se"], found["wander"]
+    peak, peak_ratio, support = found["peak"], found["peak_ratio"], found["support"]
+    n_in, used, n_agree = found["pieces"], found["used"], found["agree"]
     weak = support < ALIGN_MIN_SUPPORT or used < min(2, n_in)
     ambiguous = peak_ratio < ALIGN_MIN_PEAK_RATIO
     warnings = []
     if weak:
         warnings.append(
-            f"the record's alignment with the profile is weak: {int(agree.sum())} of {n_in} "
+            f"the record's alignment with the profile is weak: {n_agree} of {n_in} "
             f"{ALIGN_CHUNK_M:g} m pieces agree on an offset (support {support:.2f}, below "
             f"{ALIGN_MIN_SUPPORT:g}); wrong profile, a record from another road, or a "
             "stationing that wanders")
@@ -1461,7 +1506,7 @@ def align_record_to_profile(profile_x_m, profile_z_m, record_channels: dict, rec
         origin_m=origin, peak=peak, peak_ratio=float(peak_ratio), support=support,
         pieces=n_in, used=used, wander_m=float(wander), searched_m=(float(o_lo), float(o_hi)),
         weak=bool(weak), ambiguous=bool(ambiguous), seconds=time.perf_counter() - t0,
-        warnings=warnings)
+        warnings=warnings, passes=passes)
 
 
 #: How :func:`calibrate_on_known_road` finds the offset, in words (its result's ``alignment``).
@@ -1472,9 +1517,10 @@ ALIGNMENT_METHOD = ("coarse: whitened cross-correlation of the record's 50 m pie
 #: Relative rms residual (of any channel, over the rms of the measured channel) above which
 #: a known-road fit is warned as poor. A fit that reaches the sensor noise leaves the noise:
 #: measured 0.019-0.020 for 2 % white noise (tests/test_calibrate.py); the survey example's
-#: car with its model error 0.035 / 0.054. A noisy GPS speed integrated into the stationing
+#: car on its 2 km stretch (2 % noise) 0.013 / 0.016 (body / front axle). A noisy GPS speed
+#: integrated into the stationing
 #: (0.05 m/s white at 5 / 2 / 1 Hz, 800 m at 40 km/h) gave 0.046 / 0.079 / 0.106 (body) and
-#: 0.100 / 0.173 / 0.244 (front axle), the axle factors then 0.6 / 2.7 / 3.6 % off against
+#: 0.100 / 0.171 / 0.244 (front axle), the axle factors then 0.6 / 2.7 / 3.6 % off against
 #: 0.4 % without it; a record 30 m off and not searched, or the wrong profile, 1.2
 #: (tests/test_calibration_alignment.py).
 POOR_FIT_RELATIVE_RMS = 0.10
