@@ -295,3 +295,37 @@ def test_survey_calibration_honours_an_entry_offset(tmp_path):
     assert a["given_offset_m"] == -40.0 and a["start"] == "coarse alignment"
     assert a["coarse"]["searched_m"][0] >= -50.0 - 1e-9 and a["coarse"]["searched_m"][1] <= -30.0 + 1e-9
     assert not s["poor_fit"]
+
+
+def test_calibration_drive_carries_the_distance_scale(tmp_path):
+    """The calibration drive as a training drive with the calibration's distance scale: the
+    record's distances and speeds are scaled about its first position before the grid, its
+    target is the profile there + offset_m."""
+    import yaml
+    from pathlib import Path
+    from roadpipe.applications import survey_example, survey_model
+
+    root = Path(__file__).resolve().parents[1]
+    cfg = yaml.safe_load((root / "config" / "survey.yaml").read_text())
+    cfg["calibration"]["length_m"] = 300.0
+    logger, profile = tmp_path / "run.csv", tmp_path / "profile.csv"
+    survey_example.calibration_files(cfg, survey_example.true_vehicle(cfg), logger, profile)
+    plain, _, _ = survey_model.calibration_training_drive(cfg, logger, profile, 0.0, tmp_path / "a.csv")
+    drive, target, info = survey_model.calibration_training_drive(
+        cfg, logger, profile, -1.5, tmp_path / "b.csv", distance_scale=0.99,
+        scale_origin_m=float(plain.distance_m[0]))
+    prof = survey_model.read_measured_profile(profile)
+    assert np.allclose(target, np.interp(drive.distance_m - 1.5, prof["distance_m"],
+                                         prof["elevation_m"]))
+    assert info["distance_scale"] == 0.99
+    x1, *_ = survey_model.calibration_grid(cfg, logger, tmp_path / "c.csv")
+    x2, *_ = survey_model.calibration_grid(cfg, logger, tmp_path / "d.csv", 0.99, float(x1[0]))
+    assert x2[-1] - x2[0] == pytest.approx(0.99 * (x1[-1] - x1[0]), abs=0.25)
+    assert np.median(drive.speed_kmh) == pytest.approx(0.99 * np.median(plain.speed_kmh), rel=1e-3)
+
+
+def test_a_negative_search_is_refused(drive):
+    ch, rx = record(drive, 0.0, length_m=300.0)
+    with pytest.raises(ValueError, match="search_m must be >= 0"):
+        selfcal.calibrate_on_known_road(drive["px"], drive["pz"], ch, rx, SPEED, NOMINAL,
+                                        search_m=-1.0)

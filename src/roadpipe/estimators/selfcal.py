@@ -1660,7 +1660,8 @@ def calibrate_on_known_road(profile_x_m, profile_z_m, record_channels: dict, rec
         Search the offset over the whole profile first (step 0); false: the fine fit alone
         within ``offset_m +- max_offset_m`` (the calibration before the coarse search).
     search_m : float, optional
-        Half-width [m] of the coarse search about ``offset_m`` (:func:`align_record_to_profile`).
+        Half-width [m] of the coarse search about ``offset_m`` (:func:`align_record_to_profile`);
+        0: no coarse search (as ``align=False``).
     fit_scale : bool
         Apply the distance scale the coarse search finds.
 
@@ -1731,9 +1732,11 @@ def calibrate_on_known_road(profile_x_m, profile_z_m, record_channels: dict, rec
     given = 0.0 if offset_m is None else float(offset_m)
     if not math.isfinite(given):
         raise ValueError(f"offset_m must be finite, got {offset_m!r}")
+    if search_m is not None and not float(search_m) >= 0:
+        raise ValueError(f"search_m must be >= 0 (0: no search), got {search_m!r}")
     start, scale, coarse, how = given, 1.0, None, "given offset_m, not searched"
     pre_warnings = []
-    if fit_offset and align:
+    if fit_offset and align and (search_m is None or float(search_m) > 0):
         coarse = align_record_to_profile(px, pz, rch, rx, sp, nominal_params, offset_m=given,
                                          search_m=search_m, fit_scale=fit_scale,
                                          min_overlap_m=min_overlap_m)
