@@ -51,7 +51,7 @@ OFFSETS = [0.0, 30.0, -30.0, 100.0, -100.0]
 def test_coarse_alignment_finds_the_start(drive, offset):
     """Logs started up to 100 m early or late, running 300 m past the profile's end (longer
     than the profile): measured offset errors 0.009-0.011 m, scale within 2e-6 of 1, 74-81 %
-    of the 50 m pieces agree, the peak has 16-17x the votes of any other, 0.2 s."""
+    of the 50 m pieces agree, the peak has 16-17x the votes of any other, 0.2-1.2 s."""
     ch, rx = record(drive, offset)
     al = selfcal.align_record_to_profile(drive["px"], drive["pz"], ch, rx, SPEED, NOMINAL)
     assert al.found and al.warnings == [], al.as_dict()
@@ -136,7 +136,7 @@ def test_calibration_finds_its_start(drive, offset):
 @pytest.mark.slow
 def test_calibration_applies_the_distance_scale(drive):
     """Stationing 0.5 % long and 30 m early: the scale is applied to positions and speeds;
-    measured offset error 0.0001 m, residuals at the noise."""
+    measured offset error 0.0025 m, scale within 6e-6, relative residual 0.020 / 0.022."""
     ch, rx = record(drive, -30.0, length_m=900.0)
     cal = selfcal.calibrate_on_known_road(drive["px"], drive["pz"], ch, 1.005 * rx, SPEED, NOMINAL)
     assert cal.distance_scale * 1.005 == pytest.approx(1.0, abs=1e-4)
@@ -152,7 +152,7 @@ def test_a_given_offset_is_honoured(drive):
     """Without fitting the offset the record sits at offset_m as given; with align=False the
     fine fit starts from offset_m (a start 2 m out is refined to the true -30 m). The exact
     truck as nominal and three factors (the offset is the subject): measured relative residual
-    0.020 / 0.020."""
+    0.020 / 0.021, the refined offset within 0.00014 m."""
     ch, rx = record(drive, -30.0, length_m=700.0)
     fixed = selfcal.calibrate_on_known_road(drive["px"], drive["pz"], ch, rx, SPEED, EXACT,
                                             factors=FEW, fit_offset=False, offset_m=-30.0)
@@ -178,7 +178,7 @@ def _noisy_speed(rx, noise_mps=0.05, gps_hz=1.0, seed=3):
 @pytest.mark.slow
 def test_noisy_speed_warns_of_a_poor_fit(drive):
     """GPS speed with 0.05 m/s white noise at 1 Hz, integrated into the stationing (it wanders
-    by up to 0.17 m): measured relative residual 0.106 (body) / 0.244 (front axle) against
+    by up to 0.37 m): measured relative residual 0.106 (body) / 0.244 (front axle) against
     0.021 / 0.020 with the true stationing; the warning comes first and names the wander."""
     ch, rx = record(drive, 0.0, length_m=800.0)
     d, vs = _noisy_speed(rx)
