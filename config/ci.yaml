@@ -40,3 +40,6 @@ realism:
   drives: 12                 # one drive of each kind
   length_m: 400.0
   gps_length_m: 600.0
+  # the default route and the range model (the +scale routes cost 330 of this config's 770
+  # job-seconds; the full config runs every route)
+  routes: [range_linear, kalman_selfcal]

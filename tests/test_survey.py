@@ -244,9 +244,11 @@ def test_repeatability(tiny):
         assert math.isclose(float(r["difference_percent"]), 200 * (b - a) / (a + b), rel_tol=1e-9)
     s = json.loads((res / "survey" / "repeatability.json").read_text())
     assert s["segments"] == len(rows) and s["drive_pairs"] == 1
-    assert s["median_abs_difference_percent"] < 30 and s["correlation"] > 0.5
+    assert s["median_abs_difference_percent"] < 30
+    # R needs three pairs; a masked segment (the repeat's stop-and-go) may leave two
+    assert (s["correlation"] > 0.5) if len(rows) > 2 else s["correlation"] is None
     print(f"repeatability (tiny): median |difference| {s['median_abs_difference_percent']:.1f} %, "
-          f"R {s['correlation']:.3f}")
+          f"R {s['correlation']}")
 
 
 def test_figures_accuracy_and_report(tiny):

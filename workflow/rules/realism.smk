@@ -9,6 +9,14 @@ REALISM_ROUTES = {p: {"method": m, "protocol": p} for (m, p), f in _methods.ROUT
                   and not _methods.method(p).true_vehicle}
 REALISM_ROUTES.update({f"{p}+scale": {**REALISM_ROUTES[p], "distance_scale": "auto"}
                        for p in ("range_linear", "kalman_selfcal") if p in REALISM_ROUTES})
+# config realism.routes: the routes run (default: every one above)
+_chosen = (config.get("realism") or {}).get("routes")
+if _chosen is not None:
+    _unknown = sorted(set(_chosen) - set(REALISM_ROUTES))
+    if _unknown:
+        raise ValueError(f"config realism.routes: unknown route(s) {', '.join(_unknown)} "
+                         f"(known: {', '.join(REALISM_ROUTES)})")
+    REALISM_ROUTES = {r: o for r, o in REALISM_ROUTES.items() if r in _chosen}
 
 
 rule realism_drives:
@@ -17,7 +25,8 @@ rule realism_drives:
         records=directory(res("records", "realism")),
         truth=res("truth", "realism.nc"),
     params:
-        spec=lambda w: plain({**config["realism"], "measured_profiles": [
+        spec=lambda w: plain({**{k: v for k, v in config["realism"].items() if k != "routes"},
+                              "measured_profiles": [
             str(Path(workflow.basedir, p)) for p in config["realism"].get("measured_profiles", [])]}),
         vehicle=VEHICLE,
         dx_m=config["road"]["dx_m"],

@@ -334,4 +334,7 @@ properties:
       noise_range: {type: array, minItems: 2, maxItems: 2, items: {type: number, minimum: 0, maximum: 1}}
       spread: {type: number, minimum: 0, maximum: 0.4}
       measured_profiles: {type: array, items: {type: string, minLength: 1}}
+      # the routes run (roadpipe reconstruct's honest routes, and range_linear+scale,
+      # kalman_selfcal+scale with --distance-scale auto); absent = every one
+      routes: {type: array, minItems: 1, uniqueItems: true, items: {type: string, minLength: 1}}
   vehicle: {type: string, minLength: 1}

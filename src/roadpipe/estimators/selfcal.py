@@ -1534,7 +1534,9 @@ def poor_fit_warning(relative_rms: float, channel: str, coarse: "ProfileAlignmen
     stationing that wanders by more than a quarter of ``dx_m``: a noisy speed)."""
     causes = ["the record misaligned with the profile (offset or distance scale)",
               "a noisy or wrong speed (a noisy GPS speed integrated into distance makes the "
-              "stationing wander)", "the wrong profile (another stretch, lane or direction)"]
+              "stationing wander)", "the wrong profile (another stretch, lane or direction)",
+              "an accelerometer not where the vehicle file says (its sensors block: a body "
+              "sensor ahead of or behind the c.o.g. sees the pitch too)"]
     seen = ""
     if coarse is not None:
         if not coarse.found:

@@ -870,7 +870,7 @@ class KalmanRoute(Reconstructor):
         v = np.maximum(v_rec, KALMAN_MIN_SPEED_KMH)
         # constant (to round-off: a speed stored and read back jitters by 1e-14): the
         # steady-state gain, the same for a record read from a CSV or from a netCDF
-        speed = float(v[0]) if np.ptp(v) <= 1e-9 * abs(float(v[0])) else v
+        speed = round(float(v[0]), 9) if np.ptp(v) <= 1e-9 * abs(float(v[0])) else v
         warnings, calibration = [], None
         if name == "kalman_selfcal":
             try:
