@@ -21,10 +21,11 @@
 # This default is the full example: the data-sheet car calibrated on a 2 km known road, 100
 # training drives of 500 m of the calibrated car for its range model, 50 logger files of 1 km
 # (50 km of road) + 10 repeats of earlier roads + 1 malformed file, all from the example's true
-# car. Measured (2 cores, beside another workflow: 2 min 09 s wall): 60 of 61 files
-# reconstructed, 600 segments (57.8 km); against the simulated truth median band R 0.975
-# (target >= 0.95), |IRI error| per segment median 2.0 %, 90th percentile 5.4 % (target <= 15 %);
-# repeats: 100 segments in 10 pairs, median |difference| 2.0 %, R 0.999. The test
+# car. Measured (2 cores, beside a test run: 3 min 12 s wall): 60 of 61 files reconstructed
+# (52 ok, 8 partial: a slow-down below the 30 km/h the model was trained for, masked), 591
+# segments (56.7 km); against the simulated truth median band R 0.975 (target >= 0.95),
+# |IRI error| per segment median 2.0 %, 90th percentile 5.4 % (target <= 15 %); repeats: 100
+# segments in 10 pairs, median |difference| 1.9 %, R 0.999. The test
 # (tests/test_survey.py) runs a tiny copy.
 
 # YOUR OWN FILES. survey_files: a glob (quoted, e.g. "/data/fleet/2024-*/*.csv") or a
