@@ -561,7 +561,9 @@ def damaged_record(draw, base_cols, kind, family):
 
 def expectations_on_success(t: Table, o: Outcome, summary: dict | None):
     """The semantic half of the contract, for a record the command accepted."""
-    warned = " ".join(o.stderr_lines() + list((summary or {}).get("warnings", [])))
+    # a conversion the data confirm (gravity removed, units decided) is a routine note
+    warned = " ".join(o.stderr_lines() + list((summary or {}).get("warnings", []))
+                      + list((summary or {}).get("notes", [])))
     if "accel_g" in t.tags:
         assert re.search(r"\bin g\b|\bg\b.*m/s\^?2|units", warned), (
             "accelerations in g (1/9.81 of the values) accepted without a word:\n" + o.describe())

@@ -235,8 +235,8 @@ def test_true_vehicle(params):
     k0_ref, _ = V.seat_cushion(params)
     assert k0 > 1.5 * k0_ref                   # heavier driver and harder seat
     assert g["body"]["sprung_mass_kg"] == params["body"]["sprung_mass_kg"]
-    with pytest.raises(ValueError):
-        R.true_vehicle(params, rng, driver_mass_kg=150.0)
+    heavy = R.true_vehicle(params, rng, driver_mass_kg=150.0)   # beyond the seat table:
+    assert V.seat_preload_note(heavy)                            # its end values, said
     with pytest.raises(ValueError):
         R.true_vehicle(params, rng, cog_shift_m=-2.0)
     assert params == V.load_parameters()                               # not modified
