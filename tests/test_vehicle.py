@@ -695,7 +695,7 @@ def test_load_parameters_by_packaged_name_or_path(params, tmp_path):
 
 
 def test_load_parameters_names_what_is_wrong(params, tmp_path):
-    with pytest.raises(ValueError, match="'no_such_truck'.*packaged: haul_truck"):
+    with pytest.raises(ValueError, match="'no_such_truck'.*packaged: city_bus, haul_truck, passenger_car"):
         V.load_parameters("no_such_truck")
     with pytest.raises(ValueError, match="no such parameter file"):
         V.load_parameters(tmp_path / "missing.yaml")
