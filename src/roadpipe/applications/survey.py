@@ -41,7 +41,7 @@ drawn. The pieces, each reusing the library:
 - :func:`survey_figures` -- IRI along each drive, IRI per ISO class, lat/lon map coloured by
   IRI (:data:`roadpipe.applications.plots.SURVEY_FIGURES`);
 - :func:`accuracy` -- the example only: band R and |IRI error| per segment against the truth,
-  with the issue's targets, and the calibrated vehicle against the true car.
+  with the survey's accuracy targets, and the calibrated vehicle against the true car.
 
 The example's truth is known (simulated): each logger file's road is kept beside it
 (``<results>/example/truth/<name>.csv``) for the accuracy check only; nothing upstream of it

@@ -412,7 +412,7 @@ def accuracy(status_files, truth_files, cfg: dict, out_csv, out_md, out_json,
     Per logger file (:func:`example_files`' kind; refused files listed without numbers): band R
     and the per-segment |IRI error| (:func:`drive_accuracy`); over the survey: the median band R
     over the ok drives and the median and 90th percentile of |IRI error| per segment pooled over
-    every segment, with the issue's targets (:data:`TARGET_MEDIAN_BAND_R`,
+    every segment, with the survey's accuracy targets (:data:`TARGET_MEDIAN_BAND_R`,
     :data:`TARGET_P90_IRI_ERROR_PERCENT`); ``calibrated_vehicle`` (the calibrated YAML): the
     calibration against the true car (:func:`calibration_check`). ``segments_csv``: every
     segment's true and estimated IRI.
