@@ -851,8 +851,9 @@ def add_subcommand(sub) -> None:
     add_unit_arguments(p)
     p.add_argument("--allow-extrapolation", action="store_true",
                    help="outside the trained speed range use the nearest trained speed (range "
-                        "models: clip the speed at the samples outside), and accept amplitudes "
-                        "outside the trained range, with a warning")
+                        "models: report the stretches outside with the speed clipped instead "
+                        "of masking them), and accept amplitudes outside the trained range, "
+                        "with a warning")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p.add_argument("--no-figures", action="store_true",
                    help="write profile.csv, profile.nc and summary.json only (no profile.png, "

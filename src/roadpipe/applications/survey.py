@@ -246,14 +246,12 @@ NO_VEHICLE_ENTRY = {"model": UNKNOWN_VEHICLE,
 def _segment_iri_of_runs(z, x, dx, starts, ends) -> np.ndarray:
     """Segment IRI [m/km] of a profile with masked (NaN) stations: each finite run its own
     continuous Golden-Car run with its own 11 m start (as a profilometer restarts after a
-    gap; :func:`roadpipe.physics.assess.iri_of_runs`), a segment the mean rectified slope of
-    its steps, NaN where any of its stations is masked or in a run too short to start."""
-    base = max(1, int(round(0.25 / dx)))
-    steps = np.full(z.size, np.nan)
-    usable = np.zeros(z.size, dtype=bool)
-    for r in assess.finite_runs(z, assess.iri_min_samples(dx)):
-        steps[r.start:r.stop - base] = assess.rectified_slope(z[r], dx, 80.0)
-        usable[r] = True
+    gap; :func:`roadpipe.physics.assess.rectified_slope_of_runs`), a segment the mean rectified
+    slope of its steps, NaN where any of its stations is masked or in a run too short to start.
+    (On the table's segment boundaries, exact multiples of ``segment_m``, not
+    :func:`~roadpipe.physics.assess.iri_of_runs`' whole-sample ones.)"""
+    steps, usable, _ = assess.rectified_slope_of_runs(z, dx)
+    steps = np.concatenate([steps, np.full(z.size - steps.size, np.nan)])   # one per station
     out = np.full(len(starts), np.nan)
     for k, (a, b) in enumerate(zip(starts, ends)):
         inside = (x >= a - 1e-9) & (x <= b + 1e-9)

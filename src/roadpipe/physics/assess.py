@@ -476,6 +476,28 @@ def iri_min_samples(dx_m: float) -> int:
     return max(_samples_half_up(11.0, dx_m), max(1, _samples_half_up(0.25, dx_m))) + 2
 
 
+def rectified_slope_of_runs(elevation_m, dx_m: float, speed_kmh: float = 80.0):
+    """:func:`rectified_slope` of a profile with gaps (NaN at masked stations): each finite
+    run of at least :func:`iri_min_samples` its own continuous Golden-Car run.
+
+    Returns
+    -------
+    (steps, usable, runs)
+        ``steps`` (N - base,) the rectified slope of each step, NaN where it is in no usable
+        run (base = 250 mm in samples); ``usable`` (N,) bool, the stations of the usable runs;
+        ``runs`` the usable runs' slices.
+    """
+    z = np.asarray(elevation_m, dtype=float)
+    base = max(1, _samples_half_up(0.25, dx_m))
+    runs = finite_runs(z, iri_min_samples(dx_m))
+    steps = np.full(max(z.size - base, 0), np.nan)
+    usable = np.zeros(z.size, dtype=bool)
+    for r in runs:
+        steps[r.start:r.stop - base] = rectified_slope(z[r], dx_m, speed_kmh)
+        usable[r] = True
+    return steps, usable, runs
+
+
 def iri_of_runs(elevation_m, dx_m: float, segment_m: float | None = None,
                 speed_kmh: float = 80.0) -> dict:
     """IRI of a profile with gaps (NaN at masked stations), ASTM E1926 on each finite run.
@@ -500,13 +522,7 @@ def iri_of_runs(elevation_m, dx_m: float, segment_m: float | None = None,
     if z.ndim != 1:
         raise ValueError("elevation_m must be 1-D")
     n = z.size
-    base = max(1, _samples_half_up(0.25, dx_m))
-    runs = finite_runs(z, iri_min_samples(dx_m))
-    steps = np.full(max(n - base, 0), np.nan)
-    usable = np.zeros(n, dtype=bool)
-    for r in runs:
-        steps[r.start:r.stop - base] = rectified_slope(z[r], dx_m, speed_kmh)
-        usable[r] = True
+    steps, usable, runs = rectified_slope_of_runs(z, dx_m, speed_kmh)
     have = np.isfinite(steps)
     whole = 1000.0 * float(steps[have].mean()) if have.any() else float("nan")
     out = {"iri_m_per_km": whole, "runs": [(r.start, r.stop) for r in runs],

@@ -767,16 +767,20 @@ def read_netcdf_profile(path, track=None, elevation_units=None) -> tuple[np.ndar
         raise InputError(f"{path}: {xname} does not increase strictly")
     distance = raw_x * fx
     attrs = dict(ds.attrs)
-    conv = []
-    if fx != 1.0:
-        conv.append(f"distance {_units_of(ds[xname])} x {fx:g} -> m")
-    if fz != 1.0:
-        conv.append(f"elevation {zunit} x {fz:g} -> m{how}")
-    if conv:
-        attrs["units_conversion"] = "; ".join(conv)
+    _note_conversion(attrs, f"distance {_units_of(ds[xname])}", fx, "",
+                     f"elevation {zunit}", fz, how)
     if (name, xname) != ("elevation_m", "distance_m"):
         attrs["source_variables"] = f"elevation {name!r} on distance {xname!r}"
     return distance, elevation, attrs
+
+
+def _note_conversion(attrs: dict, x_what: str, fx: float, x_how: str, z_what: str, fz: float,
+                     z_how: str) -> None:
+    """``attrs["units_conversion"]``: each column scaled to metres (none: left unset)."""
+    conv = [f"{what} x {f:g} -> m{how}" for what, f, how in
+            ((x_what, fx, x_how), (z_what, fz, z_how)) if f != 1.0]
+    if conv:
+        attrs["units_conversion"] = "; ".join(conv)
 
 
 # --------------------------------------------------------------------------- CSV profiles
@@ -917,13 +921,8 @@ def read_csv_profile(path, columns=None, distance_units=None, elevation_units=No
             f"about the linear trend is {detrended_rms(z):.4g}, {verdict}; state it: "
             f"{options['elevation']}, one of {', '.join(PROFILE_ELEVATION_UNITS)}")
     attrs = provenance_attrs("road_profile", source=str(path))
-    conv = []
-    if fx != 1.0:
-        conv.append(f"distance {xunit} x {fx:g} -> m ({xhow})")
-    if fz != 1.0:
-        conv.append(f"elevation {zunit} x {fz:g} -> m ({zhow})")
-    if conv:
-        attrs["units_conversion"] = "; ".join(conv)
+    _note_conversion(attrs, f"distance {xunit}", fx, f" ({xhow})", f"elevation {zunit}", fz,
+                     f" ({zhow})")
     if (cols["distance_m"], cols["elevation_m"]) != PROFILE_COLUMNS:
         attrs["source_columns"] = (f"distance {cols['distance_m']!r} ({xunit}), elevation "
                                    f"{cols['elevation_m']!r} ({zunit})")
