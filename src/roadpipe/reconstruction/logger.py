@@ -95,6 +95,7 @@ Imports: numpy and the standard library at import time; xarray inside the netCDF
 
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -385,8 +386,12 @@ def read_logger(path, mapping=None, *, accel_units: str = "auto", speed_units: s
                                      notes, named={n: u for n, u in named.items() if n in accel})
     factor = STANDARD_GRAVITY if a_unit == "g" else 1.0
     channels, gravity_done = {}, {}
+    gravity_mean = {}
     for n in accel:
         channels[n], gravity_done[n] = units.remove_gravity(path, n, values[n] * factor, gravity, notes)
+        if gravity_done[n].startswith("removed"):   # what was subtracted, for join_records
+            with np.errstate(over="ignore", invalid="ignore"):
+                gravity_mean[n] = float(np.mean(values[n] * factor))
 
     # position track and speed
     lat, lon, fixes = _interpolate_fixes(path, t, values.get("lat"), values.get("lon"), notes)
@@ -433,8 +438,328 @@ def read_logger(path, mapping=None, *, accel_units: str = "auto", speed_units: s
         distance_from = "integral of speed_kmh over time_s (sampling.distance_from_speed)"
     source = {"file": str(path), "sha256": io.sha256_file(path), "format": fmt, "mapping": used,
               "rate_hz": rate, "accel_units": a_unit, "speed_units": s_unit,
-              "gravity": gravity_done, "distance_from": distance_from}
+              "gravity": gravity_done, "distance_from": distance_from,
+              **_time_start(path, table, used["time_s"], stamps, t)}
+    if gravity_mean:
+        source["gravity_mean_mps2"] = gravity_mean
     return LoggerRecord(np.asarray(t, dtype=float), np.asarray(speed, dtype=float), channels,
                         lat, lon, np.asarray(x, dtype=float), notes, source, given,
                         None if fixes is None else np.isin(np.arange(t.size), fixes[0]))
 
+
+
+def _time_start(path: Path, table, column: str, stamps, t) -> dict:
+    """Where a logger file's time starts on its clock, for :func:`join_records`:
+    ``time_start_s`` [s], ``time_kind`` and ``time_start`` (the first stamp as written).
+
+    ``time_kind``: ``"iso_utc"`` (ISO-8601 date-times with a zone: ``time_start_s`` is UTC
+    epoch seconds), ``"iso_naive"`` (without a zone: the clock as written, counted as if UTC),
+    ``"datetime"`` (a netCDF datetime variable: epoch seconds of its first value), ``"numeric"``
+    (a number column: its first value in seconds, as ``time_s`` keeps it). ``time_s`` of the
+    first three kinds counts from the first row (0); of ``"numeric"`` it is the column itself.
+    """
+    from datetime import datetime, timezone
+
+    if stamps is not None:
+        first = datetime.fromisoformat(str(stamps[0]).strip())
+        zoned = first.utcoffset() is not None
+        start = (first if zoned else first.replace(tzinfo=timezone.utc)).timestamp()
+        return {"time_start_s": float(start), "time_kind": "iso_utc" if zoned else "iso_naive",
+                "time_start": str(stamps[0]).strip()}
+    if str(table.format).startswith("netCDF"):
+        import xarray as xr
+
+        var = (table.roles or {}).get(column, column)
+        with xr.open_dataset(path, engine=io._netcdf_engine(path)) as ds:
+            if var in ds.variables and np.issubdtype(ds[var].dtype, np.datetime64):
+                first = ds[var].values[0]
+                start = float((first - np.datetime64(0, "ns")) / np.timedelta64(1, "ns")) * 1e-9
+                return {"time_start_s": start, "time_kind": "datetime",
+                        "time_start": str(np.datetime_as_string(first, unit="us"))}
+    return {"time_start_s": float(t[0]), "time_kind": "numeric", "time_start": f"{float(t[0]):.9g} s"}
+
+
+# ----------------------------------------------------------------------------- joining
+#: Default largest gap between one file's last sample and the next file's first, in median
+#: sample steps (:func:`join_records`, :func:`consecutive_groups`). A logger that rotates its
+#: file writes the next sample one step later (gap = 1 step); 3 steps also takes a clock's
+#: jitter and up to two samples lost to the rotation (each bridged as the resampling bridges any
+#: step); a longer gap is another trip, or samples lost: the files are not joined.
+JOIN_MAX_GAP_STEPS = 3.0
+#: A numeric time column whose first value is at most this many sample steps counts from the
+#: file's own start (relative time): such a file cannot be placed after another.
+RELATIVE_START_STEPS = 2.0
+#: Files to join must have sampling rates within this fraction of each other (one logger).
+JOIN_RATE_TOLERANCE = 0.01
+#: GPS continuity at a boundary: the next file's first fix must lie within this [m] plus
+#: :data:`MAX_SPEED_MPS` x the time between the two fixes of the previous file's last fix
+#: (files of two vehicles whose clocks happen to abut are not one trip).
+JOIN_MAX_JUMP_M = 50.0
+
+
+def _clock_text(kind: str, abs_s: float) -> str:
+    """An absolute time of :func:`_time_start`'s ``kind`` as a message shows it."""
+    from datetime import datetime, timezone
+
+    if kind == "numeric":
+        return f"{abs_s:.9g} s"
+    text = datetime.fromtimestamp(abs_s, timezone.utc).isoformat()
+    return text.replace("+00:00", "Z" if kind != "iso_naive" else "")
+
+
+def _haversine_m(lat1, lon1, lat2, lon2) -> float:
+    return units.track_length(np.array([lat1, lat2]), np.array([lon1, lon2]))
+
+
+def _abuts(prev_end_s: float, step_s: float, next_start_s: float, max_gap_s: float | None):
+    """``(ok, gap [s], limit [s])``: the next file starts after the previous one's last sample
+    by more than 0 and at most ``max_gap_s`` (default :data:`JOIN_MAX_GAP_STEPS` x ``step_s``)."""
+    limit = JOIN_MAX_GAP_STEPS * step_s if max_gap_s is None else float(max_gap_s)
+    gap = next_start_s - prev_end_s
+    return bool(0.0 < gap <= limit * (1 + 1e-9)), gap, limit
+
+
+def _jump_ok(last_fix, first_fix) -> tuple[bool, float, float]:
+    """``(ok, jump [m], allowed [m])`` of the GPS positions across a boundary (:data:`JOIN_MAX_JUMP_M`);
+    fixes ``(time [s, absolute], lat, lon)``; True when either is unknown."""
+    if last_fix is None or first_fix is None:
+        return True, math.nan, math.nan
+    jump = _haversine_m(last_fix[1], last_fix[2], first_fix[1], first_fix[2])
+    allowed = JOIN_MAX_JUMP_M + MAX_SPEED_MPS * abs(first_fix[0] - last_fix[0])
+    return jump <= allowed, jump, allowed
+
+
+def _step(t) -> float:
+    return float(np.median(np.diff(np.asarray(t, dtype=float))))
+
+
+def join_records(records: list, max_gap_s: float | None = None) -> LoggerRecord:
+    """Back-to-back logger files of one trip (a logger that rotates its file every few
+    minutes) as one :class:`LoggerRecord`, as if the logger had written one file.
+
+    Reconstructed one by one, each file loses the range model's tap window at both its ends
+    (~15 m at the start, ~28 m at the end: :data:`roadpipe.reconstruction.methods.RANGE_MASK_MARGIN`),
+    so consecutive files leave ~45 m of road unreported at every boundary; joined they leave
+    none.
+
+    Checks (each refusal one :class:`~roadpipe.io.InputError` line naming the file):
+
+    - every record read by :func:`read_logger` (its ``source`` has the time start);
+    - times that can be placed: ISO-8601 date-times, netCDF datetimes or numbers on one clock
+      (epoch seconds, or a logger's seconds since power-on); a numeric time starting at 0
+      (within :data:`RELATIVE_START_STEPS` sample steps) counts from its file's own start and
+      is refused; every file of one kind (``time_kind``: a clock without a zone cannot be
+      placed against UTC);
+    - one logger: the same columns (roadpipe names of ``source["mapping"]``), the same
+      acceleration and speed units and gravity handling decided, sampling rates within
+      :data:`JOIN_RATE_TOLERANCE`;
+    - in time order (the records are sorted by their start) each file starts after the
+      previous one's last sample by more than 0 and at most ``max_gap_s`` [s] (default None:
+      :data:`JOIN_MAX_GAP_STEPS` = 3 median sample steps of the previous file: one step is a
+      seamless rotation; overlapping or farther apart is refused);
+    - with GPS in both, the next file's first fix within :data:`JOIN_MAX_JUMP_M` + 144 km/h x
+      the time between them of the previous file's last fix.
+
+    The joined record, as :func:`read_logger` of the one file the logger would have written:
+
+    - ``time_s``: the first file's frame (numbers as logged; date-times in seconds from the
+      first file's first row, each file placed by its own first stamp, to the microsecond);
+    - ``channels`` concatenated; a gravity level each file's reader subtracted (its own mean)
+      is put back and the joined record's mean subtracted instead;
+    - ``speed_kmh``: the logged values (``speed_given``) concatenated and the rows without one
+      bridged again across the boundaries (:func:`roadpipe.reconstruction.readers.fill_speed_gaps`);
+    - ``lat``/``lon``: the fixes concatenated and interpolated again across the boundaries;
+    - ``distance_m``: the speed integrated over the joined time from 0; a ``distance_m``
+      column (an odometer) is continued instead: each next file's offset so that it starts at
+      the previous file's end plus the speed integral across the boundary step (trapezoidal);
+    - ``notes``: a note on the join first; a note every file has once, the others prefixed by
+      their file's name;
+    - ``source``: the first file's, with ``file`` (the first file), ``sha256`` (one file: its
+      own; several: the SHA-256 of their digests joined by newlines, in time order), ``files``
+      (each file's ``file``, ``sha256``, ``time_start`` as written, ``time_start_s`` on its
+      clock, ``start_time_s`` / ``start_distance_m`` where it starts in the joined record,
+      ``samples``), ``rate_hz`` of the joined record and ``join_max_gap_s`` (the limit used).
+
+    Parameters
+    ----------
+    records : list of LoggerRecord
+        The files of one trip, in any order.
+    max_gap_s : float, optional
+        Largest gap [s] between one file's last sample and the next file's first (> 0).
+
+    Returns
+    -------
+    LoggerRecord
+    """
+    import hashlib
+
+    records = list(records)
+    if not records:
+        raise InputError("join_records: no logger records to join")
+    if max_gap_s is not None and not (math.isfinite(float(max_gap_s)) and float(max_gap_s) > 0):
+        raise InputError(f"join: the largest gap between files must be > 0 s, got {max_gap_s}")
+    names = [str(r.source.get("file", f"<record {k}>")) for k, r in enumerate(records)]
+    for name, r in zip(names, records):
+        if "time_kind" not in r.source:
+            raise InputError(f"{name}: not read by roadpipe.reconstruction.logger.read_logger "
+                             "(its source has no time start): cannot be placed in time")
+        step = _step(r.time_s)
+        if r.source["time_kind"] == "numeric" and float(r.time_s[0]) <= RELATIVE_START_STEPS * step:
+            raise InputError(f"{name}: time starts at {float(r.time_s[0]):.6g} s, i.e. counts from "
+                             "the file's own start, so the file cannot be placed after another; "
+                             "joining needs absolute times (epoch seconds or ISO-8601 date-times)")
+
+    def start(r):
+        return float(r.source["time_start_s"])
+
+    order = sorted(range(len(records)), key=lambda k: start(records[k]))
+    records, names = [records[k] for k in order], [names[k] for k in order]
+    first, fname = records[0], names[0]
+    kind = first.source["time_kind"]
+    for name, r in zip(names[1:], records[1:]):
+        if r.source["time_kind"] != kind:
+            raise InputError(f"{name}: its time is {r.source['time_kind']} but {fname}'s is {kind}: "
+                             "files of one trip share one clock")
+        for what, key in (("columns", "mapping"), ("acceleration units", "accel_units"),
+                          ("speed units", "speed_units")):
+            a, b = first.source.get(key), r.source.get(key)
+            if key == "mapping":
+                a, b = sorted(a or {}), sorted(b or {})
+            if a != b:
+                raise InputError(f"{name}: {what} {b} differ from {fname}'s {a}: not files of one "
+                                 "logger's trip")
+        ga = {n: str(v).split(":")[0] for n, v in (first.source.get("gravity") or {}).items()}
+        gb = {n: str(v).split(":")[0] for n, v in (r.source.get("gravity") or {}).items()}
+        if ga != gb:
+            raise InputError(f"{name}: gravity {gb} differs from {fname}'s {ga}: not files of one "
+                             "logger's trip")
+        ra, rb = 1.0 / _step(first.time_s), 1.0 / _step(r.time_s)
+        if abs(rb - ra) > JOIN_RATE_TOLERANCE * ra:
+            raise InputError(f"{name}: sampled at {rb:.5g} Hz, {fname} at {ra:.5g} Hz: not files "
+                             "of one logger's trip")
+
+    # place each file on the first file's time frame
+    times = []
+    for r in records:
+        if kind == "numeric":
+            times.append(np.asarray(r.time_s, dtype=float))
+        else:   # date-times: seconds from the file's first row, placed by its first stamp
+            offset = round((start(r) - start(first)) * 1e6) * 1e-6
+            times.append(np.asarray(r.time_s, dtype=float) - float(r.time_s[0])
+                         + float(first.time_s[0]) + offset)
+
+    def fixes(r, t):
+        if r.lat is None:
+            return None, None
+        fix = np.isfinite(r.lat) if r.fix is None else np.asarray(r.fix, bool)
+        idx = np.flatnonzero(fix & np.isfinite(r.lat) & np.isfinite(r.lon))
+        if idx.size == 0:
+            return None, None
+        i, j = int(idx[0]), int(idx[-1])
+        return (float(t[i]), float(r.lat[i]), float(r.lon[i])), (float(t[j]), float(r.lat[j]), float(r.lon[j]))
+
+    gaps = []
+    for k in range(1, len(records)):
+        step = _step(times[k - 1])
+        ok, gap, limit = _abuts(float(times[k - 1][-1]), step, float(times[k][0]), max_gap_s)
+        if not ok:
+            end_text = _clock_text(kind, float(times[k - 1][-1]) - float(first.time_s[0]) + start(first)
+                                   if kind != "numeric" else float(times[k - 1][-1]))
+            begin = _clock_text(kind, start(records[k]))
+            how = (f"before it ends ({-gap:.6g} s of overlap)" if gap <= 0 else
+                   f"{gap:.6g} s after it ends, more than the {limit:.3g} s allowed")
+            raise InputError(f"{names[k]}: starts at {begin}, {how}: {names[k - 1]} ends at "
+                             f"{end_text}; not back-to-back files of one trip (sample step "
+                             f"{step:.4g} s): reconstruct them separately")
+        ok, jump, allowed = _jump_ok(fixes(records[k - 1], times[k - 1])[1],
+                                     fixes(records[k], times[k])[0])
+        if not ok:
+            raise InputError(f"{names[k]}: its first GPS fix is {jump:.4g} m from the last fix of "
+                             f"{names[k - 1]} (at most {allowed:.4g} m for one vehicle): not one "
+                             "trip")
+        gaps.append(gap)
+
+    t = np.concatenate(times)
+    path = Path(fname)
+    notes: list[str] = []
+    # accelerations: the joined record's gravity level, as one file's reader would take it
+    channels, levels = {}, {}
+    means = [r.source.get("gravity_mean_mps2") or {} for r in records]
+    for n in first.channels:
+        if all(n in m for m in means):
+            raw = np.concatenate([np.asarray(r.channels[n], float) + m[n]
+                                  for r, m in zip(records, means)])
+            level = levels[n] = float(np.mean(raw))
+            channels[n] = raw - level
+            notes.append(f"{n}: the joined record's mean {level:.4g} m/s^2 subtracted (each "
+                         "file's reader had subtracted its own)")
+        else:
+            channels[n] = np.concatenate([np.asarray(r.channels[n], float) for r in records])
+    # speed: the logged values, bridged again across the boundaries
+    given_parts = [np.ones(r.time_s.size, bool) if r.speed_given is None else
+                   np.asarray(r.speed_given, bool) for r in records]
+    given = np.concatenate(given_parts)
+    speed = np.concatenate([np.asarray(r.speed_kmh, float) for r in records])
+    has_speed = first.source.get("speed_units") is not None
+    if has_speed and not given.all():
+        speed, _ = fill_speed_gaps(path, t, np.where(given, speed, np.nan))
+    # lat/lon: the fixes, interpolated again across the boundaries
+    lat = lon = fix = None
+    if first.lat is not None:
+        fix_parts = [np.zeros(r.time_s.size, bool) if r.lat is None else
+                     (np.isfinite(r.lat) if r.fix is None else np.asarray(r.fix, bool)) for r in records]
+        fixed = np.concatenate(fix_parts)
+        la = np.where(fixed, np.concatenate([r.lat for r in records]), np.nan)
+        lo = np.where(fixed, np.concatenate([r.lon for r in records]), np.nan)
+        track_notes: list[str] = []
+        lat, lon, found = _interpolate_fixes(path, t, la, lo, track_notes)
+        fix = None if found is None else np.isin(np.arange(t.size), found[0])
+        notes += [f"joined record: {n}" for n in track_notes]
+    # distance
+    from_column = any(not str(r.source.get("distance_from", "")).startswith("integral")
+                      for r in records)
+    if from_column:
+        parts, end = [], None
+        for k, r in enumerate(records):
+            x = np.asarray(r.distance_m, float)
+            if end is None:
+                parts.append(x)
+            else:
+                i0 = sum(p.size for p in parts)
+                across = 0.5 * (speed[i0 - 1] + speed[i0]) / 3.6 * (t[i0] - t[i0 - 1])
+                parts.append(x - x[0] + end + across)
+            end = float(parts[-1][-1])
+        distance = np.concatenate(parts)
+    else:
+        distance = sampling.distance_from_speed(t, speed)
+    # provenance
+    starts = np.cumsum([0] + [r.time_s.size for r in records])[:-1]
+    files = [{"file": name, "sha256": r.source.get("sha256"),
+              "time_start": r.source.get("time_start"), "time_start_s": start(r),
+              "start_time_s": float(t[i]), "start_distance_m": float(distance[i]),
+              "samples": int(r.time_s.size)} for name, r, i in zip(names, records, starts)]
+    step = _step(t)
+    limit = JOIN_MAX_GAP_STEPS * step if max_gap_s is None else float(max_gap_s)
+    head = (f"joined {len(records)} consecutive logger files of one trip in time order "
+            f"({', '.join(Path(n).name for n in names)})")
+    if gaps:
+        head += (f": gaps at the {len(gaps)} boundaries {', '.join(f'{g:.4g}' for g in gaps)} s "
+                 f"(median sample step {step:.4g} s, at most {limit:.3g} s allowed)")
+    per_file = [list(dict.fromkeys(r.notes)) for r in records]
+    common = [n for n in per_file[0] if all(n in p for p in per_file[1:])]
+    merged = [head, *notes, *common]
+    for name, p in zip(names, per_file):
+        merged += [f"{Path(name).name}: {n}" for n in p if n not in common]
+    if len(records) == 1:
+        merged = list(per_file[0])
+    source = dict(first.source)
+    digests = [str(r.source.get("sha256")) for r in records]
+    source.update(file=fname, sha256=digests[0] if len(records) == 1 else
+                  hashlib.sha256("\n".join(digests).encode()).hexdigest(),
+                  files=files, rate_hz=1.0 / step, join_max_gap_s=limit)
+    source.pop("gravity_mean_mps2", None)
+    if levels:
+        source["gravity_mean_mps2"] = levels
+    return LoggerRecord(t, np.asarray(speed, float), channels, lat, lon,
+                        np.asarray(distance, float), list(dict.fromkeys(merged)), source,
+                        None if given.all() else given, fix)
