@@ -763,3 +763,212 @@ def join_records(records: list, max_gap_s: float | None = None) -> LoggerRecord:
     return LoggerRecord(t, np.asarray(speed, float), channels, lat, lon,
                         np.asarray(distance, float), list(dict.fromkeys(merged)), source,
                         None if given.all() else given, fix)
+
+
+# ----------------------------------------------------------------------------- grouping
+#: Bytes read at each end of a CSV by :func:`time_span` (~1000 rows of a logger's CSV: a 1 Hz
+#: fix among 100-1000 Hz rows is found in most files; without one the GPS check is skipped).
+SPAN_BYTES = 65536
+
+
+@dataclass(frozen=True)
+class TimeSpan:
+    """Where a logger file lies in time, from its first and last rows (:func:`time_span`).
+
+    ``start_s``/``end_s`` [s] on the file's clock as :func:`read_logger`'s ``time_start_s``
+    (epoch seconds for date-times), ``step_s`` the median step of its first rows [s],
+    ``kind`` as ``time_kind``, ``columns`` the roadpipe names the file has (sorted),
+    ``first_fix``/``last_fix`` ``(time [s, on the clock], lat, lon)`` near its ends or None.
+    """
+
+    file: str
+    start_s: float
+    end_s: float
+    step_s: float
+    kind: str
+    columns: tuple
+    first_fix: tuple | None = None
+    last_fix: tuple | None = None
+
+    @property
+    def placeable(self) -> bool:
+        """False for a numeric time that starts at 0 (counts from the file's own start)."""
+        return self.kind != "numeric" or self.start_s > RELATIVE_START_STEPS * self.step_s
+
+
+def _clock_seconds(cells, path, column) -> tuple[np.ndarray, str | None]:
+    """Time cells as numbers, or ISO-8601 date-times as epoch seconds (and their kind)."""
+    from datetime import datetime, timezone
+
+    cells = [str(c).strip().strip('"').strip() for c in cells]
+    if cells and io.looks_like_datetime(cells[0]):
+        out, kinds = [], set()
+        for c in cells:
+            d = datetime.fromisoformat(c)
+            kinds.add(d.utcoffset() is not None)
+            out.append((d if d.utcoffset() is not None else d.replace(tzinfo=timezone.utc)).timestamp())
+        if len(kinds) > 1:
+            raise _error(path, f"time column {column!r} mixes date-times with and without a zone")
+        return np.array(out), "iso_utc" if kinds.pop() else "iso_naive"
+    return np.array([float(c) for c in cells]), None
+
+
+def _fix_of(rows, ti, la, lo, times, last: bool):
+    order = range(len(rows) - 1, -1, -1) if last else range(len(rows))
+    for k in order:
+        r = rows[k]
+        try:
+            lat, lon = float(r[la]), float(r[lo])
+        except (ValueError, IndexError):
+            continue
+        if np.isfinite(lat) and np.isfinite(lon):
+            return float(times[k]), lat, lon
+    return None
+
+
+def time_span(path, mapping=None, time_units: str = "auto") -> TimeSpan:
+    """A logger file's first and last time (and GPS fix near each end) without reading it all.
+
+    For deciding at workflow start which files of a folder are one trip
+    (:func:`consecutive_groups`). A CSV: the header and the rows of its first and last
+    :data:`SPAN_BYTES`; a netCDF file: its time (and lat/lon) variables. The time column is
+    resolved as :func:`read_logger` resolves it (``mapping``, or ``time_s``; a netCDF time
+    coordinate); its unit as there (ISO-8601 date-times or netCDF datetimes: epoch seconds;
+    numbers: :func:`roadpipe.reconstruction.units.time_unit` on the first rows' steps, or
+    ``time_units``).
+
+    Raises
+    ------
+    roadpipe.io.InputError
+        The file or its time column cannot be read (the file's own job then says why, with
+        the full reader's message).
+    """
+    mapping = _check_mapping(mapping)
+    path = Path(path)
+    if not path.is_file():
+        raise _error(path, "no such file")
+    col = {n: mapping.get(n, n) for n in NAMES}
+    if io._netcdf_engine(path):
+        return _netcdf_span(path, col, time_units)
+    size = path.stat().st_size
+    with open(path, "rb") as fh:
+        head = fh.read(SPAN_BYTES)
+        whole = len(head) >= size
+        fh.seek(max(0, size - SPAN_BYTES))
+        tail = head if whole else fh.read()
+    def lines(raw: bytes, drop_first: bool, drop_last: bool):
+        text = raw.decode("utf-8", errors="replace").lstrip("\ufeff").splitlines()
+        if drop_first and text:
+            text = text[1:]
+        if drop_last and text:
+            text = text[:-1]
+        return [ln for ln in text if ln.strip() and not ln.lstrip().startswith("#")]
+    head_lines = lines(head, False, not whole and not head.endswith(b"\n"))
+    if len(head_lines) < 3:
+        raise _error(path, "no header and rows to read the time from")
+    header = io._header_cells(head_lines[0])
+    import csv as _csv
+    first_rows = list(_csv.reader(head_lines[1:]))
+    last_rows = first_rows if whole else list(_csv.reader(lines(tail, True, False)))
+    if col["time_s"] not in header:
+        raise _error(path, f"no time column {col['time_s']!r} (found {', '.join(header)})")
+    ti = header.index(col["time_s"])
+    t_head, kind = _clock_seconds([r[ti] for r in first_rows], path, col["time_s"])
+    t_tail, _ = _clock_seconds([r[ti] for r in last_rows], path, col["time_s"])
+    if kind is None:
+        declared = "s" if col["time_s"] == "time_s" else None
+        factor = units.time_unit(path, t_head, declared, time_units, [])
+        t_head, t_tail = t_head * factor, t_tail * factor
+    step = _step(t_head)
+    first_fix = last_fix = None
+    if col["lat"] in header and col["lon"] in header:
+        la, lo = header.index(col["lat"]), header.index(col["lon"])
+        first_fix = _fix_of(first_rows, ti, la, lo, t_head, last=False)
+        last_fix = _fix_of(last_rows, ti, la, lo, t_tail, last=True)
+    have = tuple(sorted(n for n, c in col.items() if c in header))
+    return TimeSpan(str(path), float(t_head[0]), float(t_tail[-1]), step, kind or "numeric", have,
+                    first_fix, last_fix)
+
+
+def _netcdf_span(path: Path, col: dict, time_units: str) -> TimeSpan:
+    import xarray as xr
+
+    with xr.open_dataset(path, engine=io._netcdf_engine(path)) as ds:
+        name = col["time_s"]
+        if name not in ds.variables:
+            dims = [d for v in ds.data_vars.values() for d in v.dims]
+            found = [d for d in dict.fromkeys(dims) if d in ds.coords and (
+                np.issubdtype(ds[d].dtype, np.datetime64) or str(ds[d].attrs.get(
+                    "units", ds[d].encoding.get("units", ""))).split(" since ")[0].strip().lower()
+                in io.ROLE_UNITS["time"])]
+            if not found:
+                raise _error(path, f"no time variable {name!r}")
+            name = found[0]
+        a = ds[name].values
+        if np.issubdtype(a.dtype, np.datetime64):
+            t = (a - np.datetime64(0, "ns")) / np.timedelta64(1, "ns") * 1e-9
+            kind = "datetime"
+        else:
+            t = np.asarray(a, dtype=float)
+            unit = ds[name].attrs.get("units")
+            unit = units.TIME_UNITS.get(units.unit_key(unit)) if isinstance(unit, str) else None
+            t = t * units.time_unit(path, t, unit or ("s" if name == "time_s" else None), time_units, [])
+            kind = "numeric"
+        fixes = [None, None]
+        if col["lat"] in ds.variables and col["lon"] in ds.variables:
+            lat, lon = np.asarray(ds[col["lat"]].values, float), np.asarray(ds[col["lon"]].values, float)
+            ok = np.flatnonzero(np.isfinite(lat) & np.isfinite(lon))
+            if ok.size:
+                fixes = [(float(t[k]), float(lat[k]), float(lon[k])) for k in (ok[0], ok[-1])]
+        have = tuple(sorted(n for n, c in col.items() if c in ds.variables or (n == "time_s")))
+    return TimeSpan(str(path), float(t[0]), float(t[-1]), _step(t), kind, have, *fixes)
+
+
+def consecutive_groups(spans: list, max_gap_s: float | None = None) -> list[list[int]]:
+    """Which files are back-to-back parts of one trip: groups of indices into ``spans``.
+
+    File j follows file i when both can be placed (:attr:`TimeSpan.placeable`), their times
+    are of one kind, they have the same columns and sampling rates within
+    :data:`JOIN_RATE_TOLERANCE`, j starts after i's last sample by more than 0 and at most
+    ``max_gap_s`` (default :data:`JOIN_MAX_GAP_STEPS` sample steps of i: :func:`join_records`'
+    rule), and, with GPS fixes near both ends, j's first fix is within
+    :data:`JOIN_MAX_JUMP_M` + 144 km/h x the time between them of i's last. A link is kept
+    only when it is the one way on for i and the one way in for j: two files that could both
+    follow one (two vehicles whose loggers rotate on the same clock) are not joined to it.
+    Every file is in exactly one group, each group in time order; groups ordered by their
+    first file's place in ``spans``.
+    """
+    import bisect
+
+    n = len(spans)
+    order = sorted(range(n), key=lambda k: spans[k].start_s)
+    starts = [spans[k].start_s for k in order]
+    succ: dict[int, list[int]] = {k: [] for k in range(n)}
+    pred: dict[int, list[int]] = {k: [] for k in range(n)}
+    for i in range(n):
+        a = spans[i]
+        if not a.placeable:
+            continue
+        limit = JOIN_MAX_GAP_STEPS * a.step_s if max_gap_s is None else float(max_gap_s)
+        lo = bisect.bisect_right(starts, a.end_s)
+        hi = bisect.bisect_right(starts, a.end_s + limit * (1 + 1e-9))
+        for j in (order[m] for m in range(lo, hi)):
+            b = spans[j]
+            if (j == i or not b.placeable or b.kind != a.kind or b.columns != a.columns
+                    or abs(b.step_s - a.step_s) > JOIN_RATE_TOLERANCE * a.step_s
+                    or not _abuts(a.end_s, a.step_s, b.start_s, max_gap_s)[0]
+                    or not _jump_ok(a.last_fix, b.first_fix)[0]):
+                continue
+            succ[i].append(j)
+            pred[j].append(i)
+    nxt = {i: s[0] for i, s in succ.items() if len(s) == 1 and len(pred[s[0]]) == 1}
+    has_prev = set(nxt.values())
+    groups = []
+    for k in range(n):
+        if k in has_prev:
+            continue
+        chain = [k]
+        while chain[-1] in nxt:
+            chain.append(nxt[chain[-1]])
+        groups.append(chain)
+    return groups
