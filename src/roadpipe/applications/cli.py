@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from roadpipe import __version__
-from roadpipe.applications.reconstruct import expand_inputs, run, run_many
+from roadpipe.applications.reconstruct import expand_inputs, run, run_joined, run_many
 from roadpipe.reconstruction.methods import DEFAULT_PROTOCOLS, ROUTES, KalmanSettings
 from roadpipe.reconstruction.readers import MAX_SPEED_GAP_S
 from roadpipe.reconstruction.store import CALIBRATED_VEHICLE, DEFAULT_KALMAN_VEHICLE
@@ -759,11 +759,19 @@ def _run_kwargs(args) -> dict:
 
 def _cmd(args) -> int:
     paths, batch = expand_inputs(args.input)
-    if batch:
+    if getattr(args, "join_max_gap_s", None) is not None and not args.join:
+        raise CommandError("--join-max-gap-s is for --join only")
+    if batch and not args.join:
         return _cmd_many(args, paths)
     progress = None if args.quiet else (lambda msg: print(f"roadpipe reconstruct: {msg}",
                                                           file=sys.stderr, flush=True))
-    summary = run(paths[0], args.out, progress=progress, **_run_kwargs(args))
+    if args.join:   # the files of one trip: one record, one output as for one file
+        if progress is not None:
+            progress(f"joining {len(paths)} file(s) of one trip")
+        summary = run_joined(paths, args.out, max_gap_s=args.join_max_gap_s, progress=progress,
+                             **_run_kwargs(args))
+    else:
+        summary = run(paths[0], args.out, progress=progress, **_run_kwargs(args))
     if not args.quiet:
         for w in summary["warnings"]:
             print(f"roadpipe reconstruct: warning: {w}", file=sys.stderr)
@@ -811,7 +819,8 @@ def add_subcommand(sub) -> None:
                     "progress bar runs on a terminal, and each file goes to OUTDIR/<file "
                     "stem>/; a refused file gets one error line naming it and no folder, the "
                     "others go on, and the command ends with 'N of M files refused' and exit "
-                    "status 2.")
+                    "status 2. With --join the files are back-to-back parts of one trip: "
+                    "joined into one record, OUTDIR is its folder as for one file.")
     p.add_argument("input", nargs="+",
                    help="CSV with a header (or .nc): distance_m or time_s, and the "
                         "acceleration columns as `roadpipe simulate` writes them "
@@ -849,6 +858,18 @@ def add_subcommand(sub) -> None:
                         "auto: estimate the scale from the accelerations (the wheelbase delay, "
                         "with the vehicle of --method kalman), reported with its standard error")
     add_unit_arguments(p)
+    p.add_argument("--join", action="store_true",
+                   help="the files given are back-to-back parts of ONE trip (a logger that "
+                        "rotates its file): joined in time order (sorted by their start "
+                        "time) into one record and written to --out as one file's outputs, "
+                        "so no road is lost at the boundaries (each file alone loses the "
+                        "model's tap window at both its ends). Needs absolute times (epoch "
+                        "seconds or ISO-8601 date-times in time_s); files that do not abut, "
+                        "a time starting at 0 or different columns are refused in one line")
+    p.add_argument("--join-max-gap-s", type=positive_arg("--join-max-gap-s"), default=None,
+                   metavar="S",
+                   help="--join: largest gap [s] between one file's last sample and the next "
+                        "file's first (default: 3 sample steps; a seamless rotation is 1)")
     p.add_argument("--allow-extrapolation", action="store_true",
                    help="outside the trained speed range use the nearest trained speed (range "
                         "models: report the stretches outside with the speed clipped instead "

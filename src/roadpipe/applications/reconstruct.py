@@ -361,6 +361,41 @@ def batch_folders(paths, out_dir) -> list[Path]:
     return [out_dir / p.stem for p in paths]
 
 
+def read_joined(paths, *, units: dict | None = None, max_gap_s: float | None = None):
+    """The logger files ``paths`` of one trip as one record: each read by
+    :func:`roadpipe.reconstruction.logger.read_logger` (roadpipe's column names; ``units``
+    the command's forced units, as :func:`run`'s) and joined in time order by
+    :func:`roadpipe.reconstruction.logger.join_records` (``max_gap_s``: its largest gap
+    between files [s]; default 3 sample steps). An :class:`~roadpipe.io.InputError` (one
+    line naming the file) for files that do not abut, a time that starts at 0 (relative to its
+    file), different channels, or any file the reader refuses."""
+    from roadpipe.reconstruction import logger
+
+    opts = {k: v for k, v in dict(units or {}).items()
+            if k in ("accel_units", "speed_units", "gravity", "time_units")}
+    records = []
+    for path in map(Path, paths):
+        if not path.is_file():
+            raise InputError(f"{path}: no such file")
+        records.append(logger.read_logger(path, None, **opts))
+    return logger.join_records(records, max_gap_s=max_gap_s)
+
+
+def run_joined(paths, out_dir, *, max_gap_s: float | None = None, **kwargs) -> dict:
+    """``roadpipe reconstruct --join``: back-to-back logger files of one trip (a logger that
+    rotates its file every few minutes) reconstructed as one record (:func:`read_joined`),
+    written to ``out_dir`` as :func:`run` writes one file's outputs.
+
+    Decision: joined, the range model's tap window is lost once at each end of the trip
+    instead of at both ends of every file (~45 m of road unreported at each boundary). The
+    files may be given in any order (they are sorted by their start time); the summary's
+    ``source.input_file`` is the first file in time, ``source.logger.files`` lists every file
+    with its SHA-256 and where it starts (time, distance). ``kwargs`` go to :func:`run`
+    (``units`` also to the reader)."""
+    joined = read_joined(paths, units=kwargs.get("units"), max_gap_s=max_gap_s)
+    return run(joined.source["file"], out_dir, record=joined, **kwargs)
+
+
 def _refusal(path: Path, exc: BaseException, expected: bool) -> str:
     """One line naming the file and why it was refused."""
     text = str(exc).strip()

@@ -476,7 +476,7 @@ def _time_start(path: Path, table, column: str, stamps, t) -> dict:
                 start = float((first - np.datetime64(0, "ns")) / np.timedelta64(1, "ns")) * 1e-9
                 return {"time_start_s": start, "time_kind": "datetime",
                         "time_start": str(np.datetime_as_string(first, unit="us"))}
-    return {"time_start_s": float(t[0]), "time_kind": "numeric", "time_start": f"{float(t[0]):.9g} s"}
+    return {"time_start_s": float(t[0]), "time_kind": "numeric", "time_start": f"{float(t[0]):.6f} s"}
 
 
 # ----------------------------------------------------------------------------- joining
@@ -502,7 +502,7 @@ def _clock_text(kind: str, abs_s: float) -> str:
     from datetime import datetime, timezone
 
     if kind == "numeric":
-        return f"{abs_s:.9g} s"
+        return f"{abs_s:.6f} s"
     text = datetime.fromtimestamp(abs_s, timezone.utc).isoformat()
     return text.replace("+00:00", "Z" if kind != "iso_naive" else "")
 
@@ -666,11 +666,12 @@ def join_records(records: list, max_gap_s: float | None = None) -> LoggerRecord:
             end_text = _clock_text(kind, float(times[k - 1][-1]) - float(first.time_s[0]) + start(first)
                                    if kind != "numeric" else float(times[k - 1][-1]))
             begin = _clock_text(kind, start(records[k]))
-            how = (f"before it ends ({-gap:.6g} s of overlap)" if gap <= 0 else
-                   f"{gap:.6g} s after it ends, more than the {limit:.3g} s allowed")
-            raise InputError(f"{names[k]}: starts at {begin}, {how}: {names[k - 1]} ends at "
-                             f"{end_text}; not back-to-back files of one trip (sample step "
-                             f"{step:.4g} s): reconstruct them separately")
+            how = (f"before {names[k - 1]} ends at {end_text} ({-gap:.6g} s of overlap)"
+                   if gap <= 0 else
+                   f"{gap:.6g} s after {names[k - 1]} ends at {end_text} (more than the "
+                   f"{limit:.3g} s allowed, sample step {step:.4g} s)")
+            raise InputError(f"{names[k]}: starts at {begin}, {how}: not back-to-back files of "
+                             "one trip; reconstruct them separately")
         ok, jump, allowed = _jump_ok(fixes(records[k - 1], times[k - 1])[1],
                                      fixes(records[k], times[k])[0])
         if not ok:
