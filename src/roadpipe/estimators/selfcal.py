@@ -861,18 +861,93 @@ def factor_bounds(name: str) -> tuple:
                      f"[front_|rear_]{{{', '.join(AXLE_FACTOR_KEYS)}}}")
 
 
+#: Suffix of a fitted body accelerometer's position [m ahead of the c.o.g.]: the parameter
+#: ``accel_sprung_mps2_position_m`` is ``sensors.accel_sprung_mps2`` of the vehicle file.
+SENSOR_POSITION_SUFFIX = "_position_m"
+#: Overhang [m] beyond each axle that a fitted body accelerometer may lie: its bounds are
+#: ``[-(a_r + this), a_f + this]`` about the c.o.g. (and within the wheelbase, which
+#: :func:`roadpipe.physics.vehicle.validate_parameters` requires).
+SENSOR_OVERHANG_M = 1.0
+#: Largest shift of the c.o.g. from the data sheet's [fraction of the wheelbase] the fit of
+#: ``cog_shift_m`` searches.
+COG_SHIFT_BOUND = 0.2
+#: Standard error [m] of a fitted position (sensor, c.o.g.) above which it is reported as not
+#: identifiable (a relative error means nothing for a position near 0).
+POSITION_FLAT_SE_M = 0.10
+
+
+def sensor_parameter(channel: str) -> str:
+    """Name of the fitted position of body channel ``channel``, e.g.
+    ``accel_sprung_mps2_position_m``."""
+    return f"{channel}{SENSOR_POSITION_SUFFIX}"
+
+
+def sensor_channel(name: str) -> str | None:
+    """The body channel whose position the parameter ``name`` is, or None."""
+    if name.endswith(SENSOR_POSITION_SUFFIX):
+        channel = name[:-len(SENSOR_POSITION_SUFFIX)]
+        if channel in _vehicle.BODY_CHANNELS:
+            return channel
+    return None
+
+
+def position_bounds(params: dict, name: str) -> tuple:
+    """Bounds [m] of a fitted position of :func:`calibrate_on_known_road`: a body sensor
+    between ``SENSOR_OVERHANG_M`` behind the rear axle and as far ahead of the front axle
+    (within +- the wheelbase); ``cog_shift_m`` within +- :data:`COG_SHIFT_BOUND` wheelbases."""
+    geo = params["geometry"]
+    a_f, a_r = float(geo["front_axle_m"]), float(geo["rear_axle_m"])
+    L = a_f + a_r
+    if name == "cog_shift_m":
+        return (-COG_SHIFT_BOUND * L, COG_SHIFT_BOUND * L)
+    if sensor_channel(name) is None:
+        raise ValueError(f"{name!r} is no fitted position (cog_shift_m or "
+                         f"<body channel>{SENSOR_POSITION_SUFFIX})")
+    return (max(-(a_r + SENSOR_OVERHANG_M), -L), min(a_f + SENSOR_OVERHANG_M, L))
+
+
+def shifted_cog_parameters(params: dict, shift_m: float) -> dict:
+    """A copy of a vehicle parameter dict with the body's c.o.g. ``shift_m`` [m] further
+    forward than stated, the body itself where it is: every distance from the c.o.g. (axles,
+    seat, engine, sensors; positive forward) less ``shift_m`` -- ``front_axle_m - d``,
+    ``rear_axle_m + d`` (the wheelbase fixed). The pitch inertia stays the stated one (now
+    about the shifted c.o.g.)."""
+    out = copy.deepcopy(params)
+    d = float(shift_m)
+    if d == 0.0:
+        return out
+    geo = out["geometry"]
+    geo["front_axle_m"] = float(geo["front_axle_m"]) - d
+    geo["rear_axle_m"] = float(geo["rear_axle_m"]) + d
+    for key in ("seat_m", "engine_m"):
+        if key in geo:
+            geo[key] = float(geo[key]) - d
+    if out.get("sensors"):
+        out["sensors"] = {c: float(x) - d for c, x in out["sensors"].items()}
+    return out
+
+
 def axle_scaled_parameters(params: dict, factors: dict) -> dict:
     """A copy of a vehicle parameter dict with per-axle and common factors applied.
 
     ``factors`` may hold ``suspension_stiffness``, ``suspension_damping``, ``tyre_stiffness``,
     ``unsprung_mass`` (both axles alike), the same names with a
     ``front_`` or ``rear_`` prefix (that axle only; multiplied with a common factor when both
-    are given) and ``pitch_inertia`` (the body's). ``payload_fraction`` and other keys (e.g.
-    ``offset_m``) are ignored: the payload is an argument of
-    :func:`roadpipe.physics.vehicle.assemble_lpp` (see :func:`calibrated_parameters`).
+    are given) and ``pitch_inertia`` (the body's). Two are positions [m], not factors:
+    ``cog_shift_m`` moves the c.o.g. forward along the body (:func:`shifted_cog_parameters`,
+    applied first) and ``<channel>_position_m`` (:func:`sensor_parameter`) puts that body
+    accelerometer at the value [m ahead of the (shifted) c.o.g.] in ``sensors``.
+    ``payload_fraction`` and other keys (e.g. ``offset_m``) are ignored: the payload is an
+    argument of :func:`roadpipe.physics.vehicle.assemble_lpp` (see :func:`calibrated_parameters`).
     """
     out = copy.deepcopy(params)
+    if "cog_shift_m" in factors:
+        out = shifted_cog_parameters(out, float(factors["cog_shift_m"]))
     for name, f in factors.items():
+        channel = sensor_channel(name)
+        if channel is not None:
+            out["sensors"] = {**(out.get("sensors") or {}), channel: float(f)}
+            continue
         if name == "pitch_inertia":
             out["body"]["pitch_inertia_kgm2"] = float(out["body"]["pitch_inertia_kgm2"]) * float(f)
             continue
@@ -959,13 +1034,19 @@ class KnownRoadCalibration:
     distance_scale: float = 1.0
     scale_origin_m: float = 0.0
     poor_fit: bool = False
+    sensor_position_m: dict = field(default_factory=dict)
+    sensor_position_std_m: dict = field(default_factory=dict)
+    cog_shift_m: float | None = None
+    cog_shift_std_m: float | None = None
 
     @property
     def payload_fraction(self) -> float:
         return float(self.factors.get("payload_fraction", 0.0))
 
     def vehicle_parameters(self, nominal: dict) -> dict:
-        """The calibrated vehicle (payload folded into the body, :func:`calibrated_parameters`)."""
+        """The calibrated vehicle (payload folded into the body, :func:`calibrated_parameters`;
+        a fitted c.o.g. shift moves its geometry, a fitted sensor position is its
+        ``sensors``)."""
         return calibrated_parameters(nominal, self.factors)
 
     def position(self, record_distance_m) -> np.ndarray:
@@ -1017,7 +1098,8 @@ class KnownRoadCalibration:
             "scale_origin_m", "alignment", "poor_fit", "rms_residual",
             "relative_rms_residual", "nominal_rms_residual", "weights_rms", "parameters",
             "correlation", "condition_number", "se_inflation", "stretch_m", "samples", "dx_m",
-            "speed_kmh", "channels", "evaluations", "seconds", "cost", "warnings", "notes")}
+            "speed_kmh", "channels", "evaluations", "seconds", "cost", "warnings", "notes",
+            "sensor_position_m", "sensor_position_std_m", "cog_shift_m", "cog_shift_std_m")}
 
 
 def _finite_vector(name, values) -> np.ndarray:
@@ -1509,11 +1591,185 @@ def align_record_to_profile(profile_x_m, profile_z_m, record_channels: dict, rec
         warnings=warnings, passes=passes)
 
 
+# ------------------------------------------------------------------ start from lat/lon
+#: Fixes farther than this [m] from the profile's polyline are not on the profiled stretch
+#: (the log's run-in or run-out on another road, a fix off by a multipath jump) and not used.
+GPS_MAX_DISTANCE_M = 20.0
+#: Fewest fixes on the profile for a start from lat/lon.
+GPS_MIN_FIXES = 5
+#: Half-width [m] of the cross-correlation search about a start from lat/lon: the mean of many
+#: fixes is within a metre, but a GPS (or the profile's positions) may carry a bias of a few
+#: metres; 15 m is 3x a consumer GPS's, and a fortieth of a 600 m profile, so the search cannot
+#: lock onto a look-alike stretch elsewhere.
+GPS_SEARCH_M = 15.0
+
+
+@dataclass
+class GpsStart:
+    """Result of :func:`gps_start_on_profile`: where the record's fixes lie on the profile.
+
+    The record's sample at ``x`` is at ``x + offset_m + (distance_scale - 1) (x - origin_m)``
+    of the profile's stationing (``origin_m`` the record's first position); ``offset_std_m``
+    and ``scale_std`` from the line's least squares (white-error form: GPS errors are
+    correlated over seconds, so take them as a lower bound); ``fixes`` used of ``fixes_total``
+    finite ones (off the polyline by more than :data:`GPS_MAX_DISTANCE_M`, beyond its ends, or
+    3 robust standard deviations off the line: dropped); ``rms_along_m`` the rms of the used
+    fixes' along-road residuals about the line, ``rms_across_m`` their rms distance from the
+    polyline; ``found`` false (and ``warnings``) when fewer than :data:`GPS_MIN_FIXES` are
+    left."""
+
+    offset_m: float
+    offset_std_m: float
+    distance_scale: float
+    scale_std: float
+    origin_m: float
+    fixes: int
+    fixes_total: int
+    rms_along_m: float
+    rms_across_m: float
+    found: bool
+    warnings: list = field(default_factory=list)
+
+    def as_dict(self) -> dict:
+        return {k: getattr(self, k) for k in (
+            "offset_m", "offset_std_m", "distance_scale", "scale_std", "origin_m", "fixes",
+            "fixes_total", "rms_along_m", "rms_across_m", "found", "warnings")}
+
+
+def project_onto_polyline(east_m, north_m, vertex_east_m, vertex_north_m, vertex_station_m):
+    """Stations [m] and distances [m] of points on a polyline: each point ``(east, north)``
+    [m, tangent plane] projected onto the nearer of the two segments beside its nearest
+    vertex, the station interpolated linearly along that segment. Also returns whether the
+    projection fell on an end of the polyline (the point lies before or after it).
+
+    Returns
+    -------
+    station_m, distance_m : ndarray
+    at_end : ndarray of bool
+    """
+    import scipy.spatial
+
+    P = np.column_stack([np.asarray(vertex_east_m, float), np.asarray(vertex_north_m, float)])
+    st = np.asarray(vertex_station_m, float)
+    Q = np.column_stack([np.asarray(east_m, float), np.asarray(north_m, float)])
+    _, k = scipy.spatial.cKDTree(P).query(Q)
+    best_s = np.full(Q.shape[0], np.nan)
+    best_d = np.full(Q.shape[0], np.inf)
+    best_end = np.zeros(Q.shape[0], bool)
+    for j0 in (k - 1, k):                         # the segments before and after the vertex
+        ok = (j0 >= 0) & (j0 < P.shape[0] - 1)
+        j = np.clip(j0, 0, P.shape[0] - 2)
+        a, b = P[j], P[j + 1]
+        ab = b - a
+        L2 = np.maximum(np.sum(ab * ab, axis=1), 1e-300)
+        t = np.sum((Q - a) * ab, axis=1) / L2
+        end = ((t < 0) & (j == 0)) | ((t > 1) & (j == P.shape[0] - 2))
+        t = np.clip(t, 0.0, 1.0)
+        d = np.hypot(*(Q - a - t[:, None] * ab).T)
+        better = ok & (d < best_d)
+        best_d = np.where(better, d, best_d)
+        best_s = np.where(better, st[j] + t * (st[j + 1] - st[j]), best_s)
+        best_end = np.where(better, end, best_end)
+    return best_s, best_d, best_end
+
+
+def gps_start_on_profile(profile_x_m, profile_lat_deg, profile_lon_deg, record_x_m,
+                         record_lat_deg, record_lon_deg, *,
+                         max_distance_m: float = GPS_MAX_DISTANCE_M) -> GpsStart:
+    """Where a record lies on a measured profile from positions: the record's GPS fixes
+    projected onto the profile's polyline.
+
+    Both position sets go onto one plane tangent to the WGS84 ellipsoid at the profile's mean
+    position (:func:`roadpipe.physics.geodesy.local_metres`); each fix is projected onto the
+    polyline through the profile's stations (:func:`project_onto_polyline`), which gives its
+    station ``s_i``; fixes off the polyline by more than ``max_distance_m`` or beyond its ends
+    are not on the profiled stretch. The line ``s_i - x_i = offset + (k - 1) (x_i - x_0)``
+    is fitted by least squares, fixes farther than 3 robust standard deviations dropped
+    (twice): ``offset`` at the record's first position ``x_0`` and the distance scale ``k``.
+
+    Parameters
+    ----------
+    profile_x_m, profile_lat_deg, profile_lon_deg : array_like (N,)
+        The profile's stations [m] and their positions [deg] (NaN: none at that station).
+    record_x_m, record_lat_deg, record_lon_deg : array_like (T,)
+        The record's own stationing [m] and its fixes [deg] (NaN where there is no fix).
+    max_distance_m : float
+        Fixes farther than this from the polyline are not used [m].
+
+    Raises
+    ------
+    ValueError
+        Arrays of unequal lengths, or fewer than 2 profile stations with a position.
+    """
+    from roadpipe.physics import geodesy
+
+    px, plat, plon = (np.asarray(a, float) for a in (profile_x_m, profile_lat_deg, profile_lon_deg))
+    rx, rlat, rlon = (np.asarray(a, float) for a in (record_x_m, record_lat_deg, record_lon_deg))
+    if not (px.shape == plat.shape == plon.shape) or not (rx.shape == rlat.shape == rlon.shape):
+        raise ValueError(f"positions: the profile's stations ({px.size}), lat ({plat.size}) and "
+                         f"lon ({plon.size}), and the record's ({rx.size}, {rlat.size}, "
+                         f"{rlon.size}) must have one value each")
+    pok = np.isfinite(px) & np.isfinite(plat) & np.isfinite(plon)
+    if pok.sum() < 2:
+        raise ValueError(f"positions: {int(pok.sum())} profile stations have a lat/lon; a "
+                         "polyline needs >= 2")
+    e, n, origin = geodesy.local_metres(plat[pok], plon[pok])
+    rok = np.isfinite(rx) & np.isfinite(rlat) & np.isfinite(rlon)
+    x0 = float(rx[np.isfinite(rx)][0]) if np.isfinite(rx).any() else 0.0
+    total = int(rok.sum())
+    warnings = []
+    if total:
+        qe, qn, _ = geodesy.local_metres(rlat[rok], rlon[rok], origin=origin)
+        s, d, end = project_onto_polyline(qe, qn, e, n, px[pok])
+        keep = (d <= float(max_distance_m)) & ~end
+    else:
+        s = d = np.zeros(0)
+        keep = np.zeros(0, bool)
+    xs, ds, dd = rx[rok][keep], (s - rx[rok])[keep], d[keep]
+    use = np.ones(xs.size, bool)
+    off, slope, off_se, slope_se, rms = math.nan, 0.0, math.nan, math.nan, math.nan
+    for _ in range(3):
+        if use.sum() < GPS_MIN_FIXES:
+            break
+        u = xs[use] - x0
+        A = np.column_stack([np.ones(u.size), u]) if np.ptp(u) > 0 else np.ones((u.size, 1))
+        coef, *_ = np.linalg.lstsq(A, ds[use], rcond=None)
+        off, slope = float(coef[0]), float(coef[1]) if coef.size > 1 else 0.0
+        res = ds - off - slope * (xs - x0)
+        r_u = res[use]
+        rms = float(np.sqrt(np.mean(r_u ** 2)))
+        dof = max(u.size - A.shape[1], 1)
+        cov = np.linalg.pinv(A.T @ A) * float(np.sum(r_u ** 2)) / dof
+        off_se = float(math.sqrt(max(cov[0, 0], 0.0)))
+        slope_se = float(math.sqrt(max(cov[1, 1], 0.0))) if coef.size > 1 else math.nan
+        mad = 1.4826 * float(np.median(np.abs(r_u - np.median(r_u))))
+        new = np.abs(res) <= max(3.0 * mad, 1e-9)
+        if new.sum() < GPS_MIN_FIXES or np.array_equal(new, use):
+            break
+        use = new
+    found = bool(use.sum() >= GPS_MIN_FIXES and math.isfinite(off))
+    if not found:
+        warnings.append(f"lat/lon: {int(keep.sum())} of the record's {total} fixes lie on the "
+                        f"profile's polyline (within {max_distance_m:g} m, not beyond its ends); "
+                        f"a start needs >= {GPS_MIN_FIXES}: another road, or the profile's "
+                        "positions in another datum?")
+    return GpsStart(offset_m=float(off), offset_std_m=float(off_se),
+                    distance_scale=1.0 + float(slope), scale_std=float(slope_se),
+                    origin_m=x0, fixes=int(use.sum()) if found else int(keep.sum()),
+                    fixes_total=total, rms_along_m=float(rms),
+                    rms_across_m=float(np.sqrt(np.mean(dd[use] ** 2))) if found else math.nan,
+                    found=found, warnings=warnings)
+
+
 #: How :func:`calibrate_on_known_road` finds the offset, in words (its result's ``alignment``).
 ALIGNMENT_METHOD = ("coarse: whitened cross-correlation of the record's 50 m pieces with the "
                     "nominal vehicle simulated over the whole profile, a line through the "
                     "pieces' offsets (offset and distance scale); refined by the least-squares "
                     "fit with the vehicle factors")
+#: The same when the start came from positions (:func:`gps_start_on_profile`).
+GPS_ALIGNMENT_METHOD = ("lat/lon: the record's GPS fixes projected onto the profile's polyline "
+                        "(WGS84 tangent plane) for the start; then " + ALIGNMENT_METHOD
+                        + f" (searched within +-{GPS_SEARCH_M:g} m of that start)")
 #: Relative rms residual (of any channel, over the rms of the measured channel) above which
 #: a known-road fit is warned as poor. A fit that reaches the sensor noise leaves the noise:
 #: measured 0.019-0.020 for 2 % white noise (tests/test_calibrate.py); the survey example's
@@ -1550,6 +1806,35 @@ def poor_fit_warning(relative_rms: float, channel: str, coarse: "ProfileAlignmen
             f"level){seen}; likely causes: {'; '.join(causes)}; the factors may be biased")
 
 
+def _is_position(name: str) -> bool:
+    """A fitted position [m] (``cog_shift_m``, a body sensor's), not a factor."""
+    return name == "cog_shift_m" or sensor_channel(name) is not None
+
+
+def sensor_position_declared(nominal_params: dict, channels) -> bool:
+    """Whether the vehicle file states where every body accelerometer among ``channels`` is
+    (its ``sensors`` block): the default of ``roadpipe calibrate --estimate-sensor-position
+    auto`` and of the survey's ``calibration.estimate_sensor_position: auto`` is to estimate
+    the position when it is not (the c.o.g. is then only an assumption,
+    :func:`roadpipe.physics.vehicle.with_defaults`), and to keep a declared one."""
+    declared = (nominal_params.get("sensors") or {})
+    return all(c in declared for c in channels if c in _vehicle.BODY_CHANNELS)
+
+
+def _fitted_positions(nominal_params: dict, channels, fit_sensor_position: bool,
+                      fit_cog: bool) -> list:
+    """Names of the positions :func:`calibrate_on_known_road` adds to its factors."""
+    out = ["cog_shift_m"] if fit_cog else []
+    if fit_sensor_position:
+        body = [c for c in channels if c in _vehicle.BODY_CHANNELS]
+        if not body:
+            raise ValueError(f"fit_sensor_position: none of the channels ({', '.join(channels)}) "
+                             f"is a body accelerometer ({', '.join(_vehicle.BODY_CHANNELS)}); "
+                             "an axle's accelerometer is on its axle")
+        out += [sensor_parameter(c) for c in body]
+    return out
+
+
 def calibrate_on_known_road(profile_x_m, profile_z_m, record_channels: dict, record_distance_m,
                             speed_kmh, nominal_params: dict, *, factors=KNOWN_ROAD_FACTORS,
                             bounds: dict | None = None, fit_offset: bool = True,
@@ -1557,7 +1842,9 @@ def calibrate_on_known_road(profile_x_m, profile_z_m, record_channels: dict, rec
                             align: bool = True, search_m: float | None = None,
                             fit_scale: bool = True, payload_starts=None,
                             min_overlap_m: float = MIN_OVERLAP_M,
-                            max_nfev: int = 60) -> KnownRoadCalibration:
+                            max_nfev: int = 60, fit_sensor_position: bool = False,
+                            fit_cog: bool = False, profile_positions=None,
+                            record_positions=None) -> KnownRoadCalibration:
     """Fit payload and vehicle factors to a calibration record over a measured road profile.
 
     One function because the checks, the record's grid, the alignment, the Gauss-Newton fit and
@@ -1679,9 +1966,14 @@ def calibrate_on_known_road(profile_x_m, profile_z_m, record_channels: dict, rec
         raise ValueError("no factor to fit")
     if len(set(factors)) != len(factors):
         raise ValueError(f"factors repeated: {factors}")
+    positions = _fitted_positions(nominal_params, record_channels, fit_sensor_position, fit_cog)
+    factors = factors + [n for n in positions if n not in factors]
     bnds = {}
     for name in factors:
-        bnds[name] = tuple(float(b) for b in (bounds or {}).get(name, factor_bounds(name)))
+        default = (position_bounds(_vehicle.validate_parameters(nominal_params), name)
+                   if _is_position(name) else None)
+        bnds[name] = tuple(float(b) for b in (bounds or {}).get(
+            name, default if default is not None else factor_bounds(name)))
         if not bnds[name][0] < bnds[name][1]:
             raise ValueError(f"bounds of {name} must be (lo, hi) with lo < hi, got {bnds[name]}")
     max_offset_m = float(max_offset_m)
@@ -1738,12 +2030,30 @@ def calibrate_on_known_road(profile_x_m, profile_z_m, record_channels: dict, rec
         raise ValueError(f"search_m must be >= 0 (0: no search), got {search_m!r}")
     start, scale, coarse, how = given, 1.0, None, "given offset_m, not searched"
     pre_warnings = []
+    gps = None
+    if (profile_positions is None) != (record_positions is None):
+        notes.append("lat/lon: only the " + ("profile" if record_positions is None else "record")
+                     + " has positions; the start is found without them")
+    elif profile_positions is not None and offset_m is None and fit_offset:
+        gps = gps_start_on_profile(np.asarray(profile_x_m, float), *profile_positions,
+                                   np.asarray(record_distance_m, float), *record_positions)
+        if gps.found:
+            given, how = gps.offset_m, "lat/lon projection"
+            if search_m is None:
+                search_m = GPS_SEARCH_M
+            notes.append(f"lat/lon: {gps.fixes} of {gps.fixes_total} fixes on the profile put the "
+                         f"record's start at {gps.offset_m:+.3f} m (rms {gps.rms_along_m:.3g} m "
+                         f"along, {gps.rms_across_m:.3g} m across the road); searched within "
+                         f"+-{float(search_m):g} m of it")
+        else:
+            notes += gps.warnings
     if fit_offset and align and (search_m is None or float(search_m) > 0):
         coarse = align_record_to_profile(px, pz, rch, rx, sp, nominal_params, offset_m=given,
                                          search_m=search_m, fit_scale=fit_scale,
                                          min_overlap_m=min_overlap_m)
         if coarse.found:
-            start, how = coarse.offset_m, "coarse alignment"
+            start, how = coarse.offset_m, ("coarse alignment" if gps is None or not gps.found
+                                           else "coarse alignment from the lat/lon start")
             drift = abs(coarse.distance_scale - 1.0) * float(rx[-1] - rx[0])
             if fit_scale and drift > ALIGN_MIN_DRIFT_M:
                 scale = coarse.distance_scale
@@ -1751,9 +2061,13 @@ def calibrate_on_known_road(profile_x_m, profile_z_m, record_channels: dict, rec
                              f"found against the profile applied to its positions and speeds "
                              f"({drift:.3g} m over the record)")
         else:
-            how = "given offset_m (the coarse alignment found no clear peak)"
+            start = given
+            how = ("given offset_m" if gps is None or not gps.found else "lat/lon projection") \
+                + " (the coarse alignment found no clear peak)"
             pre_warnings += [f"{w}; the fit started at offset_m {given:+.4g} m (refined within "
                              f"+-{max_offset_m:g} m)" for w in coarse.warnings]
+    elif gps is not None and gps.found:
+        start = given
     origin = float(rx[0])
     rx = origin + start + scale * (rx - origin)
     if scale != 1.0:
@@ -1852,10 +2166,14 @@ def calibrate_on_known_road(profile_x_m, profile_z_m, record_channels: dict, rec
         i0 = int(math.floor(pos + 1e-9))
         y = _shift(y, pos - i0)[i0:i0 + xw.size]
         tw = np.interp(xw + off, ox, ot)
-        B = _free_response_basis(veh, rows, tw - tw[0]) if with_basis else None
+        B = (_free_response_basis(veh, _dof_rows(veh, channels), tw - tw[0]) if with_basis
+             else None)
         return y, B
 
-    theta_nominal = np.array([0.0 if n in ("payload_fraction", "offset_m") else 1.0 for n in names])
+    declared = (_vehicle.validate_parameters(nominal_params).get("sensors") or {})
+    theta_nominal = np.array([0.0 if n in ("payload_fraction", "offset_m", "cog_shift_m")
+                              else declared.get(sensor_channel(n), 0.0) if sensor_channel(n)
+                              else 1.0 for n in names])
     theta_nominal = np.clip(theta_nominal, [bnds[n][0] for n in names], [bnds[n][1] for n in names])
     y0, _ = model(theta_nominal, with_basis=False)
     w_rms = np.sqrt(np.mean((y0 - y0.mean(axis=0)) ** 2, axis=0))
@@ -1912,6 +2230,18 @@ def calibrate_on_known_road(profile_x_m, profile_z_m, record_channels: dict, rec
             den = xc[j - 1] - 2 * xc[j] + xc[j + 1]
             frac = 0.5 * (xc[j - 1] - xc[j + 1]) / den if den < 0 else 0.0
         theta0[io_] = float(np.clip((lags[j] + frac) * dx, lo_b[io_], hi_b[io_]))
+    # a body sensor's position enters its channel linearly (zs'' - x theta''): its start is
+    # the least-squares x from the residuals at x and x + 1 m (two simulations)
+    for n in names:
+        if sensor_channel(n) is not None:
+            i = names.index(n)
+            th1 = theta0.copy()
+            th1[i] = theta0[i] + 1.0
+            r0, r1 = residual(theta0), residual(th1)
+            d = r1 - r0
+            if float(d @ d) > 0:
+                theta0[i] = float(np.clip(theta0[i] - float(r0 @ d) / float(d @ d),
+                                          lo_b[i], hi_b[i]))
     theta0 = np.clip(theta0, lo_b + 1e-6 * (hi_b - lo_b), hi_b - 1e-6 * (hi_b - lo_b))
     r_nom = residual(theta_nominal)
 
@@ -1950,6 +2280,10 @@ def calibrate_on_known_road(profile_x_m, profile_z_m, record_channels: dict, rec
     for i, n in enumerate(names):
         if on_bound[i]:
             warnings.append(f"{n} = {theta[i]:.4g} sits on its bound [{lo_b[i]:g}, {hi_b[i]:g}]")
+        elif _is_position(n):
+            if not np.isfinite(se[i]) or se[i] > POSITION_FLAT_SE_M:
+                warnings.append(f"{n} is not identifiable from this record (standard error "
+                                f"{se[i]:.2g} m, above {POSITION_FLAT_SE_M:g} m)")
         elif n != "offset_m":
             ref = max(abs(theta[i]), 0.1)
             if not np.isfinite(se[i]) or se[i] / ref > KNOWN_ROAD_FLAT_RELATIVE_SE:
@@ -1981,7 +2315,11 @@ def calibrate_on_known_road(profile_x_m, profile_z_m, record_channels: dict, rec
         "coarse": None if coarse is None else coarse.as_dict(),
         "start_offset_m": float(start), "refinement_window_m": float(max_offset_m),
         "offset_m": float(off), "distance_scale": float(scale),
-        "method": ALIGNMENT_METHOD if coarse is not None else "none"}
+        "method": ((GPS_ALIGNMENT_METHOD if gps is not None and gps.found else ALIGNMENT_METHOD)
+                   if coarse is not None else
+                   "lat/lon: the record's GPS fixes projected onto the profile's polyline; "
+                   "refined by the least-squares fit" if gps is not None and gps.found else "none"),
+        "gps": None if gps is None else gps.as_dict()}
     return KnownRoadCalibration(
         factors=vals,
         std_error={n: float(se[i]) for i, n in enumerate(names) if n != "offset_m"},
@@ -1995,7 +2333,13 @@ def calibrate_on_known_road(profile_x_m, profile_z_m, record_channels: dict, rec
         samples=int(n_samples), dx_m=float(dx), speed_kmh=v_mean, channels=channels,
         evaluations=count[0], seconds=time.perf_counter() - t_start, cost=float(res.cost),
         warnings=pre_warnings + warnings, notes=notes, alignment=alignment,
-        distance_scale=float(scale), scale_origin_m=origin, poor_fit=bool(poor))
+        distance_scale=float(scale), scale_origin_m=origin, poor_fit=bool(poor),
+        sensor_position_m={sensor_channel(n): vals[n] for n in names if sensor_channel(n)},
+        sensor_position_std_m={sensor_channel(n): float(se[i]) for i, n in enumerate(names)
+                               if sensor_channel(n)},
+        cog_shift_m=vals.get("cog_shift_m"),
+        cog_shift_std_m=(float(se[names.index("cog_shift_m")]) if "cog_shift_m" in names
+                         else None))
 
 
 # ----------------------------------------------------------------------------- saving

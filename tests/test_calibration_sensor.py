@@ -1,0 +1,142 @@
+"""Known-road calibration that estimates where the body accelerometer is (and, optionally, the
+c.o.g.), and finds the record's start on the profile from lat/lon
+(selfcal.calibrate_on_known_road's fit_sensor_position / fit_cog / profile_positions)."""
+import copy
+
+import numpy as np
+import pytest
+
+from roadpipe.estimators import selfcal
+from roadpipe.physics import geodesy, road, vehicle
+
+BUS_FACTORS = ["pitch_inertia", "front_suspension_stiffness", "rear_suspension_stiffness",
+               "front_suspension_damping", "rear_suspension_damping", "front_tyre_stiffness",
+               "rear_tyre_stiffness", "front_unsprung_mass", "rear_unsprung_mass"]
+CHANNELS = ("accel_sprung_mps2", "accel_front_axle_mps2")
+SENSOR = "accel_sprung_mps2"
+
+
+@pytest.fixture(scope="module")
+def bus_far_sensor():
+    """The city bus (data sheet x U(0.9, 1.1)) with its body accelerometer 1.5 m ahead of the
+    c.o.g., 600 m of class B at 30 km/h, 2 % noise; the data sheet without its sensors block
+    (the sensor taken for being at the c.o.g.)."""
+    nominal = vehicle.load_parameters("city_bus")
+    true = vehicle.nominal_parameters(nominal, 0.10, seed=9700)
+    assert true["sensors"] == {SENSOR: 1.5}
+    x, z = road.synthesize_profile(600.0, 0.25, road.gd_n0("B"), 9711)
+    sim = vehicle.simulate(x, z, 30.0, vehicle.assemble_lpp(true), antialias="zero_phase")
+    rng = np.random.default_rng(9712)
+    ch = {c: sim[c] + 0.02 * np.std(sim[c]) * rng.standard_normal(sim[c].size) for c in CHANNELS}
+    at_cog = copy.deepcopy(vehicle.read_parameter_file("city_bus"))
+    del at_cog["sensors"]
+    return x, z, ch, vehicle.load_parameters(at_cog)
+
+
+def test_a_sensor_1_5_m_off_is_found_and_the_fit_reaches_the_noise(bus_far_sensor):
+    """Measured (bench/bench_sensor_position.py): the estimate within 1 mm of 1.5 m (SE 2 mm),
+    relative rms residual 0.019, as with the sensor declared; without the estimate 0.263 with
+    pitch inertia on its bound (tests/test_bus_example.py)."""
+    x, z, ch, at_cog = bus_far_sensor
+    assert not selfcal.sensor_position_declared(at_cog, CHANNELS)
+    cal = selfcal.calibrate_on_known_road(x, z, ch, x, 30.0, at_cog, factors=BUS_FACTORS,
+                                          align=False, max_offset_m=1.0,
+                                          fit_sensor_position=True)
+    assert cal.sensor_position_m[SENSOR] == pytest.approx(1.5, abs=0.02), cal.as_dict()
+    assert 0 < cal.sensor_position_std_m[SENSOR] < 0.02
+    assert cal.relative_rms_residual[SENSOR] < 0.025, cal.relative_rms_residual
+    assert not [w for w in cal.warnings if "bound" in w or "poor fit" in w], cal.warnings
+    assert cal.refusal() is None
+    # the calibrated vehicle carries the estimate, so every downstream model uses it
+    fitted = cal.vehicle_parameters(at_cog)
+    assert fitted["sensors"][SENSOR] == pytest.approx(cal.sensor_position_m[SENSOR])
+    assert cal.factors[selfcal.sensor_parameter(SENSOR)] == cal.sensor_position_m[SENSOR]
+    assert cal.as_dict()["sensor_position_m"] == cal.sensor_position_m
+
+
+def test_sensor_position_needs_a_body_channel_and_is_bounded():
+    nominal = vehicle.load_parameters("city_bus")
+    with pytest.raises(ValueError, match="none of the channels .* is a body accelerometer"):
+        selfcal._fitted_positions(nominal, ["accel_front_axle_mps2"], True, False)
+    lo, hi = selfcal.position_bounds(nominal, selfcal.sensor_parameter(SENSOR))
+    assert (lo, hi) == (-3.2, 4.7)                       # 1 m beyond each axle
+    lo, hi = selfcal.position_bounds(nominal, "cog_shift_m")
+    assert (lo, hi) == pytest.approx((-1.18, 1.18))      # 0.2 wheelbase
+    assert selfcal.sensor_position_declared(nominal, CHANNELS)
+    assert selfcal.sensor_position_declared(nominal, ["accel_front_axle_mps2"])
+
+
+def test_a_shifted_cog_keeps_the_body_where_it_is():
+    nominal = vehicle.load_parameters("city_bus")
+    moved = selfcal.shifted_cog_parameters(nominal, 0.3)
+    g0, g1 = nominal["geometry"], moved["geometry"]
+    assert g1["front_axle_m"] == pytest.approx(g0["front_axle_m"] - 0.3)
+    assert g1["rear_axle_m"] == pytest.approx(g0["rear_axle_m"] + 0.3)
+    assert g1["engine_m"] == pytest.approx(g0["engine_m"] - 0.3)
+    assert moved["sensors"][SENSOR] == pytest.approx(1.2)   # bolted to the body
+    both = selfcal.axle_scaled_parameters(nominal, {"cog_shift_m": 0.3,
+                                                    selfcal.sensor_parameter(SENSOR): 1.0})
+    assert both["sensors"][SENSOR] == 1.0     # a fitted position is from the fitted c.o.g.
+
+
+def _route(x):
+    """A road heading east with a gentle bend (radius ~ 400 m), lat/lon near Pretoria."""
+    heading = np.radians(90.0 - 20.0 * np.sin(2 * np.pi * x / 2500.0))
+    dx = np.gradient(x)
+    east, north = np.cumsum(dx * np.sin(heading)), np.cumsum(dx * np.cos(heading))
+    return geodesy.geodetic_from_local(east - east[0], north - north[0], (-25.77, 28.21))
+
+
+@pytest.fixture(scope="module")
+def late_log():
+    """The exact truck over 900 m of class C at 40 km/h; the log starts 80 m into the profile
+    (its own stationing from 0) with GPS fixes every 2 m, 3 m rms noise per axis."""
+    params = vehicle.load_parameters()
+    x, z = road.synthesize_profile(900.0, 0.25, road.gd_n0("C"), 31)
+    sim = vehicle.simulate(x, z, 40.0, vehicle.assemble_lpp(params), antialias="zero_phase")
+    rng = np.random.default_rng(32)
+    keep = (sim["distance_m"] >= 80.0) & (sim["distance_m"] <= 700.0)
+    ch = {c: (sim[c] + 0.02 * np.std(sim[c]) * rng.standard_normal(x.size))[keep]
+          for c in CHANNELS}
+    rx = sim["distance_m"][keep] - 80.0
+    lat_p, lon_p = _route(x)
+    e, n, origin = geodesy.local_metres(lat_p, lon_p)
+    fix = np.arange(rx.size) % 8 == 0
+    ee = np.interp(rx + 80.0, x, e) + 3.0 * rng.standard_normal(rx.size)
+    nn = np.interp(rx + 80.0, x, n) + 3.0 * rng.standard_normal(rx.size)
+    lat_r, lon_r = geodesy.geodetic_from_local(ee, nn, origin)
+    lat_r, lon_r = np.where(fix, lat_r, np.nan), np.where(fix, lon_r, np.nan)
+    return x, z, ch, rx, (lat_p, lon_p), (lat_r, lon_r), params
+
+
+def test_the_start_from_lat_lon_is_within_a_metre_before_the_fit(late_log):
+    """Measured: 311 fixes put the start at 80.0 +- 0.2 m (3 m noise per fix)."""
+    x, z, ch, rx, prof_pos, rec_pos, _ = late_log
+    g = selfcal.gps_start_on_profile(x, *prof_pos, rx, *rec_pos)
+    assert g.found and g.fixes > 250
+    assert g.offset_m == pytest.approx(80.0, abs=1.0), g.as_dict()
+    assert g.distance_scale == pytest.approx(1.0, abs=0.005)
+    assert 2.0 < g.rms_across_m < 4.5                     # the fixes' own noise
+
+
+def test_the_calibration_starts_from_lat_lon_and_fits_the_offset(late_log):
+    x, z, ch, rx, prof_pos, rec_pos, params = late_log
+    cal = selfcal.calibrate_on_known_road(x, z, ch, rx, 40.0, params, factors=["payload_fraction"],
+                                          profile_positions=prof_pos, record_positions=rec_pos)
+    assert cal.offset_m == pytest.approx(80.0, abs=0.5), cal.alignment
+    assert cal.alignment["method"].startswith("lat/lon")
+    assert cal.alignment["gps"]["found"]
+    assert cal.alignment["start"] == "coarse alignment from the lat/lon start"
+    assert cal.alignment["coarse"]["searched_m"][1] - cal.alignment["coarse"]["searched_m"][0] \
+        <= 2 * selfcal.GPS_SEARCH_M + 1e-9
+    assert cal.relative_rms_residual["accel_sprung_mps2"] < 0.03
+
+
+def test_positions_of_another_road_are_said_and_not_used(late_log):
+    """Negative control: the profile's positions 500 m north of the road driven."""
+    x, z, ch, rx, (lat_p, lon_p), rec_pos, _ = late_log
+    e, n, origin = geodesy.local_metres(lat_p, lon_p)
+    elsewhere = geodesy.geodetic_from_local(e, n + 500.0, origin)
+    g = selfcal.gps_start_on_profile(x, *elsewhere, rx, *rec_pos)
+    assert not g.found
+    assert "fixes lie on the profile's polyline" in g.warnings[0]
