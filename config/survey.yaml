@@ -99,6 +99,13 @@ logger:
   accel_units: auto      # auto | g | mps2   (the example logs g, with gravity)
   speed_units: auto      # auto | kmh | mps  (the example logs m/s; auto checks it on lat/lon)
   gravity: auto          # auto | remove | keep
+  # survey_files only (the example's files are never joined): consecutive | none. consecutive:
+  # back-to-back files of one trip (a logger that rotates its file every few minutes; times
+  # abutting within join_max_gap_s, default 3 sample steps, same columns and rate, GPS
+  # positions that follow on) are one drive, named by its first file (drives.csv lists them in
+  # its files column); none: every file its own drive (config/README.md, "logger.join")
+  join: consecutive
+  join_max_gap_s: null   # [s]; null: 3 sample steps
 
 # Reconstruction of every drive (roadpipe.reconstruction.reconstruct.run) and the table's segment length.
 method: range

@@ -21,8 +21,11 @@ SURVEY_EXAMPLE_USE = _survey_example.example_use(config)
 _survey_model.check_calibration_set(config)
 SURVEY_UNKNOWN = _survey_model.is_unknown_vehicle(config)
 # The user's own files (config survey_files / calibration_files; roadpipe.applications.survey): None = the
-# simulated example. A drive is named by its file's stem.
-SURVEY_USER = _survey.user_survey_files(config)
+# simulated example. A drive is named by its (first) file's stem: {drive: [its files]}, the
+# back-to-back files of one trip one drive with logger.join: consecutive (decided here from each
+# file's first and last time rows, roadpipe.applications.survey.user_survey_drives); the
+# example's files are never joined.
+SURVEY_USER = _survey.user_survey_drives(config)
 SURVEY_USER_CAL = _survey_model.user_calibration_set(config)
 try:
     # the NOMINAL (data-sheet) vehicle the user believes in: calibration starts from it
@@ -43,12 +46,20 @@ SURVEY_FILES = list(SURVEY_USER) if SURVEY_USER else [f["name"] for f in SURVEY_
 # roadpipe.applications.survey.process_drive) reach the survey_drive_<k> rules alone, so changing them reruns the drive
 # jobs, not the calibration, training or model
 SURVEY_EXPORT_KEYS = ("profile_format", "localized", "write_normalised", "drive_netcdf")
-SURVEY_CFG = json.loads(json.dumps({k: v for k, v in config.items()
+# logger.join / join_max_gap_s decide the drives (their files), not how a file is read: not in
+# the calibration's, training's or model's params; the drive jobs get them with survey_files
+SURVEY_JOIN_KEYS = ("join", "join_max_gap_s")
+SURVEY_CFG = json.loads(json.dumps({k: ({kk: vv for kk, vv in v.items() if kk not in SURVEY_JOIN_KEYS}
+                                        if k == "logger" and isinstance(v, dict) else v)
+                                    for k, v in config.items()
                                     if k not in ("survey_files", "calibration_files",
                                                  "drives_per_job", *SURVEY_EXPORT_KEYS)},
                                    sort_keys=True))
 SURVEY_DRIVE_CFG = json.loads(json.dumps(
     {**SURVEY_CFG, **{k: config[k] for k in SURVEY_EXPORT_KEYS if k in config}}, sort_keys=True))
+if SURVEY_USER:
+    SURVEY_DRIVE_CFG["logger"].update({k: config["logger"][k] for k in SURVEY_JOIN_KEYS
+                                       if config["logger"].get(k) is not None})
 SURVEY_FIGURE_NAMES = ("iri_along", "iri_by_class", "map")
 SURVEY_REPORT = "Survey"
 
@@ -75,10 +86,11 @@ SURVEY_CAL_OFFSETS = [e.get("offset_m") for e in SURVEY_CAL_SET]
 
 
 def survey_logger(drive):
-    """A drive's logger file: the user's (survey_files) or the example's simulated one."""
+    """A drive's logger files: the user's (survey_files; several when joined, in time order)
+    or the example's simulated one."""
     if SURVEY_USER:
-        return SURVEY_USER[drive]
-    return sres("example", "logger", f"{drive}.csv")
+        return list(SURVEY_USER[drive])
+    return [sres("example", "logger", f"{drive}.csv")]
 
 
 # The drives in batches of drives_per_job, one job (one process: one start-up, one model
@@ -253,7 +265,8 @@ if SURVEY_EXAMPLE_USE["survey"]:
 for _batch, _drives in SURVEY_BATCHES.items():
 
     rule:
-        """A batch of logger files, each: read_logger -> the record in memory ->
+        """A batch of drives (a logger file, or the back-to-back files of one trip joined:
+        logger.join), each: read_logger -> the record in memory ->
         reconstruct.run -> segments.csv, localized.csv and, with profile_format: erd,
         profile.erd (roadpipe.applications.survey.process_drive; its own folder drives/<drive>/).
 
@@ -272,7 +285,7 @@ for _batch, _drives in SURVEY_BATCHES.items():
         name:
             _batch
         input:
-            logger=[survey_logger(d) for d in _drives],
+            logger=[f for d in _drives for f in survey_logger(d)],
             model=sres("models", "range_linear", "ALL.npz"),
             manifest=sres("models", "MANIFEST.json"),
         output:
@@ -281,6 +294,8 @@ for _batch, _drives in SURVEY_BATCHES.items():
             cfg=SURVEY_DRIVE_CFG,
             models_dir=sres("models"),
             drives=list(_drives),
+            # each drive's logger files (one, or the back-to-back files of one trip)
+            files=[survey_logger(d) for d in _drives],
             out_dirs=[sres("drives", d) for d in _drives],
             code=survey_code("survey_drive.py"),
         log:
@@ -294,7 +309,7 @@ for _batch, _drives in SURVEY_BATCHES.items():
 
 
 rule survey_table:
-    """Every drive's status (survey/drives.csv: file, status, reason, km, segments) and every
+    """Every drive's status (survey/drives.csv: file, status, reason, km, segments, files) and every
     100 m segment of the ok ones: one CSV and GeoJSON LineStrings."""
     input:
         expand(sres("drives", "{drive}", "status.json"), drive=SURVEY_FILES),

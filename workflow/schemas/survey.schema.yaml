@@ -84,6 +84,11 @@ properties:
       accel_units: {enum: [auto, g, mps2], default: auto}
       speed_units: {enum: [auto, kmh, mps], default: auto}
       gravity: {enum: [auto, remove, keep], default: auto}
+      # survey_files: back-to-back files of one trip (a logger rotating its file) as one drive
+      # (consecutive), or every file its own drive (none); roadpipe.applications.survey.group_files
+      join: {enum: [consecutive, none], default: consecutive}
+      # largest gap [s] between one file's last sample and the next's first (null: 3 sample steps)
+      join_max_gap_s: {type: [number, "null"], exclusiveMinimum: 0, default: null}
     required: [mapping]
   profile:
     # the calibration stretches' measured profiles (calibration_files[].profile): a CSV's

@@ -31,6 +31,9 @@ drawn. The pieces, each reusing the library:
   homogeneous section from :func:`roadpipe.physics.indices.homogeneous_sections`) -> :func:`drive_exports`
   (``profile.erd`` for ProVAL with ``profile_format: erd``; ``localized.csv``, the
   localized-roughness exceedances of :func:`roadpipe.physics.indices.localized_roughness`);
+- :func:`group_files` / :func:`user_survey_drives` -- the user's files as drives: back-to-back
+  files of one trip (a logger rotating its file) one drive, decided from each file's first
+  and last time rows (config ``logger.join``);
 - :func:`run_drive` -- :func:`process_drive` with a refused file recorded (``status.json``:
   ``ok`` or ``refused`` with the one-line reason) instead of failing the job;
 - :func:`survey_table` -- every drive's status (``drives.csv``), every segment of the ok drives
@@ -202,6 +205,68 @@ def user_survey_files(cfg: dict) -> dict[str, str] | None:
     return out
 
 
+#: ``logger.join`` of the survey config: ``consecutive`` (the default) makes back-to-back files
+#: of one trip (a logger that rotates its file every few minutes) one drive; ``none`` keeps
+#: every file its own drive. Decision (config/README.md, "logger.join"): each file alone loses
+#: the range model's tap window at both its ends, ~45 m of road at every boundary of a
+#: rotating logger's trip; files are joined only when their clocks abut to within 3 sample
+#: steps, with the same columns and rate and, with GPS, positions that follow on, so files
+#: that are not one trip stay separate.
+JOIN_CHOICES = ("consecutive", "none")
+DEFAULT_JOIN = "consecutive"
+
+
+def join_mode(cfg: dict) -> str:
+    """``logger.join`` of the config (:data:`JOIN_CHOICES`; absent: :data:`DEFAULT_JOIN`)."""
+    mode = (cfg.get("logger") or {}).get("join", DEFAULT_JOIN) or DEFAULT_JOIN
+    if mode not in JOIN_CHOICES:
+        raise ValueError(f"survey config: logger.join must be one of {', '.join(JOIN_CHOICES)}, "
+                         f"got {mode!r}")
+    return mode
+
+
+def group_files(paths, logger_cfg: dict | None = None) -> dict[str, list[str]]:
+    """Logger files as drives: ``{drive: [file, ...]}``, back-to-back files of one trip in one
+    drive (in time order) named by its first file's stem, every other file a drive of its own.
+
+    Decided cheaply, for the workflow's DAG: each file's first and last time rows
+    (:func:`roadpipe.reconstruction.logger.time_span`, with ``logger_cfg``'s ``mapping``
+    and ``time_units``), then :func:`roadpipe.reconstruction.logger.consecutive_groups`
+    (``join_max_gap_s``: its largest gap [s], default 3 sample steps). A file whose time cannot
+    be read there, or starts at 0 (relative to its file), is a drive alone (its job reads it
+    in full and refuses it with the reader's message if it must). The drive's job joins the
+    files again with every check (:func:`roadpipe.reconstruction.logger.join_records`).
+    Drives are ordered by their first file's place in ``paths``.
+    """
+    lg = logger_cfg or {}
+    paths = [str(p) for p in paths]
+    spans, alone = [], []
+    for k, p in enumerate(paths):
+        try:
+            spans.append(logger.time_span(p, lg.get("mapping"), lg.get("time_units", "auto")))
+        except (InputError, ValueError, OSError, IndexError):
+            spans.append(logger.TimeSpan(p, math.nan, math.nan, math.nan, "unreadable", ()))
+            alone.append(k)
+    groups = logger.consecutive_groups(spans, lg.get("join_max_gap_s"))
+    out = {}
+    for g in sorted(groups, key=lambda g: min(g)):
+        out[Path(paths[g[0]]).stem] = [paths[k] for k in g]
+    return out
+
+
+def user_survey_drives(cfg: dict) -> dict[str, list[str]] | None:
+    """The user's drives: :func:`user_survey_files` grouped by :func:`group_files` when
+    ``logger.join`` is ``consecutive`` (each file a drive of its own with ``none``); ``None``
+    for the simulated example (no ``survey_files``: its files are separate drives, never
+    joined)."""
+    files = user_survey_files(cfg)
+    if files is None:
+        return None
+    if join_mode(cfg) == "none":
+        return {d: [f] for d, f in files.items()}
+    return group_files(list(files.values()), cfg.get("logger") or {})
+
+
 #: What a malformed example file gets: this text in one acceleration cell (as a logger that
 #: wrote an overflow marker), on the data row :data:`MALFORMED_ROW`.
 MALFORMED_CELL = "overflow"
@@ -347,8 +412,11 @@ def _write_rows(path: Path, rows: list[dict]) -> Path:
     return write_table(path, rows, TABLE_COLUMNS)
 
 
-#: Columns of ``survey/drives.csv`` (one row per logger file), in order.
-DRIVE_COLUMNS = ("file", "status", "reason", "km", "segments")
+#: Columns of ``survey/drives.csv`` (one row per drive: a logger file, or the back-to-back
+#: files of one trip joined, ``logger.join``), in order; ``files`` last (added after the others).
+DRIVE_COLUMNS = ("file", "status", "reason", "km", "segments", "files")
+#: Separator of the ``files`` column of drives.csv (the drive's logger files, by name).
+FILES_SEPARATOR = ";"
 #: Statuses of a reconstructed drive (its segments are in the survey table): ``ok`` (every
 #: station reported, inside the range the models were trained for), ``partial`` (stretches
 #: masked: outside the vehicle's operating range, a stop, a gap; their segments' IRI empty),
@@ -378,8 +446,20 @@ def drive_status(summary: dict) -> tuple[str, str]:
 STATUS_FILE = "status.json"
 
 
+def _drive_files(logger_path) -> list[str]:
+    """A drive's logger files: one path, or a list of the back-to-back files of one trip."""
+    if isinstance(logger_path, (str, Path)):
+        return [str(logger_path)]
+    paths = [str(p) for p in logger_path]
+    if not paths:
+        raise ValueError("a drive needs at least one logger file")
+    return paths
+
+
 def process_drive(logger_path, out_dir, models_dir, cfg: dict) -> dict:
-    """One logger file -> ``out_dir`` (reconstruct's profile.csv and summary.json, profile.nc
+    """One logger file (or the back-to-back files of one trip, a list: read each, joined by
+    :func:`roadpipe.reconstruction.logger.join_records` with ``logger.join_max_gap_s``, named
+    by the first in time) -> ``out_dir`` (reconstruct's profile.csv and summary.json, profile.nc
     when ``cfg["drive_netcdf"]``, profile.png/psd.png when ``cfg["drive_figures"]``;
     segments.csv; normalised.csv when ``cfg["write_normalised"]``; :func:`drive_exports`'
     profile.erd and localized.csv).
@@ -406,8 +486,13 @@ def process_drive(logger_path, out_dir, models_dir, cfg: dict) -> dict:
     for name in stale:
         (out_dir / name).unlink(missing_ok=True)
     lg = cfg["logger"]
-    rec = logger.read_logger(logger_path, lg["mapping"], accel_units=lg["accel_units"],
-                             speed_units=lg["speed_units"], gravity=lg["gravity"])
+    paths = _drive_files(logger_path)
+    records = [logger.read_logger(p, lg["mapping"], accel_units=lg["accel_units"],
+                                  speed_units=lg["speed_units"], gravity=lg["gravity"],
+                                  time_units=lg.get("time_units", "auto")) for p in paths]
+    rec = records[0] if len(records) == 1 else logger.join_records(
+        records, max_gap_s=lg.get("join_max_gap_s"))
+    logger_path = paths[0] if len(records) == 1 else rec.source["file"]
     if normalised:
         rec.to_csv(out_dir / "normalised.csv")
     profile = {}
@@ -458,28 +543,35 @@ def run_drive(logger_path, out_dir, models_dir, cfg: dict) -> dict:
     the job succeeds, so ``survey_table`` runs with every other file and lists it in
     ``drives.csv``. A success is ``{"file", "status": "ok", "reason": "", "km" (length of road
     reconstructed [km]), "seconds" (wall time of reading and reconstructing [s]),
-    "drive_seconds" (the record's duration [s]), "segments" (rows of segments.csv)}``. Any
+    "drive_seconds" (the record's duration [s]), "segments" (rows of segments.csv)}``; both
+    have ``files`` when the drive joins several (its logger files in time order; ``file``
+    is the first). ``logger_path``: one file, or a drive's list of files (:func:`process_drive`). Any
     other exception (a bug, a missing model) is not caught: that job fails and, under
     ``--keep-going``, the table waits for it to be fixed.
     """
     import time
 
     out_dir = Path(out_dir)
+    files = _drive_files(logger_path)
     start = time.perf_counter()
     try:
-        summary = process_drive(logger_path, out_dir, models_dir, cfg)
+        summary = process_drive(files, out_dir, models_dir, cfg)
     except InputError as exc:
         for stale in ("segments.csv", *DRIVE_EXPORTS):
             (out_dir / stale).unlink(missing_ok=True)
         reason = " ".join(str(exc).split())
-        status = {"file": str(logger_path), "status": "refused", "reason": reason}
+        status = {"file": files[0], "status": "refused", "reason": reason}
     else:
         span = [float(v) for v in summary["reconstructed_span_m"]]
         t = summary["record_duration_s"]
         kind, why = drive_status(summary)
-        status = {"file": str(logger_path), "status": kind, "reason": why,
+        joined = (summary.get("source") or {}).get("logger", {}).get("files")
+        files = [f["file"] for f in joined] if joined else files
+        status = {"file": files[0], "status": kind, "reason": why,
                   "km": (span[1] - span[0]) / 1000.0, "seconds": time.perf_counter() - start,
                   "drive_seconds": t, "segments": int(summary["segment_rows"])}
+    if len(files) > 1:   # a joined drive (a single file's status stays as it was)
+        status["files"] = files
     io.write_json(out_dir / STATUS_FILE, status)
     return status
 
@@ -495,8 +587,10 @@ def survey_table(status_files, table_csv, geojson, drives_csv=None) -> dict:
     ``status_files``: each drive's ``status.json`` (:func:`run_drive`); the segments of an
     ``ok`` drive are read from the ``segments.csv`` beside it. Writes ``table_csv`` (one row
     per segment, :data:`TABLE_COLUMNS`), ``geojson`` (one LineString per segment with lat/lon
-    at both ends) and ``drives_csv`` (one row per logger file, :data:`DRIVE_COLUMNS`: file,
-    ``ok``/``refused``, the refusal's one-line reason, km reconstructed, segments). Returns
+    at both ends) and ``drives_csv`` (one row per drive, :data:`DRIVE_COLUMNS`: its first
+    file, ``ok``/``refused``, the refusal's one-line reason, km reconstructed, segments, and
+    last its logger files by name, :data:`FILES_SEPARATOR`-separated: one unless joined,
+    ``logger.join``). Returns
     ``{"segments", "drives", "ok", "refused"}`` counts.
     """
     statuses = [json.loads(Path(f).read_text()) for f in status_files]
@@ -510,7 +604,9 @@ def survey_table(status_files, table_csv, geojson, drives_csv=None) -> dict:
         drive_rows.append({"file": Path(st["file"]).name, "status": st["status"],
                            "reason": st.get("reason", ""),
                            "km": f"{st['km']:.4f}" if done else "",
-                           "segments": len(seg) if done else 0})
+                           "segments": len(seg) if done else 0,
+                           "files": FILES_SEPARATOR.join(Path(p).name for p in
+                                                         st.get("files") or [st["file"]])})
     _write_rows(Path(table_csv), rows)
     if drives_csv is not None:
         write_table(drives_csv, drive_rows, DRIVE_COLUMNS)
