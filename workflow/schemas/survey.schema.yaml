@@ -104,6 +104,10 @@ properties:
         properties:
           distance_m: {type: string, minLength: 1}
           elevation_m: {type: string, minLength: 1}
+          # each station's WGS84 position [deg], optional: the calibration's search starts
+          # where the log's GPS fixes lie on the profile (default names lat, lon)
+          lat: {type: string, minLength: 1}
+          lon: {type: string, minLength: 1}
       units:
         type: object
         additionalProperties: false
@@ -274,6 +278,10 @@ properties:
       max_offset_m: {type: number, exclusiveMinimum: 0, default: 5.0}
       search_m: {type: ["number", "null"], minimum: 0, default: null}
       fit_scale: {type: boolean, default: true}
+      # fit the body accelerometer's position (auto: when the vehicle file declares none)
+      estimate_sensor_position: {enum: [auto, true, false], default: auto}
+      # fit the c.o.g.'s position along the body (axle distances, wheelbase fixed)
+      estimate_cog: {type: boolean, default: false}
       allow_bounds: {type: boolean, default: false}
       factors: {type: array, items: {type: string}, minItems: 1}
       route: {$ref: "#/definitions/route"}

@@ -150,9 +150,11 @@ def _add_profile_mapping_options(p) -> None:
     """--profile-columns and --profile-units: a profilometer's CSV as it comes
     (roadpipe.physics.formats.read_csv_profile; the survey config's ``profile`` block)."""
     p.add_argument("--profile-columns", metavar="distance_m=COL,elevation_m=COL",
-                   type=_key_values(formats.PROFILE_COLUMNS),
+                   type=_key_values(formats.PROFILE_COLUMNS + formats.PROFILE_POSITION_COLUMNS),
                    help="the profile CSV's column for each of distance_m and elevation_m "
-                        "(default: those names), e.g. distance_m=Station,elevation_m=Elev")
+                        "(default: those names), e.g. distance_m=Station,elevation_m=Elev; "
+                        "and of the stations' lat/lon [WGS84 deg] if it has them (default: "
+                        "lat, lon)")
     p.add_argument("--profile-units", metavar="distance=U,elevation=U",
                    type=_key_values(("distance", "elevation"),
                                     {"distance": ("auto", *formats.PROFILE_DISTANCE_UNITS),
@@ -627,7 +629,9 @@ def _register_calibrate(sub):
                     "start at the profile's zero: where it lies on the profile (its offset, and "
                     "its distance scale) is found first by cross-correlation over the whole "
                     "profile, then refined with the factors within --max-offset-m; the output "
-                    "says how it was found. A relative rms residual above 10 % of the record's "
+                    "says how it was found; when the profile CSV has lat/lon columns and the "
+                    "record GPS fixes, the search starts where the fixes lie on the profile "
+                    "(within +-15 m of it). A relative rms residual above 10 % of the record's "
                     "rms is warned as a poor fit (misalignment, a noisy speed, the wrong "
                     "profile) before any factor on its bound.")
     p.add_argument("record", help="acceleration record as `roadpipe reconstruct` reads it: "
@@ -666,6 +670,17 @@ def _register_calibrate(sub):
     p.add_argument("--max-offset-m", type=positive_arg("--max-offset-m"), default=5.0,
                    help="refinement window [m]: the fitted offset stays within this of the "
                         "search's estimate (default 5)")
+    p.add_argument("--estimate-sensor-position", choices=calibrate.SENSOR_POSITION_CHOICES,
+                   default="auto",
+                   help="fit the body accelerometer's position along the body [m ahead of the "
+                        "c.o.g.] with the factors and write it to the calibrated vehicle's "
+                        "sensors block: yes, no, or auto (default): when the vehicle file does "
+                        "not declare it (a sensor taken for being at the c.o.g. but 1.5 m "
+                        "ahead left a bus's fit at 13x the noise)")
+    p.add_argument("--estimate-cog", action="store_true",
+                   help="fit the c.o.g.'s position along the body too (the axle distances, "
+                        "wheelbase fixed); off by default: see config/README.md for how well "
+                        "one body accelerometer tells it")
     p.add_argument("--allow-bounds", action="store_true",
                    help="write the vehicle even when a factor sits on its bound")
     p.add_argument("--models", required=True, metavar="DIR",

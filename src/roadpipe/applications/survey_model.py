@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from roadpipe import io
+from roadpipe.applications import calibrate as calibrate_cmd
 from roadpipe.applications.survey import (ALIGNMENT_ROUNDS, MIN_UNKNOWN_CALIBRATION_DRIVES, NO_VEHICLE_ENTRY, UNKNOWN_VEHICLE, example_speed_span, save_range_model)
 from roadpipe.estimators import selfcal
 from roadpipe.io import sha256_file as _sha256_file
@@ -164,6 +165,13 @@ def calibrate(cfg: dict, nominal_params: dict, logger_path, profile_path, vehicl
         rec0, rec, channels = read_calibration_record(cfg, lp, npath)
         prof = read_measured_profile(pp, cfg.get("profile"))
         speed = rec.sample_speed_kmh if rec.sample_speed_kmh is not None else rec.speed_kmh
+        popts = cfg.get("profile") or {}
+        punits = popts.get("units") or {}
+        prof_pos = formats.read_profile_positions(
+            pp, columns=popts.get("columns"), distance_units=punits.get("distance", "auto"),
+            elevation_units=punits.get("elevation", "auto"), options=PROFILE_OPTIONS)
+        rec_pos = (calibrate_cmd.record_positions(npath, rec.distance_m.size, prof["notes"])
+                   if prof_pos is not None else None)
         cal = selfcal.calibrate_on_known_road(
             prof["distance_m"], prof["elevation_m"], rec.channels, rec.distance_m, speed,
             nominal_params, factors=list(c.get("factors", selfcal.KNOWN_ROAD_FACTORS)),
@@ -171,7 +179,11 @@ def calibrate(cfg: dict, nominal_params: dict, logger_path, profile_path, vehicl
             offset_m=None if known is None else float(known),
             align=search is None or float(search) > 0,
             search_m=None if search is None else float(search),
-            fit_scale=bool(c.get("fit_scale", True)))
+            fit_scale=bool(c.get("fit_scale", True)),
+            fit_sensor_position=calibrate_cmd.estimate_sensor_position(
+                c.get("estimate_sensor_position", "auto"), nominal_params, channels),
+            fit_cog=bool(c.get("estimate_cog", False)),
+            profile_positions=None if rec_pos is None else prof_pos, record_positions=rec_pos)
         refusal = cal.refusal()
         if refusal and not bool(c.get("allow_bounds", False)):
             raise io.InputError(f"{lp}: calibration refused: {refusal}; calibration.allow_bounds "
@@ -199,7 +211,8 @@ def calibrate(cfg: dict, nominal_params: dict, logger_path, profile_path, vehicl
 
     files = ("record", "record_sha256", "profile", "profile_sha256")
     fit = ("channels", "speed_kmh", "stretch_m", "factors", "std_error", "offset_m",
-           "distance_scale", "alignment", "rms_residual", "relative_rms_residual")
+           "distance_scale", "alignment", "rms_residual", "relative_rms_residual",
+           "sensor_position_m", "sensor_position_std_m", "cog_shift_m", "cog_shift_std_m")
     compact = {k: cal.alignment_summary() for k, cal in enumerate(cals)}
 
     def run_provenance(r, keys, k=0):

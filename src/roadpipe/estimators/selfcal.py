@@ -72,7 +72,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.fft
 import scipy.optimize
+import scipy.spatial
 
+from roadpipe.physics import geodesy
 from roadpipe.physics import vehicle as _vehicle
 from roadpipe.physics import sampling
 from roadpipe.physics.sampling import finite_vector
@@ -1647,8 +1649,6 @@ def project_onto_polyline(east_m, north_m, vertex_east_m, vertex_north_m, vertex
     station_m, distance_m : ndarray
     at_end : ndarray of bool
     """
-    import scipy.spatial
-
     P = np.column_stack([np.asarray(vertex_east_m, float), np.asarray(vertex_north_m, float)])
     st = np.asarray(vertex_station_m, float)
     Q = np.column_stack([np.asarray(east_m, float), np.asarray(north_m, float)])
@@ -1701,8 +1701,6 @@ def gps_start_on_profile(profile_x_m, profile_lat_deg, profile_lon_deg, record_x
     ValueError
         Arrays of unequal lengths, or fewer than 2 profile stations with a position.
     """
-    from roadpipe.physics import geodesy
-
     px, plat, plon = (np.asarray(a, float) for a in (profile_x_m, profile_lat_deg, profile_lon_deg))
     rx, rlat, rlon = (np.asarray(a, float) for a in (record_x_m, record_lat_deg, record_lon_deg))
     if not (px.shape == plat.shape == plon.shape) or not (rx.shape == rlat.shape == rlon.shape):
@@ -1953,12 +1951,37 @@ def calibrate_on_known_road(profile_x_m, profile_z_m, record_channels: dict, rec
         0: no coarse search (as ``align=False``).
     fit_scale : bool
         Apply the distance scale the coarse search finds.
+    fit_sensor_position : bool
+        Fit each body channel's accelerometer position [m ahead of the c.o.g.] as parameter
+        ``<channel>_position_m`` (:func:`sensor_parameter`), started from the vehicle's
+        ``sensors`` (0 when not declared) moved to the least-squares value of its linear
+        effect (``zs'' - x theta''``), bounded by :func:`position_bounds`; reported in
+        ``factors`` (absolute [m]) and ``sensor_position_m``, applied by
+        :meth:`KnownRoadCalibration.vehicle_parameters`. Measured
+        (``bench/bench_sensor_position.py``; true sensor 0-2 m ahead, declared at 0, 600 m,
+        2 % noise): the bus's estimate within 0.3 mm (SE 1.8 mm), the truck's within 1.5 mm
+        (SE 1.2 mm), residual 0.019, as when declared right (a declared 0 left 0.11-0.27 for
+        0.5-1 m off).
+    fit_cog : bool
+        Fit ``cog_shift_m``, the c.o.g. that far [m] ahead of the vehicle file's with the body
+        where it is (:func:`shifted_cog_parameters`; bounds +- :data:`COG_SHIFT_BOUND`
+        wheelbases): see config/README.md for its identifiability.
+    profile_positions : tuple of array_like, optional
+        ``(lat, lon)`` [deg] at ``profile_x_m``, or ``(stations_m, lat, lon)`` at stations of
+        their own (an irregular profile's): with ``record_positions`` and ``offset_m`` None,
+        the search starts where the record's fixes lie on the profile
+        (:func:`gps_start_on_profile`), within +- :data:`GPS_SEARCH_M` unless ``search_m``
+        is given, and ``alignment["method"]`` starts with ``lat/lon``; too few fixes on the
+        profile: a note, and the search as without positions.
+    record_positions : tuple of array_like, optional
+        ``(lat, lon)`` [deg] per record sample, NaN where there is no fix.
 
     Raises
     ------
     ValueError
         NaN/inf values, channels of another length, a speed <= 0, profile and record that do
-        not overlap or overlap by less than ``min_overlap_m``, an unknown channel or factor.
+        not overlap or overlap by less than ``min_overlap_m``, an unknown channel or factor,
+        ``fit_sensor_position`` without a body channel.
     """
     t_start = time.perf_counter()
     factors = list(factors)
@@ -2035,8 +2058,10 @@ def calibrate_on_known_road(profile_x_m, profile_z_m, record_channels: dict, rec
         notes.append("lat/lon: only the " + ("profile" if record_positions is None else "record")
                      + " has positions; the start is found without them")
     elif profile_positions is not None and offset_m is None and fit_offset:
-        gps = gps_start_on_profile(np.asarray(profile_x_m, float), *profile_positions,
-                                   np.asarray(record_distance_m, float), *record_positions)
+        pos = tuple(profile_positions)
+        if len(pos) == 2:
+            pos = (np.asarray(profile_x_m, float), *pos)
+        gps = gps_start_on_profile(*pos, np.asarray(record_distance_m, float), *record_positions)
         if gps.found:
             given, how = gps.offset_m, "lat/lon projection"
             if search_m is None:

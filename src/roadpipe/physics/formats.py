@@ -786,6 +786,10 @@ def _note_conversion(attrs: dict, x_what: str, fx: float, x_how: str, z_what: st
 # --------------------------------------------------------------------------- CSV profiles
 #: roadpipe's names of a profile CSV's two columns (their names state metres).
 PROFILE_COLUMNS = ("distance_m", "elevation_m")
+#: Optional columns of a profile CSV: each station's WGS84 latitude and longitude [deg]
+#: (:func:`read_profile_positions`; a known-road calibration starts its offset search from
+#: them when the record has GPS fixes).
+PROFILE_POSITION_COLUMNS = ("lat", "lon")
 #: Units a profile CSV's distance column may be stated in (config ``profile.units.distance``,
 #: ``roadpipe calibrate --profile-units distance=``).
 PROFILE_DISTANCE_UNITS = ("m", "mm", "ft", "in", "km", "mi")
@@ -813,10 +817,10 @@ def check_profile_columns(columns, option: str = UNIT_OPTIONS["columns"]) -> dic
     a role it does not give keeps its own name); an unknown role or an empty column name is
     an InputError naming ``option``."""
     columns = dict(columns or {})
-    bad = [k for k in columns if k not in PROFILE_COLUMNS]
+    bad = [k for k in columns if k not in PROFILE_COLUMNS + PROFILE_POSITION_COLUMNS]
     if bad:
         raise InputError(f"{option}: unknown profile column role(s) {', '.join(map(repr, bad))}; "
-                         f"known: {', '.join(PROFILE_COLUMNS)}")
+                         f"known: {', '.join(PROFILE_COLUMNS + PROFILE_POSITION_COLUMNS)}")
     empty = [k for k, v in columns.items() if not isinstance(v, str) or not v.strip()]
     if empty:
         raise InputError(f"{option}: the column for {', '.join(empty)} must be a non-empty string")
@@ -927,6 +931,42 @@ def read_csv_profile(path, columns=None, distance_units=None, elevation_units=No
         attrs["source_columns"] = (f"distance {cols['distance_m']!r} ({xunit}), elevation "
                                    f"{cols['elevation_m']!r} ({zunit})")
     return x * fx, z * fz, attrs
+
+
+def read_profile_positions(path, columns=None, distance_units=None, elevation_units=None,
+                           options: dict | None = None):
+    """Each station's position of a profile CSV: ``(distance [m], lat [deg], lon [deg])`` as
+    the file has them (irregular stations as they are; NaN where a row has no position), or
+    None when the file is no CSV or has no ``lat``/``lon`` columns (roles
+    :data:`PROFILE_POSITION_COLUMNS` of ``columns``, default those names). The distance is
+    read and converted as :func:`read_csv_profile` reads it (same arguments).
+
+    Raises
+    ------
+    InputError
+        Only one of the two columns, or a latitude (longitude) beyond +-90 (+-180) degrees.
+    """
+    path = Path(path)
+    if path.suffix.lower() != ".csv":
+        return None
+    columns = dict(columns or {})
+    names = {role: str(columns.get(role, role)).strip() for role in PROFILE_POSITION_COLUMNS}
+    table = read_table(path, list(names.values()), gappy=list(names.values()))
+    have = [role for role, c in names.items() if c in table.columns]
+    if not have:
+        return None
+    if len(have) == 1:
+        raise InputError(f"{path}: column {names[have[0]]!r} ({have[0]}) without "
+                         f"{names[({'lat', 'lon'} - set(have)).pop()]!r}: give both or neither")
+    lat, lon = (np.asarray(table.columns[names[r]], float) for r in PROFILE_POSITION_COLUMNS)
+    for role, a, lim in (("lat", lat, 90.0), ("lon", lon, 180.0)):
+        if np.any(np.abs(a[np.isfinite(a)]) > lim):
+            raise InputError(f"{path}: {role} column {names[role]!r} beyond +-{lim:g} degrees: "
+                             "not WGS84 degrees")
+    x, _, _ = read_csv_profile(path, {k: v for k, v in columns.items() if k in PROFILE_COLUMNS},
+                               distance_units=distance_units,
+                               elevation_units=elevation_units, options=options)
+    return x, lat, lon
 
 
 def read_profile(path: str | os.PathLike, *, track=None, offset_m: float = 0.0,
