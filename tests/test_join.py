@@ -281,8 +281,16 @@ def test_survey_groups_a_folder(trip, tmp_path):
     _write(folder / "x0.csv", other, range(0, cut[1]))
     _write(folder / "x1.csv", other, range(cut[1], cut[2]))
     _write(folder / "x1bis.csv", dict(other, lat=other["lat"] + 1e-5), range(cut[1], cut[2]))
+    (folder / "broken.csv").write_text("time_s,speed_kmh\nnot,a number\n")   # its job says why
+    # a file of 64-128 KiB: its first and last 64 KiB overlap
+    small = _write(folder / "small.csv", dict(cols, time_s=cols["time_s"] - 600.0), range(0, 2000))
+    assert 65536 < small.stat().st_size < 2 * 65536
+    span = logger.time_span(small)
+    assert span.end_s == pytest.approx(T0 - 600.0 + 1999 / FS) and span.placeable
     cfg = {"survey_files": str(folder), "logger": {"mapping": {}}}
     drives = survey.user_survey_drives(cfg)
+    assert drives.pop("broken") == [str(folder / "broken.csv")]
+    assert drives.pop("small") == [str(small)]
     assert drives == {"far": [str(folder / "far.csv")], "later": [str(folder / "later.csv")],
                       "trip_a": [str(folder / f"{n}.csv") for n in PARTS],
                       "x0": [str(folder / "x0.csv")], "x1": [str(folder / "x1.csv")],
@@ -293,7 +301,7 @@ def test_survey_groups_a_folder(trip, tmp_path):
     assert span.first_fix is not None and span.last_fix is not None
     cfg["logger"]["join"] = "none"
     assert all(len(f) == 1 for f in survey.user_survey_drives(cfg).values())
-    assert len(survey.user_survey_drives(cfg)) == 9
+    assert len(survey.user_survey_drives(cfg)) == 11
 
 
 def test_survey_drive_of_joined_files(trip, tmp_path):

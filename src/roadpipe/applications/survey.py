@@ -240,13 +240,12 @@ def group_files(paths, logger_cfg: dict | None = None) -> dict[str, list[str]]:
     """
     lg = logger_cfg or {}
     paths = [str(p) for p in paths]
-    spans, alone = [], []
-    for k, p in enumerate(paths):
+    spans = []
+    for p in paths:
         try:
             spans.append(logger.time_span(p, lg.get("mapping"), lg.get("time_units", "auto")))
-        except (InputError, ValueError, OSError, IndexError):
+        except (InputError, ValueError, OSError, IndexError):   # a drive alone
             spans.append(logger.TimeSpan(p, math.nan, math.nan, math.nan, "unreadable", ()))
-            alone.append(k)
     groups = logger.consecutive_groups(spans, lg.get("join_max_gap_s"))
     out = {}
     for g in sorted(groups, key=lambda g: min(g)):

@@ -767,6 +767,8 @@ def join_records(records: list, max_gap_s: float | None = None) -> LoggerRecord:
 
 
 # ----------------------------------------------------------------------------- grouping
+#: The kinds of time a logger file's time column may hold (``source["time_kind"]``).
+TIME_KINDS = ("numeric", "iso_utc", "iso_naive", "datetime")
 #: Bytes read at each end of a CSV by :func:`time_span` (~1000 rows of a logger's CSV: a 1 Hz
 #: fix among 100-1000 Hz rows is found in most files; without one the GPS check is skipped).
 SPAN_BYTES = 65536
@@ -793,7 +795,11 @@ class TimeSpan:
 
     @property
     def placeable(self) -> bool:
-        """False for a numeric time that starts at 0 (counts from the file's own start)."""
+        """False for a numeric time that starts at 0 (counts from the file's own start) and
+        for a span that could not be read (``kind`` none of :func:`_time_start`'s)."""
+        if self.kind not in TIME_KINDS or not all(
+                math.isfinite(v) for v in (self.start_s, self.end_s, self.step_s)):
+            return False
         return self.kind != "numeric" or self.start_s > RELATIVE_START_STEPS * self.step_s
 
 
@@ -870,7 +876,8 @@ def time_span(path, mapping=None, time_units: str = "auto") -> TimeSpan:
     header = io._header_cells(head_lines[0])
     import csv as _csv
     first_rows = list(_csv.reader(head_lines[1:]))
-    last_rows = first_rows if whole else list(_csv.reader(lines(tail, True, False)))
+    last_rows = first_rows if whole else list(_csv.reader(   # (the header, in a small file)
+        [ln for ln in lines(tail, True, False) if ln != head_lines[0]]))
     if col["time_s"] not in header:
         raise _error(path, f"no time column {col['time_s']!r} (found {', '.join(header)})")
     ti = header.index(col["time_s"])
@@ -942,7 +949,7 @@ def consecutive_groups(spans: list, max_gap_s: float | None = None) -> list[list
     import bisect
 
     n = len(spans)
-    order = sorted(range(n), key=lambda k: spans[k].start_s)
+    order = sorted((k for k in range(n) if spans[k].placeable), key=lambda k: spans[k].start_s)
     starts = [spans[k].start_s for k in order]
     succ: dict[int, list[int]] = {k: [] for k in range(n)}
     pred: dict[int, list[int]] = {k: [] for k in range(n)}
