@@ -78,6 +78,11 @@ def cog_table(kind: str):
     for shift in (0.0, 0.1, 0.3):
         x, z, ch, nominal, speed, factors = drive(kind, 1.0, cog_shift_m=shift)
         nominal["sensors"] = {"accel_sprung_mps2": 1.0}      # where it is on the data sheet
+        if shift:
+            off = selfcal.calibrate_on_known_road(x, z, ch, x, speed, nominal, factors=factors,
+                                                  align=False, max_offset_m=1.0)
+            print(f"  {shift:4.1f} not fitted | residual "
+                  f"{off.relative_rms_residual['accel_sprung_mps2']:.4f} | {off.warnings}")
         for sensor in (False, True):
             est = selfcal.calibrate_on_known_road(x, z, ch, x, speed, nominal, factors=factors,
                                                   align=False, max_offset_m=1.0, fit_cog=True,
@@ -91,7 +96,7 @@ def cog_table(kind: str):
                   f"{est.cog_shift_m:+.4f}, {est.cog_shift_m - shift:+.4f}, "
                   f"{est.cog_shift_std_m:.4f} | "
                   f"{est.relative_rms_residual['accel_sprung_mps2']:.4f} | {c_pi:+.3f}, {c_s:+.3f}"
-                  f" | {est.warnings}")
+                  f" | {len(est.warnings)} warnings: {est.warnings[:2]}")
 
 
 if __name__ == "__main__":

@@ -244,6 +244,19 @@ calibration:
   search_m: null             # half-width of the search about an entry's offset_m (else 0) [m];
                              # null: the longer of profile and record; 0: no search (the fit alone)
   fit_scale: true            # apply the distance scale the search finds (positions and speeds)
+  # With lat/lon columns in the profile CSV (profile.columns lat/lon) and GPS fixes in the log,
+  # the search starts where the log's fixes lie on the profile's polyline, within +-15 m of it
+  # (calibration.json alignment.method "lat/lon: ..."; measured: a log 80 m late, 3 m GPS noise,
+  # start 80.10 m from the fixes, 80.0002 m after the fit).
+  # Fit the body accelerometer's position [m ahead of the c.o.g.] with the factors; the
+  # calibrated vehicle's sensors block then holds it. auto: when the vehicle file declares no
+  # sensors (the c.o.g. is then an assumption; a bus's sensor 1.5 m ahead left 0.263 of the
+  # record unexplained, estimated 1.5003 m, residual 0.019 = the noise); true / false.
+  estimate_sensor_position: auto
+  # Fit the c.o.g.'s position along the body (axle distances, wheelbase fixed): off, it is not
+  # identifiable from one body accelerometer when both axles' masses are fitted, and a c.o.g.
+  # off the data sheet is absorbed by the other factors (config/README.md, "sensors").
+  estimate_cog: false
   # A relative rms residual above 0.10 on any channel is warned first in calibration.json as a
   # poor fit naming the likely causes (misalignment, a noisy speed, the wrong profile), and when
   # a factor then sits on its bound the refusal says so before the bound: a good fit leaves the

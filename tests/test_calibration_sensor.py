@@ -140,3 +140,53 @@ def test_positions_of_another_road_are_said_and_not_used(late_log):
     g = selfcal.gps_start_on_profile(x, *elsewhere, rx, *rec_pos)
     assert not g.found
     assert "fixes lie on the profile's polyline" in g.warnings[0]
+
+
+def test_calibrate_command_estimates_the_sensor_and_starts_from_lat_lon(tmp_path, capsys):
+    """`roadpipe calibrate` on a bus file without its sensors block (auto: estimated), a
+    profile CSV with lat/lon and a time-logged record of the bus carrying 0.2 of its mass in
+    passengers, started 80 m into it with 3 m GPS noise: the sensor at 1.5 m, the start from
+    lat/lon, both in the JSON and the written vehicle."""
+    import json
+
+    import yaml
+
+    from roadpipe import io
+    from roadpipe.applications import cli
+
+    raw = copy.deepcopy(vehicle.read_parameter_file("city_bus"))
+    true = vehicle.nominal_parameters(vehicle.load_parameters("city_bus"), 0.10, seed=9700)
+    del raw["sensors"]
+    (tmp_path / "bus.yaml").write_text(yaml.safe_dump(raw))
+    x, z = road.synthesize_profile(560.0, 0.25, road.gd_n0("B"), 9721)
+    sim = vehicle.simulate(x, z, 30.0, vehicle.assemble_lpp(true, 0.2), antialias="zero_phase")
+    rng = np.random.default_rng(9722)
+    lat_p, lon_p = _route(x)
+    io.write_csv_columns(tmp_path / "profile.csv", {"distance_m": x, "elevation_m": z,
+                                                    "lat": lat_p, "lon": lon_p})
+    keep = (sim["distance_m"] >= 80.0) & (sim["distance_m"] <= 540.0)
+    e, n, origin = geodesy.local_metres(lat_p, lon_p)
+    xr = sim["distance_m"][keep]
+    lat_r, lon_r = geodesy.geodetic_from_local(np.interp(xr, x, e) + 3 * rng.standard_normal(xr.size),
+                                               np.interp(xr, x, n) + 3 * rng.standard_normal(xr.size),
+                                               origin)
+    fix = np.arange(xr.size) % 8 == 0
+    cols = {"time_s": sim["time_s"][keep] - sim["time_s"][keep][0],
+            "speed_kmh": np.full(xr.size, 30.0),
+            **{c: (sim[c] + 0.02 * np.std(sim[c]) * rng.standard_normal(x.size))[keep]
+               for c in CHANNELS},
+            "lat": np.where(fix, lat_r, np.nan), "lon": np.where(fix, lon_r, np.nan)}
+    io.write_csv_columns(tmp_path / "rec.csv", cols)
+    models = tmp_path / "models"
+    rc = cli.main(["calibrate", str(tmp_path / "rec.csv"), "--profile", str(tmp_path / "profile.csv"),
+                   "--vehicle", str(tmp_path / "bus.yaml"), "--models", str(models), "--json",
+                   "--channels", ",".join(CHANNELS)])
+    out = capsys.readouterr()
+    assert rc == 0, out.err
+    got = json.loads(out.out)
+    assert got["sensor_position_m"][SENSOR] == pytest.approx(1.5, abs=0.05), got["factors"]
+    assert got["alignment"]["method"].startswith("lat/lon")
+    assert got["offset_m"] == pytest.approx(80.0, abs=0.5)
+    assert got["relative_rms_residual"][SENSOR] < 0.05
+    fitted = vehicle.load_parameters(str(models / "vehicle" / "calibrated.yaml"))
+    assert fitted["sensors"][SENSOR] == pytest.approx(got["sensor_position_m"][SENSOR], abs=1e-6)
