@@ -114,7 +114,10 @@ def test_calibrated_vehicle_in_manifest(tiny):
         assert abs(params[blk][key] / nominal[blk][key] - 1) > 0.01, (blk, key)
         assert params[blk][key] != true[blk][key]
     cal = json.loads((res / "survey" / "calibration.json").read_text())
-    assert set(cal["factors"]) == set(cfg["calibration"]["factors"])
+    # estimate_sensor_position auto: the car's file declares no sensors, so its body
+    # accelerometer's position is fitted too (the example's car has it at the c.o.g.)
+    assert set(cal["factors"]) == set(cfg["calibration"]["factors"]) | {"accel_sprung_mps2_position_m"}
+    assert abs(cal["sensor_position_m"]["accel_sprung_mps2"]) < 0.05, cal["sensor_position_m"]
     assert cal["warnings"] == [] and cal["vehicle_sha256"] == manifest["vehicle"]["sha256"]
     for c, r in cal["relative_rms_residual"].items():      # the fit explains the record
         assert r < 0.1 and cal["rms_residual"][c] < cal["nominal_rms_residual"][c], c
