@@ -82,6 +82,9 @@ def test_bad_network_files_refused_in_one_line(tmp_path):
     junk = tmp_path / "junk.geojson"
     junk.write_text("this is not GeoJSON {")
     _one_line(junk, "not a readable vector file")
+    table = tmp_path / "table.csv"
+    table.write_text("id,length\na,100\n")
+    _one_line(table, "no line strings")
     pts = tmp_path / "points.geojson"
     pts.write_text(json.dumps({"type": "FeatureCollection", "features": [
         {"type": "Feature", "properties": {}, "geometry": {"type": "Point", "coordinates": [28, -25]}}]}))
@@ -93,8 +96,9 @@ def test_bad_network_files_refused_in_one_line(tmp_path):
     mixed.write_text(json.dumps(doc))
     _one_line(mixed, "feature 3 is a Point")
     no_crs = tmp_path / "no_crs.gpkg"
-    pyogrio.write_dataframe(gpd.GeoDataFrame({"id": ["a"]}, geometry=[LineString([(0, 0), (100, 0)])]),
-                            no_crs, driver="GPKG")
+    with pytest.warns(UserWarning, match="crs"):
+        pyogrio.write_dataframe(gpd.GeoDataFrame({"id": ["a"]}, geometry=[LineString([(0, 0), (100, 0)])]),
+                                no_crs, driver="GPKG")
     _one_line(no_crs, "no coordinate reference system")
     dup = _geojson(tmp_path / "dup.geojson", [("a", FEATURES[0][1]), ("a", FEATURES[1][1])])
     _one_line(dup, "duplicate link ids")

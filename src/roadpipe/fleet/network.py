@@ -121,15 +121,20 @@ class Network:
                 count[n] = count.get(n, 0) + 1
         return sorted(n for n, c in count.items() if c >= 3)
 
+    def _transformers(self):
+        if "transformers" not in self._cache:
+            self._cache["transformers"] = _transformers(self.origin)
+        return self._cache["transformers"]
+
     def to_local(self, lat_deg, lon_deg) -> tuple[np.ndarray, np.ndarray]:
         """WGS84 (lat, lon) [deg] -> local (x east [m], y north [m])."""
-        fwd, _ = self._cache.setdefault("transformers", _transformers(self.origin))
+        fwd, _ = self._transformers()
         x, y = fwd.transform(np.asarray(lon_deg, float), np.asarray(lat_deg, float))
         return np.asarray(x, float), np.asarray(y, float)
 
     def to_wgs84(self, x_m, y_m) -> tuple[np.ndarray, np.ndarray]:
         """Local (x [m], y [m]) -> WGS84 (lat, lon) [deg]."""
-        _, inv = self._cache.setdefault("transformers", _transformers(self.origin))
+        _, inv = self._transformers()
         lon, lat = inv.transform(np.asarray(x_m, float), np.asarray(y_m, float))
         return np.asarray(lat, float), np.asarray(lon, float)
 
@@ -227,7 +232,7 @@ def read_network(path, id_field: str | None = None, layer: str | int | None = No
     except Exception as exc:    # GDAL's errors are many types; name the file and the cause
         raise InputError(f"{path}: not a readable vector file ({str(exc).splitlines()[0]})") \
             from None
-    if len(frame) == 0 or frame.geometry is None:
+    if len(frame) == 0 or getattr(frame, "geometry", None) is None:   # a table, no geometry
         raise InputError(f"{path}: no line strings (no features with a geometry)")
     if frame.crs is None:
         raise InputError(f"{path}: no coordinate reference system; write the file with one "
@@ -323,28 +328,36 @@ def network_from_tracks(tracks: Iterable[tuple[Sequence[float], Sequence[float]]
         The tracks are resampled every ``spacing_m`` [m] along their polyline.
     smoothing_m : float
         Moving-average length [m] applied to the resampled track before it becomes a link
-        (reduces the GPS noise of the geometry by ~sqrt(smoothing_m / spacing_m) for white
-        errors; cuts bends of radius below ~``smoothing_m``).
+        (reduces white GPS errors in the geometry by up to ~sqrt(smoothing_m / the fixes'
+        spacing); errors correlated over longer than it stay; cuts bends of radius below
+        ~``smoothing_m``).
     min_link_m : float
         Dead ends (links with a free end) shorter than this [m] are dropped: the stubs that
         noise leaves where a track joins a link.
     origin : (lat0, lon0) [deg], optional
         Origin of the local CRS; default the mean of all fixes.
 
-    Method: tracks are taken in order, each in pieces of :data:`CHUNK_M` [m]. Each is
-    projected, resampled and smoothed; the runs of its points farther than ``tolerance_m`` from every link made so far become new lines, each
-    run extended at its ends to the nearest point of the existing lines (where a vertex is
-    inserted so the two meet). All lines are then noded where they meet or cross
-    (``shapely.node``), merged through points where only two meet (``shapely.line_merge``),
-    short dead ends dropped, links shorter than ``tolerance_m`` between two meeting points
-    contracted to a point, and made a :class:`Network` (junctions = the meeting points).
+    Method: each track is projected, resampled and smoothed, then taken in pieces of
+    :data:`CHUNK_M` [m], track after track; the runs of a piece's points farther than
+    ``tolerance_m`` from every line made so far become new lines, each run extended at its
+    ends to the nearest point of the existing lines (where a vertex is inserted so the two
+    meet). All lines are then noded where they meet or cross (``shapely.node``), merged
+    through points where only two meet (``shapely.line_merge``), short dead ends dropped,
+    links shorter than ``tolerance_m`` between two meeting points contracted to a point, and
+    made a :class:`Network` (junctions = the meeting points).
 
     Limits (a first network, not a surveyed one): each link's geometry is the *first* drive
     over it (smoothed), not an average over drives, so it carries that drive's GPS error
     (a bias of a few metres if the errors are correlated over the link); junctions closer
     than ``tolerance_m`` become one (the two T-junctions that an X crossing first makes are
-    contracted to one, moving link ends by up to ``tolerance_m / 2``); roads closer than ``tolerance_m`` (dual carriageways, a bridge over a road)
-    merge; a track's first appearance decides the link ends. Refused: no track with two fixes.
+    contracted to one, moving link ends by up to ``tolerance_m / 2``); roads closer than
+    ``tolerance_m`` (dual carriageways, a bridge over a road) merge; where a drive first
+    leaves a road decides where the junction is (within ~``tolerance_m``). Measured on four
+    simulated 2.5 km drives with 5 m errors over 3 x 3 grids (4 network seeds): 95 % of the
+    true positions within 6 m of a built link; built length -7 to +2 % of the driven links'
+    whole lengths (some are driven only in part); 4 junctions where the driven links meet at
+    2-3 (tests/test_fleet_network.py checks < 8 m and -15/+25 %).
+    Refused: no track with two fixes.
     """
     raw = []
     for lat, lon in tracks:
