@@ -142,6 +142,7 @@ def test_positions_of_another_road_are_said_and_not_used(late_log):
     assert "fixes lie on the profile's polyline" in g.warnings[0]
 
 
+@pytest.mark.slow
 def test_calibrate_command_estimates_the_sensor_and_starts_from_lat_lon(tmp_path, capsys):
     """`roadpipe calibrate` on a bus file without its sensors block (auto: estimated), a
     profile CSV with lat/lon and a time-logged record of the bus carrying 0.2 of its mass in
@@ -190,3 +191,39 @@ def test_calibrate_command_estimates_the_sensor_and_starts_from_lat_lon(tmp_path
     assert got["relative_rms_residual"][SENSOR] < 0.05
     fitted = vehicle.load_parameters(str(models / "vehicle" / "calibrated.yaml"))
     assert fitted["sensors"][SENSOR] == pytest.approx(got["sensor_position_m"][SENSOR], abs=1e-6)
+
+
+@pytest.mark.slow
+def test_survey_calibration_starts_from_the_profiles_lat_lon(tmp_path):
+    """The survey's calibration (survey_model.calibrate) on the example's stretch, its profile
+    starting 40 m after the log did and carrying each station's lat/lon (the example's route),
+    no entry offset_m: the start comes from the logger's GPS fixes, calibration.json says so;
+    the car's file declares no sensors, so its accelerometer's position is fitted (auto)."""
+    import json
+    from pathlib import Path
+
+    import yaml
+
+    from roadpipe import io
+    from roadpipe.applications import survey_example, survey_model
+
+    root = Path(__file__).resolve().parents[1]
+    cfg = yaml.safe_load((root / "config" / "survey.yaml").read_text())
+    cfg["calibration"].update(length_m=400.0)
+    logger, full = tmp_path / "logger.csv", tmp_path / "full.csv"
+    survey_example.calibration_files(cfg, survey_example.true_vehicle(cfg), logger, full)
+    prof = io.read_csv_columns(full, ["distance_m", "elevation_m"])
+    keep = prof["distance_m"] >= 40.0
+    lat, lon = survey_example._route(cfg["calibration"]["route"], prof["distance_m"][keep])
+    io.write_csv_columns(tmp_path / "profile.csv", {
+        "distance_m": prof["distance_m"][keep] - 40.0, "elevation_m": prof["elevation_m"][keep],
+        "lat": lat, "lon": lon}, fmt="%.10f")
+    s = survey_model.calibrate(cfg, vehicle.load_parameters(cfg["vehicle"]), [logger],
+                               [tmp_path / "profile.csv"], tmp_path / "vehicle" / "calibrated.yaml",
+                               tmp_path / "calibration.json")
+    assert s["offset_m"] == pytest.approx(-40.0, abs=0.5)
+    a = json.loads((tmp_path / "calibration.json").read_text())["alignment"]
+    assert a["method"].startswith("lat/lon") and a["gps"]["found"], a
+    assert a["gps"]["offset_m"] == pytest.approx(-40.0, abs=3.0)
+    assert abs(s["sensor_position_m"][SENSOR]) < 0.05 and not s["poor_fit"]
+    assert vehicle.load_parameters(str(tmp_path / "vehicle" / "calibrated.yaml"))["sensors"]
