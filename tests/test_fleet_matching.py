@@ -2,8 +2,10 @@
 a pass driven the other way, and controls that must fail (a wrong network, far-off fixes)."""
 import numpy as np
 import pytest
+from shapely.geometry import Point
 
 from roadpipe.fleet import matching, simulate
+from roadpipe.fleet import network as fnet
 from roadpipe.io import InputError
 
 
@@ -117,3 +119,22 @@ def test_bad_inputs_refused(net):
         matching.match_track(net, [1, 2, 3], [1, 2])
     with pytest.raises(InputError, match="unknown library"):
         matching.match_track(net, [1.0], [1.0], library="osrm")
+
+
+def test_drive_matched_on_a_network_built_from_tracks():
+    # without a user network: links from three drives' tracks, then a fourth drive matched
+    truth = simulate.simulate_network(rows=3, cols=3, spacing_m=500.0, seed=2)
+    drives = [simulate.simulate_pass(truth, seed=s, length_m=2500.0, noise_m=5.0)
+              for s in range(4)]
+    built = fnet.network_from_tracks([(p.lat_deg, p.lon_deg) for p in drives[:3]])
+    p = drives[3]
+    m = matching.match_track(built, p.lat_deg, p.lon_deg, noise_m=5.0)
+    x, y = built.to_local(*truth.to_wgs84(p.x_true_m, p.y_true_m))
+    on_built = np.array([built.links[i].geometry.distance(Point(a, b)) < 15.0 if i else False
+                         for i, a, b in zip(m.link_id, x, y)])
+    covered = np.array([min(l.geometry.distance(Point(a, b)) for l in built.links.values())
+                        < 15.0 for a, b in zip(x, y)])
+    # where the built network has the road, the fix is put on it (its true position is within
+    # 15 m of the matched link)
+    assert covered.mean() > 0.3
+    assert on_built[covered].mean() > 0.95

@@ -86,8 +86,9 @@ def test_bad_network_files_refused_in_one_line(tmp_path):
     table.write_text("id,length\na,100\n")
     _one_line(table, "no line strings")
     pts = tmp_path / "points.geojson"
+    point = {"type": "Point", "coordinates": [28, -25]}
     pts.write_text(json.dumps({"type": "FeatureCollection", "features": [
-        {"type": "Feature", "properties": {}, "geometry": {"type": "Point", "coordinates": [28, -25]}}]}))
+        {"type": "Feature", "properties": {}, "geometry": point}]}))
     _one_line(pts, "no line strings")
     mixed = _geojson(tmp_path / "mixed.geojson", FEATURES)
     doc = json.loads(mixed.read_text())
@@ -97,8 +98,8 @@ def test_bad_network_files_refused_in_one_line(tmp_path):
     _one_line(mixed, "feature 3 is a Point")
     no_crs = tmp_path / "no_crs.gpkg"
     with pytest.warns(UserWarning, match="crs"):
-        pyogrio.write_dataframe(gpd.GeoDataFrame({"id": ["a"]}, geometry=[LineString([(0, 0), (100, 0)])]),
-                                no_crs, driver="GPKG")
+        frame = gpd.GeoDataFrame({"id": ["a"]}, geometry=[LineString([(0, 0), (100, 0)])])
+        pyogrio.write_dataframe(frame, no_crs, driver="GPKG")
     _one_line(no_crs, "no coordinate reference system")
     dup = _geojson(tmp_path / "dup.geojson", [("a", FEATURES[0][1]), ("a", FEATURES[1][1])])
     _one_line(dup, "duplicate link ids")

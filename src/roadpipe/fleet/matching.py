@@ -52,11 +52,12 @@ independent: a fleet's can be matched in parallel).
 
 Settings: emission sigma = ``noise_m``, non-emitting sigma 2 x ``noise_m``, a lattice of the
 5 best states per fix (on 3 seeds at 5 and 10 m: 3 states put 0.986 of the fixes on the
-right link at 3.9 s per 1000 fixes, 5 states 0.988 at 7.3 s, 10 states 0.988 at 11.2 s), every link drivable both ways. The matcher's own direction flips
-when fixes are closer together than the GPS error (10 Hz: 18 % of the fixes), so the
-direction of each fix is taken from the trend of the stations along its run of fixes on a
-link, split at U-turns (:func:`direction_by_run`; a dead-end U-turn otherwise cost a third of
-a pass's directions).
+right link at 3.9 s per 1000 fixes, 5 states 0.988 at 7.3 s, 10 states 0.988 at 11.2 s),
+every link drivable both ways. The matcher's own direction flips when fixes are closer
+together than the GPS error (10 Hz: 18 % of the fixes), so the direction of each fix is taken
+from the trend of the stations along its run of fixes on a link, split at U-turns
+(:func:`direction_by_run`; without the split, a dead-end U-turn cost a third of a pass's
+directions).
 
 The stations are the matched point's position along the link (the fix projected onto the
 matched segment), so their error is the along-track part of the GPS error: measured median
@@ -75,6 +76,8 @@ import logging
 from dataclasses import dataclass
 
 import numpy as np
+from leuvenmapmatching.map.inmem import InMemMap
+from leuvenmapmatching.matcher.distance import DistanceMatcher
 from shapely.geometry import Point
 
 from roadpipe.fleet.network import Network
@@ -228,8 +231,6 @@ def _leuven_map(network: Network):
     segment length [m]). Cached on the network."""
     if "leuven" in network._cache:
         return network._cache["leuven"]
-    from leuvenmapmatching.map.inmem import InMemMap   # noqa: PLC0415 -- optional backend
-
     graph = InMemMap("roadpipe", use_latlon=False, use_rtree=True, index_edges=True)
     segments: dict[tuple[int, int], tuple[str, int, float, float]] = {}
     next_label = max(network.nodes) + 1
@@ -257,8 +258,6 @@ def _leuven_map(network: Network):
 
 
 def _match_leuven(network, x, y, noise_m, max_distance_m):
-    from leuvenmapmatching.matcher.distance import DistanceMatcher   # noqa: PLC0415
-
     quiet = logging.getLogger("be.kuleuven.cs.dtai.mapmatching")
     if quiet.level == logging.NOTSET:   # its INFO lines (one per restart) are not ours to show
         quiet.setLevel(logging.WARNING)
@@ -296,7 +295,7 @@ def _mappy_map(network: Network):
     ``<id>|+1`` / ``<id>|-1``, the geometry reversed for -1). Cached on the network."""
     if "mappymatch" in network._cache:
         return network._cache["mappymatch"]
-    import networkx as nx   # noqa: PLC0415 -- optional backend
+    import networkx as nx   # noqa: PLC0415 -- mappymatch is only in the bench extra
     from mappymatch.maps.nx.nx_map import NxMap   # noqa: PLC0415
 
     g = nx.MultiDiGraph()
@@ -315,7 +314,7 @@ def _mappy_map(network: Network):
 
 
 def _match_mappymatch(network, x, y, noise_m, max_distance_m):
-    import geopandas as gpd   # noqa: PLC0415 -- optional backend
+    import geopandas as gpd   # noqa: PLC0415 -- mappymatch is only in the bench extra
     from mappymatch.constructs.trace import Trace   # noqa: PLC0415
     from mappymatch.matchers.lcss.lcss import LCSSMatcher   # noqa: PLC0415
 

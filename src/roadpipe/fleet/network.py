@@ -106,7 +106,7 @@ class Network:
 
     def degree(self, node: int) -> int:
         """Number of link ends at ``node`` (a loop link counts twice)."""
-        return sum((link.from_node == node) + (link.to_node == node) for link in self.links.values())
+        return sum((l.from_node == node) + (l.to_node == node) for l in self.links.values())
 
     def links_at(self, node: int) -> list[str]:
         """Ids of the links with an end at ``node``."""
@@ -222,7 +222,7 @@ def read_network(path, id_field: str | None = None, layer: str | int | None = No
     line strings (or have no geometry), no line strings at all, an unknown ``id_field``,
     duplicate ids.
     """
-    import pyogrio   # noqa: PLC0415 -- GDAL's import costs ~0.3 s; only a reader needs it
+    import pyogrio   # noqa: PLC0415 -- ~1.5 s to import (pandas); only readers need it
 
     path = Path(path)
     if not path.is_file():
@@ -435,7 +435,8 @@ def _contract_short_links(lines: list[LineString], max_m: float) -> list[LineStr
         ends = np.array([[g.coords[0], g.coords[-1]] for g in lines], float).reshape(-1, 2)
         label = _clusters(ends, 1e-6)
         count = np.bincount(label)
-        short = [k for k, g in enumerate(lines) if g.length < max_m and label[2 * k] != label[2 * k + 1]
+        short = [k for k, g in enumerate(lines)
+                 if g.length < max_m and label[2 * k] != label[2 * k + 1]
                  and count[label[2 * k]] > 1 and count[label[2 * k + 1]] > 1]
         if not short:
             break
