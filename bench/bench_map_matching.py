@@ -1,7 +1,8 @@
 """Map matching compared: leuvenmapmatching vs mappymatch on simulated passes with known truth.
 
 Each seed: a simulated network (`simulate_network(seed=seed)`, ~120 km irregular grid with
-junctions) and, per scenario, one pass of ~3 km at 50 km/h (`simulate_pass`, its own seed).
+junctions) and, per scenario, one pass of ~3 km at 50 km/h (`simulate_pass`, its own seed),
+starting part way along a link.
 Scenarios: white GPS errors of sigma 3, 5, 10 m per axis at 1 Hz; sigma 5 m at 10 Hz; sigma 5 m
 correlated in time (Gauss-Markov, 20 s); sigma 5 m with a 30 m multipath jump lasting 10 s.
 Every pass is matched by both libraries through `roadpipe.fleet.matching.match_track` (the

@@ -152,3 +152,24 @@ def test_network_from_tracks_covers_the_roads_driven():
 def test_network_from_tracks_refuses_empty_tracks():
     with pytest.raises(InputError, match="no track"):
         fnet.network_from_tracks([([np.nan, 1.0], [np.nan, 2.0])])
+
+
+def test_simulated_pass_truth_is_self_consistent():
+    net = simulate.simulate_network(rows=3, cols=3, spacing_m=400.0, seed=1)
+    p = simulate.simulate_pass(net, seed=9, length_m=3000.0, noise_m=5.0, rate_hz=2.0)
+    # the true position is the true link's point at the true station
+    for i in range(0, len(p.time_s), 7):
+        q = net.links[p.link_id[i]].geometry.interpolate(p.station_m[i])
+        assert np.hypot(q.x - p.x_true_m[i], q.y - p.y_true_m[i]) < 1e-6
+    # stations move at the speed, with the sign of the direction, within a link
+    same = p.link_id[1:] == p.link_id[:-1]
+    step = np.diff(p.station_m)[same] * p.direction[1:][same]
+    np.testing.assert_allclose(step, 50 / 3.6 / 2.0, rtol=1e-9)
+    # the fixes' errors have the stated sigma per axis
+    x, y = net.to_local(p.lat_deg, p.lon_deg)
+    err = np.concatenate([x - p.x_true_m, y - p.y_true_m])
+    assert 4.3 < err.std() < 5.7 and abs(err.mean()) < 0.6
+    # consecutive route links share a node
+    for (a, da), (b, db) in zip(p.route, p.route[1:]):
+        la, lb = net.links[a], net.links[b]
+        assert (la.to_node if da > 0 else la.from_node) == (lb.from_node if db > 0 else lb.to_node)

@@ -11,43 +11,43 @@ The library: leuvenmapmatching (chosen) or mappymatch
 -----------------------------------------------------
 Both were run offline on the network given here, on the same simulated passes
 (``bench/bench_map_matching.py``: per seed a ~120 km irregular grid network with ~50
-junctions, one ~3 km pass at 50 km/h per scenario; medians over 8 seeds, and the worst seed's
-shares). Link: share of fixes on the true link; direction: share on the true link *and*
-direction; station error |station - true| [m] over the fixes on the true link; time per 1000
-fixes [s] on one core (the library's map built beforehand: 1.4 s for leuvenmapmatching's
-segment graph of the 120 km network, ~0 s for mappymatch's).
+junctions, one ~3 km pass at 50 km/h per scenario, starting part way along a link; medians
+over 8 seeds, and the worst seed's shares). Link: share of fixes on the true link; direction:
+share on the true link *and* direction; station error |station - true| [m] over the fixes on
+the true link; time per 1000 fixes [s] on one core (the library's map built beforehand: 1.6 s
+for leuvenmapmatching's segment graph of the 120 km network, ~0 s for mappymatch's).
 
 ==================  ===============  =====  =====  =====  =====  =======  =======  ======
 library             errors           link   worst  dir.   worst  st. med  st. p90  s/1000
 ==================  ===============  =====  =====  =====  =====  =======  =======  ======
-leuvenmapmatching   3 m, 1 Hz        0.995  0.986  0.995  0.986     2.09     4.85    7.7
-leuvenmapmatching   5 m, 1 Hz        0.995  0.991  0.995  0.991     3.39     8.38    7.1
-leuvenmapmatching   10 m, 1 Hz       0.986  0.981  0.986  0.981     6.55    15.60    7.8
-leuvenmapmatching   5 m, 10 Hz       0.993  0.990  0.993  0.988     3.38     8.23    8.4
-leuvenmapmatching   5 m, corr. 20 s  0.995  0.981  0.995  0.981     3.65     8.22    8.4
-leuvenmapmatching   5 m + 30 m jump  0.993  0.991  0.993  0.991     3.45     8.95    7.5
-mappymatch          3 m, 1 Hz        0.944  0.620  0.944  0.620     2.03     4.84    0.5
-mappymatch          5 m, 1 Hz        0.998  0.972  0.998  0.972     3.46     8.37    0.4
-mappymatch          10 m, 1 Hz       0.991  0.796  0.991  0.796     6.97    16.15    0.4
-mappymatch          5 m, 10 Hz       0.996  0.954  0.996  0.952     3.37     8.25    0.4
-mappymatch          5 m, corr. 20 s  0.998  0.898  0.998  0.898     3.58     8.21    0.4
-mappymatch          5 m + 30 m jump  0.993  0.903  0.988  0.903     3.48     9.10    0.4
+leuvenmapmatching   3 m, 1 Hz        1.000  0.991  1.000  0.991     1.98     4.90    5.9
+leuvenmapmatching   5 m, 1 Hz        0.991  0.986  0.991  0.986     3.52     7.77    6.6
+leuvenmapmatching   10 m, 1 Hz       0.986  0.972  0.986  0.972     6.70    16.07    8.0
+leuvenmapmatching   5 m, 10 Hz       0.994  0.990  0.993  0.988     3.41     8.22    7.4
+leuvenmapmatching   5 m, corr. 20 s  0.995  0.995  0.995  0.995     3.49     8.02    5.9
+leuvenmapmatching   5 m + 30 m jump  0.995  0.981  0.995  0.981     3.50     9.27    7.7
+mappymatch          3 m, 1 Hz        0.919  0.833  0.919  0.829     2.00     4.94    0.4
+mappymatch          5 m, 1 Hz        0.912  0.838  0.910  0.838     3.40     7.68    0.4
+mappymatch          10 m, 1 Hz       0.891  0.704  0.891  0.699     6.90    16.05    0.4
+mappymatch          5 m, 10 Hz       0.974  0.856  0.972  0.856     3.36     8.21    0.3
+mappymatch          5 m, corr. 20 s  0.887  0.806  0.887  0.806     3.20     8.12    0.4
+mappymatch          5 m + 30 m jump  0.940  0.824  0.940  0.824     3.53     9.62    0.3
 ==================  ===============  =====  =====  =====  =====  =======  =======  ======
 
 (errors: sigma per axis, white unless "corr." — Gauss-Markov with that time constant; the
-jump is a 30 m offset for 10 s.) On their median passes the two are alike; the choice is made
-by the worst passes. leuvenmapmatching (Meert & Verbeke 2018: a hidden Markov model after
-Newson & Krumm 2009, with non-emitting states, over the network's straight segments) kept
-98 % or more of every pass on the right link and direction. mappymatch's LCSS matcher
-(Zhu et al. 2017) builds its path from shortest routes between the *nodes* nearest the
-trace's cut points, so a pass that starts or ends part way along a link — as drives do —
-loses that stretch (the worst pass: 38 % of its fixes off the true link, most of them
-unmatched), and it only names the directed road a
-fix snaps to (the station is projected here). It is ~20x faster, but its other matchers
-call web services (OSRM, Valhalla), and importing it configures the root logger at INFO
+jump is a 30 m offset for 10 s.) leuvenmapmatching (Meert & Verbeke 2018: a hidden Markov
+model after Newson & Krumm 2009, with non-emitting states, over the network's straight
+segments) kept 97 % or more of every pass on the right link and direction. mappymatch's LCSS
+matcher (Zhu et al. 2017) builds its path from shortest routes between the *nodes* nearest the
+trace's cut points, so the stretch of a pass that starts or ends part way along a link — as
+drives do — is left off the path and unmatched (with passes that all started at a node, an
+earlier run of this bench, its median was as good as leuvenmapmatching's, its worst pass
+still 0.62); where it matches, its stations are as good (they are projected here: it only
+names the directed road a fix snaps to). It is ~20x faster, but its other matchers call web
+services (OSRM, Valhalla), and importing it configures the root logger at INFO
 (``logging.basicConfig`` in its OSM reader). So: leuvenmapmatching (pure Python on numpy;
 rtree for its spatial index); mappymatch stays in the ``bench`` extra for the comparison.
-At ~8 s per 1000 fixes, an hour's drive at 1 Hz takes ~30 s on one core (drives are
+At ~7 s per 1000 fixes, an hour's drive at 1 Hz takes ~25 s on one core (drives are
 independent: a fleet's can be matched in parallel).
 
 Settings: emission sigma = ``noise_m``, non-emitting sigma 2 x ``noise_m``, a lattice of the

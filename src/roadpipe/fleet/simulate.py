@@ -3,10 +3,10 @@ map matching (and the later fleet stages) are measured.
 
 * :func:`simulate_network` — a seeded, irregular grid of curved links with junctions; at the
   default size (9 x 9 nodes, 1 km apart, a fifth of the links dropped) about 120 km of links.
-* :func:`simulate_pass` — a drive along a random route through the network (no U-turns except
-  at dead ends), GPS fixes at ``rate_hz`` [Hz] with Gaussian errors of ``noise_m`` [m] per axis
-  (white, or correlated in time), optionally a multipath jump; the true link, direction and
-  station of every fix.
+* :func:`simulate_pass` — a drive from part way along a link, on a random route (no U-turns
+  except at dead ends), GPS fixes at ``rate_hz`` [Hz] with Gaussian errors of ``noise_m`` [m]
+  per axis (white, or correlated in time), optionally a multipath jump; the true link,
+  direction and station of every fix.
 * :func:`reversed_pass` — the same fixes in reverse order (a pass the other way).
 """
 
@@ -111,12 +111,14 @@ class SimulatedPass:
 def simulate_pass(network: Network, seed: int = 0, length_m: float = 3000.0,
                   speed_kmh: float = 50.0, rate_hz: float = 1.0, noise_m: float = 5.0,
                   noise_correlation_s: float = 0.0, jump_m: float = 0.0, jump_s: float = 10.0,
-                  start: tuple[str, int] | None = None) -> SimulatedPass:
+                  start: tuple[str, int] | None = None,
+                  start_offset_m: float | None = None) -> SimulatedPass:
     """A drive of about ``length_m`` [m] through ``network`` at a constant ``speed_kmh``.
 
-    The route starts at the start of ``start`` = (link id, direction) (default a random link
-    and direction) and, at each node, goes on along a random other link (back along the same
-    link only at a dead end), until ``length_m`` is driven. Fixes every 1 / ``rate_hz`` [s]
+    The route starts ``start_offset_m`` [m] along ``start`` = (link id, direction), counted
+    in the direction of travel (defaults: a random link and direction, a random offset — drives
+    start part way along a link), and at each node goes on along a random other link (back
+    along the same link only at a dead end), until ``length_m`` is driven. Fixes every 1 / ``rate_hz`` [s]
     carry errors of standard deviation ``noise_m`` [m] in x and in y: white if
     ``noise_correlation_s`` is 0, else a first-order Gauss-Markov process of that time
     constant [s] (real GPS errors are correlated over tens of seconds). ``jump_m`` > 0 adds a
@@ -130,7 +132,12 @@ def simulate_pass(network: Network, seed: int = 0, length_m: float = 3000.0,
     if start is None:
         start = (ids[rng.integers(len(ids))], int(rng.choice([-1, 1])))
     route = [start]
-    driven = network.links[start[0]].length_m
+    first = network.links[start[0]].length_m
+    offset = rng.uniform(0.0, first) if start_offset_m is None else float(start_offset_m)
+    if not 0.0 <= offset < first:
+        raise InputError(f"simulate_pass: start_offset_m {offset:g} is not within the first "
+                         f"link's {first:.1f} m")
+    driven = first - offset
     while driven < length_m:
         link_id, d = route[-1]
         link = network.links[link_id]
@@ -144,7 +151,7 @@ def simulate_pass(network: Network, seed: int = 0, length_m: float = 3000.0,
     begin = np.concatenate([[0.0], np.cumsum(lengths)])
     speed = speed_kmh / 3.6
     t = np.arange(0.0, length_m / speed, 1.0 / rate_hz)
-    s = speed * t
+    s = offset + speed * t
     k = np.clip(np.searchsorted(begin, s, side="right") - 1, 0, len(route) - 1)
     along = s - begin[k]
     dirs = np.array([route[j][1] for j in k], np.int8)
