@@ -118,8 +118,8 @@ def simulate_pass(network: Network, seed: int = 0, length_m: float = 3000.0,
     The route starts ``start_offset_m`` [m] along ``start`` = (link id, direction), counted
     in the direction of travel (defaults: a random link and direction, a random offset — drives
     start part way along a link), and at each node goes on along a random other link (back
-    along the same link only at a dead end), until ``length_m`` is driven. Fixes every 1 / ``rate_hz`` [s]
-    carry errors of standard deviation ``noise_m`` [m] in x and in y: white if
+    along the same link only at a dead end), until ``length_m`` is driven. Fixes every
+    1 / ``rate_hz`` [s] carry errors of standard deviation ``noise_m`` [m] in x and in y: white if
     ``noise_correlation_s`` is 0, else a first-order Gauss-Markov process of that time
     constant [s] (real GPS errors are correlated over tens of seconds). ``jump_m`` > 0 adds a
     multipath jump: an offset of ``jump_m`` [m] in a random direction for ``jump_s`` [s],
