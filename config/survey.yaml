@@ -253,9 +253,11 @@ calibration:
   # sensors (the c.o.g. is then an assumption; a bus's sensor 1.5 m ahead left 0.263 of the
   # record unexplained, estimated 1.5003 m, residual 0.019 = the noise); true / false.
   estimate_sensor_position: auto
-  # Fit the c.o.g.'s position along the body (axle distances, wheelbase fixed): off, it is not
-  # identifiable from one body accelerometer when both axles' masses are fitted, and a c.o.g.
-  # off the data sheet is absorbed by the other factors (config/README.md, "sensors").
+  # Fit the c.o.g.'s position along the body (axle distances, wheelbase fixed). Off: on the bus
+  # (dynamic index 1.1) it is not identifiable (SE 0.18-0.30 m, correlated >= 0.997 with the
+  # pitch inertia) and a c.o.g. 0.3 m off is absorbed by the other factors (residual 0.019); on
+  # the truck (0.60) it is found within 3 mm and a 0.3 m error unfitted leaves 0.066 with factors
+  # on their bounds: turn it on there (config/README.md, "The c.o.g.'s position").
   estimate_cog: false
   # A relative rms residual above 0.10 on any channel is warned first in calibration.json as a
   # poor fit naming the likely causes (misalignment, a noisy speed, the wrong profile), and when

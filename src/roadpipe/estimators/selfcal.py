@@ -1790,7 +1790,8 @@ def poor_fit_warning(relative_rms: float, channel: str, coarse: "ProfileAlignmen
               "a noisy or wrong speed (a noisy GPS speed integrated into distance makes the "
               "stationing wander)", "the wrong profile (another stretch, lane or direction)",
               "an accelerometer not where the vehicle file says (its sensors block: a body "
-              "sensor ahead of or behind the c.o.g. sees the pitch too)"]
+              "sensor ahead of or behind the c.o.g. sees the pitch too; or estimate its "
+              "position with the factors: estimate_sensor_position)"]
     seen = ""
     if coarse is not None:
         if not coarse.found:
