@@ -227,3 +227,44 @@ def test_survey_calibration_starts_from_the_profiles_lat_lon(tmp_path):
     assert a["gps"]["offset_m"] == pytest.approx(-40.0, abs=3.0)
     assert abs(s["sensor_position_m"][SENSOR]) < 0.05 and not s["poor_fit"]
     assert vehicle.load_parameters(str(tmp_path / "vehicle" / "calibrated.yaml"))["sensors"]
+
+
+def _cog_drive(kind: str, shift_m: float):
+    """bench/bench_sensor_position.py's drive: sensor 1 m ahead on the data sheet's body (and
+    declared so), the c.o.g. ``shift_m`` ahead of the data sheet's."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+    import bench_sensor_position as bench
+
+    x, z, ch, nominal, speed, factors = bench.drive(kind, 1.0, cog_shift_m=shift_m)
+    nominal["sensors"] = {SENSOR: 1.0}
+    return x, z, ch, nominal, speed, factors
+
+
+@pytest.mark.slow
+def test_the_trucks_cog_is_identified():
+    """Measured: 0.3 m off -> estimate 0.2974 m (SE 0.0021), residual 0.019 (not fitted:
+    0.066 with rear suspension and tyre stiffness on their bounds, bench/bench_sensor_position.py)."""
+    x, z, ch, nominal, speed, factors = _cog_drive("truck", 0.3)
+    cal = selfcal.calibrate_on_known_road(x, z, ch, x, speed, nominal, factors=factors,
+                                          align=False, max_offset_m=1.0, fit_cog=True)
+    assert cal.cog_shift_m == pytest.approx(0.3, abs=0.02), cal.as_dict()
+    assert 0 < cal.cog_shift_std_m < 0.01
+    assert cal.relative_rms_residual[SENSOR] < 0.025 and cal.refusal() is None
+    fitted = cal.vehicle_parameters(nominal)
+    assert fitted["geometry"]["front_axle_m"] == pytest.approx(3.7 - cal.cog_shift_m)
+    assert fitted["sensors"][SENSOR] == pytest.approx(1.0 - cal.cog_shift_m)
+
+
+@pytest.mark.slow
+def test_the_buses_cog_is_said_to_be_not_identifiable():
+    """Measured: 0.3 m off -> estimate 0.115 m, SE 0.28 m, correlated +0.999 with the pitch
+    inertia; the fit reaches the noise with it or without it (absorbed by the other factors)."""
+    x, z, ch, nominal, speed, factors = _cog_drive("bus", 0.3)
+    cal = selfcal.calibrate_on_known_road(x, z, ch, x, speed, nominal, factors=factors,
+                                          align=False, max_offset_m=1.0, fit_cog=True)
+    assert any(w.startswith("cog_shift_m is not identifiable") for w in cal.warnings), cal.warnings
+    assert cal.cog_shift_std_m > selfcal.POSITION_FLAT_SE_M
+    assert cal.relative_rms_residual[SENSOR] < 0.025
