@@ -820,24 +820,35 @@ def _clock_seconds(cells, path, column) -> tuple[np.ndarray, str | None]:
     return np.array([float(c) for c in cells]), None
 
 
-def _fix_of(rows, ti, la, lo, times, last: bool):
-    order = range(len(rows) - 1, -1, -1) if last else range(len(rows))
-    for k in order:
-        r = rows[k]
+def _cells(line: str) -> list:
+    import csv as _csv
+
+    return next(_csv.reader([line])) if '"' in line else line.split(",")
+
+
+def _fix_of(lines, ti: int, la: int, lo: int, clock, last: bool):
+    """``(time [s], lat, lon)`` of the first (``last``: the last) row of ``lines`` with a fix."""
+    for line in (reversed(lines) if last else lines):
+        r = _cells(line)
         try:
             lat, lon = float(r[la]), float(r[lo])
         except (ValueError, IndexError):
             continue
         if np.isfinite(lat) and np.isfinite(lon):
-            return float(times[k]), lat, lon
+            return clock(r[ti]), lat, lon
     return None
+
+
+#: Rows at each end of a CSV whose time :func:`time_span` parses.
+SPAN_ROWS = 64
 
 
 def time_span(path, mapping=None, time_units: str = "auto") -> TimeSpan:
     """A logger file's first and last time (and GPS fix near each end) without reading it all.
 
     For deciding at workflow start which files of a folder are one trip
-    (:func:`consecutive_groups`). A CSV: the header and the rows of its first and last
+    (:func:`consecutive_groups`). A CSV: the header, the time of its first and last
+    :data:`SPAN_ROWS` rows and the GPS fix nearest each end within its first and last
     :data:`SPAN_BYTES`; a netCDF file: its time (and lat/lon) variables. The time column is
     resolved as :func:`read_logger` resolves it (``mapping``, or ``time_s``; a netCDF time
     coordinate); its unit as there (ISO-8601 date-times or netCDF datetimes: epoch seconds;
@@ -869,20 +880,23 @@ def time_span(path, mapping=None, time_units: str = "auto") -> TimeSpan:
             text = text[1:]
         if drop_last and text:
             text = text[:-1]
-        return [ln for ln in text if ln.strip() and not ln.lstrip().startswith("#")]
+        # (a row starting with a digit, the usual case, is neither blank nor a comment)
+        return [ln for ln in text if ln[:1].isdigit() or (ln.strip() and not ln.lstrip().startswith("#"))]
     head_lines = lines(head, False, not whole and not head.endswith(b"\n"))
     if len(head_lines) < 3:
         raise _error(path, "no header and rows to read the time from")
     header = io._header_cells(head_lines[0])
-    import csv as _csv
-    first_rows = list(_csv.reader(head_lines[1:]))
-    last_rows = first_rows if whole else list(_csv.reader(   # (the header, in a small file)
-        [ln for ln in lines(tail, True, False) if ln != head_lines[0]]))
+    first_lines = head_lines[1:]
+    last_lines = first_lines if whole else [   # (the header, in a small file)
+        ln for ln in lines(tail, True, False) if ln != head_lines[0]]
     if col["time_s"] not in header:
         raise _error(path, f"no time column {col['time_s']!r} (found {', '.join(header)})")
     ti = header.index(col["time_s"])
-    t_head, kind = _clock_seconds([r[ti] for r in first_rows], path, col["time_s"])
-    t_tail, _ = _clock_seconds([r[ti] for r in last_rows], path, col["time_s"])
+    t_head, kind = _clock_seconds([_cells(ln)[ti] for ln in first_lines[:SPAN_ROWS]], path,
+                                  col["time_s"])
+    t_tail, _ = _clock_seconds([_cells(ln)[ti] for ln in last_lines[-SPAN_ROWS:]], path,
+                               col["time_s"])
+    factor = 1.0
     if kind is None:
         declared = "s" if col["time_s"] == "time_s" else None
         factor = units.time_unit(path, t_head, declared, time_units, [])
@@ -891,8 +905,12 @@ def time_span(path, mapping=None, time_units: str = "auto") -> TimeSpan:
     first_fix = last_fix = None
     if col["lat"] in header and col["lon"] in header:
         la, lo = header.index(col["lat"]), header.index(col["lon"])
-        first_fix = _fix_of(first_rows, ti, la, lo, t_head, last=False)
-        last_fix = _fix_of(last_rows, ti, la, lo, t_tail, last=True)
+
+        def clock(cell):
+            return float(_clock_seconds([cell], path, col["time_s"])[0][0]) * factor
+
+        first_fix = _fix_of(first_lines, ti, la, lo, clock, last=False)
+        last_fix = _fix_of(last_lines, ti, la, lo, clock, last=True)
     have = tuple(sorted(n for n, c in col.items() if c in header))
     return TimeSpan(str(path), float(t_head[0]), float(t_tail[-1]), step, kind or "numeric", have,
                     first_fix, last_fix)
