@@ -19,6 +19,8 @@ vehicle: city_bus
 # (a stretch outside that, a stop, is masked and its drive marked partial in drives.csv).
 training:
   speed_range_kmh: [8.0, 60.0]
+  sinusoid_kmh: [8.0, 60.0]  # the speed profiles' own speeds follow the range too
+  cruise_kmh: [15.0, 60.0]
 drive_conditions:
   min_speed_kmh: 3.0         # a slow-down (stop_and_go) crawls at 3 km/h: below the range, masked
   payload_range: [0.0, 0.4]  # passengers: 0-40 % of the unladen gross mass (0-4.6 t)
@@ -34,4 +36,6 @@ example:
   true_vehicle: {uncertainty: 0.10, seed: 9700}
   seed: 9750
   speed_range_kmh: [10.0, 50.0]
+  sinusoid_kmh: [10.0, 50.0]
+  cruise_kmh: [20.0, 50.0]   # stop_and_go: cruise 20-50 km/h, slowing to 3 km/h at a stop
   min_speed_kmh: 3.0

@@ -77,6 +77,8 @@ definitions:
           ramps: {type: integer, minimum: 0}
           stop_and_go: {type: integer, minimum: 0}
       min_speed_kmh: {type: number, exclusiveMinimum: 0}
+      sinusoid_kmh: {$ref: "#/definitions/range"}   # default [30, 70]
+      cruise_kmh: {$ref: "#/definitions/range"}     # default [30, 60]
       log_rate_hz: {type: number, minimum: 20}
       payload_range: {$ref: "#/definitions/range"}
       noise_range: {$ref: "#/definitions/range"}

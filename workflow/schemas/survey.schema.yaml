@@ -38,6 +38,9 @@ definitions:
       ramps: {type: integer, minimum: 0}
       stop_and_go: {type: integer, minimum: 0}
   min_speed_kmh: {type: number, exclusiveMinimum: 0}   # the vehicle's own: no car-specific floor
+  # lowest and highest speed of a sinusoid profile; cruise speeds of a stop_and_go one [km/h]
+  sinusoid_kmh: {$ref: "#/definitions/range2"}
+  cruise_kmh: {$ref: "#/definitions/range2"}
   log_rate_hz: {type: number, minimum: 50, maximum: 1000}
   defects:
     type: object
@@ -171,6 +174,8 @@ properties:
       amplitudes: {$ref: "#/definitions/amplitudes"}
       speed_profiles: {$ref: "#/definitions/speed_profiles"}
       min_speed_kmh: {$ref: "#/definitions/min_speed_kmh"}
+      sinusoid_kmh: {$ref: "#/definitions/sinusoid_kmh"}
+      cruise_kmh: {$ref: "#/definitions/cruise_kmh"}
       log_rate_hz: {$ref: "#/definitions/log_rate_hz"}
       payload_range: {$ref: "#/definitions/range2"}
       noise_range: {$ref: "#/definitions/range2"}
@@ -193,6 +198,8 @@ properties:
       amplitudes: {$ref: "#/definitions/amplitudes"}
       speed_profiles: {$ref: "#/definitions/speed_profiles"}
       min_speed_kmh: {$ref: "#/definitions/min_speed_kmh"}
+      sinusoid_kmh: {$ref: "#/definitions/sinusoid_kmh"}
+      cruise_kmh: {$ref: "#/definitions/cruise_kmh"}
       log_rate_hz: {$ref: "#/definitions/log_rate_hz"}
       payload_range: {$ref: "#/definitions/range2"}
       noise_range: {$ref: "#/definitions/range2"}
@@ -256,6 +263,8 @@ properties:
       amplitudes: {$ref: "#/definitions/amplitudes"}
       speed_profiles: {$ref: "#/definitions/speed_profiles"}
       min_speed_kmh: {$ref: "#/definitions/min_speed_kmh"}
+      sinusoid_kmh: {$ref: "#/definitions/sinusoid_kmh"}
+      cruise_kmh: {$ref: "#/definitions/cruise_kmh"}
       log_rate_hz: {$ref: "#/definitions/log_rate_hz"}
       payload_range: {$ref: "#/definitions/range2"}
       noise_range: {$ref: "#/definitions/range2"}

@@ -7,9 +7,11 @@ like that. Each drive here draws, from its own seeded stream,
 - a road: ISO 8608 class from ``iso_classes`` (cycled), Gd(n0) log-uniform between the class's
   lower and upper bound (not at its mean), random (complex-Gaussian) spectral amplitudes;
 - a speed profile in distance (:data:`SPEED_PROFILES`, cycled by ``speed_profiles`` weights):
-  ``constant`` (uniform over ``speed_range_kmh``), ``sinusoid`` (30-70 km/h, wavelength
-  300-600 m), ``ramps`` (accelerate/brake between random speeds every 80-200 m), or
-  ``stop_and_go`` (cruise 30-60 km/h with one or two slow-downs to ``min_speed_kmh``);
+  ``constant`` (uniform over ``speed_range_kmh``), ``sinusoid`` (between ``sinusoid_kmh``,
+  default 30-70 km/h, wavelength 300-600 m), ``ramps`` (accelerate/brake between random speeds
+  every 80-200 m), or ``stop_and_go`` (cruise uniform over ``cruise_kmh``, default 30-60 km/h,
+  with one or two slow-downs to ``min_speed_kmh``); the defaults are a car's, a bus's example
+  sets its own;
 - a payload fraction and a sensor-noise level, uniform over their ranges;
 - a defect: a pothole (random position, width, depth), a short damaged patch, or none.
 
@@ -81,6 +83,12 @@ def _profile_kinds(weights: SpeedProfilesSpec, n: int, k: int = 1) -> list[str]:
     return [pattern[(i // k + shift * (i % k)) % len(pattern)] for i in range(n)]
 
 
+#: A ``sinusoid`` profile's lowest and highest speed, a ``stop_and_go`` profile's cruise range
+#: [km/h], when the spec does not say (``sinusoid_kmh``, ``cruise_kmh``): a car's.
+DEFAULT_SINUSOID_KMH = (30.0, 70.0)
+DEFAULT_CRUISE_KMH = (30.0, 60.0)
+
+
 def draw_drives(spec: GeneralisationSpec, length_m: float) -> list[dict]:
     """The drawn conditions of every drive (plain dicts; stored with the roads).
 
@@ -108,7 +116,8 @@ def draw_drives(spec: GeneralisationSpec, length_m: float) -> list[dict]:
         if kind == "constant":
             d["speed"] = {"v_kmh": float(rng.uniform(lo_v, hi_v))}
         elif kind == "sinusoid":
-            d["speed"] = {"mean_kmh": 50.0, "amplitude_kmh": 20.0,
+            s_lo, s_hi = spec.sinusoid_kmh or DEFAULT_SINUSOID_KMH
+            d["speed"] = {"mean_kmh": 0.5 * (s_lo + s_hi), "amplitude_kmh": 0.5 * (s_hi - s_lo),
                           "wavelength_m": float(rng.uniform(300.0, 600.0)),
                           "phase_rad": float(rng.uniform(0, 2 * math.pi))}
         elif kind == "ramps":
@@ -119,7 +128,7 @@ def draw_drives(spec: GeneralisationSpec, length_m: float) -> list[dict]:
                           "v_kmh": [float(v) for v in rng.uniform(lo_v + 5, hi_v - 5, len(knots))]}
         else:
             stops = int(rng.integers(1, 3))
-            d["speed"] = {"cruise_kmh": float(rng.uniform(30.0, 60.0)),
+            d["speed"] = {"cruise_kmh": float(rng.uniform(*(spec.cruise_kmh or DEFAULT_CRUISE_KMH))),
                           "slow_m": sorted(float(s) for s in rng.uniform(0.15, 0.85, stops) * length_m),
                           "slow_length_m": 80.0, "min_kmh": spec.min_speed_kmh}
         u = rng.uniform()
