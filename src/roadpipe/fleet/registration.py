@@ -1,0 +1,327 @@
+"""Passes registered to each other: each pass's reconstructed profile over a link, placed by
+its GPS stationing to within metres, aligned to the link's reference to within centimetres by
+cross-correlating band-passed profiles.
+
+* :func:`align_profiles` — the offset [m] and distance scale that best map one profile onto
+  another, with the quality of the match (peak correlation, sharpness, overlap).
+* :func:`register_link` — every pass over one link aligned to the link's reference: first
+  the best pass (the one the others agree with most), then the mean of the aligned passes
+  with the pass itself left out; passes below the quality thresholds are reported with a
+  reason and not used; the frame is then put at the passes' consensus (their mean offset and
+  mean scale are the GPS stationing's, whose errors average out), not the reference pass's.
+
+The map of a pass's GPS station s [m] to its registered station is
+``centre + offset_m + scale * (s - centre)``, ``centre`` the link's middle station: the offset
+is the correction at the middle of the link, the scale the drive's distance scale relative to
+the consensus (an odometer or GPS speed 0.3 % long gives scale 0.997).
+
+Method (:func:`align_profiles`): both profiles band-passed to ``band_m`` (default 1-20 m:
+the waveband every reconstruction carries well; longer waves are weakly observable, shorter
+ones are where a reconstruction is noisiest), edges trimmed, onto the link's grid; for each
+scale on a grid of steps that move the profile's ends by at most a quarter sample, the
+normalised cross-correlation over every lag within ``search_m`` (masked: only where both have
+data, Padfield 2012's FFT form); the best (scale, lag) refined by a parabola through its
+neighbours in lag and in scale. Quality: ``correlation`` the peak's Pearson correlation over
+the overlap; ``sharpness`` the peak less the highest correlation more than ``side_m`` from it
+(a periodic or featureless road, or the wrong road, has no single clear peak).
+
+Measured figures are in ``bench/bench_fleet_fusion.py``'s docstring and
+:mod:`roadpipe.fleet.fusion`'s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from roadpipe.fleet.passes import PassPiece
+from roadpipe.io import InputError
+from roadpipe.physics import assess
+
+#: Waveband [m] the profiles are correlated on.
+BAND_M = (1.0, 20.0)
+#: Half-width [m] of the offset search about the GPS stationing.
+SEARCH_M = 25.0
+#: Largest distance-scale error searched (|scale - 1|).
+MAX_SCALE_ERROR = 0.01
+#: A pass aligns when its peak correlation, sharpness and overlap reach these.
+MIN_CORRELATION = 0.5
+MIN_SHARPNESS = 0.2
+MIN_OVERLAP_M = 80.0
+#: Distance [m] from the peak beyond which the runner-up peak is looked for.
+SIDE_M = 1.5
+#: Metres trimmed off each end of a band-passed piece (the filter's edge transient).
+TRIM_M = 5.0
+
+
+@dataclass(frozen=True)
+class Alignment:
+    """How a profile maps onto a reference: ``offset_m`` [m] at ``centre_m``, ``scale``,
+    ``correlation`` (Pearson, band-passed, over ``overlap_m`` [m]), ``sharpness`` (peak less
+    the runner-up more than :data:`SIDE_M` away)."""
+
+    offset_m: float
+    scale: float
+    correlation: float
+    sharpness: float
+    overlap_m: float
+    centre_m: float
+
+    def station(self, station_m) -> np.ndarray:
+        """Registered station [m] of stations ``station_m`` [m] of the aligned profile."""
+        return self.centre_m + self.offset_m + self.scale * (np.asarray(station_m, float)
+                                                             - self.centre_m)
+
+
+def _banded(station_m, elevation_m, dx_m, band_m, trim_m):
+    """Band-passed elevations (NaN where the input is NaN or within ``trim_m`` of an end or a
+    gap), on the piece's own stations."""
+    z = np.asarray(elevation_m, float)
+    ok = np.isfinite(z)
+    if ok.sum() < 8:
+        return np.full(z.shape, np.nan)
+    filled = np.where(ok, z - np.mean(z[ok]), 0.0)
+    out = assess.bandpass(filled, dx_m, band_m)
+    k = int(round(trim_m / dx_m))
+    bad = ~ok
+    if k > 0:
+        bad = np.convolve(bad.astype(float), np.ones(2 * k + 1), mode="same") > 0
+        bad[:k] = True
+        bad[-k:] = True
+    out[bad] = np.nan
+    return out
+
+
+def _corr_fft(a, b, nfft):
+    """c[t] = sum_i a[i + t] b[i] for every lag t (circular, index t mod nfft)."""
+    return np.fft.irfft(np.fft.rfft(a, nfft) * np.conj(np.fft.rfft(b, nfft)), nfft)
+
+
+def _ncc(a, b, nfft, min_n):
+    """Masked normalised cross-correlation of a (reference) and b on one grid, NaN = no data:
+    rho[t] compares a[i + t] with b[i]; also the overlap count n[t]."""
+    ma, mb = np.isfinite(a).astype(float), np.isfinite(b).astype(float)
+    a0, b0 = np.nan_to_num(a), np.nan_to_num(b)
+    n = np.rint(_corr_fft(ma, mb, nfft))
+    sa, sb = _corr_fft(a0, mb, nfft), _corr_fft(ma, b0, nfft)
+    saa, sbb = _corr_fft(a0 * a0, mb, nfft), _corr_fft(ma, b0 * b0, nfft)
+    sab = _corr_fft(a0, b0, nfft)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cov = sab - sa * sb / n
+        va, vb = saa - sa * sa / n, sbb - sb * sb / n
+        rho = cov / np.sqrt(va * vb)
+    rho[(n < min_n) | ~np.isfinite(rho)] = -1.0
+    return rho, n
+
+
+def _parabola(ym, y0, yp) -> float:
+    """Vertex offset (in steps, within +-0.5) of the parabola through three equally spaced
+    values with the middle one highest."""
+    den = ym - 2 * y0 + yp
+    return float(np.clip(0.5 * (ym - yp) / den, -0.5, 0.5)) if den < 0 else 0.0
+
+
+def align_profiles(ref_station_m, ref_elevation_m, station_m, elevation_m, dx_m: float = 0.25,
+                   search_m: float = SEARCH_M, max_scale_error: float = MAX_SCALE_ERROR,
+                   band_m=BAND_M, centre_m: float | None = None,
+                   min_overlap_m: float = MIN_OVERLAP_M) -> Alignment:
+    """The offset and distance scale that map a profile onto a reference profile.
+
+    Parameters
+    ----------
+    ref_station_m, ref_elevation_m : array_like
+        The reference [m]: uniformly spaced stations at ``dx_m``, elevations (NaN: no data).
+    station_m, elevation_m : array_like
+        The profile to align [m]: increasing stations (by its GPS stationing), elevations.
+    dx_m : float
+        The reference's sample spacing [m].
+    search_m : float
+        Offsets within +- this [m] of the given stationing are searched.
+    max_scale_error : float
+        Scales within 1 +- this are searched.
+    band_m : (float, float)
+        Waveband [m] correlated.
+    centre_m : float, optional
+        Station [m] the offset is given at (default: the middle of the reference).
+    min_overlap_m : float
+        Lags with less overlap than this [m] are not considered.
+
+    Returns
+    -------
+    Alignment
+        ``station`` maps the profile's stations to the reference's.
+    """
+    rs = np.asarray(ref_station_m, float)
+    s = np.asarray(station_m, float)
+    if rs.size < 8 or s.size < 8:
+        raise InputError("align_profiles: each profile needs at least 8 samples")
+    if not (dx_m > 0 and search_m > 0 and 0 <= max_scale_error < 0.2):
+        raise InputError("align_profiles: need dx_m > 0, search_m > 0, 0 <= max_scale_error < 0.2")
+    centre = float(0.5 * (rs[0] + rs[-1]) if centre_m is None else centre_m)
+    a = _banded(rs, ref_elevation_m, dx_m, band_m, TRIM_M)
+    ds = float(np.median(np.diff(s)))
+    b_own = _banded(s, elevation_m, ds, band_m, TRIM_M)
+    lag_max = int(np.ceil(search_m / dx_m))
+    nfft = int(2 ** np.ceil(np.log2(rs.size + 2 * lag_max + 8)))
+    half = max(abs(s[0] - centre), abs(s[-1] - centre), 1.0)
+    step = 0.25 * dx_m / half
+    scales = 1.0 + np.arange(-max_scale_error, max_scale_error + 0.5 * step, step) \
+        if max_scale_error > 0 else np.array([1.0])
+    lags = np.arange(-lag_max, lag_max + 1)
+    min_n = int(min_overlap_m / dx_m)
+    table = np.full((scales.size, lags.size), -1.0)
+    overlap = np.zeros_like(table)
+    for i, k in enumerate(scales):
+        # the profile resampled onto the reference's grid as if its stations were scaled
+        mapped = centre + k * (s - centre)
+        b = np.interp(rs, mapped, b_own, left=np.nan, right=np.nan)
+        rho, n = _ncc(a, b, nfft, min_n)
+        table[i] = rho[lags % nfft]
+        overlap[i] = n[lags % nfft]
+    i, j = np.unravel_index(int(np.argmax(table)), table.shape)
+    peak = float(table[i, j])
+    dj = _parabola(table[i, j - 1], peak, table[i, j + 1]) if 0 < j < lags.size - 1 else 0.0
+    di = _parabola(table[i - 1, j], peak, table[i + 1, j]) if 0 < i < scales.size - 1 else 0.0
+    far = np.abs(lags - lags[j]) * dx_m > SIDE_M
+    runner = float(table[i, far].max()) if far.any() else -1.0
+    scale = float(scales[i] + di * (scales[1] - scales[0] if scales.size > 1 else 0.0))
+    offset = float((lags[j] + dj) * dx_m)
+    return Alignment(offset, scale, peak, peak - max(runner, 0.0),
+                     float(overlap[i, j] * dx_m), centre)
+
+
+@dataclass(frozen=True)
+class Registration:
+    """One pass over one link registered: ``pass_id``, ``vehicle_id``, ``link_id``; its
+    :class:`Alignment` to the link's consensus frame; ``aligned`` and, if not, the
+    ``reason`` it was not fused."""
+
+    pass_id: str
+    vehicle_id: str
+    link_id: str
+    alignment: Alignment
+    aligned: bool
+    reason: str = ""
+
+    def station(self, station_m) -> np.ndarray:
+        """Registered station [m] of the pass's GPS stations [m]."""
+        return self.alignment.station(station_m)
+
+
+def on_grid(piece: PassPiece, alignment: Alignment, grid_m: np.ndarray) -> np.ndarray:
+    """A piece's elevations [m] at the link grid's stations [m] once aligned (NaN off it)."""
+    return np.interp(grid_m, alignment.station(piece.station_m), piece.elevation_m,
+                     left=np.nan, right=np.nan)
+
+
+def _quality_reason(al: Alignment, min_correlation, min_sharpness, min_overlap_m) -> str:
+    if al.overlap_m < min_overlap_m:
+        return f"overlap {al.overlap_m:.0f} m < {min_overlap_m:g} m with the link's reference"
+    if al.correlation < min_correlation:
+        return (f"peak correlation {al.correlation:.2f} < {min_correlation:g} with the link's "
+                "reference (another road, or a reconstruction that failed)")
+    if al.sharpness < min_sharpness:
+        return (f"correlation peak not sharp: {al.sharpness:.2f} < {min_sharpness:g} above the "
+                "runner-up (an ambiguous match)")
+    return ""
+
+
+@dataclass(frozen=True)
+class LinkRegistration:
+    """All passes over one link: ``link_id``, ``grid_m`` [m] (the link's stations at ``dx_m``),
+    one :class:`Registration` per piece (in the pieces' order), the ``reference`` pass id the
+    first round aligned to."""
+
+    link_id: str
+    grid_m: np.ndarray
+    registrations: list
+    reference: str
+
+    @property
+    def aligned(self) -> list:
+        """The registrations that aligned."""
+        return [r for r in self.registrations if r.aligned]
+
+
+def register_link(pieces: list[PassPiece], link_length_m: float, dx_m: float = 0.25,
+                  rounds: int = 2, search_m: float = SEARCH_M,
+                  max_scale_error: float = MAX_SCALE_ERROR, band_m=BAND_M,
+                  min_correlation: float = MIN_CORRELATION, min_sharpness: float = MIN_SHARPNESS,
+                  min_overlap_m: float = MIN_OVERLAP_M) -> LinkRegistration:
+    """Register every pass's piece over one link to the others.
+
+    Round 0: the reference is the piece the others correlate with best (each of up to five of
+    the longest pieces tried as reference against all; the one with the highest median peak
+    correlation kept). Rounds 1..``rounds``: each piece aligned again, now to the mean of the
+    *other* aligned pieces on the link's grid (itself left out, so it is not aligned to its own
+    noise), within a search narrowed to 2 m. A piece whose quality falls below
+    ``min_correlation``, ``min_sharpness`` or ``min_overlap_m`` (see :func:`align_profiles`) is
+    reported with the reason and left out of the mean. Finally the frame is moved to the
+    consensus of the aligned pieces: their offsets shifted so their mean is 0 and their
+    scales divided by their geometric mean (each pass's GPS stationing is unbiased, so the
+    mean of many is the best absolute frame; the reference pass's own error would otherwise
+    be every pass's).
+    """
+    if not pieces:
+        raise InputError("register_link: no pieces")
+    link_id = pieces[0].link_id
+    if any(p.link_id != link_id for p in pieces):
+        raise InputError("register_link: the pieces are not all on one link")
+    grid = np.arange(0.0, float(link_length_m) + 0.5 * dx_m, dx_m)
+    centre = 0.5 * float(link_length_m)
+    identity = Alignment(0.0, 1.0, 1.0, 1.0, 0.0, centre)
+    kw = dict(dx_m=dx_m, max_scale_error=max_scale_error, band_m=band_m, centre_m=centre,
+              min_overlap_m=min_overlap_m)
+    thresholds = (min_correlation, min_sharpness, min_overlap_m)
+
+    def gridded(p):
+        return on_grid(p, identity, grid)
+
+    # round 0: the best reference among the longest pieces
+    order = np.argsort([-p.span_m for p in pieces])[:5]
+    best = None
+    for r in order:
+        ref = gridded(pieces[r])
+        als = [identity if q is r else align_profiles(grid, ref, pieces[q].station_m,
+                                                       pieces[q].elevation_m,
+                                                       search_m=search_m, **kw)
+               for q in range(len(pieces))]
+        others = [al.correlation for q, al in enumerate(als) if q != r]
+        score = float(np.median(others)) if others else 1.0
+        if best is None or score > best[0]:
+            best = (score, r, als)
+    _, ref_index, als = best
+    ok = [q == ref_index or not _quality_reason(al, *thresholds) for q, al in enumerate(als)]
+    for _ in range(rounds):
+        stack = np.array([on_grid(p, al, grid) for p, al in zip(pieces, als)])
+        use = np.array(ok)[:, None] & np.isfinite(stack)
+        total, count = np.where(use, stack, 0.0).sum(0), use.sum(0)
+        new = []
+        for q, p in enumerate(pieces):
+            own = use[q]
+            n = count - own
+            mean = np.where(n > 0, (total - np.where(own, stack[q], 0.0)) / np.maximum(n, 1),
+                            np.nan)
+            if np.isfinite(mean).sum() * dx_m < min_overlap_m:
+                new.append(als[q])
+                continue
+            # re-search about the current alignment: the piece mapped by it, then refined
+            pre = als[q].station(p.station_m)
+            fine = align_profiles(grid, mean, pre, p.elevation_m, search_m=2.0, **kw)
+            new.append(Alignment(als[q].offset_m * fine.scale + fine.offset_m,
+                                 als[q].scale * fine.scale, fine.correlation, fine.sharpness,
+                                 fine.overlap_m, centre))
+        als = new
+        ok = [not _quality_reason(al, *thresholds) for al in als]
+        if len(pieces) == 1:
+            ok = [True]
+    if len(pieces) > 1 and sum(ok) >= 2:
+        off = np.mean([al.offset_m for al, k in zip(als, ok) if k])
+        sc = float(np.exp(np.mean([np.log(al.scale) for al, k in zip(als, ok) if k])))
+        als = [replace(al, offset_m=(al.offset_m - off) / sc, scale=al.scale / sc) for al in als]
+    regs = []
+    for p, al, k in zip(pieces, als, ok):
+        reason = "" if k else _quality_reason(al, *thresholds)
+        regs.append(Registration(p.pass_id, p.vehicle_id, link_id, al, bool(k), reason))
+    return LinkRegistration(link_id, grid, regs, pieces[ref_index].pass_id)
