@@ -30,7 +30,7 @@ def bus_far_sensor():
     ch = {c: sim[c] + 0.02 * np.std(sim[c]) * rng.standard_normal(sim[c].size) for c in CHANNELS}
     at_cog = copy.deepcopy(vehicle.read_parameter_file("city_bus"))
     del at_cog["sensors"]
-    return x, z, ch, vehicle.load_parameters(at_cog)
+    return x, z, ch, vehicle.validate_parameters(at_cog)
 
 
 def test_a_sensor_1_5_m_off_is_found_and_the_fit_reaches_the_noise(bus_far_sensor):
