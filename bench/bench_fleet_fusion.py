@@ -23,16 +23,19 @@ reconstructions.
 from __future__ import annotations
 
 import argparse
+import collections
+import pickle
 import time
 from concurrent.futures import ProcessPoolExecutor
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 import yaml
 
 from roadpipe.applications import survey_example
 from roadpipe.applications.reconstruct import ROUTES, resolve_method
-from roadpipe.fleet import matching, passes, registration, simulate
+from roadpipe.fleet import fusion, matching, passes, registration, simulate
 from roadpipe.physics import vehicle
 from roadpipe.reconstruction import methods, pipeline, store
 from roadpipe.reconstruction.logger import LoggerRecord
@@ -151,35 +154,131 @@ def registration_errors(out: list[dict], net) -> dict:
                          "gps_rms": float(np.sqrt(np.nanmean(e_gps ** 2))),
                          "reg_rms": float(np.sqrt(np.nanmean(e_reg ** 2))),
                          "reg_mean": float(np.nanmean(e_reg))})
+    by = collections.defaultdict(list)
+    for r in rows:
+        if r["aligned"]:
+            by[r["link"]].append(r["reg_mean"])
+    for r in rows:      # error about the link's common (absolute-frame) offset
+        common = np.mean(by[r["link"]]) if by[r["link"]] else 0.0
+        r["rel_rms"] = float(np.sqrt(max(r["reg_rms"] ** 2 - r["reg_mean"] ** 2, 0.0)
+                                     + (r["reg_mean"] - common) ** 2))
+    return rows
+
+
+def load_or_simulate(seed: int, n_passes: int, jobs: int, cache: str | None) -> list[dict]:
+    """The seed's reconstructed passes, from ``cache`` (a directory) when there."""
+    path = Path(cache) / f"fleet_seed{seed}_passes{n_passes}.pkl" if cache else None
+    if path is not None and path.is_file():
+        with open(path, "rb") as fh:
+            return pickle.load(fh)
+    out = simulate_seed(seed, n_passes, jobs)
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(path, "wb") as fh:
+            pickle.dump(out, fh)
+    return out
+
+
+def true_segment_iri(seed: int, segment_m: float = 100.0) -> dict:
+    net, prof = world(seed)
+    out = {}
+    for link_id, lp in prof.items():
+        grid = np.arange(0.0, net.links[link_id].length_m + 0.125, 0.25)
+        out[link_id] = fusion.segment_iri(lp.at(grid), 0.25, segment_m)
+    return out
+
+
+def fusion_errors(out: list[dict], seed: int, n: int, draws: int, fuse_kw: dict,
+                  remove_bias: bool = True, min_cover: float = 0.8) -> list[dict]:
+    """For ``draws`` random fleets of ``n`` passes per link (among the passes covering at
+    least ``min_cover`` of it): per 100 m segment covered by all n, the fused IRI's error [%]
+    and whether the interval holds the truth."""
+    net, _ = world(seed)
+    truth = true_segment_iri(seed)
+    by_link = {}
+    for o in out:
+        for pc in o["pieces"]:
+            if pc.span_m >= min_cover * net.links[pc.link_id].length_m:
+                by_link.setdefault(pc.link_id, []).append(pc)
+    rows = []
+    for d in range(draws):
+        rng = np.random.default_rng(np.random.SeedSequence([seed, n, d, 5]))
+        chosen = {k: [v[i] for i in rng.choice(len(v), n, replace=False)]
+                  for k, v in by_link.items() if len(v) >= n}
+        if not chosen:
+            continue
+        lengths = {k: net.links[k].length_m for k in chosen}
+        nf = fusion.fuse_network(chosen, lengths, remove_vehicle_bias=remove_bias, **fuse_kw)
+        for link_id, lf in nf.links.items():
+            seg = lf.segments[100.0]
+            t = truth[link_id][:seg.iri_m_per_km.size]
+            for k in range(t.size):
+                if seg.passes[k] >= n and np.isfinite(seg.iri_m_per_km[k]):
+                    rows.append({"seed": seed, "n": n, "link": link_id, "k": k,
+                                 "truth": float(t[k]), "iri": float(seg.iri_m_per_km[k]),
+                                 "err": 100 * (seg.iri_m_per_km[k] / t[k] - 1),
+                                 "covered": bool(seg.lower[k] <= t[k] <= seg.upper[k]),
+                                 "rejected": len(lf.rejected)})
     return rows
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=4)
+    ap.add_argument("--calibration-seeds", type=int, default=2,
+                    help="seeds 100, 101, ... on which the interval's prior and floor are measured")
     ap.add_argument("--passes", type=int, default=60)
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--draws", type=int, default=3)
+    ap.add_argument("--cache", default="/tmp/roadpipe_bench_fleet")
     args = ap.parse_args()
+    counts = (1, 2, 5, 10, 20)
+    # 1. the interval's single-pass prior and floor, on calibration seeds
+    cal = {n: [] for n in counts}
+    for seed in range(100, 100 + args.calibration_seeds):
+        out = load_or_simulate(seed, args.passes, args.jobs, args.cache)
+        for n in counts:
+            cal[n] += fusion_errors(out, seed, n, args.draws, {})
+    log_err = {n: np.log1p(np.array([r["err"] for r in cal[n]]) / 100) for n in counts}
+    sd1 = float(np.sqrt(np.mean(log_err[1] ** 2)))
+    floor = float(np.sqrt(max(np.mean(log_err[20] ** 2) - sd1 ** 2 / 20, 0.0)))
+    print(f"calibration seeds: one pass's 100 m log-IRI error rms {sd1:.4f}; floor at 20 "
+          f"passes {floor:.4f} (module defaults {fusion.SINGLE_PASS_LOG_SD}, {fusion.FLOOR_LOG_SD})")
+    for n in counts:
+        print(f"  n {n:2d}: log-IRI error rms {np.sqrt(np.mean(log_err[n] ** 2)):.4f}, "
+              f"coverage with the defaults {np.mean([r['covered'] for r in cal[n]]):.3f}")
+    fuse_kw = {"single_pass_log_sd": sd1, "floor_log_sd": floor}
+    # 2. registration and fusion on the reported seeds
+    reg_rows, rows, rows_nobias = [], {n: [] for n in counts}, {n: [] for n in counts}
     for seed in range(args.seeds):
         t0 = time.perf_counter()
-        out = simulate_seed(seed, args.passes, args.jobs)
+        out = load_or_simulate(seed, args.passes, args.jobs, args.cache)
         net, _ = world(seed)
-        print(f"seed {seed}: {len(out)} passes in {time.perf_counter() - t0:.0f} s")
-        rows = registration_errors(out, net)
-        al = [r for r in rows if r["aligned"]]
-        print(f"  pieces {len(rows)} aligned {len(al)}; GPS rms med "
-              f"{np.median([r['gps_rms'] for r in rows]):.2f}; reg rms med "
-              f"{np.median([r['reg_rms'] for r in al]):.3f} p90 "
-              f"{np.percentile([r['reg_rms'] for r in al], 90):.3f}; "
-              f"all-sample rms {np.sqrt(np.mean([r['reg_rms'] ** 2 for r in al])):.3f}")
-        import collections
-        mean_by_link = collections.defaultdict(list)
-        for r in al:
-            mean_by_link[r["link"]].append(r["reg_mean"])
-        rel = [np.sqrt(max(r["reg_rms"] ** 2 - r["reg_mean"] ** 2, 0) + (r["reg_mean"] - np.mean(mean_by_link[r["link"]])) ** 2) for r in al]
-        print("  relative rms med %.3f p90 %.3f all %.3f; link common offsets %s" % (np.median(rel), np.percentile(rel, 90), np.sqrt(np.mean(np.square(rel))), [round(float(np.mean(v)), 2) for v in mean_by_link.values()]))
-        for r in sorted(al, key=lambda r: -r["reg_rms"])[:6]:
-            print("   worst:", {k: (round(v, 3) if isinstance(v, float) else v) for k, v in r.items()})
+        reg_rows += registration_errors(out, net)
+        for n in counts:
+            rows[n] += fusion_errors(out, seed, n, args.draws, fuse_kw)
+            rows_nobias[n] += fusion_errors(out, seed, n, 1, fuse_kw, remove_bias=False)
+        print(f"seed {seed}: {time.perf_counter() - t0:.0f} s")
+    al = [r for r in reg_rows if r["aligned"]]
+    print(f"\nregistration, links >= 200 m: {len(reg_rows)} pieces, {len(al)} aligned")
+    print(f"  GPS stationing rms [m]: median {np.median([r['gps_rms'] for r in reg_rows]):.2f}")
+    for name, key in (("absolute", "reg_rms"), ("to each other", "rel_rms")):
+        v = np.array([r[key] for r in al])
+        print(f"  registered, {name} rms [m]: median {np.median(v):.3f}, p90 "
+              f"{np.percentile(v, 90):.3f}, over all samples {np.sqrt(np.mean(v ** 2)):.3f}")
+    reasons = collections.Counter(r["reason"].split(" ")[0] for r in reg_rows if not r["aligned"])
+    print(f"  not aligned: {dict(reasons)}")
+    print("\n100 m IRI, fused from n passes per link (real reconstructions; "
+          f"{args.seeds} seeds x {args.draws} draws)")
+    print("  n   segments  |err| med %  p90 %  bias %  coverage  | without vehicle-bias removal: "
+          "med  p90")
+    for n in counts:
+        e = np.array([r["err"] for r in rows[n]])
+        c = np.array([r["covered"] for r in rows[n]])
+        e0 = np.array([r["err"] for r in rows_nobias[n]])
+        print(f"  {n:2d}  {e.size:8d}  {np.median(np.abs(e)):11.2f}  {np.percentile(np.abs(e), 90):5.2f}"
+              f"  {np.median(e):+6.2f}  {c.mean():8.3f}  |  {np.median(np.abs(e0)):5.2f}"
+              f"  {np.percentile(np.abs(e0), 90):5.2f}")
 
 
 if __name__ == "__main__":

@@ -93,26 +93,37 @@ def _banded(station_m, elevation_m, dx_m, band_m, trim_m):
     return out
 
 
-def _corr_fft(a, b, nfft):
-    """c[t] = sum_i a[i + t] b[i] for every lag t (circular, index t mod nfft)."""
-    return np.fft.irfft(np.fft.rfft(a, nfft) * np.conj(np.fft.rfft(b, nfft)), nfft)
+class _Reference:
+    """A reference profile's transforms, kept for masked normalised cross-correlation
+    (Padfield 2012) against many profiles."""
+
+    def __init__(self, a, nfft):
+        self.nfft = nfft
+        ma = np.isfinite(a).astype(float)
+        a0 = np.nan_to_num(a)
+        self.fm, self.fa, self.faa = (np.fft.rfft(v, nfft) for v in (ma, a0, a0 * a0))
+
+    def ncc(self, b, min_n):
+        """rho[t]: Pearson correlation of a[i + t] with b[i] over where both have data (NaN:
+        none); n[t] that overlap's count."""
+        nfft = self.nfft
+        mb = np.isfinite(b).astype(float)
+        b0 = np.nan_to_num(b)
+        gm, gb, gbb = (np.conj(np.fft.rfft(v, nfft)) for v in (mb, b0, b0 * b0))
+        n, sa, sb, saa, sbb, sab = (np.fft.irfft(x, nfft) for x in (
+            self.fm * gm, self.fa * gm, self.fm * gb, self.faa * gm, self.fm * gbb,
+            self.fa * gb))
+        n = np.rint(n)
+        return _rho(n, sa, sb, saa, sbb, sab, min_n), n
 
 
-def _ncc(a, b, nfft, min_n):
-    """Masked normalised cross-correlation of a (reference) and b on one grid, NaN = no data:
-    rho[t] compares a[i + t] with b[i]; also the overlap count n[t]."""
-    ma, mb = np.isfinite(a).astype(float), np.isfinite(b).astype(float)
-    a0, b0 = np.nan_to_num(a), np.nan_to_num(b)
-    n = np.rint(_corr_fft(ma, mb, nfft))
-    sa, sb = _corr_fft(a0, mb, nfft), _corr_fft(ma, b0, nfft)
-    saa, sbb = _corr_fft(a0 * a0, mb, nfft), _corr_fft(ma, b0 * b0, nfft)
-    sab = _corr_fft(a0, b0, nfft)
+def _rho(n, sa, sb, saa, sbb, sab, min_n):
     with np.errstate(invalid="ignore", divide="ignore"):
         cov = sab - sa * sb / n
         va, vb = saa - sa * sa / n, sbb - sb * sb / n
         rho = cov / np.sqrt(va * vb)
     rho[(n < min_n) | ~np.isfinite(rho)] = -1.0
-    return rho, n
+    return rho
 
 
 def _parabola(ym, y0, yp) -> float:
@@ -165,20 +176,32 @@ def align_profiles(ref_station_m, ref_elevation_m, station_m, elevation_m, dx_m:
     lag_max = int(np.ceil(search_m / dx_m))
     nfft = int(2 ** np.ceil(np.log2(rs.size + 2 * lag_max + 8)))
     half = max(abs(s[0] - centre), abs(s[-1] - centre), 1.0)
-    step = 0.25 * dx_m / half
-    scales = 1.0 + np.arange(-max_scale_error, max_scale_error + 0.5 * step, step) \
-        if max_scale_error > 0 else np.array([1.0])
     lags = np.arange(-lag_max, lag_max + 1)
     min_n = int(min_overlap_m / dx_m)
-    table = np.full((scales.size, lags.size), -1.0)
-    overlap = np.zeros_like(table)
-    for i, k in enumerate(scales):
-        # the profile resampled onto the reference's grid as if its stations were scaled
-        mapped = centre + k * (s - centre)
-        b = np.interp(rs, mapped, b_own, left=np.nan, right=np.nan)
-        rho, n = _ncc(a, b, nfft, min_n)
-        table[i] = rho[lags % nfft]
-        overlap[i] = n[lags % nfft]
+    fa = _Reference(a, nfft)
+
+    def scan(scales):
+        table = np.full((scales.size, lags.size), -1.0)
+        overlap = np.zeros_like(table)
+        for i, k in enumerate(scales):
+            # the profile resampled onto the reference's grid as if its stations were scaled
+            b = np.interp(rs, centre + k * (s - centre), b_own, left=np.nan, right=np.nan)
+            rho, n = fa.ncc(b, min_n)
+            table[i], overlap[i] = rho[lags % nfft], n[lags % nfft]
+        return table, overlap
+
+    # coarse scales (the ends move by up to one sample per step), then fine about the best
+    coarse = dx_m / half
+    scales = (1.0 + np.arange(-max_scale_error, max_scale_error + 0.5 * coarse, coarse)
+              if max_scale_error > coarse else np.array([1.0]))
+    table, overlap = scan(scales)
+    best = scales[np.unravel_index(int(np.argmax(table)), table.shape)[0]]
+    fine = 0.25 * dx_m / half
+    scales = best + np.arange(-coarse, coarse + 0.5 * fine, fine) if scales.size > 1 \
+        else 1.0 + np.arange(-max_scale_error, max_scale_error + 0.5 * fine, fine)
+    if scales.size == 0:
+        scales = np.array([1.0])
+    table, overlap = scan(scales)
     i, j = np.unravel_index(int(np.argmax(table)), table.shape)
     peak = float(table[i, j])
     dj = _parabola(table[i, j - 1], peak, table[i, j + 1]) if 0 < j < lags.size - 1 else 0.0
@@ -251,11 +274,10 @@ def register_link(pieces: list[PassPiece], link_length_m: float, dx_m: float = 0
                   min_overlap_m: float = MIN_OVERLAP_M) -> LinkRegistration:
     """Register every pass's piece over one link to the others.
 
-    Round 0: the reference is the piece the others correlate with best (each of up to five of
-    the longest pieces tried as reference against all; the one with the highest median peak
-    correlation kept). Rounds 1..``rounds``: each piece aligned again, now to the mean of the
+    Round 0: the reference is the longest piece (if the others' median peak correlation with
+    it is below ``min_correlation``, the next longest, up to five; the best of them kept). Rounds 1..``rounds``: each piece aligned again, now to the mean of the
     *other* aligned pieces on the link's grid (itself left out, so it is not aligned to its own
-    noise), within a search narrowed to 2 m. A piece whose quality falls below
+    noise), within a search narrowed to 2 m and 0.1 % of scale. A piece whose quality falls below
     ``min_correlation``, ``min_sharpness`` or ``min_overlap_m`` (see :func:`align_profiles`) is
     reported with the reason and left out of the mean. Finally the frame is moved to the
     consensus of the aligned pieces: their offsets shifted so their mean is 0 and their
@@ -278,12 +300,11 @@ def register_link(pieces: list[PassPiece], link_length_m: float, dx_m: float = 0
     def gridded(p):
         return on_grid(p, identity, grid)
 
-    # round 0: the best reference among the longest pieces
-    order = np.argsort([-p.span_m for p in pieces])[:5]
+    # round 0: the longest piece as reference, unless the others do not agree with it
     best = None
-    for r in order:
+    for r in np.argsort([-p.span_m for p in pieces])[:5]:
         ref = gridded(pieces[r])
-        als = [identity if q is r else align_profiles(grid, ref, pieces[q].station_m,
+        als = [identity if q == r else align_profiles(grid, ref, pieces[q].station_m,
                                                        pieces[q].elevation_m,
                                                        search_m=search_m, **kw)
                for q in range(len(pieces))]
@@ -291,6 +312,8 @@ def register_link(pieces: list[PassPiece], link_length_m: float, dx_m: float = 0
         score = float(np.median(others)) if others else 1.0
         if best is None or score > best[0]:
             best = (score, r, als)
+        if score >= min_correlation:
+            break
     _, ref_index, als = best
     ok = [q == ref_index or not _quality_reason(al, *thresholds) for q, al in enumerate(als)]
     for _ in range(rounds):
@@ -308,7 +331,8 @@ def register_link(pieces: list[PassPiece], link_length_m: float, dx_m: float = 0
                 continue
             # re-search about the current alignment: the piece mapped by it, then refined
             pre = als[q].station(p.station_m)
-            fine = align_profiles(grid, mean, pre, p.elevation_m, search_m=2.0, **kw)
+            fine = align_profiles(grid, mean, pre, p.elevation_m, search_m=2.0,
+                                  **{**kw, "max_scale_error": min(max_scale_error, 0.001)})
             new.append(Alignment(als[q].offset_m * fine.scale + fine.offset_m,
                                  als[q].scale * fine.scale, fine.correlation, fine.sharpness,
                                  fine.overlap_m, centre))
