@@ -449,3 +449,50 @@ def test_own_files_refused_at_start(tiny, tmp_path):
         lines = [ln for ln in out.splitlines() if says in ln]
         assert len(lines) == 1 and lines[0].startswith("survey config: "), out[-2000:]
         print(lines[0])
+
+
+def test_own_files_of_one_trip_joined(tiny, tmp_path):
+    """survey_files holding one example drive split into three back-to-back files (a logger
+    rotating its file) and another drive: logger.join: consecutive (the default) makes the three
+    one drive, named by the first, with the one file's km and segment IRIs; drives.csv lists its
+    files in its last column. Runs after test_own_files (it rewrites the survey table too)."""
+    import shutil
+
+    _, path, res, _ = tiny
+    own = tmp_path / "trip"
+    own.mkdir()
+    lines = (res / "example" / "logger" / "drive_000.csv").read_text().splitlines()
+    n = len(lines) - 1
+    cut = [1, 1 + n // 3, 1 + 2 * n // 3, 1 + n]
+    for k in range(3):
+        (own / f"part_{k}.csv").write_text("\n".join([lines[0], *lines[cut[k]:cut[k + 1]]]) + "\n")
+    shutil.copy(res / "example" / "logger" / "drive_002.csv", own / "other.csv")
+    whole = tmp_path / "whole"
+    whole.mkdir()
+    shutil.copy(res / "example" / "logger" / "drive_000.csv", whole / "part_0.csv")
+    cfg = yaml.safe_load(path.read_text())
+    cfg["calibration_files"] = [{"logger": str(res / "example" / "calibration" / "logger.csv"),
+                                 "profile": str(res / "example" / "calibration" / "profile.csv")}]
+    out = {}
+    for name, folder in (("whole", whole), ("trip", own)):
+        user = tmp_path / f"{name}.yaml"
+        user.write_text(yaml.safe_dump({**cfg, "survey_files": str(folder)}))
+        proc = _smk(user, "all")
+        assert proc.returncode == 0, proc.stderr[-4000:]
+        with open(res / "survey" / "drives.csv", newline="") as fh:
+            drives = list(csv.DictReader(fh))
+        with open(res / "survey" / "segments.csv", newline="") as fh:
+            out[name] = (drives, list(csv.DictReader(fh)))
+    drives, rows = out["trip"]
+    assert list(drives[0]) == ["file", "status", "reason", "km", "segments", "files"]
+    by = {d["file"]: d for d in drives}
+    assert set(by) == {"part_0.csv", "other.csv"}
+    assert by["part_0.csv"]["files"] == "part_0.csv;part_1.csv;part_2.csv"
+    assert by["other.csv"]["files"] == "other.csv"
+    one = out["whole"][0][0]
+    assert by["part_0.csv"]["km"] == one["km"] and by["part_0.csv"]["status"] == one["status"]
+    joined = [r for r in rows if r["drive"] == "part_0"]
+    assert [r["start_m"] for r in joined] == [r["start_m"] for r in out["whole"][1]]
+    for a, b in zip(joined, out["whole"][1]):
+        assert float(a["iri_m_per_km"]) == pytest.approx(float(b["iri_m_per_km"]), rel=1e-9,
+                                                         nan_ok=True)
