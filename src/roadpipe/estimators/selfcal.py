@@ -1890,6 +1890,16 @@ def calibrate_on_known_road(profile_x_m, profile_z_m, record_channels: dict, rec
        simulation of the start vehicle on the stretch), channels stacked;
        ``scipy.optimize.least_squares`` (trf, bounded, 2-point Jacobian, x_scale 1). Start:
        the best of ``payload_starts`` (default 0 to 1 by 0.1) at nominal factors.
+    6. Positions (``fit_sensor_position``, ``fit_cog``): the body accelerometer's position
+       and the c.o.g.'s shift [m] are parameters of the same fit (absolute, not factors; in
+       ``factors`` with the others, so several runs combine them and the calibrated vehicle
+       carries them). A sensor's start is the least-squares value of its linear effect after
+       step 5's start. The c.o.g. is identified only where the body couples the axles (the
+       dynamic index ``I / (M a_f a_r)`` away from 1): measured within 3 mm on the truck
+       (0.60), not identifiable on the city bus (~1.1, standard error 0.2-0.3 m, where a c.o.g.
+       off the data sheet is absorbed by the other factors); config/README.md has the tables.
+       Start from lat/lon (``profile_positions`` and ``record_positions``): before step 0's
+       search, :func:`gps_start_on_profile`.
 
     Fit check: a relative rms residual above :data:`POOR_FIT_RELATIVE_RMS` on any channel is
     warned first (``poor_fit``), naming the likely causes (misalignment, a noisy speed, the
