@@ -119,7 +119,7 @@ def test_road_under_a_pass_is_the_links_profiles_along_its_route(world):
     # continuous at the nodes: every link's profile is 0 at both ends
     for lp in prof.values():
         assert lp.elevation_m[0] == pytest.approx(0.0, abs=1e-12)
-        assert lp.elevation_m[-1] == pytest.approx(0.0, abs=1e-12)
+        assert float(lp.at(lp.length_m)) == pytest.approx(0.0, abs=1e-12)
     assert len({lp.iso_class for lp in prof.values()}) >= 2      # classes are mixed
 
 

@@ -21,14 +21,21 @@ with the reason, when its difference variance is more than :data:`MAX_RESIDUAL_R
 passes' median, or its IRI over the link is off the others' by more than
 :data:`MAX_IRI_LOG_RATIO` in log (after the vehicle factors).
 
-The segment IRI is the IRI of the fused profile; its interval is in log IRI,
-``log(IRI) +- z sqrt(s^2 / n + floor^2)``, n the passes covering the segment, s the spread of
-one pass's segment log IRI about the fused value (pooled over the link's segments and shrunk
-towards :data:`SINGLE_PASS_LOG_SD` with :data:`PRIOR_DOF` degrees of freedom: with one pass s is
-that prior), ``floor`` (:data:`FLOOR_LOG_SD`) the error no number of passes removes (the
-fleet's mean calibration, the reconstruction's shared shrinkage), z the normal quantile of
-``level``. The prior and the floor are measured on the bench's calibration seeds (see
-``bench/bench_fleet_fusion.py``), not on the seeds it reports.
+The segment IRI is not the IRI of the fused profile but the weighted geometric mean of the
+passes' own segment IRIs (each pass's IRI on its registered, bias-corrected profile): averaging
+profiles cancels each pass's reconstruction error and so exposes the amplitude the
+reconstruction shrinks (DESIGN, "Shrinkage"): on real range-model reconstructions the fused
+profile's 100 m IRI came out 3 % low at 20 passes, while single passes' IRIs, whose error
+adds back about what the shrinkage takes, were unbiased for the calibrated car. A pass's
+weight is the inverse of its own log-IRI spread about the other passes on the link (shrunk
+halfway to the link's pooled spread; capped at 4x the median). Its interval is in log IRI,
+``log(IRI) +- z sqrt(s^2 / n_eff + floor^2)``, n_eff the passes' effective number, s the
+spread of one pass's segment log IRI about the passes' mean (pooled within the link's segments
+and shrunk towards :data:`SINGLE_PASS_LOG_SD` x sqrt(100 m / segment) with :data:`PRIOR_DOF`
+degrees of freedom: with one pass s is that prior), ``floor`` (:data:`FLOOR_LOG_SD`) the error
+no number of passes removes (the fleet's mean calibration, which a fleet cannot see from its
+own passes), z the normal quantile of ``level``. The prior and the floor are measured on the
+bench's calibration seeds (``bench/bench_fleet_fusion.py``), not on the seeds it reports.
 """
 
 from __future__ import annotations
@@ -149,9 +156,10 @@ class SegmentIRI:
 @dataclass(frozen=True)
 class LinkFusion:
     """One link fused: ``grid_m`` [m], the fused ``elevation_m`` [m] (NaN where no pass),
-    ``segments`` {segment length [m]: :class:`SegmentIRI`}, ``weights`` {pass id: weight} of the
-    passes used, ``rejected`` [(pass id, reason)] (not registered, or outliers), and the
-    pooled ``log_sd`` of one pass's segment log IRI used for the intervals."""
+    ``segments`` {segment length [m]: :class:`SegmentIRI`}, ``weights`` {pass id: weight in the
+    fused profile} of the passes used, ``rejected`` [(pass id, reason)] (not registered, or
+    outliers), and the pooled ``log_sd`` of one pass's longest-segment log IRI used for the
+    intervals."""
 
     link_id: str
     grid_m: np.ndarray
@@ -239,35 +247,44 @@ def fuse_link(registration: LinkRegistration, pieces: list[PassPiece], biases: d
     wsum = np.where(have, w[:, None], 0.0).sum(0)
     fused = np.where(wsum > 0, np.where(have, stack * w[:, None], 0.0).sum(0) /
                      np.where(wsum > 0, wsum, 1.0), np.nan)
-    # one pass's segment log IRI about the fused value, pooled over the link's 100 m segments
-    pooled_m = max(segments_m)
-    seg_f = segment_iri(fused, dx_m, pooled_m)
-    dev = []
-    for q in np.flatnonzero(keep):
-        s_q = segment_iri(stack[q], dx_m, pooled_m)
-        ok = np.isfinite(s_q) & np.isfinite(seg_f) & (s_q > 0) & (seg_f > 0)
-        dev += list(np.log(s_q[ok] / seg_f[ok]))
-    n_kept = int(keep.sum())
-    if dev and n_kept >= 2:
-        # dof: one deviation per pass and segment, less one per segment for the fused value
-        dof = max(len(dev) - max(1, len(dev) // n_kept), 0)
-        log_sd = float(np.sqrt((np.sum(np.square(dev)) + PRIOR_DOF * single_pass_log_sd ** 2)
-                               / (dof + PRIOR_DOF)))
-    else:
-        log_sd = single_pass_log_sd
+    kept = np.flatnonzero(keep)
     z = float(norm.ppf(0.5 + 0.5 * level))
-    out = {}
-    for seg in segments_m:
-        iri_f = segment_iri(fused, dx_m, seg)
+    out, log_sds, iri_weights = {}, {}, np.ones(kept.size)
+    for seg in sorted(segments_m, reverse=True):     # the longest first: it sets the weights
+        logs = np.array([np.log(segment_iri(stack[q], dx_m, seg)) for q in kept])
+        logs = logs.reshape(kept.size, -1)
+        ok = np.isfinite(logs)
+        prior = single_pass_log_sd * np.sqrt(max(segments_m) / seg)
+        log_sd = prior
+        if kept.size >= 2:
+            # one pass's spread: pooled within the segments about their means, shrunk to the prior
+            n_s = ok.sum(0)
+            mean = np.where(ok, logs, 0).sum(0) / np.maximum(n_s, 1)
+            resid = np.where(ok, logs - mean, np.nan)
+            dof = int(np.maximum(n_s - 1, 0).sum())
+            ss = float(np.nansum(resid ** 2))
+            log_sd = float(np.sqrt((ss + PRIOR_DOF * prior ** 2) / (dof + PRIOR_DOF)))
+            if seg == max(segments_m) and kept.size >= 3:
+                # each pass's own spread about the others (shrunk halfway to the pooled one)
+                factor = (n_s / np.maximum(n_s - 1, 1))[None, :]
+                own = np.array([np.nanmean((resid[q] ** 2 * factor[0])) if ok[q].any()
+                                else np.nan for q in range(kept.size)])
+                v = 0.5 * np.where(np.isfinite(own), own, log_sd ** 2) + 0.5 * log_sd ** 2
+                iri_weights = np.minimum(1.0 / v, MAX_WEIGHT_RATIO * np.median(1.0 / v))
+        W = np.where(ok, iri_weights[:, None], 0.0)
+        sw = W.sum(0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean_log = np.where(ok, logs, 0.0).__mul__(W).sum(0) / sw
+            n_eff = sw ** 2 / (W ** 2).sum(0)
+        iri_f = np.where(sw > 0, np.exp(mean_log), np.nan)
+        half = z * np.sqrt(log_sd ** 2 / np.where(sw > 0, n_eff, 1.0) + floor_log_sd ** 2)
         k = np.arange(iri_f.size)
-        lo, hi = k * seg, (k + 1) * seg
-        cover = np.zeros(iri_f.size, int)
-        for q in np.flatnonzero(keep):
-            s_q = segment_iri(stack[q], dx_m, seg)
-            cover += np.isfinite(s_q[:iri_f.size]).astype(int)
-        half = z * np.sqrt(log_sd ** 2 / np.maximum(cover, 1) + floor_log_sd ** 2)
-        out[float(seg)] = SegmentIRI(float(seg), lo, hi, iri_f, iri_f * np.exp(-half),
-                                     iri_f * np.exp(half), cover, float(level))
+        out[float(seg)] = SegmentIRI(float(seg), k * seg, (k + 1) * seg, iri_f,
+                                     iri_f * np.exp(-half), iri_f * np.exp(half), ok.sum(0),
+                                     float(level))
+        log_sds[float(seg)] = log_sd
+    out = {float(seg): out[float(seg)] for seg in segments_m}
+    log_sd = log_sds[float(max(segments_m))]
     weights = {ids[q]: float(w[q]) for q in range(len(use)) if keep[q]}
     return LinkFusion(registration.link_id, grid, fused, out, weights, rejected, log_sd)
 

@@ -13,14 +13,18 @@ by its matched stationing.
 
 Elevations [m], distances and stations [m]. Every link's profile is 0 at both ends (its linear
 trend removed: a wave longer than the link, invisible to IRI and to the accelerations), so the
-road is continuous at every node, whichever links a route joins there.
+road is continuous at every node, whichever links a route joins there. Between samples a
+profile is a cubic spline: linear interpolation would low-pass the road a vehicle drives (and
+a pass's profile put on a link's grid) by up to 30 % at 1 m wavelength.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
+from scipy.interpolate import CubicSpline
 
 from roadpipe.fleet.network import Network
 from roadpipe.io import InputError
@@ -32,23 +36,38 @@ CLASS_MIX = {"A": 0.35, "B": 0.35, "C": 0.2, "D": 0.1}
 
 @dataclass(frozen=True)
 class LinkProfile:
-    """One link's true profile: ``station_m`` [m] from 0 at its first vertex to its length,
-    ``elevation_m`` [m] (0 at both ends), the ISO 8608 ``iso_class`` and ``gd_n0_m3`` [m^3]
-    it was drawn at."""
+    """One link's true profile: ``station_m`` [m] every dx from 0 at its first vertex to its
+    length (the last sample at most one dx beyond it), ``elevation_m`` [m] (0 at station 0 and
+    at the link's length), the ISO 8608 ``iso_class`` and ``gd_n0_m3`` [m^3] it was drawn at,
+    and the link's length ``_length_m`` [m]."""
 
     station_m: np.ndarray
     elevation_m: np.ndarray
     iso_class: str
     gd_n0_m3: float
+    _length_m: float
 
     @property
     def dx_m(self) -> float:
         """Sample spacing [m]."""
         return float(self.station_m[1] - self.station_m[0])
 
+    @cached_property
+    def _spline(self):
+        return CubicSpline(self.station_m, self.elevation_m)
+
     def at(self, station_m) -> np.ndarray:
-        """Elevation [m] at stations [m] (linear between samples; 0 beyond the ends)."""
-        return np.interp(station_m, self.station_m, self.elevation_m, left=0.0, right=0.0)
+        """Elevation [m] at stations [m]: the samples themselves on the grid, a cubic spline
+        between them (linear interpolation would low-pass the short waves by up to 30 % at
+        1 m wavelength, and so the IRI), 0 before station 0 and beyond the link's end."""
+        s = np.asarray(station_m, float)
+        out = np.where((s >= 0) & (s <= self.length_m), self._spline(np.clip(s, 0, None)), 0.0)
+        return out
+
+    @property
+    def length_m(self) -> float:
+        """The link's length [m] (the last sample lies at or up to one sample beyond it)."""
+        return float(self._length_m)
 
 
 def link_profiles(network: Network, seed: int = 0, dx_m: float = 0.25,
@@ -71,11 +90,14 @@ def link_profiles(network: Network, seed: int = 0, dx_m: float = 0.25,
         c = classes[rng.choice(len(classes), p=weights / weights.sum())]
         lo, hi = road.gd_n0(c, "lower"), road.gd_n0(c, "upper")
         gd = float(np.exp(rng.uniform(np.log(lo), np.log(hi))))
-        n = max(8, int(np.ceil(link.length_m / dx_m)) + 1)
+        L = link.length_m
+        n = max(8, int(np.ceil(L / dx_m - 1e-9)) + 1)
         _, z = road.synthesize_profile(n * dx_m, dx_m, gd, rng)
-        s = np.arange(n) * dx_m * (link.length_m / ((n - 1) * dx_m))
-        z = z - (z[0] + (z[-1] - z[0]) * s / s[-1])
-        out[link_id] = LinkProfile(s, z, c, gd)
+        s = np.arange(n) * dx_m
+        spline = CubicSpline(s, z)
+        z0, zl = float(z[0]), float(spline(L))
+        z = z - (z0 + (zl - z0) * s / L)
+        out[link_id] = LinkProfile(s, z, c, gd, float(L))
     return out
 
 

@@ -34,6 +34,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
+from scipy.interpolate import CubicSpline
 
 from roadpipe.fleet.passes import PassPiece
 from roadpipe.io import InputError
@@ -233,9 +234,22 @@ class Registration:
 
 
 def on_grid(piece: PassPiece, alignment: Alignment, grid_m: np.ndarray) -> np.ndarray:
-    """A piece's elevations [m] at the link grid's stations [m] once aligned (NaN off it)."""
-    return np.interp(grid_m, alignment.station(piece.station_m), piece.elevation_m,
-                     left=np.nan, right=np.nan)
+    """A piece's elevations [m] at the link grid's stations [m] once aligned: a cubic spline
+    through its samples (linear interpolation would low-pass its short waves, and so its IRI,
+    by up to 30 % at 1 m), NaN off the piece and where it has NaN."""
+    x = alignment.station(piece.station_m)
+    z = np.asarray(piece.elevation_m, float)
+    g = np.asarray(grid_m, float)
+    ok = np.isfinite(z)
+    out = np.full(g.shape, np.nan)
+    if ok.sum() < 4:
+        return out
+    inside = (g >= x[0]) & (g <= x[-1])
+    out[inside] = CubicSpline(x[ok], z[ok])(g[inside])
+    if not ok.all():      # where the piece has a gap, the grid has one too
+        gap = np.interp(g[inside], x, (~ok).astype(float)) > 0
+        out[np.flatnonzero(inside)[gap]] = np.nan
+    return out
 
 
 def _quality_reason(al: Alignment, min_correlation, min_sharpness, min_overlap_m) -> str:
