@@ -138,3 +138,27 @@ def test_payload_proxy_reads_the_payload_from_the_accelerations():
     assert max(errors) < 0.08, errors
     with pytest.raises(ValueError, match="payload of every training drive"):
         reconstructors.PayloadProxy.fit([readers.DriveRecord(x, recs[0].channels, 50.0)])
+
+
+def test_log_speed_basis_is_zero_at_the_centre_and_one_at_centre_plus_scale(training, tmp_path):
+    """The ``log_speed`` variable: s = ln(v / c) / ln((c + k) / c), so s(c) = 0, s(c + k) = 1,
+    and equal speed RATIOS get equal steps (s(c^2 / v) = -s(v)); it survives a file round trip
+    and a model saved without the key loads as ``speed``."""
+    recs, targets = training
+    model, _ = reconstructors.RangeLinear.fit(
+        recs, targets, channels=["accel_sprung_mps2"], taps_m=TAPS,
+        speed_basis={"centre_kmh": 40.0, "scale_kmh": 40.0, "degree": 2, "variable": "log_speed"})
+    s = model.speed_variable([40.0, 80.0, 20.0])
+    np.testing.assert_allclose(s, [0.0, 1.0, -1.0], atol=1e-12)
+    assert model.info()["speed_basis"]["variable"] == "log_speed"
+    back = reconstructors.load(model.save(tmp_path / "ALL.npz"))
+    assert back.variable == "log_speed"
+    test, _ = _drive(11, 42.0)
+    np.testing.assert_array_equal(back.reconstruct(test), model.reconstruct(test))
+    linear_basis, _ = _fit(training, 1, channels=("accel_sprung_mps2",))
+    assert linear_basis.variable == "speed"
+    np.testing.assert_allclose(linear_basis.speed_variable([50.0, 80.0]), [0.0, 1.0])
+    with pytest.raises(ValueError, match="speed_basis.variable"):
+        reconstructors.RangeLinear.fit(recs, targets, channels=["accel_sprung_mps2"], taps_m=TAPS,
+                                       speed_basis={"centre_kmh": 40.0, "scale_kmh": 40.0,
+                                                    "degree": 2, "variable": "kmh"})

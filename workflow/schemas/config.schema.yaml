@@ -143,6 +143,7 @@ properties:
               centre_kmh: {type: number, exclusiveMinimum: 0}
               scale_kmh: {type: number, exclusiveMinimum: 0}
               degree: {type: integer, minimum: 0, maximum: 8}
+              variable: {type: string, enum: [speed, log_speed]}   # default speed
           ridge: {oneOf: [{type: string, enum: [gcv]}, {type: number, exclusiveMinimum: 0}]}
           amplitude_correction: {type: boolean}
           payload_basis: {type: boolean}

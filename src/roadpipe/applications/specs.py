@@ -472,6 +472,8 @@ class SpeedBasisSpec(_Spec):
     centre_kmh: float = _required(_number)
     scale_kmh: float = _required(_number)
     degree: int = _required(_integer)
+    #: ``speed`` (None: the default) or ``log_speed``: what the polynomial is in
+    variable: str | None = _optional(_string)
 
 
 @dataclass(frozen=True, kw_only=True)

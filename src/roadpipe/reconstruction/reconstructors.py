@@ -14,7 +14,15 @@ different operator at every speed. :class:`RangeLinear` makes its taps' weights 
 speed, evaluated at the local speed of each sample:
 
     z_hat(x) = b + sum_c sum_k sum_{j=0..J} w_{c,k,j} s(x+k)^j u_c(x+k),
-    s = (v - centre_kmh) / scale_kmh,
+    s = (v - centre_kmh) / scale_kmh                                 (variable "speed"),
+    s = ln(v / centre_kmh) / ln((centre_kmh + scale_kmh) / centre_kmh)  (variable "log_speed"),
+
+(s = 0 at ``centre_kmh``, 1 at ``centre_kmh + scale_kmh`` in both). Why ``log_speed``: the
+operator at speed v is the time-domain one read at wavenumber n = f / v, so it is a function
+of n v: a change of speed is a shift along log-wavenumber, and a polynomial in ln v spends its
+flexibility evenly over a wide range where one in v crowds the fast change at low speed into
+its low end. Measured (config/README.md, "The city bus": 8-60 km/h, held-out training drives,
+100 m IRI error p90): degree 3 in v 13.1 %, in ln v 8.4 %; degree 5 in v 8.5 %.
 
 which is linear in the weights (ridge regression on the channels u_c s^j, one fit over drives
 at every speed, payload, noise and roughness). The axle delay needs no special handling in
@@ -39,6 +47,18 @@ from roadpipe.physics import assess
 
 __all__ = ["Reconstructor", "RangeLinear", "KINDS", "load", "fit",
            "records_from_responses"]
+
+
+#: What :class:`RangeLinear`'s speed polynomial may be in.
+BASIS_VARIABLES = ("speed", "log_speed")
+
+
+def _basis_variable(value) -> str:
+    """``speed_basis.variable`` (None: ``"speed"``, what models saved before it had)."""
+    value = "speed" if value is None else str(value)
+    if value not in BASIS_VARIABLES:
+        raise ValueError(f"speed_basis.variable {value!r}: expected one of {BASIS_VARIABLES}")
+    return value
 
 
 class Reconstructor(ABC):
@@ -136,7 +156,10 @@ class RangeLinear(Reconstructor):
     dx_m : float
         Station spacing [m].
     centre_kmh, scale_kmh : float
-        Speed normalisation s = (v - centre) / scale.
+        Speed normalisation: s = 0 at ``centre_kmh``, 1 at ``centre_kmh + scale_kmh``.
+    variable : {"speed", "log_speed"}
+        What the polynomial is in: s = (v - centre) / scale, or s = ln(v / centre) /
+        ln((centre + scale) / centre).
     degree : int
         Highest power J of s in the weights (J = 0: one FIR for every speed).
     inner : roadpipe.estimators.linear.LinearInverse or None
@@ -153,6 +176,7 @@ class RangeLinear(Reconstructor):
     centre_kmh: float = 50.0
     scale_kmh: float = 30.0
     degree: int = 3
+    variable: str = "speed"
     inner: object = None
     speed_range_kmh: tuple = (math.nan, math.nan)
     metadata: dict = field(default_factory=dict)
@@ -167,9 +191,16 @@ class RangeLinear(Reconstructor):
     def input_delays(self) -> tuple:
         return tuple(-int(k) for k in self.offsets)
 
+    def speed_variable(self, speed_kmh) -> np.ndarray:
+        """The basis variable s of each speed [km/h] (see :attr:`variable`)."""
+        v = np.asarray(speed_kmh, dtype=float)
+        if self.variable == "log_speed":
+            return np.log(v / self.centre_kmh) / math.log(1.0 + self.scale_kmh / self.centre_kmh)
+        return (v - self.centre_kmh) / self.scale_kmh
+
     def _features(self, record: DriveRecord) -> np.ndarray:
         u = record.inputs(self.channels)
-        s = (record.speed_kmh - self.centre_kmh) / self.scale_kmh
+        s = self.speed_variable(record.speed_kmh)
         cols = [u[:, c] * s**j for c in range(u.shape[1]) for j in range(self.degree + 1)]
         if self.payload is not None:
             pi = (self.payload.estimate(record) - 0.25) / 0.25
@@ -190,7 +221,8 @@ class RangeLinear(Reconstructor):
         each record (:class:`PayloadProxy`, fitted on the training drives' true payloads;
         needs the sprung-mass and front-axle channels).
 
-        ``speed_basis``: ``{"centre_kmh", "scale_kmh", "degree"}``; ``taps_m`` as the
+        ``speed_basis``: ``{"centre_kmh", "scale_kmh", "degree"}`` and optionally
+        ``"variable"`` (``"speed"``, the default, or ``"log_speed"``); ``taps_m`` as the
         look-ahead network's config (``[[from_m, to_m, step_m], ...]``);
         ``amplitude_correction``: fit per-band gains on the training drives
         (:func:`amplitude_gains`) and apply them to every reconstruction.
@@ -203,7 +235,9 @@ class RangeLinear(Reconstructor):
         offsets = narx.lookahead_offsets(taps_m, dx)
         model = cls(channels=tuple(channels), offsets=tuple(offsets), dx_m=dx,
                     centre_kmh=float(speed_basis["centre_kmh"]), scale_kmh=float(speed_basis["scale_kmh"]),
-                    degree=int(speed_basis["degree"]), metadata=dict(metadata or {}))
+                    degree=int(speed_basis["degree"]),
+                    variable=_basis_variable(speed_basis.get("variable")),
+                    metadata=dict(metadata or {}))
         if payload_basis:
             model.payload = PayloadProxy.fit(records)
         feats = [model._features(r) for r in records]
@@ -242,7 +276,7 @@ class RangeLinear(Reconstructor):
                 "window_samples": [int(max(0, -off.min())), int(max(0, off.max()))],
                 "input_min": self.metadata.get("input_min"), "input_max": self.metadata.get("input_max"),
                 "speed_basis": {"centre_kmh": self.centre_kmh, "scale_kmh": self.scale_kmh,
-                                "degree": self.degree},
+                                "degree": self.degree, "variable": self.variable},
                 "payload_proxy": list(self.payload.coef) if self.payload else None}
 
     def save(self, path) -> Path:
@@ -254,6 +288,7 @@ class RangeLinear(Reconstructor):
     def _header(self) -> dict:
         return {"kind": self.kind, "channels": list(self.channels), "offsets": list(map(int, self.offsets)),
                 "centre_kmh": self.centre_kmh, "scale_kmh": self.scale_kmh, "degree": self.degree,
+                "variable": self.variable,
                 "speed_range_kmh": list(self.speed_range_kmh), "metadata": self.metadata,
                 "gains": list(self.gains) if self.gains else None,
                 "payload_proxy": list(self.payload.coef) if self.payload else None}
@@ -268,7 +303,8 @@ class RangeLinear(Reconstructor):
             raise ValueError(f"{path}: not a {cls.kind} model")
         model = cls(channels=tuple(h["channels"]), offsets=tuple(h["offsets"]), dx_m=inner.dx_m,
                     centre_kmh=float(h["centre_kmh"]), scale_kmh=float(h["scale_kmh"]),
-                    degree=int(h["degree"]), inner=inner, speed_range_kmh=tuple(h["speed_range_kmh"]),
+                    degree=int(h["degree"]), variable=_basis_variable(h.get("variable")),
+                    inner=inner, speed_range_kmh=tuple(h["speed_range_kmh"]),
                     metadata=dict(h.get("metadata", {})),
                     gains=tuple(h["gains"]) if h.get("gains") else None,
                     payload=PayloadProxy(tuple(h["payload_proxy"])) if h.get("payload_proxy") else None)
