@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import itertools
 import pickle
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -138,14 +139,15 @@ def registration_errors(out: list[dict], net) -> dict:
     for o in out:
         for pc in o["pieces"]:
             by_link.setdefault(pc.link_id, []).append((pc, o["truth"][(pc.link_id, pc.pass_id,
-                                                                      float(pc.station_m[0]))]))
+                                                                      float(pc.station_m[0]))],
+                                                       o["scale_error"]))
     rows = []
     for link_id, items in by_link.items():
         L = net.links[link_id].length_m
         if L < 200 or len(items) < 2:
             continue
-        reg = registration.register_link([pc for pc, _ in items], L)
-        for (pc, tr), r in zip(items, reg.registrations):
+        reg = registration.register_link([pc for pc, _, _ in items], L)
+        for (pc, tr, scale_error), r in zip(items, reg.registrations):
             e_gps = pc.station_m - tr
             e_reg = r.station(pc.station_m) - tr
             rows.append({"link": link_id, "pass": pc.pass_id, "aligned": r.aligned,
@@ -153,7 +155,10 @@ def registration_errors(out: list[dict], net) -> dict:
                          "sharp": r.alignment.sharpness,
                          "gps_rms": float(np.sqrt(np.nanmean(e_gps ** 2))),
                          "reg_rms": float(np.sqrt(np.nanmean(e_reg ** 2))),
-                         "reg_mean": float(np.nanmean(e_reg))})
+                         "reg_mean": float(np.nanmean(e_reg)),
+                         # the true map from logged distance to station has slope 1 / (1 + e)
+                         "scale_err": float(r.alignment.scale * (1 + scale_error) - 1),
+                         "logged_scale_err": float(scale_error)})
     by = collections.defaultdict(list)
     for r in rows:
         if r["aligned"]:
@@ -179,6 +184,7 @@ def load_or_simulate(seed: int, n_passes: int, jobs: int, cache: str | None) -> 
     return out
 
 
+@lru_cache(maxsize=64)
 def true_segment_iri(seed: int, segment_m: float = 100.0) -> dict:
     net, prof = world(seed)
     out = {}
@@ -194,7 +200,6 @@ def fusion_errors(out: list[dict], seed: int, n: int, draws: int, fuse_kw: dict,
     least ``min_cover`` of it): per 100 m segment covered by all n, the fused IRI's error [%]
     and whether the interval holds the truth."""
     net, _ = world(seed)
-    truth = true_segment_iri(seed)
     by_link = {}
     for o in out:
         for pc in o["pieces"]:
@@ -209,12 +214,12 @@ def fusion_errors(out: list[dict], seed: int, n: int, draws: int, fuse_kw: dict,
             continue
         lengths = {k: net.links[k].length_m for k in chosen}
         nf = fusion.fuse_network(chosen, lengths, remove_vehicle_bias=remove_bias, **fuse_kw)
-        for link_id, lf in nf.links.items():
-            seg = lf.segments[100.0]
-            t = truth[link_id][:seg.iri_m_per_km.size]
+        for (link_id, lf), seg_m in itertools.product(nf.links.items(), (100.0, 10.0)):
+            seg = lf.segments[seg_m]
+            t = true_segment_iri(seed, seg_m)[link_id][:seg.iri_m_per_km.size]
             for k in range(t.size):
                 if seg.passes[k] >= n and np.isfinite(seg.iri_m_per_km[k]):
-                    rows.append({"seed": seed, "n": n, "link": link_id, "k": k,
+                    rows.append({"seed": seed, "n": n, "link": link_id, "k": k, "seg": seg_m,
                                  "truth": float(t[k]), "iri": float(seg.iri_m_per_km[k]),
                                  "err": 100 * (seg.iri_m_per_km[k] / t[k] - 1),
                                  "covered": bool(seg.lower[k] <= t[k] <= seg.upper[k]),
@@ -238,16 +243,22 @@ def main():
     for seed in range(100, 100 + args.calibration_seeds):
         out = load_or_simulate(seed, args.passes, args.jobs, args.cache)
         for n in counts:
-            cal[n] += fusion_errors(out, seed, n, args.draws, {})
+            cal[n] += [r for r in fusion_errors(out, seed, n, args.draws, {}) if r["seg"] == 100]
     log_err = {n: np.log1p(np.array([r["err"] for r in cal[n]]) / 100) for n in counts}
-    sd1 = float(np.sqrt(np.mean(log_err[1] ** 2)))
-    floor = float(np.sqrt(max(np.mean(log_err[20] ** 2) - sd1 ** 2 / 20, 0.0)))
-    print(f"calibration seeds: one pass's 100 m log-IRI error rms {sd1:.4f}; floor at 20 "
-          f"passes {floor:.4f} (module defaults {fusion.SINGLE_PASS_LOG_SD}, {fusion.FLOOR_LOG_SD})")
+    ms = np.array([np.mean(log_err[n] ** 2) for n in counts])
+    sd1 = float(np.sqrt(ms[0]))
+    # n >= 2 (the vehicles' biases removed): mean square error = floor^2 + spread^2 / n
+    A = np.column_stack([np.ones(len(counts) - 1), 1.0 / np.array(counts[1:])])
+    (f2, r2), *_ = np.linalg.lstsq(A, ms[1:], rcond=None)
+    floor, spread = float(np.sqrt(max(f2, 0.0))), float(np.sqrt(max(r2, 0.0)))
+    print(f"calibration seeds {list(range(100, 100 + args.calibration_seeds))}: one pass's 100 m "
+          f"log-IRI error rms {sd1:.4f}; n >= 2: floor {floor:.4f}, spread {spread:.4f} "
+          f"(module defaults {fusion.SINGLE_PASS_LOG_SD}, {fusion.FLOOR_LOG_SD}, "
+          f"{fusion.PASS_SPREAD_LOG_SD})")
     for n in counts:
         print(f"  n {n:2d}: log-IRI error rms {np.sqrt(np.mean(log_err[n] ** 2)):.4f}, "
               f"coverage with the defaults {np.mean([r['covered'] for r in cal[n]]):.3f}")
-    fuse_kw = {"single_pass_log_sd": sd1, "floor_log_sd": floor}
+    fuse_kw = {"single_pass_log_sd": sd1, "floor_log_sd": floor, "pass_spread_log_sd": spread}
     # 2. registration and fusion on the reported seeds
     reg_rows, rows, rows_nobias = [], {n: [] for n in counts}, {n: [] for n in counts}
     for seed in range(args.seeds):
@@ -266,6 +277,10 @@ def main():
         v = np.array([r[key] for r in al])
         print(f"  registered, {name} rms [m]: median {np.median(v):.3f}, p90 "
               f"{np.percentile(v, 90):.3f}, over all samples {np.sqrt(np.mean(v ** 2)):.3f}")
+    v = np.array([r["scale_err"] for r in al])
+    w = np.array([r["logged_scale_err"] for r in al])
+    print(f"  distance scale: logged error rms {np.sqrt(np.mean(w ** 2)):.5f}, registered "
+          f"{np.sqrt(np.mean(v ** 2)):.5f}")
     reasons = collections.Counter(r["reason"].split(" ")[0] for r in reg_rows if not r["aligned"])
     print(f"  not aligned: {dict(reasons)}")
     print("\n100 m IRI, fused from n passes per link (real reconstructions; "
@@ -273,12 +288,21 @@ def main():
     print("  n   segments  |err| med %  p90 %  bias %  coverage  | without vehicle-bias removal: "
           "med  p90")
     for n in counts:
-        e = np.array([r["err"] for r in rows[n]])
-        c = np.array([r["covered"] for r in rows[n]])
-        e0 = np.array([r["err"] for r in rows_nobias[n]])
+        e = np.array([r["err"] for r in rows[n] if r["seg"] == 100])
+        c = np.array([r["covered"] for r in rows[n] if r["seg"] == 100])
+        e0 = np.array([r["err"] for r in rows_nobias[n] if r["seg"] == 100])
         print(f"  {n:2d}  {e.size:8d}  {np.median(np.abs(e)):11.2f}  {np.percentile(np.abs(e), 90):5.2f}"
               f"  {np.median(e):+6.2f}  {c.mean():8.3f}  |  {np.median(np.abs(e0)):5.2f}"
               f"  {np.percentile(np.abs(e0), 90):5.2f}")
+    print("\n10 m IRI, the same fleets")
+    print("  n   segments  |err| med %  p90 %  bias %  coverage")
+    for n in counts:
+        e = np.array([r["err"] for r in rows[n] if r["seg"] == 10])
+        c = np.array([r["covered"] for r in rows[n] if r["seg"] == 10])
+        print(f"  {n:2d}  {e.size:8d}  {np.median(np.abs(e)):11.2f}  {np.percentile(np.abs(e), 90):5.2f}"
+              f"  {np.median(e):+6.2f}  {c.mean():8.3f}")
+    print(f"\npasses rejected as outliers per link and fleet (n = 10): "
+          f"{np.mean([r['rejected'] for r in rows[10] if r['seg'] == 100]):.2f}")
 
 
 if __name__ == "__main__":

@@ -26,16 +26,18 @@ passes' own segment IRIs (each pass's IRI on its registered, bias-corrected prof
 profiles cancels each pass's reconstruction error and so exposes the amplitude the
 reconstruction shrinks (DESIGN, "Shrinkage"): on real range-model reconstructions the fused
 profile's 100 m IRI came out 3 % low at 20 passes, while single passes' IRIs, whose error
-adds back about what the shrinkage takes, were unbiased for the calibrated car. A pass's
+adds back about what the shrinkage takes, were within 2 % for the calibrated car. A pass's
 weight is the inverse of its own log-IRI spread about the other passes on the link (shrunk
 halfway to the link's pooled spread; capped at 4x the median). Its interval is in log IRI,
 ``log(IRI) +- z sqrt(s^2 / n_eff + floor^2)``, n_eff the passes' effective number, s the
 spread of one pass's segment log IRI about the passes' mean (pooled within the link's segments
-and shrunk towards :data:`SINGLE_PASS_LOG_SD` x sqrt(100 m / segment) with :data:`PRIOR_DOF`
-degrees of freedom: with one pass s is that prior), ``floor`` (:data:`FLOOR_LOG_SD`) the error
-no number of passes removes (the fleet's mean calibration, which a fleet cannot see from its
-own passes), z the normal quantile of ``level``. The prior and the floor are measured on the
-bench's calibration seeds (``bench/bench_fleet_fusion.py``), not on the seeds it reports.
+and shrunk towards :data:`PASS_SPREAD_LOG_SD` x sqrt(100 m / segment) with :data:`PRIOR_DOF`
+degrees of freedom), ``floor`` (:data:`FLOOR_LOG_SD`) the error no number of passes removes
+(the fleet's mean calibration, which a fleet cannot see from its own passes), z the normal
+quantile of ``level``; with one pass on the link, ``log(IRI) +- z`` :data:`SINGLE_PASS_LOG_SD`
+x sqrt(100 m / segment) (a single pass's whole error, its vehicle's unknown bias included).
+The prior, the spread and the floor are measured on the bench's calibration seeds
+(``bench/bench_fleet_fusion.py``, seeds 100 and 101), not on the seeds it reports.
 """
 
 from __future__ import annotations
@@ -52,12 +54,16 @@ from roadpipe.physics import assess
 
 #: Segment lengths [m] the fused IRI is reported on.
 SEGMENTS_M = (10.0, 100.0)
-#: sd of one pass's 100 m log IRI about the truth (the interval's prior with one pass).
-SINGLE_PASS_LOG_SD = 0.04
+#: sd of one pass's 100 m log IRI about the truth, its vehicle's bias included (the interval
+#: with one pass; measured on the bench's calibration seeds 100 and 101: 0.078).
+SINGLE_PASS_LOG_SD = 0.078
+#: sd of one pass's 100 m log IRI about the other passes once the vehicles' biases are removed
+#: (the prior of a link's own spread; measured there: 0.026).
+PASS_SPREAD_LOG_SD = 0.026
 #: Degrees of freedom of that prior when pooled with a link's own spread.
 PRIOR_DOF = 4.0
-#: sd of the log IRI error no number of passes removes.
-FLOOR_LOG_SD = 0.012
+#: sd of the 100 m log IRI error no number of passes removes (measured there: 0.019).
+FLOOR_LOG_SD = 0.019
 #: A pass whose band-passed difference from the others has more than this times the passes'
 #: median variance is rejected.
 MAX_RESIDUAL_RATIO = 6.0
@@ -183,6 +189,7 @@ def _band_var(d, dx_m):
 def fuse_link(registration: LinkRegistration, pieces: list[PassPiece], biases: dict | None = None,
               dx_m: float = 0.25, segments_m=SEGMENTS_M, level: float = 0.90,
               single_pass_log_sd: float = SINGLE_PASS_LOG_SD,
+              pass_spread_log_sd: float = PASS_SPREAD_LOG_SD,
               floor_log_sd: float = FLOOR_LOG_SD) -> LinkFusion:
     """Fuse the registered passes over one link (see the module docstring for the method).
 
@@ -254,8 +261,9 @@ def fuse_link(registration: LinkRegistration, pieces: list[PassPiece], biases: d
         logs = np.array([np.log(segment_iri(stack[q], dx_m, seg)) for q in kept])
         logs = logs.reshape(kept.size, -1)
         ok = np.isfinite(logs)
-        prior = single_pass_log_sd * np.sqrt(max(segments_m) / seg)
-        log_sd = prior
+        short = np.sqrt(max(segments_m) / seg)     # a shorter segment's IRI scatters more
+        prior = pass_spread_log_sd * short
+        log_sd = single_pass_log_sd * short
         if kept.size >= 2:
             # one pass's spread: pooled within the segments about their means, shrunk to the prior
             n_s = ok.sum(0)
@@ -277,7 +285,10 @@ def fuse_link(registration: LinkRegistration, pieces: list[PassPiece], biases: d
             mean_log = np.where(ok, logs, 0.0).__mul__(W).sum(0) / sw
             n_eff = sw ** 2 / (W ** 2).sum(0)
         iri_f = np.where(sw > 0, np.exp(mean_log), np.nan)
-        half = z * np.sqrt(log_sd ** 2 / np.where(sw > 0, n_eff, 1.0) + floor_log_sd ** 2)
+        if kept.size >= 2:
+            half = z * np.sqrt(log_sd ** 2 / np.where(sw > 0, n_eff, 1.0) + floor_log_sd ** 2)
+        else:       # one pass: its whole error, its vehicle's unknown bias included
+            half = np.full(iri_f.shape, z * log_sd)
         k = np.arange(iri_f.size)
         out[float(seg)] = SegmentIRI(float(seg), k * seg, (k + 1) * seg, iri_f,
                                      iri_f * np.exp(-half), iri_f * np.exp(half), ok.sum(0),

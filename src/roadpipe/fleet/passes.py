@@ -195,6 +195,9 @@ def link_stationing(fix_distance_m, link_id, direction, station_m, link_length_m
     ids = np.asarray(link_id, dtype=object)
     dirs = np.asarray(direction, int)
     st = np.asarray(station_m, float)
+    if not d.shape == ids.shape == dirs.shape == st.shape:
+        raise InputError(f"link_stationing: {d.size} distances but {ids.size} link ids, "
+                         f"{dirs.size} directions, {st.size} stations")
     ok = (dirs != 0) & np.isfinite(st) & np.isfinite(d)
     runs, i, n = [], 0, d.size
     while i < n:
