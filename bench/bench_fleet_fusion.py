@@ -243,22 +243,27 @@ def main():
     for seed in range(100, 100 + args.calibration_seeds):
         out = load_or_simulate(seed, args.passes, args.jobs, args.cache)
         for n in counts:
-            cal[n] += [r for r in fusion_errors(out, seed, n, args.draws, {}) if r["seg"] == 100]
-    log_err = {n: np.log1p(np.array([r["err"] for r in cal[n]]) / 100) for n in counts}
-    ms = np.array([np.mean(log_err[n] ** 2) for n in counts])
-    sd1 = float(np.sqrt(ms[0]))
-    # n >= 2 (the vehicles' biases removed): mean square error = floor^2 + spread^2 / n
-    A = np.column_stack([np.ones(len(counts) - 1), 1.0 / np.array(counts[1:])])
-    (f2, r2), *_ = np.linalg.lstsq(A, ms[1:], rcond=None)
-    floor, spread = float(np.sqrt(max(f2, 0.0))), float(np.sqrt(max(r2, 0.0)))
-    print(f"calibration seeds {list(range(100, 100 + args.calibration_seeds))}: one pass's 100 m "
-          f"log-IRI error rms {sd1:.4f}; n >= 2: floor {floor:.4f}, spread {spread:.4f} "
-          f"(module defaults {fusion.SINGLE_PASS_LOG_SD}, {fusion.FLOOR_LOG_SD}, "
-          f"{fusion.PASS_SPREAD_LOG_SD})")
-    for n in counts:
-        print(f"  n {n:2d}: log-IRI error rms {np.sqrt(np.mean(log_err[n] ** 2)):.4f}, "
-              f"coverage with the defaults {np.mean([r['covered'] for r in cal[n]]):.3f}")
-    fuse_kw = {"single_pass_log_sd": sd1, "floor_log_sd": floor, "pass_spread_log_sd": spread}
+            cal[n] += fusion_errors(out, seed, n, args.draws, {})
+    fuse_kw = {"single_pass_log_sd": {}, "floor_log_sd": {}, "pass_spread_log_sd": {}}
+    for seg in (100.0, 10.0):
+        log_err = {n: np.log1p(np.array([r["err"] for r in cal[n] if r["seg"] == seg]) / 100)
+                   for n in counts}
+        ms = np.array([np.mean(log_err[n] ** 2) for n in counts])
+        # n >= 2 (the vehicles' biases removed): mean square error = floor^2 + spread^2 / n
+        A = np.column_stack([np.ones(len(counts) - 1), 1.0 / np.array(counts[1:])])
+        (f2, r2), *_ = np.linalg.lstsq(A, ms[1:], rcond=None)
+        fuse_kw["single_pass_log_sd"][seg] = float(np.sqrt(ms[0]))
+        fuse_kw["floor_log_sd"][seg] = float(np.sqrt(max(f2, 0.0)))
+        fuse_kw["pass_spread_log_sd"][seg] = float(np.sqrt(max(r2, 0.0)))
+        print(f"calibration seeds {list(range(100, 100 + args.calibration_seeds))}, {seg:g} m: "
+              f"one pass's log-IRI error rms {np.sqrt(ms[0]):.4f}; n >= 2: floor "
+              f"{np.sqrt(max(f2, 0)):.4f}, spread {np.sqrt(max(r2, 0)):.4f} (module defaults "
+              f"{fusion.SINGLE_PASS_LOG_SD[seg]}, {fusion.FLOOR_LOG_SD[seg]}, "
+              f"{fusion.PASS_SPREAD_LOG_SD[seg]})")
+        for n in counts:
+            print(f"  n {n:2d}: log-IRI error rms {np.sqrt(ms[counts.index(n)]):.4f}, coverage "
+                  "with the defaults "
+                  f"{np.mean([r['covered'] for r in cal[n] if r['seg'] == seg]):.3f}")
     # 2. registration and fusion on the reported seeds
     reg_rows, rows, rows_nobias = [], {n: [] for n in counts}, {n: [] for n in counts}
     for seed in range(args.seeds):

@@ -74,9 +74,11 @@ def test_interval_narrows_with_more_passes(world):
     widths = []
     for n in (2, 10):
         pcs = noisy_pieces(prof[link_id], link_id, L, n, np.random.default_rng(13))
-        seg = fusion.fuse_network({link_id: pcs}, {link_id: L}).links[link_id].segments[100.0]
+        # without the floor (the error no number of passes removes) the width goes as 1/sqrt(n)
+        nf = fusion.fuse_network({link_id: pcs}, {link_id: L}, floor_log_sd=0.0)
+        seg = nf.links[link_id].segments[100.0]
         widths.append(np.nanmedian(np.log(seg.upper / seg.lower)))
-    assert widths[1] < 0.7 * widths[0]
+    assert widths[1] < 0.7 * widths[0], widths
 
 
 def test_a_vehicle_ten_percent_high_is_detected_and_removed(world):

@@ -31,11 +31,12 @@ weight is the inverse of its own log-IRI spread about the other passes on the li
 halfway to the link's pooled spread; capped at 4x the median). Its interval is in log IRI,
 ``log(IRI) +- z sqrt(s^2 / n_eff + floor^2)``, n_eff the passes' effective number, s the
 spread of one pass's segment log IRI about the passes' mean (pooled within the link's segments
-and shrunk towards :data:`PASS_SPREAD_LOG_SD` x sqrt(100 m / segment) with :data:`PRIOR_DOF`
-degrees of freedom), ``floor`` (:data:`FLOOR_LOG_SD`) the error no number of passes removes
-(the fleet's mean calibration, which a fleet cannot see from its own passes), z the normal
-quantile of ``level``; with one pass on the link, ``log(IRI) +- z`` :data:`SINGLE_PASS_LOG_SD`
-x sqrt(100 m / segment) (a single pass's whole error, its vehicle's unknown bias included).
+and shrunk towards :data:`PASS_SPREAD_LOG_SD` with :data:`PRIOR_DOF` degrees of freedom),
+``floor`` (:data:`FLOOR_LOG_SD`) the error no number of passes removes (the fleet's mean
+calibration, which a fleet cannot see from its own passes; at 10 m also the registration and
+the reconstruction's local errors), z the normal quantile of ``level``; with one pass on the
+link, ``log(IRI) +- z`` :data:`SINGLE_PASS_LOG_SD` (a single pass's whole error, its
+vehicle's unknown bias included). Each is a table by segment length (:func:`at_length`).
 The prior, the spread and the floor are measured on the bench's calibration seeds
 (``bench/bench_fleet_fusion.py``, seeds 100 and 101), not on the seeds it reports.
 """
@@ -54,16 +55,17 @@ from roadpipe.physics import assess
 
 #: Segment lengths [m] the fused IRI is reported on.
 SEGMENTS_M = (10.0, 100.0)
-#: sd of one pass's 100 m log IRI about the truth, its vehicle's bias included (the interval
-#: with one pass; measured on the bench's calibration seeds 100 and 101: 0.078).
-SINGLE_PASS_LOG_SD = 0.078
-#: sd of one pass's 100 m log IRI about the other passes once the vehicles' biases are removed
-#: (the prior of a link's own spread; measured there: 0.026).
-PASS_SPREAD_LOG_SD = 0.026
+#: sd of one pass's segment log IRI about the truth, its vehicle's bias included (the interval
+#: with one pass), by segment length [m]; measured on the bench's calibration seeds 100, 101.
+SINGLE_PASS_LOG_SD = {10.0: 0.134, 100.0: 0.078}
+#: sd of one pass's segment log IRI about the other passes once the vehicles' biases are
+#: removed (the prior of a link's own spread), by segment length [m]; measured there.
+PASS_SPREAD_LOG_SD = {10.0: 0.107, 100.0: 0.026}
 #: Degrees of freedom of that prior when pooled with a link's own spread.
 PRIOR_DOF = 4.0
-#: sd of the 100 m log IRI error no number of passes removes (measured there: 0.019).
-FLOOR_LOG_SD = 0.019
+#: sd of the segment log IRI error no number of passes removes, by segment length [m];
+#: measured there.
+FLOOR_LOG_SD = {10.0: 0.045, 100.0: 0.019}
 #: A pass whose band-passed difference from the others has more than this times the passes'
 #: median variance is rejected.
 MAX_RESIDUAL_RATIO = 6.0
@@ -71,6 +73,22 @@ MAX_RESIDUAL_RATIO = 6.0
 MAX_IRI_LOG_RATIO = 0.25
 #: Cap on a pass's weight, as a multiple of the median weight.
 MAX_WEIGHT_RATIO = 4.0
+
+
+def at_length(value, segment_m: float) -> float:
+    """A per-segment-length figure at ``segment_m`` [m]: ``value`` itself if a number; from a
+    {length [m]: value} table, interpolated in log-log between its lengths, and beyond them
+    the nearest length's value x sqrt(length / segment_m) (an average over independent
+    stretches)."""
+    if not isinstance(value, dict):
+        return float(value)
+    keys = np.array(sorted(value), float)
+    vals = np.array([value[k] for k in sorted(value)], float)
+    if segment_m <= keys[0]:
+        return float(vals[0] * np.sqrt(keys[0] / segment_m))
+    if segment_m >= keys[-1]:
+        return float(vals[-1] * np.sqrt(keys[-1] / segment_m))
+    return float(np.exp(np.interp(np.log(segment_m), np.log(keys), np.log(vals))))
 
 
 def segment_iri(elevation_m, dx_m: float, segment_m: float) -> np.ndarray:
@@ -188,13 +206,14 @@ def _band_var(d, dx_m):
 
 def fuse_link(registration: LinkRegistration, pieces: list[PassPiece], biases: dict | None = None,
               dx_m: float = 0.25, segments_m=SEGMENTS_M, level: float = 0.90,
-              single_pass_log_sd: float = SINGLE_PASS_LOG_SD,
-              pass_spread_log_sd: float = PASS_SPREAD_LOG_SD,
-              floor_log_sd: float = FLOOR_LOG_SD) -> LinkFusion:
+              single_pass_log_sd=SINGLE_PASS_LOG_SD, pass_spread_log_sd=PASS_SPREAD_LOG_SD,
+              floor_log_sd=FLOOR_LOG_SD) -> LinkFusion:
     """Fuse the registered passes over one link (see the module docstring for the method).
 
     ``registration`` from :func:`roadpipe.fleet.registration.register_link` of ``pieces`` (same
     order); ``biases`` {vehicle id: :class:`VehicleBias`} (default: none removed).
+    ``single_pass_log_sd``, ``pass_spread_log_sd``, ``floor_log_sd``: numbers, or {segment
+    length [m]: number} tables (:func:`at_length`).
     """
     if len(pieces) != len(registration.registrations):
         raise InputError(f"fuse_link: {len(pieces)} pieces but "
@@ -261,9 +280,9 @@ def fuse_link(registration: LinkRegistration, pieces: list[PassPiece], biases: d
         logs = np.array([np.log(segment_iri(stack[q], dx_m, seg)) for q in kept])
         logs = logs.reshape(kept.size, -1)
         ok = np.isfinite(logs)
-        short = np.sqrt(max(segments_m) / seg)     # a shorter segment's IRI scatters more
-        prior = pass_spread_log_sd * short
-        log_sd = single_pass_log_sd * short
+        prior = at_length(pass_spread_log_sd, seg)
+        log_sd = at_length(single_pass_log_sd, seg)
+        floor = at_length(floor_log_sd, seg)
         if kept.size >= 2:
             # one pass's spread: pooled within the segments about their means, shrunk to the prior
             n_s = ok.sum(0)
@@ -286,7 +305,7 @@ def fuse_link(registration: LinkRegistration, pieces: list[PassPiece], biases: d
             n_eff = sw ** 2 / (W ** 2).sum(0)
         iri_f = np.where(sw > 0, np.exp(mean_log), np.nan)
         if kept.size >= 2:
-            half = z * np.sqrt(log_sd ** 2 / np.where(sw > 0, n_eff, 1.0) + floor_log_sd ** 2)
+            half = z * np.sqrt(log_sd ** 2 / np.where(sw > 0, n_eff, 1.0) + floor ** 2)
         else:       # one pass: its whole error, its vehicle's unknown bias included
             half = np.full(iri_f.shape, z * log_sd)
         k = np.arange(iri_f.size)
