@@ -296,7 +296,8 @@ def main():
         e = np.array([r["err"] for r in rows[n] if r["seg"] == 100])
         c = np.array([r["covered"] for r in rows[n] if r["seg"] == 100])
         e0 = np.array([r["err"] for r in rows_nobias[n] if r["seg"] == 100])
-        print(f"  {n:2d}  {e.size:8d}  {np.median(np.abs(e)):11.2f}  {np.percentile(np.abs(e), 90):5.2f}"
+        print(f"  {n:2d}  {e.size:8d}  {np.median(np.abs(e)):11.2f}  "
+              f"{np.percentile(np.abs(e), 90):5.2f}"
               f"  {np.median(e):+6.2f}  {c.mean():8.3f}  |  {np.median(np.abs(e0)):5.2f}"
               f"  {np.percentile(np.abs(e0), 90):5.2f}")
     print("\n10 m IRI, the same fleets")
@@ -304,7 +305,8 @@ def main():
     for n in counts:
         e = np.array([r["err"] for r in rows[n] if r["seg"] == 10])
         c = np.array([r["covered"] for r in rows[n] if r["seg"] == 10])
-        print(f"  {n:2d}  {e.size:8d}  {np.median(np.abs(e)):11.2f}  {np.percentile(np.abs(e), 90):5.2f}"
+        print(f"  {n:2d}  {e.size:8d}  {np.median(np.abs(e)):11.2f}  "
+              f"{np.percentile(np.abs(e), 90):5.2f}"
               f"  {np.median(e):+6.2f}  {c.mean():8.3f}")
     print(f"\npasses rejected as outliers per link and fleet (n = 10): "
           f"{np.mean([r['rejected'] for r in rows[10] if r['seg'] == 100]):.2f}")

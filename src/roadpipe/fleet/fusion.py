@@ -145,13 +145,13 @@ def vehicle_biases(observations, reference_vehicles=None, iterations: int = 20) 
         b = new
     refs = [v for v in (reference_vehicles or vehicles) if v in b]
     if reference_vehicles and not refs:
-        raise InputError(f"vehicle_biases: none of the reference vehicles {list(reference_vehicles)} "
-                         "has an observation")
+        raise InputError(f"vehicle_biases: none of the reference vehicles "
+                         f"{list(reference_vehicles)} has an observation")
     shift = float(np.mean([b[v] for v in refs])) if refs else 0.0
     out = {}
     for v in vehicles:
-        r = np.asarray([y - mu[k] - b[v] for k, vals in shared.items() for w, y in vals if w == v]) \
-            if shared else np.zeros(0)
+        r = np.asarray([y - mu[k] - b[v] for k, vals in shared.items() for w, y in vals
+                        if w == v])
         if r.size:
             sd = 1.4826 * float(np.median(np.abs(r - np.median(r))))
             out[v] = VehicleBias(float(np.exp(b[v] - shift)), 1.2533 * sd / np.sqrt(r.size),
@@ -255,9 +255,10 @@ def fuse_link(registration: LinkRegistration, pieces: list[PassPiece], biases: d
                                      f"(> {MAX_RESIDUAL_RATIO:g})"))
                 elif abs(ratio) > MAX_IRI_LOG_RATIO:
                     new_keep[q] = False
+                    limit = 100 * (np.exp(MAX_IRI_LOG_RATIO) - 1)
                     rejected.append((ids[q], f"outlier: its IRI over the link is "
                                      f"{100 * (np.exp(ratio) - 1):+.0f} % against the other "
-                                     f"passes' median (beyond +-{100 * (np.exp(MAX_IRI_LOG_RATIO) - 1):.0f} %)"))
+                                     f"passes' median (beyond +-{limit:.0f} %)"))
             if (new_keep == keep).all():
                 break
             keep = new_keep

@@ -25,8 +25,21 @@ neighbours in lag and in scale. Quality: ``correlation`` the peak's Pearson corr
 the overlap; ``sharpness`` the peak less the highest correlation more than ``side_m`` from it
 (a periodic or featureless road, or the wrong road, has no single clear peak).
 
-Measured figures are in ``bench/bench_fleet_fusion.py``'s docstring and
-:mod:`roadpipe.fleet.fusion`'s.
+The distance scale is the pass's against the others'. The wheelbase-delay estimate
+(:func:`roadpipe.estimators.selfcal.estimate_distance_scale`, ``roadpipe reconstruct
+--distance-scale auto``) is a record's absolute scale from its accelerations alone, for a
+record without GPS; here every pass has GPS, whose stationing errors average out over the
+passes, so the consensus sets the absolute frame and the profiles give each pass's scale
+against it, without a vehicle model.
+
+Measured (``bench/bench_fleet_fusion.py``: 4 seeds, 60 passes of 3 km each by four cars, REAL
+range-model reconstructions, GPS 5 m at 1 Hz map-matched; links 430-800 m): of 1253 pieces
+1219 aligned (32 overlapped the reference by less than 80 m — a pass that only clips a link —
+and 2 had a peak correlation below 0.5); their GPS stationing was off by 0.94 m rms (median
+piece); registered, each pass's station error about the link's common offset (the passes
+registered *to each other*) 0.094 m rms median, 0.19 m p90, 0.12 m over all samples; against
+the true stations (the consensus frame's own error included) 0.20 m median, 0.43 m p90,
+0.26 m over all samples.
 """
 
 from __future__ import annotations
@@ -289,7 +302,8 @@ def register_link(pieces: list[PassPiece], link_length_m: float, dx_m: float = 0
     """Register every pass's piece over one link to the others.
 
     Round 0: the reference is the longest piece (if the others' median peak correlation with
-    it is below ``min_correlation``, the next longest, up to five; the best of them kept). Rounds 1..``rounds``: each piece aligned again, now to the mean of the
+    it is below ``min_correlation``, the next longest, up to five; the best of them kept).
+    Rounds 1..``rounds``: each piece aligned again, now to the mean of the
     *other* aligned pieces on the link's grid (itself left out, so it is not aligned to its own
     noise), within a search narrowed to 2 m and 0.1 % of scale. A piece whose quality falls below
     ``min_correlation``, ``min_sharpness`` or ``min_overlap_m`` (see :func:`align_profiles`) is
