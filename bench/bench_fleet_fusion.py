@@ -16,7 +16,47 @@ runs: ``record_from_logger`` -> ``to_grid`` -> ``reconstruct_record``); the fixe
 (:func:`roadpipe.fleet.matching.match_track`), the profile cut per link by that stationing,
 registered per link (:func:`roadpipe.fleet.registration.register_link`) and fused
 (:func:`roadpipe.fleet.fusion.fuse_network`). No stand-in: every figure below is from real
-reconstructions.
+reconstructions (a pass takes ~2.5 CPU-s to simulate, reconstruct and match; a seed's 60
+passes ~75 s on 2 cores, cached in ``--cache``).
+
+The interval's three figures (one pass's log-IRI sd, the spread once the vehicles' biases are
+removed, the floor) are fitted on calibration seeds 100 and 101 (mean square error = floor^2 +
+spread^2 / n for n >= 2) and then used on seeds 0-3, which alone are reported below. A fleet of
+n passes per link: for each link, n of the passes covering >= 80 % of it, drawn at random (3
+draws per seed); registered, biases estimated and fused from those passes only; a segment is
+scored when all n cover it. Measured (2026-12-25, 4 seeds x 3 draws, 60 passes per seed):
+
+Registration, links 430-800 m: 1219 of 1253 pieces aligned (32 overlapped the reference by
+< 80 m, 2 peak correlation < 0.5); station error rms per piece, median / p90 / over all
+samples: GPS stationing 0.94 m (median); registered to each other 0.094 / 0.19 / 0.12 m
+(target <= 0.5 m); against the truth (the consensus frame's error included) 0.20 / 0.43 /
+0.26 m. Distance scale error rms 0.30 % as logged, 0.066 % registered.
+
+100 m IRI error [%] against the number of passes per link:
+
+==  ========  ==========  =====  ======  ========  ==========================
+n   segments  median |e|  p90    median  coverage  without bias removal: med,
+                                 e                 p90
+==  ========  ==========  =====  ======  ========  ==========================
+1        612        7.11  13.26   +2.16     0.876  7.56, 13.32
+2        605        2.02   5.27   +1.28     0.848  4.65, 9.88
+5        592        1.45   3.78   +1.02     0.909  3.21, 8.29
+10       571        1.40   3.76   +1.16     0.881  2.99, 6.31
+20       397        1.33   3.38   +1.18     0.894  2.27, 4.50
+==  ========  ==========  =====  ======  ========  ==========================
+
+(coverage: share of segments whose 90 % interval holds the true IRI; target 85-95 %.) With
+10 passes: median 1.40 % (target <= 2 %), p90 3.76 % (<= 5 %), coverage 0.88. One pass is off
+by its vehicle's calibration (on calibration seed 100 single passes' median error was car0
+-1.7 %, car1 -10.7 %, car2 +3.5 %, car3 +8.0 %); two passes from different cars already
+remove most of it. It stops improving at about 5 passes: from 5 to 20
+the median goes 1.45 -> 1.33 %, because what is left is shared by every pass — the fleet's
+mean calibration (+1.1 % median: the fleet sees each car against the others, not their mean
+against the road) and the reconstruction's own error on each stretch of road, which cars that
+respond alike repeat. 10 m IRI (the same fleets): median 9.0, 5.4, 4.3, 3.7, 3.1 % and
+coverage 0.90, 0.83, 0.84, 0.86, 0.89 for n = 1, 2, 5, 10, 20 — still improving at 20, its
+floor (0.045 in log against 0.019 at 100 m) reached later. No pass was rejected as an outlier
+(none was one).
 
     .venv/bin/python bench/bench_fleet_fusion.py [--seeds 4] [--passes 60] [--jobs 2]
 """
