@@ -8,7 +8,7 @@
 # c.o.g. (declared there, `sensors:`), so the simulation of its training drives, its
 # calibration and its range model all see the sensor where it is. The example's logger files
 # come from another bus: the data sheet x U(0.9, 1.1) per mass, stiffness and damping
-# (example.true_vehicle), the sensor at the same place, carrying 0-40 % of its unladen mass
+# (example.true_vehicle), its c.o.g. 0.1 m further forward, the sensor where it is, carrying 0-40 % of its unladen mass
 # in passengers, at 10-50 km/h with slow-downs to a crawl at stops.
 # Measured: see config/README.md, "The city bus".
 results_dir: results/survey_bus
@@ -26,14 +26,15 @@ drive_conditions:
   payload_range: [0.0, 0.4]  # passengers: 0-40 % of the unladen gross mass (0-4.6 t)
 
 range_linear:
-  speed_basis: {centre_kmh: 34.0, scale_kmh: 26.0, degree: 3}
+  # a cubic in ln(speed), s = 0 at 22 km/h and 1 at 60 (config/README.md, "The city bus")
+  speed_basis: {centre_kmh: 22.0, scale_kmh: 38.0, degree: 3, variable: log_speed}
 
 # The calibration run: the empty bus (driver only) at 30 km/h over the 2 km known stretch.
 calibration:
   speed_kmh: 30.0
 
 example:
-  true_vehicle: {uncertainty: 0.10, seed: 9700}
+  true_vehicle: {uncertainty: 0.10, seed: 9700, cog_shift_m: 0.1}   # its c.o.g. 0.1 m ahead of the sheet's
   seed: 9750
   speed_range_kmh: [10.0, 50.0]
   sinusoid_kmh: [10.0, 50.0]

@@ -258,6 +258,8 @@ properties:
           vehicle: {type: string, minLength: 1}
           uncertainty: {type: number, minimum: 0, exclusiveMaximum: 0.5}
           seed: {type: integer}
+          # the true car's c.o.g. this far [m] ahead of the data sheet's (default 0)
+          cog_shift_m: {type: number, minimum: -2, maximum: 2}
         required: [uncertainty, seed]
       # drive_conditions overridden for the example's survey files
       iso_classes: {$ref: "#/definitions/iso_classes"}

@@ -121,7 +121,14 @@ def true_vehicle(cfg: dict) -> dict:
     car; nothing downstream sees it (no inverse crime). With ``vehicle: unknown`` (no data
     sheet) the example's data sheet is ``example.true_vehicle.vehicle`` instead, which only the
     example's simulation sees.
+
+    ``cog_shift_m`` (default 0): the true car's c.o.g. that far [m] ahead of the data sheet's,
+    the body and its sensors where they are
+    (:func:`roadpipe.estimators.selfcal.shifted_cog_parameters`): a data sheet's c.o.g. is a
+    design value, the loaded car's is not.
     """
+    from roadpipe.estimators.selfcal import shifted_cog_parameters
+
     tv = cfg["example"]["true_vehicle"]
     sheet = tv.get("vehicle", cfg["vehicle"])
     if sheet == UNKNOWN_VEHICLE:
@@ -129,6 +136,7 @@ def true_vehicle(cfg: dict) -> dict:
                          "example.true_vehicle.vehicle (a parameter file); give one")
     out = vehicle.nominal_parameters(vehicle.load_parameters(sheet),
                                      uncertainty=float(tv["uncertainty"]), seed=int(tv["seed"]))
+    out = shifted_cog_parameters(out, float(tv.get("cog_shift_m", 0.0)))
     out["name"] = f"{out.get('name', 'vehicle')}_true_example"
     return out
 
