@@ -24,6 +24,7 @@ all: $(STAMP)
 
 ## make test: install, then run the test suite (unit tests and the small-config workflow)
 test: $(STAMP)
+	sh tests/setup_chromium.sh
 	PATH=$(abspath $(BIN)):$$PATH $(BIN)/python -m pytest
 
 ## make test-fast: the unit tests only (no slow, workflow or Slurm tests), for the edit loop;
