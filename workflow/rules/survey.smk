@@ -1,119 +1,4 @@
-# The survey's rules (workflow/Snakefile.survey). Paths under config["results_dir"]
-# (default results/survey).
-import json
-from pathlib import Path
-
-from roadpipe.applications import survey as _survey
-from roadpipe.applications import survey_example as _survey_example
-from roadpipe.applications import survey_model as _survey_model
-from roadpipe.physics.vehicle import load_parameters
-from roadpipe.applications.workflow_support import code_hash
-
-SURVEY = config.get("results_dir", "results/survey")
-REPO = Path(workflow.basedir).parent
-SURVEY_SRC = REPO / "src" / "roadpipe"
-SURVEY_SCRIPTS = REPO / "workflow" / "scripts"
-# which parts of the simulated example run (its logger files, its calibration stretch); the
-# Snakefile's check_example has checked those parts and nothing else
-SURVEY_EXAMPLE_USE = _survey_example.example_use(config)
-# vehicle: unknown (no vehicle model): the range model is trained on the calibration drives
-# alone (rule survey_model_unknown); too few of them, or too narrow a speed span, is refused here
-_survey_model.check_calibration_set(config)
-SURVEY_UNKNOWN = _survey_model.is_unknown_vehicle(config)
-# The user's own files (config survey_files / calibration_files; roadpipe.applications.survey): None = the
-# simulated example. A drive is named by its (first) file's stem: {drive: [its files]}, the
-# back-to-back files of one trip one drive with logger.join: consecutive (decided here from each
-# file's first and last time rows, roadpipe.applications.survey.user_survey_drives); the
-# example's files are never joined.
-SURVEY_USER = _survey.user_survey_drives(config)
-SURVEY_USER_CAL = _survey_model.user_calibration_set(config)
-try:
-    # the NOMINAL (data-sheet) vehicle the user believes in: calibration starts from it
-    SURVEY_VEHICLE = None if SURVEY_UNKNOWN else json.loads(json.dumps(
-        load_parameters(config["vehicle"]), sort_keys=True))
-    # the example's TRUE car (example.true_vehicle): drives the logger files and the
-    # calibration run; only the example's simulation rules see it (the user's survey and
-    # calibration files: nothing is simulated, no example data sheet is needed)
-    SURVEY_TRUE_VEHICLE = json.loads(json.dumps(_survey_example.true_vehicle(config), sort_keys=True)) \
-        if any(SURVEY_EXAMPLE_USE.values()) else None
-except ValueError as _exc:
-    raise ValueError(f"survey config: {_exc}") from None
-SURVEY_EXAMPLE = _survey.example_files(config) if SURVEY_EXAMPLE_USE["survey"] else []
-SURVEY_FILES = list(SURVEY_USER) if SURVEY_USER else [f["name"] for f in SURVEY_EXAMPLE]
-# the rules' params: the user's file lists are inputs, not parameters (a model does not
-# rerun because the survey's file list changed); the per-drive output keys (profile_format,
-# localized: roadpipe.applications.survey.drive_exports; write_normalised, drive_netcdf:
-# roadpipe.applications.survey.process_drive) reach the survey_drive_<k> rules alone, so changing them reruns the drive
-# jobs, not the calibration, training or model
-SURVEY_EXPORT_KEYS = ("profile_format", "localized", "write_normalised", "drive_netcdf")
-# logger.join / join_max_gap_s decide the drives (their files), not how a file is read: not in
-# the calibration's, training's or model's params; the drive jobs get them with survey_files
-SURVEY_JOIN_KEYS = ("join", "join_max_gap_s")
-SURVEY_CFG = json.loads(json.dumps({k: ({kk: vv for kk, vv in v.items() if kk not in SURVEY_JOIN_KEYS}
-                                        if k == "logger" and isinstance(v, dict) else v)
-                                    for k, v in config.items()
-                                    if k not in ("survey_files", "calibration_files",
-                                                 "drives_per_job", *SURVEY_EXPORT_KEYS)},
-                                   sort_keys=True))
-SURVEY_DRIVE_CFG = json.loads(json.dumps(
-    {**SURVEY_CFG, **{k: config[k] for k in SURVEY_EXPORT_KEYS if k in config}}, sort_keys=True))
-if SURVEY_USER:
-    SURVEY_DRIVE_CFG["logger"].update({k: config["logger"][k] for k in SURVEY_JOIN_KEYS
-                                       if config["logger"].get(k) is not None})
-SURVEY_FIGURE_NAMES = ("iri_along", "iri_by_class", "map")
-SURVEY_REPORT = "Survey"
-
-
-def sres(*parts):
-    return str(Path(SURVEY, *parts))
-
-
-def sbench(name):
-    """A rule's benchmark TSV (wall time, peak RSS, CPU time): what
-    config/profiles/slurm/resources_from_benchmarks.py --survey-run reads."""
-    return sres("benchmarks", f"{name}.tsv")
-
-
-# The calibration drives: the user's (calibration_files) or the example's simulated runs over
-# its known stretch (one run, or calibration.runs; roadpipe.applications.survey_example.example_calibration_set).
-SURVEY_EXAMPLE_CAL = (_survey_example.example_calibration_set(config, SURVEY)
-                      if SURVEY_EXAMPLE_USE["calibration"] else [])
-SURVEY_CAL_SET = SURVEY_USER_CAL or SURVEY_EXAMPLE_CAL
-SURVEY_CAL_LOGGERS = [e["logger"] for e in SURVEY_CAL_SET]
-SURVEY_CAL_PROFILES = [e["profile"] for e in SURVEY_CAL_SET]
-# each run's start on its profile as known (a calibration_files entry's offset_m; None: not known)
-SURVEY_CAL_OFFSETS = [e.get("offset_m") for e in SURVEY_CAL_SET]
-
-
-def survey_logger(drive):
-    """A drive's logger files: the user's (survey_files; several when joined, in time order)
-    or the example's simulated one."""
-    if SURVEY_USER:
-        return list(SURVEY_USER[drive])
-    return [sres("example", "logger", f"{drive}.csv")]
-
-
-# The drives in batches of drives_per_job, one job (one process: one start-up, one model
-# load) per batch. Each batch is its own rule, survey_drive_<k> (a job's outputs
-# must share one wildcard pattern, so the batches cannot be instances of one rule). Changing
-# drives_per_job regroups the jobs, reruns nothing else; adding a file reruns its batch.
-SURVEY_BATCHES = _survey.drive_batches(
-    SURVEY_FILES, config.get("drives_per_job", _survey.DRIVES_PER_JOB))
-
-
-def survey_code(script):
-    return code_hash(SURVEY_SCRIPTS / script, SURVEY_SRC)
-
-
-def survey_outputs():
-    return [sres("survey", "segments.csv"), sres("survey", "segments.geojson"),
-            sres("survey", "drives.csv"), sres("survey", "calibration.json"),
-            sres("survey", "repeatability.csv"), sres("survey", "localized.csv"),
-            *[sres("survey", "figures", f"{name}.png") for name in SURVEY_FIGURE_NAMES],
-            # against the simulated truth: the example only (real files have none)
-            *([] if SURVEY_USER else [sres("survey", "accuracy.md")])]
-
-
+# The survey's rules (workflow/Snakefile.survey; settings and helpers in rules/survey_common.smk).
 # the example's calibration stretch: only without calibration_files
 if SURVEY_EXAMPLE_USE["calibration"]:
 
@@ -132,6 +17,8 @@ if SURVEY_EXAMPLE_USE["calibration"]:
             sres("logs", "survey_calibration_logs.log"),
         benchmark:
             sbench("survey_calibration_logs")
+        conda:
+            "../envs/roadpipe.yaml"
         script:
             "../scripts/survey_calibration_logs.py"
 
@@ -160,6 +47,8 @@ rule survey_calibrate:
         sres("logs", "survey_calibrate.log"),
     benchmark:
         sbench("survey_calibrate")
+    conda:
+        "../envs/roadpipe.yaml"
     script:
         "../scripts/survey_calibrate.py"
 
@@ -177,6 +66,8 @@ rule survey_training:
         sres("logs", "survey_training.log"),
     benchmark:
         sbench("survey_training")
+    conda:
+        "../envs/roadpipe.yaml"
     script:
         "../scripts/survey_training.py"
 
@@ -204,6 +95,8 @@ rule survey_model:
         sres("logs", "survey_model.log"),
     benchmark:
         sbench("survey_model")
+    conda:
+        "../envs/roadpipe.yaml"
     script:
         "../scripts/survey_model.py"
 
@@ -234,6 +127,8 @@ if SURVEY_UNKNOWN:
             sres("logs", "survey_model_unknown.log"),
         benchmark:
             sbench("survey_model_unknown")
+        conda:
+            "../envs/roadpipe.yaml"
         script:
             "../scripts/survey_model_unknown.py"
 
@@ -258,6 +153,8 @@ if SURVEY_EXAMPLE_USE["survey"]:
             sres("logs", "survey_logs_{drive}.log"),
         benchmark:
             sbench("survey_logs_{drive}")
+        conda:
+            "../envs/roadpipe.yaml"
         script:
             "../scripts/survey_logs.py"
 
@@ -292,7 +189,7 @@ for _batch, _drives in SURVEY_BATCHES.items():
             status=[sres("drives", d, "status.json") for d in _drives],
         params:
             cfg=SURVEY_DRIVE_CFG,
-            models_dir=sres("models"),
+            models_dir=lambda w, input: str(Path(input.manifest).parent),
             drives=list(_drives),
             # each drive's logger files (one, or the back-to-back files of one trip)
             files=[survey_logger(d) for d in _drives],
@@ -304,6 +201,8 @@ for _batch, _drives in SURVEY_BATCHES.items():
             sbench(_batch)
         group:
             "survey_drives"
+        conda:
+            "../envs/roadpipe.yaml"
         script:
             "../scripts/survey_drive.py"
 
@@ -325,6 +224,8 @@ rule survey_table:
         sres("logs", "survey_table.log"),
     benchmark:
         sbench("survey_table")
+    conda:
+        "../envs/roadpipe.yaml"
     script:
         "../scripts/survey_table.py"
 
@@ -347,6 +248,8 @@ rule survey_localized:
         sres("logs", "survey_localized.log"),
     benchmark:
         sbench("survey_localized")
+    conda:
+        "../envs/roadpipe.yaml"
     script:
         "../scripts/survey_localized.py"
 
@@ -368,6 +271,8 @@ rule survey_repeatability:
         sres("logs", "survey_repeatability.log"),
     benchmark:
         sbench("survey_repeatability")
+    conda:
+        "../envs/roadpipe.yaml"
     script:
         "../scripts/survey_repeatability.py"
 
@@ -392,6 +297,8 @@ rule survey_figures:
         sres("logs", "survey_figures.log"),
     benchmark:
         sbench("survey_figures")
+    conda:
+        "../envs/roadpipe.yaml"
     script:
         "../scripts/survey_figures.py"
 
@@ -422,5 +329,7 @@ if not SURVEY_USER:
             sres("logs", "survey_accuracy.log"),
         benchmark:
             sbench("survey_accuracy")
+        conda:
+            "../envs/roadpipe.yaml"
         script:
             "../scripts/survey_accuracy.py"
