@@ -161,8 +161,9 @@ def segments_frame(network: Network, fused, segment_m: float = 100.0, last_pass=
     geopandas.GeoDataFrame
         Columns :data:`SEGMENT_COLUMNS`: ``start_m``/``end_m`` [m] along the link (the last
         segment ends at the link's end), ``iri_m_per_km`` and its interval ``iri_low``/
-        ``iri_high`` [m/km] (the fusion's level, 90 % by default), ``iri_class`` (ISO 8608
-        letter or ""; module docstring), ``passes`` covering the segment wholly, ``last_pass``,
+        ``iri_high`` [m/km] (the fusion's level, 90 % by default; NaN on the link's last,
+        shorter segment, which the fusion does not report), ``iri_class`` (ISO 8608 letter or
+        ""; module docstring), ``passes`` covering the segment wholly, ``last_pass``,
         ``trend_per_year`` [m/km/yr]; geometry the segment's piece of the link (EPSG:4326).
     """
     import geopandas as gpd   # noqa: PLC0415 -- heavy; only the writers need it
@@ -192,11 +193,19 @@ def segments_frame(network: Network, fused, segment_m: float = 100.0, last_pass=
             classes = _classes(lf.grid_m, lf.elevation_m, starts, ends, np.isfinite(iri),
                                band_cpm, nperseg)
         else:
-            n = max(1, int(math.ceil(L / segment_m - 1e-9)))
-            starts = np.arange(n) * float(segment_m)
-            ends = np.minimum(starts + segment_m, L)
-            iri = low = high = np.full(n, np.nan)
-            passes, classes = np.zeros(n, int), [""] * n
+            starts = ends = iri = low = high = np.zeros(0)
+            passes, classes = np.zeros(0, int), []
+        # the rest of the link (all of it without a fusion; the fusion reports whole segments
+        # only, so its last, shorter one): no IRI, no class, no pass over it wholly
+        n_all = max(1, int(math.ceil(L / segment_m - 1e-9)))
+        if starts.size < n_all:
+            extra = np.arange(starts.size, n_all) * float(segment_m)
+            nan = np.full(extra.size, np.nan)
+            starts = np.concatenate([starts, extra])
+            ends = np.concatenate([ends, np.minimum(extra + segment_m, L)])
+            iri, low, high = (np.concatenate([a, nan]) for a in (iri, low, high))
+            passes = np.concatenate([passes, np.zeros(extra.size, int)])
+            classes = list(classes) + [""] * extra.size
         n = starts.size
         cols["link_id"] += [link_id] * n
         cols["segment"] += list(range(n))
