@@ -313,6 +313,23 @@ def _legend_html(counts: dict) -> str:
             'font:12px sans-serif"><b>ISO 8608 class (segments)</b>' + items + '</div>')
 
 
+def _FitBounds(bounds):
+    """The map fitted to ``bounds`` [[lat, lon] south-west, north-east] at once: folium's
+    fit_bounds animates the zoom from its start zoom, and a page looked at (or screenshot)
+    during the animation shows the canvas scaled and blurred."""
+    from branca.element import MacroElement   # noqa: PLC0415 -- see write_map
+    from jinja2 import Template   # noqa: PLC0415
+
+    el = MacroElement()
+    el._name = "FitBoundsNow"
+    el._template = Template(
+        "{% macro script(this, kwargs) %}"
+        "{{ this._parent.get_name() }}.fitBounds(" + json.dumps(bounds) +
+        ", {animate: false, padding: [10, 10]});"
+        "{% endmacro %}")
+    return el
+
+
 def write_map(gdf, path, tiles=None, title: str = "Road condition", weight: float = 4.0,
               digits: int = 6) -> Path:
     """Write :func:`segments_frame`'s frame as a self-contained interactive HTML map, atomically.
@@ -379,7 +396,7 @@ def write_map(gdf, path, tiles=None, title: str = "Road condition", weight: floa
             aliases=["link", "segment", "IRI [m/km]", "90 % interval [m/km]", "ISO class",
                      "passes", "last pass", "trend [m/km/yr]"], localize=False, labels=True))
     layer.add_to(m)
-    m.fit_bounds([[b[1], b[0]], [b[3], b[2]]])
+    _FitBounds([[b[1], b[0]], [b[3], b[2]]]).add_to(m)
     counts = {c: int((gdf["iri_class"].fillna("") == c).sum()) for c in [*ISO_CLASSES, ""]}
     root.html.add_child(Element(_legend_html({c: n for c, n in counts.items() if n})))
     text = root.render()
