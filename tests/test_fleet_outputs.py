@@ -230,3 +230,29 @@ def test_map_draws_offline_in_headless_chromium(small, tmp_path):
     for c in counts.index:
         if c:
             assert colour_pixels(ctl, outputs.CLASS_COLOURS[c]) < 150, c
+
+
+@pytest.mark.skipif(_chromium() is None, reason="no chromium on PATH (tests/setup_chromium.sh "
+                    "installs it as root with apt-get; `make test` runs it)")
+def test_map_popup_shows_the_segment(small, tmp_path):
+    _, _, gdf = small
+    text = outputs.write_map(gdf, tmp_path / "map.html").read_text()
+    layer = re.search(r"(geo_json_[0-9a-f]+)\.addTo", text).group(1)
+    k = int(np.flatnonzero(gdf.iri_m_per_km.notna().to_numpy())[3])
+    # a click on the segment (the popup is bound on the layer, opened by its child's click)
+    opener = (f"<script>var s = {layer}.getLayers()[{k}];"
+              f"s.fire('click', {{latlng: s.getCenter()}}, true);</script>")
+    at = text.rindex("</html>")
+    (tmp_path / "popup.html").write_text(text[:at] + opener + text[at:])
+    cmd = [_chromium(), "--headless", "--disable-gpu", "--no-sandbox", "--no-first-run",
+           "--proxy-server=127.0.0.1:9", f"--user-data-dir={tmp_path / 'profile'}",
+           "--window-size=1000,800", "--dump-dom", (tmp_path / "popup.html").as_uri()]
+    dom = subprocess.run(cmd, check=True, capture_output=True, text=True, timeout=120,
+                         env=dict(os.environ, DBUS_SESSION_BUS_ADDRESS="disabled:")).stdout
+    assert 'class="leaflet-popup-content"' in dom, "no popup opened"
+    popup = dom[dom.index('class="leaflet-popup-content"'):]
+    popup = popup[:popup.index('class="leaflet-popup-tip')]
+    r = gdf.iloc[k]
+    for want in (r.link_id, f"{r.iri_m_per_km:.2f}", f"{r.iri_low:.2f}-{r.iri_high:.2f}",
+                 r.iri_class, "IRI [m/km]", "passes"):
+        assert want in popup, (want, popup[:500])
