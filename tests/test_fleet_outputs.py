@@ -119,6 +119,10 @@ def test_segments_frame_refusals(small):
         outputs.segments_frame(net, {"X9": fused["L1"]})
     with pytest.raises(InputError, match="5 segments but 2 values"):
         outputs.segments_frame(net, fused, trend_per_year={"L1": [0.1, 0.2]})
+    with pytest.raises(InputError, match="must be"):
+        outputs.segments_frame(net, fused, last_pass="2026-12-01")
+    with pytest.raises(InputError, match="not in the network"):
+        outputs.segment_geometries(net, "X9", [0.0], [100.0])
 
 
 @pytest.mark.parametrize("suffix", [".gpkg", ".geojson"])

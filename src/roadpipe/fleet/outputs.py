@@ -115,7 +115,10 @@ def _classes(grid_m, elevation_m, starts, ends, ok, band_cpm, nperseg) -> list[s
 
 
 def _per_segment(value, link_id, n, default):
-    v = (value or {}).get(link_id, default) if isinstance(value, dict) else default
+    if value is not None and not isinstance(value, dict):
+        raise InputError(f"outputs: last_pass / trend_per_year must be {{link id: value}}, "
+                         f"got {type(value).__name__}")
+    v = (value or {}).get(link_id, default)
     if isinstance(v, (list, tuple, np.ndarray, pd.Series)):
         if len(v) != n:
             raise InputError(f"outputs: link {link_id!r} has {n} segments but {len(v)} values")
@@ -175,7 +178,7 @@ def segments_frame(network: Network, fused, segment_m: float = 100.0, last_pass=
     if unknown:
         raise InputError(f"outputs: fused links not in the network: {', '.join(unknown[:5])}")
     cols = {c: [] for c in SEGMENT_COLUMNS}
-    local = []
+    geoms = []
     for link_id, link in network.links.items():
         L = link.length_m
         lf = links.get(link_id)
@@ -219,13 +222,11 @@ def segments_frame(network: Network, fused, segment_m: float = 100.0, last_pass=
         cols["last_pass"] += [_date_text(v) for v in _per_segment(last_pass, link_id, n, None)]
         cols["trend_per_year"] += [float(v) for v in
                                    _per_segment(trend_per_year, link_id, n, np.nan)]
-        geom = link.geometry
-        local += [substring(geom, a, b) for a, b in zip(starts, ends)]
+        geoms += segment_geometries(network, link_id, starts, ends)
     frame = pd.DataFrame(cols)
     frame["segment"] = frame["segment"].astype(int)
     frame["passes"] = frame["passes"].astype(int)
-    return gpd.GeoDataFrame(frame, geometry=_to_wgs84(network, local) if local else [],
-                            crs="EPSG:4326")
+    return gpd.GeoDataFrame(frame, geometry=geoms, crs="EPSG:4326")
 
 
 def write_segments(gdf, path) -> Path:
