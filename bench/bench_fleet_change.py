@@ -15,7 +15,38 @@ passes covering >= 80 % of it (drawn ``--draws`` times); all registered together
 (:func:`roadpipe.fleet.fusion.vehicle_biases`), the deterioration test per 100 m segment
 (:func:`roadpipe.fleet.change.link_change`, alpha 0.05) and new localized events
 (:func:`roadpipe.fleet.change.link_events`). A null: the 60 before passes alone, split at
-random into 10 "before" and 10 "after" — no road changed.
+random into 10 "before" and 10 "after" — no road changed. Segments scored: those covered
+wholly by >= 8 passes in each window. No stand-in: every figure is from real reconstructions
+(the after passes ~50 s a seed on 2 cores, cached; the analysis ~6 min for 4 seeds x 3 draws).
+
+Measured (2026-12-25, seeds 0-3, 3 draws of 10 + 10 passes per link, alpha 0.05 per segment):
+
+====================  ========  =======  ==========  ==============  ================
+100 m segments        segments  flagged  true ratio  measured ratio  flagged per seed
+====================  ========  =======  ==========  ==============  ================
+planted +20 %              120    1.000       1.196           1.190  1.000-1.000
+unchanged (planted         195    0.056       1.000           0.994  0.000-0.130
+world)
+null split (no            427    0.054       1.000           1.000  0.021-0.092
+change at all)
+neighbour of a             214    0.093       1.000           0.998  0.017-0.228
+planted segment
+holding a pothole           87    0.931       1.147           1.185  0.833-1.000
+====================  ========  =======  ==========  ==============  ================
+
+One pass's pooled log-IRI sd 0.0275 (the fusion's prior 0.026): the difference of two
+10-pass means has se 0.012, so a +3.6 % change is found with 90 % power at alpha 0.05; +20 %
+is 15 se. Unchanged segments flagged 0.55 per km (alpha's 0.50); Benjamini-Hochberg at
+q 0.05 over all segments keeps the planted 1.000 and flags 0.026 of the unchanged. The
+neighbours of a planted segment (true ratio 1.000-1.005: the IRI's and the reconstruction's
+memory carry a few metres of the change over) are flagged 9 %.
+
+Potholes (width 1 m), 10 new passes against the fused reference of the 10 before:
+3 cm found 60 of 60, 5 cm 60 of 60; station error median 0.20 / 0.23 m, max 0.72 m (target
+2 m); apparent depth (the new passes' mean difference, as reconstructed) median 2.6 / 4.4 cm;
+shown by median 10 of 10 passes (min 7). False events: 1 in 75 km of links with potholes
+planted (after the shadow rule; without it the ringing 9-18 m after a pothole gave ~0.4 per
+pothole), 1 in 56 km of the null split.
 
     .venv/bin/python bench/bench_fleet_change.py [--seeds 4] [--after 40] [--jobs 2]
 """
@@ -194,9 +225,12 @@ def evaluate(seed, before_out, after_out, draws, null=False):
                     events.append({"seed": seed, "kind": "hit", "depth": truth[hit[0]][1],
                                    "err": e.station_m - truth[hit[0]][0],
                                    "apparent": e.apparent_depth_m, "passes": e.passes,
+                                   "peak": e.peak_m_per_km,
                                    "km": 0.0})
                 else:
-                    events.append({"seed": seed, "kind": "false", "km": 0.0,
+                    near = any(abs(e.station_m - s0) <= 25.0 for s0, _ in truth)
+                    events.append({"seed": seed, "kind": "false", "km": 0.0, "near": near,
+                                   "peak": e.peak_m_per_km,
                                    "station": e.station_m, "link": link_id, "passes": e.passes})
             for i, f in enumerate(found):
                 if not f:
@@ -268,8 +302,13 @@ def main():
     for name, ev in (("planted world", all_ev), ("null split", null_ev)):
         km = sum(x["km"] for x in ev)
         nf = sum(x["kind"] == "false" for x in ev)
+        near = sum(x["kind"] == "false" and x["near"] for x in ev)
         print(f"  false events, {name}: {nf} in {km:.1f} km of links ({nf / max(km, 1e-9):.2f}"
-              " per km)")
+              f" per km), {near} of them within 25 m of a planted pothole")
+    hits = [x for x in all_ev if x["kind"] == "hit"]
+    print(f"  passes showing a found pothole: median {np.median([x['passes'] for x in hits]):.0f}"
+          f" of 10, min {min(x['passes'] for x in hits)}; its difference's continuous IRI "
+          f"peak median {np.median([x['peak'] for x in hits]):.1f} m/km")
 
 
 if __name__ == "__main__":

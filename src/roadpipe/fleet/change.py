@@ -40,6 +40,13 @@ passes within ``cluster_m`` are one event when at least ``min_passes`` passes ag
 station is the candidates' median, its apparent depth the depth of the new passes' mean
 difference profile there (a reconstruction shrinks a short dip, so this is a lower bound on
 the depth of the road's, not the road's).
+
+Measured on REAL range-model reconstructions (``bench/bench_fleet_change.py``, 4 seeds x 3
+draws, 10 passes before and 10 after per link, alpha 0.05): planted +20 % on a 100 m segment
+flagged 120 of 120 (target >= 90 %); unchanged segments flagged 0.054-0.056 (per seed
+0.00-0.13), i.e. 0.55 per km; one pass's pooled log-IRI sd 0.0275, so +3.6 % is found with
+90 % power. Potholes 1 m wide, 3 and 5 cm deep: 120 of 120 found, station error median
+0.2 m, max 0.72 m (target 2 m), apparent depth 2.6 / 4.4 cm; 1 false event in 75 km.
 """
 
 from __future__ import annotations
@@ -63,6 +70,11 @@ DAYS_PER_YEAR = 365.25
 EVENT_BASE_M = 3.0
 #: Default cluster radius [m]: candidates of different passes within it are one event.
 EVENT_CLUSTER_M = 2.0
+#: An event within this distance [m] of one with a peak 1 / :data:`EVENT_SHADOW_RATIO` times
+#: its own is the stronger one's shadow (ringing after a pothole: seen 9-18 m from 3-5 cm
+#: potholes on real range-model reconstructions) and is not reported.
+EVENT_SHADOW_M = 25.0
+EVENT_SHADOW_RATIO = 0.5
 
 
 def _days(dates) -> np.ndarray:
@@ -312,14 +324,17 @@ def _pass_candidates(diff, dx_m, base_m, n_mad, min_m_per_km):
 def localized_events(grid_m, reference_m, new_profiles_m, dx_m: float = 0.25,
                      base_m: float = EVENT_BASE_M, cluster_m: float = EVENT_CLUSTER_M,
                      min_passes: int | None = None, n_mad: float = 10.0,
-                     min_m_per_km: float = 4.0) -> list[LocalizedEvent]:
+                     min_m_per_km: float = 4.0, shadow_m: float = EVENT_SHADOW_M,
+                     shadow_ratio: float = EVENT_SHADOW_RATIO) -> list[LocalizedEvent]:
     """New localized events (potholes, bumps) in new passes against a reference profile.
 
     ``grid_m`` [m] the link's grid from station 0 at ``dx_m`` [m], ``reference_m`` [m] the
     fused profile of the "before" passes on it, ``new_profiles_m`` (passes, grid) [m] the new
     passes' registered, bias-corrected profiles (NaN off a pass). ``min_passes`` (default: half
     the new passes, at least 2) must show a candidate within ``cluster_m`` [m]. See the module
-    docstring for the method.
+    docstring for the method. An event within ``shadow_m`` [m] of one whose peak is more than
+    ``1 / shadow_ratio`` times its own is that one's shadow (the vehicle's and the
+    reconstruction's ringing after a pothole) and is not reported.
     """
     g = np.asarray(grid_m, float)
     ref = np.asarray(reference_m, float)
@@ -358,7 +373,10 @@ def localized_events(grid_m, reference_m, new_profiles_m, dx_m: float = 0.25,
                  if np.isfinite(mean_diff[win]).any() else float("nan"))
         events.append(LocalizedEvent(station, best_n, depth,
                                      float(np.median([cands[j][1] for j in near]))))
-    return sorted(events, key=lambda e: e.station_m)
+    keep = [e for e in events if not any(
+        abs(o.station_m - e.station_m) <= shadow_m and e.peak_m_per_km < shadow_ratio
+        * o.peak_m_per_km for o in events if o is not e)]
+    return sorted(keep, key=lambda e: e.station_m)
 
 
 def link_events(registration: LinkRegistration, pieces: list[PassPiece], dates: dict, split,
