@@ -18,14 +18,25 @@ a dead proxy (127.0.0.1:9), and three figures are given as medians:
 "Opening in under 2 s" is judged on wall - blank + nothing else: the time a user whose browser
 is running waits; the cold wall time is printed too, it is what a headless check costs here.
 
-Measured (2026-12-25, this 2-core machine, Chromium 156, see the printout of
-``python bench/bench_fleet_map.py``): see the report lines at the end of a run.
+The CPU time of each run (all of Chromium's processes) is printed too: on a shared machine
+the wall times grow with the other load, the CPU time much less.
+
+Measured (2026-12-25, 2 cores shared with other work at load average 7-9, Chromium 156,
+folium 0.20, Leaflet 1.9.3 inline; three runs of 5): 120.4 km, 115 links, 1260 segments;
+segments_frame 0.5-0.9 s, GeoPackage 0.42 MB, link CSV 8 kB, write_map 0.8-1.1 s, map.html
+0.69 MB. Headless screenshot wall 3.4-5.2 s (min 2.04 s), blank page 2.3-2.8 s, so the map's
+own share 0.7-2.6 s; its CPU time 0.19 s over the blank page's (1.01 against 0.82 s). In page:
+the map's script done and its lines drawn 1.1-2.0 s after the navigation started (0.38 s of it
+Leaflet parsed). So under 2 s to open in a running browser holds in these runs except one at
+load 9 (2.6 s), the page's CPU time (0.19 s) says it holds with room on an idle machine; a cold
+headless Chromium (its start alone 2.3-2.8 s here) does not open anything in under 2 s.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import resource
 import shutil
 import statistics
 import subprocess
@@ -87,6 +98,12 @@ def run_chromium(url: str, workdir: Path, mode: list[str]) -> tuple[float, str]:
     return time.perf_counter() - t, res.stdout
 
 
+def cpu_s() -> float:
+    """CPU time [s] (user + system) of the finished child processes so far."""
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
@@ -122,10 +139,14 @@ def main():
     timed.write_text(text[:at] + TIMING_JS + text[at:])
     blank = out / "blank.html"
     blank.write_text("<!DOCTYPE html><html><body></body></html>")
-    wall, base, script, frame = [], [], [], []
+    wall, base, script, frame, cpu_map, cpu_blank = [], [], [], [], [], []
     for k in range(args.repeats):
+        c = cpu_s()
         wall.append(run_chromium(html.as_uri(), out, [f"--screenshot={out / 'map.png'}"])[0])
+        cpu_map.append(cpu_s() - c)
+        c = cpu_s()
         base.append(run_chromium(blank.as_uri(), out, [f"--screenshot={out / 'blank.png'}"])[0])
+        cpu_blank.append(cpu_s() - c)
         _, dom = run_chromium(timed.as_uri(), out, ["--dump-dom"])
         at = dom.find('id="rp-timing">')
         if at >= 0:
@@ -136,6 +157,10 @@ def main():
     print(f"headless Chromium, median of {args.repeats}: wall {med(wall):.2f} s "
           f"(min {min(wall):.2f}, max {max(wall):.2f}); blank page {med(base):.2f} s; "
           f"the map's own share (wall - blank) {med(wall) - med(base):.2f} s")
+    print(f"CPU time of those runs (all Chromium processes, less sensitive to other load): "
+          f"map {med(cpu_map):.2f} s, blank {med(cpu_blank):.2f} s, the map's own "
+          f"{med(cpu_map) - med(cpu_blank):.2f} s; load average {os.getloadavg()[0]:.1f} on "
+          f"{os.cpu_count()} cores")
     if frame:
         print(f"in page: map script done {med(script):.3f} s, lines drawn (next frame) "
               f"{med(frame):.3f} s after the navigation started")
