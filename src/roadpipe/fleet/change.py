@@ -286,9 +286,11 @@ def link_change(registration: LinkRegistration, pieces: list[PassPiece], dates: 
     tests = [deterioration_test(logs[~after, k], logs[after, k], alpha, min_ratio, log_sd, dof)
              for k in range(logs.shape[1])]
     trends = [iri_trend(day, logs[:, k], log_sd) for k in range(logs.shape[1])]
+    before_ids = [i for i, a in zip(ids, after) if not a]
+    after_ids = [i for i, a in zip(ids, after) if a]
     return LinkChange(registration.link_id, float(segment_m),
                       np.arange(logs.shape[1]) * float(segment_m), tests, trends, log_sd, dof,
-                      [i for i, a in zip(ids, after) if not a], [i for i, a in zip(ids, after) if a])
+                      before_ids, after_ids)
 
 
 @dataclass(frozen=True)
