@@ -71,7 +71,9 @@ def test_segments_frame_rows_geometry_and_columns(small):
     assert (gdf[gdf.link_id != "L1"].last_pass == "").all()
     assert (gdf[gdf.link_id == "L2"].trend_per_year == 0.05).all()
     assert gdf[gdf.link_id != "L2"].trend_per_year.isna().all()
-    assert (gdf.iri_low <= gdf.iri_m_per_km).all() or gdf.iri_low.isna().any()
+    fin = gdf.iri_m_per_km.notna()
+    assert fin.sum() > 20 and (gdf.iri_low[fin] < gdf.iri_m_per_km[fin]).all()
+    assert (gdf.iri_class[~fin] == "").all() and (gdf.passes[~fin] == 0).all()
 
 
 def test_class_is_the_surveys_iso_class_of_the_fused_profile(small):
@@ -108,7 +110,8 @@ def test_segments_frame_of_a_real_fusion():
     ok = gdf.iri_m_per_km.notna()
     assert ok.sum() >= 0.5 * len(gdf)
     assert (gdf.passes[ok] == 3).all() and (gdf.iri_class[ok] != "").all()
-    assert ((gdf.iri_low[ok] < gdf.iri_m_per_km[ok]) & (gdf.iri_m_per_km[ok] < gdf.iri_high[ok])).all()
+    low, iri, high = (gdf[c][ok] for c in ("iri_low", "iri_m_per_km", "iri_high"))
+    assert ((low < iri) & (iri < high)).all()
 
 
 def test_segments_frame_refusals(small):
