@@ -25,8 +25,8 @@ Offline map
 -----------
 folium loads Leaflet (and jQuery, Bootstrap, Font Awesome, awesome-markers) from a CDN. The map
 written here loads nothing: its ``default_js``/``default_css`` are emptied and Leaflet 1.9.3
-(the version folium 0.20 asks for; BSD-2-Clause, ``roadpipe/data/leaflet-LICENSE.txt``) is
-inlined from the copy shipped in ``roadpipe/data/`` (neither folium nor branca ships one, and a
+(the version folium 0.20 asks for) is inlined from the dependency XStatic-Leaflet, which ships
+Leaflet's JS and CSS as Python package data (neither folium nor branca ships a copy, and a
 system package would not come with ``pip install``). The segments are one GeoJSON layer drawn on
 a canvas renderer (fast for thousands of lines); the popups and the legend are plain Leaflet and
 HTML. Only a tile layer, if asked for (``tiles=``), needs the network.
@@ -40,7 +40,6 @@ import json
 import math
 import os
 import tempfile
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -294,9 +293,17 @@ def write_link_table(table: pd.DataFrame, path) -> Path:
 
 
 def _leaflet_assets() -> tuple[str, str]:
-    data = resources.files("roadpipe") / "data"
-    return ((data / f"leaflet-{LEAFLET_VERSION}.js").read_text(encoding="utf-8"),
-            (data / f"leaflet-{LEAFLET_VERSION}.css").read_text(encoding="utf-8"))
+    """Leaflet's minified JS and its CSS from XStatic-Leaflet (the JS without its source-map
+    comment: the map file is not inlined, and a page opened offline would ask for it)."""
+    import xstatic.pkg.leaflet as xleaflet
+
+    if xleaflet.VERSION != LEAFLET_VERSION:
+        raise ImportError(f"XStatic-Leaflet {xleaflet.VERSION} installed; the map needs "
+                          f"Leaflet {LEAFLET_VERSION} (pyproject.toml pins it)")
+    data = Path(xleaflet.BASE_DIR)
+    js = (data / "leaflet.js").read_text(encoding="utf-8")
+    js = "\n".join(line for line in js.splitlines() if not line.startswith("//# sourceMappingURL"))
+    return js, (data / "leaflet.css").read_text(encoding="utf-8")
 
 
 def _fmt(v, digits=2) -> str:
