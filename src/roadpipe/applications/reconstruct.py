@@ -88,7 +88,8 @@ def run(input_path, out_dir, *, speed_kmh=None, models_dir="results/models",
     :class:`roadpipe.reconstruction.methods.KalmanSettings`. ``profile_format="erd"`` also
     writes ``profile.erd``; ``figures=False`` leaves out the PNGs, ``netcdf=False`` profile.nc.
     ``profile_out``: a dict that gets the written profile's arrays (``distance_m``,
-    ``elevation_m``, ``speed_kmh``). ``units``: the record's forced units
+    ``elevation_m``, ``speed_kmh``) and the record's stationed distance at each of its
+    samples (``record_distance_m``: the fleet puts its GPS fixes on the profile with it). ``units``: the record's forced units
     (``--accel-units`` ... ``--gravity``; :func:`roadpipe.reconstruction.readers.read_record`).
     ``distance_scale`` (``--distance-scale``): None / "none", a number multiplying the
     record's distances, or "auto" (:func:`roadpipe.reconstruction.stationing.estimate_record_scale`
@@ -202,7 +203,8 @@ def run(input_path, out_dir, *, speed_kmh=None, models_dir="results/models",
                          span=span, resampling=note, assessment=assessment, warnings=warnings,
                          notes=notes)
     if profile_out is not None:
-        profile_out.update(distance_m=xs, elevation_m=zs, speed_kmh=vs)
+        profile_out.update(distance_m=xs, elevation_m=zs, speed_kmh=vs,
+                           record_distance_m=np.asarray(rec.distance_m, float))
     say(f"writing {out_dir}/")
     std = rc.elevation_std_m[span] if rc.elevation_std_m is not None else None
     write_outputs(out_dir, xs, zs, result, summary, speed_kmh=vs, profile_format=profile_format,

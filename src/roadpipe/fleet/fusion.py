@@ -281,49 +281,69 @@ def fuse_link(registration: LinkRegistration, pieces: list[PassPiece], biases: d
     fused = np.where(wsum > 0, np.where(have, stack * w[:, None], 0.0).sum(0) /
                      np.where(wsum > 0, wsum, 1.0), np.nan)
     kept = np.flatnonzero(keep)
-    z = float(norm.ppf(0.5 + 0.5 * level))
-    out, log_sds, iri_weights = {}, {}, np.ones(kept.size)
+    out, log_sds, iri_weights = {}, {}, None
     for seg in sorted(segments_m, reverse=True):     # the longest first: it sets the weights
         logs = np.array([np.log(segment_iri(stack[q], dx_m, seg)) for q in kept])
-        logs = logs.reshape(kept.size, -1)
-        ok = np.isfinite(logs)
-        prior = at_length(pass_spread_log_sd, seg)
-        log_sd = at_length(single_pass_log_sd, seg)
-        floor = at_length(floor_log_sd, seg)
-        if kept.size >= 2:
-            # one pass's spread: pooled within the segments about their means, shrunk to the prior
-            n_s = ok.sum(0)
-            mean = np.where(ok, logs, 0).sum(0) / np.maximum(n_s, 1)
-            resid = np.where(ok, logs - mean, np.nan)
-            dof = int(np.maximum(n_s - 1, 0).sum())
-            ss = float(np.nansum(resid ** 2))
-            log_sd = float(np.sqrt((ss + PRIOR_DOF * prior ** 2) / (dof + PRIOR_DOF)))
-            if seg == max(segments_m) and kept.size >= 3:
-                # each pass's own spread about the others (shrunk halfway to the pooled one)
-                factor = (n_s / np.maximum(n_s - 1, 1))[None, :]
-                own = np.array([np.nanmean((resid[q] ** 2 * factor[0])) if ok[q].any()
-                                else np.nan for q in range(kept.size)])
-                v = 0.5 * np.where(np.isfinite(own), own, log_sd ** 2) + 0.5 * log_sd ** 2
-                iri_weights = np.minimum(1.0 / v, MAX_WEIGHT_RATIO * np.median(1.0 / v))
-        W = np.where(ok, iri_weights[:, None], 0.0)
-        sw = W.sum(0)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            mean_log = np.where(ok, logs, 0.0).__mul__(W).sum(0) / sw
-            n_eff = sw ** 2 / (W ** 2).sum(0)
-        iri_f = np.where(sw > 0, np.exp(mean_log), np.nan)
-        if kept.size >= 2:
-            half = z * np.sqrt(log_sd ** 2 / np.where(sw > 0, n_eff, 1.0) + floor ** 2)
-        else:       # one pass: its whole error, its vehicle's unknown bias included
-            half = np.full(iri_f.shape, z * log_sd)
-        k = np.arange(iri_f.size)
-        out[float(seg)] = SegmentIRI(float(seg), k * seg, (k + 1) * seg, iri_f,
-                                     iri_f * np.exp(-half), iri_f * np.exp(half), ok.sum(0),
-                                     float(level))
-        log_sds[float(seg)] = log_sd
+        out[float(seg)], log_sds[float(seg)], iri_weights = segment_fusion(
+            logs.reshape(kept.size, -1), seg, level, iri_weights, single_pass_log_sd,
+            pass_spread_log_sd, floor_log_sd)
     out = {float(seg): out[float(seg)] for seg in segments_m}
     log_sd = log_sds[float(max(segments_m))]
     weights = {ids[q]: float(w[q]) for q in range(len(use)) if keep[q]}
     return LinkFusion(registration.link_id, grid, fused, out, weights, rejected, log_sd)
+
+
+def segment_fusion(logs, segment_m: float, level: float = 0.90, weights=None,
+                   single_pass_log_sd=SINGLE_PASS_LOG_SD, pass_spread_log_sd=PASS_SPREAD_LOG_SD,
+                   floor_log_sd=FLOOR_LOG_SD) -> tuple[SegmentIRI, float, np.ndarray]:
+    """One link's fused segment IRIs from its passes' segment log IRIs (the module docstring's
+    method): the weighted log-mean and its interval at ``level``.
+
+    ``logs`` (passes, segments) [log(m/km)], NaN where a pass does not cover a segment wholly,
+    each pass's vehicle factor already removed. ``weights`` (one per pass): given, they are
+    used; None, each pass's weight comes from its own spread about the others here (with three
+    passes or more; else equal) — :func:`fuse_link` sets them on its longest segments and
+    reuses them on the shorter. Returns the :class:`SegmentIRI`, the pooled sd of one pass's
+    log IRI, and the weights used.
+    """
+    logs = np.atleast_2d(np.asarray(logs, float))
+    n_pass = logs.shape[0]
+    ok = np.isfinite(logs)
+    prior = at_length(pass_spread_log_sd, segment_m)
+    log_sd = at_length(single_pass_log_sd, segment_m)
+    floor = at_length(floor_log_sd, segment_m)
+    w_out = np.ones(n_pass) if weights is None else np.asarray(weights, float)
+    if n_pass >= 2:
+        # one pass's spread: pooled within the segments about their means, shrunk to the prior
+        n_s = ok.sum(0)
+        mean = np.where(ok, logs, 0).sum(0) / np.maximum(n_s, 1)
+        resid = np.where(ok, logs - mean, np.nan)
+        dof = int(np.maximum(n_s - 1, 0).sum())
+        ss = float(np.nansum(resid ** 2))
+        log_sd = float(np.sqrt((ss + PRIOR_DOF * prior ** 2) / (dof + PRIOR_DOF)))
+        if weights is None and n_pass >= 3:
+            # each pass's own spread about the others (shrunk halfway to the pooled one)
+            factor = n_s / np.maximum(n_s - 1, 1)
+            with np.errstate(invalid="ignore"):
+                own = np.array([np.nanmean(resid[q] ** 2 * factor) if ok[q].any() else np.nan
+                                for q in range(n_pass)])
+            v = 0.5 * np.where(np.isfinite(own), own, log_sd ** 2) + 0.5 * log_sd ** 2
+            w_out = np.minimum(1.0 / v, MAX_WEIGHT_RATIO * np.median(1.0 / v))
+    z = float(norm.ppf(0.5 + 0.5 * level))
+    W = np.where(ok, w_out[:, None], 0.0)
+    sw = W.sum(0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean_log = (np.where(ok, logs, 0.0) * W).sum(0) / sw
+        n_eff = sw ** 2 / (W ** 2).sum(0)
+    iri_f = np.where(sw > 0, np.exp(mean_log), np.nan)
+    if n_pass >= 2:
+        half = z * np.sqrt(log_sd ** 2 / np.where(sw > 0, n_eff, 1.0) + floor ** 2)
+    else:       # one pass: its whole error, its vehicle's unknown bias included
+        half = np.full(iri_f.shape, z * log_sd)
+    k = np.arange(iri_f.size)
+    seg = SegmentIRI(float(segment_m), k * segment_m, (k + 1) * segment_m, iri_f,
+                     iri_f * np.exp(-half), iri_f * np.exp(half), ok.sum(0), float(level))
+    return seg, float(log_sd), w_out
 
 
 def _link_iri(z, dx_m) -> float:

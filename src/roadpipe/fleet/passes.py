@@ -272,3 +272,66 @@ def cut_by_link(distance_m, elevation_m, runs: list[LinkRun], pass_id: str,
         if piece.span_m >= min_span_m:
             out.append(piece)
     return out
+
+
+#: netCDF ``kind`` of a file of pass pieces (:func:`write_pieces`).
+PIECES_KIND = "fleet_pass_pieces"
+
+
+def write_pieces(pieces: list[PassPiece], path, parameters: dict | None = None, **attrs):
+    """Write pass pieces to one netCDF file, atomically (:func:`read_pieces` reads it back).
+
+    Ragged: the samples of every piece end to end along dimension ``sample``, piece ``k``'s at
+    ``piece_start[k]`` for ``piece_samples[k]``; per piece its ``link_id``, ``pass_id``,
+    ``vehicle_id`` and ``direction``. ``parameters`` and ``attrs`` (scalars: the drive's file,
+    date, ...) are recorded as :func:`roadpipe.io.provenance_attrs`.
+    """
+    import xarray as xr   # noqa: PLC0415 -- only the file stages need it
+
+    from roadpipe.io import provenance_attrs, write_netcdf   # noqa: PLC0415
+
+    sizes = np.array([p.station_m.size for p in pieces], np.int64)
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64) if sizes.size else sizes
+
+    def cat(name):
+        vals = [np.asarray(getattr(p, name) if getattr(p, name) is not None
+                           else np.full(p.station_m.size, np.nan), float) for p in pieces]
+        return np.concatenate(vals) if vals else np.zeros(0)
+
+    ds = xr.Dataset(
+        {"station_m": (("sample",), cat("station_m"), {"units": "m", "long_name":
+                                                        "station along the link (GPS)"}),
+         "elevation_m": (("sample",), cat("elevation_m"), {"units": "m", "long_name":
+                                                            "reconstructed elevation"}),
+         "drive_distance_m": (("sample",), cat("distance_m"), {"units": "m", "long_name":
+                                                               "the drive's own distance"}),
+         "piece_start": (("piece",), starts, {"units": "1", "long_name":
+                                             "first sample of the piece"}),
+         "piece_samples": (("piece",), sizes, {"units": "1", "long_name":
+                                              "samples of the piece"}),
+         "direction": (("piece",), np.array([p.direction for p in pieces], np.int8),
+                       {"units": "1", "long_name": "+1 along the link, -1 against it"}),
+         "link_id": (("piece",), np.array([p.link_id for p in pieces], dtype=object),
+                     {"units": "1", "long_name": "link id"}),
+         "pass_id": (("piece",), np.array([p.pass_id for p in pieces], dtype=object),
+                     {"units": "1", "long_name": "pass id"}),
+         "vehicle_id": (("piece",), np.array([p.vehicle_id for p in pieces], dtype=object),
+                        {"units": "1", "long_name": "vehicle id"})},
+        attrs=provenance_attrs(PIECES_KIND, parameters, **attrs))
+    return write_netcdf(ds, path)
+
+
+def read_pieces(path) -> tuple[list[PassPiece], dict]:
+    """The pieces of a :func:`write_pieces` file and its attributes."""
+    from roadpipe.io import read_netcdf   # noqa: PLC0415
+
+    ds = read_netcdf(path, PIECES_KIND)
+    s, z, d = (ds[v].values for v in ("station_m", "elevation_m", "drive_distance_m"))
+    out = []
+    for k in range(ds.sizes.get("piece", 0)):
+        a = int(ds["piece_start"].values[k])
+        b = a + int(ds["piece_samples"].values[k])
+        out.append(PassPiece(str(ds["link_id"].values[k]), int(ds["direction"].values[k]),
+                             s[a:b].copy(), z[a:b].copy(), str(ds["pass_id"].values[k]),
+                             str(ds["vehicle_id"].values[k]), d[a:b].copy()))
+    return out, dict(ds.attrs)
