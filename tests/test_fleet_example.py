@@ -145,3 +145,42 @@ def test_a_spec_without_bad_inputs_has_none():
     spec = replace(SPEC, bad_inputs=False)
     assert fe.bad_inputs(spec) == []
     assert all(not p.bad for d in range(spec.days) for p in fe.day_plan(spec, d))
+
+
+def test_the_csv_layout_reads_too(tmp_path):
+    """The CSV variant: ISO-8601 UTC stamps, empty cells between fixes."""
+    t0 = dt.datetime(2027, 1, 4, 6, 30, tzinfo=dt.timezone.utc).timestamp() + 0.125
+    n = 2001
+    t = t0 + np.arange(n) / 200.0
+    rng = np.random.default_rng(0)
+    fix = np.arange(n) % 200 == 0
+    cols = {"time_s": t, "accel_sprung_mps2": 0.3 * rng.standard_normal(n),
+            "accel_front_axle_mps2": 2.0 * rng.standard_normal(n),
+            "speed_kmh": np.where(fix, 36.0, np.nan),
+            "lat": np.where(fix, -25.75 + 1e-4 * np.arange(n) / 200, np.nan),
+            "lon": np.where(fix, 28.23, np.nan)}
+    path = tmp_path / "p.csv"
+    path.write_bytes(fe.logger_bytes(cols, "csv"))
+    assert path.read_text().splitlines()[1].startswith("2027-01-04T06:30:00.125Z,")
+    rec = read_logger(path)
+    assert rec.source["time_kind"] == "iso_utc"
+    assert rec.source["time_start_s"] == pytest.approx(t0, abs=1e-6)
+    assert rec.source["rate_hz"] == pytest.approx(200.0, rel=1e-9)
+    assert rec.fix.sum() == fix.sum()
+
+
+def test_the_command_writes_the_days_asked_for(tmp_path):
+    from roadpipe.applications.fleet_simulate import main
+
+    out = tmp_path / "fleet"
+    assert main([str(out), "--days", "3", "--passes-per-day", "2", "--only-days",
+                 "2027-01-05", "--jobs", "1", "--no-bad-inputs"]) == 0
+    assert sorted(p.name for p in (out / "drives").iterdir()) == ["2027-01-05"]
+    assert len(list((out / "drives").rglob("*.nc"))) == 2
+    assert fe.read_spec(out).days == 3
+    assert main([str(out), "--only-days", "7"]) == 2          # outside the period
+
+
+def test_a_fleet_of_another_spec_is_not_mixed_in(fleet, vehicles):
+    with pytest.raises(InputError, match="another spec"):
+        fe.write_fleet(replace(SPEC, seed=1), fleet, vehicles, days=[0])

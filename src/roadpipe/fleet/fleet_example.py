@@ -44,7 +44,7 @@ import datetime as dt
 import io as _io
 import math
 import shutil
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -451,8 +451,9 @@ def simulate_logged_pass(spec: FleetSpec, p: PassPlan, network: Network, profile
     lat, lon = sp.lat_deg, sp.lon_deg
     if p.bad == "off_network":
         x, y = network.to_local(lat, lon)
-        xs = np.array([c[0] for c in network.nodes.values()])
-        lat, lon = network.to_wgs84(x + (xs.max() - xs.min()) + 2000.0, y)
+        bounds = np.array([link.geometry.bounds for link in network.links.values()])
+        width = bounds[:, 2].max() - bounds[:, 0].min()   # every fix lands >= 2 km east of all
+        lat, lon = network.to_wgs84(x + width + 2000.0, y)
     n = t_rel.size
     for name, vals in (("speed_kmh", speed * (1 + scale_err)
                         + rng.normal(0.0, spec.gps_speed_noise_kmh, fix_rows.size)),
@@ -559,8 +560,7 @@ def _init_world(spec: FleetSpec, true_vehicles: dict) -> None:
     if _WORLD.get("spec") != spec:
         net = network_of(spec)
         _WORLD.update(spec=spec, network=net, base=base_profiles(spec, net),
-                      changes=None, at={}, vehicles=true_vehicles)
-        _WORLD["changes"] = planted_changes(spec, net)
+                      changes=planted_changes(spec, net), at={}, vehicles=true_vehicles)
 
 
 def _write_pass(out_dir: str, p: PassPlan) -> dict:
@@ -634,7 +634,9 @@ def write_fleet(spec: FleetSpec, out_dir, true_vehicles: dict, days=None, jobs: 
     written whole (its passes, then its duplicate, then truth/passes/<date>.csv), so a day
     written alone is byte-identical to the same day written with the others. ``jobs`` > 1
     simulates passes in that many processes; ``progress``: a callable run after each pass
-    (e.g. a tqdm bar's ``update``).
+    (e.g. a tqdm bar's ``update``). A directory already holding another spec's fleet is
+    refused (days of two specs would mix). vehicles.yaml names each models directory
+    resolved against the current directory.
     """
     if spec.file_format not in FORMATS:
         raise InputError(f"fleet: file_format must be one of {FORMATS}, got "
@@ -648,6 +650,9 @@ def write_fleet(spec: FleetSpec, out_dir, true_vehicles: dict, days=None, jobs: 
     if bad_days:
         raise InputError(f"fleet: day(s) {bad_days} outside 0-{spec.days - 1}")
     out = Path(out_dir)
+    if (out / "truth" / "spec.yaml").is_file() and read_spec(out) != spec:
+        raise InputError(f"fleet: {out} holds a fleet of another spec (truth/spec.yaml); "
+                         "write to another directory")
     write_static(spec, out, true_vehicles)
     written = []
     pool = None
