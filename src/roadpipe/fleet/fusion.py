@@ -283,9 +283,10 @@ def fuse_link(registration: LinkRegistration, pieces: list[PassPiece], biases: d
     kept = np.flatnonzero(keep)
     out, log_sds, iri_weights = {}, {}, None
     for seg in sorted(segments_m, reverse=True):     # the longest first: it sets the weights
+        n_seg = int(np.floor((grid.size - 1) * dx_m / seg + 1e-9))
         logs = np.array([np.log(segment_iri(stack[q], dx_m, seg)) for q in kept])
         out[float(seg)], log_sds[float(seg)], iri_weights = segment_fusion(
-            logs.reshape(kept.size, -1), seg, level, iri_weights, single_pass_log_sd,
+            logs.reshape(kept.size, n_seg), seg, level, iri_weights, single_pass_log_sd,
             pass_spread_log_sd, floor_log_sd)
     out = {float(seg): out[float(seg)] for seg in segments_m}
     log_sd = log_sds[float(max(segments_m))]

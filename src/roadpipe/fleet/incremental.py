@@ -340,8 +340,9 @@ def fuse_days(days: list[DaySummary], link_length_m: dict, dx_m: float = 0.25,
         gc = g.loc[g.segment_m == float(change_segment_m)]
         n_seg = int(np.floor((grid.size - 1) * dx_m / change_segment_m + 1e-9))
         dates = pd.to_datetime(gc.date)
-        last_pass[link_id] = [""] * n_seg
-        trend[link_id] = [np.nan] * n_seg
+        n_all = max(1, int(np.ceil(L / change_segment_m - 1e-9)))   # the map's rows
+        last_pass[link_id] = [""] * n_all
+        trend[link_id] = [np.nan] * n_all
         prior = fusion.at_length(fusion.PASS_SPREAD_LOG_SD, change_segment_m)
         window = pd.Timedelta(days=change_window_days)
         after = dates > latest - window
