@@ -1,47 +1,4 @@
-# The fleet's rules (workflow/Snakefile.fleet). Paths under config["results_dir"].
-import json
-from pathlib import Path
-
-from roadpipe.applications import fleet as _fleet
-from roadpipe.applications.workflow_support import code_hash
-
-FLEET = config["results_dir"]
-FLEET_REPO = Path(workflow.basedir).parent
-FLEET_SRC = FLEET_REPO / "src" / "roadpipe"
-FLEET_SCRIPTS = FLEET_REPO / "workflow" / "scripts"
-# the pass files, found when the workflow starts: <drives_dir>/<YYYY-MM-DD>/<vehicle id>/<file>
-FLEET_DRIVES, FLEET_IGNORED = _fleet.discover_drives(config["drives_dir"])
-FLEET_BY_DAY = {}
-for _row in FLEET_DRIVES:
-    FLEET_BY_DAY.setdefault(_row["date"], []).append(_row)
-FLEET_DAYS = sorted(FLEET_BY_DAY)
-if not FLEET_DAYS:
-    raise WorkflowError(f"fleet: no pass files under {config['drives_dir']} "
-                        "(<YYYY-MM-DD>/<vehicle id>/<file>.csv|.nc)")
-FLEET_REF_DAYS = _fleet.reference_days(FLEET_DAYS, int(config["reference_days"]))
-FLEET_VEHICLES = _fleet.read_vehicles(config["vehicles"])
-FLEET_NETWORK = config.get("network") or f"{FLEET}/network.gpkg"
-# what a drive's processing depends on (not the map's or the change test's keys)
-FLEET_DRIVE_CFG = json.loads(json.dumps({k: config.get(k) for k in ("matching", "cut", "logger")},
-                                        sort_keys=True))
-FLEET_MAP_CFG = json.loads(json.dumps({k: config.get(k) for k in ("segment_m", "change", "title")},
-                                      sort_keys=True))
-
-
-def fleet_code(script):
-    return code_hash(FLEET_SCRIPTS / script, FLEET_SRC)
-
-
-def fleet_day_rows(wildcards):
-    return FLEET_BY_DAY[wildcards.day]
-
-
-def fleet_day_models(wildcards):
-    """The MANIFEST.json of each calibrated vehicle with a pass that day (retrained models
-    rerun its days); a vehicle without calibration has none: its passes are refused."""
-    vids = sorted({r["vehicle_id"] for r in FLEET_BY_DAY[wildcards.day]})
-    return [str(Path(FLEET_VEHICLES[v]) / "MANIFEST.json") for v in vids if v in FLEET_VEHICLES]
-
+# The fleet's rules (workflow/Snakefile.fleet; settings and helpers in rules/fleet_common.smk).
 
 rule all:
     input:
@@ -61,6 +18,8 @@ if not config.get("network"):
             code=fleet_code("fleet_network.py"),
         log:
             f"{FLEET}/logs/fleet_network.log",
+        benchmark:
+            f"{FLEET}/benchmarks/fleet_network.tsv"
         conda:
             "../envs/roadpipe.yaml"
         script:
@@ -87,6 +46,8 @@ rule fleet_day_drives:
         "drives"
     log:
         f"{FLEET}/logs/fleet_day_drives/{{day}}.log",
+    benchmark:
+        f"{FLEET}/benchmarks/fleet_day_drives/{{day}}.tsv"
     conda:
         "../envs/roadpipe.yaml"
     script:
@@ -106,6 +67,8 @@ rule fleet_references:
         code=fleet_code("fleet_references.py"),
     log:
         f"{FLEET}/logs/fleet_references.log",
+    benchmark:
+        f"{FLEET}/benchmarks/fleet_references.tsv"
     conda:
         "../envs/roadpipe.yaml"
     script:
@@ -129,6 +92,8 @@ rule fleet_day_summary:
         "summaries"
     log:
         f"{FLEET}/logs/fleet_day_summary/{{day}}.log",
+    benchmark:
+        f"{FLEET}/benchmarks/fleet_day_summary/{{day}}.tsv"
     conda:
         "../envs/roadpipe.yaml"
     script:
@@ -150,6 +115,8 @@ rule fleet_map:
         code=fleet_code("fleet_map.py"),
     log:
         f"{FLEET}/logs/fleet_map.log",
+    benchmark:
+        f"{FLEET}/benchmarks/fleet_map.tsv"
     conda:
         "../envs/roadpipe.yaml"
     script:

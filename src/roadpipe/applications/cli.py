@@ -30,7 +30,8 @@ from pathlib import Path
 import numpy as np
 
 from roadpipe import __version__
-from roadpipe.applications.reconstruct import expand_inputs, run, run_joined, run_many
+from roadpipe.applications.reconstruct import (check_jobs, default_jobs, expand_inputs, run,
+                                               run_joined, run_many)
 from roadpipe.reconstruction.methods import DEFAULT_PROTOCOLS, ROUTES, KalmanSettings
 from roadpipe.reconstruction.readers import MAX_SPEED_GAP_S
 from roadpipe.reconstruction.store import CALIBRATED_VEHICLE, DEFAULT_KALMAN_VEHICLE
@@ -697,6 +698,64 @@ def cmd_calibrate(args) -> int:
 _EXTRA_COMMANDS.append(_register_calibrate)
 
 
+def _register_fleet(sub):
+    """``roadpipe fleet run`` / ``roadpipe fleet simulate``: the fleet map's workflow and its
+    simulated example fleet (roadpipe.applications.fleet, fleet_simulate)."""
+    p = sub.add_parser(
+        "fleet", help="a road-condition map from a fleet's passes, kept up to date day by day",
+        description="run: the fleet workflow (workflow/Snakefile.fleet) on config/fleet.yaml "
+                    "and the --configfile overlays; only the days not yet processed (and the "
+                    "map) run. simulate: write a simulated fleet's pass files.")
+    fsub = p.add_subparsers(dest="fleet_command", required=True)
+    r = fsub.add_parser("run", help="run the fleet workflow; print its summary line",
+                        description="Runs snakemake on the fleet workflow's target all: each "
+                                    "day's pass files, the link references, each day's "
+                                    "summary, the map. Exit status: snakemake's.")
+    r.add_argument("--configfile", nargs="+", default=[], metavar="FILE",
+                   help="config overlays on config/fleet.yaml (e.g. your drives_dir, network, "
+                        "vehicles)")
+    r.add_argument("-j", "--jobs", type=int, default=2, help="cores (default 2)")
+    r.add_argument("-n", "--dry-run", action="store_true",
+                   help="list the jobs that would run (e.g. after adding a day)")
+    r.add_argument("snakemake_args", nargs="*", metavar="-- SNAKEMAKE_ARG",
+                   help="further snakemake options after --, e.g. -- --executor slurm "
+                        "--group-components drives=10 summaries=30")
+    r.set_defaults(func=cmd_fleet_run)
+    s = fsub.add_parser("simulate", help="write a simulated fleet (network, vehicles, pass "
+                                         "files by day, truth)", add_help=False)
+    s.add_argument("args", nargs=argparse.REMAINDER)
+    s.set_defaults(func=cmd_fleet_simulate)
+
+
+def cmd_fleet_run(args) -> int:
+    import subprocess
+
+    import yaml
+
+    from roadpipe.applications import fleet
+
+    cmd = fleet.workflow_command(args.configfile, args.jobs, args.dry_run, args.snakemake_args)
+    proc = subprocess.run(cmd)
+    if proc.returncode != 0 or args.dry_run:
+        return proc.returncode
+    cfg = yaml.safe_load((fleet.workflow_file().parents[1] / "config" / "fleet.yaml").read_text())
+    for f in args.configfile:
+        cfg.update(yaml.safe_load(Path(f).read_text()) or {})
+    out = Path(cfg["results_dir"]) / "map"
+    summary = json.loads((out / fleet.MAP_FILES["summary"]).read_text())
+    print(fleet.summary_line(summary, out / fleet.MAP_FILES["map"]))
+    return 0
+
+
+def cmd_fleet_simulate(args) -> int:
+    from roadpipe.applications import fleet_simulate
+
+    return int(fleet_simulate.main(args.args) or 0)
+
+
+_EXTRA_COMMANDS.append(_register_fleet)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -773,11 +832,12 @@ def _run_kwargs(args) -> dict:
 
 
 def _cmd(args) -> int:
+    jobs = check_jobs(default_jobs() if args.jobs is None else args.jobs)
     paths, batch = expand_inputs(args.input)
     if getattr(args, "join_max_gap_s", None) is not None and not args.join:
         raise CommandError("--join-max-gap-s is for --join only")
     if batch and not args.join:
-        return _cmd_many(args, paths)
+        return _cmd_many(args, paths, jobs)
     progress = None if args.quiet else (lambda msg: print(f"roadpipe reconstruct: {msg}",
                                                           file=sys.stderr, flush=True))
     if args.join:   # the files of one trip: one record, one output as for one file
@@ -794,8 +854,25 @@ def _cmd(args) -> int:
     return 0
 
 
-def _cmd_many(args, paths) -> int:
-    """Several files (or a pattern): one folder each under --out, one load, a progress bar."""
+def batch_line(results, wall_s: float) -> str:
+    """The batch's one summary line: files, done, refused, km of road [km] (the reconstructed
+    spans of the files done, ``summary["reconstructed_span_m"]``) in wall time [s] and the
+    rate [km/s], e.g. ``roadpipe reconstruct: 36 files, 35 done, 1 refused, 35.2 km of road in
+    7.1 s (5.0 km/s)``."""
+    done = [r["summary"] for r in results if r["error"] is None]
+    km = sum(s["reconstructed_span_m"][1] - s["reconstructed_span_m"][0] for s in done) / 1000.0
+    rate = km / wall_s if wall_s > 0 else float("inf")
+    return (f"roadpipe reconstruct: {len(results)} files, {len(done)} done, "
+            f"{len(results) - len(done)} refused, {km:.1f} km of road in {wall_s:.1f} s "
+            f"({rate:.1f} km/s)")
+
+
+def _cmd_many(args, paths, jobs: int) -> int:
+    """Several files (or a pattern): one folder each under --out, ``jobs`` worker processes
+    (each loads the models once), a progress bar, then the summary line (:func:`batch_line`,
+    stderr; not with --quiet) and, if any file was refused, 'N of M files refused' (exit 2)."""
+    import time
+
     from tqdm import tqdm
 
     def report(item):
@@ -806,16 +883,17 @@ def _cmd_many(args, paths) -> int:
                 tqdm.write(f"roadpipe reconstruct: warning: {item['input']}: {w}", file=sys.stderr)
             tqdm.write(_result_line(item["summary"], item["out"]), file=sys.stdout)
 
+    start = time.perf_counter()
     results = run_many(paths, args.out, on_result=report, progress_bar=not args.quiet,
-                       **_run_kwargs(args))
+                       jobs=jobs, **_run_kwargs(args))
+    wall_s = time.perf_counter() - start
     refused = sum(r["error"] is not None for r in results)
+    if not args.quiet:
+        print(f"{batch_line(results, wall_s)} -> {Path(args.out)}/<file stem>/", file=sys.stderr)
     if refused:
         print(f"roadpipe reconstruct: error: {refused} of {len(results)} files refused",
               file=sys.stderr)
         return 2
-    if not args.quiet:
-        print(f"roadpipe reconstruct: {len(results)} files -> {Path(args.out)}/<file stem>/",
-              file=sys.stderr)
     return 0
 
 
@@ -917,7 +995,11 @@ def add_subcommand(sub) -> None:
                    default=KalmanSettings.selfcal_segment_m,
                    help="--method kalman: segment length of the self-calibration's likelihood "
                         f"[m] (default {KalmanSettings.selfcal_segment_m:g}; the record needs two)")
-    p.add_argument("--out", required=True,
+    p.add_argument("--jobs", type=int, default=None, metavar="N",
+                   help="several files: worker processes running them side by side, each "
+                        "loading the models once (default: the CPUs this process may use; 1: "
+                        "one after the other in this process); the outputs are the same")
+    p.add_argument("-o", "--out", required=True,
                    help="output directory: one input file -> its outputs in OUT itself; "
                         "several files or a pattern -> OUT/<file stem>/ for each (two files "
                         "of the same stem are refused)")

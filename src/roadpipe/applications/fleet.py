@@ -416,3 +416,42 @@ def network_from_drives(paths, out_path, cfg: dict) -> Path:
                          "to build the network from")
     net = fleet_network.network_from_tracks(tracks)
     return fleet_network.write_network(net, out_path)
+
+
+def workflow_file() -> Path:
+    """The fleet workflow's Snakefile (the project's ``workflow/Snakefile.fleet``)."""
+    path = Path(__file__).resolve().parents[3] / "workflow" / "Snakefile.fleet"
+    if not path.is_file():
+        raise InputError(f"roadpipe fleet: the workflow {path} is missing (roadpipe installed "
+                         "without its workflow/ folder: install from the repository, pip "
+                         "install -e .)")
+    return path
+
+
+def workflow_command(configfiles=(), jobs: int = 2, dry_run: bool = False,
+                     extra=()) -> list[str]:
+    """The Snakemake command ``roadpipe fleet run`` runs: the fleet workflow's ``all`` with the
+    config overlays, ``jobs`` cores, keep-going (a failed day does not stop the others)."""
+    import sys   # noqa: PLC0415
+
+    if int(jobs) < 1:
+        raise InputError(f"roadpipe fleet run: --jobs must be >= 1, got {jobs}")
+    cmd = [sys.executable, "-m", "snakemake", "-s", str(workflow_file()), "-j", str(int(jobs)),
+           "--keep-going", "--rerun-incomplete"]
+    if dry_run:
+        cmd.append("-n")
+    cmd += [*map(str, extra), "all"]
+    if configfiles:
+        cmd += ["--configfile", *map(str, configfiles)]
+    return cmd
+
+
+def summary_line(summary: dict, map_path) -> str:
+    """The command's closing line from the map's ``summary.json``."""
+    by = summary.get("drives_by_status", {})
+    parts = ", ".join(f"{by[k]} {k}" for k in ("ok", "partial", "refused", "duplicate") if by.get(k))
+    return (f"roadpipe fleet: {summary['days']} days, {summary['drives']} drives ({parts}), "
+            f"{summary['km_of_road_reconstructed']:.1f} km reconstructed; "
+            f"{summary['segments_with_iri']} of {summary['segments']} segments with an IRI, "
+            f"{summary['segments_deteriorated']} deteriorated, {summary['events']} events; "
+            f"map {map_path}")
