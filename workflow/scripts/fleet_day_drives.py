@@ -7,10 +7,8 @@ from roadpipe.applications.scripting import run
 
 
 def main(inputs, outputs, params, threads):
-    root = Path(outputs[0])
-    outs = [root / r["vehicle_id"] / r["name"] for r in params.rows]
-    for s in fleet.process_day_drives(params.rows, outs, params.vehicles, inputs.network,
-                                      params.cfg):
+    for s in fleet.process_day_drives(params.rows, Path(outputs[0]), params.vehicles,
+                                      inputs.network, params.cfg):
         print(f"{s['drive']}: {s['status']} {s['km']:.3f} km, {s['pieces']} pieces, "
               f"{s['cpu_s']:.2f} CPU-s {s['reason']}")
 

@@ -7,8 +7,7 @@ from roadpipe.applications.scripting import run
 
 def main(inputs, outputs, params, threads):
     day = Path(inputs.drives).name
-    dirs = [d for d in sorted(Path(inputs.drives).glob("*/*")) if (d / "status.json").is_file()]
-    s = fleet.summarise_day(day, dirs, inputs.references, inputs.network, outputs[0],
+    s = fleet.summarise_day(day, inputs.drives, inputs.references, inputs.network, outputs[0],
                             {"change": params.change})
     print(f"{day}: {len(s.pieces)} pieces, {int(s.pieces.aligned.sum())} aligned, "
           f"{len(s.events)} events")

@@ -146,10 +146,11 @@ def _status(row: dict, **kw) -> dict:
     return out
 
 
-def process_drive(row: dict, out_dir, vehicles: dict, network_path: str, cfg: dict) -> dict:
+def process_drive(row: dict, out_dir, vehicles: dict, network_path: str,
+                  cfg: dict) -> tuple[dict, list]:
     """One pass file (a :func:`discover_drives` row) -> ``out_dir/status.json`` (always) and,
-    when used, ``out_dir/pieces.nc`` and the reconstruction's outputs in
-    ``out_dir/reconstruction/``. Returns the status (:data:`DRIVE_COLUMNS`)."""
+    when used, the reconstruction's outputs in ``out_dir/reconstruction/``. Returns the status
+    (:data:`DRIVE_COLUMNS`) and the pass's pieces (none unless used)."""
     from roadpipe.applications import reconstruct   # noqa: PLC0415 -- torch: only here
     from roadpipe.reconstruction.logger import read_logger   # noqa: PLC0415
 
@@ -158,9 +159,7 @@ def process_drive(row: dict, out_dir, vehicles: dict, network_path: str, cfg: di
     out_dir.mkdir(parents=True, exist_ok=True)
     path = Path(row["path"])
     status = _status(row)
-    pieces_path = out_dir / "pieces.nc"
-    if pieces_path.exists():
-        pieces_path.unlink()
+    pieces: list = []
     try:
         status["sha256"] = _sha256(path)
         vid = row["vehicle_id"]
@@ -217,9 +216,6 @@ def process_drive(row: dict, out_dir, vehicles: dict, network_path: str, cfg: di
         if not pieces:
             raise InputError(f"{path}: no piece of its profile lies on one link for "
                              f"{cut.get('min_span_m', 50.0):g} m or more")
-        passes.write_pieces(pieces, pieces_path, {"matching": kw, "cut": cut},
-                            file=str(path), date=row["date"], vehicle_id=vid,
-                            sha256=status["sha256"], models=str(vehicles[vid]))
         status.update(status="partial" if reasons else "ok", reason="; ".join(reasons),
                       km=float(np.ptp(po["distance_m"]) / 1000.0), pieces=len(pieces),
                       links=len({p.link_id for p in pieces}))
@@ -227,17 +223,34 @@ def process_drive(row: dict, out_dir, vehicles: dict, network_path: str, cfg: di
         text = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         status.update(status="refused", reason=text if text.startswith(str(path))
                       else f"{path}: {text}")
+        pieces = []
     status["cpu_s"] = time.process_time() - start
     with atomic_path(out_dir / "status.json") as tmp:
         tmp.write_text(json.dumps(status, indent=1, allow_nan=True))
-    return status
+    return status, pieces
 
 
-def process_day_drives(rows: list[dict], out_dirs: list, vehicles: dict, network_path: str,
+#: The file of a day's pass pieces, in its drives folder (:func:`process_day_drives`).
+DAY_PIECES = "pieces.nc"
+
+
+def process_day_drives(rows: list[dict], out_root, vehicles: dict, network_path: str,
                        cfg: dict) -> list[dict]:
     """:func:`process_drive` on each of a day's files (one process: each vehicle's models
-    and the network loaded once)."""
-    return [process_drive(r, o, vehicles, network_path, cfg) for r, o in zip(rows, out_dirs)]
+    and the network loaded once), each into ``out_root/<vehicle id>/<name>/``; the used
+    drives' pieces into one file, ``out_root/pieces.nc`` (one netCDF file per day: a file
+    costs ~50 ms to write). Returns the statuses."""
+    out_root = Path(out_root)
+    statuses, pieces = [], []
+    for r in rows:
+        st, pc = process_drive(r, out_root / r["vehicle_id"] / r["name"], vehicles,
+                               network_path, cfg)
+        statuses.append(st)
+        pieces += pc
+    passes.write_pieces(pieces, out_root / DAY_PIECES,
+                        {k: cfg.get(k) for k in ("matching", "cut")},
+                        drives=len(rows), date=rows[0]["date"] if rows else "")
+    return statuses
 
 
 def read_statuses(drive_dirs) -> list[dict]:
@@ -262,21 +275,29 @@ def mark_duplicates(statuses: list[dict], seen: dict | None = None) -> list[dict
     return out
 
 
-def _day_pieces(drive_dirs, statuses) -> list:
-    out = []
-    for d, s in zip(drive_dirs, statuses):
-        if s["status"] in USED:
-            out += passes.read_pieces(Path(d) / "pieces.nc")[0]
-    return out
+def _day_pieces(day_dir, statuses) -> list:
+    """The used (not duplicate) drives' pieces of a day's drives folder."""
+    used = {s["drive"] for s in statuses if s["status"] in USED}
+    return [p for p in passes.read_pieces(Path(day_dir) / DAY_PIECES)[0] if p.pass_id in used]
 
 
-def make_references(drive_dirs, network_path: str, out_path, cfg: dict) -> dict:
-    """The links' reference profiles from the reference days' used drives -> ``out_path``."""
+def day_statuses(day_dir) -> list[dict]:
+    """The statuses of a day's drives folder (``<vehicle id>/<name>/status.json``), in order."""
+    return read_statuses(sorted(d for d in Path(day_dir).glob("*/*")
+                                if (d / "status.json").is_file()))
+
+
+def make_references(day_dirs, network_path: str, out_path, cfg: dict) -> dict:
+    """The links' reference profiles from the reference days' used drives (their drives
+    folders ``day_dirs``) -> ``out_path``."""
     net = load_network(network_path)
-    statuses = mark_duplicates(read_statuses(drive_dirs))
     by_link: dict = {}
-    for p in _day_pieces(drive_dirs, statuses):
-        by_link.setdefault(p.link_id, []).append(p)
+    statuses, seen = [], {}
+    for d in day_dirs:
+        st = mark_duplicates(day_statuses(d), seen)
+        statuses += st
+        for p in _day_pieces(d, st):
+            by_link.setdefault(p.link_id, []).append(p)
     lengths = {i: link.length_m for i, link in net.links.items()}
     refs = incremental.build_references(by_link, lengths)
     incremental.write_references(refs, out_path, {"reference_days": cfg.get("reference_days")},
@@ -284,15 +305,16 @@ def make_references(drive_dirs, network_path: str, out_path, cfg: dict) -> dict:
     return refs
 
 
-def summarise_day(date: str, drive_dirs, references_path, network_path: str, out_dir,
+def summarise_day(date: str, day_dir, references_path, network_path: str, out_dir,
                   cfg: dict) -> incremental.DaySummary:
-    """One day's used drives registered and summarised -> ``out_dir`` (the
-    :data:`~roadpipe.fleet.incremental.DAY_FILES` and ``drives.csv``, the day's statuses)."""
+    """One day's used drives (its drives folder ``day_dir``) registered and summarised ->
+    ``out_dir`` (the :data:`~roadpipe.fleet.incremental.DAY_FILES` and ``drives.csv``, the
+    day's statuses)."""
     net = load_network(network_path)
-    statuses = mark_duplicates(read_statuses(drive_dirs))
+    statuses = mark_duplicates(day_statuses(day_dir))
     refs = incremental.read_references(references_path)
     lengths = {i: link.length_m for i, link in net.links.items()}
-    summary = incremental.register_day(_day_pieces(drive_dirs, statuses), refs, lengths, date,
+    summary = incremental.register_day(_day_pieces(day_dir, statuses), refs, lengths, date,
                                        events=bool((cfg.get("change") or {}).get("events",
                                                                                   True)))
     incremental.write_day(summary, out_dir, {"date": date})

@@ -20,6 +20,7 @@ a pass's profile put on a link's grid) by up to 30 % at 1 m wavelength.
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -282,8 +283,9 @@ def write_pieces(pieces: list[PassPiece], path, parameters: dict | None = None, 
     """Write pass pieces to one netCDF file, atomically (:func:`read_pieces` reads it back).
 
     Ragged: the samples of every piece end to end along dimension ``sample``, piece ``k``'s at
-    ``piece_start[k]`` for ``piece_samples[k]``; per piece its ``link_id``, ``pass_id``,
-    ``vehicle_id`` and ``direction``. ``parameters`` and ``attrs`` (scalars: the drive's file,
+    ``piece_start[k]`` for ``piece_samples[k]``; per piece its ``direction``, and its link,
+    pass and vehicle ids in the attributes ``link_ids``, ``pass_ids``, ``vehicle_ids`` (JSON
+    lists). ``parameters`` and ``attrs`` (scalars: the drive's file,
     date, ...) are recorded as :func:`roadpipe.io.provenance_attrs`.
     """
     import xarray as xr   # noqa: PLC0415 -- only the file stages need it
@@ -310,14 +312,12 @@ def write_pieces(pieces: list[PassPiece], path, parameters: dict | None = None, 
          "piece_samples": (("piece",), sizes, {"units": "1", "long_name":
                                               "samples of the piece"}),
          "direction": (("piece",), np.array([p.direction for p in pieces], np.int8),
-                       {"units": "1", "long_name": "+1 along the link, -1 against it"}),
-         "link_id": (("piece",), np.array([p.link_id for p in pieces], dtype=object),
-                     {"units": "1", "long_name": "link id"}),
-         "pass_id": (("piece",), np.array([p.pass_id for p in pieces], dtype=object),
-                     {"units": "1", "long_name": "pass id"}),
-         "vehicle_id": (("piece",), np.array([p.vehicle_id for p in pieces], dtype=object),
-                        {"units": "1", "long_name": "vehicle id"})},
-        attrs=provenance_attrs(PIECES_KIND, parameters, **attrs))
+                       {"units": "1", "long_name": "+1 along the link, -1 against it"})},
+        # the ids as JSON attributes: string variables cost h5netcdf ~10x the numbers' time
+        attrs=provenance_attrs(PIECES_KIND, parameters, **attrs,
+                               link_ids=[p.link_id for p in pieces],
+                               pass_ids=[p.pass_id for p in pieces],
+                               vehicle_ids=[p.vehicle_id for p in pieces]))
     return write_netcdf(ds, path)
 
 
@@ -327,11 +327,12 @@ def read_pieces(path) -> tuple[list[PassPiece], dict]:
 
     ds = read_netcdf(path, PIECES_KIND)
     s, z, d = (ds[v].values for v in ("station_m", "elevation_m", "drive_distance_m"))
+    links, pass_ids, vehicles = (json.loads(ds.attrs.get(k, "[]"))
+                                 for k in ("link_ids", "pass_ids", "vehicle_ids"))
     out = []
     for k in range(ds.sizes.get("piece", 0)):
         a = int(ds["piece_start"].values[k])
         b = a + int(ds["piece_samples"].values[k])
-        out.append(PassPiece(str(ds["link_id"].values[k]), int(ds["direction"].values[k]),
-                             s[a:b].copy(), z[a:b].copy(), str(ds["pass_id"].values[k]),
-                             str(ds["vehicle_id"].values[k]), d[a:b].copy()))
+        out.append(PassPiece(str(links[k]), int(ds["direction"].values[k]), s[a:b].copy(),
+                             z[a:b].copy(), str(pass_ids[k]), str(vehicles[k]), d[a:b].copy()))
     return out, dict(ds.attrs)
