@@ -89,7 +89,7 @@ def register_to_reference(piece: PassPiece, reference: LinkReference,
                           search_m: float = registration.SEARCH_M,
                           max_scale_error: float = COARSE_SCALE_ERROR,
                           fine_scale_error: float = FINE_SCALE_ERROR,
-                          band_m=registration.BAND_M,
+                          fine_scales: bool = True, band_m=registration.BAND_M,
                           min_correlation: float = registration.MIN_CORRELATION,
                           min_sharpness: float = registration.MIN_SHARPNESS,
                           min_overlap_m: float = registration.MIN_OVERLAP_M):
@@ -107,7 +107,7 @@ def register_to_reference(piece: PassPiece, reference: LinkReference,
                             max_scale_error=max_scale_error, **kw)
     pre = coarse.station(piece.station_m)
     fine = align_profiles(grid, ref, pre, piece.elevation_m, search_m=2.0,
-                          max_scale_error=fine_scale_error, **kw)
+                          max_scale_error=fine_scale_error, fine_scales=fine_scales, **kw)
     al = Alignment(coarse.offset_m * fine.scale + fine.offset_m, coarse.scale * fine.scale,
                    fine.correlation, fine.sharpness, fine.overlap_m, centre)
     reason = registration._quality_reason(al, min_correlation, min_sharpness, min_overlap_m)

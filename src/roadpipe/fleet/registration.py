@@ -150,7 +150,7 @@ def _parabola(ym, y0, yp) -> float:
 def align_profiles(ref_station_m, ref_elevation_m, station_m, elevation_m, dx_m: float = 0.25,
                    search_m: float = SEARCH_M, max_scale_error: float = MAX_SCALE_ERROR,
                    band_m=BAND_M, centre_m: float | None = None,
-                   min_overlap_m: float = MIN_OVERLAP_M) -> Alignment:
+                   min_overlap_m: float = MIN_OVERLAP_M, fine_scales: bool = True) -> Alignment:
     """The offset and distance scale that map a profile onto a reference profile.
 
     Parameters
@@ -171,6 +171,10 @@ def align_profiles(ref_station_m, ref_elevation_m, station_m, elevation_m, dx_m:
         Station [m] the offset is given at (default: the middle of the reference).
     min_overlap_m : float
         Lags with less overlap than this [m] are not considered.
+    fine_scales : bool
+        After the coarse scale grid (steps moving the profile's ends by one sample), search a
+        grid four times finer about its best (default); False: the parabola through the
+        coarse grid's best and its neighbours alone (half the work).
 
     Returns
     -------
@@ -209,13 +213,14 @@ def align_profiles(ref_station_m, ref_elevation_m, station_m, elevation_m, dx_m:
     scales = (1.0 + np.arange(-max_scale_error, max_scale_error + 0.5 * coarse, coarse)
               if max_scale_error > coarse else np.array([1.0]))
     table, overlap = scan(scales)
-    best = scales[np.unravel_index(int(np.argmax(table)), table.shape)[0]]
-    fine = 0.25 * dx_m / half
-    scales = best + np.arange(-coarse, coarse + 0.5 * fine, fine) if scales.size > 1 \
-        else 1.0 + np.arange(-max_scale_error, max_scale_error + 0.5 * fine, fine)
-    if scales.size == 0:
-        scales = np.array([1.0])
-    table, overlap = scan(scales)
+    if fine_scales or scales.size == 1:
+        best = scales[np.unravel_index(int(np.argmax(table)), table.shape)[0]]
+        fine = 0.25 * dx_m / half
+        scales = best + np.arange(-coarse, coarse + 0.5 * fine, fine) if scales.size > 1 \
+            else 1.0 + np.arange(-max_scale_error, max_scale_error + 0.5 * fine, fine)
+        if scales.size == 0:
+            scales = np.array([1.0])
+        table, overlap = scan(scales)
     i, j = np.unravel_index(int(np.argmax(table)), table.shape)
     peak = float(table[i, j])
     dj = _parabola(table[i, j - 1], peak, table[i, j + 1]) if 0 < j < lags.size - 1 else 0.0
