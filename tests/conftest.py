@@ -36,6 +36,34 @@ def ci_local_run():
     shutil.rmtree(tmp, ignore_errors=True)
 
 
+@pytest.fixture(scope="session")
+def survey_tiny(tmp_path_factory):
+    """The survey workflow on a tiny config (3 example files + 1 repeat + 1 malformed, 20
+    training drives of 300 m): ``(tmp, config path, results dir, process)``. Its models
+    directory (<results>/models) serves the fleet workflow's tests too."""
+    tmp = tmp_path_factory.mktemp("survey")
+    cfg = yaml.safe_load((ROOT / "config" / "survey.yaml").read_text())
+    cfg["results_dir"] = str(tmp / "results")
+    cfg["example"].update(files=3, length_m=300.0, repeats=1)   # + 1 malformed (default)
+    cfg["training"].update(drives=20, length_m=300.0)
+    cfg["calibration"].update(length_m=300.0)
+    cfg["range_linear"]["speed_basis"]["degree"] = 2   # 20 short drives: a smaller basis
+    cfg["range_linear"]["payload_basis"] = False
+    cfg["profile_format"] = "erd"                      # every drive folder: + profile.erd
+    cfg["drives_per_job"] = 2                          # 5 files: jobs of 2, 2 and 1
+    path = tmp / "survey.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    start = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-m", "snakemake", "-s", "workflow/Snakefile.survey",
+                           "--configfile", str(path), "-j2", "--nolock", "all"],
+                          cwd=ROOT, capture_output=True, text=True, timeout=900)
+    elapsed = time.perf_counter() - start
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    print(f"survey workflow (5 logger files: 3 + 1 repeat + 1 malformed; 20 training drives): "
+          f"{elapsed:.1f} s")
+    return tmp, path, Path(cfg["results_dir"]), proc
+
+
 # ----------------------------------------------------------------------------- Hypothesis
 # Two profiles for the property-based tests (tests/test_fuzz.py). "fast" is the default: a
 # fixed, derandomized sequence of few examples, no shrinking (the fast tier stays fast even

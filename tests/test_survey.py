@@ -24,26 +24,9 @@ def _smk(configfile, *args):
 
 
 @pytest.fixture(scope="module")
-def tiny(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("survey")
-    cfg = yaml.safe_load((ROOT / "config" / "survey.yaml").read_text())
-    cfg["results_dir"] = str(tmp / "results")
-    cfg["example"].update(files=3, length_m=300.0, repeats=1)   # + 1 malformed (default)
-    cfg["training"].update(drives=20, length_m=300.0)
-    cfg["calibration"].update(length_m=300.0)
-    cfg["range_linear"]["speed_basis"]["degree"] = 2   # 20 short drives: a smaller basis
-    cfg["range_linear"]["payload_basis"] = False
-    cfg["profile_format"] = "erd"                      # every drive folder: + profile.erd
-    cfg["drives_per_job"] = 2                          # 5 files: jobs of 2, 2 and 1
-    path = tmp / "survey.yaml"
-    path.write_text(yaml.safe_dump(cfg))
-    start = time.perf_counter()
-    proc = _smk(path, "all")
-    elapsed = time.perf_counter() - start
-    assert proc.returncode == 0, proc.stderr[-4000:]
-    print(f"survey workflow (5 logger files: 3 + 1 repeat + 1 malformed; 20 training drives): "
-          f"{elapsed:.1f} s")
-    return tmp, path, Path(cfg["results_dir"]), proc
+def tiny(survey_tiny):
+    """The tiny survey run (tests/conftest.py: shared with the fleet workflow's tests)."""
+    return survey_tiny
 
 
 def test_table_and_geojson(tiny):

@@ -721,10 +721,9 @@ def _register_fleet(sub):
                    help="further snakemake options after --, e.g. -- --executor slurm "
                         "--group-components drives=10 summaries=30")
     r.set_defaults(func=cmd_fleet_run)
-    s = fsub.add_parser("simulate", help="write a simulated fleet (network, vehicles, pass "
-                                         "files by day, truth)", add_help=False)
-    s.add_argument("args", nargs=argparse.REMAINDER)
-    s.set_defaults(func=cmd_fleet_simulate)
+    # parsed by roadpipe.applications.fleet_simulate.main (cli.main hands it the arguments)
+    fsub.add_parser("simulate", help="write a simulated fleet (network, vehicles, pass files "
+                                     "by day, truth): roadpipe fleet simulate --help")
 
 
 def cmd_fleet_run(args) -> int:
@@ -747,16 +746,15 @@ def cmd_fleet_run(args) -> int:
     return 0
 
 
-def cmd_fleet_simulate(args) -> int:
-    from roadpipe.applications import fleet_simulate
-
-    return int(fleet_simulate.main(args.args) or 0)
-
-
 _EXTRA_COMMANDS.append(_register_fleet)
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:2] == ["fleet", "simulate"]:   # its own parser (roadpipe.applications.fleet_simulate)
+        from roadpipe.applications import fleet_simulate
+
+        return int(fleet_simulate.main(argv[2:]) or 0)
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
