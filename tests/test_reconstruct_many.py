@@ -6,6 +6,7 @@ range``) on 8 simulated drives and writes three short user records (distance_m, 
 the two acceleration channels).
 """
 import json
+import re
 import shutil
 
 import numpy as np
@@ -146,7 +147,9 @@ def test_models_loaded_once_per_batch(setup, tmp_path, capsys, monkeypatch):
 
     monkeypatch.setattr(store, "load_model_set", counting)
     store.clear_model_cache()
-    status, _ = _main(capsys, inputs / "*.csv", "--models", models, "--out", tmp_path / "out")
+    # in this process (--jobs 1): a worker process of --jobs N loads once in its own cache
+    status, _ = _main(capsys, inputs / "*.csv", "--models", models, "--out", tmp_path / "out",
+                      "--jobs", 1)
     assert status == 0 and calls == [(str(models), "range_linear")]
     # a model file replaced after it was cached is read and checked again: refused by SHA-256
     copy = tmp_path / "models"
@@ -175,3 +178,88 @@ def test_no_figures_writes_the_data_files_only_and_the_same_data(setup, tmp_path
     assert (full / "profile.csv").read_text() == (bare / "profile.csv").read_text()
     a, b = (json.loads((d / "summary.json").read_text()) for d in (full, bare))
     assert a["iri_m_per_km"] == b["iri_m_per_km"] and a["segments_iri_m_per_km"] == b["segments_iri_m_per_km"]
+
+
+# ----------------------------------------------------------------------------- --jobs
+def _loud(capsys, *args):
+    """The command without --quiet (progress bar off: stderr is not a terminal)."""
+    status = cli.main(["reconstruct", "--method", "range", *map(str, args)])
+    return status, capsys.readouterr()
+
+
+def _tree(root):
+    return {str(p.relative_to(root)): p.read_bytes()
+            for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+@pytest.mark.slow
+def test_parallel_outputs_are_the_serial_outputs_byte_for_byte(setup, tmp_path, capsys):
+    """--jobs 2 (a pool of worker processes) writes the same files as --jobs 1, figures included,
+    and prints the per-file result lines in input order."""
+    models, inputs = setup
+    files = [inputs / f"{n}.csv" for n in NAMES]
+    serial, parallel = tmp_path / "serial", tmp_path / "parallel"
+    s1, c1 = _loud(capsys, *files, "--models", models, "-o", serial, "--jobs", 1)
+    s2, c2 = _loud(capsys, *files, "--models", models, "-o", parallel, "--jobs", 2)
+    assert s1 == s2 == 0, (c1.err, c2.err)
+    a, b = _tree(serial), _tree(parallel)
+    assert sorted(a) == sorted(b) and len(a) == len(NAMES) * len(outputs.OUTPUT_FILES)
+    assert all(a[k] == b[k] for k in a), [k for k in a if a[k] != b[k]]
+    assert c1.out.replace(str(serial), "OUT") == c2.out.replace(str(parallel), "OUT")
+    assert [line.rsplit("/", 1)[-1] for line in c2.out.splitlines()] == list(NAMES)
+
+
+def test_summary_line_counts_files_and_km(setup, tmp_path, capsys):
+    models, inputs = setup
+    out = tmp_path / "out"
+    status, cap = _loud(capsys, inputs / "drive_*.csv", "--models", models, "-o", out,
+                        "--jobs", 2, "--no-figures")
+    assert status == 0, cap.err
+    last = cap.err.strip().splitlines()[-1]
+    m = re.fullmatch(r"roadpipe reconstruct: 3 files, 3 done, 0 refused, ([0-9.]+) km of road in "
+                     r"([0-9.]+) s \(([0-9.]+|inf) km/s\) -> (.+)/<file stem>/", last)
+    assert m, last
+    spans = [json.loads((out / n / "summary.json").read_text())["reconstructed_span_m"]
+             for n in NAMES]
+    assert float(m.group(1)) == pytest.approx(sum(b - a for a, b in spans) / 1000.0, abs=0.05)
+    assert m.group(4) == str(out)
+
+
+def test_refused_file_listed_while_the_others_complete_in_parallel(setup, tmp_path, capsys):
+    models, inputs = setup
+    bad = tmp_path / "drive_bad.csv"   # a header only: no samples to reconstruct
+    bad.write_text((inputs / "drive_b.csv").read_text().splitlines()[0] + "\n")
+    files = [inputs / "drive_a.csv", bad, inputs / "drive_c.csv"]
+    out = tmp_path / "out"
+    status, cap = _loud(capsys, *files, "--models", models, "-o", out, "--jobs", 2, "--no-figures")
+    assert status == 2
+    err = cap.err.strip().splitlines()
+    assert sum(line.startswith("roadpipe reconstruct: error: ") and str(bad) in line
+               for line in err) == 1, err
+    assert re.match(r"roadpipe reconstruct: 3 files, 2 done, 1 refused, [0-9.]+ km of road",
+                    err[-2]), err
+    assert err[-1] == "roadpipe reconstruct: error: 1 of 3 files refused"
+    assert sorted(p.name for p in out.iterdir()) == ["drive_a", "drive_c"]
+    for n in ("drive_a", "drive_c"):
+        assert sorted(p.name for p in (out / n).iterdir()) == ["profile.csv", "profile.nc",
+                                                              "summary.json"]
+
+
+@pytest.mark.parametrize("jobs", ["0", "-1"])
+def test_jobs_below_one_is_refused_in_one_line(setup, tmp_path, capsys, jobs):
+    models, inputs = setup
+    out = tmp_path / "out"
+    status, cap = _main(capsys, inputs / "drive_*.csv", "--models", models, "-o", out,
+                        "--jobs", jobs)
+    assert status == 2 and not out.exists()
+    assert cap.err.strip() == (f"roadpipe reconstruct: error: --jobs must be a whole number >= 1 "
+                               f"(1: in this process), got {jobs}")
+
+
+def test_check_jobs_and_default_jobs():
+    from roadpipe.applications import reconstruct
+
+    assert reconstruct.check_jobs(3) == 3 and reconstruct.default_jobs() >= 1
+    for bad in (0, -2, 1.5, True, "2"):
+        with pytest.raises(io.InputError, match="--jobs must be"):
+            reconstruct.check_jobs(bad)

@@ -15,6 +15,39 @@ OUTPUT_FILES = ("profile.csv", "profile.nc", "summary.json", "profile.png", "psd
 #: Every file a run may write into OUTDIR (with ``--profile-format erd``): a rerun removes
 #: those of an earlier run it does not write.
 ALL_OUTPUT_FILES = (*OUTPUT_FILES, "profile.erd")
+#: Resolution of profile.png and psd.png [dots per inch].
+FIGURE_DPI = 120
+
+
+def _figure(figsize_in):
+    """A Figure of ``figsize_in`` [inch] at :data:`FIGURE_DPI` on its own Agg canvas.
+
+    Decision: the Agg canvas from the start, not the base canvas ``savefig`` swaps for a new Agg
+    canvas on every call: that swap also threw away the renderer and with it matplotlib's text
+    and mathtext caches, so every log-axis label was parsed again (~10 ms each). Pixels are the
+    same (tested byte-identical PNGs).
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize_in, layout="constrained", dpi=FIGURE_DPI)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def save_png(fig, path) -> None:
+    """Write ``fig`` to ``path`` as PNG at :data:`FIGURE_DPI`, its layout engine run once.
+
+    Decision: ``savefig`` with a layout engine draws the figure twice (a draw with rendering
+    disabled to lay it out, then the real one); running the engine here and then saving without
+    it draws once: the same positions, the same bytes (tested), ~1/4 less time per figure
+    (bench/bench_batch_reconstruct.py). The figure keeps no layout engine afterwards.
+    """
+    engine = fig.get_layout_engine()
+    if engine is not None:
+        engine.execute(fig)
+        fig.set_layout_engine(None)
+    fig.savefig(path, format="png", dpi=FIGURE_DPI)
 
 
 def profile_figure(x, z, result: dict, title: str, elevation_std=None, segment_interval=None):
@@ -24,9 +57,7 @@ def profile_figure(x, z, result: dict, title: str, elevation_std=None, segment_i
     ``segment_interval`` (``[{"low", "high", ...}]`` per segment): the IRI interval of each
     segment as error bars on its bar.
     """
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(8.0, 4.6), layout="constrained")
+    fig = _figure((8.0, 4.6))
     ax, ax2 = fig.subplots(2, 1, sharex=True, height_ratios=[2, 1])
     if elevation_std is not None:
         sd = 1000 * np.asarray(elevation_std, dtype=float)
@@ -63,11 +94,9 @@ def profile_figure(x, z, result: dict, title: str, elevation_std=None, segment_i
 
 def psd_figure(result: dict, title: str):
     """Welch PSD of the reconstruction on the ISO 8608 chart, with the fitted Gd(n0) line."""
-    from matplotlib.figure import Figure
-
     from roadpipe.applications.plots import iso_chart
 
-    fig = Figure(figsize=(6.0, 4.6), layout="constrained")
+    fig = _figure((6.0, 4.6))
     ax = fig.subplots()
     n, g = result["n_cpm"], result["psd_m3"]
     ok = g > 0
@@ -168,7 +197,7 @@ def write_outputs(out_dir, x, z, result: dict, summary: dict, speed_kmh=None,
             io.write_netcdf(ds, tmp["profile.nc"])
         io.write_json(tmp["summary.json"], summary)
         for fig, name in zip(figs, ("profile.png", "psd.png")):
-            fig.savefig(tmp[name], format="png", dpi=120)
+            save_png(fig, tmp[name])
         if "profile.erd" in tmp:   # the reconstructed profile for ProVAL & co. (speed_kmh stays in the csv)
             from roadpipe.physics import formats
 

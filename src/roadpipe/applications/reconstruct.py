@@ -407,48 +407,150 @@ def _refusal(path: Path, exc: BaseException, expected: bool) -> str:
     return msg if msg.startswith(str(path)) else f"{path}: {msg}"
 
 
-def run_many(paths, out_dir, *, on_result=None, progress_bar: bool = False, **kwargs) -> list[dict]:
-    """:func:`run` on each file, writing ``out_dir/<file stem>/`` (:func:`batch_folders`).
+def default_jobs() -> int:
+    """The CPUs this process may use (``os.process_cpu_count``, else the affinity mask, else
+    ``os.cpu_count``): ``--jobs``' default."""
+    import os
 
-    The trained models are loaded once (:func:`cached_model_set`). A file :func:`run` refuses
-    (:class:`~roadpipe.io.InputError`, ValueError, OSError; any other exception too, reported
-    as unexpected) does not stop the others; its folder is not written (outputs are atomic,
-    and a folder this call created for it is removed). ``kwargs`` go to :func:`run` (not
-    ``progress``: with ``progress_bar`` the batch shows a tqdm bar on stderr when that is a
-    terminal).
-    ``on_result(item)`` is called after each file, printing through ``tqdm.write`` keeps the
-    bar intact. Returns one dict per file: ``input``, ``out``, ``summary`` (None if refused),
-    ``error`` (one line, None if done), ``cpu_s`` (process time of the file).
+    count = getattr(os, "process_cpu_count", None)
+    if count is not None:
+        return max(1, count() or 1)
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def check_jobs(jobs) -> int:
+    """``jobs`` as a number of worker processes >= 1; else an :class:`~roadpipe.io.InputError`."""
+    if isinstance(jobs, bool) or not isinstance(jobs, (int, np.integer)) or jobs < 1:
+        raise InputError(f"--jobs must be a whole number >= 1 (1: in this process), got {jobs!r}")
+    return int(jobs)
+
+
+def _run_item(path: Path, folder: Path, kwargs: dict) -> dict:
+    """:func:`run` on one file of a batch, as a result dict; never raises (see :func:`run_many`).
+
+    Module level so that a worker process can run it (it is pickled by name).
     """
     import shutil
     import time
 
+    existed = folder.exists()
+    start = time.process_time()
+    item = {"input": path, "out": folder, "summary": None, "error": None}
+    try:
+        item["summary"] = run(path, folder, **kwargs)
+    except (InputError, ValueError, OSError) as exc:
+        item["error"] = _refusal(path, exc, expected=True)
+    except Exception as exc:   # noqa: BLE001 -- one bad file must not stop a survey
+        item["error"] = _refusal(path, exc, expected=False)
+    if item["error"] is not None and not existed and folder.is_dir():
+        shutil.rmtree(folder, ignore_errors=True)
+    item["cpu_s"] = time.process_time() - start
+    return item
+
+
+def _pool_context():
+    """The multiprocessing context of :func:`run_many`'s workers.
+
+    Decision: ``fork`` where the platform has it and it is safe -- no thread but this one
+    and torch not imported (a forked child of a process whose torch/OpenMP thread pool ran can
+    hang) -- because a forked worker starts with roadpipe, numpy, scipy and xarray already
+    imported (~2 CPU-s per worker saved; a batch of 36 files of 1 km has ~7 s of work).
+    Otherwise ``forkserver`` (its server imports this module once) or ``spawn``.
+    """
+    import multiprocessing as mp
+    import threading
+
+    methods_ = mp.get_all_start_methods()
+    if "fork" in methods_ and "torch" not in sys.modules and threading.active_count() == 1:
+        return mp.get_context("fork")
+    if "forkserver" in methods_:
+        ctx = mp.get_context("forkserver")
+        ctx.set_forkserver_preload([__name__])
+        return ctx
+    return mp.get_context("spawn")
+
+
+def run_many(paths, out_dir, *, on_result=None, progress_bar: bool = False, jobs: int = 1,
+             **kwargs) -> list[dict]:
+    """:func:`run` on each file, writing ``out_dir/<file stem>/`` (:func:`batch_folders`).
+
+    ``jobs`` (``--jobs``; :func:`check_jobs`): 1 runs the files here, one after the other;
+    N > 1 runs them in a pool of ``min(N, files)`` worker processes (:func:`_pool_context`),
+    each loading the trained models once (:func:`cached_model_set` caches per process). Each
+    file is computed the same way in either case (the same outputs, byte for byte: tested).
+    The results come back in input order, and ``on_result`` is called in input order, each
+    as soon as it and every file before it are done (so what it prints is the serial run's);
+    the progress bar counts files as they finish.
+
+    A file :func:`run` refuses (:class:`~roadpipe.io.InputError`, ValueError, OSError; any
+    other exception too, reported as unexpected; a worker that died) does not stop the
+    others; its folder is not written (outputs are atomic, and a folder this call created for
+    it is removed). ``kwargs`` go to :func:`run` (not ``progress``: with ``progress_bar`` the
+    batch shows a tqdm bar on stderr when that is a terminal). ``on_result(item)`` printing
+    through ``tqdm.write`` keeps the bar intact. Returns one dict per file: ``input``,
+    ``out``, ``summary`` (None if refused), ``error`` (one line, None if done), ``cpu_s``
+    (process time of the file, in the process that ran it).
+    """
     from tqdm import tqdm
 
+    jobs = check_jobs(jobs)
     paths = [Path(p) for p in paths]
     folders = batch_folders(paths, out_dir)
-    results = []
+    workers = min(jobs, len(paths))
+    pool = None
+    futures = []
+    if workers > 1:   # started before the bar: no thread but this one when the workers fork
+        from concurrent.futures import ProcessPoolExecutor
+
+        existed = [f.exists() for f in folders]
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=_pool_context())
+        futures = [pool.submit(_run_item, p, f, kwargs) for p, f in zip(paths, folders)]
     bar = tqdm(total=len(paths), unit="file", file=sys.stderr, dynamic_ncols=True,
                disable=None if progress_bar else True, desc="roadpipe reconstruct")
+    results = []
     try:
-        for path, folder in zip(paths, folders):
-            bar.set_postfix_str(path.name, refresh=False)
-            existed = folder.exists()
-            start = time.process_time()
-            item = {"input": path, "out": folder, "summary": None, "error": None}
-            try:
-                item["summary"] = run(path, folder, **kwargs)
-            except (InputError, ValueError, OSError) as exc:
-                item["error"] = _refusal(path, exc, expected=True)
-            except Exception as exc:   # noqa: BLE001 -- one bad file must not stop a survey
-                item["error"] = _refusal(path, exc, expected=False)
-            if item["error"] is not None and not existed and folder.is_dir():
-                shutil.rmtree(folder, ignore_errors=True)
-            item["cpu_s"] = time.process_time() - start
-            results.append(item)
-            if on_result is not None:
-                on_result(item)
-            bar.update(1)
+        if pool is None:
+            for path, folder in zip(paths, folders):
+                bar.set_postfix_str(path.name, refresh=False)
+                results.append(_run_item(path, folder, kwargs))
+                if on_result is not None:
+                    on_result(results[-1])
+                bar.update(1)
+        else:
+            results = _collect(futures, paths, folders, existed, bar, on_result)
     finally:
         bar.close()
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
+    return results
+
+
+def _collect(futures, paths, folders, existed, bar, on_result) -> list[dict]:
+    """The pool's results in input order: the bar ticks as each file finishes, ``on_result``
+    runs in input order; a worker that failed outside :func:`_run_item` (killed, out of
+    memory) is that file's refusal, its folder removed unless it ``existed`` before."""
+    import shutil
+    from concurrent.futures import as_completed
+
+    index = {fut: i for i, fut in enumerate(futures)}
+    results: list = [None] * len(futures)
+    reported = 0
+    for fut in as_completed(futures):
+        i = index[fut]
+        try:
+            results[i] = fut.result()
+        except Exception as exc:   # noqa: BLE001 -- BrokenProcessPool and the like
+            results[i] = {"input": paths[i], "out": folders[i], "summary": None,
+                          "error": _refusal(paths[i], exc, expected=False), "cpu_s": float("nan")}
+            if not existed[i] and folders[i].is_dir():
+                shutil.rmtree(folders[i], ignore_errors=True)
+        bar.set_postfix_str(paths[i].name, refresh=False)
+        bar.update(1)
+        while reported < len(results) and results[reported] is not None:
+            if on_result is not None:
+                on_result(results[reported])
+            reported += 1
     return results
