@@ -1,5 +1,7 @@
 """Map matching on simulated passes with known truth: link, direction and station of each fix,
-a pass driven the other way, and controls that must fail (a wrong network, far-off fixes)."""
+a pass driven the other way, and controls that must fail (a wrong network, far-off fixes).
+The tests use match_track's default, the fast path (the HMM on fixes ~200 m apart); the fast
+path against every fix in the HMM, and the prepared map's round trip, at the end."""
 import numpy as np
 import pytest
 from shapely.geometry import Point
@@ -119,6 +121,8 @@ def test_bad_inputs_refused(net):
         matching.match_track(net, [1, 2, 3], [1, 2])
     with pytest.raises(InputError, match="unknown library"):
         matching.match_track(net, [1.0], [1.0], library="osrm")
+    with pytest.raises(InputError, match="hmm_spacing_m must be >= 0"):
+        matching.match_track(net, [1.0], [1.0], hmm_spacing_m=-5.0)
 
 
 def test_drive_matched_on_a_network_built_from_tracks():
@@ -138,3 +142,88 @@ def test_drive_matched_on_a_network_built_from_tracks():
     # 15 m of the matched link)
     assert covered.mean() > 0.3
     assert on_built[covered].mean() > 0.95
+
+
+@pytest.fixture(scope="module")
+def small_net():
+    # ~4 km irregular 3 x 3 grid, links ~400 m: several links and junctions per pass
+    return simulate.simulate_network(rows=3, cols=3, spacing_m=400.0, seed=3)
+
+
+@pytest.fixture(scope="module")
+def small_passes(small_net):
+    # three passes, 5 m errors at 1 Hz, each with its full-HMM match
+    out = []
+    for seed in range(3):
+        p = simulate.simulate_pass(small_net, seed=seed, length_m=2500.0, noise_m=5.0)
+        out.append((p, matching.match_track(small_net, p.lat_deg, p.lon_deg, noise_m=5.0,
+                                            hmm_spacing_m=None)))
+    return out
+
+
+@pytest.mark.parametrize("spacing_m", [100.0, 200.0])
+def test_fast_path_puts_fixes_on_the_hmm_route(small_net, small_passes, spacing_m):
+    # the HMM on fixes >= spacing apart, the others projected onto its route: as right as the
+    # full HMM, and on the same links at most fixes
+    for p, full in small_passes:
+        fast = matching.match_track(small_net, p.lat_deg, p.lon_deg, noise_m=5.0,
+                                    hmm_spacing_m=spacing_m)
+        right = fast.link_id == p.link_id
+        assert (right & (fast.direction == p.direction)).mean() >= 0.97
+        assert np.mean(fast.link_id == full.link_id) >= 0.95
+        err = np.abs(fast.station_m - p.station_m)[right]
+        assert np.median(err) < 5.0   # |N(0, 5 m)|: median 3.4 m
+        assert np.nanmax(fast.distance_m) < 30.0
+
+
+def test_fast_path_leaves_far_fixes_unmatched(small_net):
+    p = simulate.simulate_pass(small_net, seed=1, length_m=2500.0, noise_m=5.0)
+    lat, lon = p.lat_deg.copy(), p.lon_deg.copy()
+    x, y = small_net.to_local(lat[60:64], lon[60:64])
+    lat[60:64], lon[60:64] = small_net.to_wgs84(x + 2000.0, y)   # 2 km off the network
+    m = matching.match_track(small_net, lat, lon, noise_m=5.0, hmm_spacing_m=100.0)
+    assert (m.link_id[60:64] == "").all() and (m.direction[60:64] == 0).all()
+    right = m.link_id == p.link_id
+    assert right[70:].mean() > 0.95
+
+
+def test_spaced_fixes_are_the_spacing_apart():
+    x, y = np.arange(0.0, 1000.0, 14.0), np.zeros(72)
+    kept = matching._spaced_fixes(x, y, 100.0)
+    assert kept[0] == 0 and kept[-1] == 71
+    gaps = np.diff(x[kept])
+    assert (gaps[:-1] >= 100.0).all() and (gaps[:-1] < 114.0).all()
+
+
+def test_spaced_fixes_kept_around_a_loop():
+    # a 100 m circle driven four times (2.5 km), 14 m steps: never 300 m from a kept fix in a
+    # straight line, so fixes are kept by the track rule (600 m of track, ~680 m of circle)
+    ang = np.arange(0.0, 2513.0, 14.0) / 50.0
+    kept = matching._spaced_fixes(50.0 * np.cos(ang), 50.0 * np.sin(ang), 300.0)
+    assert kept[0] == 0 and kept[-1] == len(ang) - 1
+    assert 3 <= len(kept) - 2 <= 4   # interior kept fixes, one per ~680 m of the 2.5 km
+
+
+def test_fast_path_spacing_at_most_half_the_median_link(small_net):
+    short = simulate.simulate_network(rows=4, cols=4, spacing_m=120.0, seed=4)
+    median = np.median([l.length_m for l in short.links.values()])
+    assert matching.hmm_spacing(short, 200.0) == pytest.approx(0.5 * median)
+    assert matching.hmm_spacing(small_net, 100.0) == 100.0
+
+
+def test_prepared_map_round_trip(tmp_path, net, drive):
+    path = matching.prepare_map(net, tmp_path / "net.map.pkl")
+    fresh = simulate.simulate_network(rows=3, cols=4, spacing_m=400.0, seed=11)  # same network
+    assert matching.load_map(fresh, path) is fresh
+    lat, lon = drive.lat_deg[:60], drive.lon_deg[:60]
+    for spacing_m in (None, 100.0):   # both graphs: all vertices and the fast path's
+        a = matching.match_track(net, lat, lon, hmm_spacing_m=spacing_m)
+        b = matching.match_track(fresh, lat, lon, hmm_spacing_m=spacing_m)
+        assert (a.link_id == b.link_id).all() and (a.direction == b.direction).all()
+        np.testing.assert_allclose(a.station_m, b.station_m, equal_nan=True)
+    # negative controls: another network's map, and no file
+    other = simulate.simulate_network(rows=3, cols=4, spacing_m=400.0, seed=12)
+    with pytest.raises(InputError, match="prepared for another network"):
+        matching.load_map(other, path)
+    with pytest.raises(InputError, match="no such prepared map"):
+        matching.load_map(other, tmp_path / "missing.pkl")
