@@ -33,7 +33,7 @@ matching:
   max_distance_m: 50.0       # a fix farther than this from every link is off the network [m]
   min_matched_share: 0.5     # fewer fixes on the network than this: the drive is refused
   jump_m: 50.0               # a step between fixes this much longer than the distance driven: a GPS jump [m]
-  hmm_spacing_m: null        # null: every fix through the matcher's HMM (roadpipe.fleet.matching)
+  hmm_spacing_m: 200.0       # fixes ~this far apart [m] through the matcher's HMM, the rest projected onto its route (capped at half the median link length); null: every fix (~20x slower, as accurate: roadpipe.fleet.matching)
 
 cut:
   margin_m: 5.0              # left off both ends of a pass's piece of a link [m]

@@ -301,6 +301,9 @@ class Table:
         The columns of :func:`read_table`'s ``timestamps`` that hold date-times, not numbers:
         their cells as text (stripped, unparsed), keyed like ``columns`` (and absent from it);
         :func:`roadpipe.reconstruction.units.timestamp_seconds` parses them.
+    datetime_start : dict of str to numpy.datetime64
+        The first value of each netCDF datetime variable read (its column counts seconds
+        from it).
     """
 
     path: Path
@@ -312,6 +315,7 @@ class Table:
     roles: dict = None
     text: str | None = field(default=None, repr=False)
     strings: dict = field(default_factory=dict)
+    datetime_start: dict = field(default_factory=dict)
 
     def where(self, k: int) -> str:
         """Where sample ``k`` is in the file: ``line N`` (CSV) or ``index k`` (netCDF)."""
@@ -537,7 +541,7 @@ def _read_netcdf_table(path: Path, engine: str, wanted, gappy, labels, roles=Non
     if len(set(dims.values())) > 1:
         raise InputError(f"{path}: variables on different dimensions: "
                          + ", ".join(f"{_label(n, labels)} {d[0]}" for n, d in dims.items()))
-    values, units, strings = {}, {}, {}
+    values, units, strings, starts = {}, {}, {}, {}
     for name in names:
         var = ds[name]
         a = var.values
@@ -548,6 +552,8 @@ def _read_netcdf_table(path: Path, engine: str, wanted, gappy, labels, roles=Non
                                       for v in a.ravel()], dtype=object)
             continue
         if np.issubdtype(a.dtype, np.datetime64):
+            if a.size:
+                starts[name] = a[0]
             a, seconds = (a - a[0]) / np.timedelta64(1, "ns") * 1e-9, True
         elif np.issubdtype(a.dtype, np.timedelta64):
             a, seconds = a / np.timedelta64(1, "ns") * 1e-9, True
@@ -566,7 +572,7 @@ def _read_netcdf_table(path: Path, engine: str, wanted, gappy, labels, roles=Non
         if isinstance(declared, str):
             units[name] = declared
     fmt = "netCDF4/HDF5" if engine == "h5netcdf" else "netCDF3"
-    return Table(path, found, values, units, fmt, None, roles, None, strings)
+    return Table(path, found, values, units, fmt, None, roles, None, strings, starts)
 
 
 #: Units that give a netCDF coordinate a role (:func:`read_table`'s ``roles``).

@@ -193,8 +193,9 @@ def process_drive(row: dict, out_dir, vehicles: dict, network_path: str,
             lat[jump] = lon[jump] = np.nan
             reasons.append(f"GPS jump: {int(jump.sum())} of {fix.size} fixes dropped "
                            f"(from {logged.time_s[fix][jump][0] - logged.time_s[0]:.0f} s)")
-        kw = {k: m_cfg[k] for k in ("noise_m", "max_distance_m", "hmm_spacing_m")
-              if m_cfg.get(k) is not None}
+        kw = {k: m_cfg[k] for k in ("noise_m", "max_distance_m") if m_cfg.get(k) is not None}
+        if "hmm_spacing_m" in m_cfg:     # null: every fix through the HMM
+            kw["hmm_spacing_m"] = m_cfg["hmm_spacing_m"]
         m = matching.match_track(net, lat, lon, **kw)
         good = np.isfinite(lat)
         share = float(np.mean(m.direction[good] != 0)) if good.any() else 0.0

@@ -466,16 +466,12 @@ def _time_start(path: Path, table, column: str, stamps, t) -> dict:
         start = (first if zoned else first.replace(tzinfo=timezone.utc)).timestamp()
         return {"time_start_s": float(start), "time_kind": "iso_utc" if zoned else "iso_naive",
                 "time_start": str(stamps[0]).strip()}
-    if str(table.format).startswith("netCDF"):
-        import xarray as xr
-
-        var = (table.roles or {}).get(column, column)
-        with xr.open_dataset(path, engine=io._netcdf_engine(path)) as ds:
-            if var in ds.variables and np.issubdtype(ds[var].dtype, np.datetime64):
-                first = ds[var].values[0]
-                start = float((first - np.datetime64(0, "ns")) / np.timedelta64(1, "ns")) * 1e-9
-                return {"time_start_s": start, "time_kind": "datetime",
-                        "time_start": str(np.datetime_as_string(first, unit="us"))}
+    first = (getattr(table, "datetime_start", None) or {}).get(column)
+    if first is not None:       # a netCDF datetime variable (io.Table kept its first value)
+        first = np.datetime64(first, "ns")
+        start = float((first - np.datetime64(0, "ns")) / np.timedelta64(1, "ns")) * 1e-9
+        return {"time_start_s": start, "time_kind": "datetime",
+                "time_start": str(np.datetime_as_string(first, unit="us"))}
     return {"time_start_s": float(t[0]), "time_kind": "numeric", "time_start": f"{float(t[0]):.6f} s"}
 
 
