@@ -25,14 +25,27 @@ def _figure(figsize_in):
     Decision: the Agg canvas from the start, not the base canvas ``savefig`` swaps for a new Agg
     canvas on every call: that swap also threw away the renderer and with it matplotlib's text
     and mathtext caches, so every log-axis label was parsed again (~10 ms each). Pixels are the
-    same (tested byte-identical PNGs).
+    same (tested byte-identical PNGs), and the renderer gets this process's shared mathtext
+    parser (:data:`_MATHTEXT_PARSERS`).
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=figsize_in, layout="constrained", dpi=FIGURE_DPI)
-    FigureCanvasAgg(fig)
+    renderer = FigureCanvasAgg(fig).get_renderer()
+    if hasattr(renderer, "mathtext_parser"):   # matplotlib's attribute; without it: no sharing
+        renderer.mathtext_parser = _MATHTEXT_PARSERS.setdefault(type(renderer),
+                                                                renderer.mathtext_parser)
     return fig
+
+
+#: One matplotlib mathtext parser per renderer class for every figure of this process.
+#: Decision: each Agg renderer makes its own parser, whose cache (the parsed ``$10^{-6}$``
+#: tick labels, ``m$^3$``) is keyed on the parser, i.e. lived one figure: the PSD figure
+#: parsed its ~10 labels again each time (pyparsing, ~10 ms each, a quarter of the figure's
+#: time). Shared, a batch parses them once; a parse depends only on its key (text, dpi, font,
+#: antialiasing, hinting), so the pixels are the same (tested byte-identical PNGs).
+_MATHTEXT_PARSERS: dict = {}
 
 
 def save_png(fig, path) -> None:
