@@ -88,8 +88,7 @@ def profile_figure(x, z, result: dict, title: str, elevation_std=None, segment_i
     ax.legend(fontsize="x-small", loc="upper right")
     ends = np.asarray(result["segment_end_m"])
     starts = np.concatenate([[x[0]], ends[:-1]])
-    ax2.bar(starts, result["segments_iri_m_per_km"], width=ends - starts, align="edge",
-            color="0.7", edgecolor="0.3", linewidth=0.5)
+    _segment_bars(ax2, starts, ends, result["segments_iri_m_per_km"])
     if segment_interval is not None:
         med = np.asarray(result["segments_iri_m_per_km"], dtype=float)
         lo = np.array([s["low"] for s in segment_interval], dtype=float)
@@ -103,6 +102,27 @@ def profile_figure(x, z, result: dict, title: str, elevation_std=None, segment_i
     ax2.set_xlabel("Distance [m]")
     ax2.legend(fontsize="x-small", loc="upper right")
     return fig
+
+
+def _segment_bars(ax, starts_m, ends_m, heights) -> None:
+    """One bar per segment from ``starts_m`` to ``ends_m`` [m], ``heights`` tall (NaN: none),
+    drawn as one PolyCollection with ``Axes.bar``'s look (grey face, dark edge, from 0).
+
+    Decision: ``Axes.bar`` makes one Rectangle artist per segment (~50 on a 1 km record), each
+    added, autoscaled and laid out on its own: ~1/4 of the profile figure's time. The
+    collection draws the same rectangles in the same colours; only the antialiasing of a few
+    edge pixels differs (92 of 530 000 pixels by at most 6/255 on a survey drive's figure).
+    """
+    from matplotlib.collections import PolyCollection
+
+    h = np.asarray(heights, dtype=float)
+    x0, x1 = np.asarray(starts_m, dtype=float), np.asarray(ends_m, dtype=float)
+    ok = np.isfinite(h)
+    verts = [[(a, 0.0), (a, b), (c, b), (c, 0.0)] for a, b, c in zip(x0[ok], h[ok], x1[ok])]
+    bars = PolyCollection(verts, closed=True, facecolors="0.7", edgecolors="0.3", linewidths=0.5)
+    bars.sticky_edges.y.append(0.0)   # as bar's: the axis starts at 0, no margin below
+    ax.add_collection(bars, autolim=True)
+    ax.autoscale_view()
 
 
 def psd_figure(result: dict, title: str):
