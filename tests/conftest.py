@@ -64,6 +64,49 @@ def survey_tiny(tmp_path_factory):
     return tmp, path, Path(cfg["results_dir"]), proc
 
 
+#: The tiny simulated fleet of the fleet workflow's tests: a 3 x 3 network of 500 m links, the
+#: survey's car (its tiny models) and the bad inputs (day 0: a GPS jump, a drive off the
+#: network, an uncalibrated van, a duplicate; day 1: the corrupt day); day 2 is added by a test.
+FLEET_DAYS = 3
+
+
+def tiny_fleet_spec(models_dir):
+    from dataclasses import replace
+
+    from roadpipe.fleet import fleet_example as fe
+
+    car = fe.VehicleSpec("car", "car", str(models_dir), 1.0, (45.0, 80.0), (0.0, 0.3), 1.03)
+    return replace(fe.FleetSpec(), network_rows=3, network_cols=3, network_spacing_m=500.0,
+                   days=FLEET_DAYS, passes_per_day=6, pass_length_m=(900.0, 1300.0),
+                   roughened_segments=2, potholes=1, vehicles=(car,))
+
+
+@pytest.fixture(scope="session")
+def fleet_tiny(survey_tiny, tmp_path_factory):
+    """The tiny fleet's first two days written and run through ``roadpipe fleet run`` (the
+    fleet workflow): a dict with ``fleet`` (its folder), ``spec``, ``config`` (the overlay),
+    ``results``, ``proc`` (the command's process, with ``wall_s``)."""
+    from roadpipe.applications.fleet_simulate import true_vehicles
+    from roadpipe.fleet import fleet_example as fe
+
+    tmp = tmp_path_factory.mktemp("fleet")
+    spec = tiny_fleet_spec(survey_tiny[2] / "models")
+    fe.write_fleet(spec, tmp / "fleet", true_vehicles(), days=[0, 1])
+    results = tmp / "results"
+    cfg = tmp / "fleet.yaml"
+    cfg.write_text(yaml.safe_dump({
+        "results_dir": str(results), "drives_dir": str(tmp / "fleet" / "drives"),
+        "network": str(tmp / "fleet" / "network.geojson"),
+        "vehicles": str(tmp / "fleet" / "vehicles.yaml"), "reference_days": 1}))
+    start = time.monotonic()
+    proc = subprocess.run([sys.executable, "-m", "roadpipe", "fleet", "run", "--configfile",
+                           str(cfg)], cwd=ROOT, capture_output=True, text=True, timeout=1200)
+    proc.wall_s = time.monotonic() - start
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    return {"fleet": tmp / "fleet", "spec": spec, "config": cfg, "results": results,
+            "proc": proc, "tmp": tmp}
+
+
 # ----------------------------------------------------------------------------- Hypothesis
 # Two profiles for the property-based tests (tests/test_fuzz.py). "fast" is the default: a
 # fixed, derandomized sequence of few examples, no shrinking (the fast tier stays fast even
