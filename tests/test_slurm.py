@@ -35,6 +35,8 @@ the tool fails, the test is skipped with the reason. Every snakemake call is wra
 """
 from __future__ import annotations
 
+import csv
+import io
 import os
 import re
 import shutil
@@ -541,4 +543,53 @@ def test_the_survey_runs_unchanged_through_slurm(cluster, workdir):
         a, b = (workdir / f"{name}.{k}" for k in ("local", "slurm"))
         a.write_text((local_res / "survey" / name).read_text().replace(str(local_res), "<results>"))
         b.write_text((slurm_res / "survey" / name).read_text().replace(str(slurm_res), "<results>"))
+        _compare_csv(a, b)
+
+
+# --------------------------------------------------------------------------- the fleet
+FLEET_SNAKEFILE = ROOT / "workflow" / "Snakefile.fleet"
+
+
+def test_the_fleet_runs_through_slurm(cluster, workdir, fleet_tiny):
+    """The fleet workflow (the tiny fleet of tests/conftest.py, its bad inputs included)
+    through the Slurm profile with its group jobs: the days' drive jobs and summaries
+    submitted as group jobs (two days to a Slurm job), every other job a Slurm job, and the
+    same drives table, link table and segments as the local run."""
+    import yaml as _yaml
+
+    # the local run brought up to date with the fleet's current days (a test may add one)
+    local = subprocess.run([sys.executable, "-m", "roadpipe", "fleet", "run", "--configfile",
+                            str(fleet_tiny["config"])], cwd=ROOT, env=_env(),
+                           capture_output=True, text=True, timeout=SNAKEMAKE_TIMEOUT_S)
+    assert local.returncode == 0, local.stderr[-3000:]
+    local_res, slurm_res = fleet_tiny["results"], workdir / "fleet-slurm"
+    cfg = _yaml.safe_load(fleet_tiny["config"].read_text())
+    cfg["results_dir"] = str(slurm_res)
+    config = workdir / "fleet-slurm.yaml"
+    config.write_text(_yaml.safe_dump(cfg))
+    logs = workdir / "fleet-slurm-logs"
+    cmd = ["timeout", "-s", "KILL", str(SNAKEMAKE_TIMEOUT_S), sys.executable, "-m", "snakemake",
+           "-s", str(FLEET_SNAKEFILE), "--keep-going", *_slurm_args(logs),
+           "--group-components", "drives=2", "summaries=2", "--", "all",
+           "--configfile", str(config)]
+    start = time.monotonic()
+    proc = subprocess.run(cmd, cwd=ROOT, env=_env(), capture_output=True, text=True)
+    assert proc.returncode == 0, "Slurm fleet run failed:\n" + proc.stderr[-4000:]
+    print(f"\nfleet through Slurm: {time.monotonic() - start:.0f} s")
+    tops = {log.relative_to(logs).parts[0] for log in logs.rglob("*.log")}
+    groups = {t for t in tops if t.startswith("group_")}
+    rules = {t[len("rule_"):] for t in tops if t.startswith("rule_")}
+    assert any("drives" in g for g in groups) and any("summaries" in g for g in groups), tops
+    assert {"fleet_references", "fleet_map"} <= rules, tops
+    for name in ("drives.csv", "links.csv", "changes.csv"):
+        a, b = (workdir / f"fleet-{name}.{k}" for k in ("local", "slurm"))
+        a.write_text((local_res / "map" / name).read_text().replace(str(local_res), "<results>"))
+        b.write_text((slurm_res / "map" / name).read_text().replace(str(slurm_res), "<results>"))
+        if name == "drives.csv":    # cpu_s is the machine's, not the result's
+            for p in (a, b):
+                rows = list(csv.reader(io.StringIO(p.read_text())))
+                k = rows[0].index("cpu_s")
+                buf = io.StringIO()
+                csv.writer(buf, lineterminator="\n").writerows(r[:k] + r[k + 1:] for r in rows)
+                p.write_text(buf.getvalue())
         _compare_csv(a, b)
