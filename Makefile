@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: all test test-fast install bench clean-results
+.PHONY: all test test-fast install bench clean-results fleet
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -31,6 +31,18 @@ test: $(STAMP)
 ## under 3 min on 2 cores. CI runs `make test`, which includes everything.
 test-fast: $(STAMP)
 	PATH=$(abspath $(BIN)):$$PATH $(BIN)/python -m pytest -m "not slow and not workflow and not slurm"
+
+## make fleet: install, then the fleet example end to end: the surveys of the car, the city bus
+## and the haul truck (each vehicle's calibrated models), a simulated month of their passes
+## over a 120 km network (roadpipe fleet simulate: 30 days x 40 passes, bad inputs included)
+## and its road-condition map (roadpipe fleet run: snakemake on workflow/Snakefile.fleet)
+## -> results/fleet/map/ (map.html, segments.gpkg, links.csv, drives.csv, ...).
+fleet: $(STAMP)
+	PATH=$(abspath $(BIN)):$$PATH $(BIN)/snakemake -s workflow/Snakefile.survey -j2 --keep-going all
+	PATH=$(abspath $(BIN)):$$PATH $(BIN)/snakemake -s workflow/Snakefile.survey -j2 --keep-going all --configfile config/survey_bus.yaml
+	PATH=$(abspath $(BIN)):$$PATH $(BIN)/snakemake -s workflow/Snakefile.survey -j2 --keep-going all --configfile config/survey_truck.yaml
+	PATH=$(abspath $(BIN)):$$PATH $(BIN)/roadpipe fleet simulate results/fleet_example --days 30 --passes-per-day 40
+	PATH=$(abspath $(BIN)):$$PATH $(BIN)/roadpipe fleet run
 
 bench: $(STAMP)
 	for b in bench/bench_*.py; do PATH=$(abspath $(BIN)):$$PATH $(BIN)/python $$b || exit 1; done

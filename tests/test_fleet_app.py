@@ -66,8 +66,8 @@ def test_the_command_runs_the_fleet_workflow():
     cmd = fleet.workflow_command(["mine.yaml"], 3, True, ["--executor", "slurm"])
     assert cmd[cmd.index("-s") + 1].endswith("workflow/Snakefile.fleet")
     assert cmd[cmd.index("-j") + 1] == "3" and "-n" in cmd and "--keep-going" in cmd
-    assert cmd[-3:] == ["all", "--configfile", "mine.yaml"]
-    assert cmd.index("--executor") < cmd.index("all")
+    assert cmd[-2:] == ["--configfile", "mine.yaml"]
+    assert cmd.index("all") < cmd.index("--executor")     # not swallowed by a many-valued option
     with pytest.raises(InputError, match="--jobs"):
         fleet.workflow_command([], 0)
     line = fleet.summary_line({"days": 2, "drives": 5, "drives_by_status": {"ok": 3, "refused": 2},

@@ -459,11 +459,11 @@ def workflow_command(configfiles=(), jobs: int = 2, dry_run: bool = False,
 
     if int(jobs) < 1:
         raise InputError(f"roadpipe fleet run: --jobs must be >= 1, got {jobs}")
+    # the target first, after flags only: an option taking several values (--group-components
+    # a=1 b=2) would swallow a target after it
     cmd = [sys.executable, "-m", "snakemake", "-s", str(workflow_file()), "-j", str(int(jobs)),
-           "--keep-going", "--rerun-incomplete"]
-    if dry_run:
-        cmd.append("-n")
-    cmd += [*map(str, extra), "all"]
+           "--keep-going", "--rerun-incomplete", *(["-n"] if dry_run else []), "all",
+           *map(str, extra)]
     if configfiles:
         cmd += ["--configfile", *map(str, configfiles)]
     return cmd
