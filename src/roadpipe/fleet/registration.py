@@ -67,6 +67,8 @@ MIN_OVERLAP_M = 80.0
 SIDE_M = 1.5
 #: Metres trimmed off each end of a band-passed piece (the filter's edge transient).
 TRIM_M = 5.0
+#: Reference kept beyond the stations a profile can reach [m] before band-passing it.
+CROP_MARGIN_M = 30.0
 
 
 @dataclass(frozen=True)
@@ -188,7 +190,17 @@ def align_profiles(ref_station_m, ref_elevation_m, station_m, elevation_m, dx_m:
     if not (dx_m > 0 and search_m > 0 and 0 <= max_scale_error < 0.2):
         raise InputError("align_profiles: need dx_m > 0, search_m > 0, 0 <= max_scale_error < 0.2")
     centre = float(0.5 * (rs[0] + rs[-1]) if centre_m is None else centre_m)
-    a = _banded(rs, ref_elevation_m, dx_m, band_m, TRIM_M)
+    ref_z = np.asarray(ref_elevation_m, float)
+    # only the reference the profile can reach (a piece is often shorter than its link): the
+    # transforms' length, the cost, follows the piece; CROP_MARGIN_M keeps the band-pass's
+    # edge transient outside the stations searched
+    ends = [centre + k * (e - centre) for k in (1 - max_scale_error, 1 + max_scale_error)
+            for e in (s[0], s[-1])]
+    lo = int(max(0, np.floor((min(ends) - search_m - CROP_MARGIN_M - rs[0]) / dx_m)))
+    hi = int(min(rs.size, np.ceil((max(ends) + search_m + CROP_MARGIN_M - rs[0]) / dx_m) + 1))
+    if hi - lo >= 8:
+        rs, ref_z = rs[lo:hi], ref_z[lo:hi]
+    a = _banded(rs, ref_z, dx_m, band_m, TRIM_M)
     ds = float(np.median(np.diff(s)))
     b_own = _banded(s, elevation_m, ds, band_m, TRIM_M)
     lag_max = int(np.ceil(search_m / dx_m))
