@@ -18,13 +18,26 @@ of the same run. The two runs' outputs are compared file by file (byte for byte)
 
     .venv/bin/python bench/bench_batch_reconstruct.py [--files 36] [--repeats 3] [--jobs N]
 
-Measured 2026-12-25 ~13:40 UTC (2 cores, shared: other benches ran, load average 4-6, so the
-wall figures are a loaded machine's; CPU-s per km is the steadier figure), 36 files, 34.6 km:
+Measured 2026-12-25 13:33-13:39 UTC, the command above with the defaults (36 files, 34.6 km;
+2 cores shared with two other sessions' benches, load average 5-6):
 
-- before (commit 6c6d1f2, serial only): 51.7 s wall (0.67 km/s) with 34.0 CPU-s; 1.1 km/s on
-  a quieter machine; --no-figures 9.4 s wall, 6.7 CPU-s (the figures are ~4/5 of the CPU time);
-- after: see the figures printed by this script in the final report of the change (serial and
-  parallel median km/wall-s, ratio).
+- serial (--jobs 1): median 42.7 s wall, 0.81 km/wall-s, 28.1 CPU-s (1.23 km/CPU-s);
+- parallel (--jobs 2): median 44.5 s wall, 0.78 km/wall-s, 32.2 CPU-s (1.08 km/CPU-s);
+- ratio parallel/serial 0.96; outputs byte-identical.
+
+The ratio is the machine's, not the pool's: the kernel's autogroup scheduling
+(``/proc/sys/kernel/sched_autogroup_enabled`` = 1) shares the CPUs between sessions, so while
+other sessions are busy this session gets the same ~0.7 core with one process or two (CPU-s /
+wall-s: 0.66 serial, 0.72 parallel). On 2 idle cores the parallel run's 32 CPU-s would be
+~16 s wall plus the ~2 s start-up (~2 km/wall-s): the 5 km/wall-s target is not reached; the
+figures still take ~2/3 of the CPU time (constrained layout and tick creation of matplotlib).
+
+Old vs new in one run (13:39-13:43, same files, /usr/bin/time, two repeats): before (commit
+6c6d1f2) 57.5 / 50.8 s wall, 38.2 / 33.8 CPU-s; now --jobs 1 25.6 / 37.7 s wall, 23.0 / 25.0
+CPU-s; now --jobs 2 40.8 / 41.7 s wall, 26.8 / 28.0 CPU-s: the figures' cheaper saving (Agg
+canvas from the start, the layout run once, one mathtext parser, the IRI bars as one
+collection) takes ~1/3 off the CPU time per km; profile.csv, profile.nc, summary.json and
+psd.png byte-identical to before, profile.png differs in ~95 antialiased bar-edge pixels.
 """
 from __future__ import annotations
 
