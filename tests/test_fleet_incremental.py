@@ -67,6 +67,7 @@ def test_a_piece_of_another_road_is_not_registered(world):
     assert "correlation" in day.pieces.reason.iloc[0] or "sharp" in day.pieces.reason.iloc[0]
 
 
+@pytest.mark.slow
 def test_fused_by_day_as_close_as_all_at_once_and_days_independent(world, tmp_path):
     net, prof, lengths = world
     rng = np.random.default_rng(2)
@@ -105,6 +106,7 @@ def test_fused_by_day_as_close_as_all_at_once_and_days_independent(world, tmp_pa
                for k in refs)
 
 
+@pytest.mark.slow
 def test_vehicle_bias_removed_and_deterioration_flagged(world):
     net, prof, lengths = world
     rng = np.random.default_rng(3)
