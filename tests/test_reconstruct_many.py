@@ -263,3 +263,36 @@ def test_check_jobs_and_default_jobs():
     for bad in (0, -2, 1.5, True, "2"):
         with pytest.raises(io.InputError, match="--jobs must be"):
             reconstruct.check_jobs(bad)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif("fork" not in __import__("multiprocessing").get_all_start_methods(),
+                    reason="the crash is planted by a patch that only forked workers inherit")
+def test_a_worker_that_dies_refuses_its_own_file_only(setup, tmp_path, monkeypatch):
+    """A file whose worker process dies (os._exit: killed, out of memory) breaks the pool; the
+    files it took down with it are run again alone and done, the killer alone is refused."""
+    import multiprocessing
+    import os
+
+    from roadpipe.applications import reconstruct
+
+    models, inputs = setup
+    real = reconstruct.run
+
+    def dying(path, folder, **kw):
+        if "drive_b" in str(path):
+            os._exit(3)
+        return real(path, folder, **kw)
+
+    monkeypatch.setattr(reconstruct, "run", dying)
+    monkeypatch.setattr(reconstruct, "_pool_context", lambda: multiprocessing.get_context("fork"))
+    out = tmp_path / "out"
+    seen = []
+    items = reconstruct.run_many([inputs / f"{n}.csv" for n in NAMES], out, jobs=2,
+                                 on_result=lambda it: seen.append(it["input"].stem),
+                                 models_dir=models, method="range", figures=False)
+    assert seen == list(NAMES)
+    assert [it["error"] is None for it in items] == [True, False, True]
+    assert "worker process died" in items[1]["error"]
+    assert str(inputs / "drive_b.csv") in items[1]["error"]
+    assert sorted(p.name for p in out.iterdir()) == ["drive_a", "drive_c"]

@@ -520,7 +520,7 @@ def run_many(paths, out_dir, *, on_result=None, progress_bar: bool = False, jobs
                     on_result(results[-1])
                 bar.update(1)
         else:
-            results = _collect(futures, paths, folders, existed, bar, on_result)
+            results = _collect(pool, futures, paths, folders, existed, bar, on_result, kwargs)
     finally:
         bar.close()
         if pool is not None:
@@ -528,29 +528,58 @@ def run_many(paths, out_dir, *, on_result=None, progress_bar: bool = False, jobs
     return results
 
 
-def _collect(futures, paths, folders, existed, bar, on_result) -> list[dict]:
+def _collect(pool, futures, paths, folders, existed, bar, on_result, kwargs) -> list[dict]:
     """The pool's results in input order: the bar ticks as each file finishes, ``on_result``
-    runs in input order; a worker that failed outside :func:`_run_item` (killed, out of
-    memory) is that file's refusal, its folder removed unless it ``existed`` before."""
-    import shutil
+    runs in input order.
+
+    A worker that dies outside :func:`_run_item` (killed, out of memory, a crash in a C
+    library) breaks the whole pool: every file still running or waiting fails with it. Those
+    files are then run again (after ``pool`` is shut down) one at a time, each in a process of
+    its own (:func:`_run_alone`), so that only the file that kills its process is refused (its
+    folder removed unless it ``existed`` before) and the others are done.
+    """
     from concurrent.futures import as_completed
+    from concurrent.futures.process import BrokenProcessPool
 
     index = {fut: i for i, fut in enumerate(futures)}
     results: list = [None] * len(futures)
     reported = 0
-    for fut in as_completed(futures):
-        i = index[fut]
-        try:
-            results[i] = fut.result()
-        except Exception as exc:   # noqa: BLE001 -- BrokenProcessPool and the like
-            results[i] = {"input": paths[i], "out": folders[i], "summary": None,
-                          "error": _refusal(paths[i], exc, expected=False), "cpu_s": float("nan")}
-            if not existed[i] and folders[i].is_dir():
-                shutil.rmtree(folders[i], ignore_errors=True)
+
+    def finished(i, item):
+        nonlocal reported
+        results[i] = item
         bar.set_postfix_str(paths[i].name, refresh=False)
         bar.update(1)
         while reported < len(results) and results[reported] is not None:
             if on_result is not None:
                 on_result(results[reported])
             reported += 1
+
+    broken = []
+    for fut in as_completed(futures):
+        try:
+            finished(index[fut], fut.result())
+        except BrokenProcessPool:
+            broken.append(index[fut])
+    if broken:
+        pool.shutdown(wait=True)
+    for i in sorted(broken):
+        finished(i, _run_alone(paths[i], folders[i], existed[i], kwargs))
     return results
+
+
+def _run_alone(path: Path, folder: Path, existed: bool, kwargs: dict) -> dict:
+    """:func:`_run_item` in a worker process of its own; the process dying is the file's
+    refusal (one line), its folder removed unless it ``existed`` before."""
+    import shutil
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(max_workers=1, mp_context=_pool_context()) as pool:
+        try:
+            return pool.submit(_run_item, path, folder, kwargs).result()
+        except Exception as exc:   # noqa: BLE001 -- BrokenProcessPool and the like
+            if not existed and folder.is_dir():
+                shutil.rmtree(folder, ignore_errors=True)
+            return {"input": path, "out": folder, "summary": None, "cpu_s": float("nan"),
+                    "error": _refusal(path, RuntimeError("its worker process died (killed, out "
+                                                         "of memory or crashed)"), expected=False)}
