@@ -569,9 +569,8 @@ def test_the_fleet_runs_through_slurm(cluster, workdir, fleet_tiny):
     config.write_text(_yaml.safe_dump(cfg))
     logs = workdir / "fleet-slurm-logs"
     cmd = ["timeout", "-s", "KILL", str(SNAKEMAKE_TIMEOUT_S), sys.executable, "-m", "snakemake",
-           "-s", str(FLEET_SNAKEFILE), "--keep-going", *_slurm_args(logs),
-           "--group-components", "drives=2", "summaries=2", "--", "all",
-           "--configfile", str(config)]
+           "-s", str(FLEET_SNAKEFILE), "--keep-going", "--configfile", str(config),
+           *_slurm_args(logs), "--group-components", "drives=2", "summaries=2", "--", "all"]
     start = time.monotonic()
     proc = subprocess.run(cmd, cwd=ROOT, env=_env(), capture_output=True, text=True)
     assert proc.returncode == 0, "Slurm fleet run failed:\n" + proc.stderr[-4000:]
