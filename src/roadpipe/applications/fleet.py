@@ -81,7 +81,9 @@ def discover_drives(drives_dir) -> tuple[list[dict], list[str]]:
     file or folder that is not where a pass file belongs (listed, not read)."""
     root = Path(drives_dir)
     if not root.is_dir():
-        raise InputError(f"fleet: drives_dir {root} is not a directory")
+        raise InputError(f"fleet: drives_dir {root} is not a directory (point drives_dir at "
+                         "your pass files; the example's: roadpipe fleet simulate "
+                         "results/fleet_example, or make fleet)")
     rows, ignored = [], []
     for day in sorted(root.iterdir()):
         if not day.is_dir() or not _DAY.match(day.name):
