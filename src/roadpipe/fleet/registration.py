@@ -133,6 +133,28 @@ class _Reference:
         return _rho(n, sa, sb, saa, sbb, sab, min_n), n
 
 
+def _ncc_direct(a, b, lags, min_n):
+    """:meth:`_Reference.ncc` at ``lags`` only, summed directly (cheaper than the transforms
+    for a few lags: the fine search's +-2 m): the same sums, the same rho and overlap."""
+    ma, mb = np.isfinite(a), np.isfinite(b)
+    a0, b0 = np.where(ma, a, 0.0), np.where(mb, b, 0.0)
+    k = int(np.max(np.abs(lags))) if lags.size else 0
+    pad = np.zeros(k)
+    win = np.lib.stride_tricks.sliding_window_view
+    # row j: a[i + lags[j]] for i = 0..N-1 (zero outside a)
+    A = win(np.concatenate([pad, a0, pad]), a.size)[lags + k]
+    M = win(np.concatenate([pad, ma.astype(float), pad]), a.size)[lags + k]
+    mbf = mb.astype(float)
+    n = np.rint(M @ mbf)
+    sa, sb = A @ mbf, M @ b0
+    saa, sbb, sab = (A * A) @ mbf, M @ (b0 * b0), A @ b0
+    return _rho(n, sa, sb, saa, sbb, sab, min_n), n
+
+
+#: At most this many lags, :func:`align_profiles` sums the correlation directly.
+DIRECT_MAX_LAGS = 33
+
+
 def _rho(n, sa, sb, saa, sbb, sab, min_n):
     with np.errstate(invalid="ignore", divide="ignore"):
         cov = sab - sa * sb / n
@@ -208,7 +230,7 @@ def align_profiles(ref_station_m, ref_elevation_m, station_m, elevation_m, dx_m:
     half = max(abs(s[0] - centre), abs(s[-1] - centre), 1.0)
     lags = np.arange(-lag_max, lag_max + 1)
     min_n = int(min_overlap_m / dx_m)
-    fa = _Reference(a, nfft)
+    fa = _Reference(a, nfft) if lags.size > DIRECT_MAX_LAGS else None
 
     def scan(scales):
         table = np.full((scales.size, lags.size), -1.0)
@@ -216,8 +238,11 @@ def align_profiles(ref_station_m, ref_elevation_m, station_m, elevation_m, dx_m:
         for i, k in enumerate(scales):
             # the profile resampled onto the reference's grid as if its stations were scaled
             b = np.interp(rs, centre + k * (s - centre), b_own, left=np.nan, right=np.nan)
-            rho, n = fa.ncc(b, min_n)
-            table[i], overlap[i] = rho[lags % nfft], n[lags % nfft]
+            if fa is None:
+                table[i], overlap[i] = _ncc_direct(a, b, lags, min_n)
+            else:
+                rho, n = fa.ncc(b, min_n)
+                table[i], overlap[i] = rho[lags % nfft], n[lags % nfft]
         return table, overlap
 
     # coarse scales (the ends move by up to one sample per step), then fine about the best
@@ -225,7 +250,7 @@ def align_profiles(ref_station_m, ref_elevation_m, station_m, elevation_m, dx_m:
     scales = (1.0 + np.arange(-max_scale_error, max_scale_error + 0.5 * coarse, coarse)
               if max_scale_error > coarse else np.array([1.0]))
     table, overlap = scan(scales)
-    if fine_scales or scales.size == 1:
+    if (fine_scales or scales.size == 1) and max_scale_error > 0:
         best = scales[np.unravel_index(int(np.argmax(table)), table.shape)[0]]
         fine = 0.25 * dx_m / half
         scales = best + np.arange(-coarse, coarse + 0.5 * fine, fine) if scales.size > 1 \
