@@ -11,6 +11,8 @@ Snakemake's ``benchmark:`` files (every job: its process start and imports inclu
 of road of the used drives (drives.csv), and after the last step the fused 100 m IRI against
 ``roadpipe.fleet.fleet_example.true_segment_iri`` at the last day, the deterioration test on
 the planted segments and on the others, and the localized events against the planted potholes.
+Snakemake runs with ``--rerun-triggers mtime input``: a step measures what new data costs, not
+an edit of the code between steps.
 
     .venv/bin/python bench/bench_fleet_workflow.py --fleet /work/fleet_month \\
         --results /work/fleet_bench --steps 10,30 [--jobs 2]
@@ -54,7 +56,8 @@ def run_step(view: Path, days: list, cfg_path: Path, jobs: int) -> dict:
     t0 = time.time()
     proc = subprocess.run([sys.executable, "-m", "snakemake", "-s",
                            str(ROOT / "workflow" / "Snakefile.fleet"), "-j", str(jobs),
-                           "--keep-going", "all", "--configfile", str(cfg_path)],
+                           "--keep-going", "--rerun-triggers", "mtime", "input", "all",
+                           "--configfile", str(cfg_path)],
                           cwd=ROOT, capture_output=True, text=True)
     if proc.returncode != 0:
         sys.exit(f"workflow failed:\n{proc.stderr[-3000:]}")
