@@ -56,7 +56,7 @@ def run_step(view: Path, days: list, cfg_path: Path, jobs: int) -> dict:
     t0 = time.time()
     proc = subprocess.run([sys.executable, "-m", "snakemake", "-s",
                            str(ROOT / "workflow" / "Snakefile.fleet"), "-j", str(jobs),
-                           "--keep-going", "--rerun-triggers", "mtime", "input", "all",
+                           "--keep-going", "all", "--rerun-triggers", "mtime", "input",
                            "--configfile", str(cfg_path)],
                           cwd=ROOT, capture_output=True, text=True)
     if proc.returncode != 0:
