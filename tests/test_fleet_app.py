@@ -75,3 +75,25 @@ def test_the_command_runs_the_fleet_workflow():
                                "segments": 50, "segments_deteriorated": 1, "events": 0},
                               "out/map.html")
     assert line.startswith("roadpipe fleet: 2 days, 5 drives (3 ok, 2 refused), 9.5 km")
+
+
+def test_the_fleet_config_validates_and_every_key_is_documented():
+    from pathlib import Path
+
+    import yaml
+
+    from roadpipe.applications.specs import validate_config
+
+    root = Path(__file__).resolve().parents[1]
+    cfg = yaml.safe_load((root / "config" / "fleet.yaml").read_text())
+    validate_config(dict(cfg), root / "workflow" / "schemas" / "fleet.schema.yaml", "fleet config")
+    text = (root / "config" / "README.md").read_text()
+    section = text[text.index("## The fleet config"):]
+    for key, value in cfg.items():
+        if key not in ("results_dir", "title"):
+            assert f"`{key}`" in section, key
+        for sub in (value if isinstance(value, dict) else {}):
+            assert f"`{sub}`" in section, f"{key}.{sub}"
+    with pytest.raises(InputError, match="unknown key cut.margin"):
+        validate_config({**cfg, "cut": {"margin": 5}},
+                        root / "workflow" / "schemas" / "fleet.schema.yaml", "fleet config")
