@@ -43,6 +43,7 @@ change:
   window_days: 14            # the latest window of days tested against the one before it [d]
   alpha: 0.05                # per-segment false-alarm rate of the deterioration test
   events: true               # search each day's passes for new potholes / bumps
+  event_min_days: 3          # a place's event is confirmed when seen on this many days
 
 # drives.csv lists every file; the logger's column names (as the survey's logger.mapping).
 logger:

@@ -43,6 +43,7 @@ properties:
       window_days: {$ref: "#/definitions/positive"}
       alpha: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
       events: {type: boolean}
+      event_min_days: {type: integer, minimum: 1}
   logger:
     type: object
     additionalProperties: false

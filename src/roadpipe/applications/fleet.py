@@ -332,9 +332,12 @@ def make_map(day_dirs, network_path: str, out_dir, cfg: dict, ignored=()) -> dic
     net = load_network(network_path)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    days, tables, seen = [], [], {}
+    days, tables, seen, sums = [], [], {}, {}
     for d in sorted(day_dirs, key=lambda p: Path(p).name):
         day = incremental.read_day(d)
+        # the profile sums added up as read: one grid per link and vehicle, not one per day
+        incremental.add_sums(sums, day.sums)
+        day.sums = {}
         drives = pd.read_csv(Path(d) / "drives.csv", dtype=str, keep_default_na=False)
         # the same bytes on an earlier day: listed as a duplicate, its rows left out
         st = mark_duplicates(drives.to_dict("records"), seen)
@@ -343,7 +346,7 @@ def make_map(day_dirs, network_path: str, out_dir, cfg: dict, ignored=()) -> dic
             keep = ~day.pieces.pass_id.isin(dup)
             day = incremental.DaySummary(day.date, day.pieces[keep],
                                          day.segments[~day.segments.pass_id.isin(dup)],
-                                         day.sums, day.events)
+                                         {}, day.events)
         days.append(day)
         tables.append(pd.DataFrame(st, columns=DRIVE_COLUMNS))
     lengths = {i: link.length_m for i, link in net.links.items()}
@@ -351,7 +354,8 @@ def make_map(day_dirs, network_path: str, out_dir, cfg: dict, ignored=()) -> dic
     seg_m = float(cfg.get("segment_m", 100.0))
     ff = incremental.fuse_days(days, lengths, change_segment_m=seg_m,
                                change_window_days=float(ch.get("window_days", 14.0)),
-                               alpha=float(ch.get("alpha", 0.05)))
+                               alpha=float(ch.get("alpha", 0.05)),
+                               event_min_days=int(ch.get("event_min_days", 3)), sums=sums)
     gdf = outputs.segments_frame(net, ff.links, seg_m, ff.last_pass, ff.trend_per_year)
     c = ff.change.set_index(["link_id", "segment"])
     idx = pd.MultiIndex.from_arrays([gdf.link_id, gdf.segment])
@@ -382,7 +386,10 @@ def make_map(day_dirs, network_path: str, out_dir, cfg: dict, ignored=()) -> dic
         "links_with_iri": int(len(ff.links)), "links": int(len(net.links)),
         "segments": int(len(gdf)), "segments_with_iri": int(gdf.iri_m_per_km.notna().sum()),
         "segments_deteriorated": int(gdf.deteriorated.sum()),
-        "events": int(len(ff.events)), "rejected_pieces": int(len(ff.rejected)),
+        "events": int(ff.events.confirmed.sum()) if len(ff.events) else 0,
+        "events_unconfirmed": int((~ff.events.confirmed.astype(bool)).sum())
+        if len(ff.events) else 0,
+        "rejected_pieces": int(len(ff.rejected)),
         "vehicle_bias": {v: {"factor": b.factor, "log_se": b.log_se, "segments": b.segments}
                          for v, b in ff.vehicle_bias.items()},
         "drive_cpu_s": float(pd.to_numeric(drives.cpu_s, errors="coerce").fillna(0).sum()),

@@ -239,7 +239,7 @@ CHANGE_COLUMNS = ("link_id", "segment", "start_m", "end_m", "n_before", "n_after
                   "p_value", "flagged", "flagged_bh", "trend_per_year")
 #: Columns of :attr:`FleetFusion.events`.
 FUSED_EVENT_COLUMNS = ("link_id", "station_m", "first_seen", "last_seen", "days", "passes",
-                       "apparent_depth_m")
+                       "apparent_depth_m", "confirmed")
 
 
 def _concat(frames, columns) -> pd.DataFrame:
@@ -247,18 +247,32 @@ def _concat(frames, columns) -> pd.DataFrame:
     return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=columns)
 
 
+def add_sums(total: dict, day_sums: dict) -> dict:
+    """``total`` {(link id, vehicle id): (sum, count)} with a day's sums added (in place):
+    the profile sums of many days held as one grid per link and vehicle."""
+    for key, (s, c) in day_sums.items():
+        a, b = total.get(key, (0.0, 0))
+        total[key] = (a + s, b + c)
+    return total
+
+
 def fuse_days(days: list[DaySummary], link_length_m: dict, dx_m: float = 0.25,
               segments_m=fusion.SEGMENTS_M, level: float = 0.90, remove_vehicle_bias: bool = True,
               reference_vehicles=None, change_segment_m: float = 100.0,
               change_window_days: float = 14.0, alpha: float = 0.05,
-              event_cluster_m: float = 2.0, **fuse_kw) -> FleetFusion:
+              event_cluster_m: float = 2.0, event_min_days: int = 3, sums: dict | None = None,
+              **fuse_kw) -> FleetFusion:
     """Fuse the network from its days' summaries (module docstring).
 
     ``change_window_days`` [d]: the deterioration test compares the passes of the last window
     (ending at the latest date) with those of the window before it; ``alpha`` its per-segment
     false-alarm rate (``flagged_bh``: Benjamini-Hochberg at q = ``alpha`` over the network).
     ``fuse_kw``: ``single_pass_log_sd``, ``pass_spread_log_sd``, ``floor_log_sd``
-    (:func:`~roadpipe.fleet.fusion.segment_fusion`).
+    (:func:`~roadpipe.fleet.fusion.segment_fusion`). ``sums``: the days' profile sums already
+    added up (:func:`add_sums`; then the days' own ``sums`` are not read): a caller reading
+    the days one at a time holds one grid per link and vehicle, not one per day.
+    ``event_min_days``: a place's localized event is ``confirmed`` when seen on this many days
+    (a pothole stays; one day's spurious detection does not).
     """
     pieces = _concat([d.pieces for d in days], PIECE_COLUMNS)
     segs = _concat([d.segments for d in days], SEGMENT_ROW_COLUMNS)
@@ -303,12 +317,15 @@ def fuse_days(days: list[DaySummary], link_length_m: dict, dx_m: float = 0.25,
     rejected = _concat([rejected, pd.DataFrame(rows)], ["date", "pass_id", "vehicle_id",
                                                         "link_id", "reason"])
     # 3. per link: the fused profile from the sums, the segment IRIs
-    sums: dict = {}
-    for d in days:
-        for (link_id, v), (s, c) in d.sums.items():
-            f = float(np.exp(log_f.get(v, 0.0)))
-            a, b = sums.get(link_id, (0.0, 0))
-            sums[link_id] = (a + s / f, b + c)
+    if sums is None:
+        sums = {}
+        for d in days:
+            add_sums(sums, d.sums)
+    by_vehicle, sums = sums, {}
+    for (link_id, v), (s, c) in by_vehicle.items():
+        f = float(np.exp(log_f.get(v, 0.0)))
+        a, b = sums.get(link_id, (0.0, 0))
+        sums[link_id] = (a + s / f, b + c)
     links, last_pass, trend = {}, {}, {}
     change_rows = []
     latest = pd.to_datetime(pieces.date).max() if len(pieces) else None
@@ -372,11 +389,12 @@ def fuse_days(days: list[DaySummary], link_length_m: dict, dx_m: float = 0.25,
         ch["flagged_bh"] = change.benjamini_hochberg(ch.p_value.to_numpy(), alpha)
     return FleetFusion(links, biases, last_pass, trend, ch,
                        _cluster_events(_concat([d.events for d in days], EVENT_COLUMNS),
-                                       event_cluster_m), rejected)
+                                       event_cluster_m, event_min_days), rejected)
 
 
-def _cluster_events(ev: pd.DataFrame, cluster_m: float) -> pd.DataFrame:
-    """The days' events grouped by place (same link, within ``cluster_m`` [m])."""
+def _cluster_events(ev: pd.DataFrame, cluster_m: float, min_days: int) -> pd.DataFrame:
+    """The days' events grouped by place (same link, within ``cluster_m`` [m]); ``confirmed``
+    when seen on ``min_days`` days or more."""
     rows = []
     for link_id, g in ev.groupby("link_id") if len(ev) else []:
         g = g.sort_values("station_m")
@@ -385,7 +403,8 @@ def _cluster_events(ev: pd.DataFrame, cluster_m: float) -> pd.DataFrame:
             rows.append({"link_id": link_id, "station_m": float(h.station_m.median()),
                          "first_seen": str(min(h.date)), "last_seen": str(max(h.date)),
                          "days": int(h.date.nunique()), "passes": int(h.passes.sum()),
-                         "apparent_depth_m": float(h.apparent_depth_m.median())})
+                         "apparent_depth_m": float(h.apparent_depth_m.median()),
+                         "confirmed": bool(h.date.nunique() >= min_days)})
     return pd.DataFrame(rows, columns=FUSED_EVENT_COLUMNS)
 
 
