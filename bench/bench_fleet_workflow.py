@@ -14,6 +14,22 @@ the planted segments and on the others, and the localized events against the pla
 Snakemake runs with ``--rerun-triggers mtime input``: a step measures what new data costs, not
 an edit of the code between steps.
 
+Measured (2026-12-25, --steps 20,44: days 1-20, 21-44, then 45, of the 90-day x 112-pass
+fleet; 5,041 files, 12,216 km; CPU from the jobs' benchmarks):
+
+=========  ======  =====  ======  ========  ==================================  ===============
+step       passes  km     CPU-s   km/CPU-s  drives / summaries / refs / map     peak RSS [MB]
+=========  ======  =====  ======  ========  ==================================  ===============
+1-20        2,241  5,422     441      12.3  252 / 135 / 47 / 7.7                day 316, map 571
+21-44       2,688  6,522     487      13.4  295 / 179 / - / 12.8                day 319, map 932
++45           112    272      32       8.5  14.2 / 7.1 / - / 10.8               day 313, map 944
+=========  ======  =====  ======  ========  ==================================  ===============
+
+(the map's peak after the days' profile sums were added up as read: 404 MB at 20 days, 518 MB
+at 45.) Map on day 45: 1,031 of 1,260 segments with an IRI, |IRI error| median 1.09 %, p90
+3.09 %, coverage 0.919; planted +20 % segments flagged 10/10, others 7.0 % (BH 1.4 %) of 1,021;
+new potholes 2 of 4 within 2 m (1.44, 1.90, 3.01 m, one missed).
+
     .venv/bin/python bench/bench_fleet_workflow.py --fleet /work/fleet_month \\
         --results /work/fleet_bench --steps 10,30 [--jobs 2]
 """
