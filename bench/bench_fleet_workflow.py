@@ -80,6 +80,55 @@ def run_step(view: Path, days: list, cfg_path: Path, jobs: int) -> dict:
     return {"wall_s": time.time() - t0, "start": t0}
 
 
+def evaluate(fleet: Path, res: Path, last: str, all_days: list, reference_days: int) -> None:
+    """The map of ``res`` against the fleet's truth on day ``last``: IRI error and coverage,
+    the deterioration test on the planted segments and the others, the new potholes."""
+    spec = fe.read_spec(fleet)
+    truth = {(t["link"], int(t["segment"])): t["iri_m_per_km"]
+             for t in fe.true_segment_iri(spec, last)}
+    import geopandas as gpd   # noqa: PLC0415
+    gdf = gpd.read_file(res / "map" / "segments.gpkg")
+    e, cov = [], []
+    for r in gdf.itertuples():
+        t = truth.get((r.link_id, int(r.segment)))
+        if t is None or not np.isfinite(r.iri_m_per_km):
+            continue
+        e.append(100 * (r.iri_m_per_km / t - 1))
+        cov.append(r.iri_low <= t <= r.iri_high)
+    e = np.abs(e)
+    print(f"\nmap at {last}: {len(e)} of {len(gdf)} segments with an IRI; |IRI error| median "
+          f"{np.median(e):.2f} %, p90 {np.percentile(e, 90):.2f} %; 90 % interval coverage "
+          f"{np.mean(cov):.3f}")
+    ch = pd.read_csv(res / "map" / "changes.csv")
+    planted = pd.read_csv(fleet / "truth" / "changes.csv")
+    print(f"planted changes:\n{planted.to_string()}")
+    ch_key = set(zip(ch.link_id, ch.segment))
+    planted = planted.rename(columns={"link": "link_id"})
+    rough = planted[planted.kind == "roughening"]
+    hit = []
+    for p in rough.itertuples():
+        k = (p.link_id, int(p.start_m // 100))
+        if k in ch_key:
+            hit.append(bool(ch.set_index(["link_id", "segment"]).loc[k, "flagged"]))
+    others = ch[[k not in {(p.link_id, int(p.start_m // 100)) for p in rough.itertuples()}
+                 for k in zip(ch.link_id, ch.segment)]]
+    print(f"deterioration test (last 14 days against the 14 before): planted segments flagged "
+          f"{sum(hit)}/{len(hit)}; others flagged {others.flagged.mean():.3f} "
+          f"(BH {others.flagged_bh.mean():.3f}) of {len(others)}")
+    ev = pd.read_csv(res / "map" / "events.csv")
+    holes = planted[planted.kind == "pothole"]
+    ref_end = all_days[reference_days - 1].name
+    found = []
+    for p in holes.itertuples():     # new ones only: after the reference days, by the last day
+        if not ref_end < p.date <= last:
+            continue
+        d = ev.loc[ev.link_id == p.link_id, "station_m"] - 0.5 * (p.start_m + p.end_m)
+        found.append(float(d.abs().min()) if len(d) else np.inf)
+    print(f"new potholes (after the reference days): {sum(np.array(found) <= 2.0)}/{len(found)} "
+          f"found within 2 m (distances {np.round(found, 2).tolist()}); {len(ev)} events in all "
+          f"(one per place; {len(ev) - sum(np.array(found) <= 2.0)} not at a planted pothole)")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--fleet", required=True, type=Path)
@@ -87,7 +136,15 @@ def main():
     ap.add_argument("--steps", default="10,30", help="cumulative day counts, then +1 day")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--reference-days", type=int, default=3)
+    ap.add_argument("--evaluate-only", action="store_true",
+                    help="score the map already in --results on the view's last day")
     args = ap.parse_args()
+    if args.evaluate_only:
+        view = sorted((args.results / "drives_view").iterdir())
+        evaluate(args.fleet, args.results / "results", view[-1].name,
+                 sorted(p for p in (args.fleet / "drives").iterdir() if p.is_dir()),
+                 args.reference_days)
+        return
     all_days = sorted(p for p in (args.fleet / "drives").iterdir() if p.is_dir())
     steps = [int(s) for s in args.steps.split(",")]
     steps.append(steps[-1] + 1)
@@ -126,52 +183,7 @@ def main():
               f"{row['cpu_s']:.0f} CPU-s ({row['km_per_cpu_s']:.1f} km/CPU-s), wall "
               f"{row['wall_s']:.0f} s; CPU by rule {json.dumps({k: round(v, 1) for k, v in cpu.items()})}; "
               f"peak RSS [MB] {json.dumps({k: round(v) for k, v in rss.items()})}", flush=True)
-    # accuracy at the last day
-    spec = fe.read_spec(args.fleet)
-    last = all_days[steps[-1] - 1].name
-    truth = {(t["link"], int(t["segment"])): t["iri_m_per_km"]
-             for t in fe.true_segment_iri(spec, last)}
-    import geopandas as gpd   # noqa: PLC0415
-    gdf = gpd.read_file(res / "map" / "segments.gpkg")
-    e, cov = [], []
-    for r in gdf.itertuples():
-        t = truth.get((r.link_id, int(r.segment)))
-        if t is None or not np.isfinite(r.iri_m_per_km):
-            continue
-        e.append(100 * (r.iri_m_per_km / t - 1))
-        cov.append(r.iri_low <= t <= r.iri_high)
-    e = np.abs(e)
-    print(f"\nmap at {last}: {len(e)} of {len(gdf)} segments with an IRI; |IRI error| median "
-          f"{np.median(e):.2f} %, p90 {np.percentile(e, 90):.2f} %; 90 % interval coverage "
-          f"{np.mean(cov):.3f}")
-    ch = pd.read_csv(res / "map" / "changes.csv")
-    planted = pd.read_csv(args.fleet / "truth" / "changes.csv")
-    print(f"planted changes:\n{planted.to_string()}")
-    ch_key = set(zip(ch.link_id, ch.segment))
-    planted = planted.rename(columns={"link": "link_id"})
-    rough = planted[planted.kind == "roughening"]
-    hit = []
-    for p in rough.itertuples():
-        k = (p.link_id, int(p.start_m // 100))
-        if k in ch_key:
-            hit.append(bool(ch.set_index(["link_id", "segment"]).loc[k, "flagged"]))
-    others = ch[[k not in {(p.link_id, int(p.start_m // 100)) for p in rough.itertuples()}
-                 for k in zip(ch.link_id, ch.segment)]]
-    print(f"deterioration test (last 14 days against the 14 before): planted segments flagged "
-          f"{sum(hit)}/{len(hit)}; others flagged {others.flagged.mean():.3f} "
-          f"(BH {others.flagged_bh.mean():.3f}) of {len(others)}")
-    ev = pd.read_csv(res / "map" / "events.csv")
-    holes = planted[planted.kind == "pothole"]
-    ref_end = all_days[args.reference_days - 1].name
-    found = []
-    for p in holes.itertuples():     # new ones only: after the reference days, by the last day
-        if not ref_end < p.date <= last:
-            continue
-        d = ev.loc[ev.link_id == p.link_id, "station_m"] - 0.5 * (p.start_m + p.end_m)
-        found.append(float(d.abs().min()) if len(d) else np.inf)
-    print(f"new potholes (after the reference days): {sum(np.array(found) <= 2.0)}/{len(found)} "
-          f"found within 2 m (distances {np.round(found, 2).tolist()}); {len(ev)} events in all "
-          f"(one per place; {len(ev) - sum(np.array(found) <= 2.0)} not at a planted pothole)")
+    evaluate(args.fleet, res, all_days[steps[-1] - 1].name, all_days, args.reference_days)
     (args.results / "report.json").write_text(json.dumps(report, indent=1))
 
 
