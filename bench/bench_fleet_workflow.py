@@ -30,6 +30,13 @@ at 45.) Map on day 45: 1,031 of 1,260 segments with an IRI, |IRI error| median 1
 3.09 %, coverage 0.919; planted +20 % segments flagged 10/10, others 7.0 % (BH 1.4 %) of 1,021;
 new potholes 2 of 4 within 2 m (1.44, 1.90, 3.01 m, one missed).
 
+Then days 46-90 added to the same results (snakemake -j1, the same triggers; --evaluate-only
+scored it): 10,081 files (9,965 ok, 114 refused, 1 partial, 1 duplicate), 24,186 km in 1,727
+CPU-s over every job (14.0 km/CPU-s); the map job 15 CPU-s, 705 MB. Day 90: 1,032 segments
+with an IRI, |error| median 1.06 %, p90 3.21 %, coverage 0.905; planted segments 1/10 flagged
+(their last two windows both after the change), others 3.2 % (BH 0.3 %); new potholes 9/9
+found, 7 within 2 m; 26 places confirmed, 36 not.
+
     .venv/bin/python bench/bench_fleet_workflow.py --fleet /work/fleet_month \\
         --results /work/fleet_bench --steps 10,30 [--jobs 2]
 """
