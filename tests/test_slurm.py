@@ -552,9 +552,10 @@ FLEET_SNAKEFILE = ROOT / "workflow" / "Snakefile.fleet"
 
 def test_the_fleet_runs_through_slurm(cluster, workdir, fleet_tiny):
     """The fleet workflow (the tiny fleet of tests/conftest.py, its bad inputs included)
-    through the Slurm profile with its group jobs: the days' drive jobs and summaries
-    submitted as group jobs (two days to a Slurm job), every other job a Slurm job, and the
-    same drives table, link table and segments as the local run."""
+    through the Slurm profile: the days' drive jobs and summaries submitted as group jobs
+    (groups drives and summaries, one day each, as the survey's batches: the test cluster's
+    node has one CPU, and a group of several days would ask for one per day it runs side by
+    side), every other job a Slurm job, and the same drives and link tables as the local run."""
     import yaml as _yaml
 
     # the local run brought up to date with the fleet's current days (a test may add one)
@@ -570,7 +571,7 @@ def test_the_fleet_runs_through_slurm(cluster, workdir, fleet_tiny):
     logs = workdir / "fleet-slurm-logs"
     cmd = ["timeout", "-s", "KILL", str(SNAKEMAKE_TIMEOUT_S), sys.executable, "-m", "snakemake",
            "-s", str(FLEET_SNAKEFILE), "--keep-going", "--configfile", str(config),
-           *_slurm_args(logs), "--group-components", "drives=2", "summaries=2", "--", "all"]
+           *_slurm_args(logs), "--", "all"]
     start = time.monotonic()
     proc = subprocess.run(cmd, cwd=ROOT, env=_env(), capture_output=True, text=True)
     assert proc.returncode == 0, "Slurm fleet run failed:\n" + proc.stderr[-4000:]
