@@ -327,7 +327,12 @@ def summarise_day(date: str, day_dir, references_path, network_path: str, out_di
 
 
 def make_map(day_dirs, network_path: str, out_dir, cfg: dict, ignored=()) -> dict:
-    """Every day's summary fused -> :data:`MAP_FILES` in ``out_dir``; returns the summary."""
+    """Every day's summary fused -> :data:`MAP_FILES` in ``out_dir``; returns the summary.
+
+    A file with the same bytes as one of an earlier day is listed as a duplicate and its rows
+    are left out of the IRI, the biases and the change test; its profile stays in its day's
+    profile sums (they are per day and vehicle, not per pass), so the fused profile — used for
+    the ISO class only — counts it twice. A duplicate within a day is left out everywhere."""
     t0 = time.process_time()
     net = load_network(network_path)
     out_dir = Path(out_dir)
